@@ -1,0 +1,1 @@
+"""Learned policies: checkpoints with their metadata, exposed through the Policy protocol."""

@@ -1,0 +1,5 @@
+import sys
+
+from swarm_env.cli import main
+
+sys.exit(main())

@@ -1,0 +1,220 @@
+"""One frozen configuration for the task: the body, the robots, timing, the goal, observations and rewards.
+
+Defaults are the paper's scenario (Table 1 in ``../shared/paper/NOTES.md``): a circle of radius 2 m, robots at
+0.2 m/s (tau = omega / rad = 0.1 rad/s), a 0.1 s clock tick and a planning period of 5 ticks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from collections.abc import Mapping
+from functools import cached_property
+from typing import Any, Literal
+
+from swarm_env.geometry import PRESETS, ConvexBody
+
+ActionType = Literal["continuous", "discrete"]
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines one structure-forming task. Units are in each field's name or doc.
+
+    Validated on construction: a bad value raises ``ValueError`` saying what to change.
+    """
+
+    n_robots: int = 10
+    """Robots present at the start (live, controlled agents)."""
+    n_spare: int = 0
+    """Extra agent slots kept free for robots that join during an episode (declared in ``possible_agents``)."""
+
+    body: str | tuple[tuple[float, float], ...] = "circle"
+    """A preset (circle, triangle, square, rectangle, ngon, random) or the polygon's vertices in metres."""
+    body_radius_m: float = 2.0
+    """Radius rad of the enclosing circle of a preset body, metres (Table 1: 2 m). Vertex bodies give their own."""
+    body_aspect: float = 2.0
+    """Width / height of the ``rectangle`` preset."""
+    body_sides: int = 6
+    """Number of corners of the ``ngon`` preset."""
+    body_seed: int = 0
+    """Seed of the ``random`` convex polygon preset."""
+
+    robot_radius_m: float = 0.05
+    """Robot radius, metres: the standoff of a robot's centre from the surface and half the least centre distance."""
+    max_speed_mps: float = 0.2
+    """omega: a robot's largest linear speed, m/s (Table 1)."""
+    max_accel_radps2: float | None = None
+    """Bound on the change of angular speed, rad/s^2 (actuator lag); None means speed changes instantly."""
+
+    tick_s: float = 0.1
+    """lambda: one clock tick, seconds (Table 1). The kernel advances one tick per step."""
+    period_ticks: int = 5
+    """kappa_min: the shortest planning period, in ticks (Table 1: 5 ticks = 0.5 s)."""
+    period_max_ticks: int | None = None
+    """kappa_max: the longest planning period, ticks; periods are drawn per robot in [kappa_min, kappa_max].
+    None means every robot has period ``period_ticks``."""
+    synchronous: bool = False
+    """All robots plan on the same ticks (phase 0) instead of at random phases (paper Alg. 2 assumption 2)."""
+    replan_when_stopped: bool = True
+    """A robot commanded to stop plans again on the next tick (Alg. 2: "else Wait(lambda)"); a moving robot waits
+    its period (Wait(Delta_t)). False means every robot waits its full period."""
+
+    theta_rad: float = math.pi
+    """theta of the safe state S(theta): every window of this angle holds a live robot; in (0, pi]."""
+    delta_rad: float = 0.2
+    """delta of the goal state G(delta): every gap <= 2*pi/n + delta, radians, >= 0."""
+    episode_s: float = 60.0
+    """Episode length in seconds of simulated time; the episode is truncated after round(episode_s / tick_s)
+    ticks."""
+
+    k_hops: int = 2
+    """How many neighbours on each side a robot observes (local view)."""
+    action_type: ActionType = "continuous"
+    """``continuous``: Box(-1, 1) scaled to [-tau, tau] rad/s; ``discrete``: {0: -tau, 1: 0, 2: +tau}."""
+    privileged_obs: bool = False
+    """Append the whole ring (every gap and speed, starting at the robot) to each observation: the idealised global
+    information of the paper's Algorithm 1. Its size grows with the number of slots."""
+
+    reward_var: float = 1.0
+    """Weight of the team term: minus the relative gap variance mean((gap / (2*pi/n) - 1)**2) (Lemma 2's sum)."""
+    reward_unsafe: float = 1.0
+    """Penalty per tick while the state is not safe (max gap > theta)."""
+    reward_goal: float = 1.0
+    """Bonus per tick while the state is in the goal G(delta)."""
+    reward_local: float = 0.1
+    """Weight of the local term: minus ((gap_ahead - gap_behind) / (2*pi/n))**2 for each robot."""
+
+    def __post_init__(self) -> None:
+        def need(ok: bool, msg: str) -> None:
+            if not ok:
+                raise ValueError(msg)
+
+        def is_int(x: Any) -> bool:
+            return isinstance(x, int) and not isinstance(x, bool)
+
+        need(is_int(self.n_robots) and self.n_robots >= 1, f"n_robots must be an integer >= 1, got {self.n_robots!r}")
+        need(is_int(self.n_spare) and self.n_spare >= 0, f"n_spare must be an integer >= 0, got {self.n_spare!r}")
+        if isinstance(self.body, str):
+            need(self.body in PRESETS, f"unknown body {self.body!r}: choose one of {', '.join(PRESETS)}, or give vertices")
+        else:
+            try:
+                object.__setattr__(self, "body", tuple((float(x), float(y)) for x, y in self.body))
+            except (TypeError, ValueError):
+                raise ValueError("body must be a preset name or a sequence of (x, y) vertices in metres") from None
+        for name in ("body_radius_m", "body_aspect", "max_speed_mps", "tick_s", "episode_s"):
+            v = getattr(self, name)
+            need(
+                isinstance(v, (int, float)) and math.isfinite(v) and v > 0,
+                f"{name} must be a finite number > 0, got {v!r}",
+            )
+        need(is_int(self.body_sides) and self.body_sides >= 3, f"body_sides must be an integer >= 3, got {self.body_sides!r}")
+        need(is_int(self.body_seed), f"body_seed must be an integer, got {self.body_seed!r}")
+        need(
+            isinstance(self.robot_radius_m, (int, float)) and math.isfinite(self.robot_radius_m) and self.robot_radius_m >= 0,
+            f"robot_radius_m must be a finite number >= 0, got {self.robot_radius_m!r}",
+        )
+        if self.max_accel_radps2 is not None:
+            need(
+                math.isfinite(self.max_accel_radps2) and self.max_accel_radps2 > 0,
+                f"max_accel_radps2 must be a finite number > 0 or None (instantaneous), got {self.max_accel_radps2!r}",
+            )
+        need(is_int(self.period_ticks) and self.period_ticks >= 1, f"period_ticks must be an integer >= 1, got {self.period_ticks!r}")
+        if self.period_max_ticks is not None:
+            need(
+                is_int(self.period_max_ticks) and self.period_max_ticks >= self.period_ticks,
+                f"period_max_ticks must be an integer >= period_ticks ({self.period_ticks}) or None, got {self.period_max_ticks!r}",
+            )
+        need(
+            isinstance(self.theta_rad, (int, float)) and 0 < self.theta_rad <= math.pi + 1e-12,
+            f"theta_rad must lie in (0, pi] (pi means gc inside the robots' hull), got {self.theta_rad!r}",
+        )
+        need(
+            isinstance(self.delta_rad, (int, float)) and math.isfinite(self.delta_rad) and self.delta_rad >= 0,
+            f"delta_rad must be a finite number >= 0, got {self.delta_rad!r}",
+        )
+        need(is_int(self.k_hops) and self.k_hops >= 1, f"k_hops must be an integer >= 1, got {self.k_hops!r}")
+        need(self.action_type in ("continuous", "discrete"), f"action_type must be 'continuous' or 'discrete', got {self.action_type!r}")
+        for name in ("reward_var", "reward_unsafe", "reward_goal", "reward_local"):
+            v = getattr(self, name)
+            need(isinstance(v, (int, float)) and math.isfinite(v), f"{name} must be a finite number, got {v!r}")
+        need(
+            self.n_slots * self.min_separation_rad < 2 * math.pi,
+            f"{self.n_slots} robots of radius {self.robot_radius_m} m do not fit around this body "
+            f"(each needs {self.min_separation_rad:.4g} rad); reduce robot_radius_m or n_robots",
+        )
+
+    # ------------------------------------------------------------------ derived
+    @classmethod
+    def from_kwargs(cls, kwargs: Mapping[str, Any]) -> EnvConfig:
+        """Build a config from keyword arguments, rejecting unknown keys with a suggestion."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        for key in kwargs:
+            if key not in names:
+                close = difflib.get_close_matches(key, names, n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else f"; known keys: {', '.join(sorted(names))}"
+                raise ValueError(f"unknown config key {key!r}{hint}")
+        return cls(**kwargs)
+
+    def replace(self, **changes: Any) -> EnvConfig:
+        """A copy with some fields changed (validated like a new config)."""
+        cfg = dataclasses.asdict(self)
+        cfg.update(changes)
+        return EnvConfig.from_kwargs(cfg)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON form (vertex bodies become lists)."""
+        d = dataclasses.asdict(self)
+        if not isinstance(self.body, str):
+            d["body"] = [list(v) for v in self.body]
+        return d
+
+    @property
+    def n_slots(self) -> int:
+        """Agent slots: robots present at the start plus spare slots for joiners."""
+        return self.n_robots + self.n_spare
+
+    @cached_property
+    def body_geometry(self) -> ConvexBody:
+        """The ConvexBody, with the robots' standoff."""
+        if isinstance(self.body, str):
+            return ConvexBody.preset(
+                self.body,
+                radius_m=self.body_radius_m,
+                aspect=self.body_aspect,
+                sides=self.body_sides,
+                seed=self.body_seed,
+                standoff_m=self.robot_radius_m,
+            )
+        return ConvexBody(self.body, standoff_m=self.robot_radius_m)
+
+    @property
+    def tau_radps(self) -> float:
+        """tau = omega / rad: the largest commanded angular speed, rad/s (Table 1: 0.1 rad/s)."""
+        return self.max_speed_mps / self.body_geometry.rad_m
+
+    @property
+    def min_separation_rad(self) -> float:
+        """Least angle kept between two neighbouring robots so they never overlap or pass, radians."""
+        return self.body_geometry.min_separation_rad(self.robot_radius_m)
+
+    @property
+    def max_ticks(self) -> int:
+        """Ticks per episode before truncation."""
+        return max(1, round(self.episode_s / self.tick_s))
+
+    @property
+    def period_range_ticks(self) -> tuple[int, int]:
+        """(kappa_min, kappa_max) in ticks."""
+        return self.period_ticks, self.period_max_ticks if self.period_max_ticks is not None else self.period_ticks
+
+
+def as_config(config: EnvConfig | Mapping[str, Any] | None = None, **overrides: Any) -> EnvConfig:
+    """Accept a config, a mapping of fields, or keyword arguments; overrides win."""
+    if config is None:
+        return EnvConfig.from_kwargs(overrides)
+    if isinstance(config, EnvConfig):
+        return config.replace(**overrides) if overrides else config
+    return EnvConfig.from_kwargs({**dict(config), **overrides})
+

@@ -1,0 +1,475 @@
+"""The batched kinematic core: B environments x N robot slots, one step kernel for every view of the task.
+
+The PettingZoo env is a batch of one, the training adapter a batch of many, the evaluator drives the core
+directly: the dynamics exist only here. Arrays are batch-first, (B, N) or (B, N, F); each environment has its own
+``np.random.Generator``, so a run does not depend on which other environments share its batch.
+
+One tick (``Core.step``), for every environment at once:
+
+1. Planning. A robot whose countdown is 0 takes its new command (the action, scaled to rad/s); it plans again
+   after its period (``period_ticks``, per robot in [kappa_min, kappa_max]), or after one tick if it chose to stop
+   and ``replan_when_stopped`` (Algorithm 2's ``Wait(lambda)``). Other robots keep their last command.
+2. Actuation. The actual angular speed follows the command, at most ``max_accel_radps2 * tick_s`` per tick
+   (instantly by default), and is clipped to the body's geometric limit omega * h / d**2 at the robot's angle.
+3. Order. A robot moves towards a neighbour by at most half the free space between them (all of it if the
+   neighbour is stuck), the free space being the gap minus the least separation: neighbours never collide or
+   pass, whatever both do, and no sequential resolution is needed.
+4. The tick counter advances; per-tick metrics are updated (``swarm_env.metrics``).
+
+Robot states: a *live* robot is controlled, moves and supports the body. A *stuck* robot is present (an obstacle
+its neighbours see and cannot pass) but neither moves nor supports. An absent slot (crashed, or spare and not yet
+joined) is neither. Safe/goal metrics count live robots only; observations show every present neighbour.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from swarm_env import metrics as _metrics
+from swarm_env.config import EnvConfig, as_config
+from swarm_env.observations import ObsLayout, observe_kernel
+
+TWO_PI = 2.0 * math.pi
+RESET_OPTIONS = ("angles", "phases", "periods")
+
+
+@numba.njit(cache=True, error_model="numpy")
+def step_kernel(
+    angle, live, present, cmd, speed, period, countdown, nxt, prv, command, replan_stopped, max_dv,
+    dt, min_sep, circle, v_angle, v_normal, v_h, omega, distance, reversals, last_dir,
+):
+    """Advance every environment by one tick in place (see the module docstring). ``max_dv`` < 0: instant."""
+    B, N = angle.shape
+    E = v_angle.shape[0]
+    dx = np.zeros(N)
+    for b in range(B):
+        for i in range(N):
+            dx[i] = 0.0
+            if not live[b, i]:
+                speed[b, i] = 0.0
+                continue
+            if countdown[b, i] == 0:
+                c = command[b, i]
+                cmd[b, i] = c
+                countdown[b, i] = 1 if (c == 0.0 and replan_stopped) else period[b, i]
+            countdown[b, i] -= 1
+            v = cmd[b, i]
+            if max_dv >= 0.0:
+                dv = v - speed[b, i]
+                if dv > max_dv:
+                    dv = max_dv
+                elif dv < -max_dv:
+                    dv = -max_dv
+                v = speed[b, i] + dv
+            # Geometric limit omega * h / d**2 = omega * cos(phi - a)**2 / h on the path edge at the robot's angle
+            # (written out here: a call to a helper costs more than the rest of the tick).
+            if circle:
+                lim = omega / v_h[0]
+            else:
+                phi = angle[b, i]
+                k = E - 1
+                for e in range(E):
+                    if phi < v_angle[e]:
+                        k = e - 1
+                        break
+                if k < 0:
+                    k = E - 1
+                cs = math.cos(phi - v_normal[k])
+                lim = omega * cs * cs / v_h[k]
+            if v > lim:
+                v = lim
+            elif v < -lim:
+                v = -lim
+            d = v * dt
+            if d > 0.0:
+                j = nxt[b, i]
+                if j != i:
+                    g = angle[b, j] - angle[b, i]
+                    if g < 0.0:
+                        g += TWO_PI
+                    free = g - min_sep
+                    if live[b, j]:
+                        free *= 0.5
+                    if d > free:
+                        d = max(free, 0.0)
+            elif d < 0.0:
+                j = prv[b, i]
+                if j != i:
+                    g = angle[b, i] - angle[b, j]
+                    if g < 0.0:
+                        g += TWO_PI
+                    free = g - min_sep
+                    if live[b, j]:
+                        free *= 0.5
+                    if -d > free:
+                        d = -max(free, 0.0)
+            dx[i] = d
+        for i in range(N):
+            if not live[b, i]:
+                continue
+            d = dx[i]
+            a = angle[b, i] + d
+            if a >= TWO_PI:
+                a -= TWO_PI
+            elif a < 0.0:
+                a += TWO_PI
+            angle[b, i] = a
+            speed[b, i] = d / dt
+            distance[b, i] += abs(d)
+            s = 1 if d > 0.0 else (-1 if d < 0.0 else 0)
+            if s != 0:
+                if last_dir[b, i] != 0 and s != last_dir[b, i]:
+                    reversals[b, i] += 1
+                last_dir[b, i] = s
+
+
+@numba.njit(cache=True)
+def relink_kernel(angle, present, live, env_mask, nxt, prv, lnxt):
+    """Recompute the ring links of the environments in ``env_mask`` from the angles.
+
+    nxt/prv link present robots (the physical ring); lnxt links live robots (the supporting ring used by the
+    metrics). Absent slots get -1. A lone robot links to itself.
+    """
+    B, N = angle.shape
+    for b in range(B):
+        if not env_mask[b]:
+            continue
+        order = np.argsort(angle[b])
+        for i in range(N):
+            nxt[b, i] = -1
+            prv[b, i] = -1
+            lnxt[b, i] = -1
+        first = -1
+        last = -1
+        lfirst = -1
+        llast = -1
+        for m in range(N):
+            i = order[m]
+            if present[b, i]:
+                if first < 0:
+                    first = i
+                else:
+                    nxt[b, last] = i
+                    prv[b, i] = last
+                last = i
+                if live[b, i]:
+                    if lfirst < 0:
+                        lfirst = i
+                    else:
+                        lnxt[b, llast] = i
+                    llast = i
+        if first >= 0:
+            nxt[b, last] = first
+            prv[b, first] = last
+        if lfirst >= 0:
+            lnxt[b, llast] = lfirst
+
+
+class Core:
+    """State and dynamics of B environments of one config.
+
+    Parameters
+    ----------
+    config : EnvConfig or mapping, optional
+        The task; keyword arguments override its fields.
+    batch_size : int
+        B, the number of environments stepped together.
+
+    Attributes (all (B, N) unless noted; N = ``config.n_slots``)
+    -------------------------------------------------------------
+    angle_rad : float64, in [0, 2*pi), counter-clockwise around gc.
+    live, present : bool (see the module docstring).
+    cmd_radps, speed_radps : float64, the commanded and the actual angular speed (+ = counter-clockwise).
+    msg_speed_radps : float64, the speed each robot last reported to its neighbours (what they observe).
+    period_ticks, countdown_ticks : int64, planning period and ticks until the next planning.
+    distance_rad : float64, angle travelled since reset. reversals : int64, direction changes since reset.
+    tick : (B,) int64, ticks since reset.
+    """
+
+    def __init__(self, config: EnvConfig | Mapping[str, Any] | None = None, batch_size: int = 1, **overrides: Any):
+        if not (isinstance(batch_size, (int, np.integer)) and batch_size >= 1):
+            raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+        self.config = as_config(config, **overrides)
+        cfg = self.config
+        self.body = cfg.body_geometry
+        self.B = int(batch_size)
+        self.N = cfg.n_slots
+        self.tau_radps = cfg.tau_radps
+        self.min_sep_rad = cfg.min_separation_rad
+        self.layout = ObsLayout(cfg.k_hops, self.N, cfg.privileged_obs, self.tau_radps)
+        self._max_dv = -1.0 if cfg.max_accel_radps2 is None else cfg.max_accel_radps2 * cfg.tick_s
+        shape = (self.B, self.N)
+        self.angle_rad = np.zeros(shape)
+        self.live = np.zeros(shape, dtype=bool)
+        self.present = np.zeros(shape, dtype=bool)
+        self.cmd_radps = np.zeros(shape)
+        self.speed_radps = np.zeros(shape)
+        self.msg_speed_radps = np.zeros(shape)
+        self.period_ticks = np.full(shape, cfg.period_ticks, dtype=np.int64)
+        self.countdown_ticks = np.zeros(shape, dtype=np.int64)
+        self.distance_rad = np.zeros(shape)
+        self.reversals = np.zeros(shape, dtype=np.int64)
+        self._last_dir = np.zeros(shape, dtype=np.int64)
+        self.nxt = np.full(shape, -1, dtype=np.int64)
+        self.prv = np.full(shape, -1, dtype=np.int64)
+        self.lnxt = np.full(shape, -1, dtype=np.int64)
+        self.tick = np.zeros(self.B, dtype=np.int64)
+        self.metrics = _metrics.TickMetrics.empty(self.B)
+        self.rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(self.B)]
+        self._no_noise = np.zeros((0, 0, 0))
+        self._all = np.ones(self.B, dtype=bool)
+
+    # ------------------------------------------------------------------ reset
+    def reset(
+        self,
+        seed: int | Sequence[int | None] | None = None,
+        options: Mapping[str, Any] | None = None,
+        env_ids: ArrayLike | None = None,
+    ) -> None:
+        """Start new episodes in the environments ``env_ids`` (all by default).
+
+        Parameters
+        ----------
+        seed : int or sequence of int, optional
+            One int seeds every reset env through ``np.random.SeedSequence(seed).spawn``; a sequence gives each
+            reset env its own seed; None keeps each env's generator running (a fresh start for a new Core).
+        options : mapping, optional
+            ``angles`` (n_robots,) radians around gc, any order (robot i starts at angles[i]); ``phases``
+            (n_robots,) ticks until each robot first plans, in [0, period); ``periods`` (n_robots,) planning
+            periods in ticks, >= 1. Each pins that part of the initial state exactly; the rest is drawn from the
+            env's generator. Applied to every reset env.
+        env_ids : array_like of int, optional
+        """
+        ids = np.arange(self.B) if env_ids is None else np.asarray(env_ids, dtype=np.int64).reshape(-1)
+        if ids.size and (ids.min() < 0 or ids.max() >= self.B):
+            raise ValueError(f"env_ids must lie in [0, {self.B}), got {ids.tolist()}")
+        opts = self._validated_options(options)
+        if seed is not None:
+            if isinstance(seed, (int, np.integer)):
+                children = np.random.SeedSequence(int(seed)).spawn(len(ids)) if len(ids) > 1 else [int(seed)]
+                for b, s in zip(ids, children):
+                    self.rngs[b] = np.random.default_rng(s)
+            else:
+                seeds = list(seed)
+                if len(seeds) != len(ids):
+                    raise ValueError(f"got {len(seeds)} seeds for {len(ids)} environments; give one per env")
+                for b, s in zip(ids, seeds):
+                    if s is not None:
+                        self.rngs[b] = np.random.default_rng(int(s))
+        cfg = self.config
+        n = cfg.n_robots
+        kmin, kmax = cfg.period_range_ticks
+        for b in ids:
+            rng = self.rngs[b]
+            if "angles" in opts:
+                ang = opts["angles"]
+            else:
+                # Uniform over configurations with every gap >= min_sep: spread n uniform points over the
+                # circle shortened by n * min_sep, then add the separations back.
+                u = np.sort(rng.uniform(0.0, TWO_PI - n * self.min_sep_rad, n))
+                ang = np.mod(u + self.min_sep_rad * np.arange(n) + rng.uniform(0.0, TWO_PI), TWO_PI)
+            if "periods" in opts:
+                per = opts["periods"]
+            else:
+                per = rng.integers(kmin, kmax + 1, n) if kmax > kmin else np.full(n, kmin)
+            if "phases" in opts:
+                ph = opts["phases"]
+            elif cfg.synchronous:
+                ph = np.zeros(n, dtype=np.int64)
+            else:
+                ph = rng.integers(0, per)
+            self.angle_rad[b] = 0.0
+            self.angle_rad[b, :n] = ang
+            self.present[b] = False
+            self.present[b, :n] = True
+            self.live[b] = self.present[b]
+            self.period_ticks[b] = kmin
+            self.period_ticks[b, :n] = per
+            self.countdown_ticks[b] = 0
+            self.countdown_ticks[b, :n] = ph
+        for arr in (self.cmd_radps, self.speed_radps, self.msg_speed_radps, self.distance_rad):
+            arr[ids] = 0.0
+        self.reversals[ids] = 0
+        self._last_dir[ids] = 0
+        self.tick[ids] = 0
+        mask = np.zeros(self.B, dtype=bool)
+        mask[ids] = True
+        self.relink(mask)
+        self.metrics.update(self, mask)
+
+    def _validated_options(self, options: Mapping[str, Any] | None) -> dict[str, np.ndarray]:
+        if options is None:
+            return {}
+        if not isinstance(options, Mapping):
+            raise ValueError(f"options must be a dict with keys among {RESET_OPTIONS}, got {type(options).__name__}")
+        unknown = set(options) - set(RESET_OPTIONS)
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; known: {', '.join(RESET_OPTIONS)}")
+        n = self.config.n_robots
+        out: dict[str, np.ndarray] = {}
+        for key in RESET_OPTIONS:
+            if key not in options or options[key] is None:
+                continue
+            try:
+                arr = np.asarray(options[key], dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(f"options[{key!r}] must be a list of {n} numbers") from None
+            if arr.shape != (n,):
+                raise ValueError(f"options[{key!r}] must have one value per robot: shape ({n},), got {arr.shape}")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"options[{key!r}] must be finite numbers")
+            out[key] = arr
+        if "angles" in out:
+            ang = np.mod(out["angles"], TWO_PI)
+            s = np.sort(ang)
+            gaps = np.diff(np.append(s, s[0] + TWO_PI))
+            if n > 1 and gaps.min() < self.min_sep_rad - 1e-12:
+                raise ValueError(
+                    f"options['angles']: two robots are {gaps.min():.4g} rad apart, closer than the least separation "
+                    f"{self.min_sep_rad:.4g} rad (robot radius {self.config.robot_radius_m} m); spread them out or "
+                    "lower robot_radius_m"
+                )
+            out["angles"] = ang
+        for key in ("periods", "phases"):
+            if key in out:
+                if not np.all(out[key] == np.round(out[key])):
+                    raise ValueError(f"options[{key!r}] must be whole numbers of ticks")
+                out[key] = out[key].astype(np.int64)
+        if "periods" in out and out["periods"].min() < 1:
+            raise ValueError("options['periods'] must be >= 1 tick")
+        if "phases" in out:
+            per = out.get("periods", None)
+            hi = per if per is not None else np.full(n, self.config.period_range_ticks[1])
+            if out["phases"].min() < 0 or np.any(out["phases"] >= hi):
+                raise ValueError("options['phases'] must lie in [0, period) ticks for each robot")
+        return out
+
+    def relink(self, env_mask: NDArray[np.bool_] | None = None) -> None:
+        """Rebuild the ring links after robots appeared, vanished or were moved out of order."""
+        mask = self._all if env_mask is None else env_mask
+        relink_kernel(self.angle_rad, self.present, self.live, mask, self.nxt, self.prv, self.lnxt)
+
+    # ------------------------------------------------------------------ step
+    def commands_from_actions(self, actions: ArrayLike) -> NDArray[np.float64]:
+        """Angular speed commands (B, N) rad/s from actions in the config's action space.
+
+        Continuous actions in [-1, 1] scale to [-tau, tau] (finite values outside are clipped); discrete actions
+        {0, 1, 2} mean -tau, 0, +tau. NaN or inf raises ValueError, as does a wrong shape.
+        """
+        a = np.asarray(actions)
+        if a.shape != (self.B, self.N):
+            if a.size == self.B * self.N and a.ndim in (1, 3):
+                a = a.reshape(self.B, self.N)
+            else:
+                raise ValueError(f"actions must have shape (B, N) = ({self.B}, {self.N}), got {a.shape}")
+        if self.config.action_type == "continuous":
+            a = a.astype(np.float64, copy=False)
+            if not np.all(np.isfinite(a)):
+                raise ValueError("actions contain NaN or inf; a policy must output finite numbers in [-1, 1]")
+            return np.clip(a, -1.0, 1.0) * self.tau_radps
+        if not np.issubdtype(a.dtype, np.integer):
+            af = a.astype(np.float64)
+            if not np.all(np.isfinite(af)) or not np.all(af == np.round(af)):
+                raise ValueError("discrete actions must be integers 0 (-tau), 1 (stop) or 2 (+tau)")
+            a = af.astype(np.int64)
+        if a.size and (a.min() < 0 or a.max() > 2):
+            raise ValueError("discrete actions must be 0 (-tau), 1 (stop) or 2 (+tau)")
+        return (a.astype(np.float64) - 1.0) * self.tau_radps
+
+    def step(self, actions: ArrayLike) -> None:
+        """Advance every environment one tick with actions (B, N) in the config's action space.
+
+        Actions of robots that do not plan this tick, and of absent or stuck robots, are ignored.
+        """
+        self.step_commands(self.commands_from_actions(actions))
+
+    def step_commands(self, command_radps: NDArray[np.float64]) -> None:
+        """Advance one tick with angular speed commands (B, N) in rad/s, already within [-tau, tau]."""
+        cfg = self.config
+        body = self.body
+        step_kernel(
+            self.angle_rad, self.live, self.present, self.cmd_radps, self.speed_radps, self.period_ticks,
+            self.countdown_ticks, self.nxt, self.prv, np.ascontiguousarray(command_radps, dtype=np.float64),
+            cfg.replan_when_stopped, self._max_dv, cfg.tick_s, self.min_sep_rad, body.is_circle,
+            body.path_vertex_angle, body.path_normal_angle, body.path_h_m, cfg.max_speed_mps,
+            self.distance_rad, self.reversals, self._last_dir,
+        )
+        np.copyto(self.msg_speed_radps, self.speed_radps)
+        self.tick += 1
+        self.metrics.update(self, self._all)
+
+    # ------------------------------------------------------------------ views
+    @property
+    def time_s(self) -> NDArray[np.float64]:
+        """(B,) simulated seconds since reset."""
+        return self.tick * self.config.tick_s
+
+    @property
+    def truncated(self) -> NDArray[np.bool_]:
+        """(B,) True where the episode has reached its time limit."""
+        return self.tick >= self.config.max_ticks
+
+    @property
+    def plans(self) -> NDArray[np.bool_]:
+        """(B, N) True for live robots that take a new command on the next step."""
+        return self.live & (self.countdown_ticks == 0)
+
+    def observe(self, gap_noise_rad: NDArray[np.float64] | None = None) -> NDArray[np.float32]:
+        """A fresh (B, N, obs_dim) float32 array of observations (layout in ``swarm_env.observations``)."""
+        out = np.empty((self.B, self.N, self.layout.dim), dtype=np.float32)
+        noise = self._no_noise if gap_noise_rad is None else gap_noise_rad
+        observe_kernel(
+            self.angle_rad, self.present, self.live, self.speed_radps, self.msg_speed_radps, self.countdown_ticks,
+            self.nxt, self.prv, self.config.k_hops, 1.0 / self.tau_radps, noise, self.config.privileged_obs, out,
+        )
+        return out
+
+    def rewards(self) -> NDArray[np.float32]:
+        """A fresh (B, N) float32 array of each robot's reward for the last tick (0 for robots not live).
+
+        reward = - reward_var * gap_var_rel - reward_unsafe * (not safe) + reward_goal * goal
+                 - reward_local * ((gap_ahead - gap_behind) / (2*pi/n))**2,
+        with gap_var_rel = mean((gap / (2*pi/n) - 1)**2) over live robots and gaps measured between live robots.
+        """
+        cfg = self.config
+        m = self.metrics
+        team = (
+            -cfg.reward_var * m.gap_var_rel
+            - cfg.reward_unsafe * (~m.safe)
+            + cfg.reward_goal * m.goal
+        )
+        ideal = TWO_PI / np.maximum(m.n_alive, 1)
+        ahead = self.live_gap_ahead_rad()
+        behind = np.zeros_like(ahead)
+        rows, cols = np.nonzero(self.live)
+        behind[rows, self.lnxt[rows, cols]] = ahead[rows, cols]
+        local = -cfg.reward_local * ((ahead - behind) / ideal[:, None]) ** 2
+        r = np.where(self.live, team[:, None] + local, 0.0)
+        return r.astype(np.float32)
+
+    def live_gap_ahead_rad(self) -> NDArray[np.float64]:
+        """(B, N) the gap from each live robot to the next live one (0 for others; the full turn when alone)."""
+        j = np.where(self.live, self.lnxt, 0)
+        nxt_angle = np.take_along_axis(self.angle_rad, j, axis=1)
+        g = np.mod(nxt_angle - self.angle_rad, TWO_PI)
+        g = np.where(j == np.arange(self.N), TWO_PI, g)
+        return np.where(self.live, g, 0.0)
+
+    def state(self) -> NDArray[np.float32]:
+        """(B, 4N) float32 global state for centralised critics: per slot cos, sin of the angle, live, speed/tau."""
+        s = np.stack(
+            [
+                np.where(self.present, np.cos(self.angle_rad), 0.0),
+                np.where(self.present, np.sin(self.angle_rad), 0.0),
+                self.live.astype(np.float64),
+                self.speed_radps / self.tau_radps,
+            ],
+            axis=2,
+        )
+        return s.reshape(self.B, 4 * self.N).astype(np.float32)

@@ -1,0 +1,257 @@
+"""# StructureForming
+
+| | |
+|---|---|
+| Import | `swarm_env.parallel_env(**config)`; `pettingzoo.make("parallel", "swarm_env/StructureForming-v0")` |
+| Actions | Continuous (default) or discrete |
+| Parallel API | Yes |
+| Manual control | No |
+| Agents | `agents = ["robot_0", ..., "robot_{n-1}"]` (+ spare slots for joiners in `possible_agents`) |
+| Action shape | (1,) continuous, or Discrete(3) |
+| Action values | [-1, 1] x tau rad/s; or {0: -tau, 1: stop, 2: +tau} |
+| Observation shape | (6 k + 4,) with k = `k_hops` (+ 2 N with `privileged_obs`) |
+| State shape | (4 N,) |
+
+This module is a thin view of the batched core (`swarm_env.core.Core` with one environment): it converts arrays
+to per-agent dicts and back, and nothing else. The class docstring is the documentation page.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+from pettingzoo.utils import parallel_to_aec
+
+from swarm_env.config import EnvConfig, as_config
+from swarm_env.core import Core
+
+ENV_ID = "swarm_env/StructureForming-v0"
+TWO_PI = 2.0 * math.pi
+
+
+class StructureFormingEnv(ParallelEnv):
+    """Robots spread around a convex body so that it can be lifted safely, each seeing only its neighbours.
+
+    ## Description
+    The task of "Self-Stabilizing Structure Forming Algorithms for Distributed Multi-Robot Systems": n robots on
+    the boundary of a convex body O move along it, never passing each other, until every gap between neighbours
+    (angles around the centre of gravity gc) is at most 2*pi/n + delta (the goal state G) and, above all, no gap
+    exceeds theta (the safe state S: every window of angle theta holds a robot). A robot sees only its k nearest
+    neighbours on each side and plans at its own period, with its own phase (the paper's Algorithm 2 model).
+
+    ## Action Space
+    Continuous (``action_type="continuous"``): ``Box(-1, 1, (1,), float32)``, the commanded angular speed as a
+    fraction of tau = omega / rad (positive = counter-clockwise, towards the next robot). Finite values outside
+    [-1, 1] are clipped; NaN or inf raises ``ValueError``. Discrete: ``Discrete(3)``, 0 = -tau, 1 = stop,
+    2 = +tau. A robot only takes a new command on ticks where it plans (observation ``plans`` = 1); at other ticks
+    its action is ignored and it keeps its last command.
+
+    ## Observation Space
+    ``Box(low, high, (6k+4,), float32)``, k = ``k_hops``; the layout (see ``swarm_env.observations``):
+
+    | index | meaning | min | max |
+    |---|---|---|---|
+    | 0 .. 2k+1 | gaps between consecutive robots r_m, r_m+1 for m = -k-1 .. k, rad / pi | 0 | 2 |
+    | k, k+1 | of which the robot's own gap behind (clockwise) and ahead (counter-clockwise) | 0 | 2 |
+    | 2k+2 .. 4k+2 | angular speeds of r_-k .. r_k (own at 3k+2), / tau | -1 | 1 |
+    | 4k+3 .. 6k+2 | 1 if neighbour r_m (m != 0) is live, 0 if it is a stuck obstacle | 0 | 1 |
+    | 6k+3 | 1 if the robot takes a new command this tick | 0 | 1 |
+
+    With ``privileged_obs=True`` 2N entries follow (N = slots): the gap ahead of each robot around the ring starting
+    at this one (rad / pi, -1 past the last robot) and their speeds (/ tau), for the paper's Algorithm 1.
+
+    ## Rewards
+    Every live robot gets, each tick: ``- reward_var * gap_var_rel - reward_unsafe * (not safe) + reward_goal *
+    goal - reward_local * ((gap_ahead - gap_behind) / (2*pi/n))**2``, where gap_var_rel = mean((gap / (2*pi/n) -
+    1)**2) is the paper's Lemma 2 variance relative to the ideal gap. Always finite.
+
+    ## Starting State
+    n robots at angles drawn uniformly among configurations with every gap >= the least separation; robot index
+    increases counter-clockwise. Planning periods drawn in [kappa_min, kappa_max] ticks and phases in [0, period)
+    (all 0 with ``synchronous``). ``reset(options={"angles": [...], "phases": [...], "periods": [...]})`` pins any
+    of them exactly (angles in radians around gc, any order: robot i starts at angles[i]).
+
+    ## Episode End
+    Truncation: after ``episode_s`` seconds of simulated time (``round(episode_s / tick_s)`` steps) every agent is
+    truncated. Termination: a robot that leaves the structure (crash failures, see ``swarm_env.faults``) is
+    terminated. The episode does not end at the goal: a self-stabilising structure has to stay there.
+
+    ## Arguments
+    Every field of ``swarm_env.EnvConfig`` as a keyword (unknown keys raise ``ValueError``), plus:
+
+    | argument | meaning |
+    |---|---|
+    | ``config`` | an ``EnvConfig`` (or dict) to start from |
+    | ``seed`` | seed of the first ``reset()`` when it gets none |
+    | ``render_mode`` | None, ``"rgb_array"`` or ``"human"`` |
+
+    ``infos[agent]`` carries ``angle_rad``, ``time_s``, ``max_gap_rad``, ``min_gap_rad``, ``gap_var``, ``n_alive``,
+    ``safe`` and ``goal``.
+
+    ## Version History
+    * v0: initial release.
+
+    >>> import swarm_env
+    >>> env = swarm_env.parallel_env(n_robots=4, seed=0)
+    >>> obs, infos = env.reset(seed=0)
+    >>> sorted(obs)[:2], obs["robot_0"].shape
+    (['robot_0', 'robot_1'], (16,))
+    """
+
+    metadata = {"name": "swarm_env_structure_forming_v0", "render_modes": ["rgb_array", "human"], "render_fps": 10,
+                "is_parallelizable": True}
+
+    def __init__(
+        self,
+        config: EnvConfig | Mapping[str, Any] | None = None,
+        *,
+        seed: int | None = None,
+        render_mode: str | None = None,
+        **overrides: Any,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.config = as_config(config, **overrides)
+        self.render_mode = render_mode
+        self.core = Core(self.config, batch_size=1)
+        self._default_seed = seed
+        self._seeded = False
+        self.possible_agents = [f"robot_{i}" for i in range(self.config.n_slots)]
+        self.agent_name_mapping = {a: i for i, a in enumerate(self.possible_agents)}
+        self.agents: list[str] = []
+        low, high = self.core.layout.bounds()
+        self._obs_space = spaces.Box(low, high, dtype=np.float32)
+        if self.config.action_type == "continuous":
+            self._act_space: spaces.Space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
+        else:
+            self._act_space = spaces.Discrete(3)
+        self.observation_spaces = {a: self._obs_space for a in self.possible_agents}
+        self.action_spaces = {a: self._act_space for a in self.possible_agents}
+        n = self.config.n_slots
+        self.state_space = spaces.Box(
+            np.tile(np.array([-1, -1, 0, -1], dtype=np.float32), n), np.ones(4 * n, dtype=np.float32), dtype=np.float32
+        )
+        self._renderer: Any = None
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self.action_spaces[agent]
+
+    # ------------------------------------------------------------------ API
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        if seed is None and not self._seeded:
+            seed = self._default_seed
+        if seed is not None:
+            self._seeded = True
+        self.core.reset(seed=seed, options=options)
+        self.agents = [a for a in self.possible_agents if self.core.live[0, self.agent_name_mapping[a]]]
+        obs = self._observations(self.agents)
+        infos = self._infos(self.agents)
+        if self.render_mode == "human":
+            self.render()
+        return obs, infos
+
+    def step(self, actions: Mapping[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        if not self.agents:
+            if actions:
+                raise ValueError("step() got actions but every agent is done; call reset() first")
+            return {}, {}, {}, {}, {}
+        a = np.zeros((1, self.core.N), dtype=np.float64 if self.config.action_type == "continuous" else np.int64)
+        if self.config.action_type == "discrete":
+            a[:] = 1  # stop
+        for agent, act in actions.items():
+            idx = self.agent_name_mapping.get(agent)
+            if idx is None:
+                raise ValueError(f"unknown agent {agent!r} in actions; agents are named like {self.possible_agents[0]!r}")
+            if agent not in self.agents:
+                continue  # a robot that left the episode: its action is ignored
+            a[0, idx] = self._one_action(agent, act)
+        live_before = self.agents
+        self.core.step(a)
+        obs = self._observations(live_before)
+        r = self.core.rewards()[0]
+        rewards = {ag: float(r[self.agent_name_mapping[ag]]) for ag in live_before}
+        truncated = bool(self.core.truncated[0])
+        live = self.core.live[0]
+        terminations = {ag: not bool(live[self.agent_name_mapping[ag]]) for ag in live_before}
+        truncations = {ag: truncated for ag in live_before}
+        infos = self._infos(live_before)
+        self.agents = [ag for ag in self.possible_agents if live[self.agent_name_mapping[ag]] and not truncated]
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def _one_action(self, agent: str, act: Any) -> float | int:
+        if self.config.action_type == "continuous":
+            arr = np.asarray(act, dtype=np.float64)
+            if arr.size != 1 or arr.ndim > 1:
+                raise ValueError(f"action of {agent!r} must be a number or shape (1,), got shape {arr.shape}")
+            v = float(arr.reshape(()))
+            if not math.isfinite(v):
+                raise ValueError(f"action of {agent!r} is {v}; actions must be finite numbers in [-1, 1]")
+            return v
+        arr = np.asarray(act)
+        if arr.size != 1 or arr.ndim > 1:
+            raise ValueError(f"action of {agent!r} must be one integer in {{0, 1, 2}}, got shape {arr.shape}")
+        v = arr.reshape(()).item()
+        if not (isinstance(v, (int, np.integer)) or (isinstance(v, float) and v.is_integer())) or not 0 <= v <= 2:
+            raise ValueError(f"action of {agent!r} must be 0 (-tau), 1 (stop) or 2 (+tau), got {v!r}")
+        return int(v)
+
+    def _observations(self, agents: list[str]) -> dict[str, np.ndarray]:
+        o = self.core.observe()[0]
+        return {ag: o[self.agent_name_mapping[ag]] for ag in agents}
+
+    def _infos(self, agents: list[str]) -> dict[str, dict[str, Any]]:
+        m = self.core.metrics
+        shared = {
+            "time_s": float(self.core.time_s[0]),
+            "max_gap_rad": float(m.max_gap_rad[0]),
+            "min_gap_rad": float(m.min_gap_rad[0]),
+            "gap_var": float(m.gap_var[0]),
+            "n_alive": int(m.n_alive[0]),
+            "safe": bool(m.safe[0]),
+            "goal": bool(m.goal[0]),
+        }
+        ang = self.core.angle_rad[0]
+        return {ag: {"angle_rad": float(ang[self.agent_name_mapping[ag]]), **shared} for ag in agents}
+
+    def state(self) -> np.ndarray:
+        return self.core.state()[0]
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            import gymnasium
+
+            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        if self._renderer is None:
+            from swarm_env.render import Renderer
+
+            self._renderer = Renderer(self.core, mode=self.render_mode, fps=self.metadata["render_fps"])
+        return self._renderer.draw(0)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def parallel_env(config: EnvConfig | Mapping[str, Any] | None = None, **kwargs: Any) -> StructureFormingEnv:
+    """The PettingZoo parallel env; keyword arguments are ``EnvConfig`` fields, ``seed`` and ``render_mode``."""
+    return StructureFormingEnv(config, **kwargs)
+
+
+def env(config: EnvConfig | Mapping[str, Any] | None = None, **kwargs: Any):
+    """The AEC version (``parallel_to_aec``, which adds PettingZoo's order-enforcing checks)."""
+    return parallel_to_aec(parallel_env(config, **kwargs))
+
+
+raw_env = parallel_env

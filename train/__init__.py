@@ -1,0 +1,1 @@
+"""Shared-parameter PPO over the batched core (stable-baselines3)."""
