@@ -184,7 +184,9 @@ class Core:
     Attributes (all (B, N) unless noted; N = ``config.n_slots``)
     -------------------------------------------------------------
     angle_rad : float64, in [0, 2*pi), counter-clockwise around gc.
-    live, present : bool (see the module docstring).
+    live, present : bool (see the module docstring). stuck robots are present and not live.
+    crashed : bool, robots that left the structure (their angle is where they left). joined : bool, robots that
+    arrived during the episode (in a spare slot).
     cmd_radps, speed_radps : float64, the commanded and the actual angular speed (+ = counter-clockwise).
     msg_speed_radps : float64, the speed each robot last reported to its neighbours (what they observe).
     period_ticks, countdown_ticks : int64, planning period and ticks until the next planning.
@@ -208,6 +210,8 @@ class Core:
         self.angle_rad = np.zeros(shape)
         self.live = np.zeros(shape, dtype=bool)
         self.present = np.zeros(shape, dtype=bool)
+        self.crashed = np.zeros(shape, dtype=bool)
+        self.joined = np.zeros(shape, dtype=bool)
         self.cmd_radps = np.zeros(shape)
         self.speed_radps = np.zeros(shape)
         self.msg_speed_radps = np.zeros(shape)
@@ -289,6 +293,8 @@ class Core:
             self.present[b] = False
             self.present[b, :n] = True
             self.live[b] = self.present[b]
+            self.crashed[b] = False
+            self.joined[b] = False
             self.period_ticks[b] = kmin
             self.period_ticks[b, :n] = per
             self.countdown_ticks[b] = 0
