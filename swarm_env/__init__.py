@@ -32,15 +32,15 @@ __all__ = [
 
 
 def parallel_env(*args: Any, **kwargs: Any):
-    """The PettingZoo parallel env (see ``swarm_env.env.StructureFormingEnv``)."""
-    from swarm_env.env import parallel_env as _parallel_env
+    """The PettingZoo parallel env (see ``swarm_env.structure_forming.StructureFormingEnv``)."""
+    from swarm_env.structure_forming import parallel_env as _parallel_env
 
     return _parallel_env(*args, **kwargs)
 
 
 def env(*args: Any, **kwargs: Any):
     """The PettingZoo AEC env (``parallel_to_aec`` of the parallel one)."""
-    from swarm_env.env import env as _env
+    from swarm_env.structure_forming import env as _env
 
     return _env(*args, **kwargs)
 
@@ -51,9 +51,9 @@ def _register_with_pettingzoo() -> None:
     except ImportError:  # an older PettingZoo without a registry: swarm_env.parallel_env still works
         return
     if ENV_ID not in parallel_registry:
-        register("parallel", ENV_ID, entry_point="swarm_env.env:parallel_env")
+        register("parallel", ENV_ID, entry_point="swarm_env.structure_forming:parallel_env")
     if ENV_ID not in aec_registry:
-        register("aec", ENV_ID, entry_point="swarm_env.env:env")
+        register("aec", ENV_ID, entry_point="swarm_env.structure_forming:env")
 
 
 _register_with_pettingzoo()

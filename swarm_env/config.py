@@ -97,7 +97,10 @@ class EnvConfig:
         need(is_int(self.n_robots) and self.n_robots >= 1, f"n_robots must be an integer >= 1, got {self.n_robots!r}")
         need(is_int(self.n_spare) and self.n_spare >= 0, f"n_spare must be an integer >= 0, got {self.n_spare!r}")
         if isinstance(self.body, str):
-            need(self.body in PRESETS, f"unknown body {self.body!r}: choose one of {', '.join(PRESETS)}, or give vertices")
+            need(
+                self.body in PRESETS,
+                f"unknown body {self.body!r}: choose one of {', '.join(PRESETS)}, or give vertices",
+            )
         else:
             try:
                 object.__setattr__(self, "body", tuple((float(x), float(y)) for x, y in self.body))
@@ -109,10 +112,15 @@ class EnvConfig:
                 isinstance(v, (int, float)) and math.isfinite(v) and v > 0,
                 f"{name} must be a finite number > 0, got {v!r}",
             )
-        need(is_int(self.body_sides) and self.body_sides >= 3, f"body_sides must be an integer >= 3, got {self.body_sides!r}")
+        need(
+            is_int(self.body_sides) and self.body_sides >= 3,
+            f"body_sides must be an integer >= 3, got {self.body_sides!r}",
+        )
         need(is_int(self.body_seed), f"body_seed must be an integer, got {self.body_seed!r}")
         need(
-            isinstance(self.robot_radius_m, (int, float)) and math.isfinite(self.robot_radius_m) and self.robot_radius_m >= 0,
+            isinstance(self.robot_radius_m, (int, float))
+            and math.isfinite(self.robot_radius_m)
+            and self.robot_radius_m >= 0,
             f"robot_radius_m must be a finite number >= 0, got {self.robot_radius_m!r}",
         )
         if self.max_accel_radps2 is not None:
@@ -120,11 +128,15 @@ class EnvConfig:
                 math.isfinite(self.max_accel_radps2) and self.max_accel_radps2 > 0,
                 f"max_accel_radps2 must be a finite number > 0 or None (instantaneous), got {self.max_accel_radps2!r}",
             )
-        need(is_int(self.period_ticks) and self.period_ticks >= 1, f"period_ticks must be an integer >= 1, got {self.period_ticks!r}")
+        need(
+            is_int(self.period_ticks) and self.period_ticks >= 1,
+            f"period_ticks must be an integer >= 1, got {self.period_ticks!r}",
+        )
         if self.period_max_ticks is not None:
             need(
                 is_int(self.period_max_ticks) and self.period_max_ticks >= self.period_ticks,
-                f"period_max_ticks must be an integer >= period_ticks ({self.period_ticks}) or None, got {self.period_max_ticks!r}",
+                f"period_max_ticks must be an integer >= period_ticks ({self.period_ticks}) or None, "
+                f"got {self.period_max_ticks!r}",
             )
         need(
             isinstance(self.theta_rad, (int, float)) and 0 < self.theta_rad <= math.pi + 1e-12,
@@ -135,7 +147,10 @@ class EnvConfig:
             f"delta_rad must be a finite number >= 0, got {self.delta_rad!r}",
         )
         need(is_int(self.k_hops) and self.k_hops >= 1, f"k_hops must be an integer >= 1, got {self.k_hops!r}")
-        need(self.action_type in ("continuous", "discrete"), f"action_type must be 'continuous' or 'discrete', got {self.action_type!r}")
+        need(
+            self.action_type in ("continuous", "discrete"),
+            f"action_type must be 'continuous' or 'discrete', got {self.action_type!r}",
+        )
         for name in ("reward_var", "reward_unsafe", "reward_goal", "reward_local"):
             v = getattr(self, name)
             need(isinstance(v, (int, float)) and math.isfinite(v), f"{name} must be a finite number, got {v!r}")
@@ -217,4 +232,3 @@ def as_config(config: EnvConfig | Mapping[str, Any] | None = None, **overrides: 
     if isinstance(config, EnvConfig):
         return config.replace(**overrides) if overrides else config
     return EnvConfig.from_kwargs({**dict(config), **overrides})
-

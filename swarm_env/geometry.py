@@ -98,6 +98,7 @@ class ConvexBody:
             if not (math.isfinite(circle_radius_m) and circle_radius_m > 0.0):
                 raise ValueError(f"circle_radius_m must be a finite number > 0, got {circle_radius_m!r}")
             self.is_circle = True
+            self.name = "circle" if name == "polygon" else name
             self.vertices = np.zeros((0, 2))
             self.gc = np.zeros(2)
             self.rad_m = float(circle_radius_m)
@@ -238,6 +239,8 @@ class ConvexBody:
     def path_distance_m(self, phi_rad: ArrayLike) -> NDArray[np.float64]:
         """d(phi): distance from gc to a robot's centre at angle phi (surface plus standoff), metres."""
         phi = np.asarray(phi_rad, dtype=np.float64)
+        if self.is_circle:
+            return np.full(phi.shape, self.path_h_m[0])
         k = self._edge_of(phi)
         return self.path_h_m[k] / np.cos(phi - self.path_normal_angle[k])
 
@@ -263,6 +266,8 @@ class ConvexBody:
     def speed_limit_radps(self, phi_rad: ArrayLike, max_speed_mps: float) -> NDArray[np.float64]:
         """The angular speed omega * h / d**2 (rad/s) a robot at angle phi reaches at linear speed omega (m/s)."""
         phi = np.asarray(phi_rad, dtype=np.float64)
+        if self.is_circle:
+            return np.full(phi.shape, max_speed_mps / self.path_h_m[0])
         k = self._edge_of(phi)
         return max_speed_mps * np.cos(phi - self.path_normal_angle[k]) ** 2 / self.path_h_m[k]
 

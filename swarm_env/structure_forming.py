@@ -19,6 +19,7 @@ to per-agent dicts and back, and nothing else. The class docstring is the docume
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
@@ -28,7 +29,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec
 
 from swarm_env.config import EnvConfig, as_config
-from swarm_env.core import Core
+from swarm_env.core import RESET_OPTIONS, Core
 
 ENV_ID = "swarm_env/StructureForming-v0"
 TWO_PI = 2.0 * math.pi
@@ -103,8 +104,12 @@ class StructureFormingEnv(ParallelEnv):
     (['robot_0', 'robot_1'], (16,))
     """
 
-    metadata = {"name": "swarm_env_structure_forming_v0", "render_modes": ["rgb_array", "human"], "render_fps": 10,
-                "is_parallelizable": True}
+    metadata = {
+        "name": "swarm_env_structure_forming_v0",
+        "render_modes": ["rgb_array", "human"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
 
     def __init__(
         self,
@@ -150,6 +155,15 @@ class StructureFormingEnv(ParallelEnv):
             seed = self._default_seed
         if seed is not None:
             self._seeded = True
+        if options:
+            # Gymnasium and PettingZoo envs ignore options they do not know (PettingZoo's API test passes some);
+            # we say so instead of failing, and the batched core itself stays strict.
+            unknown = sorted(set(options) - set(RESET_OPTIONS))
+            if unknown:
+                warnings.warn(
+                    f"reset(): ignoring unknown option(s) {unknown}; known: {', '.join(RESET_OPTIONS)}", stacklevel=2
+                )
+                options = {k: v for k, v in options.items() if k in RESET_OPTIONS}
         self.core.reset(seed=seed, options=options)
         self.agents = [a for a in self.possible_agents if self.core.live[0, self.agent_name_mapping[a]]]
         obs = self._observations(self.agents)
@@ -169,7 +183,9 @@ class StructureFormingEnv(ParallelEnv):
         for agent, act in actions.items():
             idx = self.agent_name_mapping.get(agent)
             if idx is None:
-                raise ValueError(f"unknown agent {agent!r} in actions; agents are named like {self.possible_agents[0]!r}")
+                raise ValueError(
+                    f"unknown agent {agent!r} in actions; agents are named like {self.possible_agents[0]!r}"
+                )
             if agent not in self.agents:
                 continue  # a robot that left the episode: its action is ignored
             a[0, idx] = self._one_action(agent, act)

@@ -1,0 +1,497 @@
+"""Physical-limit lower bound on the time to reach the goal state G(delta).
+
+The bound answers: what is the least time ``T`` in which *any* controller, even a
+centralised one with full information and no planning period, could bring a
+configuration of robots into the goal state? A learned or scripted policy can never
+beat it, so time-to-goal results are reported against it.
+
+Model
+-----
+``n`` robots sit at angles ``p_1 <= p_2 <= ... <= p_n`` (radians, counter-clockwise;
+the input may come in any order and with any real values, it is sorted mod ``2*pi``).
+Robots move along the boundary and never pass each other, so their final angles
+``q_i`` (real numbers, *not* wrapped: a robot may move past angle 0) keep the cyclic
+order with a minimum angular separation ``s >= 0``::
+
+    q_{i+1} - q_i >= s                 (i = 1 .. n-1)
+    q_1 + 2*pi - q_n >= s              (the wrap-around gap)
+
+The goal G(delta) asks every cyclic gap to be at most ``g = 2*pi/n + delta``.
+Robot ``i`` reaches ``q_i`` within ``T`` iff ``|F(q_i) - F(p_i)| <= T``, where ``F``
+is a *travel-time map* (:class:`TravelTime`): ``F(phi)`` is the time, in seconds, a
+robot at full speed needs to go from angle 0 to angle ``phi``. On a circle with
+angular speed limit ``v`` rad/s, ``F(phi) = phi / v`` (:class:`ConstantSpeed`).
+
+Method
+------
+For a fixed ``T`` the targets must satisfy a *system of difference constraints*
+(``s <= q_{i+1} - q_i <= g`` around the ring) with *interval bounds*
+``q_i in [a_i(T), b_i(T)]``, ``a_i(T) = F^{-1}(F(p_i) - T)``,
+``b_i(T) = F^{-1}(F(p_i) + T)``. Feasibility is monotone in ``T`` (the intervals
+grow with ``T``), so the optimum ``T*`` is found by *bisection on T with an exact
+O(n) feasibility sweep*:
+
+1. Fix the unknown ``q_1 = c``. The set of values ``q_i`` can take, over all
+   choices of ``q_2 .. q_{i-1}`` that satisfy the chain constraints, is an interval
+   ``[L_i(c), U_i(c)]`` (proof in :func:`_feasible_c_interval`). It has the closed
+   form ``L_i = max(A_i, c + (i-1)*s)``, ``U_i = min(B_i, c + (i-1)*g)``, with
+   ``A_i, B_i`` running maxima / minima that do not depend on ``c`` (one vectorised
+   cumulative max and min).
+2. The ring closes iff ``[L_n, U_n]`` meets ``[c + 2*pi - g, c + 2*pi - s]``.
+3. Every condition is a half-line in ``c``, so the feasible ``q_1`` form an interval;
+   ``T`` is feasible iff that interval is non-empty.
+
+The initial bracket is ``[0, T_even]``, where ``T_even`` is the time to move every
+robot to an evenly spaced configuration (an explicit feasible solution, and the
+exact optimum on the circle when ``delta = 0`` and ``s = 0``). Bisection stops when
+the bracket is at most ``tol_s`` wide. The sweep is exact (no discretisation), so,
+up to floating-point rounding in the sweep (about 1e-15 relative to the angles):
+
+* :func:`lower_bound_s` returns the *lower* end of the final bracket, an infeasible
+  (or zero) time: ``T* - tol_s <= result <= T*``. It never overestimates the optimum,
+  so it is a valid lower bound.
+* :func:`goal_targets` returns the *upper*, feasible end, ``T* <= T <= T* + tol_s``,
+  with an explicit goal configuration ``q`` that every robot reaches within ``T``.
+
+Cost: ``O(n log n)`` for sorting plus ``O(n)`` per bisection step, about
+``log2(T_even / tol_s)`` (~40) steps; n = 1000 takes about 2 ms on the circle.
+
+Scope of the bound
+------------------
+Only the final configuration is constrained. On the circle this loses nothing
+when the start respects the separation: let every robot drive straight to its
+``q_i`` at full speed and stop there. While two neighbours move the same way their
+gap stays at its initial value; once one has stopped the gap only tends to its
+final value, which is >= ``s``; neighbours moving towards each other stay in the
+disjoint ranges ``[p_i, q_i]`` and ``[q_{i+1}, p_{i+1}]``; neighbours moving apart
+only open the gap. So order and separation hold throughout and ``T*`` is the true
+minimum time. On a non-uniform map (a polygon) the order is still kept, but a gap
+may shrink below ``s`` for a while when two neighbours move together at different
+angular speeds; the value then stays a valid lower bound.
+
+A configuration that is in G(delta) but has a gap below ``s`` is *not* already a
+solution: its robots must first spread out, so its bound is positive.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from numbers import Real
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["ConstantSpeed", "TravelTime", "goal_targets", "lower_bound_s"]
+
+TWO_PI = 2.0 * math.pi  # radians in one turn
+
+# Relative slack when checking n * s <= 2*pi, so that s = 2*pi/n computed in floating
+# point (where n * s may round to a hair above 2*pi) is accepted.
+_SEP_RTOL = 1e-12
+
+
+@runtime_checkable
+class TravelTime(Protocol):
+    """Time a robot at full speed needs to travel along the boundary.
+
+    ``forward`` is ``F``: ``F(phi)`` is the time in seconds to go from angle 0 to angle
+    ``phi`` counter-clockwise. It must be defined for every real ``phi``, strictly
+    increasing, with ``F(0) = 0`` and ``F(phi + 2*pi) = F(phi) + F(2*pi)``. The travel
+    time from ``p`` to ``q`` is ``|F(q) - F(p)|``. Both methods are vectorised.
+    """
+
+    def forward(self, phi_rad: ArrayLike) -> NDArray[np.float64]:
+        """Return ``F(phi)`` in seconds, same shape as ``phi_rad`` (radians)."""
+        ...
+
+    def inverse(self, t_s: ArrayLike) -> NDArray[np.float64]:
+        """Return ``phi`` in radians with ``F(phi) = t_s``, same shape as ``t_s`` (seconds)."""
+        ...
+
+
+@dataclass(frozen=True)
+class ConstantSpeed:
+    """Travel-time map of a circle with a constant angular speed limit.
+
+    ``F(phi) = phi / v``.
+
+    Parameters
+    ----------
+    v_radps : float
+        Maximum angular speed in rad/s, finite and > 0. On a circle of radius ``rad``
+        with translational speed limit ``omega`` this is ``tau = omega / rad``.
+    """
+
+    v_radps: float
+
+    def __post_init__(self) -> None:
+        v = self.v_radps
+        if isinstance(v, bool) or not isinstance(v, Real) or not math.isfinite(v) or v <= 0:
+            raise ValueError(
+                f"v_radps must be a finite angular speed > 0 in rad/s, got {v!r}; "
+                "pass e.g. omega / rad (0.2 m/s / 2 m = 0.1 rad/s)."
+            )
+        object.__setattr__(self, "v_radps", float(v))
+
+    def forward(self, phi_rad: ArrayLike) -> NDArray[np.float64]:
+        """Time in seconds from angle 0 to ``phi_rad``; same shape as the input."""
+        return np.asarray(phi_rad, dtype=np.float64) / self.v_radps
+
+    def inverse(self, t_s: ArrayLike) -> NDArray[np.float64]:
+        """Angle in radians reached from angle 0 after ``t_s`` seconds; same shape."""
+        return np.asarray(t_s, dtype=np.float64) * self.v_radps
+
+
+# --------------------------------------------------------------------------------------
+# Public API
+# --------------------------------------------------------------------------------------
+
+
+def lower_bound_s(
+    angles_rad: ArrayLike,
+    *,
+    delta_rad: float,
+    travel: TravelTime | float,
+    min_sep_rad: float = 0.0,
+    tol_s: float = 1e-9,
+) -> float:
+    """Least time in which any controller could bring the robots into G(delta).
+
+    Parameters
+    ----------
+    angles_rad : (n,) array_like
+        Current robot angles in radians, any order, any finite real values.
+    delta_rad : float
+        Goal slack in radians, >= 0: the goal asks every gap <= ``2*pi/n + delta_rad``.
+    travel : TravelTime or float
+        Travel-time map; a float is a constant angular speed in rad/s
+        (shorthand for ``ConstantSpeed(travel)``).
+    min_sep_rad : float, default 0.0
+        Minimum angular separation in radians between neighbours, with
+        ``0 <= n * min_sep_rad <= 2*pi``.
+    tol_s : float, default 1e-9
+        Width of the final bisection bracket in seconds, > 0.
+
+    Returns
+    -------
+    float
+        Lower bound in seconds: ``T* - tol_s <= result <= T*`` where ``T*`` is the
+        exact optimum (up to floating-point rounding). 0.0 if the configuration
+        already satisfies the goal and separation constraints, and for n = 1.
+
+    Raises
+    ------
+    ValueError
+        On empty or non-finite angles, ``delta_rad < 0``, ``min_sep_rad < 0``,
+        ``n * min_sep_rad > 2*pi``, a non-positive speed or ``tol_s <= 0``.
+    TypeError
+        If ``travel`` is neither a number nor a :class:`TravelTime`.
+    """
+    prob = _Problem.build(angles_rad, delta_rad, travel, min_sep_rad, tol_s)
+    if prob.already_done():
+        return 0.0
+    lo, _hi = prob.bisect()
+    return lo
+
+
+def goal_targets(
+    angles_rad: ArrayLike,
+    *,
+    delta_rad: float,
+    travel: TravelTime | float,
+    min_sep_rad: float = 0.0,
+    tol_s: float = 1e-9,
+) -> tuple[float, NDArray[np.float64]]:
+    """A goal configuration reachable in near-optimal time, for an oracle controller.
+
+    Parameters are those of :func:`lower_bound_s`.
+
+    Returns
+    -------
+    T_s : float
+        Feasible time in seconds, ``T* <= T_s <= T* + tol_s`` (up to rounding).
+    q_rad : (n,) ndarray of float64
+        Final angles in radians, in the same order as ``angles_rad``, not wrapped:
+        robot ``k`` moves by ``q_rad[k] - angles_rad[k]`` (counter-clockwise if
+        positive). The configuration keeps the cyclic order, has every gap in
+        ``[min_sep_rad, 2*pi/n + delta_rad]`` and every robot's travel time
+        ``|F(q_rad[k]) - F(angles_rad[k])| <= T_s``, all to floating-point rounding.
+        If the configuration is already a solution, ``T_s = 0`` and ``q_rad`` is a
+        copy of the input.
+
+    Raises
+    ------
+    ValueError, TypeError
+        As :func:`lower_bound_s`.
+    """
+    prob = _Problem.build(angles_rad, delta_rad, travel, min_sep_rad, tol_s)
+    if prob.already_done():
+        return 0.0, prob.theta.copy()
+    _lo, hi = prob.bisect()
+    q_sorted = prob.targets(hi)
+    # Express each target relative to the robot's own input angle (not its value mod
+    # 2*pi), so q - input is the signed displacement the robot has to make.
+    q = np.empty_like(prob.theta)
+    q[prob.order] = prob.theta[prob.order] + (q_sorted - prob.p)
+    return hi, q
+
+
+# --------------------------------------------------------------------------------------
+# Implementation
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Problem:
+    """Validated problem data with the angles sorted mod 2*pi."""
+
+    theta: NDArray[np.float64]  # (n,) input angles, input order, radians
+    order: NDArray[np.intp]  # (n,) p = theta[order] mod 2*pi is sorted
+    p: NDArray[np.float64]  # (n,) sorted angles in [0, 2*pi], radians
+    f_p: NDArray[np.float64]  # (n,) F(p), seconds
+    gap_max: float  # g = 2*pi/n + delta, radians
+    sep: float  # s, radians
+    travel: TravelTime
+    tol_s: float
+
+    @classmethod
+    def build(
+        cls,
+        angles_rad: ArrayLike,
+        delta_rad: float,
+        travel: TravelTime | float,
+        min_sep_rad: float,
+        tol_s: float,
+    ) -> _Problem:
+        theta = np.array(angles_rad, dtype=np.float64, copy=True)
+        if theta.ndim != 1:
+            raise ValueError(
+                f"angles_rad must be a 1-D sequence of n angles, got shape {theta.shape}; "
+                "call once per configuration (e.g. loop over the batch rows)."
+            )
+        n = theta.size
+        if n == 0:
+            raise ValueError("angles_rad is empty: pass the angles of at least one robot.")
+        if not np.all(np.isfinite(theta)):
+            bad = np.flatnonzero(~np.isfinite(theta))
+            raise ValueError(
+                f"angles_rad must be finite radians; entries {bad.tolist()} are NaN or inf. "
+                "Drop failed robots before calling."
+            )
+        delta = _finite_float(delta_rad, "delta_rad")
+        if delta < 0:
+            raise ValueError(f"delta_rad must be >= 0 radians, got {delta}; use 0 for the exact goal.")
+        sep = _finite_float(min_sep_rad, "min_sep_rad")
+        if sep < 0:
+            raise ValueError(f"min_sep_rad must be >= 0 radians, got {sep}; use 0 for point robots.")
+        if n * sep > TWO_PI * (1.0 + _SEP_RTOL):
+            raise ValueError(
+                f"infeasible: {n} robots cannot keep min_sep_rad={sep} around a full turn "
+                f"(n * min_sep_rad = {n * sep:.6g} > 2*pi); use min_sep_rad <= 2*pi/n = {TWO_PI / n:.6g}."
+            )
+        sep = min(sep, TWO_PI / n)
+        tol = _finite_float(tol_s, "tol_s")
+        if tol <= 0:
+            raise ValueError(f"tol_s must be > 0 seconds, got {tol}; the default is 1e-9.")
+        tmap = _as_travel(travel)
+
+        p_unsorted = np.mod(theta, TWO_PI)
+        order = np.argsort(p_unsorted, kind="stable")
+        p = p_unsorted[order]
+        f_p = np.asarray(tmap.forward(p), dtype=np.float64)
+        if f_p.shape != p.shape or not np.all(np.isfinite(f_p)):
+            raise ValueError(
+                "travel.forward must return finite seconds with the shape of its input; "
+                "check the travel-time map."
+            )
+        return cls(theta, order, p, f_p, TWO_PI / n + delta, sep, tmap, tol)
+
+    # ---- checks ---------------------------------------------------------------------
+
+    def already_done(self) -> bool:
+        """True if the current configuration satisfies every target constraint."""
+        if self.p.size == 1:
+            return True  # the single gap is 2*pi = 2*pi/1 and 2*pi >= s (validated)
+        gaps = np.diff(self.p, append=self.p[0] + TWO_PI)
+        return bool(np.all(gaps <= self.gap_max) and np.all(gaps >= self.sep))
+
+    def _bounds(self, t_s: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Reachable interval [a_i, b_i] of each robot within ``t_s`` seconds, (n,) each."""
+        inv = self.travel.inverse
+        a = np.asarray(inv(self.f_p - t_s), dtype=np.float64)
+        b = np.asarray(inv(self.f_p + t_s), dtype=np.float64)
+        # Rounding in F^{-1}(F(p)) must not move p outside its own interval.
+        return np.minimum(a, self.p), np.maximum(b, self.p)
+
+    def feasible(self, t_s: float) -> bool:
+        """Exact test: is there a goal configuration reachable within ``t_s``?"""
+        a, b = self._bounds(t_s)
+        sweep = _feasible_c_interval(a, b, self.sep, self.gap_max)
+        return sweep is not None
+
+    # ---- search ---------------------------------------------------------------------
+
+    def even_time(self) -> float:
+        """Time to reach an evenly spaced configuration: an upper bound on T*.
+
+        Targets ``c + 2*pi*i/n``; ``c`` is the mid-range of ``p_i - 2*pi*i/n``, which
+        makes this the exact optimum on the circle for delta = 0, s = 0. Even gaps
+        2*pi/n lie in [s, g] because n*s <= 2*pi <= n*g.
+        """
+        n = self.p.size
+        shift = self.p - TWO_PI * np.arange(n) / n
+        c = 0.5 * (shift.max() + shift.min())
+        e = c + TWO_PI * np.arange(n) / n
+        f_e = np.asarray(self.travel.forward(e), dtype=np.float64)
+        return float(np.max(np.abs(f_e - self.f_p)))
+
+    def bisect(self) -> tuple[float, float]:
+        """Bracket ``[lo, hi]`` with ``hi - lo <= tol_s``, lo infeasible (or 0), hi feasible."""
+        lo = 0.0  # infeasible: the caller checked already_done()
+        hi = self.even_time()
+        # The even configuration is feasible at hi in exact arithmetic; rounding in the
+        # sweep may reject it by ~1 ulp, so widen until the sweep agrees.
+        step = max(hi * 1e-12, self.tol_s)
+        for _ in range(200):
+            if self.feasible(hi):
+                break
+            hi += step
+            step *= 2.0
+        else:
+            raise RuntimeError(
+                "no feasible time found; the travel-time map is probably not strictly "
+                "increasing or its inverse is inexact."
+            )
+        while hi - lo > self.tol_s:
+            mid = 0.5 * (lo + hi)
+            if mid <= lo or mid >= hi:  # the bracket is at floating-point resolution
+                break
+            if self.feasible(mid):
+                hi = mid
+            else:
+                lo = mid
+        return lo, hi
+
+    def targets(self, t_s: float) -> NDArray[np.float64]:
+        """A goal configuration reachable within ``t_s`` (feasible), sorted order, (n,)."""
+        a, b = self._bounds(t_s)
+        s, g = self.sep, self.gap_max
+        sweep = _feasible_c_interval(a, b, s, g)
+        assert sweep is not None, "targets() called with an infeasible time"
+        c_lo, c_hi, big_a, big_b = sweep
+        n = self.p.size
+        # Prefer the q_1 closest to where robot 1 already is (least motion).
+        c = min(max(float(self.p[0]), c_lo), c_hi)
+        steps = np.arange(n, dtype=np.float64)
+        lo_i = np.maximum(big_a, c + steps * s)  # L_i(c)
+        hi_i = np.minimum(big_b, c + steps * g)  # U_i(c)
+        lo_i[0] = hi_i[0] = c
+        # Backward pass: q_n in [L_n, U_n] meeting the closing gap, then each q_i in
+        # [L_i, U_i] compatible with q_{i+1}; non-empty because q_{i+1} lies in
+        # [L_{i+1}, U_{i+1}] = ([L_i, U_i] + [s, g]) intersected with [a_{i+1}, b_{i+1}].
+        # Within each interval take the point nearest the robot (least motion).
+        lo_l, hi_l, p_l = lo_i.tolist(), hi_i.tolist(), self.p.tolist()
+        q = [0.0] * n
+        nxt_lo, nxt_hi = c + TWO_PI - g, c + TWO_PI - s
+        for i in range(n - 1, 0, -1):
+            lo_q = max(lo_l[i], nxt_lo)
+            hi_q = min(hi_l[i], nxt_hi)
+            q[i] = min(max(p_l[i], lo_q), hi_q)
+            nxt_lo, nxt_hi = q[i] - g, q[i] - s
+        q[0] = c
+        return np.asarray(q, dtype=np.float64)
+
+
+def _feasible_c_interval(
+    a: NDArray[np.float64], b: NDArray[np.float64], s: float, g: float
+) -> tuple[float, float, NDArray[np.float64], NDArray[np.float64]] | None:
+    """Exact feasibility sweep for one time ``T``.
+
+    Finds the set of ``q_1`` values that extend to a full solution of::
+
+        a_i <= q_i <= b_i                  (i = 1..n)
+        s <= q_{i+1} - q_i <= g            (i = 1..n-1)
+        s <= q_1 + 2*pi - q_n <= g
+
+    given sorted, per-robot bounds ``a, b`` (shape (n,), radians), with
+    ``0 <= s <= 2*pi/n <= g``.
+
+    Returns ``(c_lo, c_hi, A, B)`` when it is non-empty (then every ``q_1`` in
+    ``[c_lo, c_hi]`` works; ``A, B`` of shape (n,) are as below, ``A[0] = -inf``,
+    ``B[0] = +inf``), otherwise None.
+
+    Proof (0-based indices below match the code; the text uses 1-based).
+    Fix ``q_1 = c``. Let ``R_i(c)`` be the set of values ``q_i`` takes over all
+    ``q_2..q_{i-1}`` meeting the bounds and the chain constraints up to ``i``. Then
+    ``R_1 = {c}`` and ``R_{i+1} = (R_i + [s, g]) ∩ [a_{i+1}, b_{i+1}]``: a Minkowski
+    sum of intervals is an interval and so is an intersection, so by induction
+    ``R_i`` is an interval (possibly empty), ``[L_i, U_i]`` with
+    ``L_{i+1} = max(a_{i+1}, L_i + s)`` and ``U_{i+1} = min(b_{i+1}, U_i + g)`` as long
+    as every earlier ``R_k`` is non-empty. Unrolling the max / min,
+
+        L_i(c) = max(A_i, c + (i-1) s),   A_i = max_{2<=j<=i} (a_j + (i-j) s),
+        U_i(c) = min(B_i, c + (i-1) g),   B_i = min_{2<=j<=i} (b_j + (i-j) g).
+
+    ``R_i`` is non-empty iff ``L_i <= U_i``, i.e. iff ``A_i <= B_i`` (independent of
+    ``c``), ``c >= A_i - (i-1) g`` and ``c <= B_i - (i-1) s`` (the remaining term,
+    ``(i-1) s <= (i-1) g``, always holds). The chain has a solution iff all ``R_i``
+    are non-empty. The ring closes iff some ``q_n`` in ``R_n`` has
+    ``q_1 + 2*pi - q_n`` in ``[s, g]``, i.e. ``[L_n, U_n]`` meets
+    ``[c + 2*pi - g, c + 2*pi - s]``; with ``n s <= 2*pi <= n g`` this is exactly
+    ``c >= A_n - 2*pi + s`` and ``c <= B_n - 2*pi + g``. Together with
+    ``a_1 <= c <= b_1`` every condition on ``c`` is a half-line, so the feasible
+    ``q_1`` form the interval ``[c_lo, c_hi]``, and the system is feasible iff it is
+    non-empty and ``A_i <= B_i`` for all ``i``. Conversely any ``c`` in it extends to a
+    solution by the backward pass in :meth:`_Problem.targets`. No discretisation is
+    involved, so the test is exact up to rounding.
+    """
+    n = a.size
+    big_a = np.full(n, -np.inf)
+    big_b = np.full(n, np.inf)
+    if n == 1:
+        # One robot: its only gap is 2*pi, which lies in [s, g] after validation.
+        return float(a[0]), float(b[0]), big_a, big_b
+    steps = np.arange(1, n, dtype=np.float64)  # i - 1 in 1-based terms, for i = 2..n
+    big_a[1:] = np.maximum.accumulate(a[1:] - steps * s) + steps * s
+    big_b[1:] = np.minimum.accumulate(b[1:] - steps * g) + steps * g
+    if np.any(big_a[1:] > big_b[1:]):
+        return None
+    c_lo = max(
+        float(a[0]),
+        float(np.max(big_a[1:] - steps * g)),
+        float(big_a[-1]) - TWO_PI + s,
+    )
+    c_hi = min(
+        float(b[0]),
+        float(np.min(big_b[1:] - steps * s)),
+        float(big_b[-1]) - TWO_PI + g,
+    )
+    if c_lo > c_hi:
+        return None
+    return c_lo, c_hi, big_a, big_b
+
+
+def _finite_float(x: float, name: str) -> float:
+    """``float(x)`` for a finite real scalar (0-d arrays too), else ValueError."""
+    value = math.nan
+    if not isinstance(x, bool):
+        try:
+            value = float(x)
+        except (TypeError, ValueError):
+            pass
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite real number, got {x!r}.")
+    return value
+
+
+def _as_travel(travel: TravelTime | float) -> TravelTime:
+    if isinstance(travel, Real) and not isinstance(travel, bool):
+        return ConstantSpeed(float(travel))
+    if isinstance(travel, TravelTime):
+        return travel
+    raise TypeError(
+        f"travel must be a constant angular speed in rad/s (float) or an object with "
+        f"forward(phi_rad) and inverse(t_s) methods (TravelTime), got {type(travel).__name__}."
+    )

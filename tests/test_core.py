@@ -1,0 +1,289 @@
+"""The batched kernel: order, separation, speed limits, planning periods, determinism, batching."""
+
+import copy
+import math
+import pickle
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from swarm_env.core import Core
+
+TWO_PI = 2 * math.pi
+
+
+def cyclic_order(core, b=0):
+    """Slots of present robots in counter-clockwise order, starting at the lowest slot index."""
+    order = [i for i in np.argsort(core.angle_rad[b]) if core.present[b, i]]
+    k = order.index(min(order))
+    return order[k:] + order[:k]
+
+
+@settings(max_examples=25)
+@given(
+    n=st.integers(1, 12),
+    body=st.sampled_from(["circle", "square", "triangle", "rectangle", "random"]),
+    seed=st.integers(0, 10_000),
+    accel=st.sampled_from([None, 0.05]),
+    actions=st.sampled_from(["random", "converge", "push"]),
+)
+def test_invariants_hold_under_any_actions(n, body, seed, accel, actions):
+    """Cyclic order kept, gaps sum to 2*pi, speed limits respected, separation kept, robots at the standoff."""
+    core = Core(n_robots=n, body=body, max_accel_radps2=accel, robot_radius_m=0.1, batch_size=3)
+    core.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    orders = [cyclic_order(core, b) for b in range(3)]
+    tau = core.tau_radps
+    for _ in range(60):
+        if actions == "random":
+            a = rng.uniform(-1.5, 1.5, (3, n))
+        elif actions == "converge":  # everyone toward robot 0: the hardest case for separation
+            a = np.where(np.arange(n) < n // 2, -1.0, 1.0) * np.ones((3, 1))
+        else:
+            a = np.ones((3, n))
+        before = core.angle_rad.copy()
+        limit = np.minimum(tau, core.body.speed_limit_radps(before, core.config.max_speed_mps))
+        core.step(a)
+        moved = np.abs(np.mod(core.angle_rad - before + math.pi, TWO_PI) - math.pi)
+        assert np.all(moved <= limit * core.config.tick_s + 1e-12)
+        for b in range(3):
+            assert cyclic_order(core, b) == orders[b]
+            if n > 1:
+                s = np.sort(core.angle_rad[b])
+                gaps = np.diff(np.append(s, s[0] + TWO_PI))
+                assert gaps.sum() == pytest.approx(TWO_PI)
+                assert gaps.min() >= core.min_sep_rad - 1e-9
+    pos = core.body.robot_position_m(core.angle_rad)
+    d = np.hypot(*(pos - core.body.gc).transpose(2, 0, 1))
+    assert np.allclose(d, core.body.path_distance_m(core.angle_rad))
+
+
+def test_reset_options_pin_angles_phases_periods_exactly():
+    core = Core(n_robots=4, batch_size=2)
+    angles = [3.0, 1.0, 2.0, 0.5]
+    core.reset(seed=1, options={"angles": angles, "phases": [0, 1, 2, 3], "periods": [5, 5, 6, 7]})
+    assert np.allclose(core.angle_rad, angles)
+    assert np.array_equal(core.countdown_ticks[0], [0, 1, 2, 3])
+    assert np.array_equal(core.period_ticks[1], [5, 5, 6, 7])
+    # Ring links follow the angles, not the slot order.
+    assert core.nxt[0, 3] == 1 and core.nxt[0, 1] == 2 and core.nxt[0, 2] == 0 and core.nxt[0, 0] == 3
+
+
+def test_random_reset_is_sorted_counter_clockwise_and_uniform():
+    core = Core(n_robots=5, batch_size=2000)
+    core.reset(seed=0)
+    # robot index increases counter-clockwise: the next robot of i is i+1 (cyclically)
+    assert np.all(core.nxt[:, :] == (np.arange(5) + 1) % 5)
+    # the first robot's angle is uniform on the circle
+    hist, _ = np.histogram(core.angle_rad[:, 0], bins=8, range=(0, TWO_PI))
+    assert hist.min() > 180 and hist.max() < 320
+
+
+def test_planning_periods_and_replan_when_stopped():
+    core = Core(n_robots=2, period_ticks=5, synchronous=True)
+    core.reset(seed=0, options={"angles": [0.0, math.pi]})
+    ones = np.ones((1, 2))
+    core.step(ones)  # both plan at tick 0 and start moving
+    assert np.allclose(core.cmd_radps, core.tau_radps)
+    for _ in range(4):  # next plan at tick 5: a stop command before that is ignored
+        core.step(np.zeros((1, 2)))
+        assert np.allclose(core.cmd_radps, core.tau_radps)
+    assert np.all(core.plans)
+    core.step(np.zeros((1, 2)))  # tick 5: they take the stop
+    assert np.allclose(core.cmd_radps, 0)
+    assert np.all(core.plans)  # stopped robots replan on the next tick (Alg. 2's Wait(lambda))
+    core2 = Core(n_robots=2, period_ticks=5, synchronous=True, replan_when_stopped=False)
+    core2.reset(seed=0, options={"angles": [0.0, math.pi]})
+    core2.step(np.zeros((1, 2)))
+    assert not np.any(core2.plans)
+
+
+def test_heterogeneous_periods_and_phases_are_drawn_in_range():
+    core = Core(n_robots=50, period_ticks=3, period_max_ticks=7, batch_size=4)
+    core.reset(seed=2)
+    assert core.period_ticks.min() >= 3 and core.period_ticks.max() <= 7
+    assert len(np.unique(core.period_ticks)) == 5
+    assert np.all(core.countdown_ticks < core.period_ticks) and np.all(core.countdown_ticks >= 0)
+
+
+def test_bounded_acceleration():
+    core = Core(n_robots=2, max_accel_radps2=0.1, synchronous=True)
+    core.reset(seed=0, options={"angles": [0.0, math.pi]})
+    speeds = []
+    for _ in range(5):
+        core.step(np.ones((1, 2)))
+        speeds.append(core.speed_radps[0, 0])
+    assert np.allclose(np.diff(speeds[:2]), 0.1 * 0.1)  # 0.01 rad/s per tick
+    assert speeds[-1] <= core.tau_radps + 1e-12
+
+
+def test_speed_is_limited_by_geometry_on_a_polygon():
+    # A long thin rectangle: at the ends of its long sides a robot turns slower than tau.
+    core = Core(n_robots=1, body="rectangle", body_aspect=4.0, synchronous=True, period_ticks=1)
+    phi = 0.3
+    core.reset(seed=0, options={"angles": [phi]})
+    core.step(np.ones((1, 1)))
+    expected = min(core.tau_radps, float(core.body.speed_limit_radps(phi, 0.2)))
+    assert core.speed_radps[0, 0] == pytest.approx(expected)
+    assert expected < core.tau_radps
+
+
+def test_same_seed_same_trajectory_different_seed_differs():
+    def run(seed):
+        core = Core(n_robots=8, period_max_ticks=8, batch_size=2)
+        core.reset(seed=seed)
+        rng = np.random.default_rng(99)
+        traj = []
+        for _ in range(250):
+            core.step(rng.uniform(-1, 1, (2, 8)))
+            traj.append(core.angle_rad.copy())
+        return np.array(traj)
+
+    a, b, c = run(5), run(5), run(6)
+    assert np.array_equal(a, b)
+    assert not np.allclose(a, c)
+
+
+def test_an_env_does_not_depend_on_its_batch_neighbours():
+    """Each env has its own generator: env 0 of a batch of 3 equals a batch of 1 seeded the same way."""
+    big = Core(n_robots=6, batch_size=3)
+    big.reset(seed=[11, 12, 13])
+    small = Core(n_robots=6, batch_size=1)
+    small.reset(seed=[12])
+    assert np.array_equal(big.angle_rad[1], small.angle_rad[0])
+    assert np.array_equal(big.countdown_ticks[1], small.countdown_ticks[0])
+
+
+def test_partial_reset_touches_only_the_given_envs():
+    core = Core(n_robots=4, batch_size=3)
+    core.reset(seed=0)
+    for _ in range(10):
+        core.step(np.ones((3, 4)))
+    before = core.angle_rad.copy()
+    core.reset(env_ids=[1])
+    assert np.array_equal(core.angle_rad[[0, 2]], before[[0, 2]])
+    assert core.tick[1] == 0 and core.tick[0] == 10
+
+
+def test_pickle_and_deepcopy_round_trip_continue_identically():
+    core = Core(n_robots=5, body="square", batch_size=2)
+    core.reset(seed=3)
+    for clone in (pickle.loads(pickle.dumps(core)), copy.deepcopy(core)):
+        a = np.full((2, 5), 0.7)
+        c2 = copy.deepcopy(core)
+        for _ in range(20):
+            clone.step(a)
+            c2.step(a)
+        assert np.array_equal(clone.angle_rad, c2.angle_rad)
+
+
+def test_observe_returns_fresh_arrays():
+    core = Core(n_robots=4, synchronous=True)
+    core.reset(seed=0)
+    o1 = core.observe()
+    core.step(np.ones((1, 4)))
+    o2 = core.observe()
+    assert not np.shares_memory(o1, o2)
+    assert not np.array_equal(o1, o2)
+
+
+def test_observation_layout_on_a_hand_made_ring():
+    core = Core(n_robots=4, k_hops=1, synchronous=True)
+    angles = [0.0, 1.0, 2.5, 4.0]  # gaps ahead: 1.0, 1.5, 1.5, 2pi - 4
+    core.reset(seed=0, options={"angles": angles})
+    o = core.observe()[0]
+    L = core.layout
+    last = TWO_PI - 4.0
+    # robot 1: ring r_-2 .. r_2 = 3, 0, 1, 2, 3 -> gaps (3,0), (0,1), (1,2), (2,3)
+    assert np.allclose(o[1, L.gaps] * math.pi, [last, 1.0, 1.5, 1.5], atol=1e-6)
+    assert o[1, L.own_gap_behind] * math.pi == pytest.approx(1.0, abs=1e-6)
+    assert o[1, L.own_gap_ahead] * math.pi == pytest.approx(1.5, abs=1e-6)
+    assert o[1, L.plans] == 1.0
+    assert np.all(o[:, L.neighbour_live] == 1.0)
+    assert L.dim == 6 * 1 + 4
+
+
+def test_privileged_observation_lists_the_whole_ring():
+    core = Core(n_robots=3, n_spare=2, privileged_obs=True)
+    core.reset(seed=0, options={"angles": [0.0, 2.0, 4.0]})
+    o = core.observe()[0]
+    L = core.layout
+    assert np.allclose(o[1, L.ring_gaps][:3] * math.pi, [2.0, TWO_PI - 4.0, 2.0], atol=1e-6)
+    assert np.all(o[1, L.ring_gaps][3:] == -1.0)
+    assert np.all(o[3:] == 0.0)  # spare slots observe zeros
+
+
+def test_one_and_two_robots():
+    core = Core(n_robots=1)
+    core.reset(seed=0)
+    assert core.metrics.max_gap_rad[0] == pytest.approx(TWO_PI)
+    assert core.metrics.goal[0] and not core.metrics.safe[0]
+    core.step(np.ones((1, 1)))
+    core2 = Core(n_robots=2, theta_rad=math.pi)
+    core2.reset(seed=0, options={"angles": [0.0, math.pi]})
+    assert core2.metrics.safe[0] and core2.metrics.goal[0]  # a gap of exactly theta is safe
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_actions_raise(bad):
+    core = Core(n_robots=3)
+    core.reset(seed=0)
+    a = np.zeros((1, 3))
+    a[0, 1] = bad
+    with pytest.raises(ValueError, match="NaN or inf"):
+        core.step(a)
+
+
+def test_out_of_range_actions_are_clipped_and_shapes_checked():
+    core = Core(n_robots=3, synchronous=True)
+    core.reset(seed=0, options={"angles": [0.0, 2.0, 4.0]})
+    core.step(np.full((1, 3), 7.0))
+    assert np.allclose(core.cmd_radps, core.tau_radps)
+    with pytest.raises(ValueError, match="shape"):
+        core.step(np.zeros((2, 3)))
+
+
+def test_discrete_actions():
+    core = Core(n_robots=3, action_type="discrete", synchronous=True)
+    core.reset(seed=0, options={"angles": [0.0, 2.0, 4.0]})
+    core.step(np.array([[0, 1, 2]]))
+    assert np.allclose(core.cmd_radps[0], [-core.tau_radps, 0.0, core.tau_radps])
+    with pytest.raises(ValueError, match="discrete"):
+        core.step(np.array([[0, 3, 1]]))
+
+
+@pytest.mark.parametrize(
+    "options, words",
+    [
+        ({"angles": [0.0, 1.0]}, "one value per robot"),
+        ({"angles": [0.0, 0.001, 3.0]}, "closer than the least separation"),
+        ({"angles": [0.0, np.nan, 3.0]}, "finite"),
+        ({"phases": [0, 0, 9]}, "phases"),
+        ({"periods": [0, 1, 1]}, "periods"),
+        ({"speeds": [0, 1, 1]}, "unknown reset option"),
+    ],
+)
+def test_bad_reset_options_raise(options, words):
+    core = Core(n_robots=3)
+    with pytest.raises(ValueError, match=words):
+        core.reset(seed=0, options=options)
+
+
+def test_rewards_are_finite_and_favour_even_structures():
+    core = Core(n_robots=6, batch_size=2)
+    even = np.arange(6) * TWO_PI / 6
+    core.reset(seed=0, options={"angles": even})
+    r_even = core.rewards()
+    core.reset(env_ids=[1], options={"angles": np.linspace(0, 1.5, 6)})
+    r = core.rewards()
+    assert np.all(np.isfinite(r))
+    assert np.all(r[0] > r[1])
+    assert np.allclose(r_even[0], core.config.reward_goal)
+
+
+def test_memory_is_small():
+    core = Core(n_robots=16, batch_size=4096)
+    total = sum(v.nbytes for v in vars(core).values() if isinstance(v, np.ndarray))
+    assert total < 100e6
