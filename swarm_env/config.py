@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from functools import cached_property
 from typing import Any, Literal
 
+from swarm_env.faults import FaultEvent, parse_events
 from swarm_env.geometry import PRESETS, ConvexBody
 
 ActionType = Literal["continuous", "discrete"]
@@ -76,6 +77,24 @@ class EnvConfig:
     privileged_obs: bool = False
     """Append the whole ring (every gap and speed, starting at the robot) to each observation: the idealised global
     information of the paper's Algorithm 1. Its size grows with the number of slots."""
+
+    fault_events: tuple = ()
+    """Scheduled events ``(time_s, kind, target)``: kind crash/stuck/join/corrupt; target a robot slot (-1: a random
+    one) or, for corrupt, how many robots to kick; a join may add its angle in radians. See ``swarm_env.faults``."""
+    crash_rate_hz: float = 0.0
+    """Poisson rate of crash failures, events per second per environment."""
+    stuck_rate_hz: float = 0.0
+    """Poisson rate of robots getting stuck, events per second."""
+    join_rate_hz: float = 0.0
+    """Poisson rate of robots joining (into spare slots, ``n_spare``), events per second."""
+    corrupt_rate_hz: float = 0.0
+    """Poisson rate of transient corruptions (one robot kicked to an arbitrary angle), events per second."""
+    min_live_robots: int = 1
+    """Crash and stuck events never leave fewer live robots than this."""
+    sensor_noise_rad: float = 0.0
+    """Standard deviation of Gaussian noise on every measured gap, radians."""
+    message_loss_prob: float = 0.0
+    """Probability per tick that a robot's speed message to its neighbours is lost (they see a stale speed)."""
 
     reward_var: float = 1.0
     """Weight of the team term: minus the relative gap variance mean((gap / (2*pi/n) - 1)**2) (Lemma 2's sum)."""
@@ -151,6 +170,21 @@ class EnvConfig:
             self.action_type in ("continuous", "discrete"),
             f"action_type must be 'continuous' or 'discrete', got {self.action_type!r}",
         )
+        object.__setattr__(self, "fault_events", _event_tuples(parse_events(self.fault_events, self.n_slots)))
+        for name in ("crash_rate_hz", "stuck_rate_hz", "join_rate_hz", "corrupt_rate_hz", "sensor_noise_rad"):
+            v = getattr(self, name)
+            need(
+                isinstance(v, (int, float)) and math.isfinite(v) and v >= 0,
+                f"{name} must be a finite number >= 0, got {v!r}",
+            )
+        need(
+            isinstance(self.message_loss_prob, (int, float)) and 0 <= self.message_loss_prob < 1,
+            f"message_loss_prob must lie in [0, 1), got {self.message_loss_prob!r}",
+        )
+        need(
+            is_int(self.min_live_robots) and self.min_live_robots >= 0,
+            f"min_live_robots must be an integer >= 0, got {self.min_live_robots!r}",
+        )
         for name in ("reward_var", "reward_unsafe", "reward_goal", "reward_local"):
             v = getattr(self, name)
             need(isinstance(v, (int, float)) and math.isfinite(v), f"{name} must be a finite number, got {v!r}")
@@ -179,11 +213,22 @@ class EnvConfig:
         return EnvConfig.from_kwargs(cfg)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-JSON form (vertex bodies become lists)."""
+        """Plain-JSON form (vertex bodies and events become lists)."""
         d = dataclasses.asdict(self)
         if not isinstance(self.body, str):
             d["body"] = [list(v) for v in self.body]
+        d["fault_events"] = [list(e) for e in self.fault_events]
         return d
+
+    @property
+    def fault_rates_hz(self) -> dict[str, float]:
+        """Poisson rate per event kind, events per second."""
+        return {
+            "crash": self.crash_rate_hz,
+            "stuck": self.stuck_rate_hz,
+            "join": self.join_rate_hz,
+            "corrupt": self.corrupt_rate_hz,
+        }
 
     @property
     def n_slots(self) -> int:
@@ -232,3 +277,7 @@ def as_config(config: EnvConfig | Mapping[str, Any] | None = None, **overrides: 
     if isinstance(config, EnvConfig):
         return config.replace(**overrides) if overrides else config
     return EnvConfig.from_kwargs({**dict(config), **overrides})
+
+
+def _event_tuples(events: tuple[FaultEvent, ...]) -> tuple[tuple, ...]:
+    return tuple((e.time_s, e.kind, e.target) + (() if e.angle_rad is None else (e.angle_rad,)) for e in events)

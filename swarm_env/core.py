@@ -14,7 +14,9 @@ One tick (``Core.step``), for every environment at once:
 3. Order. A robot moves towards a neighbour by at most half the free space between them (all of it if the
    neighbour is stuck), the free space being the gap minus the least separation: neighbours never collide or
    pass, whatever both do, and no sequential resolution is needed.
-4. The tick counter advances; per-tick metrics are updated (``swarm_env.metrics``).
+4. The tick counter advances; speed messages reach the neighbours (or get lost); scheduled fault events of this
+   tick are applied (``swarm_env.faults``); per-tick metrics and the episode's statistics are updated
+   (``swarm_env.metrics``).
 
 Robot states: a *live* robot is controlled, moves and supports the body. A *stuck* robot is present (an obstacle
 its neighbours see and cannot pass) but neither moves nor supports. An absent slot (crashed, or spare and not yet
@@ -31,8 +33,10 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from swarm_env import faults as _faults
 from swarm_env import metrics as _metrics
 from swarm_env.config import EnvConfig, as_config
+from swarm_env.lower_bound import ConstantSpeed, lower_bound_s
 from swarm_env.observations import ObsLayout, observe_kernel
 
 TWO_PI = 2.0 * math.pi
@@ -87,28 +91,19 @@ def step_kernel(
             elif v < -lim:
                 v = -lim
             d = v * dt
-            if d > 0.0:
-                j = nxt[b, i]
-                if j != i:
-                    g = angle[b, j] - angle[b, i]
-                    if g < 0.0:
-                        g += TWO_PI
-                    free = g - min_sep
-                    if live[b, j]:
-                        free *= 0.5
-                    if d > free:
-                        d = max(free, 0.0)
-            elif d < 0.0:
-                j = prv[b, i]
-                if j != i:
-                    g = angle[b, i] - angle[b, j]
-                    if g < 0.0:
-                        g += TWO_PI
-                    free = g - min_sep
-                    if live[b, j]:
-                        free *= 0.5
-                    if -d > free:
-                        d = -max(free, 0.0)
+            # Free space ahead and behind (half of it towards a live neighbour, which may move too); computed
+            # both ways and clipped without branches, since random commands make branches unpredictable.
+            j = nxt[b, i]
+            k = prv[b, i]
+            ga = angle[b, j] - angle[b, i]
+            ga = ga + TWO_PI if ga < 0.0 else ga
+            gb = angle[b, i] - angle[b, k]
+            gb = gb + TWO_PI if gb < 0.0 else gb
+            fa = max(ga - min_sep, 0.0) * (0.5 if live[b, j] else 1.0)
+            fb = max(gb - min_sep, 0.0) * (0.5 if live[b, k] else 1.0)
+            if j == i:  # alone on the ring
+                fa = fb = TWO_PI
+            d = min(max(d, -fb), fa)
             dx[i] = d
         for i in range(N):
             if not live[b, i]:
@@ -122,11 +117,10 @@ def step_kernel(
             angle[b, i] = a
             speed[b, i] = d / dt
             distance[b, i] += abs(d)
-            s = 1 if d > 0.0 else (-1 if d < 0.0 else 0)
-            if s != 0:
-                if last_dir[b, i] != 0 and s != last_dir[b, i]:
-                    reversals[b, i] += 1
-                last_dir[b, i] = s
+            s = (d > 0.0) - (d < 0.0)
+            last = last_dir[b, i]
+            reversals[b, i] += (s * last) < 0
+            last_dir[b, i] = s if s != 0 else last
 
 
 @numba.njit(cache=True)
@@ -225,9 +219,21 @@ class Core:
         self.lnxt = np.full(shape, -1, dtype=np.int64)
         self.tick = np.zeros(self.B, dtype=np.int64)
         self.metrics = _metrics.TickMetrics.empty(self.B)
+        self.episode = _metrics.EpisodeStats.empty(self.B)
         self.rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(self.B)]
         self._no_noise = np.zeros((0, 0, 0))
+        self._noise = np.zeros((self.B, self.N, 2 * cfg.k_hops + 2)) if cfg.sensor_noise_rad > 0 else None
+        self._keys = np.zeros(self.B, dtype=np.uint64)
         self._all = np.ones(self.B, dtype=bool)
+        self._events: list[list[_faults.FaultEvent]] = [[] for _ in range(self.B)]
+        self._next_event_tick = np.full(self.B, np.iinfo(np.int64).max, dtype=np.int64)
+        self._explicit_events = _faults.parse_events(cfg.fault_events, self.N)
+        self._has_random_events = any(r > 0 for r in cfg.fault_rates_hz.values())
+        # What the lower bound needs: the exact time to travel between two angles at the speed limits.
+        if self.body.is_circle:
+            self.travel: object = ConstantSpeed(min(self.tau_radps, cfg.max_speed_mps / float(self.body.path_h_m[0])))
+        else:
+            self.travel = self.body.travel_time(cfg.max_speed_mps, self.tau_radps)
 
     # ------------------------------------------------------------------ reset
     def reset(
@@ -299,6 +305,12 @@ class Core:
             self.period_ticks[b, :n] = per
             self.countdown_ticks[b] = 0
             self.countdown_ticks[b, :n] = ph
+            self._keys[b] = rng.integers(0, 2**63, dtype=np.uint64)
+            if self._explicit_events or self._has_random_events:
+                self._events[b] = _faults.draw_schedule(rng, self._explicit_events, cfg.fault_rates_hz, cfg.episode_s)
+            else:
+                self._events[b] = []
+            self._next_event_tick[b] = self._event_tick(b)
         for arr in (self.cmd_radps, self.speed_radps, self.msg_speed_radps, self.distance_rad):
             arr[ids] = 0.0
         self.reversals[ids] = 0
@@ -308,6 +320,7 @@ class Core:
         mask[ids] = True
         self.relink(mask)
         self.metrics.update(self, mask)
+        self.episode.reset(self, mask)
 
     def _validated_options(self, options: Mapping[str, Any] | None) -> dict[str, np.ndarray]:
         if options is None:
@@ -406,9 +419,108 @@ class Core:
             body.path_vertex_angle, body.path_normal_angle, body.path_h_m, cfg.max_speed_mps,
             self.distance_rad, self.reversals, self._last_dir,
         )
-        np.copyto(self.msg_speed_radps, self.speed_radps)
         self.tick += 1
+        if cfg.message_loss_prob > 0:
+            _faults.message_kernel(self._keys, self.tick, cfg.message_loss_prob, self.speed_radps, self.msg_speed_radps)
+        else:
+            np.copyto(self.msg_speed_radps, self.speed_radps)
+        hit = self._next_event_tick <= self.tick
+        if hit.any():
+            for b in np.flatnonzero(hit):
+                self._apply_events(int(b))
         self.metrics.update(self, self._all)
+        self.episode.update(self)
+
+    # ------------------------------------------------------------------ faults
+    def _event_tick(self, b: int) -> int:
+        ev = self._events[b]
+        if not ev:
+            return int(np.iinfo(np.int64).max)
+        return max(1, int(math.ceil(ev[0].time_s / self.config.tick_s - 1e-9)))
+
+    def _apply_events(self, b: int) -> None:
+        """Apply every scheduled event of env b due by now, then rebuild its links and record what happened."""
+        rng = self.rngs[b]
+        while self._events[b] and self._event_tick(b) <= self.tick[b]:
+            ev = self._events[b].pop(0)
+            robots = self._apply_event(b, ev, rng)
+            if robots:
+                self.relink(self._mask_of(b))
+                self.episode.record_event(self, b, ev.kind, robots)
+        self._next_event_tick[b] = self._event_tick(b)
+
+    def _mask_of(self, b: int) -> NDArray[np.bool_]:
+        m = np.zeros(self.B, dtype=bool)
+        m[b] = True
+        return m
+
+    def _apply_event(self, b: int, ev: _faults.FaultEvent, rng: np.random.Generator) -> list[int]:
+        """Apply one event to env b; returns the robots it touched ([] if it was skipped)."""
+        live = np.flatnonzero(self.live[b])
+        if ev.kind in ("crash", "stuck"):
+            if len(live) - 1 < self.config.min_live_robots:
+                return []
+            i = ev.target if ev.target >= 0 else int(rng.choice(live)) if len(live) else -1
+            if i < 0 or not self.live[b, i]:
+                return []
+            self.live[b, i] = False
+            self.present[b, i] = ev.kind == "stuck"
+            self.crashed[b, i] = ev.kind == "crash"
+            self.cmd_radps[b, i] = self.speed_radps[b, i] = self.msg_speed_radps[b, i] = 0.0
+            return [i]
+        others = self.angle_rad[b, self.present[b]]
+        if ev.kind == "join":
+            free = np.flatnonzero(~self.present[b] & ~self.crashed[b] & ~self.joined[b])
+            free = free[free >= self.config.n_robots]  # only spare slots: a departed agent never comes back
+            if ev.target >= 0:
+                free = free[free == ev.target]
+            if not len(free):
+                return []
+            i = int(free[0]) if ev.target >= 0 else int(rng.choice(free))
+            if ev.angle_rad is not None:
+                d = np.abs(np.mod(others - ev.angle_rad + math.pi, TWO_PI) - math.pi)
+                angle = ev.angle_rad if (d.size == 0 or d.min() >= self.min_sep_rad) else None
+            else:
+                angle = _faults.free_angle(rng, others, self.min_sep_rad)
+            if angle is None:
+                return []
+            kmin, kmax = self.config.period_range_ticks
+            self.angle_rad[b, i] = angle
+            self.present[b, i] = self.live[b, i] = self.joined[b, i] = True
+            self.period_ticks[b, i] = rng.integers(kmin, kmax + 1)
+            self.countdown_ticks[b, i] = 0 if self.config.synchronous else rng.integers(0, self.period_ticks[b, i])
+            self.cmd_radps[b, i] = self.speed_radps[b, i] = self.msg_speed_radps[b, i] = 0.0
+            self.distance_rad[b, i] = 0.0
+            self.reversals[b, i] = self._last_dir[b, i] = 0
+            return [i]
+        # corrupt: kick `target` live robots, one at a time, to free angles
+        chosen = rng.choice(live, size=min(ev.target, len(live)), replace=False) if len(live) else []
+        kicked = []
+        for i in chosen:
+            rest = self.angle_rad[b, self.present[b] & (np.arange(self.N) != i)]
+            angle = _faults.free_angle(rng, rest, self.min_sep_rad)
+            if angle is not None:
+                self.angle_rad[b, i] = angle
+                kicked.append(int(i))
+        return kicked
+
+    def lower_bound_s(self) -> NDArray[np.float64]:
+        """(B,) the least time any controller needs from this episode's start to the goal (computed once, lazily).
+
+        Exact on the circle; a valid lower bound on polygons (``swarm_env.lower_bound``).
+        """
+        ep = self.episode
+        for b in np.flatnonzero(np.isnan(ep.lower_bound_s)):
+            ep.lower_bound_s[b] = self.lower_bound_of(ep.start_angles_rad[b][ep.start_live[b]])
+        return ep.lower_bound_s
+
+    def lower_bound_of(self, angles_rad: NDArray[np.float64]) -> float:
+        """The least time to the goal state from live robots at ``angles_rad`` (seconds)."""
+        if angles_rad.size == 0:
+            return math.nan
+        return lower_bound_s(
+            angles_rad, delta_rad=self.config.delta_rad, travel=self.travel, min_sep_rad=self.min_sep_rad
+        )
 
     # ------------------------------------------------------------------ views
     @property
@@ -427,9 +539,19 @@ class Core:
         return self.live & (self.countdown_ticks == 0)
 
     def observe(self, gap_noise_rad: NDArray[np.float64] | None = None) -> NDArray[np.float32]:
-        """A fresh (B, N, obs_dim) float32 array of observations (layout in ``swarm_env.observations``)."""
+        """A fresh (B, N, obs_dim) float32 array of observations (layout in ``swarm_env.observations``).
+
+        Measured gaps carry the config's sensor noise (the same for a given env, tick and robot, however often
+        this is called); ``gap_noise_rad`` (B, N, 2k + 2) replaces it.
+        """
         out = np.empty((self.B, self.N, self.layout.dim), dtype=np.float32)
-        noise = self._no_noise if gap_noise_rad is None else gap_noise_rad
+        if gap_noise_rad is not None:
+            noise = gap_noise_rad
+        elif self._noise is not None:
+            _faults.gap_noise_kernel(self._keys, self.tick, self.config.sensor_noise_rad, self._noise)
+            noise = self._noise
+        else:
+            noise = self._no_noise
         observe_kernel(
             self.angle_rad, self.present, self.live, self.speed_radps, self.msg_speed_radps, self.countdown_ticks,
             self.nxt, self.prv, self.config.k_hops, 1.0 / self.tau_radps, noise, self.config.privileged_obs, out,

@@ -9,6 +9,10 @@ Gaps here are measured between *live* robots (those that support the body), in r
 - ``safe``: the safe state S(theta) of Definition 1, max gap <= theta (so never with fewer than 2 robots).
 - ``goal``: the goal state G(delta) of Definition 2, max gap <= 2*pi/n + delta, with n the live robots (n >= 1).
 - ``n_alive``: the number of live robots.
+- ``fault_margin``: the largest k such that removing ANY k live robots leaves a safe state, -1 when unsafe. The
+  worst k robots to lose are k consecutive ones (their k + 1 gaps merge), so it is the largest k for which every
+  run of k + 1 consecutive gaps sums to <= theta (NOTES.md, the paper's Fig. 3 made a number); found with a
+  sliding window in O(n).
 
 Equalities are tested with a tolerance of 1e-9 rad so that a gap of exactly theta counts as safe.
 """
@@ -29,30 +33,37 @@ TWO_PI = 2.0 * math.pi
 EPS_RAD = 1e-9
 
 
-@numba.njit(cache=True)
-def gap_stats_kernel(angle, live, lnxt, env_mask, max_gap, min_gap, gap_var, gap_var_rel, n_alive):
+@numba.njit(cache=True, error_model="numpy")
+def gap_stats_kernel(angle, live, lnxt, env_mask, theta, max_gap, min_gap, gap_var, gap_var_rel, n_alive, margin):
+    """Gap statistics and fault margin of every env in ``env_mask`` (one walk around the live ring, then a sliding
+    window: the margin is min over starts of the most consecutive gaps that fit in theta, minus 1).
+    Written as one function: numba calls that pass array views cost more than the work here."""
     B, N = angle.shape
+    ring = np.empty(2 * N)
     for b in range(B):
         if not env_mask[b]:
             continue
         n = 0
+        i0 = -1
         for i in range(N):
             if live[b, i]:
                 n += 1
+                if i0 < 0:
+                    i0 = i
         n_alive[b] = n
         if n == 0:
             max_gap[b] = TWO_PI
             min_gap[b] = 0.0
             gap_var[b] = 0.0
             gap_var_rel[b] = 0.0
+            margin[b] = -1
             continue
         ideal = TWO_PI / n
         mx = 0.0
         mn = TWO_PI
         sq = 0.0
-        for i in range(N):
-            if not live[b, i]:
-                continue
+        i = i0
+        for m in range(n):
             j = lnxt[b, i]
             if j == i:
                 g = TWO_PI
@@ -60,15 +71,34 @@ def gap_stats_kernel(angle, live, lnxt, env_mask, max_gap, min_gap, gap_var, gap
                 g = angle[b, j] - angle[b, i]
                 if g < 0.0:
                     g += TWO_PI
+            ring[m] = g
+            ring[m + n] = g
             if g > mx:
                 mx = g
             if g < mn:
                 mn = g
             sq += (g - ideal) * (g - ideal)
+            i = j
         max_gap[b] = mx
         min_gap[b] = mn
         gap_var[b] = sq
         gap_var_rel[b] = sq / (ideal * ideal * n)
+        if n < 2 or mx > theta + EPS_RAD:
+            margin[b] = -1
+            continue
+        # Keep `best` = the smallest fit so far and slide a window of that many gaps; shrink it where it does
+        # not fit. Each start costs O(1) amortised and the loop is nearly branch-free.
+        total = 0.0
+        best = 0
+        while best < n and total + ring[best] <= theta + EPS_RAD:
+            total += ring[best]
+            best += 1
+        for start in range(1, n):
+            total += ring[start - 1 + best] - ring[start - 1]
+            while total > theta + EPS_RAD:
+                best -= 1
+                total -= ring[start + best]
+        margin[b] = best - 1
 
 
 @dataclass
@@ -82,6 +112,7 @@ class TickMetrics:
     n_alive: np.ndarray
     safe: np.ndarray
     goal: np.ndarray
+    fault_margin: np.ndarray
 
     @classmethod
     def empty(cls, batch_size: int) -> TickMetrics:
@@ -94,17 +125,126 @@ class TickMetrics:
             n_alive=np.zeros(batch_size, dtype=np.int64),
             safe=np.zeros(batch_size, dtype=bool),
             goal=np.zeros(batch_size, dtype=bool),
+            fault_margin=np.full(batch_size, -1, dtype=np.int64),
         )
 
     def update(self, core: Core, env_mask: np.ndarray) -> None:
         """Recompute the metrics of the environments in ``env_mask`` from the core's state."""
-        gap_stats_kernel(
-            core.angle_rad, core.live, core.lnxt, env_mask, self.max_gap_rad, self.min_gap_rad, self.gap_var,
-            self.gap_var_rel, self.n_alive,
-        )
         cfg = core.config
+        gap_stats_kernel(
+            core.angle_rad, core.live, core.lnxt, env_mask, cfg.theta_rad, self.max_gap_rad, self.min_gap_rad,
+            self.gap_var, self.gap_var_rel, self.n_alive, self.fault_margin,
+        )
         n = np.maximum(self.n_alive, 1)
         np.copyto(self.safe, (self.max_gap_rad <= cfg.theta_rad + EPS_RAD) & (self.n_alive >= 2), where=env_mask)
         goal = (self.max_gap_rad <= TWO_PI / n + cfg.delta_rad + EPS_RAD) & (self.n_alive >= 1)
         np.copyto(self.goal, goal, where=env_mask)
 
+
+
+@dataclass
+class EpisodeStats:
+    """(B,) statistics of the current episodes, updated every tick.
+
+    - ``ticks_safe`` / ``ticks_goal``: ticks (after each step) spent in S(theta) / G(delta); divided by the ticks
+      since reset they are the episode's ``safe_rate`` and ``goal_rate``.
+    - ``time_to_goal_s``: first entry into G (0 if it starts there), NaN before.
+    - ``goal_since_s``: when the current stay in G began, NaN while outside G. At the end of an episode it is the
+      ``settle_time_s``: the last entry into G after which the state stayed in G.
+    - ``min_fault_margin``: the smallest fault margin seen.
+    - ``lower_bound_s``: least time any controller needs from the start to G (``Core.lower_bound_s``, lazy).
+    - ``events[b]``: one dict per fault event that took effect: ``time_s``, ``kind``, ``robots``, ``lower_bound_s``
+      (from the state right after the event), ``recovery_time_s`` (from the event to the next entry into G, or 0
+      if the state stayed in G; None until then) and ``safe_during_recovery`` (no unsafe tick in between).
+      Read them with ``event_records``, which computes each event's lower bound on first read.
+    """
+
+    ticks_safe: np.ndarray
+    ticks_goal: np.ndarray
+    time_to_goal_s: np.ndarray
+    goal_since_s: np.ndarray
+    min_fault_margin: np.ndarray
+    lower_bound_s: np.ndarray
+    start_angles_rad: np.ndarray
+    start_live: np.ndarray
+    recovering: np.ndarray
+    events: list[list[dict]]
+
+    @classmethod
+    def empty(cls, batch_size: int) -> EpisodeStats:
+        nan = np.full(batch_size, np.nan)
+        return cls(
+            ticks_safe=np.zeros(batch_size, dtype=np.int64),
+            ticks_goal=np.zeros(batch_size, dtype=np.int64),
+            time_to_goal_s=nan.copy(),
+            goal_since_s=nan.copy(),
+            min_fault_margin=np.zeros(batch_size, dtype=np.int64),
+            lower_bound_s=nan.copy(),
+            start_angles_rad=np.zeros((batch_size, 0)),
+            start_live=np.zeros((batch_size, 0), dtype=bool),
+            recovering=np.zeros(batch_size, dtype=bool),
+            events=[[] for _ in range(batch_size)],
+        )
+
+    def reset(self, core: Core, env_mask: np.ndarray) -> None:
+        if self.start_angles_rad.shape != core.angle_rad.shape:
+            self.start_angles_rad = np.zeros_like(core.angle_rad)
+            self.start_live = np.zeros_like(core.live)
+        m = core.metrics
+        self.ticks_safe[env_mask] = 0
+        self.ticks_goal[env_mask] = 0
+        self.time_to_goal_s[env_mask] = np.where(m.goal[env_mask], 0.0, np.nan)
+        self.goal_since_s[env_mask] = self.time_to_goal_s[env_mask]
+        self.min_fault_margin[env_mask] = m.fault_margin[env_mask]
+        self.lower_bound_s[env_mask] = np.nan
+        self.start_angles_rad[env_mask] = core.angle_rad[env_mask]
+        self.start_live[env_mask] = core.live[env_mask]
+        self.recovering[env_mask] = False
+        for b in np.flatnonzero(env_mask):
+            self.events[b] = []
+
+    def update(self, core: Core) -> None:
+        m = core.metrics
+        t = core.time_s
+        self.ticks_safe += m.safe
+        self.ticks_goal += m.goal
+        first = m.goal & np.isnan(self.time_to_goal_s)
+        self.time_to_goal_s[first] = t[first]
+        entering = m.goal & np.isnan(self.goal_since_s)
+        self.goal_since_s[entering] = t[entering]
+        self.goal_since_s[~m.goal] = np.nan
+        np.minimum(self.min_fault_margin, m.fault_margin, out=self.min_fault_margin)
+        done = self.recovering & m.goal
+        if done.any():
+            for b in np.flatnonzero(done):
+                unsafe_now = int(core.tick[b] - self.ticks_safe[b])
+                for ev in self.events[b]:
+                    if ev["recovery_time_s"] is None:
+                        ev["recovery_time_s"] = float(t[b] - ev["time_s"])
+                        ev["safe_during_recovery"] = unsafe_now == ev.pop("_unsafe_ticks_at")
+                self.recovering[b] = False
+
+    def record_event(self, core: Core, b: int, kind: str, robots: list[int]) -> None:
+        """Called by the core right after an event took effect in env b (before this tick's update)."""
+        self.events[b].append(
+            {
+                "time_s": float(core.time_s[b]),
+                "kind": kind,
+                "robots": [int(i) for i in robots],
+                "lower_bound_s": None,  # computed on first read (see event_records)
+                "_angles": core.angle_rad[b][core.live[b]].copy(),
+                "recovery_time_s": None,
+                "safe_during_recovery": None,
+                "_unsafe_ticks_at": int(core.tick[b] - 1 - self.ticks_safe[b]),
+            }
+        )
+        self.recovering[b] = True
+
+    def event_records(self, core: Core, b: int) -> list[dict]:
+        """The events of env b as plain dicts, with each one's lower bound filled in (computed once)."""
+        out = []
+        for ev in self.events[b]:
+            if ev["lower_bound_s"] is None:
+                ev["lower_bound_s"] = core.lower_bound_of(ev["_angles"])
+            out.append({k: v for k, v in ev.items() if not k.startswith("_")})
+        return out

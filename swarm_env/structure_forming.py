@@ -91,8 +91,11 @@ class StructureFormingEnv(ParallelEnv):
     | ``seed`` | seed of the first ``reset()`` when it gets none |
     | ``render_mode`` | None, ``"rgb_array"`` or ``"human"`` |
 
-    ``infos[agent]`` carries ``angle_rad``, ``time_s``, ``max_gap_rad``, ``min_gap_rad``, ``gap_var``, ``n_alive``,
-    ``safe`` and ``goal``.
+    ``infos[agent]`` carries the robot's ``angle_rad``, ``distance_rad`` (travelled since reset) and ``reversals``
+    (direction changes), and the env-wide ``time_s``, ``max_gap_rad``, ``min_gap_rad``, ``gap_var``, ``n_alive``,
+    ``safe``, ``goal``, ``fault_margin``, ``time_to_goal_s``, ``settle_time_s``, ``lower_bound_s`` and ``events``
+    (each fault event with its ``recovery_time_s`` and ``safe_during_recovery``); definitions in
+    ``swarm_env.metrics``.
 
     ## Version History
     * v0: initial release.
@@ -189,17 +192,19 @@ class StructureFormingEnv(ParallelEnv):
             if agent not in self.agents:
                 continue  # a robot that left the episode: its action is ignored
             a[0, idx] = self._one_action(agent, act)
-        live_before = self.agents
+        live_before = set(self.agents)
         self.core.step(a)
-        obs = self._observations(live_before)
-        r = self.core.rewards()[0]
-        rewards = {ag: float(r[self.agent_name_mapping[ag]]) for ag in live_before}
         truncated = bool(self.core.truncated[0])
         live = self.core.live[0]
-        terminations = {ag: not bool(live[self.agent_name_mapping[ag]]) for ag in live_before}
-        truncations = {ag: truncated for ag in live_before}
-        infos = self._infos(live_before)
-        self.agents = [ag for ag in self.possible_agents if live[self.agent_name_mapping[ag]] and not truncated]
+        # Agents that were live, and robots that joined this tick: every dict covers exactly these.
+        shown = [ag for ag in self.possible_agents if ag in live_before or live[self.agent_name_mapping[ag]]]
+        obs = self._observations(shown)
+        r = self.core.rewards()[0]
+        rewards = {ag: float(r[self.agent_name_mapping[ag]]) for ag in shown}
+        terminations = {ag: not bool(live[self.agent_name_mapping[ag]]) for ag in shown}
+        truncations = {ag: truncated for ag in shown}
+        infos = self._infos(shown)
+        self.agents = [ag for ag in shown if live[self.agent_name_mapping[ag]] and not truncated]
         if self.render_mode == "human":
             self.render()
         return obs, rewards, terminations, truncations, infos
@@ -226,18 +231,18 @@ class StructureFormingEnv(ParallelEnv):
         return {ag: o[self.agent_name_mapping[ag]] for ag in agents}
 
     def _infos(self, agents: list[str]) -> dict[str, dict[str, Any]]:
-        m = self.core.metrics
-        shared = {
-            "time_s": float(self.core.time_s[0]),
-            "max_gap_rad": float(m.max_gap_rad[0]),
-            "min_gap_rad": float(m.min_gap_rad[0]),
-            "gap_var": float(m.gap_var[0]),
-            "n_alive": int(m.n_alive[0]),
-            "safe": bool(m.safe[0]),
-            "goal": bool(m.goal[0]),
+        core = self.core
+        shared = episode_metrics(core, 0)
+        idx = [self.agent_name_mapping[ag] for ag in agents]
+        return {
+            ag: {
+                "angle_rad": float(core.angle_rad[0, i]),
+                "distance_rad": float(core.distance_rad[0, i]),
+                "reversals": int(core.reversals[0, i]),
+                **shared,
+            }
+            for ag, i in zip(agents, idx)
         }
-        ang = self.core.angle_rad[0]
-        return {ag: {"angle_rad": float(ang[self.agent_name_mapping[ag]]), **shared} for ag in agents}
 
     def state(self) -> np.ndarray:
         return self.core.state()[0]
@@ -258,6 +263,29 @@ class StructureFormingEnv(ParallelEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def episode_metrics(core: Core, b: int) -> dict[str, Any]:
+    """The env-wide metrics of env b at this tick (definitions in ``swarm_env.metrics``); None where undefined."""
+    m, ep = core.metrics, core.episode
+
+    def opt(x: float) -> float | None:
+        return None if math.isnan(x) else float(x)
+
+    return {
+        "time_s": float(core.time_s[b]),
+        "max_gap_rad": float(m.max_gap_rad[b]),
+        "min_gap_rad": float(m.min_gap_rad[b]),
+        "gap_var": float(m.gap_var[b]),
+        "n_alive": int(m.n_alive[b]),
+        "safe": bool(m.safe[b]),
+        "goal": bool(m.goal[b]),
+        "fault_margin": int(m.fault_margin[b]),
+        "time_to_goal_s": opt(ep.time_to_goal_s[b]),
+        "settle_time_s": opt(ep.goal_since_s[b]),
+        "lower_bound_s": opt(core.lower_bound_s()[b]),
+        "events": ep.event_records(core, b),
+    }
 
 
 def parallel_env(config: EnvConfig | Mapping[str, Any] | None = None, **kwargs: Any) -> StructureFormingEnv:

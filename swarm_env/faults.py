@@ -1,0 +1,152 @@
+"""Failures, arrivals, corruption and noise, applied by the core to whole batches.
+
+Kinds of discrete events (``FAULT_KINDS``):
+
+- ``crash``: the robot stops and leaves the structure: it no longer supports the body nor counts as anyone's
+  neighbour; its agent is terminated.
+- ``stuck``: the robot stops for good but keeps its place: neighbours see it and cannot pass it; it gives no
+  support; its agent is terminated.
+- ``join``: a new robot arrives in a spare slot (``n_spare``) at a random free angle, or a given one; a new agent
+  appears.
+- ``corrupt``: transient corruption: the positions of ``count`` live robots are kicked to arbitrary free angles
+  (the "arbitrary state" a self-stabilising system must recover from); the ring order may change.
+
+A schedule combines an explicit list ``fault_events = ((time_s, kind, target), ...)`` (target: the robot slot for
+crash/stuck/join, -1 for a random one; the number of robots for corrupt; a join may add a 4th entry, its angle in
+radians) with Poisson processes of rates ``crash_rate_hz`` ... ``corrupt_rate_hz`` (events per second per env).
+Crash and stuck events never bring the live robots below ``min_live_robots``; a join without a free slot or
+without room is skipped; skipped events are not recorded. Event times and targets come from the env's own
+generator at reset, so a schedule is identical across runs with the same seed whatever the batch.
+
+Continuous disturbances, drawn from a counter-based hash of (env key, tick, robot, index) so they cost no
+generator calls per tick and do not depend on the batch either:
+
+- ``sensor_noise_rad``: Gaussian noise (std, radians) on every gap a robot measures;
+- ``message_loss_prob``: each tick, each robot's speed message to its neighbours is lost with this probability,
+  and its neighbours keep seeing the last speed that got through (stale neighbour speeds).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numba
+import numpy as np
+
+FAULT_KINDS = ("crash", "stuck", "join", "corrupt")
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class FaultEvent:
+    """One scheduled event: at ``time_s`` seconds, ``kind`` hits ``target`` (see the module docstring)."""
+
+    time_s: float
+    kind: str
+    target: int = -1
+    angle_rad: float | None = None
+
+
+def parse_events(events: Sequence[Sequence[Any]] | None, n_slots: int) -> tuple[FaultEvent, ...]:
+    """Validate an explicit event list; raise ValueError saying what is wrong with which entry."""
+    out = []
+    for k, e in enumerate(events or ()):
+        if isinstance(e, FaultEvent):
+            e = (e.time_s, e.kind, e.target) + (() if e.angle_rad is None else (e.angle_rad,))
+        if not isinstance(e, (tuple, list)) or len(e) not in (3, 4):
+            raise ValueError(f"fault_events[{k}] must be (time_s, kind, target) or (time_s, 'join', slot, angle_rad)")
+        t, kind, target = e[0], e[1], e[2]
+        if not isinstance(t, (int, float)) or not math.isfinite(t) or t < 0:
+            raise ValueError(f"fault_events[{k}]: time_s must be a finite number of seconds >= 0, got {t!r}")
+        if kind not in FAULT_KINDS:
+            raise ValueError(f"fault_events[{k}]: unknown kind {kind!r}; choose one of {', '.join(FAULT_KINDS)}")
+        if not isinstance(target, (int, np.integer)) or isinstance(target, bool):
+            raise ValueError(f"fault_events[{k}]: target must be an integer, got {target!r}")
+        if kind == "corrupt" and target < 1:
+            raise ValueError(f"fault_events[{k}]: a corrupt event's target is the number of robots to kick (>= 1)")
+        if kind != "corrupt" and not -1 <= target < n_slots:
+            raise ValueError(
+                f"fault_events[{k}]: robot slot {target} out of range; use 0..{n_slots - 1} or -1 (random)"
+            )
+        angle = None
+        if len(e) == 4:
+            if kind != "join":
+                raise ValueError(f"fault_events[{k}]: only a join event takes an angle")
+            if not isinstance(e[3], (int, float)) or not math.isfinite(e[3]):
+                raise ValueError(f"fault_events[{k}]: the join angle must be a finite number of radians")
+            angle = float(e[3]) % TWO_PI
+        out.append(FaultEvent(float(t), str(kind), int(target), angle))
+    return tuple(sorted(out, key=lambda ev: ev.time_s))
+
+
+def draw_schedule(
+    rng: np.random.Generator, explicit: tuple[FaultEvent, ...], rates_hz: dict[str, float], episode_s: float
+) -> list[FaultEvent]:
+    """The explicit events plus Poisson events of each kind over the episode, sorted by time."""
+    events = list(explicit)
+    for kind in FAULT_KINDS:
+        rate = rates_hz.get(kind, 0.0)
+        if rate > 0:
+            count = rng.poisson(rate * episode_s)
+            for t in np.sort(rng.uniform(0.0, episode_s, count)):
+                events.append(FaultEvent(float(t), kind, 1 if kind == "corrupt" else -1))
+    events.sort(key=lambda ev: ev.time_s)
+    return events
+
+
+def free_angle(rng: np.random.Generator, angles: np.ndarray, min_sep: float, tries: int = 64) -> float | None:
+    """A uniformly random angle at least ``min_sep`` from every angle given (None if none found)."""
+    for _ in range(tries):
+        a = rng.uniform(0.0, TWO_PI)
+        if angles.size == 0:
+            return a
+        d = np.abs(np.mod(angles - a + math.pi, TWO_PI) - math.pi)
+        if d.min() >= min_sep:
+            return a
+    return None
+
+
+@numba.njit(cache=True, inline="always")
+def _mix(x):
+    """splitmix64 finaliser: a well-mixed 64-bit integer from a 64-bit integer."""
+    x = (x ^ (x >> numba.uint64(30))) * numba.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> numba.uint64(27))) * numba.uint64(0x94D049BB133111EB)
+    return x ^ (x >> numba.uint64(31))
+
+
+@numba.njit(cache=True)
+def _uniform(key, tick, i, j):
+    """A uniform number in (0, 1) from the counter (key, tick, i, j)."""
+    x = _mix(
+        numba.uint64(key)
+        ^ _mix(
+            numba.uint64(tick) * numba.uint64(0x9E3779B97F4A7C15) + numba.uint64(i) * numba.uint64(0x632BE59BD9B4E019)
+        )
+        ^ _mix(numba.uint64(j) + numba.uint64(0xD6E8FEB86659FD93))
+    )
+    return ((x >> numba.uint64(11)) + 0.5) * (1.0 / 9007199254740992.0)
+
+
+@numba.njit(cache=True)
+def gap_noise_kernel(keys, tick, std, out):
+    """Fill ``out`` (B, N, G) with N(0, std**2) noise (radians), Box-Muller over counter-based uniforms."""
+    B, N, G = out.shape
+    for b in range(B):
+        for i in range(N):
+            for g in range(G):
+                u1 = _uniform(keys[b], tick[b], i, 2 * g)
+                u2 = _uniform(keys[b], tick[b], i, 2 * g + 1)
+                out[b, i, g] = std * math.sqrt(-2.0 * math.log(u1)) * math.cos(TWO_PI * u2)
+
+
+@numba.njit(cache=True)
+def message_kernel(keys, tick, loss_prob, speed, msg_speed):
+    """Each robot's speed message gets through with probability 1 - loss_prob; lost ones leave the old value."""
+    B, N = speed.shape
+    for b in range(B):
+        for i in range(N):
+            if _uniform(keys[b], tick[b], i, 1 << 20) >= loss_prob:
+                msg_speed[b, i] = speed[b, i]

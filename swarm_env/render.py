@@ -1,0 +1,395 @@
+"""Drawing one environment of a batched core: the body, its shadow circle, the robots and the gaps between them.
+
+``Renderer(core, mode, fps)`` draws environment ``b`` of a ``swarm_env.core.Core`` with pygame (the optional extra:
+``pip install "swarm_env[render]"``), imported only when a Renderer is made:
+
+- ``"rgb_array"``: ``draw(b)`` returns a fresh (H, W, 3) uint8 frame, drawn on an off-screen Surface. No display is
+  opened and no global setting is changed, so a later ``"human"`` window still works.
+- ``"human"``: ``draw(b)`` shows the frame in a pygame window, waits to keep ``fps`` frames per second, returns None.
+
+What a frame shows (world axes: +x right, +y up, so counter-clockwise on screen is counter-clockwise around gc):
+
+- the body (polygon or disc), its enclosing shadow circle C = (gc, rad) dashed, and gc as a cross;
+- each robot at its real position on the path (radius ``robot_radius_m``, at least a few pixels): live robots
+  blue discs, stuck robots (present, not live) purple squares, crashed robots a grey x where they left, robots that
+  joined during the episode with a teal ring; a thin ray joins each live robot to its shadow on C;
+- the gap from each live robot to the next live one as a band on C: green up to 2*pi/n + delta (the goal bound),
+  amber up to theta (still safe), red above theta (unsafe);
+- text: simulated time, robots alive (and stuck / crashed when there are any), the largest gap, safe / goal, and
+  the fault margin when the metrics carry one (``-`` otherwise); a legend in the bottom corners.
+
+The body, circle and legend are drawn once into a background; a frame costs one blit plus O(N) shapes.
+``python -m swarm_env.render docs/frame.png`` writes the example frame of the docs.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from gymnasium.error import DependencyNotInstalled
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from swarm_env.core import Core
+
+TWO_PI = 2.0 * math.pi
+EPS_RAD = 1e-9  # as in swarm_env.metrics: a gap of exactly a bound counts as within it
+MODES = ("rgb_array", "human")
+INSTALL_HINT = 'pygame is not installed; rendering needs the optional extra: pip install "swarm_env[render]"'
+
+# Colours (R, G, B).
+BACKGROUND_RGB = (250, 250, 247)
+BODY_RGB = (214, 220, 229)
+BODY_EDGE_RGB = (88, 98, 112)
+SHADOW_RGB = (140, 140, 140)
+RAY_RGB = (190, 196, 204)
+GC_RGB = (40, 40, 40)
+TEXT_RGB = (30, 30, 30)
+LIVE_RGB = (31, 119, 180)
+LIVE_EDGE_RGB = (16, 62, 94)
+STUCK_RGB = (148, 103, 189)
+STUCK_EDGE_RGB = (70, 40, 100)
+CRASHED_RGB = (128, 128, 128)
+JOINED_RGB = (23, 170, 190)
+GAP_GOAL_RGB = (44, 160, 44)  # gap <= 2*pi/n + delta
+GAP_SAFE_RGB = (245, 160, 0)  # gap <= theta
+GAP_UNSAFE_RGB = (214, 39, 40)  # gap > theta
+
+MIN_ROBOT_PX = 4  # a robot is never drawn smaller than this radius, pixels
+GAP_BAND_PX = 5  # width of the gap bands on the shadow circle, pixels
+ARC_STEP_RAD = 0.04  # angular resolution of the bands and of the disc body
+
+
+class RenderDependencyError(DependencyNotInstalled, ImportError):
+    """pygame is missing: caught by ``except ImportError`` and by Gymnasium's ``DependencyNotInstalled``."""
+
+
+def _import_pygame() -> Any:
+    # The banner pygame prints on import is noise in logs and test output; setdefault leaves a user's choice alone.
+    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    try:
+        import pygame
+        import pygame.surfarray  # noqa: F401  (needs numpy; loaded here so a broken install fails early)
+    except ImportError as err:
+        raise RenderDependencyError(INSTALL_HINT) from err
+    return pygame
+
+
+def _fmt_margin(value: Any) -> str:
+    v = float(value)
+    if not math.isfinite(v):
+        return "-"
+    return str(int(v)) if v == int(v) else f"{v:.2f}"
+
+
+class Renderer:
+    """Draws environment ``b`` of a core, to an array or to a window.
+
+    Parameters
+    ----------
+    core : Core
+        The batched core; read at every ``draw``, never modified.
+    mode : {"rgb_array", "human"}
+    fps : float
+        Frames per second of the human window (``draw`` waits to keep it); unused for ``"rgb_array"``.
+    width, height : int
+        Frame size in pixels (default 480 x 480).
+    """
+
+    def __init__(self, core: Core, mode: str = "rgb_array", fps: float = 10, *, width: int = 480, height: int = 480):
+        if mode not in MODES:
+            raise ValueError(f"render mode must be one of {MODES}, got {mode!r}")
+        whole = isinstance(width, (int, np.integer)) and isinstance(height, (int, np.integer))
+        if not whole or min(width, height) < 64:
+            raise ValueError(f"frame size must be whole pixels, at least 64 x 64, got {width!r} x {height!r}")
+        if not (isinstance(fps, (int, float, np.integer, np.floating)) and fps > 0):
+            raise ValueError(f"fps must be a number > 0, got {fps!r}")
+        pg = _import_pygame()
+        self._pg = pg
+        self.core = core
+        self.mode = mode
+        self.fps = fps
+        self.size = (int(width), int(height))
+        cfg = core.config
+        body = core.body
+        self._body = body
+        self._gc = np.asarray(body.gc, dtype=np.float64)
+        # Scale so that the farthest thing drawn (the shadow circle or a robot on a mitred corner of the path, plus
+        # its radius) fits with a margin; the corners of the frame are left for the text.
+        if body.is_circle:
+            reach = body.rad_m + body.standoff_m
+        else:
+            corners = body.robot_position_m(body.path_vertex_angle) - self._gc
+            reach = max(body.rad_m, float(np.hypot(corners[:, 0], corners[:, 1]).max()))
+        reach += cfg.robot_radius_m
+        side = min(self.size)
+        margin = max(16.0, 0.07 * side)
+        self._scale = (side / 2.0 - margin) / reach  # pixels per metre
+        self._centre = np.array([self.size[0] / 2.0, self.size[1] / 2.0])
+        self._robot_px = max(MIN_ROBOT_PX, round(cfg.robot_radius_m * self._scale))
+        self._shadow_px = body.rad_m * self._scale
+        pg.font.init()  # fonts only: initialises no display
+        self._line_px = max(11, round(side / 32))
+        self._font = pg.font.Font(None, max(12, round(side / 26)))
+        self._font_bold = pg.font.Font(None, max(12, round(side / 26)))
+        self._font_bold.set_bold(True)
+        self._background = self._draw_background()
+        self._surface = self._new_surface()
+        self._window: Any = None
+        self._clock: Any = None
+
+    # ------------------------------------------------------------------ public
+    def to_pixels(self, xy_m: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Pixel coordinates (..., 2) (x right, y down) of world points (..., 2) in metres."""
+        d = (np.asarray(xy_m, dtype=np.float64) - self._gc) * self._scale
+        return np.stack([self._centre[0] + d[..., 0], self._centre[1] - d[..., 1]], axis=-1)
+
+    def overlay_lines(self, b: int) -> tuple[list[str], list[str]]:
+        """The text of environment b's frame: (top-left lines, top-right lines)."""
+        self._check_env(b)
+        core = self.core
+        m = core.metrics
+        stuck = int(np.count_nonzero(core.present[b] & ~core.live[b]))
+        crashed = int(np.count_nonzero(core.crashed[b]))
+        left = [f"t = {float(core.time_s[b]):.1f} s", f"alive {int(m.n_alive[b])}"]
+        extra = [f"{k} {v}" for k, v in (("stuck", stuck), ("crashed", crashed)) if v]
+        if extra:
+            left.append(", ".join(extra))
+        left.append(f"max gap {float(m.max_gap_rad[b]):.2f} rad")
+        margin = getattr(m, "fault_margin", None)
+        right = [
+            "SAFE" if m.safe[b] else "UNSAFE",
+            "GOAL" if m.goal[b] else "not in goal",
+            f"fault margin {'-' if margin is None else _fmt_margin(np.asarray(margin)[b])}",
+        ]
+        return left, right
+
+    def draw(self, b: int = 0) -> NDArray[np.uint8] | None:
+        """Draw environment b: a fresh (H, W, 3) uint8 array in ``"rgb_array"`` mode, None in ``"human"`` mode."""
+        self._check_env(b)
+        pg = self._pg
+        surf = self._surface
+        surf.blit(self._background, (0, 0))
+        self._draw_gaps(surf, b)
+        self._draw_robots(surf, b)
+        self._draw_text(surf, b)
+        if self.mode == "rgb_array":
+            view = pg.surfarray.pixels3d(surf)  # (W, H, 3), locks the surface until released
+            frame = np.transpose(view, (1, 0, 2)).copy()
+            del view
+            return frame
+        self._show(surf)
+        return None
+
+    def close(self) -> None:
+        """Close the window (human mode); the renderer can draw again afterwards (a new window opens)."""
+        if self._window is not None:
+            self._pg.display.quit()
+            self._window = None
+            self._clock = None
+
+    # ------------------------------------------------------------------ drawing
+    def _check_env(self, b: int) -> None:
+        if not (isinstance(b, (int, np.integer)) and 0 <= b < self.core.B):
+            raise IndexError(f"environment index must be an integer in [0, {self.core.B}), got {b!r}")
+
+    def _circle_points(self, radius_px: float, a0: float, a1: float) -> NDArray[np.float64]:
+        k = max(2, math.ceil((a1 - a0) / ARC_STEP_RAD) + 1)
+        t = np.linspace(a0, a1, k)
+        c = self.to_pixels(self._gc)
+        return np.stack([c[0] + radius_px * np.cos(t), c[1] - radius_px * np.sin(t)], axis=1)
+
+    def _new_surface(self) -> Any:
+        # 24-bit with bytes in R, G, B order: the (W, H, 3) pixel view transposes to a C-ordered (H, W, 3) array,
+        # so a frame costs one memcpy.
+        return self._pg.Surface(self.size, 0, 24, (0xFF, 0xFF00, 0xFF0000, 0))
+
+    def _draw_background(self) -> Any:
+        pg = self._pg
+        surf = self._new_surface()
+        surf.fill(BACKGROUND_RGB)
+        body = self._body
+        gc_px = self.to_pixels(self._gc)
+        if body.is_circle:
+            outline = self._circle_points(self._shadow_px, 0.0, TWO_PI)[:-1]
+        else:
+            outline = self.to_pixels(body.vertices)
+        pg.draw.polygon(surf, BODY_RGB, outline.tolist())
+        pg.draw.lines(surf, BODY_EDGE_RGB, True, outline.tolist(), 2)
+        # The shadow circle, dashed: 72 dashes with gaps of equal length.
+        dash = np.linspace(0.0, TWO_PI, 145)
+        c = gc_px
+        for a0, a1 in zip(dash[0:-1:2], dash[1::2]):
+            p0 = (c[0] + self._shadow_px * math.cos(a0), c[1] - self._shadow_px * math.sin(a0))
+            p1 = (c[0] + self._shadow_px * math.cos(a1), c[1] - self._shadow_px * math.sin(a1))
+            pg.draw.line(surf, SHADOW_RGB, p0, p1, 1)
+        arm = max(4, round(min(self.size) / 80))
+        x, y = round(c[0]), round(c[1])
+        pg.draw.line(surf, GC_RGB, (x - arm, y), (x + arm, y), 2)
+        pg.draw.line(surf, GC_RGB, (x, y - arm), (x, y + arm), 2)
+        self._draw_legend(surf)
+        return surf
+
+    def _draw_legend(self, surf: Any) -> None:
+        pg = self._pg
+        w, h = self.size
+        pad = 6
+        lh = self._line_px + 3
+        r = max(3, round(lh / 3))
+        labels = ["live", "stuck", "crashed", "joined"]
+        y0 = h - pad - lh * len(labels)
+        for k, label in enumerate(labels):
+            cx, cy = pad + r + 2, y0 + k * lh + lh // 2
+            if label == "live":
+                self._robot(surf, cx, cy, r, LIVE_RGB, LIVE_EDGE_RGB)
+            elif label == "stuck":
+                self._square(surf, cx, cy, r, STUCK_RGB, STUCK_EDGE_RGB)
+            elif label == "crashed":
+                self._cross(surf, cx, cy, r)
+            else:
+                self._robot(surf, cx, cy, r, LIVE_RGB, LIVE_EDGE_RGB)
+                pg.draw.circle(surf, JOINED_RGB, (cx, cy), r + 3, 2)
+            text = self._font.render(label, True, TEXT_RGB)
+            surf.blit(text, (cx + r + 8, cy - text.get_height() // 2))
+        theta = self.core.config.theta_rad
+        gaps = [
+            ("gap <= 2pi/n + delta", GAP_GOAL_RGB),
+            (f"gap <= theta ({theta:.2f} rad)", GAP_SAFE_RGB),
+            ("gap > theta", GAP_UNSAFE_RGB),
+        ]
+        y0 = h - pad - lh * len(gaps)
+        for k, (label, rgb) in enumerate(gaps):
+            text = self._font.render(label, True, TEXT_RGB)
+            cy = y0 + k * lh + lh // 2
+            tx = w - pad - text.get_width()
+            surf.blit(text, (tx, cy - text.get_height() // 2))
+            pg.draw.rect(surf, rgb, (tx - 22, cy - GAP_BAND_PX // 2, 16, GAP_BAND_PX))
+
+    def _robot(self, surf: Any, x: float, y: float, r: int, fill: tuple, edge: tuple) -> None:
+        self._pg.draw.circle(surf, fill, (x, y), r)
+        self._pg.draw.circle(surf, edge, (x, y), r, 1)
+
+    def _square(self, surf: Any, x: float, y: float, r: int, fill: tuple, edge: tuple) -> None:
+        rect = (round(x) - r, round(y) - r, 2 * r + 1, 2 * r + 1)
+        self._pg.draw.rect(surf, fill, rect)
+        self._pg.draw.rect(surf, edge, rect, 1)
+
+    def _cross(self, surf: Any, x: float, y: float, r: int) -> None:
+        x, y = round(x), round(y)
+        self._pg.draw.line(surf, CRASHED_RGB, (x - r, y - r), (x + r, y + r), 3)
+        self._pg.draw.line(surf, CRASHED_RGB, (x - r, y + r), (x + r, y - r), 3)
+
+    def _draw_gaps(self, surf: Any, b: int) -> None:
+        core = self.core
+        live = np.flatnonzero(core.live[b])
+        n = live.size
+        if n == 0:
+            return
+        cfg = core.config
+        ang = core.angle_rad[b]
+        a0 = ang[live]
+        nxt = core.lnxt[b, live]
+        gap = np.where(nxt == live, TWO_PI, np.mod(ang[nxt] - a0, TWO_PI))
+        # All bands in one vectorised pass: gap k gets m[k] points along its arc, outer edge then inner edge back.
+        m = np.maximum(2, np.ceil(gap / ARC_STEP_RAD).astype(np.int64) + 1)
+        first = np.cumsum(m) - m
+        local = np.arange(int(m.sum())) - np.repeat(first, m)
+        t = np.repeat(a0, m) + np.repeat(gap / (m - 1), m) * local
+        cs, sn = np.cos(t), np.sin(t)
+        cx, cy = self.to_pixels(self._gc)
+        r_in = self._shadow_px - GAP_BAND_PX / 2.0
+        r_out = self._shadow_px + GAP_BAND_PX / 2.0
+        outer = np.stack([cx + r_out * cs, cy - r_out * sn], axis=1)
+        inner = np.stack([cx + r_in * cs, cy - r_in * sn], axis=1)
+        goal_bound = TWO_PI / n + cfg.delta_rad + EPS_RAD
+        safe_bound = cfg.theta_rad + EPS_RAD
+        draw = self._pg.draw
+        for k in range(n):
+            g = gap[k]
+            rgb = GAP_UNSAFE_RGB if g > safe_bound else (GAP_GOAL_RGB if g <= goal_bound else GAP_SAFE_RGB)
+            sl = slice(first[k], first[k] + m[k])
+            draw.polygon(surf, rgb, outer[sl].tolist() + inner[sl][::-1].tolist())
+        # Shadow robots: a tick across the band at each live robot's angle, and a ray from the robot to it.
+        pos = self.to_pixels(self._body.robot_position_m(a0)).tolist()
+        u = np.stack([np.cos(a0), -np.sin(a0)], axis=1)
+        c = np.array([cx, cy])
+        tick0 = (c + (r_in - 3) * u).tolist()
+        tick1 = (c + (r_out + 3) * u).tolist()
+        mid = (c + self._shadow_px * u).tolist()
+        for k in range(n):
+            draw.line(surf, RAY_RGB, pos[k], mid[k], 1)
+            draw.line(surf, GC_RGB, tick0[k], tick1[k], 2)
+
+    def _draw_robots(self, surf: Any, b: int) -> None:
+        core = self.core
+        shown = core.present[b] | core.crashed[b]
+        idx = np.flatnonzero(shown)
+        if idx.size == 0:
+            return
+        pos = self.to_pixels(self._body.robot_position_m(core.angle_rad[b, idx]))
+        r = self._robot_px
+        for (x, y), i in zip(pos, idx):
+            if core.live[b, i]:
+                self._robot(surf, x, y, r, LIVE_RGB, LIVE_EDGE_RGB)
+                if core.joined[b, i]:
+                    self._pg.draw.circle(surf, JOINED_RGB, (x, y), r + 3, 2)
+            elif core.present[b, i]:
+                self._square(surf, x, y, r, STUCK_RGB, STUCK_EDGE_RGB)
+            else:
+                self._cross(surf, x, y, r)
+
+    def _draw_text(self, surf: Any, b: int) -> None:
+        left, right = self.overlay_lines(b)
+        pad = 6
+        lh = self._line_px + 3
+        for k, line in enumerate(left):
+            surf.blit(self._font.render(line, True, TEXT_RGB), (pad, pad + k * lh))
+        w = self.size[0]
+        for k, line in enumerate(right):
+            if k == 0:
+                text = self._font_bold.render(line, True, GAP_GOAL_RGB if line == "SAFE" else GAP_UNSAFE_RGB)
+            else:
+                text = self._font.render(line, True, TEXT_RGB)
+            surf.blit(text, (w - pad - text.get_width(), pad + k * lh))
+
+    def _show(self, surf: Any) -> None:
+        pg = self._pg
+        # Another renderer closing its window quits the display module; open a new window then.
+        if self._window is None or not pg.display.get_init() or pg.display.get_surface() is None:
+            pg.display.init()
+            self._window = pg.display.set_mode(self.size)
+            pg.display.set_caption("swarm_env")
+            self._clock = pg.time.Clock()
+        self._window.blit(surf, (0, 0))
+        pg.event.pump()  # keeps the window responsive; events are left to the caller
+        pg.display.flip()
+        self._clock.tick(self.fps)
+
+
+def _main(argv: list[str] | None = None) -> None:
+    """Write the docs' example frame: 12 robots on a square after 50 random steps (seed 0)."""
+    import argparse
+
+    import swarm_env
+
+    parser = argparse.ArgumentParser(description=_main.__doc__)
+    parser.add_argument("path", nargs="?", default="docs/frame.png")
+    parser.add_argument("--steps", type=int, default=50)
+    args = parser.parse_args(argv)
+    env = swarm_env.parallel_env(n_robots=12, body="square", render_mode="rgb_array")
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(args.steps):
+        env.step({a: rng.uniform(-1.0, 1.0, 1) for a in env.agents})
+    frame = env.render()
+    env.close()
+    pg = _import_pygame()
+    pg.image.save(pg.surfarray.make_surface(np.transpose(frame, (1, 0, 2))), args.path)
+    print(f"wrote {args.path} ({frame.shape[1]} x {frame.shape[0]})")
+
+
+if __name__ == "__main__":
+    _main()
