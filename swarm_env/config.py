@@ -62,6 +62,10 @@ class EnvConfig:
     """A robot commanded to stop plans again on the next tick (Alg. 2: "else Wait(lambda)"); a moving robot waits
     its period (Wait(Delta_t)). False means every robot waits its full period."""
 
+    backend: str = "kinematic"
+    """``kinematic``: the batched numpy/numba kernel; ``pymunk``: two-wheeled robots with real contacts
+    (``swarm_env.physics``, the ``physics`` extra). Observations, actions, faults and metrics are the same."""
+
     theta_rad: float = math.pi
     """theta of the safe state S(theta): every window of this angle holds a live robot; in (0, pi]."""
     delta_rad: float = 0.2

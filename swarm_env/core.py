@@ -46,9 +46,12 @@ RESET_OPTIONS = ("angles", "phases", "periods")
 @numba.njit(cache=True, error_model="numpy")
 def step_kernel(
     angle, live, present, cmd, speed, period, countdown, nxt, prv, command, replan_stopped, max_dv,
-    dt, min_sep, circle, v_angle, v_normal, v_h, omega, distance, reversals, last_dir,
+    dt, min_sep, circle, v_angle, v_normal, v_h, omega, distance, reversals, last_dir, move,
 ):
-    """Advance every environment by one tick in place (see the module docstring). ``max_dv`` < 0: instant."""
+    """Advance every environment by one tick in place (see the module docstring). ``max_dv`` < 0: instant.
+
+    With ``move`` False only planning and actuation run: ``speed`` holds the speed each robot tries to reach this
+    tick, and a physics backend moves the robots (``swarm_env.physics``)."""
     B, N = angle.shape
     E = v_angle.shape[0]
     dx = np.zeros(N)
@@ -90,6 +93,9 @@ def step_kernel(
                 v = lim
             elif v < -lim:
                 v = -lim
+            if not move:
+                speed[b, i] = v
+                continue
             d = v * dt
             # Free space ahead and behind (half of it towards a live neighbour, which may move too); computed
             # both ways and clipped without branches, since random commands make branches unpredictable.
@@ -105,6 +111,8 @@ def step_kernel(
                 fa = fb = TWO_PI
             d = min(max(d, -fb), fa)
             dx[i] = d
+        if not move:
+            continue
         for i in range(N):
             if not live[b, i]:
                 continue
@@ -411,14 +419,7 @@ class Core:
     def step_commands(self, command_radps: NDArray[np.float64]) -> None:
         """Advance one tick with angular speed commands (B, N) in rad/s, already within [-tau, tau]."""
         cfg = self.config
-        body = self.body
-        step_kernel(
-            self.angle_rad, self.live, self.present, self.cmd_radps, self.speed_radps, self.period_ticks,
-            self.countdown_ticks, self.nxt, self.prv, np.ascontiguousarray(command_radps, dtype=np.float64),
-            cfg.replan_when_stopped, self._max_dv, cfg.tick_s, self.min_sep_rad, body.is_circle,
-            body.path_vertex_angle, body.path_normal_angle, body.path_h_m, cfg.max_speed_mps,
-            self.distance_rad, self.reversals, self._last_dir,
-        )
+        self._advance(np.ascontiguousarray(command_radps, dtype=np.float64))
         self.tick += 1
         if cfg.message_loss_prob > 0:
             _faults.message_kernel(self._keys, self.tick, cfg.message_loss_prob, self.speed_radps, self.msg_speed_radps)
@@ -430,6 +431,17 @@ class Core:
                 self._apply_events(int(b))
         self.metrics.update(self, self._all)
         self.episode.update(self)
+
+    def _advance(self, command_radps: NDArray[np.float64], move: bool = True) -> None:
+        """Planning, actuation and (with ``move``) kinematic motion of one tick; backends override the motion."""
+        cfg = self.config
+        body = self.body
+        step_kernel(
+            self.angle_rad, self.live, self.present, self.cmd_radps, self.speed_radps, self.period_ticks,
+            self.countdown_ticks, self.nxt, self.prv, command_radps, cfg.replan_when_stopped, self._max_dv,
+            cfg.tick_s, self.min_sep_rad, body.is_circle, body.path_vertex_angle, body.path_normal_angle,
+            body.path_h_m, cfg.max_speed_mps, self.distance_rad, self.reversals, self._last_dir, move,
+        )
 
     # ------------------------------------------------------------------ faults
     def _event_tick(self, b: int) -> int:
@@ -601,3 +613,13 @@ class Core:
             axis=2,
         )
         return s.reshape(self.B, 4 * self.N).astype(np.float32)
+
+
+def make_core(config: EnvConfig | Mapping[str, Any] | None = None, batch_size: int = 1, **overrides: Any) -> Core:
+    """The core for ``config.backend``: the kinematic ``Core`` or the pymunk backend (imported only then)."""
+    cfg = as_config(config, **overrides)
+    if cfg.backend == "pymunk":
+        from swarm_env.physics import PymunkCore
+
+        return PymunkCore(cfg, batch_size)
+    return Core(cfg, batch_size)

@@ -29,7 +29,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec
 
 from swarm_env.config import EnvConfig, as_config
-from swarm_env.core import RESET_OPTIONS, Core
+from swarm_env.core import RESET_OPTIONS, Core, make_core
 
 ENV_ID = "swarm_env/StructureForming-v0"
 TWO_PI = 2.0 * math.pi
@@ -126,7 +126,7 @@ class StructureFormingEnv(ParallelEnv):
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.config = as_config(config, **overrides)
         self.render_mode = render_mode
-        self.core = Core(self.config, batch_size=1)
+        self.core = make_core(self.config, batch_size=1)
         self._default_seed = seed
         self._seeded = False
         self.possible_agents = [f"robot_{i}" for i in range(self.config.n_slots)]
