@@ -173,6 +173,30 @@ def relink_kernel(angle, present, live, env_mask, nxt, prv, lnxt):
             lnxt[b, llast] = lfirst
 
 
+@numba.njit(cache=True)
+def reward_kernel(angle, live, lnxt, var_rel, safe, goal, n_alive, w_var, w_unsafe, w_goal, w_local, out):
+    """Fill ``out`` (B, N) with each live robot's reward (formula in ``Core.rewards``)."""
+    B, N = angle.shape
+    ahead = np.zeros(N)
+    behind = np.zeros(N)
+    for b in range(B):
+        n = max(n_alive[b], 1)
+        ideal = TWO_PI / n
+        team = -w_var * var_rel[b] + w_goal * goal[b] - w_unsafe * (not safe[b])
+        for i in range(N):
+            if live[b, i]:
+                j = lnxt[b, i]
+                g = TWO_PI if j == i else angle[b, j] - angle[b, i]
+                if g < 0.0:
+                    g += TWO_PI
+                ahead[i] = g
+                behind[j] = g
+        for i in range(N):
+            if live[b, i]:
+                x = (ahead[i] - behind[i]) / ideal
+                out[b, i] = team - w_local * x * x
+
+
 class Core:
     """State and dynamics of B environments of one config.
 
@@ -516,14 +540,16 @@ class Core:
                 kicked.append(int(i))
         return kicked
 
-    def lower_bound_s(self) -> NDArray[np.float64]:
-        """(B,) the least time any controller needs from this episode's start to the goal (computed once, lazily).
+    def lower_bound_s(self, env_ids: Sequence[int] | None = None) -> NDArray[np.float64]:
+        """(B,) the least time any controller needs from this episode's start to the goal (computed once, lazily,
+        for the envs in ``env_ids``, all by default; the others may still be NaN).
 
         Exact on the circle; a valid lower bound on polygons (``swarm_env.lower_bound``).
         """
         ep = self.episode
-        for b in np.flatnonzero(np.isnan(ep.lower_bound_s)):
-            ep.lower_bound_s[b] = self.lower_bound_of(ep.start_angles_rad[b][ep.start_live[b]])
+        for b in range(self.B) if env_ids is None else env_ids:
+            if math.isnan(ep.lower_bound_s[b]):
+                ep.lower_bound_s[b] = self.lower_bound_of(ep.start_angles_rad[b][ep.start_live[b]])
         return ep.lower_bound_s
 
     def lower_bound_of(self, angles_rad: NDArray[np.float64]) -> float:
@@ -579,27 +605,12 @@ class Core:
         """
         cfg = self.config
         m = self.metrics
-        team = (
-            -cfg.reward_var * m.gap_var_rel
-            - cfg.reward_unsafe * (~m.safe)
-            + cfg.reward_goal * m.goal
+        out = np.zeros((self.B, self.N), dtype=np.float32)
+        reward_kernel(
+            self.angle_rad, self.live, self.lnxt, m.gap_var_rel, m.safe, m.goal, m.n_alive, cfg.reward_var,
+            cfg.reward_unsafe, cfg.reward_goal, cfg.reward_local, out,
         )
-        ideal = TWO_PI / np.maximum(m.n_alive, 1)
-        ahead = self.live_gap_ahead_rad()
-        behind = np.zeros_like(ahead)
-        rows, cols = np.nonzero(self.live)
-        behind[rows, self.lnxt[rows, cols]] = ahead[rows, cols]
-        local = -cfg.reward_local * ((ahead - behind) / ideal[:, None]) ** 2
-        r = np.where(self.live, team[:, None] + local, 0.0)
-        return r.astype(np.float32)
-
-    def live_gap_ahead_rad(self) -> NDArray[np.float64]:
-        """(B, N) the gap from each live robot to the next live one (0 for others; the full turn when alone)."""
-        j = np.where(self.live, self.lnxt, 0)
-        nxt_angle = np.take_along_axis(self.angle_rad, j, axis=1)
-        g = np.mod(nxt_angle - self.angle_rad, TWO_PI)
-        g = np.where(j == np.arange(self.N), TWO_PI, g)
-        return np.where(self.live, g, 0.0)
+        return out
 
     def state(self) -> NDArray[np.float32]:
         """(B, 4N) float32 global state for centralised critics: per slot cos, sin of the angle, live, speed/tau."""

@@ -34,7 +34,9 @@ EPS_RAD = 1e-9
 
 
 @numba.njit(cache=True, error_model="numpy")
-def gap_stats_kernel(angle, live, lnxt, env_mask, theta, max_gap, min_gap, gap_var, gap_var_rel, n_alive, margin):
+def gap_stats_kernel(
+    angle, live, lnxt, env_mask, theta, delta, max_gap, min_gap, gap_var, gap_var_rel, n_alive, margin, safe, goal
+):
     """Gap statistics and fault margin of every env in ``env_mask`` (one walk around the live ring, then a sliding
     window: the margin is min over starts of the most consecutive gaps that fit in theta, minus 1).
     Written as one function: numba calls that pass array views cost more than the work here."""
@@ -57,6 +59,8 @@ def gap_stats_kernel(angle, live, lnxt, env_mask, theta, max_gap, min_gap, gap_v
             gap_var[b] = 0.0
             gap_var_rel[b] = 0.0
             margin[b] = -1
+            safe[b] = False
+            goal[b] = False
             continue
         ideal = TWO_PI / n
         mx = 0.0
@@ -83,7 +87,9 @@ def gap_stats_kernel(angle, live, lnxt, env_mask, theta, max_gap, min_gap, gap_v
         min_gap[b] = mn
         gap_var[b] = sq
         gap_var_rel[b] = sq / (ideal * ideal * n)
-        if n < 2 or mx > theta + EPS_RAD:
+        safe[b] = n >= 2 and mx <= theta + EPS_RAD
+        goal[b] = mx <= ideal + delta + EPS_RAD
+        if not safe[b]:
             margin[b] = -1
             continue
         # Keep `best` = the smallest fit so far and slide a window of that many gaps; shrink it where it does
@@ -132,14 +138,31 @@ class TickMetrics:
         """Recompute the metrics of the environments in ``env_mask`` from the core's state."""
         cfg = core.config
         gap_stats_kernel(
-            core.angle_rad, core.live, core.lnxt, env_mask, cfg.theta_rad, self.max_gap_rad, self.min_gap_rad,
-            self.gap_var, self.gap_var_rel, self.n_alive, self.fault_margin,
+            core.angle_rad, core.live, core.lnxt, env_mask, cfg.theta_rad, cfg.delta_rad, self.max_gap_rad,
+            self.min_gap_rad, self.gap_var, self.gap_var_rel, self.n_alive, self.fault_margin, self.safe, self.goal,
         )
-        n = np.maximum(self.n_alive, 1)
-        np.copyto(self.safe, (self.max_gap_rad <= cfg.theta_rad + EPS_RAD) & (self.n_alive >= 2), where=env_mask)
-        goal = (self.max_gap_rad <= TWO_PI / n + cfg.delta_rad + EPS_RAD) & (self.n_alive >= 1)
-        np.copyto(self.goal, goal, where=env_mask)
 
+
+
+@numba.njit(cache=True)
+def episode_kernel(safe, goal, margin, t, ticks_safe, ticks_goal, time_to_goal, goal_since, min_margin, recovering):
+    """Advance the episode statistics by one tick; True if some env in recovery has just reached the goal."""
+    any_done = False
+    for b in range(safe.shape[0]):
+        ticks_safe[b] += safe[b]
+        ticks_goal[b] += goal[b]
+        if goal[b]:
+            if math.isnan(time_to_goal[b]):
+                time_to_goal[b] = t[b]
+            if math.isnan(goal_since[b]):
+                goal_since[b] = t[b]
+            if recovering[b]:
+                any_done = True
+        else:
+            goal_since[b] = math.nan
+        if margin[b] < min_margin[b]:
+            min_margin[b] = margin[b]
+    return any_done
 
 
 @dataclass
@@ -206,17 +229,12 @@ class EpisodeStats:
     def update(self, core: Core) -> None:
         m = core.metrics
         t = core.time_s
-        self.ticks_safe += m.safe
-        self.ticks_goal += m.goal
-        first = m.goal & np.isnan(self.time_to_goal_s)
-        self.time_to_goal_s[first] = t[first]
-        entering = m.goal & np.isnan(self.goal_since_s)
-        self.goal_since_s[entering] = t[entering]
-        self.goal_since_s[~m.goal] = np.nan
-        np.minimum(self.min_fault_margin, m.fault_margin, out=self.min_fault_margin)
-        done = self.recovering & m.goal
-        if done.any():
-            for b in np.flatnonzero(done):
+        any_done = episode_kernel(
+            m.safe, m.goal, m.fault_margin, t, self.ticks_safe, self.ticks_goal, self.time_to_goal_s,
+            self.goal_since_s, self.min_fault_margin, self.recovering,
+        )
+        if any_done:
+            for b in np.flatnonzero(self.recovering & m.goal):
                 unsafe_now = int(core.tick[b] - self.ticks_safe[b])
                 for ev in self.events[b]:
                     if ev["recovery_time_s"] is None:

@@ -113,21 +113,29 @@ def _gap(angle_b: np.ndarray, i: int, j: int) -> float:
     return g
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def observe_kernel(angle, present, live, speed, msg_speed, countdown, nxt, prv, k, inv_tau, gap_noise, privileged, out):
     """Fill ``out`` (B, N, dim) float32 with every present, live robot's observation (zeros elsewhere).
 
     ``gap_noise`` is (B, N, 2k + 2) radians added to each robot's measurements of the gaps it sees (pass a
-    (0, 0, 0) array for none); noisy gaps are clipped to [0, 2*pi].
+    (0, 0, 0) array for none); noisy gaps are clipped to [0, 2*pi]. Indexes ``out`` element by element: taking
+    row views inside a numba loop costs more than filling them.
     """
     B, N = angle.shape
+    D = out.shape[2]
     ring = np.empty(2 * k + 3, dtype=np.int64)
     noisy = gap_noise.shape[0] > 0
+    inv_scale = 1.0 / GAP_SCALE_RAD
     for b in range(B):
+        count = 0
+        if privileged:
+            for j in range(N):
+                if present[b, j]:
+                    count += 1
         for i in range(N):
-            row = out[b, i]
-            row[:] = 0.0
             if not live[b, i]:
+                for m in range(D):
+                    out[b, i, m] = 0.0
                 continue
             # ring[k + 1 + m] = r_m for m = -k-1 .. k+1
             ring[k + 1] = i
@@ -135,34 +143,36 @@ def observe_kernel(angle, present, live, speed, msg_speed, countdown, nxt, prv, 
                 ring[k + 1 + m] = nxt[b, ring[k + m]]
                 ring[k + 1 - m] = prv[b, ring[k + 2 - m]]
             for m in range(2 * k + 2):
-                g = _gap(angle[b], ring[m], ring[m + 1])
+                p, q = ring[m], ring[m + 1]
+                if p == q:
+                    g = TWO_PI
+                else:
+                    g = angle[b, q] - angle[b, p]
+                    if g < 0.0:
+                        g += TWO_PI
                 if noisy:
                     g = min(max(g + gap_noise[b, i, m], 0.0), TWO_PI)
-                row[m] = g / GAP_SCALE_RAD
+                out[b, i, m] = g * inv_scale
             s = 2 * k + 2
             for m in range(2 * k + 1):
                 j = ring[m + 1]
-                row[s + m] = (msg_speed[b, j] if j != i else speed[b, i]) * inv_tau
+                out[b, i, s + m] = (msg_speed[b, j] if j != i else speed[b, i]) * inv_tau
             s = 4 * k + 3
             c = 0
             for m in range(2 * k + 1):
                 if m == k:
                     continue
-                row[s + c] = 1.0 if live[b, ring[m + 1]] else 0.0
+                out[b, i, s + c] = 1.0 if live[b, ring[m + 1]] else 0.0
                 c += 1
-            row[6 * k + 3] = 1.0 if countdown[b, i] == 0 else 0.0
+            out[b, i, 6 * k + 3] = 1.0 if countdown[b, i] == 0 else 0.0
             if privileged:
                 base = 6 * k + 4
-                j = i
                 for m in range(N):
-                    row[base + m] = -1.0
-                    row[base + N + m] = 0.0
-                count = 0
-                for b2 in range(N):
-                    if present[b, b2]:
-                        count += 1
+                    out[b, i, base + m] = -1.0
+                    out[b, i, base + N + m] = 0.0
+                j = i
                 for m in range(count):
                     nj = nxt[b, j]
-                    row[base + m] = _gap(angle[b], j, nj) / GAP_SCALE_RAD
-                    row[base + N + m] = (msg_speed[b, j] if j != i else speed[b, i]) * inv_tau
+                    out[b, i, base + m] = _gap(angle[b], j, nj) * inv_scale
+                    out[b, i, base + N + m] = (msg_speed[b, j] if j != i else speed[b, i]) * inv_tau
                     j = nj

@@ -82,3 +82,6 @@ def make_policy(name: str, config: EnvConfig, **kwargs: Any) -> Policy:
 
 register_policy("hold", "baselines.simple:HoldPolicy", summary="never moves (the do-nothing floor)")
 register_policy("random", "baselines.simple:RandomPolicy", summary="uniformly random actions every tick")
+register_policy("alg1", "baselines.paper:Alg1Policy", summary="paper's Algorithm 1 (needs privileged_obs)")
+register_policy("alg2", "baselines.paper:Alg2Policy", summary="paper's Algorithm 2: +/-tau if a gap wins by > psi")
+register_policy("midpoint", "baselines.paper:MidpointPolicy", summary="naive move to the neighbours' midpoint")

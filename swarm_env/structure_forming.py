@@ -210,6 +210,10 @@ class StructureFormingEnv(ParallelEnv):
         return obs, rewards, terminations, truncations, infos
 
     def _one_action(self, agent: str, act: Any) -> float | int:
+        if type(act) is np.ndarray and act.shape == (1,) and act.dtype.kind == "f":  # the common case, fast
+            v = float(act[0])
+            if math.isfinite(v) and self.config.action_type == "continuous":
+                return v
         if self.config.action_type == "continuous":
             arr = np.asarray(act, dtype=np.float64)
             if arr.size != 1 or arr.ndim > 1:
@@ -273,7 +277,7 @@ def episode_metrics(core: Core, b: int) -> dict[str, Any]:
         return None if math.isnan(x) else float(x)
 
     return {
-        "time_s": float(core.time_s[b]),
+        "time_s": float(core.tick[b] * core.config.tick_s),
         "max_gap_rad": float(m.max_gap_rad[b]),
         "min_gap_rad": float(m.min_gap_rad[b]),
         "gap_var": float(m.gap_var[b]),
@@ -283,7 +287,7 @@ def episode_metrics(core: Core, b: int) -> dict[str, Any]:
         "fault_margin": int(m.fault_margin[b]),
         "time_to_goal_s": opt(ep.time_to_goal_s[b]),
         "settle_time_s": opt(ep.goal_since_s[b]),
-        "lower_bound_s": opt(core.lower_bound_s()[b]),
+        "lower_bound_s": opt(core.lower_bound_s([b])[b]),
         "events": ep.event_records(core, b),
     }
 
