@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/swarm-env demo
+	$(BIN)/swarm-env leaderboard --suite quick
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2

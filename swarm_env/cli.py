@@ -1,19 +1,35 @@
 """The ``swarm-env`` command (also ``python -m swarm_env``).
 
-Sub-commands: ``demo`` runs one short episode through the PettingZoo API and prints its metrics;
-``policies`` lists the registered policies. Bad arguments exit with code 2 and a one-line reason.
+=================  ==========================================================================================
+``leaderboard``    every registered policy on a suite: LEADERBOARD.md, leaderboard.json, plots, README table
+``eval``           one policy (a name or a checkpoint) on one scenario, with overrides; prints the summary
+``render``         an animation (GIF) or a frame (PNG) of one episode
+``scenarios``      the registered scenarios, one line each
+``policies``       the registered policies, one line each
+``train``          shared-parameter PPO (``train.ppo``; the ``train`` extra)
+``bench``          the side-by-side speed benchmarks (``benchmarks/``, from a source checkout)
+``demo``           one short episode through the PettingZoo API, its metrics printed
+=================  ==========================================================================================
+
+Bad arguments, unknown names and checkpoints that do not fit the env exit with code 2 and a one-line reason.
 """
 
 from __future__ import annotations
 
 import argparse
+import io
+import math
+import subprocess
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 import swarm_env
 from swarm_env.config import EnvConfig
+from swarm_env.io import atomic_write_bytes
 
 
 class _Parser(argparse.ArgumentParser):
@@ -21,36 +37,154 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def _demo(args: argparse.Namespace) -> int:
-    cfg = EnvConfig(n_robots=args.n_robots, body=args.body, episode_s=args.episode_seconds)
-    policy = swarm_env.make_policy(args.policy, cfg)
-    env = swarm_env.parallel_env(cfg, seed=args.seed)
-    obs, infos = env.reset(seed=args.seed)
-    print(
-        f"swarm_env demo: {args.policy} on {cfg.n_robots} robots around a {env.core.body.name} "
-        f"(rad {env.core.body.rad_m:g} m, tau {cfg.tau_radps:.3g} rad/s, theta {cfg.theta_rad:.3g} rad, "
-        f"delta {cfg.delta_rad:.3g} rad), seed {args.seed}"
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {v}")
+    return v
+
+
+def parse_faults(text: str) -> dict[str, float]:
+    """``crash:0.05,join:0.02`` -> {"crash_rate_hz": 0.05, "join_rate_hz": 0.02}; ``none`` -> every rate 0."""
+    kinds = ("crash", "stuck", "join", "corrupt")
+    if text.strip().lower() == "none":
+        return {f"{k}_rate_hz": 0.0 for k in kinds}
+    out = {}
+    for part in text.split(","):
+        kind, sep, rate = part.partition(":")
+        kind = kind.strip()
+        if not sep or kind not in kinds:
+            raise ValueError(f"--faults takes KIND:RATE_HZ pairs like crash:0.05,join:0.02 (kinds: {', '.join(kinds)})")
+        try:
+            out[f"{kind}_rate_hz"] = float(rate)
+        except ValueError:
+            raise ValueError(f"--faults: the rate of {kind!r} must be a number of events per second") from None
+    return out
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    o: dict[str, Any] = {}
+    if args.n_robots is not None:
+        o["n_robots"] = args.n_robots
+    if args.body is not None:
+        o["body"] = args.body
+    if args.theta is not None:
+        o["theta_rad"] = args.theta
+    if args.delta is not None:
+        o["delta_rad"] = args.delta
+    if args.episode_seconds is not None:
+        o["episode_s"] = args.episode_seconds
+    if args.faults is not None:
+        o.update(parse_faults(args.faults))
+    return o
+
+
+def _add_overrides(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("scenario overrides (applied to every variant)")
+    g.add_argument("--n-robots", type=_positive_int, help="number of robots")
+    g.add_argument("--body", help="body preset: circle, triangle, square, rectangle, ngon, random")
+    g.add_argument("--faults", help="Poisson rates, e.g. crash:0.05,join:0.02 (events per second), or none")
+    g.add_argument("--theta", type=float, help="safe-state angle theta, radians, in (0, pi]")
+    g.add_argument("--delta", type=float, help="goal tolerance delta, radians, >= 0")
+    g.add_argument("--episode-seconds", type=float, help="episode length, seconds of simulated time")
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from swarm_env.evaluation.harness import evaluate
+    from swarm_env.evaluation.scenarios import get_scenario
+    from swarm_env.evaluation.stats import summarize
+    from swarm_env.io import atomic_write_json
+
+    scenario = get_scenario(args.scenario)
+    records = evaluate(
+        args.policy, scenario, episodes=args.episodes, seed=args.seed, workers=args.workers, engine=args.engine,
+        overrides=_overrides(args), progress=not args.quiet,
     )
-    print(f"{'time_s':>7} {'max_gap_rad':>11} {'min_gap_rad':>11} {'gap_var':>8} {'safe':>5} {'goal':>5} {'return':>8}")
-    every = max(1, round(args.print_every / cfg.tick_s))
-    total, step, first_goal = 0.0, 0, None
-    while env.agents:
-        names = list(env.agents)
-        act, _ = policy.predict(np.stack([obs[a] for a in names]))
-        obs, rewards, _, _, infos = env.step({a: act[i] for i, a in enumerate(names)})
-        total += sum(rewards.values()) / max(len(rewards), 1)
-        step += 1
-        info = next(iter(infos.values()))
-        if first_goal is None and info["goal"]:
-            first_goal = info["time_s"]
-        if step % every == 0 or not env.agents:
-            print(
-                f"{info['time_s']:7.1f} {info['max_gap_rad']:11.4f} {info['min_gap_rad']:11.4f} "
-                f"{info['gap_var']:8.4f} {info['safe']!s:>5} {info['goal']!s:>5} {total:8.2f}"
-            )
-    ideal = 2 * np.pi / cfg.n_robots
-    reached = "never" if first_goal is None else f"at {first_goal:.1f} s"
-    print(f"goal state G(delta) reached {reached}; ideal gap 2*pi/n = {ideal:.4f} rad")
+    summary = summarize(records)
+    for s in summary:
+        med = s["time_to_goal_median_s"]
+        ratio = s["time_over_bound_median"]
+        lo, hi = s["time_to_goal_iqm_ci95_s"]
+        print(
+            f"{s['policy']} on {s['scenario']}: {s['episodes']} episodes, success {s['success_rate']:.0%}, "
+            f"median time to goal {'-' if med is None else f'{med:.1f} s'}, IQM {s['time_to_goal_iqm_s']:.1f} s "
+            f"[95% CI {lo:.1f}, {hi:.1f}], time/bound {'-' if ratio is None else f'{ratio:.2f}'}, "
+            f"safe rate {s['safe_rate_mean']:.1%}, failures {s['failures']}"
+        )
+    result = {"records": records, "summary": summary}
+    if args.json:
+        atomic_write_json(args.json, result)
+    if args.out:
+        name = Path(args.policy).stem if ("/" in args.policy or args.policy.endswith(".zip")) else args.policy
+        atomic_write_json(Path(args.out) / f"{name}__{scenario.id}.json", result)
+    return 0
+
+
+def _leaderboard(args: argparse.Namespace) -> int:
+    from swarm_env.evaluation.leaderboard import run_leaderboard, table_text
+
+    policies = [p.strip() for p in args.policies.split(",")] if args.policies else None
+    result = run_leaderboard(
+        args.suite, args.out, workers=args.workers, engine=args.engine, policies=policies,
+        readme=None if args.no_readme else args.readme, progress=not args.quiet,
+    )
+    print(f"Leaderboard ({args.suite} suite; {len(result['records'])} episodes; written to {args.out}/LEADERBOARD.md)")
+    print(table_text(result["rows"]))
+    for p, why in result["skipped"].items():
+        print(f"skipped {p}: {why}")
+    return 0
+
+
+def _render(args: argparse.Namespace) -> int:
+    from swarm_env.core import make_core
+    from swarm_env.evaluation.harness import episode_seed, policy_config, resolve_policy
+    from swarm_env.evaluation.scenarios import get_scenario
+    from swarm_env.render import Renderer
+
+    out = Path(args.out)
+    if out.suffix.lower() not in (".gif", ".png"):
+        raise ValueError(f"--out must end in .gif (an animation) or .png (one frame), got {args.out!r}")
+    scenario = get_scenario(args.scenario)
+    _, cfg = scenario.configs(**_overrides(args))[0]
+    cfg = policy_config(args.policy, cfg)
+    policy = resolve_policy(args.policy, cfg)
+    core = make_core(cfg, batch_size=1)
+    core.reset(seed=[episode_seed(scenario.seed if args.seed is None else args.seed, 0)])
+    if hasattr(policy, "bind"):
+        policy.bind(core)
+    renderer = Renderer(core, mode="rgb_array", fps=args.fps)
+    every = max(1, round(1.0 / (args.fps * cfg.tick_s)))
+    frames = [renderer.draw(0)]
+    ticks = cfg.max_ticks if args.seconds is None else min(cfg.max_ticks, round(args.seconds / cfg.tick_s))
+    for t in range(1, ticks + 1):
+        act, _ = policy.predict(core.observe().reshape(core.N, -1))
+        core.step(np.asarray(act).reshape(1, core.N))
+        if t % every == 0:
+            frames.append(renderer.draw(0))
+    renderer.close()
+    from PIL import Image
+
+    buf = io.BytesIO()
+    if out.suffix.lower() == ".png":
+        Image.fromarray(frames[-1]).save(buf, format="PNG")
+    else:
+        images = [Image.fromarray(f) for f in frames]
+        images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=1000 / args.fps, loop=0)
+    atomic_write_bytes(out, buf.getvalue())
+    shown = len(frames) if out.suffix.lower() == ".gif" else 1
+    print(f"wrote {out} ({shown} frame(s), {core.time_s[0]:.1f} s simulated)")
+    return 0
+
+
+def _scenarios(args: argparse.Namespace) -> int:
+    from swarm_env.evaluation.scenarios import SCENARIOS, SUITES
+
+    for s in SCENARIOS.values():
+        print(s.summary_line())
+    print(f"quick suite: {', '.join(SUITES['quick'])}; full suite: all of the above")
     return 0
 
 
@@ -60,19 +194,118 @@ def _policies(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train(args: argparse.Namespace) -> int:
+    try:
+        from train.ppo import main as train_main
+    except ImportError as err:
+        raise ValueError(f'training needs the optional extra: pip install "swarm_env[train]" ({err})') from None
+    return int(train_main(args.train_args) or 0)
+
+
+def _bench(args: argparse.Namespace) -> int:
+    root = Path(__file__).resolve().parent.parent / "benchmarks"
+    script = root / f"bench_{args.which}.py"
+    if not script.exists():
+        raise ValueError(f"benchmark {script} not found: run it from a source checkout of swarm_env")
+    return subprocess.call([sys.executable, str(script), *args.bench_args])
+
+
+def _demo(args: argparse.Namespace) -> int:
+    cfg = EnvConfig(n_robots=args.n_robots, body=args.body, episode_s=args.episode_seconds)
+    from swarm_env.evaluation.harness import policy_config
+
+    cfg = policy_config(args.policy, cfg)
+    policy = swarm_env.make_policy(args.policy, cfg)
+    env = swarm_env.parallel_env(cfg, seed=args.seed)
+    obs, infos = env.reset(seed=args.seed)
+    if hasattr(policy, "bind"):
+        policy.bind(env.core)
+    print(
+        f"swarm_env demo: {args.policy} on {cfg.n_robots} robots around a {env.core.body.name} "
+        f"(rad {env.core.body.rad_m:g} m, tau {cfg.tau_radps:.3g} rad/s, theta {cfg.theta_rad:.3g} rad, "
+        f"delta {cfg.delta_rad:.3g} rad), seed {args.seed}"
+    )
+    print(f"{'time_s':>7} {'max_gap_rad':>11} {'min_gap_rad':>11} {'gap_var':>8} {'safe':>5} {'goal':>5} {'margin':>6}")
+    every = max(1, round(args.print_every / cfg.tick_s))
+    step = 0
+    while env.agents:
+        names = list(env.agents)
+        act, _ = policy.predict(np.stack([obs[a] for a in names]))
+        obs, _, _, _, infos = env.step({a: np.atleast_1d(act[i]) for i, a in enumerate(names)})
+        step += 1
+        info = next(iter(infos.values()))
+        if step % every == 0 or not env.agents:
+            print(
+                f"{info['time_s']:7.1f} {info['max_gap_rad']:11.4f} {info['min_gap_rad']:11.4f} "
+                f"{info['gap_var']:8.4f} {info['safe']!s:>5} {info['goal']!s:>5} {info['fault_margin']:6d}"
+            )
+    ttg = info["time_to_goal_s"]
+    print(
+        f"goal state G(delta) reached {'never' if ttg is None else f'at {ttg:.1f} s'}; "
+        f"lower bound {info['lower_bound_s']:.1f} s; ideal gap 2*pi/n = {2 * math.pi / cfg.n_robots:.4f} rad"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="swarm-env", description="The swarm_env benchmark: structure forming around a convex body.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    d = sub.add_parser("demo", help="run one short episode through the PettingZoo API and print its metrics")
-    d.add_argument("--policy", default="random", help="a registered policy name (see `swarm-env policies`)")
-    d.add_argument("--n-robots", type=int, default=10, help="number of robots")
+
+    lb = sub.add_parser("leaderboard", help="every registered policy on a suite; writes and prints the leaderboard")
+    lb.add_argument("--suite", choices=["quick", "full"], default="quick", help="which suite (default quick)")
+    lb.add_argument("--out", default="leaderboard", help="folder for LEADERBOARD.md, leaderboard.json, plots")
+    lb.add_argument("--workers", type=_positive_int, default=1, help="worker processes (local engine)")
+    lb.add_argument("--engine", choices=["local", "ray"], default="local", help="local processes or a Ray cluster")
+    lb.add_argument("--policies", help="comma-separated subset of the registered policies")
+    lb.add_argument("--readme", default="README.md", help="README whose leaderboard block is replaced")
+    lb.add_argument("--no-readme", action="store_true", help="do not touch the README")
+    lb.add_argument("--quiet", action="store_true", help="no progress bar")
+    lb.set_defaults(func=_leaderboard)
+
+    ev = sub.add_parser("eval", help="one policy on one scenario")
+    ev.add_argument("--policy", required=True, help="a registered policy name or a checkpoint file")
+    ev.add_argument("--scenario", required=True, help="a scenario id or name (see `swarm-env scenarios`)")
+    ev.add_argument("--episodes", type=_positive_int, help="episodes per variant (default: the scenario's)")
+    ev.add_argument("--seed", type=int, help="base seed (default: the scenario's)")
+    ev.add_argument("--workers", type=_positive_int, default=1, help="worker processes (local engine)")
+    ev.add_argument("--engine", choices=["local", "ray"], default="local", help="local processes or a Ray cluster")
+    ev.add_argument("--out", help="folder to write POLICY__SCENARIO.json into")
+    ev.add_argument("--json", help="file to write {records, summary} into")
+    ev.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_overrides(ev)
+    ev.set_defaults(func=_eval)
+
+    rd = sub.add_parser("render", help="an animation (.gif) or a frame (.png) of one episode")
+    rd.add_argument("--policy", required=True, help="a registered policy name or a checkpoint file")
+    rd.add_argument("--scenario", required=True, help="a scenario id or name")
+    rd.add_argument("--out", required=True, help="FILE.gif or FILE.png")
+    rd.add_argument("--seed", type=int, help="base seed (default: the scenario's)")
+    rd.add_argument("--fps", type=_positive_int, default=10, help="frames per second of simulated time")
+    rd.add_argument("--seconds", type=float, help="simulated seconds to show (default: the whole episode)")
+    _add_overrides(rd)
+    rd.set_defaults(func=_render)
+
+    sub.add_parser("scenarios", help="list the registered scenarios").set_defaults(func=_scenarios)
+    sub.add_parser("policies", help="list the registered policies").set_defaults(func=_policies)
+
+    tr = sub.add_parser("train", help="shared-parameter PPO (arguments go to train.ppo; see `swarm-env train -h`)",
+                        add_help=False)
+    tr.add_argument("train_args", nargs=argparse.REMAINDER)
+    tr.set_defaults(func=_train)
+
+    be = sub.add_parser("bench", help="the speed benchmarks (from a source checkout)")
+    be.add_argument("which", nargs="?", default="core", help="core (default), physics or train")
+    be.add_argument("bench_args", nargs=argparse.REMAINDER)
+    be.set_defaults(func=_bench)
+
+    d = sub.add_parser("demo", help="one short episode through the PettingZoo API, its metrics printed")
+    d.add_argument("--policy", default="alg2", help="a registered policy name (see `swarm-env policies`)")
+    d.add_argument("--n-robots", type=_positive_int, default=10, help="number of robots")
     d.add_argument("--body", default="circle", help="body preset: circle, triangle, square, rectangle, ngon, random")
     d.add_argument("--episode-seconds", type=float, default=30.0, help="episode length, seconds of simulated time")
     d.add_argument("--seed", type=int, default=0, help="seed of the episode")
     d.add_argument("--print-every", type=float, default=5.0, help="print a row every this many simulated seconds")
     d.set_defaults(func=_demo)
-    q = sub.add_parser("policies", help="list the registered policies")
-    q.set_defaults(func=_policies)
     return p
 
 
@@ -82,7 +315,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return args.func(args)
     except ValueError as err:
-        print(f"swarm-env: error: {err}", file=sys.stderr)
+        print(f"swarm-env: error: {str(err).splitlines()[0]}", file=sys.stderr)
         return 2
 
 

@@ -203,10 +203,13 @@ def goal_targets(
     travel: TravelTime | float,
     min_sep_rad: float = 0.0,
     tol_s: float = 1e-9,
+    delay_s: ArrayLike | None = None,
 ) -> tuple[float, NDArray[np.float64]]:
     """A goal configuration reachable in near-optimal time, for an oracle controller.
 
-    Parameters are those of :func:`lower_bound_s`.
+    Parameters are those of :func:`lower_bound_s`, plus ``delay_s`` (n,), optional: seconds before each robot
+    (in input order) can start moving (e.g. its next planning tick); robot k then has ``T - delay_s[k]`` to
+    travel, and the returned T is the least time counting those delays.
 
     Returns
     -------
@@ -229,6 +232,11 @@ def goal_targets(
     prob = _Problem.build(angles_rad, delta_rad, travel, min_sep_rad, tol_s)
     if prob.already_done():
         return 0.0, prob.theta.copy()
+    if delay_s is not None:
+        d = np.asarray(delay_s, dtype=np.float64)
+        if d.shape != prob.theta.shape or not np.all(np.isfinite(d)) or np.any(d < 0):
+            raise ValueError(f"delay_s must be {prob.theta.size} finite seconds >= 0, one per robot")
+        object.__setattr__(prob, "delay", d[prob.order])
     _lo, hi = prob.bisect()
     q_sorted = prob.targets(hi)
     # Express each target relative to the robot's own input angle (not its value mod
@@ -255,6 +263,7 @@ class _Problem:
     sep: float  # s, radians
     travel: TravelTime
     tol_s: float
+    delay: NDArray[np.float64] | None = None  # (n,) sorted order: seconds before each robot can move
 
     @classmethod
     def build(
@@ -320,8 +329,9 @@ class _Problem:
     def _bounds(self, t_s: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Reachable interval [a_i, b_i] of each robot within ``t_s`` seconds, (n,) each."""
         inv = self.travel.inverse
-        a = np.asarray(inv(self.f_p - t_s), dtype=np.float64)
-        b = np.asarray(inv(self.f_p + t_s), dtype=np.float64)
+        t = t_s if self.delay is None else np.maximum(t_s - self.delay, 0.0)
+        a = np.asarray(inv(self.f_p - t), dtype=np.float64)
+        b = np.asarray(inv(self.f_p + t), dtype=np.float64)
         # Rounding in F^{-1}(F(p)) must not move p outside its own interval.
         return np.minimum(a, self.p), np.maximum(b, self.p)
 
@@ -350,7 +360,7 @@ class _Problem:
     def bisect(self) -> tuple[float, float]:
         """Bracket ``[lo, hi]`` with ``hi - lo <= tol_s``, lo infeasible (or 0), hi feasible."""
         lo = 0.0  # infeasible: the caller checked already_done()
-        hi = self.even_time()
+        hi = self.even_time() + (0.0 if self.delay is None else float(self.delay.max()))
         # The even configuration is feasible at hi in exact arithmetic; rounding in the
         # sweep may reject it by ~1 ulp, so widen until the sweep agrees.
         step = max(hi * 1e-12, self.tol_s)

@@ -37,12 +37,14 @@ class Policy(Protocol):
 
 @dataclass(frozen=True)
 class PolicySpec:
-    """A registered policy: its name, entry point ``"module:attr"``, default kwargs and a one-line summary."""
+    """A registered policy: its name, entry point ``"module:attr"``, default kwargs, a one-line summary, and the
+    config fields the env must have for it (``env_overrides``: e.g. Algorithm 1's privileged observation)."""
 
     name: str
     entry_point: str
     kwargs: dict[str, Any] = field(default_factory=dict)
     summary: str = ""
+    env_overrides: dict[str, Any] = field(default_factory=dict)
 
     def load(self) -> Callable[..., Policy]:
         module, _, attr = self.entry_point.partition(":")
@@ -58,11 +60,18 @@ class PolicySpec:
 _REGISTRY: dict[str, PolicySpec] = {}
 
 
-def register_policy(name: str, entry_point: str, *, summary: str = "", **kwargs: Any) -> None:
+def register_policy(
+    name: str, entry_point: str, *, summary: str = "", env_overrides: dict[str, Any] | None = None, **kwargs: Any
+) -> None:
     """Register a policy factory under ``name`` (re-registering replaces it)."""
     if ":" not in entry_point:
         raise ValueError(f"entry_point must look like 'package.module:attr', got {entry_point!r}")
-    _REGISTRY[name] = PolicySpec(name, entry_point, dict(kwargs), summary)
+    _REGISTRY[name] = PolicySpec(name, entry_point, dict(kwargs), summary, dict(env_overrides or {}))
+
+
+def policy_spec(name: str) -> PolicySpec | None:
+    """The registration of ``name``, or None."""
+    return _REGISTRY.get(name)
 
 
 def registered_policies() -> list[PolicySpec]:
@@ -82,6 +91,12 @@ def make_policy(name: str, config: EnvConfig, **kwargs: Any) -> Policy:
 
 register_policy("hold", "baselines.simple:HoldPolicy", summary="never moves (the do-nothing floor)")
 register_policy("random", "baselines.simple:RandomPolicy", summary="uniformly random actions every tick")
-register_policy("alg1", "baselines.paper:Alg1Policy", summary="paper's Algorithm 1 (needs privileged_obs)")
+register_policy(
+    "alg1",
+    "baselines.paper:Alg1Policy",
+    summary="paper's Algorithm 1 with idealised global information (privileged observation)",
+    env_overrides={"privileged_obs": True},
+)
 register_policy("alg2", "baselines.paper:Alg2Policy", summary="paper's Algorithm 2: +/-tau if a gap wins by > psi")
 register_policy("midpoint", "baselines.paper:MidpointPolicy", summary="naive move to the neighbours' midpoint")
+register_policy("oracle", "baselines.oracle:OraclePolicy", summary="centralised full-information minimax-time plan")

@@ -1,0 +1,299 @@
+"""The paper's scripted controllers, batched: Algorithm 1, Algorithm 2 and the naive midpoint rule.
+
+Every policy has stable-baselines3's ``predict(observation, state=None, episode_start=None, deterministic=True)
+-> (actions, state)`` over a batch of observations ``(M, obs_dim)`` (M = B * N robot slots; a single ``(obs_dim,)``
+row or a core-shaped ``(B, N, obs_dim)`` array work too: the actions take the observation's leading shape). The
+factory is ``Policy(config, **kwargs)`` with the env's ``EnvConfig``. Actions are in the env's action space:
+``continuous`` float32 in [-1, 1] (a fraction of tau = omega / rad), ``discrete`` int64 in {0: -tau, 1: stop,
+2: +tau}. Rows of absent (or stuck) robots are all zeros and get the stop action.
+
+Conventions (``../shared/paper/NOTES.md``): angles counter-clockwise, positive speed = counter-clockwise = toward
+the next robot r_{i+1}. The robot's gap ahead (to r_{i+1}) is ``obs[:, layout.own_gap_ahead]``, the gap behind
+(from r_{i-1}) ``obs[:, layout.own_gap_behind]``, both in units of pi rad (``GAP_SCALE_RAD``). The paper numbers
+robots clockwise and calls clockwise positive: it is the mirror image, so "move toward the larger of your two gaps"
+is literally the same rule, +tau when the gap ahead is larger.
+
+Timing is the core's job: a policy is called every tick and returns an action for every robot; the core applies it
+only on the ticks where the robot plans (observation ``plans`` = 1), holds a moving robot's command for its period
+(Algorithm 2's ``Wait(Delta_t)``) and, with ``replan_when_stopped``, lets a stopped robot plan again on the next
+tick (``Wait(lambda)``). So the policies here are pure functions of the current observation: no state.
+
+All the arithmetic is vectorised over robots (numpy; Algorithm 1 uses whole-ring array operations, no loop).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Any
+
+import numpy as np
+
+from swarm_env.config import EnvConfig
+from swarm_env.observations import GAP_SCALE_RAD, ObsLayout
+
+__all__ = ["Alg1Policy", "Alg2Policy", "MidpointPolicy", "ThresholdWarning"]
+
+PSI_DEFAULT_RAD = 0.2
+"""Algorithm 2's threshold psi, Table 1."""
+TOL_DEFAULT_RAD = 1e-3
+"""Algorithm 1's equality tolerance (see :class:`Alg1Policy`)."""
+
+
+class ThresholdWarning(UserWarning):
+    """Algorithm 2's threshold breaks the paper's constraint psi > 4 * tau * Delta_t (Lemma 1)."""
+
+
+class _ScriptedPolicy:
+    """Shared plumbing: the layout, observation checks and the action encoding."""
+
+    def __init__(self, config: EnvConfig) -> None:
+        if not isinstance(config, EnvConfig):
+            raise ValueError(f"{type(self).__name__} needs an EnvConfig, got {type(config).__name__}")
+        self.config = config
+        self.layout = ObsLayout(config.k_hops, config.n_slots, config.privileged_obs, config.tau_radps)
+        self.tau_radps = config.tau_radps
+        self.discrete = config.action_type == "discrete"
+
+    # -------------------------------------------------------------- helpers
+    def _rows(self, observation: Any, need_dim: int) -> tuple[np.ndarray, tuple[int, ...]]:
+        """(M, dim) float64 rows and the leading shape to give the actions back in."""
+        obs = np.asarray(observation)
+        if obs.ndim == 0:
+            raise ValueError(f"{type(self).__name__}.predict: observation must be (M, obs_dim), got a scalar")
+        lead = obs.shape[:-1]
+        rows = obs.reshape(-1, obs.shape[-1]).astype(np.float64, copy=False)
+        if rows.shape[1] < need_dim:
+            raise ValueError(
+                f"{type(self).__name__}.predict: observations have {rows.shape[1]} features, need at least "
+                f"{need_dim} (k_hops={self.config.k_hops}); build the env and the policy from the same config"
+            )
+        return rows, lead
+
+    @staticmethod
+    def _absent(rows: np.ndarray) -> np.ndarray:
+        """Rows of absent or stuck robots: all zeros (a live robot always sees gaps > 0)."""
+        return ~np.any(rows != 0.0, axis=1)
+
+    def _encode(self, speed_frac: np.ndarray, absent: np.ndarray, lead: tuple[int, ...]) -> np.ndarray:
+        """Speeds as fractions of tau (M,) -> actions in the env's space, stop for absent rows.
+
+        Discrete: the nearest of {-tau, 0, +tau} (|fraction| <= 1/2 stops).
+        """
+        frac = np.where(absent, 0.0, np.clip(speed_frac, -1.0, 1.0))
+        if self.discrete:
+            return (np.rint(frac).astype(np.int64) + 1).reshape(lead)
+        return frac.astype(np.float32).reshape(lead)
+
+    def _gaps_rad(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(ahead, behind) own gaps in radians."""
+        lay = self.layout
+        return rows[:, lay.own_gap_ahead] * GAP_SCALE_RAD, rows[:, lay.own_gap_behind] * GAP_SCALE_RAD
+
+    @property
+    def longest_period_s(self) -> float:
+        """Delta_t: the longest planning period of the config (kappa_max ticks), seconds."""
+        return self.config.period_range_ticks[1] * self.config.tick_s
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self._describe()})"
+
+    def _describe(self) -> str:
+        return f"action_type={self.config.action_type!r}"
+
+
+class Alg2Policy(_ScriptedPolicy):
+    """Algorithm 2 as written: move at +tau toward the larger gap if it beats the other by more than psi.
+
+    ``ahead > behind + psi`` -> +tau (counter-clockwise, toward r_{i+1}); ``ahead < behind - psi`` -> -tau;
+    otherwise stop. The waits (``Wait(Delta_t)`` while moving, ``Wait(lambda)`` when stopped) are the core's
+    (``period_ticks``, ``replan_when_stopped``).
+
+    Parameters
+    ----------
+    config : EnvConfig
+    psi_rad : float, default 0.2
+        The threshold psi, radians, >= 0 (Table 1: 0.2 rad).
+
+    Warns
+    -----
+    ThresholdWarning
+        When ``psi_rad <= 4 * tau * Delta_t``, Delta_t being the config's longest planning period in seconds: the
+        paper's Lemma 1 (and with it Lemma 2's termination proof) assumes ``psi > 4 * tau * Delta_t``. The Table 1
+        defaults (tau = 0.1 rad/s, period 0.5 s, psi = 0.2 rad) sit exactly on the boundary 4 * 0.1 * 0.5 = 0.2, so
+        the default warns: that is a property of the paper's parameters (NOTES.md item 4), not a bug here.
+    """
+
+    def __init__(self, config: EnvConfig, psi_rad: float = PSI_DEFAULT_RAD) -> None:
+        super().__init__(config)
+        psi = float(psi_rad)
+        if not (math.isfinite(psi) and psi >= 0.0):
+            raise ValueError(f"psi_rad must be a finite number >= 0, got {psi_rad!r}")
+        self.psi_rad = psi
+        bound = 4.0 * self.tau_radps * self.longest_period_s
+        self.constraint_rad = bound
+        if psi <= bound * (1.0 + 1e-12):
+            at = "exactly on" if math.isclose(psi, bound, rel_tol=1e-9) else "below"
+            warnings.warn(
+                f"Algorithm 2 threshold psi = {psi:g} rad is {at} the paper's bound 4 * tau * Delta_t = "
+                f"4 * {self.tau_radps:g} rad/s * {self.longest_period_s:g} s = {bound:g} rad; Lemma 1 needs "
+                f"psi > {bound:g} rad. The paper's own Table 1 values (psi = 0.2, tau = 0.1, period 0.5 s) sit "
+                "exactly on this boundary (NOTES.md item 4): this is a real finding about the paper, kept on "
+                "purpose. Raise psi_rad or shorten the planning period to satisfy the constraint.",
+                ThresholdWarning,
+                stacklevel=2,
+            )
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True) -> tuple[np.ndarray, Any]:
+        rows, lead = self._rows(observation, self.layout.local_dim)
+        ahead, behind = self._gaps_rad(rows)
+        frac = np.where(ahead > behind + self.psi_rad, 1.0, np.where(ahead < behind - self.psi_rad, -1.0, 0.0))
+        return self._encode(frac, self._absent(rows), lead), state
+
+    def _describe(self) -> str:
+        return f"psi_rad={self.psi_rad:g}, " + super()._describe()
+
+
+class Alg1Policy(_ScriptedPolicy):
+    """Algorithm 1 as the paper writes it, on the env's privileged (whole-ring) observation.
+
+    For every robot of the ring (read from ``privileged_obs``: the gap ahead of each robot starting at this one):
+
+    - UnEven (UE) if its two gaps differ by more than ``tol_rad``; then it moves at +tau if the gap ahead is
+      larger, -tau if the gap behind is larger (the paper's first two branches);
+    - LocalEven (LE) otherwise; then it looks along the ring for the nearest UE robot on each side: ``minL`` hops
+      behind (clockwise), ``minR`` hops ahead (counter-clockwise), -1 if none, takes their speeds ``s_L``, ``s_R``
+      and moves at ``s_i = (minL * s_R + minR * s_L) / (minL + minR)``: the linear interpolation, at its position,
+      between the two UE robots' speeds, so that the LE chain between them stays evenly spaced.
+
+    Decisions made here, and why:
+
+    * **Which side is "L".** The paper numbers robots clockwise and defines ``LN_i(k) = r_{i-k}`` and
+      ``RN_i(k) = r_{i+k}``. Our numbering is the mirror image (counter-clockwise), so ``LN_i(k)`` is the k-th
+      robot *behind* (clockwise, the ``own_gap_behind`` side) and ``RN_i(k)`` the k-th robot *ahead*
+      (counter-clockwise). The formula is symmetric under swapping (minL, s_L) with (minR, s_R), so the naming
+      cannot change any speed; only the pairing of each distance with its own robot's speed matters.
+    * **"Speed of LN_i(minL)" in a synchronous batched world.** All robots decide on the same tick from the same
+      snapshot, so the speed used is the one that UE robot *takes this tick by its own rule* (+tau or -tau from its
+      own two gaps, computed here from the ring), not the speed it reported last tick (that would lag one tick).
+    * **The slips (NOTES.md item 3).** ``s_R = 0`` if ``minR == -1`` (the text says minL); if both are -1 (no UE
+      robot: the global even state) ``s_i = 0`` instead of 0/0. On a whole ring, one side finds a UE robot iff the
+      other does (the search wraps around), so exactly one -1 never happens.
+    * **Equality tolerance.** The gaps are float sums of angles and the observation stores them as float32
+      (about 2e-7 rad resolution at pi), so ``xi_i == xi_{i-1}`` essentially never holds exactly: every robot would
+      be UE forever and the LE branch (the whole interpolation idea) would be dead code. Two gaps are "equal" when
+      they differ by at most ``tol_rad`` (default 1e-3 rad). Note that a UE robot moves tau * tick = 0.01 rad per
+      tick at Table 1 values, ten times the default tolerance, so in discrete time it chatters around equality
+      instead of landing on it (see docs/claims.md, Theorem 1).
+
+    The ring carries no liveness flags: stuck robots in it are treated like the others (they cannot move anyway).
+    The action is ``s_i / tau`` (continuous); with discrete actions the nearest of {-tau, 0, +tau}.
+
+    Parameters
+    ----------
+    config : EnvConfig
+        Must have ``privileged_obs=True``.
+    tol_rad : float, default 1e-3
+        Two gaps closer than this count as equal, radians, >= 0.
+    """
+
+    def __init__(self, config: EnvConfig, tol_rad: float = TOL_DEFAULT_RAD) -> None:
+        super().__init__(config)
+        if not config.privileged_obs:
+            raise ValueError(
+                "Alg1Policy needs the whole ring (the paper's idealised global information): build the env and "
+                "the policy with privileged_obs=True"
+            )
+        tol = float(tol_rad)
+        if not (math.isfinite(tol) and tol >= 0.0):
+            raise ValueError(f"tol_rad must be a finite number >= 0, got {tol_rad!r}")
+        self.tol_rad = tol
+
+    def speeds_radps(self, observation: Any) -> np.ndarray:
+        """Algorithm 1's angular speed s_i (rad/s) for each row (M,) (0 for absent rows)."""
+        lay = self.layout
+        need = lay.local_dim + 2 * lay.n_slots
+        obs = np.asarray(observation)
+        if obs.ndim >= 1 and obs.shape[-1] < need:
+            raise ValueError(
+                f"Alg1Policy.predict: observations have {obs.shape[-1]} features, the privileged observation has "
+                f"{need}; set privileged_obs=True in the env's config (Algorithm 1 needs the whole ring)"
+            )
+        rows, _ = self._rows(obs, need)
+        m_rows, n = rows.shape[0], lay.n_slots
+        tau = self.tau_radps
+        raw = rows[:, lay.ring_gaps]  # gap ahead of ring robot m (m = 0 is this robot), / pi; -1 past the last
+        valid = raw >= 0.0
+        count = valid.sum(axis=1)  # robots in the ring
+        absent = self._absent(rows) | (count == 0)
+        count = np.maximum(count, 1)
+        g = np.where(valid, raw * GAP_SCALE_RAD, 0.0)
+        hop = np.arange(n)
+        prev = np.where(hop == 0, count[:, None] - 1, hop - 1)  # ring robot m's gap behind is gap m - 1 (cyclic)
+        diff = g - np.take_along_axis(g, prev, axis=1)  # ahead - behind of every ring robot
+        ue = valid & (np.abs(diff) > self.tol_rad)
+        rule = np.where(ue, np.sign(diff) * tau, 0.0)  # the speed each UE robot takes this tick
+        # Nearest UE robot ahead (RN, counter-clockwise): the smallest hop m >= 1 with ue.
+        ahead_ue = ue[:, 1:]
+        found = ahead_ue.any(axis=1)
+        min_r = np.where(found, ahead_ue.argmax(axis=1) + 1, -1)
+        # Nearest UE robot behind (LN, clockwise): k hops back is hop count - k forward, so the largest such m.
+        last = n - 1 - ahead_ue[:, ::-1].argmax(axis=1)
+        min_l = np.where(found, count - last, -1)
+        idx = np.arange(m_rows)
+        s_r = np.where(min_r >= 0, rule[idx, np.maximum(min_r, 0)], 0.0)
+        s_l = np.where(min_l >= 0, rule[idx, np.where(found, last, 0)], 0.0)
+        denom = min_l + min_r
+        safe_denom = np.where(found & (denom > 0), denom, 1)
+        s_le = np.where(found & (denom > 0), (min_l * s_r + min_r * s_l) / safe_denom, 0.0)
+        s = np.where(ue[:, 0], rule[:, 0], s_le)
+        return np.where(absent, 0.0, s)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True) -> tuple[np.ndarray, Any]:
+        s = self.speeds_radps(observation)
+        obs = np.asarray(observation)
+        rows, lead = self._rows(obs, self.layout.dim)
+        return self._encode(s / self.tau_radps, self._absent(rows), lead), state
+
+    def _describe(self) -> str:
+        return f"tol_rad={self.tol_rad:g}, " + super()._describe()
+
+
+class MidpointPolicy(_ScriptedPolicy):
+    """The naive rule the paper starts from (Section 3.2): move toward the middle of your two neighbours.
+
+    The midpoint of r_{i-1} and r_{i+1} is (ahead - behind) / 2 away (counter-clockwise if positive); the robot
+    commands the speed that covers ``gain`` times that in one planning period, clipped to [-tau, tau]::
+
+        command = gain * (gap_ahead - gap_behind) / 2 / (period_ticks * tick_s)
+
+    (the config's shortest period ``period_ticks``: robots with longer periods overshoot). With discrete actions the
+    command is rounded to the nearest of {-tau, 0, +tau}.
+
+    It can oscillate, as the paper warns: with ``gain = 1`` and synchronous planning every robot jumps to its
+    neighbours' midpoint at once, the ring's alternating mode (gaps a, b, a, b, ... with even n) maps to itself
+    with its sign flipped, forever. ``gain = 0.5`` damps it (each robot goes half way).
+
+    Parameters
+    ----------
+    config : EnvConfig
+    gain : float, default 1.0
+        The fraction of the way to the midpoint covered per planning period, > 0.
+    """
+
+    def __init__(self, config: EnvConfig, gain: float = 1.0) -> None:
+        super().__init__(config)
+        gain = float(gain)
+        if not (math.isfinite(gain) and gain > 0.0):
+            raise ValueError(f"gain must be a finite number > 0, got {gain!r}")
+        self.gain = gain
+        self.period_s = config.period_ticks * config.tick_s
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True) -> tuple[np.ndarray, Any]:
+        rows, lead = self._rows(observation, self.layout.local_dim)
+        ahead, behind = self._gaps_rad(rows)
+        command = self.gain * (ahead - behind) / 2.0 / self.period_s
+        return self._encode(command / self.tau_radps, self._absent(rows), lead), state
+
+    def _describe(self) -> str:
+        return f"gain={self.gain:g}, " + super()._describe()

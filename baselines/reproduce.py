@@ -1,0 +1,587 @@
+"""Reproduce the paper's experiment (Section 4, Figs. 9 and 10): Algorithm 2 with Table 1 on random starts.
+
+    python -m baselines.reproduce [--seeds 100] [--out docs/reproduction]
+
+The protocol: for every group size n = 2 .. 39 and every seed s = 0 .. seeds-1, n robots start at uniformly random
+angles (the core's random reset, seeded with s, the same seed for every n as in the paper's "for each round ... the
+same random seed"), with random planning phases, and run Algorithm 2 (``baselines.paper.Alg2Policy``, psi = 0.2 rad)
+with the Table 1 parameters (``EnvConfig()`` defaults: rad 2 m, omega 0.2 m/s so tau = 0.1 rad/s, tick 0.1 s,
+planning period 5 ticks, delta 0.2 rad). All the seeds of one group size run in one batch of the core.
+
+Two times are recorded per episode, because the paper's "convergence time" can mean either:
+
+* ``stop_s``: when Algorithm 2 stops moving for good (Lemma 2's termination): the end of the last tick in which any
+  robot moved, confirmed by no robot moving for 2 planning periods afterwards (0 if no robot ever moves);
+* ``goal_s``: the first time the structure is in the goal state G(delta) (every gap <= 2*pi/n + delta); never
+  (``inf``) if the algorithm stops outside G, which it does often (NOTES.md item 7).
+
+Outputs (all written atomically: a temp file in the same folder, then ``os.replace``), in ``--out``:
+``episodes.csv`` (one row per episode), ``summary.json``, ``fig9_convergence_hist.png``,
+``fig10_mean_std.png``; and ``--doc`` (default ``docs/reproduction.md``): our numbers beside the paper's claims.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.paper import Alg2Policy, ThresholdWarning
+from swarm_env.config import EnvConfig
+from swarm_env.core import Core
+
+COMMAND = "python -m baselines.reproduce"
+SIZES = tuple(range(2, 40))
+PAPER = {
+    "within_8_18_pct": 89.625,
+    "max_s": 25.0,
+    "mean_below_s": 14.0,
+    "std_below_s": 0.5,
+    "bound_s": math.pi / 0.1,
+    "within_12_14_pct": 92.106,
+}
+MOVE_EPS_RAD = 1e-12  # a displacement smaller than this in one tick is "not moving"
+
+
+# ---------------------------------------------------------------------------------------------------- rollout
+@dataclass
+class Rollout:
+    """Per-episode results of :func:`rollout` ((B,) arrays; times in ticks since reset)."""
+
+    stop_tick: np.ndarray
+    """End of the last tick in which any live robot moved (0 if none ever moved)."""
+    terminated: np.ndarray
+    """No robot moved during the last ``still_ticks`` ticks of the run (the algorithm has stopped for good)."""
+    goal_tick: np.ndarray
+    """First tick count at which the state was in G(delta) (0 if it started there), -1 if never."""
+    goal_end: np.ndarray
+    """In G(delta) at the end of the run."""
+    safe_end: np.ndarray
+    """In S(theta) at the end of the run."""
+    max_gap_end_rad: np.ndarray
+    max_gap_start_rad: np.ndarray
+    ticks: int
+    """Ticks simulated."""
+
+
+def rollout(
+    core: Core,
+    policy: Any,
+    max_ticks: int,
+    *,
+    still_ticks: int | None = None,
+    stop_early: bool = True,
+    on_tick: Callable[[Core, np.ndarray], None] | None = None,
+) -> Rollout:
+    """Drive an already reset ``core`` with ``policy`` for up to ``max_ticks`` ticks.
+
+    ``still_ticks`` (default 2 longest planning periods) is the stillness that confirms termination; with
+    ``stop_early`` the run ends as soon as every episode has terminated (nothing can change afterwards for a
+    policy that is a function of the current observation, such as Algorithm 2). ``on_tick(core, moved)`` is
+    called after every step with ``moved`` (B,) bool.
+    """
+    cfg = core.config
+    if still_ticks is None:
+        still_ticks = 2 * cfg.period_range_ticks[1]
+    B = core.B
+    goal_tick = np.where(core.metrics.goal, 0, -1).astype(np.int64)
+    stop_tick = np.zeros(B, dtype=np.int64)
+    start_gap = core.metrics.max_gap_rad.copy()
+    t = 0
+    while t < max_ticks:
+        obs = core.observe()
+        actions, _ = policy.predict(obs.reshape(B * core.N, -1))
+        before = core.angle_rad.copy()
+        core.step(np.asarray(actions).reshape(B, core.N))
+        t += 1
+        d = np.abs(core.angle_rad - before)
+        d = np.minimum(d, 2.0 * math.pi - d)
+        moved = np.any(core.live & (d > MOVE_EPS_RAD), axis=1)
+        stop_tick[moved] = t
+        newly = (goal_tick < 0) & core.metrics.goal
+        goal_tick[newly] = t
+        if on_tick is not None:
+            on_tick(core, moved)
+        if stop_early and t >= still_ticks and np.all(t - stop_tick >= still_ticks):
+            break
+    return Rollout(
+        stop_tick=stop_tick,
+        terminated=(t - stop_tick) >= still_ticks,
+        goal_tick=goal_tick,
+        goal_end=core.metrics.goal.copy(),
+        safe_end=core.metrics.safe.copy(),
+        max_gap_end_rad=core.metrics.max_gap_rad.copy(),
+        max_gap_start_rad=start_gap,
+        ticks=t,
+    )
+
+
+def table1_config(n_robots: int, **overrides: Any) -> EnvConfig:
+    """The paper's scenario (Table 1: the ``EnvConfig`` defaults) for ``n_robots`` robots."""
+    return EnvConfig(n_robots=n_robots, **overrides)
+
+
+def arc_angles(n: int, width_rad: float, min_sep_rad: float, rng: np.random.Generator) -> np.ndarray:
+    """n angles uniform among configurations inside an arc of ``width_rad`` (randomly rotated), gaps >= min_sep."""
+    free = width_rad - (n - 1) * min_sep_rad
+    if free < 0:
+        raise ValueError(f"{n} robots do not fit in an arc of {width_rad:g} rad")
+    u = np.sort(rng.uniform(0.0, free, n)) + min_sep_rad * np.arange(n)
+    return np.mod(u + rng.uniform(0.0, 2.0 * math.pi), 2.0 * math.pi)
+
+
+def run_group(
+    n: int, seeds: Sequence[int], horizon_s: float, psi_rad: float = 0.2, arc_rad: float | None = None
+) -> dict[str, np.ndarray]:
+    """Algorithm 2 on ``len(seeds)`` random starts of ``n`` robots, in one batch. Times in seconds.
+
+    ``arc_rad`` None: the core's uniform random reset (the paper's protocol); a width: every episode starts with
+    its robots uniformly inside an arc of that width (seeded by the episode's seed; the sensitivity study).
+    """
+    cfg = table1_config(n, episode_s=horizon_s)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ThresholdWarning)  # psi = 4 tau Delta_t exactly: reported in the docs
+        policy = Alg2Policy(cfg, psi_rad=psi_rad)
+    core = Core(cfg, batch_size=len(seeds))
+    if arc_rad is None:
+        core.reset(seed=list(seeds))
+    else:
+        for b, s in enumerate(seeds):  # one reset per episode: each gets its own pinned angles
+            ang = arc_angles(n, arc_rad, cfg.min_separation_rad, np.random.default_rng([int(s), n]))
+            core.reset(seed=[int(s)], options={"angles": ang}, env_ids=[b])
+    r = rollout(core, policy, cfg.max_ticks)
+    dt = cfg.tick_s
+    return {
+        "n": np.full(len(seeds), n),
+        "seed": np.asarray(seeds),
+        "stop_s": r.stop_tick * dt,
+        "terminated": r.terminated,
+        "goal_s": np.where(r.goal_tick >= 0, r.goal_tick * dt, np.inf),
+        "goal_end": r.goal_end,
+        "safe_end": r.safe_end,
+        "max_gap_start_rad": r.max_gap_start_rad,
+        "max_gap_end_rad": r.max_gap_end_rad,
+        "ideal_gap_rad": np.full(len(seeds), 2.0 * math.pi / n),
+    }
+
+
+def run_experiment(
+    seeds: int = 100,
+    sizes: Sequence[int] = SIZES,
+    horizon_s: float = 120.0,
+    progress: bool = True,
+    arc_rad: float | None = None,
+) -> dict[str, np.ndarray]:
+    """Every group size in ``sizes`` x seeds 0 .. seeds-1; returns the concatenated per-episode columns."""
+    from tqdm import tqdm
+
+    parts = []
+    desc = "uniform starts" if arc_rad is None else f"starts in a {arc_rad:.2f} rad arc"
+    bar = tqdm(sizes, desc=desc, unit="n", disable=not progress, file=sys.stderr)
+    for n in bar:
+        bar.set_postfix(n=n)
+        parts.append(run_group(n, list(range(seeds)), horizon_s, arc_rad=arc_rad))
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+# ---------------------------------------------------------------------------------------------------- stats
+def _stats(t: np.ndarray) -> dict[str, float]:
+    """Headline numbers of one set of times (inf = never)."""
+    fin = np.isfinite(t)
+    tf = t[fin]
+    return {
+        "episodes": int(t.size),
+        "reached_pct": 100.0 * float(fin.mean()),
+        "within_8_18_pct": 100.0 * float(np.mean(fin & (t >= 8.0) & (t <= 18.0))),
+        "within_12_14_pct": 100.0 * float(np.mean(fin & (t >= 12.0) & (t <= 14.0))),
+        "max_s": float(tf.max()) if tf.size else math.nan,
+        "mean_s": float(tf.mean()) if tf.size else math.nan,
+        "std_s": float(tf.std()) if tf.size else math.nan,
+        "over_bound_pct": 100.0 * float(np.mean(t > PAPER["bound_s"])),
+    }
+
+
+def summarise(res: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Overall and per-group-size statistics for both definitions of convergence time."""
+    out: dict[str, Any] = {"per_n": {}}
+    for key in ("stop_s", "goal_s"):
+        out[key] = _stats(res[key])
+        big = res["n"] > 5
+        per = []
+        for n in np.unique(res["n"]):
+            sel = res["n"] == n
+            s = _stats(res[key][sel])
+            per.append((int(n), s["mean_s"], s["std_s"], s["reached_pct"]))
+        out["per_n"][key] = per
+        means = np.array([p[1] for p in per if p[0] > 5])
+        stds = np.array([p[2] for p in per if p[0] > 5])
+        out[key]["n_gt5"] = _stats(res[key][big])
+        out[key]["n_gt5"]["max_mean_s"] = float(np.nanmax(means)) if means.size else math.nan
+        out[key]["n_gt5"]["min_mean_s"] = float(np.nanmin(means)) if means.size else math.nan
+        out[key]["n_gt5"]["max_std_s"] = float(np.nanmax(stds)) if stds.size else math.nan
+    out["terminated_pct"] = 100.0 * float(res["terminated"].mean())
+    out["goal_end_pct"] = 100.0 * float(res["goal_end"].mean())
+    out["safe_end_pct"] = 100.0 * float(res["safe_end"].mean())
+    unsafe = ~res["safe_end"]
+    out["unsafe_end_by_n"] = {int(n): int(np.sum(unsafe & (res["n"] == n))) for n in np.unique(res["n"][unsafe])}
+    n39 = res["n"] == res["n"].max()
+    out["largest_n"] = {
+        "n": int(res["n"].max()),
+        "goal_end_pct": 100.0 * float(res["goal_end"][n39].mean()),
+        "median_max_gap_end_rad": float(np.median(res["max_gap_end_rad"][n39])),
+        "ideal_gap_rad": float(res["ideal_gap_rad"][n39][0]),
+    }
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------- output
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.chmod(tmp, 0o644)  # mkstemp makes the file private; these are shared docs
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    _atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _save_fig(fig: Any, path: Path) -> None:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120)
+    _atomic_write_bytes(path, buf.getvalue())
+
+
+def write_csv(res: dict[str, np.ndarray], path: Path) -> None:
+    keys = list(res)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(keys)
+    for i in range(res["n"].size):
+        row = []
+        for k in keys:
+            v = res[k][i]
+            if isinstance(v, (bool, np.bool_)):
+                row.append(int(v))
+            elif isinstance(v, (float, np.floating)):
+                row.append("inf" if np.isinf(v) else f"{float(v):.6g}")
+            else:
+                row.append(int(v))
+        w.writerow(row)
+    _atomic_write_text(path, buf.getvalue())
+
+
+PROTOCOLS = {
+    "uniform": ("uniform random starts (the paper's stated protocol)", None),
+    "half_circle": ("starts inside a random half circle (sensitivity study)", math.pi),
+}
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_fig9(results: dict[str, dict[str, np.ndarray]], path: Path) -> None:
+    """Histograms of the convergence times, both definitions, one panel per start protocol (paper's Fig. 9)."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(results), figsize=(6.5 * len(results), 4.5), squeeze=False)
+    for ax, (name, res) in zip(axes[0], results.items()):
+        bins = np.arange(0.0, 33.0, 1.0)
+        ax.hist(res["stop_s"], bins=bins, alpha=0.6, label="Algorithm 2 stops moving (termination)")
+        gs = res["goal_s"][np.isfinite(res["goal_s"])]
+        never = 100.0 * float(np.mean(~np.isfinite(res["goal_s"])))
+        ax.hist(gs, bins=bins, alpha=0.6, label=f"first time in G(0.2) ({never:.1f} % never)")
+        ax.axvspan(8, 18, color="grey", alpha=0.12, label="paper: 89.625 % within 8-18 s")
+        ax.axvline(math.pi / 0.1, color="k", ls="--", lw=1, label="bound pi/tau = 31.4 s")
+        ax.set_xlabel("convergence time (s)")
+        ax.set_ylabel("episodes")
+        n_sizes = len(np.unique(res["n"]))
+        n_seeds = res["n"].size // max(n_sizes, 1)
+        ax.set_title(f"{PROTOCOLS[name][0]}\n{n_seeds} seeds x n = {res['n'].min()}..{res['n'].max()}", fontsize=9)
+        ax.legend(fontsize=7)
+    fig.suptitle("Algorithm 2 with Table 1 (cf. the paper's Fig. 9)", fontsize=10)
+    fig.tight_layout()
+    _save_fig(fig, path)
+    plt.close(fig)
+
+
+def plot_fig10(summaries: dict[str, dict[str, Any]], path: Path) -> None:
+    """Mean and standard deviation of the convergence time per group size (the paper's Fig. 10)."""
+    plt = _plt()
+    k = len(summaries)
+    fig, axes = plt.subplots(1, k + 1, figsize=(5.2 * (k + 1), 4.2), squeeze=False)
+    labels = {"stop_s": "stops moving", "goal_s": "first in G (if reached)"}
+    for ax, (name, summary) in zip(axes[0], summaries.items()):
+        for key, lab in labels.items():
+            per = np.array(summary["per_n"][key], dtype=float)
+            ax.plot(per[:, 0], per[:, 1], marker="o", ms=3, label=f"mean, {lab}")
+            ax.plot(per[:, 0], per[:, 2], marker="s", ms=3, ls=":", label=f"std, {lab}")
+        ax.axhline(14, color="grey", lw=0.8, ls="--", label="paper: mean < 14 s")
+        ax.axhline(0.5, color="grey", lw=0.8, ls="-.", label="paper: std < 0.5 s")
+        ax.set_xlabel("group size n")
+        ax.set_ylabel("time (s)")
+        ax.set_title(PROTOCOLS[name][0], fontsize=9)
+        ax.legend(fontsize=7)
+    ax = axes[0][k]
+    for name, summary in summaries.items():
+        per = np.array(summary["per_n"]["goal_s"], dtype=float)
+        ax.plot(per[:, 0], per[:, 3], marker="o", ms=3, label=PROTOCOLS[name][0])
+    ax.set_ylim(0, 105)
+    ax.set_xlabel("group size n")
+    ax.set_ylabel("% of episodes")
+    ax.set_title("episodes that ever reach the goal G(0.2)", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.suptitle("Algorithm 2 with Table 1 (cf. the paper's Fig. 10)", fontsize=10)
+    fig.tight_layout()
+    _save_fig(fig, path)
+    plt.close(fig)
+
+
+def _fmt(x: float | None, unit: str = "", digits: int = 1) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "n/a"
+    return f"{x:.{digits}f}{unit}"
+
+
+def _unsafe_text(summary: dict[str, Any]) -> str:
+    by_n = summary["unsafe_end_by_n"]
+    return ", ".join(f"n = {n}: {c}" for n, c in sorted(by_n.items())) if by_n else "none"
+
+
+def _claim_rows(summaries: dict[str, dict[str, Any]]) -> str:
+    def cells(fn: Callable[[dict[str, Any], dict[str, Any]], str]) -> str:
+        out = []
+        for summary in summaries.values():
+            for key in ("stop_s", "goal_s"):
+                out.append(fn(summary[key], summary))
+        return " | ".join(out)
+
+    rows = [
+        ("runs converging within 8-18 s", "89.625 %", lambda d, _s: f"{d['within_8_18_pct']:.1f} %"),
+        ("maximum convergence time", "25 s", lambda d, _s: _fmt(d["max_s"], " s")),
+        ("runs that converge at all (within the horizon)", "100 %", lambda d, _s: f"{d['reached_pct']:.1f} %"),
+        (
+            "mean time per group size, n > 5 (min-max over sizes)",
+            "< 14 s",
+            lambda d, _s: f"{_fmt(d['n_gt5']['min_mean_s'])}-{_fmt(d['n_gt5']['max_mean_s'], ' s')}",
+        ),
+        ("std per group size, n > 5 (largest)", "< 0.5 s", lambda d, _s: _fmt(d["n_gt5"]["max_std_s"], " s", 2)),
+        ("overall mean / std", "-", lambda d, _s: f"{_fmt(d['mean_s'], ' s', 2)} / {_fmt(d['std_s'], ' s', 2)}"),
+        (
+            'within 12-14 s (Fig. 10\'s "[120, 140]" in ticks, NOTES.md item 5)',
+            "92.106 %",
+            lambda d, _s: f"{d['within_12_14_pct']:.1f} %",
+        ),
+        ("beyond pi/tau = 31.4 s (never counts as beyond)", "0 %", lambda d, _s: f"{d['over_bound_pct']:.1f} %"),
+    ]
+    return "\n".join(f"| {a} | {b} | {cells(fn)} |" for a, b, fn in rows)
+
+
+def markdown(
+    summaries: dict[str, dict[str, Any]], *, seeds: int, horizon_s: float, runtime_s: float, out: Path, doc: Path
+) -> str:
+    uni, arc = summaries["uniform"], summaries.get("half_circle")
+    st, gl = uni["stop_s"], uni["goal_s"]
+    big = uni["largest_n"]
+    per_u = {p[0]: p for p in uni["per_n"]["stop_s"]}
+    per_g = {p[0]: p for p in uni["per_n"]["goal_s"]}
+    per_a = {p[0]: p for p in arc["per_n"]["stop_s"]} if arc else {}
+    per_ag = {p[0]: p for p in arc["per_n"]["goal_s"]} if arc else {}
+    rows = []
+    for n in sorted(per_u):
+        u, g = per_u[n], per_g[n]
+        line = f"| {n} | {_fmt(u[1], digits=2)} | {_fmt(u[2], digits=2)} | {_fmt(g[1], digits=2)} | {g[3]:.0f} % |"
+        if arc:
+            a, ag = per_a[n], per_ag[n]
+            line += f" {_fmt(a[1], digits=2)} | {_fmt(a[2], digits=2)} | {ag[3]:.0f} % |"
+        rows.append(line)
+    rel = os.path.relpath(out, doc.parent).replace(os.sep, "/")
+    cmd = f"{COMMAND} --seeds {seeds} --out {out.as_posix()}"
+    s5 = st["n_gt5"]
+    top = max(per_u.values(), key=lambda p: p[1])
+    a_st = arc["stop_s"] if arc else None
+    arc_text = ""
+    if arc:
+        a5 = a_st["n_gt5"]
+        arc_text = f"""
+6. **A start that reproduces the paper's numbers (a hypothesis).** The paper does not say how its random initial
+   angles are drawn. If every episode instead starts with its robots uniformly inside a random half circle (the
+   `half_circle` columns), the *stop* times look like the paper's: {a_st["within_8_18_pct"]:.1f} % within 8-18 s
+   (paper 89.625 %), maximum {_fmt(a_st["max_s"], " s")} (paper 25 s), per-size means
+   {_fmt(a5["min_mean_s"])}-{_fmt(a5["max_mean_s"], " s")} for n > 5, nearly flat in n, with the spread shrinking
+   as n grows (per-size std {_fmt(per_a[max(per_a)][2], " s", 2)} at n = {max(per_a)}; largest for n > 5
+   {_fmt(a5["max_std_s"], " s", 2)}, the paper says < 0.5 s). A half circle has to open up to the whole circle:
+   its two ends travel about pi/2 each, at most (pi/2) / tau = 15.7 s at full speed, whatever n is.
+   This is consistent with the paper having measured the
+   stop time from clustered starts, but it is our guess, not something the paper states. Even then the goal
+   G(0.2) is reached in only {arc["goal_s"]["reached_pct"]:.1f} % of the episodes
+   ({arc["largest_n"]["goal_end_pct"]:.0f} % at n = {arc["largest_n"]["n"]}): the spreading front leaves a staircase
+   of gaps behind it that Algorithm 2's threshold cannot see."""
+    cfg = table1_config(2)
+    path_m = float(np.max(cfg.body_geometry.path_h_m))
+    v_real = cfg.max_speed_mps / path_m
+    tau = cfg.tau_radps
+    standoff_cm = 100 * cfg.body_geometry.standoff_m
+    slow_pct = 100 * (tau / v_real - 1)
+    arc_head = " half circle: stop | half circle: goal |" if arc else ""
+    arc_sep = " --- | --- |" if arc else ""
+    arc_head2 = " half circle: stop mean (s) | half circle: stop std (s) | half circle: reach G |" if arc else ""
+    arc_sep2 = " --- | --- | --- |" if arc else ""
+    return (
+        f"""# Reproducing the paper's experiment (Section 4, Figs. 9 and 10)
+
+Generated by `{cmd}` (run from the repository root).
+That command rewrites this file, the figures and the data in `{out.as_posix()}/`; its simulations took
+{runtime_s:.0f} s of wall time here. Do not edit by hand; the paper's theorems are checked in [claims.md](claims.md).
+
+**Protocol.** Algorithm 2 (`baselines.paper.Alg2Policy`, psi = 0.2 rad) with Table 1 (`EnvConfig()` defaults:
+body radius 2 m, omega 0.2 m/s so tau = 0.1 rad/s, tick 0.1 s, planning period 5 ticks = 0.5 s, delta 0.2 rad,
+robot radius 5 cm so neighbours stay >= 0.049 rad apart, random planning phases in [0, period)). {seeds} seeds x
+group sizes n = 2 .. 39 (NOTES.md item 5: "0 to 39" can only mean n >= 2), the same seeds for every size. The
+main protocol (`uniform`) starts from the core's random reset: angles uniform among configurations whose gaps
+are >= the least separation. All the seeds of one size run in one batch of `swarm_env.core.Core`, for at most
+{horizon_s:g} s of simulated time.
+
+Two definitions of "convergence time", both recorded per episode:
+
+* **stop**: Algorithm 2 terminates (Lemma 2): the end of the last tick in which any robot moved, confirmed by
+  no robot moving for 2 planning periods afterwards (0 s if no robot ever moves). {uni["terminated_pct"]:.1f} %
+  of the uniform episodes terminated within the horizon.
+* **goal**: the first time the structure is in G(delta): every gap <= 2 pi / n + delta, delta = 0.2 rad. An
+  episode that stops outside G never gets there and counts as "never" (not within 8-18 s, and not in the
+  means, which are over the episodes that reach G).
+
+## Our numbers beside the paper's
+
+| claim (paper, Section 4) | paper | uniform: stop | uniform: goal |{arc_head}
+| --- | --- | --- | --- |{arc_sep}
+{_claim_rows(summaries)}
+
+Means and stds are over the episodes that reach the event (all of them for *stop*). At the end of the uniform
+runs {uni["goal_end_pct"]:.1f} % of the episodes are in G(0.2) and {uni["safe_end_pct"]:.1f} % in the safe state
+S(pi) (unsafe episodes at the end, by group size: {_unsafe_text(uni)}; two robots whose gaps differ by at most psi
+stop with a gap up to pi + psi/2 > pi, see Theorem 5 in claims.md).
+
+Figures: [Fig. 9: histograms of the convergence times]({rel}/fig9_convergence_hist.png),
+[Fig. 10: mean and std per group size, and how often G is reached]({rel}/fig10_mean_std.png).
+Per-episode data: `{out.as_posix()}/episodes_<protocol>.csv`; every number here: `{out.as_posix()}/summary.json`.
+
+![Fig. 9]({rel}/fig9_convergence_hist.png)
+
+![Fig. 10]({rel}/fig10_mean_std.png)
+
+## Where we differ from the paper, and why
+
+1. **From uniform starts the convergence time depends on n, and is short.** The paper reports times of 8-18 s
+   independent of n above 5 (mean < 14 s, std < 0.5 s). Here the *stop* time falls with n: the per-size mean
+   peaks at {_fmt(top[1], " s")} (n = {top[0]}) and falls to {_fmt(per_u[max(per_u)][1], " s")} at
+   n = {max(per_u)}; within a size it spreads over seconds (largest per-size std for n > 5:
+   {_fmt(s5["max_std_s"], " s", 2)}). Only {st["within_8_18_pct"]:.1f} % of the episodes stop within 8-18 s.
+   The reason is the threshold: a robot moves only when its two gaps differ by more than
+   psi = 0.2 rad, and with many robots the random gaps (mean 2 pi / n) rarely differ that much, so few robots move
+   and they stop soon.
+2. **Algorithm 2 stops outside the goal state (NOTES.md item 7).** Stopping means every robot sees
+   |gap ahead - gap behind| <= psi, which allows a staircase of gaps whose largest is far above 2 pi / n + delta.
+   With psi = 0.2 rad and n = 39 the ideal gap 2 pi / 39 = {big["ideal_gap_rad"]:.3f} rad is already below psi:
+   at n = {big["n"]} only {big["goal_end_pct"]:.0f} % of the uniform episodes end in G(0.2) (median final max gap
+   {big["median_max_gap_end_rad"]:.3f} rad, against {big["ideal_gap_rad"] + 0.2:.3f} rad for the goal). Overall
+   {100 - gl["reached_pct"]:.1f} % of the uniform episodes never reach G. Theorem 6 only promises G for
+   delta > n tau Delta_t = 0.05 n rad, i.e. n <= 3 at delta = 0.2 (docs/claims.md). So the two definitions
+   differ: *stop* is what Lemma 2 guarantees and what the paper's figures can measure for every run ("all the
+   distributions have successfully converged"); *goal* is what the task needs.
+3. **The bound pi/tau = 31.4 s** is Algorithm 1's (Theorem 1), not a bound for Algorithm 2 (Theorem 4 gives a
+   far looser one, about 3.9e4 s at Table 1). No episode here takes longer than
+   {_fmt(max(st["max_s"], a_st["max_s"] if a_st else 0.0), " s")} to stop, under either protocol.
+4. **The threshold sits on the paper's own constraint.** psi > 4 tau Delta_t = 0.2 rad fails by equality at
+   Table 1 (NOTES.md item 4); `Alg2Policy` warns, and the run keeps the paper's values. In our discrete-time
+   core this is harmless: the variance still drops on every tick (docs/claims.md, Lemma 2).
+5. **The robots are {100 * (1 - v_real / tau):.1f} % slower than tau.** The core moves the robots' centres on a
+   path {standoff_cm:g} cm outside the body and caps the angular speed at omega / {path_m:g} m = {v_real:.4f} rad/s,
+   while tau = omega / rad = {tau:g} rad/s, so a move takes about {slow_pct:.1f} % longer than at tau (reported to the
+   core's owners).{arc_text}
+
+## Per group size
+
+| n | uniform: stop mean (s) | uniform: stop std (s) | uniform: goal mean (s) | uniform: reach G |{arc_head2}
+| --- | --- | --- | --- | --- |{arc_sep2}
+"""
+        + "\n".join(rows)
+        + "\n"
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog=COMMAND, description=(__doc__ or "").split("\n")[0])
+    p.add_argument("--seeds", type=int, default=100, help="seeds (episodes) per group size (paper: 100)")
+    p.add_argument("--out", type=Path, default=Path("docs/reproduction"), help="folder for figures and data")
+    p.add_argument("--doc", type=Path, default=None, help="markdown report (default: <out>.md, docs/reproduction.md)")
+    p.add_argument("--horizon", type=float, default=120.0, help="longest simulated time per episode, seconds")
+    p.add_argument("--min-n", type=int, default=2, help="smallest group size")
+    p.add_argument("--max-n", type=int, default=39, help="largest group size")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = p.parse_args(argv)
+    if args.seeds < 1 or not (2 <= args.min_n <= args.max_n) or not args.horizon > 0:
+        p.error("need --seeds >= 1, 2 <= --min-n <= --max-n and --horizon > 0")
+    t0 = time.perf_counter()
+    sizes = range(args.min_n, args.max_n + 1)
+    results = {
+        name: run_experiment(args.seeds, sizes, args.horizon, progress=not args.quiet, arc_rad=arc)
+        for name, (_label, arc) in PROTOCOLS.items()
+    }
+    summaries = {name: summarise(res) for name, res in results.items()}
+    runtime = time.perf_counter() - t0
+    out: Path = args.out
+    doc: Path = args.doc if args.doc is not None else out.with_suffix(".md")
+    meta = {
+        "command": f"{COMMAND} --seeds {args.seeds} --out {out.as_posix()}",
+        "seeds": args.seeds,
+        "sizes": [args.min_n, args.max_n],
+        "horizon_s": args.horizon,
+        "runtime_s": runtime,
+        "paper": PAPER,
+        "protocols": {k: v[0] for k, v in PROTOCOLS.items()},
+    }
+    for name, res in results.items():
+        write_csv(res, out / f"episodes_{name}.csv")
+    _atomic_write_text(out / "summary.json", json.dumps({**meta, **summaries}, indent=1) + "\n")
+    plot_fig9(results, out / "fig9_convergence_hist.png")
+    plot_fig10(summaries, out / "fig10_mean_std.png")
+    _atomic_write_text(
+        doc, markdown(summaries, seeds=args.seeds, horizon_s=args.horizon, runtime_s=runtime, out=out, doc=doc)
+    )
+    st, gl = summaries["uniform"]["stop_s"], summaries["uniform"]["goal_s"]
+    print(
+        f"{results['uniform']['n'].size} episodes per protocol in {runtime:.1f} s. uniform starts: stop "
+        f"{st['within_8_18_pct']:.1f} % in 8-18 s, max {st['max_s']:.1f} s, mean {st['mean_s']:.2f} s; goal "
+        f"reached in {gl['reached_pct']:.1f} %. Wrote {doc} and {out}/"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

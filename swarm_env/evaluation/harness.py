@@ -1,0 +1,280 @@
+"""The evaluation harness: episodes of a policy on a scenario, driven on the batched core, one record each.
+
+Every episode has its own seed (derived from the scenario's seed and the episode's index), every env its own
+generator, and the shipped policies are per-robot functions of the observation, so a record depends only on
+(policy, scenario, seed, episode index): the same whatever the batch size, the number of workers or the engine
+(``local`` processes or a Ray cluster).
+
+Record schema (one JSON object per episode; times in seconds, angles in radians; null where undefined):
+
+=============================  =====================================================================
+``policy``, ``scenario``       policy name (or checkpoint path) and scenario id
+``variant``, ``body``          the scenario's variant label and the body's name
+``seed``, ``episode``          the episode's seed and its index in the scenario
+``n_robots``, ``theta``,       robots at the start, the safe-state angle, the goal tolerance
+``delta``, ``episode_s``       and the episode length
+``reached_goal``               whether the state entered G(delta)
+``time_to_goal_s``             first entry into G (null if never)
+``settle_time_s``              last entry into G after which it stayed there to the end (null if not in G)
+``lower_bound_s``              least time any controller needs from the start to G (``swarm_env.lower_bound``)
+``time_to_goal_over_lower_bound``  time_to_goal_s / lower_bound_s (null if not reached or the bound is 0)
+``safe_rate``, ``goal_rate``   fraction of ticks in S(theta) / in G(delta)
+``min_fault_margin``           the smallest fault margin of the episode (-1: it was unsafe at some tick)
+``failures``                   crash, stuck and corrupt events that took effect
+``recovery_times_s``           per failure, the time to the next entry into G (null: never recovered)
+``safe_during_recovery``       every failure's recovery stayed safe (null without failures)
+``distance_rad``, ``reversals``  angle travelled and direction changes, summed over robots
+``final_max_gap_rad``          the largest gap at the end, and its excess over 2*pi/n
+``final_max_gap_excess_rad``
+``n_alive_final``              live robots at the end
+=============================  =====================================================================
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarm_env.config import EnvConfig
+from swarm_env.core import Core, make_core
+from swarm_env.evaluation.scenarios import Scenario, get_scenario
+from swarm_env.policies import Policy, make_policy, policy_spec
+
+FAILURE_KINDS = ("crash", "stuck", "corrupt")
+MAX_ROBOTS_PER_BATCH = 1 << 16  # keeps one batch's arrays around 10 MB
+
+
+def resolve_policy(policy: str, config: EnvConfig, **kwargs: Any) -> Policy:
+    """A registered policy by name, or a checkpoint file (loaded by the learned-policy loader)."""
+    if Path(policy).suffix in (".zip", ".pt") or os.sep in policy:
+        if not Path(policy).exists():
+            raise ValueError(f"checkpoint {policy!r} does not exist")
+        return make_policy("ppo", config, checkpoint=policy, **kwargs)
+    return make_policy(policy, config, **kwargs)
+
+
+def policy_config(policy: str, config: EnvConfig) -> EnvConfig:
+    """The config a policy runs with: its registered env overrides (e.g. Algorithm 1's privileged view)."""
+    spec = policy_spec(policy)
+    if spec is None or not spec.env_overrides:
+        return config
+    return config.replace(**spec.env_overrides)
+
+
+def episode_seed(seed: int, index: int) -> int:
+    """The seed of episode ``index`` of a run seeded ``seed``: independent streams for every episode."""
+    return int(np.random.SeedSequence([int(seed), int(index)]).generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+
+
+def run_episodes(
+    policy: str | Policy, config: EnvConfig, seeds: Sequence[int], *, on_tick: Callable[[Core], None] | None = None
+) -> list[dict[str, Any]]:
+    """Run one batch of episodes (one per seed) to their time limit; returns their records (unlabelled).
+
+    ``policy`` is a name/checkpoint (resolved for ``config``) or a policy object. A policy with a ``bind(core)``
+    method gets the core first: that is how a centralised controller sees the full state.
+    """
+    cfg = policy_config(policy, config) if isinstance(policy, str) else config
+    pol = resolve_policy(policy, cfg) if isinstance(policy, str) else policy
+    core = make_core(cfg, batch_size=len(seeds))
+    core.reset(seed=[int(s) for s in seeds])
+    if hasattr(pol, "bind"):
+        pol.bind(core)
+    start = np.ones(core.B * core.N, dtype=bool)
+    for _ in range(cfg.max_ticks):
+        obs = core.observe().reshape(core.B * core.N, -1)
+        act, _ = pol.predict(obs, episode_start=start, deterministic=True)
+        start[:] = False
+        core.step(np.asarray(act).reshape(core.B, core.N))
+        if on_tick is not None:
+            on_tick(core)
+    return episode_records(core, seeds)
+
+
+def episode_records(core: Core, seeds: Sequence[int]) -> list[dict[str, Any]]:
+    """The records of every env of a core whose episodes have ended (see the module docstring)."""
+    cfg, ep, m = core.config, core.episode, core.metrics
+    lbs = core.lower_bound_s()
+    ticks = np.maximum(core.tick, 1)
+    out = []
+    for b in range(core.B):
+        ttg = float(ep.time_to_goal_s[b])
+        lb = float(lbs[b])
+        fails = [e for e in ep.event_records(core, b) if e["kind"] in FAILURE_KINDS]
+        n = int(m.n_alive[b])
+        out.append(
+            {
+                "seed": int(seeds[b]),
+                "n_robots": cfg.n_robots,
+                "body": core.body.name,
+                "theta": cfg.theta_rad,
+                "delta": cfg.delta_rad,
+                "episode_s": cfg.episode_s,
+                "reached_goal": not math.isnan(ttg),
+                "time_to_goal_s": None if math.isnan(ttg) else ttg,
+                "settle_time_s": None if math.isnan(ep.goal_since_s[b]) else float(ep.goal_since_s[b]),
+                "lower_bound_s": None if math.isnan(lb) else lb,
+                "time_to_goal_over_lower_bound": ttg / lb if (not math.isnan(ttg) and lb > 0) else None,
+                "safe_rate": float(ep.ticks_safe[b] / ticks[b]),
+                "goal_rate": float(ep.ticks_goal[b] / ticks[b]),
+                "min_fault_margin": int(ep.min_fault_margin[b]),
+                "failures": len(fails),
+                "recovery_times_s": [e["recovery_time_s"] for e in fails],
+                "safe_during_recovery": all(e["safe_during_recovery"] is True for e in fails) if fails else None,
+                "distance_rad": float(core.distance_rad[b].sum()),
+                "reversals": int(core.reversals[b].sum()),
+                "final_max_gap_rad": float(m.max_gap_rad[b]),
+                "final_max_gap_excess_rad": float(m.max_gap_rad[b] - 2 * math.pi / max(n, 1)),
+                "n_alive_final": n,
+            }
+        )
+    return out
+
+
+@dataclass(frozen=True)
+class _Task:
+    """One batch of episodes, picklable for worker processes and Ray."""
+
+    policy: str
+    scenario: str
+    variant: str
+    config: dict[str, Any]
+    seeds: tuple[int, ...]
+    first_episode: int
+
+
+def _run_task(task: _Task) -> list[dict[str, Any]]:
+    recs = run_episodes(task.policy, EnvConfig.from_kwargs(task.config), task.seeds)
+    for k, r in enumerate(recs):
+        r.update(policy=task.policy, scenario=task.scenario, variant=task.variant, episode=task.first_episode + k)
+    return recs
+
+
+def plan_tasks(
+    policy: str,
+    scenario: Scenario,
+    *,
+    episodes: int | None = None,
+    seed: int | None = None,
+    overrides: dict[str, Any] | None = None,
+    workers: int = 1,
+) -> list[_Task]:
+    """Split a scenario's episodes into batches: at most ``MAX_ROBOTS_PER_BATCH`` robots, and at least one batch
+    per worker so that every worker has work."""
+    eps = scenario.episodes if episodes is None else int(episodes)
+    base = scenario.seed if seed is None else int(seed)
+    tasks = []
+    index = 0
+    for label, cfg in scenario.configs(**(overrides or {})):
+        seeds = [episode_seed(base, index + i) for i in range(eps)]
+        per = max(1, min(math.ceil(eps / max(workers, 1)), MAX_ROBOTS_PER_BATCH // cfg.n_slots))
+        for s in range(0, eps, per):
+            tasks.append(_Task(policy, scenario.id, label, cfg.to_dict(), tuple(seeds[s : s + per]), index + s))
+        index += eps
+    return tasks
+
+
+def run_tasks(
+    tasks: Sequence[_Task], *, workers: int = 1, engine: str = "local", progress: bool = True, desc: str = "eval"
+) -> list[dict[str, Any]]:
+    """Run tasks with ``workers`` local processes or on Ray; records come back in task order."""
+    if engine not in ("local", "ray"):
+        raise ValueError(f"engine must be 'local' or 'ray', got {engine!r}")
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=len(tasks), desc=desc, unit="batch", disable=not progress, leave=False)
+    results: list[list[dict[str, Any]]] = []
+    try:
+        if engine == "ray":
+            results = _run_on_ray(tasks, bar)
+        elif workers == 1 or len(tasks) == 1:
+            for t in tasks:
+                results.append(_run_task(t))
+                bar.update()
+        else:
+            import multiprocessing as mp
+
+            with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork")) as pool:
+                for r in pool.map(_run_task, tasks):
+                    results.append(r)
+                    bar.update()
+    finally:
+        bar.close()
+    return [r for batch in results for r in batch]
+
+
+def _run_on_ray(tasks: Sequence[_Task], bar: Any) -> list[list[dict[str, Any]]]:
+    try:
+        import ray
+    except ImportError:
+        raise ValueError('the ray engine needs the optional extra: pip install "swarm_env[ray]"') from None
+    if not ray.is_initialized():
+        # Picks up RAY_ADDRESS (a cluster) when it is set, else starts a local instance.
+        ray.init(ignore_reinit_error=True, include_dashboard=False, log_to_driver=False)
+    remote = ray.remote(_run_task)
+    refs = [remote.remote(t) for t in tasks]
+    out = []
+    for ref in refs:
+        out.append(ray.get(ref))
+        bar.update()
+    return out
+
+
+def evaluate(
+    policy: str,
+    scenario: str | Scenario,
+    *,
+    episodes: int | None = None,
+    seed: int | None = None,
+    workers: int = 1,
+    engine: str = "local",
+    overrides: dict[str, Any] | None = None,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """Every episode record of ``policy`` on ``scenario`` (a name or a Scenario).
+
+    ``overrides`` replace config fields of every variant (e.g. ``{"n_robots": 39}``). Bad names or overrides
+    raise ValueError before anything runs.
+    """
+    sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    if episodes is not None and (not isinstance(episodes, int) or episodes < 1):
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    for _, cfg in sc.configs(**(overrides or {})):  # validate the policy against every variant before running
+        resolve_policy(policy, policy_config(policy, cfg))
+    tasks = plan_tasks(policy, sc, episodes=episodes, seed=seed, overrides=overrides, workers=workers)
+    return run_tasks(tasks, workers=workers, engine=engine, progress=progress, desc=f"{policy} on {sc.id}")
+
+
+def trace_episode(policy: str, config: EnvConfig, seed: int) -> dict[str, Any]:
+    """One episode with its max gap at every tick and its fault events (for plots)."""
+    times, gaps = [], []
+
+    def tick(core: Core) -> None:
+        times.append(float(core.time_s[0]))
+        gaps.append(float(core.metrics.max_gap_rad[0]))
+
+    holder: dict[str, Any] = {}
+    cfg = policy_config(policy, config)
+    pol = resolve_policy(policy, cfg)
+
+    class Spy:
+        def bind(self, core: Core) -> None:
+            holder["core"] = core
+            if hasattr(pol, "bind"):
+                pol.bind(core)
+
+        def predict(self, *a: Any, **k: Any) -> Any:
+            return pol.predict(*a, **k)
+
+    rec = run_episodes(Spy(), cfg, [seed], on_tick=tick)[0]
+    core = holder["core"]
+    return {"time_s": times, "max_gap_rad": gaps, "events": core.episode.event_records(core, 0), "record": rec}

@@ -1,0 +1,256 @@
+"""The leaderboard: every registered policy on a suite, ranked, written as Markdown, JSON and plots.
+
+``swarm-env leaderboard --suite quick`` writes ``LEADERBOARD.md``, ``leaderboard.json`` and three PNG plots into
+``--out`` and embeds the ranked table in ``README.md`` between the markers
+``<!-- leaderboard:start -->`` and ``<!-- leaderboard:end -->``. Nothing in these files is typed by hand.
+
+Columns of the ranked table (over the suite's episodes; definitions of the underlying numbers in
+``swarm_env.evaluation.stats`` and ``swarm_env.evaluation.harness``):
+
+- success: fraction of episodes of the suite that reached G(delta);
+- median time to goal (s), over episodes that reached it;
+- time / bound: median of time_to_goal / lower_bound (1 = the physical limit);
+- safe rate under failures: mean fraction of ticks in S(theta) in the scenarios with failures;
+- median recovery (s): time from a failure to the next entry into G, in the scenarios with failures;
+- final excess (rad): median of the final max gap minus 2*pi/n.
+
+Rank: success rate (higher first), then median time to goal (lower first); a policy that never reached the goal
+ranks below all that did.
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarm_env.evaluation.harness import plan_tasks, policy_config, resolve_policy, run_tasks, trace_episode
+from swarm_env.evaluation.scenarios import get_scenario, suite
+from swarm_env.evaluation.stats import summarize
+from swarm_env.io import atomic_savefig, atomic_write_json, atomic_write_text
+from swarm_env.policies import registered_policies
+
+START, END = "<!-- leaderboard:start -->", "<!-- leaderboard:end -->"
+COMMAND = "swarm-env leaderboard --suite {suite}"
+
+
+def available_policies() -> tuple[list[str], dict[str, str]]:
+    """Registered policies that can be built here, and the reason for each one that cannot."""
+    from swarm_env.config import EnvConfig
+
+    ok, skipped = [], {}
+    for spec in registered_policies():
+        try:
+            resolve_policy(spec.name, policy_config(spec.name, EnvConfig()))
+            ok.append(spec.name)
+        except (ValueError, ImportError) as err:
+            skipped[spec.name] = str(err).splitlines()[0]
+    return ok, skipped
+
+
+def rank_rows(records: list[dict[str, Any]], failure_scenarios: set[str]) -> list[dict[str, Any]]:
+    """One aggregated row per policy, ranked (see the module docstring)."""
+    by_policy: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for r in records:
+        by_policy[r["policy"]].append(r)
+    rows = []
+    for policy, recs in by_policy.items():
+        reached = [r for r in recs if r["reached_goal"]]
+        fail = [r for r in recs if r["scenario"] in failure_scenarios]
+        ratios = [r["time_to_goal_over_lower_bound"] for r in reached if r["time_to_goal_over_lower_bound"]]
+        recov = [t for r in fail for t in r["recovery_times_s"] if t is not None]
+        rows.append(
+            {
+                "policy": policy,
+                "episodes": len(recs),
+                "success_rate": len(reached) / len(recs),
+                "time_to_goal_median_s": float(np.median([r["time_to_goal_s"] for r in reached])) if reached else None,
+                "time_over_bound_median": float(np.median(ratios)) if ratios else None,
+                "safe_rate_failures": float(np.mean([r["safe_rate"] for r in fail])) if fail else None,
+                "recovery_median_s": float(np.median(recov)) if recov else None,
+                "final_excess_median_rad": float(np.median([r["final_max_gap_excess_rad"] for r in recs])),
+            }
+        )
+    rows.sort(key=lambda r: (-r["success_rate"], r["time_to_goal_median_s"] or math.inf, r["policy"]))
+    for k, r in enumerate(rows, 1):
+        r["rank"] = k
+    return rows
+
+
+def _fmt(x: Any, spec: str) -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def table_markdown(rows: list[dict[str, Any]]) -> str:
+    head = (
+        "| rank | policy | success | median time to goal (s) | time / bound | safe rate under failures "
+        "| median recovery (s) | final excess (rad) |\n|---:|---|---:|---:|---:|---:|---:|---:|\n"
+    )
+    body = "".join(
+        f"| {r['rank']} | {r['policy']} | {r['success_rate']:.0%} | {_fmt(r['time_to_goal_median_s'], '.1f')} "
+        f"| {_fmt(r['time_over_bound_median'], '.2f')} | {_fmt(r['safe_rate_failures'], '.1%')} "
+        f"| {_fmt(r['recovery_median_s'], '.1f')} | {_fmt(r['final_excess_median_rad'], '.3f')} |\n"
+        for r in rows
+    )
+    return head + body
+
+
+def table_text(rows: list[dict[str, Any]]) -> str:
+    cols = ["rank", "policy", "success", "t_goal_s", "t/bound", "safe_fail", "recov_s", "excess_rad"]
+    lines = [
+        [str(r["rank"]), r["policy"], f"{r['success_rate']:.0%}", _fmt(r["time_to_goal_median_s"], ".1f"),
+         _fmt(r["time_over_bound_median"], ".2f"), _fmt(r["safe_rate_failures"], ".1%"),
+         _fmt(r["recovery_median_s"], ".1f"), _fmt(r["final_excess_median_rad"], ".3f")]
+        for r in rows
+    ]
+    widths = [max(len(c), *(len(x[i]) for x in lines)) for i, c in enumerate(cols)]
+    fmt = "  ".join(f"{{:>{w}}}" if i != 1 else f"{{:<{w}}}" for i, w in enumerate(widths))
+    return "\n".join([fmt.format(*cols)] + [fmt.format(*x) for x in lines])
+
+
+def per_scenario_markdown(summaries: list[dict[str, Any]]) -> str:
+    head = (
+        "| scenario | policy | episodes | success | median time (s) | IQR (s) | IQM (s) [95% CI] | time / bound "
+        "| safe rate | recovered |\n|---|---|---:|---:|---:|---|---|---:|---:|---:|\n"
+    )
+    rows = []
+    for s in sorted(summaries, key=lambda s: (s["scenario"], -s["success_rate"], s["policy"])):
+        q = s["time_to_goal_iqr_s"]
+        iqr = "-" if q is None else f"{q[0]:.1f}-{q[1]:.1f}"
+        lo, hi = s["time_to_goal_iqm_ci95_s"]
+        ci = f"{s['time_to_goal_iqm_s']:.1f} [{_fmt(lo, '.1f')}, {_fmt(hi, '.1f')}]"
+        rows.append(
+            f"| {s['scenario']} | {s['policy']} | {s['episodes']} | {s['success_rate']:.0%} "
+            f"| {_fmt(s['time_to_goal_median_s'], '.1f')} | {iqr} | {ci} | {_fmt(s['time_over_bound_median'], '.2f')} "
+            f"| {s['safe_rate_mean']:.1%} | {_fmt(s['recovered_rate'], '.0%')} |\n"
+        )
+    return head + "".join(rows)
+
+
+def plot_all(records: list[dict[str, Any]], out: Path, trace_policies: list[str], failure_scenario: str | None) -> None:
+    """Time-to-goal CDF per policy; max gap vs time with failure markers; safe-rate bars."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    policies = list(dict.fromkeys(r["policy"] for r in records))
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for p in policies:
+        recs = [r for r in records if r["policy"] == p]
+        t = np.sort([r["time_to_goal_s"] for r in recs if r["reached_goal"]])
+        if len(t):
+            ax.step(np.concatenate([[0], t]), np.arange(len(t) + 1) / len(recs), where="post", label=p)
+        else:
+            ax.plot([], [], label=f"{p} (never)")
+    ax.set(xlabel="time to goal G(delta) (s)", ylabel="fraction of episodes", title="Time to goal, all suite episodes")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    atomic_savefig(fig, out / "time_to_goal_cdf.png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+    if failure_scenario is not None:
+        sc = get_scenario(failure_scenario)
+        _, cfg = sc.configs()[0]
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        events: list[float] = []
+        for p in trace_policies:
+            tr = trace_episode(p, cfg, sc.seed)
+            ax.plot(tr["time_s"], tr["max_gap_rad"], label=p, lw=1.2)
+            events = [e["time_s"] for e in tr["events"] if e["kind"] in ("crash", "stuck", "corrupt")]
+        for k, t in enumerate(events):
+            ax.axvline(t, color="k", ls=":", lw=1, label="failure" if k == 0 else None)
+        ax.axhline(cfg.theta_rad, color="r", lw=1, label="theta (safe bound)")
+        ax.set(xlabel="time (s)", ylabel="max gap (rad)", title=f"Max gap, one {sc.id} episode (seed {sc.seed})")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        atomic_savefig(fig, out / "max_gap_trace.png", dpi=110, bbox_inches="tight")
+        plt.close(fig)
+
+    fail_id = get_scenario(failure_scenario).id if failure_scenario else None
+    fail = [r for r in records if r["failures"] or r["scenario"] == fail_id]
+    if fail:
+        fig, ax = plt.subplots(figsize=(7, 4))
+        rates = [np.mean([r["safe_rate"] for r in fail if r["policy"] == p] or [np.nan]) for p in policies]
+        ax.bar(policies, rates, color="tab:green")
+        ax.set(ylabel="mean safe-state rate", ylim=(0, 1.05), title="Safe-state rate in scenarios with failures")
+        ax.grid(axis="y", alpha=0.3)
+        plt.setp(ax.get_xticklabels(), rotation=20)
+        atomic_savefig(fig, out / "safe_rate.png", dpi=110, bbox_inches="tight")
+        plt.close(fig)
+
+
+def embed_in_readme(readme: Path, block: str) -> bool:
+    """Replace the text between the leaderboard markers of ``readme``; False if it has no markers."""
+    if not readme.exists():
+        return False
+    text = readme.read_text(encoding="utf-8")
+    if START not in text or END not in text:
+        return False
+    head, rest = text.split(START, 1)
+    _, tail = rest.split(END, 1)
+    atomic_write_text(readme, f"{head}{START}\n{block}{END}{tail}")
+    return True
+
+
+def run_leaderboard(
+    suite_name: str = "quick",
+    out: str | Path = "leaderboard",
+    *,
+    workers: int = 1,
+    engine: str = "local",
+    policies: list[str] | None = None,
+    readme: str | Path | None = "README.md",
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Evaluate every policy on the suite, write the results, return them."""
+    entries = suite(suite_name)
+    names, skipped = available_policies()
+    if policies is not None:
+        unknown = [p for p in policies if p not in names and p not in skipped]
+        if unknown:
+            raise ValueError(f"unknown policy {unknown[0]!r}; registered: {', '.join(names + list(skipped))}")
+        names = [p for p in names if p in policies]
+    tasks = [t for p in names for sc, eps in entries for t in plan_tasks(p, sc, episodes=eps, workers=workers)]
+    records = run_tasks(tasks, workers=workers, engine=engine, progress=progress, desc=f"leaderboard {suite_name}")
+    failure_ids = {sc.id for sc, _ in entries if "failures" in sc.tags}
+    rows = rank_rows(records, failure_ids)
+    summaries = summarize(records)
+    out = Path(out)
+    trace = [p for p in ("alg2", "midpoint", "oracle", "ppo") if p in names]
+    plot_all(records, out, trace, next(iter(sorted(failure_ids)), None))
+    command = COMMAND.format(suite=suite_name)
+    scen_lines = "\n".join(f"- `{sc.id}` ({eps} episodes per variant): {sc.description}" for sc, eps in entries)
+    skipped_lines = "".join(f"\n- `{p}` was skipped: {why}" for p, why in skipped.items())
+    md = (
+        f"# Leaderboard ({suite_name} suite)\n\nGenerated by `{command}`; regenerate it with the same command. "
+        f"Python {platform.python_version()}, {len(records)} episodes.\n\n{table_markdown(rows)}\n"
+        f"Columns and ranking: `swarm_env/evaluation/leaderboard.py`; per-episode record schema: "
+        f"`swarm_env/evaluation/harness.py`.\n\n## Scenarios\n\n{scen_lines}{skipped_lines}\n\n"
+        f"## Per scenario\n\n{per_scenario_markdown(summaries)}\n"
+        f"## Plots\n\n![time to goal CDF](time_to_goal_cdf.png)\n\n![max gap trace](max_gap_trace.png)\n\n"
+        f"![safe rate](safe_rate.png)\n"
+    )
+    atomic_write_text(out / "LEADERBOARD.md", md)
+    result = {
+        "suite": suite_name,
+        "command": command,
+        "scenarios": [{"id": sc.id, "episodes_per_variant": eps} for sc, eps in entries],
+        "rows": rows,
+        "summary": summaries,
+        "skipped": skipped,
+        "records": records,
+    }
+    atomic_write_json(out / "leaderboard.json", result)
+    if readme is not None:
+        rel = Path(out)
+        block = (
+            f"Quick-suite leaderboard, generated by `{command}` (details: [{rel}/LEADERBOARD.md]"
+            f"({rel}/LEADERBOARD.md)):\n\n{table_markdown(rows)}"
+        )
+        embed_in_readme(Path(readme), block)
+    return result

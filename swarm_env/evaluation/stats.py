@@ -1,0 +1,105 @@
+"""Summaries of episode records: success, robust central values and honest uncertainty.
+
+Per (policy, scenario):
+
+- ``success_rate``: fraction of episodes that reached G(delta).
+- ``time_to_goal_median_s`` and ``time_to_goal_iqr_s``: over the episodes that reached G.
+- ``time_to_goal_iqm_s`` with ``time_to_goal_iqm_ci95_s``: the interquartile mean over ALL episodes, an episode that
+  never reached G counting as the episode length (a censored value, so a policy cannot look fast by failing
+  often), with a 95 % stratified bootstrap confidence interval (strata: the scenario's variants, resampled
+  separately; ``scipy.stats.bootstrap``, percentile method, 2000 resamples, fixed seed).
+- ``time_over_bound_median``: median of time_to_goal / lower_bound over episodes that reached G with a bound > 0
+  (1 is the physical limit).
+- ``safe_rate_mean``: mean fraction of ticks in S(theta).
+- ``recovery_median_s``: median recovery time over failures that recovered; ``recovered_rate``: fraction of failures
+  followed by an entry into G; ``safe_during_recovery_rate``: fraction of episodes with failures whose
+  recoveries all stayed safe.
+- ``final_excess_median_rad``: median of the final max gap minus 2*pi/n.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import numpy as np
+
+
+def _median(x: Sequence[float]) -> float | None:
+    return float(np.median(x)) if len(x) else None
+
+
+def iqm(x: np.ndarray) -> float:
+    """Interquartile mean: the mean of the middle 50 % (scipy.stats.trim_mean with 25 % cut from each end)."""
+    from scipy.stats import trim_mean
+
+    return float(trim_mean(np.asarray(x, dtype=np.float64), 0.25))
+
+
+def stratified_iqm_ci(strata: Sequence[np.ndarray], confidence: float = 0.95, seed: int = 0) -> tuple[float, float]:
+    """95 % bootstrap CI of the IQM of the pooled strata, each stratum resampled on its own."""
+    from scipy.stats import bootstrap, trim_mean
+
+    data = tuple(np.asarray(s, dtype=np.float64) for s in strata if len(s))
+    pooled = np.concatenate(data) if data else np.zeros(0)
+    if pooled.size == 0:
+        return (float("nan"), float("nan"))
+    if np.all(pooled == pooled[0]) or any(len(s) < 2 for s in data):
+        v = iqm(pooled)
+        return (v, v) if np.all(pooled == pooled[0]) else (float("nan"), float("nan"))
+
+    def stat(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
+        return trim_mean(np.concatenate(samples, axis=axis), 0.25, axis=axis)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = bootstrap(
+            data, stat, n_resamples=2000, confidence_level=confidence, method="percentile", vectorized=True,
+            paired=False, rng=np.random.default_rng(seed),
+        )
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def summarize(records: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One summary per (policy, scenario), in first-seen order (definitions in the module docstring)."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for r in records:
+        groups[(r["policy"], r["scenario"])].append(r)
+    out = []
+    for (policy, scenario), recs in groups.items():
+        reached = [r for r in recs if r["reached_goal"]]
+        times = [r["time_to_goal_s"] for r in reached]
+        by_variant: dict[str, list[float]] = defaultdict(list)
+        for r in recs:
+            by_variant[r["variant"]].append(r["time_to_goal_s"] if r["reached_goal"] else r["episode_s"])
+        censored = np.concatenate([np.asarray(v) for v in by_variant.values()])
+        lo, hi = stratified_iqm_ci([np.asarray(v) for v in by_variant.values()])
+        ratios = [r["time_to_goal_over_lower_bound"] for r in reached if r["time_to_goal_over_lower_bound"]]
+        recov = [t for r in recs for t in r["recovery_times_s"]]
+        with_fail = [r for r in recs if r["failures"]]
+        out.append(
+            {
+                "policy": policy,
+                "scenario": scenario,
+                "episodes": len(recs),
+                "success_rate": len(reached) / len(recs),
+                "time_to_goal_median_s": _median(times),
+                "time_to_goal_iqr_s": (
+                    [float(np.percentile(times, 25)), float(np.percentile(times, 75))] if times else None
+                ),
+                "time_to_goal_iqm_s": iqm(censored),
+                "time_to_goal_iqm_ci95_s": [lo, hi],
+                "time_over_bound_median": _median(ratios),
+                "safe_rate_mean": float(np.mean([r["safe_rate"] for r in recs])),
+                "failures": int(sum(r["failures"] for r in recs)),
+                "recovery_median_s": _median([t for t in recov if t is not None]),
+                "recovered_rate": (sum(t is not None for t in recov) / len(recov)) if recov else None,
+                "safe_during_recovery_rate": (
+                    sum(bool(r["safe_during_recovery"]) for r in with_fail) / len(with_fail) if with_fail else None
+                ),
+                "final_excess_median_rad": float(np.median([r["final_max_gap_excess_rad"] for r in recs])),
+            }
+        )
+    return out

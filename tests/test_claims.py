@@ -1,0 +1,531 @@
+"""The paper's claims, each as a test on the batched core driven by the paper's policies (docs/claims.md).
+
+Where a claim does not hold as stated, the test pins the counterexample (a concrete initial state, phases and
+parameters) instead of loosening the claim; the verdicts and numbers are in docs/claims.md.
+
+Units: radians, seconds. tau = omega / rad = 0.1 rad/s at Table 1; one tick lambda = 0.1 s; planning period
+Delta_t = 5 ticks = 0.5 s; psi = 0.2 rad; delta = 0.2 rad.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from baselines.paper import Alg1Policy, Alg2Policy, MidpointPolicy, ThresholdWarning
+from baselines.reproduce import rollout
+from swarm_env.config import EnvConfig
+from swarm_env.core import Core
+from swarm_env.lower_bound import goal_targets
+from swarm_env.observations import GAP_SCALE_RAD
+
+TWO_PI = 2.0 * math.pi
+FLOAT_EPS = 1e-12  # rounding slack on variances and angles
+ALG1 = {"synchronous": True, "period_ticks": 1, "privileged_obs": True}  # Algorithm 1's idealised assumptions
+FEW = settings(max_examples=20, deadline=None, database=None)
+SOME = settings(max_examples=40, deadline=None, database=None)
+
+
+def alg2(cfg: EnvConfig, psi_rad: float = 0.2) -> Alg2Policy:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ThresholdWarning)  # Table 1 sits on the boundary: tested in test_baselines
+        return Alg2Policy(cfg, psi_rad=psi_rad)
+
+
+def tau_dt(cfg: EnvConfig) -> float:
+    """tau * Delta_t, Delta_t the longest planning period in seconds."""
+    return cfg.tau_radps * cfg.period_range_ticks[1] * cfg.tick_s
+
+
+def reset_each(core: Core, seeds, angles_per_env=None, phases_per_env=None) -> None:
+    """Reset env b with seed seeds[b] and, where given, its own pinned angles / phases."""
+    core.reset(seed=list(seeds))
+    for b in range(core.B):
+        opts = {}
+        if angles_per_env is not None and angles_per_env[b] is not None:
+            opts["angles"] = angles_per_env[b]
+        if phases_per_env is not None and phases_per_env[b] is not None:
+            opts["phases"] = phases_per_env[b]
+        if opts:
+            core.reset(seed=[seeds[b]], options=opts, env_ids=[b])
+
+
+def own_diffs_rad(core: Core) -> np.ndarray:
+    """(B, N) gap ahead - gap behind of every robot, from the observations (0 for absent slots)."""
+    o = core.observe()
+    lay = core.layout
+    return (o[..., lay.own_gap_ahead].astype(np.float64) - o[..., lay.own_gap_behind]) * GAP_SCALE_RAD
+
+
+def worst_stop_profile(n: int, psi: float, min_sep: float) -> tuple[float, np.ndarray]:
+    """The largest max gap M* of any Algorithm 2 stop state, and a stop state that attains it.
+
+    A stop state has |xi_i - xi_{i-1}| <= psi for every robot and every gap >= min_sep, summing to 2 pi. If the
+    largest gap is M, the gap d hops away is >= max(M - psi d, min_sep), so M* solves
+    sum_d max(M* - psi d, min_sep) = 2 pi, with d = min(k, n - k), and that profile is itself a stop state.
+    """
+    d = np.minimum(np.arange(n), n - np.arange(n))
+    lo, hi = min_sep, TWO_PI
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if np.maximum(mid - psi * d, min_sep).sum() > TWO_PI:
+            hi = mid
+        else:
+            lo = mid
+    gaps = np.maximum(lo - psi * d, min_sep)
+    gaps *= TWO_PI / gaps.sum()
+    return float(gaps.max()), gaps
+
+
+def angles_from_gaps(gaps: np.ndarray, start: float = 0.0) -> np.ndarray:
+    return np.mod(start + np.concatenate([[0.0], np.cumsum(gaps)[:-1]]), TWO_PI)
+
+
+class Tracker:
+    """on_tick callback for ``rollout``: the last tick outside G, every tick the state was safe, moves and var."""
+
+    def __init__(self, core: Core) -> None:
+        self.core = core
+        self.t = 0
+        self.last_outside_goal = np.where(core.metrics.goal, -1, 0)
+        self.ever_safe = core.metrics.safe.copy()
+        self.prev_var = core.metrics.gap_var.copy()
+        self.prev_angle = core.angle_rad.copy()
+        self.var_rise = []  # (tick, env, rise, sum of squared displacements)
+        self.min_drop_ratio = np.inf  # min over moving ticks of -dvar / sum(d^2)
+
+    def __call__(self, core: Core, moved: np.ndarray) -> None:
+        self.t += 1
+        m = core.metrics
+        self.last_outside_goal[~m.goal] = self.t
+        self.ever_safe |= m.safe
+        d = core.angle_rad - self.prev_angle
+        d = np.where(d > math.pi, d - TWO_PI, np.where(d < -math.pi, d + TWO_PI, d))
+        sq = np.sum(np.where(core.live, d * d, 0.0), axis=1)
+        dv = m.gap_var - self.prev_var
+        for b in np.nonzero(moved & (dv > FLOAT_EPS))[0]:
+            self.var_rise.append((self.t, int(b), float(dv[b]), float(sq[b])))
+        if moved.any():
+            self.min_drop_ratio = min(self.min_drop_ratio, float(np.min(-dv[moved] / sq[moved])))
+        self.prev_var = m.gap_var.copy()
+        self.prev_angle = core.angle_rad.copy()
+
+
+def run(cfg, policy, core, ticks, **kw):
+    tr = Tracker(core)
+    r = rollout(core, policy, ticks, on_tick=tr, **kw)
+    return r, tr
+
+
+# ================================================================================================ Theorem 1
+# "Given any initial state, Algorithm 1 can stabilize within time pi / tau."
+# Stabilised at time T: the state is in G(delta) at T and at every tick after it until the end of the run
+# (closure, run to 1.6 x the bound). delta = 0.2 rad (the config default). The global even state proper (all
+# robots LocalEven within the tolerance) is tested separately: it is not reached in discrete time.
+
+HORIZON_S = 50.0
+
+
+def bunched(n: int, cfg: EnvConfig, spread: float) -> np.ndarray:
+    """n robots packed at ``spread`` times the least separation: the farthest start from even."""
+    return np.arange(n) * cfg.min_separation_rad * spread
+
+
+@pytest.mark.parametrize("n,batch", [(2, 100), (3, 100), (5, 100), (10, 100), (20, 60), (39, 40)])
+def test_theorem1_alg1_stabilises_within_pi_over_tau(n, batch):
+    cfg = EnvConfig(n_robots=n, episode_s=HORIZON_S, **ALG1)
+    bound_s = math.pi / cfg.tau_radps  # 31.4 s
+    # random starts plus three adversarial ones: a tight bunch, a looser bunch, two bunches half a turn apart
+    half = n // 2
+    special = [
+        bunched(n, cfg, 1.0 + 1e-9),
+        bunched(n, cfg, 1.5),
+        np.r_[bunched(half, cfg, 1.01), math.pi + bunched(n - half, cfg, 1.01)] if half else None,
+    ]
+    core = Core(cfg, batch_size=batch + 3)
+    reset_each(core, range(batch + 3), [None] * batch + special)
+    r, tr = run(cfg, Alg1Policy(cfg), core, cfg.max_ticks, stop_early=False)
+    assert r.goal_end.all()
+    last = tr.last_outside_goal  # tick count of the last state outside G (-1: never outside)
+    stabilised_s = np.where(last >= 0, last + 1, 0) * cfg.tick_s
+    assert stabilised_s.max() <= bound_s, (stabilised_s.max(), bound_s)
+    # the tight bunch is the slowest start: the two end robots have to travel about pi (1 - 1/n) each
+    assert stabilised_s[batch] >= 0.5 * stabilised_s.max()
+
+
+@st.composite
+def any_start(draw):
+    n = draw(st.integers(2, 8))
+    gaps = np.array(draw(st.lists(st.floats(0.0, 1.0), min_size=n, max_size=n)))
+    assume(gaps.sum() > 0)
+    return n, gaps, draw(st.floats(0.0, TWO_PI))
+
+
+@FEW
+@given(any_start())
+def test_theorem1_from_any_state(case):
+    n, raw, start = case
+    cfg = EnvConfig(n_robots=n, episode_s=HORIZON_S, **ALG1)
+    sep = cfg.min_separation_rad * (1 + 1e-9)
+    gaps = sep + raw / raw.sum() * (TWO_PI - n * sep)  # any configuration with every gap >= the separation
+    core = Core(cfg)
+    core.reset(seed=0, options={"angles": angles_from_gaps(gaps, start)})
+    r, tr = run(cfg, Alg1Policy(cfg), core, cfg.max_ticks, stop_early=False)
+    assert r.goal_end[0]
+    assert (tr.last_outside_goal[0] + 1) * cfg.tick_s <= math.pi / cfg.tau_radps
+
+
+def test_theorem1_global_even_state_is_not_reached_in_discrete_time():
+    """Finding: the global even state (every robot LocalEven within tol = 1e-3 rad) is a fixed point, but a UE
+    robot moves tau * lambda ~ 0.01 rad per tick, 10 x the tolerance, so the ring chatters around it."""
+    n = 10
+    cfg = EnvConfig(n_robots=n, episode_s=HORIZON_S, **ALG1)
+    pol = Alg1Policy(cfg)
+    # closure: started exactly even, nobody moves
+    core = Core(cfg)
+    core.reset(seed=0, options={"angles": np.arange(n) * TWO_PI / n})
+    r, _ = run(cfg, pol, core, 20, stop_early=False)
+    assert r.stop_tick[0] == 0
+    # from random starts: never all LocalEven, yet within G(delta), chattering by less than 0.1 rad
+    B = 40
+    core = Core(cfg, batch_size=B)
+    core.reset(seed=list(range(B)))
+    ever_even = np.zeros(B, bool)
+    worst_late = np.zeros(B)
+    for t in range(cfg.max_ticks):
+        ever_even |= np.all(np.abs(own_diffs_rad(core)) <= pol.tol_rad, axis=1)
+        act, _ = pol.predict(core.observe().reshape(B * core.N, -1))
+        core.step(act)
+        if t * cfg.tick_s > math.pi / cfg.tau_radps:
+            worst_late = np.maximum(worst_late, core.metrics.max_gap_rad - TWO_PI / n)
+    assert not ever_even.any()
+    assert 0.0 < worst_late.max() < 0.1
+
+
+# ================================================================================================ Theorem 2
+# "The system can reach a safe state iff n >= 2 pi / theta."
+
+
+@pytest.mark.parametrize("policy", ["alg1", "alg2"])
+def test_theorem2_too_few_robots_are_never_safe(policy):
+    n, theta = 5, 1.2  # 2 pi / 5 = 1.257 > theta: the largest of 5 gaps summing to 2 pi exceeds theta
+    cfg = EnvConfig(n_robots=n, theta_rad=theta, episode_s=20.0, **(ALG1 if policy == "alg1" else {}))
+    pol = Alg1Policy(cfg) if policy == "alg1" else alg2(cfg)
+    B = 20
+    core = Core(cfg, batch_size=B)
+    reset_each(core, range(B), [np.arange(n) * TWO_PI / n] + [None] * (B - 1))  # env 0 starts exactly even
+    r, tr = run(cfg, pol, core, cfg.max_ticks, stop_early=False)
+    assert not tr.ever_safe.any()
+    assert np.all(r.max_gap_end_rad >= TWO_PI / n - FLOAT_EPS)
+
+
+@pytest.mark.parametrize("n", [3, 5, 10, 20])
+def test_theorem2_enough_robots_reach_safety(n):
+    theta = TWO_PI / n + 0.1  # n > 2 pi / theta, with a margin above Algorithm 1's chatter
+    cfg = EnvConfig(n_robots=n, theta_rad=min(theta, math.pi), episode_s=35.0, **ALG1)
+    B = 30
+    core = Core(cfg, batch_size=B)
+    core.reset(seed=list(range(B)))
+    r, tr = run(cfg, Alg1Policy(cfg), core, cfg.max_ticks, stop_early=False)
+    assert r.safe_end.all() and tr.ever_safe.all()
+
+
+def test_theorem2_boundary_n_equal_2pi_over_theta():
+    """At n = 2 pi / theta exactly only the exactly even state is safe: reachable (an oracle that knows the
+    optimal targets of swarm_env.lower_bound gets there), but Algorithm 1 chattering in discrete time never is."""
+    n = 6
+    cfg = EnvConfig(n_robots=n, theta_rad=TWO_PI / n, episode_s=40.0, **ALG1)
+    B = 8
+    core = Core(cfg, batch_size=B)
+    core.reset(seed=list(range(B)))
+    start = core.angle_rad.copy()
+    # Algorithm 1: never safe
+    r, tr = run(cfg, Alg1Policy(cfg), core, cfg.max_ticks, stop_early=False)
+    assert not tr.ever_safe.any()
+    # the oracle: drive every robot straight to the lower-bound module's even targets at <= 0.09 rad/s
+    core.reset(seed=list(range(B)), options=None)
+    np.testing.assert_array_equal(core.angle_rad, start)
+    v = 0.09
+    targets = np.stack(
+        [goal_targets(start[b, :n], delta_rad=0.0, travel=v, min_sep_rad=cfg.min_separation_rad)[1] for b in range(B)]
+    )
+    travelled = np.zeros((B, n))
+    safe_at = np.full(B, -1)
+    for t in range(cfg.max_ticks):
+        cmd = np.clip((targets - start[:, :n] - travelled) / cfg.tick_s, -v, v)
+        core.step_commands(cmd)
+        travelled += core.speed_radps[:, :n] * cfg.tick_s
+        safe_at[(safe_at < 0) & core.metrics.safe] = t + 1
+    assert np.all(safe_at > 0)
+    assert np.all(core.metrics.max_gap_rad <= TWO_PI / n + 1e-9)
+
+
+# ================================================================================================ Lemma 2
+# "Algorithm 2 terminates", and its proof: the variance var = sum (xi_i - 2 pi / n)^2 drops with every move,
+# by at least 2 eta^2 (eta = the step of one robot in one tick). Checked per tick, per batch of environments,
+# as var(t+1) - var(t) <= -2 * sum_i d_i^2 over the robots' displacements d_i in the tick.
+
+
+def theorem4_bound_s(cfg: EnvConfig) -> float:
+    """Theorem 4: 2 (kappa_max + kappa_min) pi^2 / (kappa_min tau^2 gamma), gamma = the tick."""
+    kmin, kmax = cfg.period_range_ticks
+    return 2 * (kmax + kmin) * math.pi**2 / (kmin * cfg.tau_radps**2 * cfg.tick_s)
+
+
+@pytest.mark.parametrize("n,batch", [(2, 150), (3, 150), (4, 150), (6, 100), (10, 100), (20, 60), (39, 60)])
+def test_lemma2_table1_terminates_and_variance_drops_every_move(n, batch):
+    cfg = EnvConfig(n_robots=n, episode_s=60.0)  # Table 1, random phases
+    core = Core(cfg, batch_size=batch)
+    core.reset(seed=list(range(1000 * n, 1000 * n + batch)))
+    r, tr = run(cfg, alg2(cfg), core, cfg.max_ticks)
+    assert r.terminated.all()
+    assert r.stop_tick.max() * cfg.tick_s < min(theorem4_bound_s(cfg), cfg.episode_s)
+    assert tr.var_rise == []
+    assert tr.min_drop_ratio >= 2.0  # the paper's "var' - var < -2 eta^2" per moving robot
+
+
+@SOME
+@given(
+    st.integers(2, 6).flatmap(
+        lambda n: st.tuples(
+            st.lists(st.floats(0.0, 1.0), min_size=n, max_size=n),
+            st.lists(st.integers(0, 4), min_size=n, max_size=n),
+            st.floats(0.0, TWO_PI),
+        )
+    )
+)
+def test_lemma2_table1_from_any_state_and_phases(case):
+    raw, phases, start = case
+    n = len(raw)
+    raw = np.asarray(raw)
+    assume(raw.sum() > 0)
+    cfg = EnvConfig(n_robots=n, episode_s=60.0)
+    sep = cfg.min_separation_rad * (1 + 1e-9)
+    gaps = sep + raw / raw.sum() * (TWO_PI - n * sep)
+    core = Core(cfg)
+    core.reset(seed=0, options={"angles": angles_from_gaps(gaps, start), "phases": phases})
+    r, tr = run(cfg, alg2(cfg), core, cfg.max_ticks)
+    assert r.terminated[0]
+    assert tr.var_rise == []
+    assert tr.min_drop_ratio >= 2.0 or tr.min_drop_ratio == np.inf
+
+
+def test_lemma2_counterexample_variance_rises_below_the_constraint():
+    """Finding (pinned): with psi below the constraint the variance can rise during a move.
+
+    Two robots, synchronous, psi = 0.16 rad < 4 tau Delta_t = 0.2: the gap difference D = 0.165 rad makes both
+    robots move into the larger gap for a whole period (5 ticks). Each tick D shrinks by 4 x the per-tick step
+    (~0.039 rad); after 4 ticks D ~ 0.009, and the 5th tick overshoots to D ~ -0.030: var = D^2 / 2 rises.
+    """
+    cfg = EnvConfig(n_robots=2, episode_s=5.0)
+    core = Core(cfg)
+    core.reset(seed=0, options={"angles": [0.0, math.pi + 0.165 / 2], "phases": [0, 0]})
+    r, tr = run(cfg, alg2(cfg, psi_rad=0.16), core, cfg.max_ticks)
+    assert [t for t, *_ in tr.var_rise] == [5]  # the 5th tick of the first period
+    assert r.terminated[0]
+    # at Table 1 (psi = 0.2) the same start does not move at all (D < psi)
+    core.reset(seed=0, options={"angles": [0.0, math.pi + 0.165 / 2], "phases": [0, 0]})
+    r, _ = run(cfg, alg2(cfg), core, cfg.max_ticks)
+    assert r.stop_tick[0] == 0
+
+
+def test_lemma2_counterexample_asynchronous_phases():
+    """Finding (pinned): the same with random-looking asynchronous phases, 3 robots, psi = 0.1 rad."""
+    cfg = EnvConfig(n_robots=3, episode_s=10.0)
+    core = Core(cfg)
+    core.reset(seed=0, options={"angles": [3.247, 5.397, 1.116], "phases": [0, 0, 1]})
+    r, tr = run(cfg, alg2(cfg, psi_rad=0.1), core, cfg.max_ticks)
+    assert len(tr.var_rise) == 1 and tr.var_rise[0][0] == 6
+    assert r.terminated[0]
+
+
+def test_lemma2_variance_drops_down_to_the_discrete_time_threshold():
+    """In discrete time the decrease needs only psi >= 4 tau' (Delta_t - lambda) + 2 tau' lambda (tau' the
+    reachable speed): ~0.176 rad at Table 1. psi = 0.18 shows no rise where psi = 0.16 does."""
+    for n, batch, psis in ((2, 1000, (0.16, 0.18)), (3, 300, (0.18,)), (5, 200, (0.18,))):
+        cfg = EnvConfig(n_robots=n, episode_s=40.0)
+        rises = {}
+        for psi in psis:
+            core = Core(cfg, batch_size=batch)
+            core.reset(seed=list(range(batch)))
+            _, tr = run(cfg, alg2(cfg, psi_rad=psi), core, cfg.max_ticks)
+            rises[psi] = len(tr.var_rise)
+        assert rises[0.18] == 0
+        if 0.16 in rises:
+            assert rises[0.16] > 0  # seeded: a few of the 1000 two-robot episodes overshoot
+
+
+def test_lemma2_counterexample_no_termination_far_below_the_constraint():
+    """Finding (pinned): with psi = 0.05 rad two robots overshoot each other forever (a 2-period cycle).
+
+    D = 0.09 rad > psi: both move for a period, D changes by ~0.195 rad to ~-0.105 (|D| > psi): both move back.
+    """
+    cfg = EnvConfig(n_robots=2, episode_s=300.0)
+    core = Core(cfg)
+    core.reset(seed=0, options={"angles": [0.0, math.pi + 0.09 / 2], "phases": [0, 0]})
+    r, _ = run(cfg, alg2(cfg, psi_rad=0.05), core, cfg.max_ticks)
+    assert not r.terminated[0]
+    assert r.stop_tick[0] == cfg.max_ticks  # still moving after 300 s
+
+
+# ================================================================================================ Theorems 5, 6
+# Stop states of Algorithm 2: every |xi_i - xi_{i-1}| <= psi. The paper's worst case (a staircase) gives
+# max gap <= 2 pi / n + n psi / 4 = 2 pi / n + n tau Delta_t (psi = 4 tau Delta_t), hence Theorem 5 (safe if
+# theta >= that) and Theorem 6 (in G if delta > n tau Delta_t).
+
+
+def test_paper_staircase_bounds_every_stop_state():
+    cfg = EnvConfig(n_robots=2)
+    psi = 4 * tau_dt(cfg)  # = 0.2 = Table 1's psi
+    for n in range(2, 61):
+        m_star, gaps = worst_stop_profile(n, psi, cfg.min_separation_rad)
+        assert np.all(np.abs(gaps - np.roll(gaps, 1)) <= psi + 1e-9)
+        assert m_star <= TWO_PI / n + n * tau_dt(cfg) + 1e-9
+    # tight where the staircase fits (even n up to 10 at these values)
+    for n in (2, 4, 6, 8, 10):
+        assert worst_stop_profile(n, psi, cfg.min_separation_rad)[0] == pytest.approx(TWO_PI / n + n * tau_dt(cfg))
+
+
+@pytest.mark.parametrize("n", [2, 5, 39])
+def test_worst_stop_states_are_where_alg2_stays(n):
+    cfg = EnvConfig(n_robots=n, episode_s=5.0)
+    psi = 0.2
+    m_star, gaps = worst_stop_profile(n, 0.995 * psi, cfg.min_separation_rad)  # strictly inside the stop set
+    B = 6
+    core = Core(cfg, batch_size=B)
+    reset_each(core, range(B), [angles_from_gaps(gaps, 0.3 * b) for b in range(B)])
+    r, _ = run(cfg, alg2(cfg, psi), core, cfg.max_ticks)
+    assert r.stop_tick.max() == 0
+    np.testing.assert_allclose(r.max_gap_end_rad, m_star, rtol=1e-9)
+    goal = TWO_PI / n + cfg.delta_rad
+    if n == 2:
+        assert m_star > math.pi and not r.safe_end.any()  # unsafe at theta = pi: Theorem 5's range excludes n = 2
+    else:
+        assert m_star > goal and not r.goal_end.any()  # outside G(0.2): Theorem 6 only covers n <= 3
+
+
+def theorem5_range(theta: float, td: float, printed: bool) -> tuple[float, float]:
+    root = math.sqrt(theta**2 - 8 * math.pi * td)
+    a = 2 * theta if printed else theta
+    return (a - root) / (2 * td), (a + root) / (2 * td)
+
+
+def test_theorem5_as_printed_does_not_follow_from_its_derivation():
+    td = 0.05  # Table 1: tau Delta_t = 0.1 * 0.5
+    for theta in (1.2, 2.0, math.pi):
+        lo, hi = theorem5_range(theta, td, printed=False)
+        for n in (lo, hi):  # the corrected roots solve theta = 2 pi / n + n tau Delta_t
+            assert TWO_PI / n + n * td == pytest.approx(theta)
+        plo, phi = theorem5_range(theta, td, printed=True)
+        assert TWO_PI / plo + plo * td != pytest.approx(theta)
+    lo, hi = theorem5_range(math.pi, td, printed=False)
+    assert (lo, hi) == (pytest.approx(2.07, abs=0.01), pytest.approx(60.76, abs=0.01))
+    plo, phi = theorem5_range(math.pi, td, printed=True)
+    assert (plo, phi) == (pytest.approx(33.48, abs=0.01), pytest.approx(92.18, abs=0.01))
+
+
+@pytest.mark.parametrize("n", [8, 12, 16])
+def test_theorem5_corrected_safe_inside_its_range(n):
+    theta = 1.2
+    lo, hi = theorem5_range(theta, 0.05, printed=False)  # [7.7, 16.3]
+    assert lo <= n <= hi
+    cfg = EnvConfig(n_robots=n, theta_rad=theta, episode_s=40.0)
+    B = 60
+    core = Core(cfg, batch_size=B)
+    core.reset(seed=list(range(B)))
+    r, _ = run(cfg, alg2(cfg), core, cfg.max_ticks)
+    assert r.terminated.all() and r.safe_end.all()
+    assert worst_stop_profile(n, 0.2, cfg.min_separation_rad)[0] <= theta
+
+
+def test_theorem5_conservative_above_its_range():
+    """Above the upper root the staircase no longer fits (gaps cannot go below the separation), so every stop
+    state is still safe: e.g. theta = 1.2, n = 20 > 16.3."""
+    cfg = EnvConfig(n_robots=20)
+    assert 20 > theorem5_range(1.2, 0.05, printed=False)[1]
+    assert worst_stop_profile(20, 0.2, cfg.min_separation_rad)[0] < 1.2
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_theorem6_goal_when_delta_exceeds_n_tau_dt(n):
+    cfg = EnvConfig(n_robots=n, episode_s=40.0)  # delta = 0.2 > n * 0.05 for n <= 3
+    assert cfg.delta_rad > n * tau_dt(cfg)
+    B = 100
+    core = Core(cfg, batch_size=B)
+    core.reset(seed=list(range(B)))
+    r, _ = run(cfg, alg2(cfg), core, cfg.max_ticks)
+    assert r.terminated.all() and r.goal_end.all()
+
+
+def test_theorem6_larger_delta_covers_more_robots():
+    n, delta = 10, 0.55  # delta > n tau Delta_t = 0.5
+    cfg = EnvConfig(n_robots=n, delta_rad=delta, episode_s=40.0)
+    assert worst_stop_profile(n, 0.2, cfg.min_separation_rad)[0] <= TWO_PI / n + delta
+    B = 100
+    core = Core(cfg, batch_size=B)
+    core.reset(seed=list(range(B)))
+    r, _ = run(cfg, alg2(cfg), core, cfg.max_ticks)
+    assert r.terminated.all() and r.goal_end.all()
+
+
+def test_note7_alg2_stops_early_and_uneven_at_n39():
+    """NOTES.md item 7: with psi = 0.2 and n = 39 the ideal gap 2 pi / 39 = 0.161 rad is below psi, so
+    Algorithm 2 stops in uneven structures outside G(0.2) (max gap > 0.361 rad)."""
+    n = 39
+    cfg = EnvConfig(n_robots=n, episode_s=60.0)
+    assert TWO_PI / n < 0.2
+    B = 100
+    core = Core(cfg, batch_size=B)
+    core.reset(seed=list(range(B)))
+    r, _ = run(cfg, alg2(cfg), core, cfg.max_ticks)
+    assert r.terminated.all()
+    outside = ~r.goal_end
+    assert outside.mean() >= 0.3  # about half of the seeded episodes
+    assert np.all(np.abs(own_diffs_rad(core)[:, :n]) <= 0.2 + 1e-6)  # all genuinely stopped: a stop state
+    assert r.max_gap_end_rad.max() <= worst_stop_profile(n, 0.2, cfg.min_separation_rad)[0]
+    assert r.stop_tick.max() * cfg.tick_s < 10.0  # and early: the largest n stop within seconds
+
+
+# ================================================================================================ Section 3.2
+# "The simplest strategy ... move to the relative center of its two neighbours ... can result in oscillation."
+
+
+def test_midpoint_rule_oscillates_and_half_gain_damps_it():
+    n = 10
+    cfg = EnvConfig(n_robots=n, synchronous=True, episode_s=30.0)
+    zigzag = TWO_PI / n + 0.04 * np.array([1, -1] * (n // 2))  # speeds stay below the limit: no clipping
+    for gain, lasting in ((1.0, True), (0.5, False)):
+        core = Core(cfg)
+        core.reset(seed=0, options={"angles": angles_from_gaps(zigzag)})
+        v0 = core.metrics.gap_var[0]
+        pol = MidpointPolicy(cfg, gain=gain)
+        for _ in range(cfg.max_ticks):
+            core.step(pol.predict(core.observe()[0])[0][None])
+        ratio = core.metrics.gap_var[0] / v0
+        if lasting:
+            assert ratio > 0.99  # the alternating mode swaps a, b every period, forever
+        else:
+            assert ratio < 1e-6
+
+
+# ================================================================================================ full sweeps
+@pytest.mark.expensive
+def test_full_sweep_theorem1_and_lemma2_every_group_size():
+    """Theorem 1 (Algorithm 1) and Lemma 2 (Algorithm 2, Table 1) for every n = 2 .. 39, 100 seeds each."""
+    for n in range(2, 40):
+        cfg = EnvConfig(n_robots=n, episode_s=HORIZON_S, **ALG1)
+        core = Core(cfg, batch_size=100)
+        core.reset(seed=list(range(100)))
+        r, tr = run(cfg, Alg1Policy(cfg), core, cfg.max_ticks, stop_early=False)
+        last = tr.last_outside_goal
+        assert r.goal_end.all() and (np.where(last >= 0, last + 1, 0) * cfg.tick_s).max() <= math.pi / cfg.tau_radps
+        cfg = EnvConfig(n_robots=n, episode_s=60.0)
+        core = Core(cfg, batch_size=100)
+        core.reset(seed=list(range(100)))
+        r, tr = run(cfg, alg2(cfg), core, cfg.max_ticks)
+        assert r.terminated.all() and tr.var_rise == [] and tr.min_drop_ratio >= 2.0

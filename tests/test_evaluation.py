@@ -1,0 +1,181 @@
+"""The evaluation harness, the scenario suite, statistics, the leaderboard and the swarm-env command."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from swarm_env.cli import main
+from swarm_env.config import EnvConfig
+from swarm_env.evaluation import leaderboard as lb
+from swarm_env.evaluation import scenarios
+from swarm_env.evaluation.harness import episode_seed, evaluate, run_episodes
+from swarm_env.evaluation.stats import iqm, stratified_iqm_ci, summarize
+
+SCHEMA = {
+    "policy", "scenario", "variant", "seed", "episode", "n_robots", "body", "theta", "delta", "episode_s",
+    "reached_goal", "time_to_goal_s", "settle_time_s", "lower_bound_s", "time_to_goal_over_lower_bound", "safe_rate",
+    "goal_rate", "min_fault_margin", "failures", "recovery_times_s", "safe_during_recovery", "distance_rad",
+    "reversals", "final_max_gap_rad", "final_max_gap_excess_rad", "n_alive_final",
+}
+
+pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
+
+
+def test_records_follow_the_schema_and_are_consistent():
+    recs = evaluate("midpoint", "failures", episodes=4, progress=False)
+    assert len(recs) == 4
+    for r in recs:
+        assert set(r) == SCHEMA
+        json.dumps(r, allow_nan=False)
+        assert 0 <= r["safe_rate"] <= 1 and 0 <= r["goal_rate"] <= 1
+        assert r["failures"] == len(r["recovery_times_s"])
+        if r["reached_goal"]:
+            assert r["time_to_goal_s"] >= r["lower_bound_s"] - 1e-9
+        assert r["theta"] == pytest.approx(2 * math.pi / 3)
+    assert sum(r["failures"] for r in recs) > 0
+
+
+def test_results_do_not_depend_on_batching_workers_or_episode_count():
+    a = evaluate("random", "paper-n5", episodes=6, progress=False)
+    b = evaluate("random", "paper-n5", episodes=6, workers=2, progress=False)
+    c = evaluate("random", "paper-n5", episodes=3, progress=False)
+    assert a == b
+    assert a[:3] == c
+
+
+def test_the_ray_engine_gives_the_same_records():
+    ray = pytest.importorskip("ray", reason="the optional ray extra is not installed")
+
+    try:
+        a = evaluate("alg2", "paper-n5", episodes=4, progress=False)
+        b = evaluate("alg2", "paper-n5", episodes=4, engine="ray", progress=False)
+    finally:
+        ray.shutdown()
+    assert a == b
+
+
+def test_seeds_differ_per_episode_and_per_base_seed():
+    s = {episode_seed(0, i) for i in range(100)} | {episode_seed(1, i) for i in range(100)}
+    assert len(s) == 200
+
+
+def test_overrides_reach_the_config():
+    recs = evaluate("hold", "paper-n10", episodes=2, overrides={"n_robots": 7, "episode_s": 2.0}, progress=False)
+    assert all(r["n_robots"] == 7 and r["episode_s"] == 2.0 for r in recs)
+
+
+def test_bad_names_and_overrides_raise_before_running():
+    with pytest.raises(ValueError, match="unknown scenario"):
+        evaluate("alg2", "paper-n11")
+    with pytest.raises(ValueError, match="unknown policy"):
+        evaluate("alg22", "paper-n10")
+    with pytest.raises(ValueError, match="theta_rad"):
+        evaluate("alg2", "paper-n10", overrides={"theta_rad": 5.0})
+    with pytest.raises(ValueError, match="episodes"):
+        evaluate("alg2", "paper-n10", episodes=0)
+    with pytest.raises(ValueError, match="does not exist"):
+        evaluate("runs/missing.zip", "paper-n10")
+
+
+def test_every_scenario_builds_and_the_suites_resolve():
+    for s in scenarios.SCENARIOS.values():
+        for _, cfg in s.configs():
+            assert cfg.episode_s > 0
+    assert [s.id for s, _ in scenarios.suite("quick")] == list(scenarios.SUITES["quick"])
+    assert {s.id for s, _ in scenarios.suite("full")} == set(scenarios.SCENARIOS)
+    assert scenarios.get_scenario("paper-n10").id == "paper-n10-v0"
+    with pytest.raises(ValueError, match="bump its version"):
+        scenarios.register_scenario(scenarios.get_scenario("paper-n10"))
+
+
+def test_oracle_reaches_the_goal_within_a_tick_of_the_lower_bound_when_planning_every_tick():
+    cfg = EnvConfig(n_robots=8, synchronous=True, period_ticks=1, episode_s=30.0)
+    recs = run_episodes("oracle", cfg, list(range(12)))
+    for r in recs:
+        assert r["reached_goal"]
+        assert r["lower_bound_s"] - 1e-9 <= r["time_to_goal_s"] <= r["lower_bound_s"] + cfg.tick_s + 1e-9
+
+
+def test_oracle_never_beats_the_bound_on_polygons_and_replans_after_failures():
+    cfg = EnvConfig(n_robots=8, body="square", episode_s=40.0, fault_events=[(15.0, "crash", 2)])
+    recs = run_episodes("oracle", cfg, list(range(6)))
+    for r in recs:
+        assert r["reached_goal"] and r["time_to_goal_s"] >= r["lower_bound_s"] - 1e-9
+        assert r["failures"] == 1 and r["recovery_times_s"][0] is not None
+
+
+def test_iqm_and_its_stratified_ci():
+    x = np.arange(1.0, 101.0)
+    assert iqm(x) == pytest.approx(np.mean(x[25:75]))
+    lo, hi = stratified_iqm_ci([x[:50], x[50:]])
+    assert lo < iqm(x) < hi
+    assert stratified_iqm_ci([np.full(5, 3.0)]) == (3.0, 3.0)
+
+
+def test_summary_counts_unreached_episodes_as_the_episode_length():
+    recs = evaluate("hold", "paper-n5", episodes=3, progress=False)
+    (s,) = summarize(recs)
+    assert s["success_rate"] == 0.0 and s["time_to_goal_median_s"] is None
+    assert s["time_to_goal_iqm_s"] == pytest.approx(60.0)
+
+
+def test_leaderboard_writes_files_ranks_and_embeds_in_the_readme(tmp_path, monkeypatch):
+    monkeypatch.setitem(scenarios.QUICK_EPISODES, "paper-n10-v0", 2)
+    monkeypatch.setitem(scenarios.QUICK_EPISODES, "paper-n20-v0", 2)
+    monkeypatch.setitem(scenarios.QUICK_EPISODES, "failures-v0", 2)
+    monkeypatch.setitem(scenarios.QUICK_EPISODES, "polygons-v0", 1)
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# x\n\nbefore\n{lb.START}\nold table\n{lb.END}\nafter\n")
+    out = tmp_path / "lb"
+    res = lb.run_leaderboard("quick", out, policies=["hold", "midpoint", "alg2"], readme=readme, progress=False)
+    assert [r["policy"] for r in res["rows"]][-1] == "hold"
+    assert res["rows"][0]["success_rate"] >= res["rows"][1]["success_rate"]
+    for f in ("LEADERBOARD.md", "leaderboard.json", "time_to_goal_cdf.png", "max_gap_trace.png", "safe_rate.png"):
+        assert (out / f).stat().st_size > 0
+    assert not list(out.glob(".*.tmp"))
+    data = json.loads((out / "leaderboard.json").read_text())
+    assert len(data["records"]) == 3 * (2 + 2 + 2 + 5)
+    text = readme.read_text()
+    assert "old table" not in text and "| 1 |" in text and text.startswith("# x") and text.endswith("after\n")
+
+
+def test_cli_eval_writes_json_and_bad_arguments_exit_2(tmp_path, capsys):
+    out = tmp_path / "e.json"
+    assert main(["eval", "--policy", "alg2", "--scenario", "paper-n5", "--episodes", "2", "--json", str(out),
+                 "--quiet"]) == 0
+    data = json.loads(out.read_text())
+    assert len(data["records"]) == 2 and data["summary"][0]["policy"] == "alg2"
+    assert "success" in capsys.readouterr().out
+    assert main(["eval", "--policy", "nope", "--scenario", "paper-n5"]) == 2
+    assert main(["eval", "--policy", "alg2", "--scenario", "nope"]) == 2
+    assert main(["eval", "--policy", "alg2", "--scenario", "paper-n5", "--faults", "boom:1"]) == 2
+    assert main(["eval", "--policy", "alg2", "--scenario", "paper-n5", "--theta", "9"]) == 2
+    assert main(["render", "--policy", "alg2", "--scenario", "paper-n5", "--out", str(tmp_path / "x.mp4")]) == 2
+    with pytest.raises(SystemExit) as e:
+        main(["eval", "--policy", "alg2"])
+    assert e.value.code == 2
+    with pytest.raises(SystemExit) as e:
+        main(["leaderboard", "--suite", "huge"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert all(len(line) < 300 for line in err.splitlines())
+
+
+def test_cli_render_lists_and_help(tmp_path, capsys):
+    gif = tmp_path / "a.gif"
+    assert main(["render", "--policy", "midpoint", "--scenario", "failures", "--out", str(gif), "--seconds", "3"]) == 0
+    from PIL import Image
+
+    with Image.open(gif) as im:
+        assert im.n_frames == 31
+    assert main(["render", "--policy", "alg2", "--scenario", "polygons", "--out", str(tmp_path / "f.png"),
+                 "--seconds", "1"]) == 0
+    assert main(["scenarios"]) == 0 and main(["policies"]) == 0
+    out = capsys.readouterr().out
+    assert "paper-n39-v0" in out and "oracle" in out
+    for cmd in (["--help"], ["eval", "--help"], ["leaderboard", "--help"], ["render", "--help"]):
+        with pytest.raises(SystemExit) as e:
+            main(cmd)
+        assert e.value.code == 0
