@@ -285,13 +285,14 @@ class Core:
             ``angles`` (n_robots,) radians around gc, any order (robot i starts at angles[i]); ``phases``
             (n_robots,) ticks until each robot first plans, in [0, period); ``periods`` (n_robots,) planning
             periods in ticks, >= 1. Each pins that part of the initial state exactly; the rest is drawn from the
-            env's generator. Applied to every reset env.
+            env's generator. A (n_robots,) value applies to every reset env; a (len(env_ids), n_robots) array
+            gives each reset env its own row.
         env_ids : array_like of int, optional
         """
         ids = np.arange(self.B) if env_ids is None else np.asarray(env_ids, dtype=np.int64).reshape(-1)
         if ids.size and (ids.min() < 0 or ids.max() >= self.B):
             raise ValueError(f"env_ids must lie in [0, {self.B}), got {ids.tolist()}")
-        opts = self._validated_options(options)
+        opts = self._validated_options(options, len(ids))
         if seed is not None:
             if isinstance(seed, (int, np.integer)):
                 children = np.random.SeedSequence(int(seed)).spawn(len(ids)) if len(ids) > 1 else [int(seed)]
@@ -307,21 +308,22 @@ class Core:
         cfg = self.config
         n = cfg.n_robots
         kmin, kmax = cfg.period_range_ticks
-        for b in ids:
+        for k, b in enumerate(ids):
             rng = self.rngs[b]
-            if "angles" in opts:
-                ang = opts["angles"]
+            row = {key: v[k if len(v) > 1 else 0] for key, v in opts.items()}
+            if "angles" in row:
+                ang = row["angles"]
             else:
                 # Uniform over configurations with every gap >= min_sep: spread n uniform points over the
                 # circle shortened by n * min_sep, then add the separations back.
                 u = np.sort(rng.uniform(0.0, TWO_PI - n * self.min_sep_rad, n))
                 ang = np.mod(u + self.min_sep_rad * np.arange(n) + rng.uniform(0.0, TWO_PI), TWO_PI)
-            if "periods" in opts:
-                per = opts["periods"]
+            if "periods" in row:
+                per = row["periods"]
             else:
                 per = rng.integers(kmin, kmax + 1, n) if kmax > kmin else np.full(n, kmin)
-            if "phases" in opts:
-                ph = opts["phases"]
+            if "phases" in row:
+                ph = row["phases"]
             elif cfg.synchronous:
                 ph = np.zeros(n, dtype=np.int64)
             else:
@@ -354,7 +356,8 @@ class Core:
         self.metrics.update(self, mask)
         self.episode.reset(self, mask)
 
-    def _validated_options(self, options: Mapping[str, Any] | None) -> dict[str, np.ndarray]:
+    def _validated_options(self, options: Mapping[str, Any] | None, n_envs: int) -> dict[str, np.ndarray]:
+        """Each option as an (m, n_robots) array, m = 1 (shared) or n_envs (one row per reset env)."""
         if options is None:
             return {}
         if not isinstance(options, Mapping):
@@ -371,15 +374,20 @@ class Core:
                 arr = np.asarray(options[key], dtype=np.float64)
             except (TypeError, ValueError):
                 raise ValueError(f"options[{key!r}] must be a list of {n} numbers") from None
-            if arr.shape != (n,):
-                raise ValueError(f"options[{key!r}] must have one value per robot: shape ({n},), got {arr.shape}")
+            if arr.shape == (n,):
+                arr = arr[None]
+            if arr.ndim != 2 or arr.shape[1] != n or arr.shape[0] not in (1, n_envs):
+                raise ValueError(
+                    f"options[{key!r}] must have one value per robot: shape ({n},), or ({n_envs}, {n}) for one row "
+                    f"per reset env; got {arr.shape}"
+                )
             if not np.all(np.isfinite(arr)):
                 raise ValueError(f"options[{key!r}] must be finite numbers")
             out[key] = arr
         if "angles" in out:
             ang = np.mod(out["angles"], TWO_PI)
-            s = np.sort(ang)
-            gaps = np.diff(np.append(s, s[0] + TWO_PI))
+            s = np.sort(ang, axis=1)
+            gaps = np.diff(np.concatenate([s, s[:, :1] + TWO_PI], axis=1), axis=1)
             if n > 1 and gaps.min() < self.min_sep_rad - 1e-12:
                 raise ValueError(
                     f"options['angles']: two robots are {gaps.min():.4g} rad apart, closer than the least separation "
@@ -396,7 +404,7 @@ class Core:
             raise ValueError("options['periods'] must be >= 1 tick")
         if "phases" in out:
             per = out.get("periods", None)
-            hi = per if per is not None else np.full(n, self.config.period_range_ticks[1])
+            hi = per if per is not None else np.full((1, n), self.config.period_range_ticks[1])
             if out["phases"].min() < 0 or np.any(out["phases"] >= hi):
                 raise ValueError("options['phases'] must lie in [0, period) ticks for each robot")
         return out

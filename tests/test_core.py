@@ -287,3 +287,13 @@ def test_memory_is_small():
     core = Core(n_robots=16, batch_size=4096)
     total = sum(v.nbytes for v in vars(core).values() if isinstance(v, np.ndarray))
     assert total < 100e6
+
+
+def test_reset_options_can_give_each_env_its_own_row():
+    core = Core(n_robots=3, batch_size=2)
+    rows = [[0.0, 2.0, 4.0], [1.0, 3.0, 5.0]]
+    core.reset(seed=0, options={"angles": rows, "phases": [0, 1, 2]})
+    assert np.allclose(core.angle_rad, rows)
+    assert np.array_equal(core.countdown_ticks, [[0, 1, 2], [0, 1, 2]])
+    with pytest.raises(ValueError, match=r"\(2, 3\)"):
+        core.reset(seed=0, options={"angles": [rows[0]] * 3})

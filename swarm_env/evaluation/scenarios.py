@@ -125,7 +125,7 @@ SUITES: dict[str, tuple[str, ...]] = {
     "quick": ("paper-n10-v0", "paper-n20-v0", "failures-v0", "polygons-v0"),
     "full": (),  # every registered scenario, resolved when asked for
 }
-QUICK_EPISODES = {"paper-n10-v0": 20, "paper-n20-v0": 20, "failures-v0": 20, "polygons-v0": 4}
+QUICK_EPISODES = {"paper-n10-v0": 100, "paper-n20-v0": 100, "failures-v0": 100, "polygons-v0": 20}
 """Episodes per variant in the quick suite (the full suite uses each scenario's own count)."""
 
 
