@@ -18,7 +18,8 @@ only on the ticks where the robot plans (observation ``plans`` = 1), holds a mov
 (Algorithm 2's ``Wait(Delta_t)``) and, with ``replan_when_stopped``, lets a stopped robot plan again on the next
 tick (``Wait(lambda)``). So the policies here are pure functions of the current observation: no state.
 
-All the arithmetic is vectorised over robots (numpy; Algorithm 1 uses whole-ring array operations, no loop).
+All the arithmetic is batched over robots: numpy for Algorithm 2 and the midpoint rule, a numba loop over rows for
+Algorithm 1 (its searches for the nearest UnEven robot stop at the first one, so a call costs less than a core step).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import math
 import warnings
 from typing import Any
 
+import numba
 import numpy as np
 
 from swarm_env.config import EnvConfig
@@ -57,12 +59,12 @@ class _ScriptedPolicy:
 
     # -------------------------------------------------------------- helpers
     def _rows(self, observation: Any, need_dim: int) -> tuple[np.ndarray, tuple[int, ...]]:
-        """(M, dim) float64 rows and the leading shape to give the actions back in."""
+        """(M, dim) rows (a view: no copy of the batch) and the leading shape to give the actions back in."""
         obs = np.asarray(observation)
         if obs.ndim == 0:
             raise ValueError(f"{type(self).__name__}.predict: observation must be (M, obs_dim), got a scalar")
         lead = obs.shape[:-1]
-        rows = obs.reshape(-1, obs.shape[-1]).astype(np.float64, copy=False)
+        rows = obs.reshape(-1, obs.shape[-1])
         if rows.shape[1] < need_dim:
             raise ValueError(
                 f"{type(self).__name__}.predict: observations have {rows.shape[1]} features, need at least "
@@ -70,10 +72,12 @@ class _ScriptedPolicy:
             )
         return rows, lead
 
-    @staticmethod
-    def _absent(rows: np.ndarray) -> np.ndarray:
-        """Rows of absent or stuck robots: all zeros (a live robot always sees gaps > 0)."""
-        return ~np.any(rows != 0.0, axis=1)
+    def _absent(self, rows: np.ndarray) -> np.ndarray:
+        """Rows of absent or stuck robots: all zeros. A live robot's own two gaps never sum to 0 (they are at
+        least twice the separation, or the full turn when alone), so those two columns tell, without a pass over
+        the whole batch."""
+        lay = self.layout
+        return (rows[:, lay.own_gap_ahead] + rows[:, lay.own_gap_behind]) == 0.0
 
     def _encode(self, speed_frac: np.ndarray, absent: np.ndarray, lead: tuple[int, ...]) -> np.ndarray:
         """Speeds as fractions of tau (M,) -> actions in the env's space, stop for absent rows.
@@ -88,7 +92,8 @@ class _ScriptedPolicy:
     def _gaps_rad(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(ahead, behind) own gaps in radians."""
         lay = self.layout
-        return rows[:, lay.own_gap_ahead] * GAP_SCALE_RAD, rows[:, lay.own_gap_behind] * GAP_SCALE_RAD
+        ahead = rows[:, lay.own_gap_ahead].astype(np.float64) * GAP_SCALE_RAD
+        return ahead, rows[:, lay.own_gap_behind].astype(np.float64) * GAP_SCALE_RAD
 
     @property
     def longest_period_s(self) -> float:
@@ -220,34 +225,9 @@ class Alg1Policy(_ScriptedPolicy):
                 f"{need}; set privileged_obs=True in the env's config (Algorithm 1 needs the whole ring)"
             )
         rows, _ = self._rows(obs, need)
-        m_rows, n = rows.shape[0], lay.n_slots
-        tau = self.tau_radps
-        raw = rows[:, lay.ring_gaps]  # gap ahead of ring robot m (m = 0 is this robot), / pi; -1 past the last
-        valid = raw >= 0.0
-        count = valid.sum(axis=1)  # robots in the ring
-        absent = self._absent(rows) | (count == 0)
-        count = np.maximum(count, 1)
-        g = np.where(valid, raw * GAP_SCALE_RAD, 0.0)
-        hop = np.arange(n)
-        prev = np.where(hop == 0, count[:, None] - 1, hop - 1)  # ring robot m's gap behind is gap m - 1 (cyclic)
-        diff = g - np.take_along_axis(g, prev, axis=1)  # ahead - behind of every ring robot
-        ue = valid & (np.abs(diff) > self.tol_rad)
-        rule = np.where(ue, np.sign(diff) * tau, 0.0)  # the speed each UE robot takes this tick
-        # Nearest UE robot ahead (RN, counter-clockwise): the smallest hop m >= 1 with ue.
-        ahead_ue = ue[:, 1:]
-        found = ahead_ue.any(axis=1)
-        min_r = np.where(found, ahead_ue.argmax(axis=1) + 1, -1)
-        # Nearest UE robot behind (LN, clockwise): k hops back is hop count - k forward, so the largest such m.
-        last = n - 1 - ahead_ue[:, ::-1].argmax(axis=1)
-        min_l = np.where(found, count - last, -1)
-        idx = np.arange(m_rows)
-        s_r = np.where(min_r >= 0, rule[idx, np.maximum(min_r, 0)], 0.0)
-        s_l = np.where(min_l >= 0, rule[idx, np.where(found, last, 0)], 0.0)
-        denom = min_l + min_r
-        safe_denom = np.where(found & (denom > 0), denom, 1)
-        s_le = np.where(found & (denom > 0), (min_l * s_r + min_r * s_l) / safe_denom, 0.0)
-        s = np.where(ue[:, 0], rule[:, 0], s_le)
-        return np.where(absent, 0.0, s)
+        s = _alg1_kernel(np.ascontiguousarray(rows), lay.ring_gaps.start, lay.n_slots, self.tol_rad, self.tau_radps,
+                         GAP_SCALE_RAD)
+        return np.where(self._absent(rows), 0.0, s)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True) -> tuple[np.ndarray, Any]:
         s = self.speeds_radps(observation)
@@ -257,6 +237,51 @@ class Alg1Policy(_ScriptedPolicy):
 
     def _describe(self) -> str:
         return f"tol_rad={self.tol_rad:g}, " + super()._describe()
+
+
+@numba.njit(cache=True, inline="always")
+def _ring_diff(rows, r, base, m, count, scale):
+    """Gap ahead minus gap behind of ring robot m of row r, radians."""
+    behind = rows[r, base + (m - 1 if m > 0 else count - 1)]
+    return (rows[r, base + m] - behind) * scale
+
+
+@numba.njit(cache=True)
+def _alg1_kernel(rows, base, n, tol, tau, scale):
+    """Algorithm 1's speed for every row (see Alg1Policy); the searches for the nearest UnEven robot on each
+    side stop at the first one found, so a row costs O(1) hops while the ring is uneven and O(n) once even."""
+    out = np.zeros(rows.shape[0])
+    for r in range(rows.shape[0]):
+        count = 0
+        while count < n and rows[r, base + count] >= 0.0:
+            count += 1
+        if count == 0:
+            continue
+        d0 = _ring_diff(rows, r, base, 0, count, scale)
+        if abs(d0) > tol:
+            out[r] = tau if d0 > 0 else -tau
+            continue
+        min_r = -1
+        s_r = 0.0
+        for m in range(1, count):
+            d = _ring_diff(rows, r, base, m, count, scale)
+            if abs(d) > tol:
+                min_r = m
+                s_r = tau if d > 0 else -tau
+                break
+        if min_r < 0:
+            continue  # no UnEven robot anywhere: the global even state, s_i = 0
+        s_l = 0.0
+        last = min_r
+        for m in range(count - 1, 0, -1):
+            d = _ring_diff(rows, r, base, m, count, scale)
+            if abs(d) > tol:
+                last = m
+                s_l = tau if d > 0 else -tau
+                break
+        min_l = count - last
+        out[r] = (min_l * s_r + min_r * s_l) / (min_l + min_r)
+    return out
 
 
 class MidpointPolicy(_ScriptedPolicy):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numba
 import numpy as np
 
 from swarm_env.config import EnvConfig
@@ -33,18 +34,25 @@ class RandomPolicy:
         self.seed = int(seed)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True) -> tuple[np.ndarray, Any]:
-        obs = np.ascontiguousarray(np.asarray(observation, dtype=np.float32).reshape(-1, np.shape(observation)[-1]))
-        words = obs.view(np.uint32).astype(np.uint64)
-        h = np.full(len(obs), np.uint64(self.seed) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(1), dtype=np.uint64)
-        with np.errstate(over="ignore"):
-            for col in words.T:  # FNV-style mixing of every feature, then a splitmix64 finaliser
-                h = (h ^ col) * np.uint64(0x100000001B3)
-            h ^= h >> np.uint64(30)
-            h *= np.uint64(0xBF58476D1CE4E5B9)
-            h ^= h >> np.uint64(27)
-            h *= np.uint64(0x94D049BB133111EB)
-            h ^= h >> np.uint64(31)
-        u = (h >> np.uint64(11)).astype(np.float64) / 2.0**53
+        obs = np.ascontiguousarray(observation, dtype=np.float32)
+        u = _row_hash(obs.reshape(-1, obs.shape[-1]).view(np.uint32), np.uint64(self.seed))
         if self.discrete:
             return np.minimum((u * 3).astype(np.int64), 2), state
         return (2.0 * u - 1.0).astype(np.float32), state
+
+
+@numba.njit(cache=True)
+def _row_hash(bits, seed):
+    """A uniform number in [0, 1) per row: splitmix64 over the row's float32 bit patterns and the seed."""
+    out = np.empty(bits.shape[0])
+    for i in range(bits.shape[0]):
+        h = seed * numba.uint64(0x9E3779B97F4A7C15) + numba.uint64(1)
+        for j in range(bits.shape[1]):
+            h ^= numba.uint64(bits[i, j])
+            h *= numba.uint64(0xBF58476D1CE4E5B9)
+            h ^= h >> numba.uint64(29)
+        h ^= h >> numba.uint64(31)
+        h *= numba.uint64(0x94D049BB133111EB)
+        h ^= h >> numba.uint64(32)
+        out[i] = (h >> numba.uint64(11)) * (1.0 / 9007199254740992.0)
+    return out
