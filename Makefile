@@ -22,7 +22,8 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/pip install --quiet -c constraints.txt -e ".[dev,bench]"
-	$(BIN)/python benchmarks/bench_core.py
+	$(BIN)/python benchmarks/bench_core.py --readme README.md
+	$(BIN)/python benchmarks/bench_eval.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

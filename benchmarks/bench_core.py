@@ -394,6 +394,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", metavar="FILE", help="also write the results as JSON (atomically)")
     parser.add_argument("--profile", action="store_true", help="then print a cProfile of our PettingZoo and Core loops")
     parser.add_argument("--check", action="store_true", help="exit with status 1 if a target fails")
+    parser.add_argument("--readme", metavar="FILE", help="replace the <!-- bench:start/end --> block of FILE")
     args = parser.parse_args(argv)
     rounds = args.rounds if args.rounds is not None else (3 if args.quick else 7)
     chunk_s = args.chunk_s if args.chunk_s is not None else (0.05 if args.quick else 0.4)
@@ -443,6 +444,14 @@ def main(argv: list[str] | None = None) -> int:
         profile(core_obs, max(core_obs.steps_per_round, 50))
 
     failed = [r.measurement for r in rows if r.passed is False]
+    if args.readme:
+        from swarm_env.io import replace_marked_block
+
+        head = "| measurement | ours | theirs | ratio (min-max) | target | result |\n|---|---|---|---|---|---|\n"
+        body = "".join("| " + " | ".join(r.cells()) + " |\n" for r in rows)
+        cmd = "python benchmarks/bench_core.py" + (" --quick" if args.quick else "") + f" --readme {args.readme}"
+        note = f"Measured by `{cmd}` on {started:%Y-%m-%d} ({rounds} alternating rounds, one thread; medians):\n\n"
+        replace_marked_block(args.readme, "bench", note + head + body)
     if args.json:
         write_json_atomically(args.json, {
             "command": " ".join(["python", *sys.argv]),

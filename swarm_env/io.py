@@ -59,3 +59,22 @@ def _nan_to_none(obj: Any) -> Any:
     if isinstance(obj, (list, tuple)):
         return [_nan_to_none(v) for v in obj]
     return obj
+
+
+def replace_marked_block(path: str | os.PathLike[str], name: str, block: str) -> bool:
+    """Replace the text between ``<!-- name:start -->`` and ``<!-- name:end -->`` in a text file, atomically.
+
+    Returns False (and changes nothing) when the file or its markers are missing. This is how generated tables
+    (the leaderboard, benchmark results) get into the README without anyone typing a number.
+    """
+    p = Path(path)
+    start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
+    if not p.exists():
+        return False
+    text = p.read_text(encoding="utf-8")
+    if start not in text or end not in text:
+        return False
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    atomic_write_text(p, f"{head}{start}\n{block.rstrip()}\n{end}{tail}")
+    return True
