@@ -29,7 +29,6 @@ import json
 import math
 import os
 import sys
-import tempfile
 import time
 import warnings
 from collections.abc import Callable, Sequence
@@ -42,6 +41,7 @@ import numpy as np
 from baselines.paper import Alg2Policy, ThresholdWarning
 from swarm_env.config import EnvConfig
 from swarm_env.core import Core
+from swarm_env.io import atomic_savefig, atomic_write_text
 
 COMMAND = "python -m baselines.reproduce"
 SIZES = tuple(range(2, 40))
@@ -248,30 +248,6 @@ def summarise(res: dict[str, np.ndarray]) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------------------------------- output
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o644)  # mkstemp makes the file private; these are shared docs
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    _atomic_write_bytes(path, text.encode("utf-8"))
-
-
-def _save_fig(fig: Any, path: Path) -> None:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120)
-    _atomic_write_bytes(path, buf.getvalue())
-
-
 def write_csv(res: dict[str, np.ndarray], path: Path) -> None:
     keys = list(res)
     buf = io.StringIO()
@@ -288,7 +264,7 @@ def write_csv(res: dict[str, np.ndarray], path: Path) -> None:
             else:
                 row.append(int(v))
         w.writerow(row)
-    _atomic_write_text(path, buf.getvalue())
+    atomic_write_text(path, buf.getvalue())
 
 
 PROTOCOLS = {
@@ -326,7 +302,7 @@ def plot_fig9(results: dict[str, dict[str, np.ndarray]], path: Path) -> None:
         ax.legend(fontsize=7)
     fig.suptitle("Algorithm 2 with Table 1 (cf. the paper's Fig. 9)", fontsize=10)
     fig.tight_layout()
-    _save_fig(fig, path)
+    atomic_savefig(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -358,7 +334,7 @@ def plot_fig10(summaries: dict[str, dict[str, Any]], path: Path) -> None:
     ax.legend(fontsize=7)
     fig.suptitle("Algorithm 2 with Table 1 (cf. the paper's Fig. 10)", fontsize=10)
     fig.tight_layout()
-    _save_fig(fig, path)
+    atomic_savefig(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -568,10 +544,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     for name, res in results.items():
         write_csv(res, out / f"episodes_{name}.csv")
-    _atomic_write_text(out / "summary.json", json.dumps({**meta, **summaries}, indent=1) + "\n")
+    atomic_write_text(out / "summary.json", json.dumps({**meta, **summaries}, indent=1) + "\n")
     plot_fig9(results, out / "fig9_convergence_hist.png")
     plot_fig10(summaries, out / "fig10_mean_std.png")
-    _atomic_write_text(
+    atomic_write_text(
         doc, markdown(summaries, seeds=args.seeds, horizon_s=args.horizon, runtime_s=runtime, out=out, doc=doc)
     )
     st, gl = summaries["uniform"]["stop_s"], summaries["uniform"]["goal_s"]
