@@ -135,11 +135,18 @@ def mpe2_simple_spread(max_cycles: int, n_agents: int = PZ_N_ROBOTS) -> Workload
     return Workload(f"mpe2 simple_spread_v3 N={n_agents}", "agent-steps/s", run)
 
 
-def swarm_core(observe: bool, batch_size: int = CORE_B, n_robots: int = CORE_N) -> Workload:
+FAULTS = dict(
+    crash_rate_hz=0.01, stuck_rate_hz=0.01, join_rate_hz=0.01, corrupt_rate_hz=0.01, n_spare=4, min_live_robots=8,
+    sensor_noise_rad=0.01, message_loss_prob=0.1, episode_s=1e4,
+)
+"""Every fault kind at once for the faults-vs-fault-free row: at B = 4096 about 16 events per tick in the batch."""
+
+
+def swarm_core(observe: bool, batch_size: int = CORE_B, n_robots: int = CORE_N, faults: bool = False) -> Workload:
     """``Core.step`` with a fixed action array (and ``Core.observe()`` after it when ``observe``)."""
     from swarm_env.core import Core
 
-    core = Core(n_robots=n_robots, batch_size=batch_size)
+    core = Core(n_robots=n_robots, batch_size=batch_size, **(FAULTS if faults else {}))
     core.reset(seed=SEED)
     actions = np.random.default_rng(SEED).uniform(-1.0, 1.0, (core.B, core.N))
     per_step = core.B * core.N
@@ -160,8 +167,24 @@ def swarm_core(observe: bool, batch_size: int = CORE_B, n_robots: int = CORE_N) 
                 core.step(actions)
             return n * per_step
 
-        name = f"Core.step B={batch_size} N={n_robots}"
+        name = f"Core.step B={batch_size} N={n_robots}" + (" with faults" if faults else "")
     return Workload(name, "robot-steps/s", run)
+
+
+def lower_bound_ms(n: int = 1000, repeats: int = 7) -> float:
+    """Median milliseconds of ``lower_bound_s`` for n random robots on the circle (issue target: under 1 s)."""
+    from swarm_env.config import EnvConfig
+    from swarm_env.core import Core
+
+    core = Core(EnvConfig(n_robots=n, robot_radius_m=0.002, delta_rad=0.0))  # delta 0: random starts are not in G
+    core.reset(seed=SEED)
+    times = []
+    for _ in range(repeats):
+        core.episode.lower_bound_s[:] = np.nan
+        t0 = time.perf_counter()
+        core.lower_bound_s()
+        times.append(1e3 * (time.perf_counter() - t0))
+    return statistics.median(times)
 
 
 def vmas_transport(num_envs: int = VMAS_NUM_ENVS) -> Workload:
@@ -408,7 +431,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"bench_core: {rounds} rounds x {chunk_s:g} s per workload, one thread (torch: {torch.get_num_threads()})")
     pz, mpe = swarm_pettingzoo(), mpe2_simple_spread(max_cycles=EnvConfig(n_robots=PZ_N_ROBOTS).max_ticks)
     core, core_obs, vm = swarm_core(observe=False), swarm_core(observe=True), vmas_transport()
-    workloads = [pz, mpe, core, vm, core_obs]
+    core_faults = swarm_core(observe=False, faults=True)
+    workloads = [pz, mpe, core, vm, core_obs, core_faults]
     for w in workloads:
         calibrate(w, chunk_s)
     for r in range(rounds):
@@ -422,6 +446,8 @@ def main(argv: list[str] | None = None) -> int:
         ratio_row(f"Core.step vs VMAS transport {VMAS_NUM_ENVS} envs, agent-steps/s", core, vm, CORE_RATIO_TARGET),
         rate_row("Core.step + observe, robot-steps/s", core_obs, None),
         ratio_row(f"Core.step + observe vs VMAS transport {VMAS_NUM_ENVS} envs", core_obs, vm, None),
+        ratio_row("Core.step with every fault kind vs fault-free, speed ratio", core_faults, core, 0.5),
+        Row("lower_bound_s for n=1000 on the circle, ms", "ms", lower_bound_ms(), target=1000.0, at_most=True),
         Row(f"Core memory B={CORE_B} N={CORE_N}, MB: arrays + step/observe peak", "MB",
             mem["held_mb"] + mem["peak_mb"], target=MEMORY_TARGET_MB, at_most=True),
         Row("  the same with all that Core()+reset() retain, MB", "MB",
