@@ -92,6 +92,17 @@ def _add_overrides(p: argparse.ArgumentParser) -> None:
     g.add_argument("--episode-seconds", type=float, help="episode length, seconds of simulated time")
 
 
+def _transport_text(s: dict[str, Any]) -> str:
+    if s["transport_success_rate"] is None:
+        return ""
+    carry, share = s["transport_time_median_s"], s["max_load_share_median"]
+    return (
+        f", transport success {s['transport_success_rate']:.0%} (median carry "
+        f"{'-' if carry is None else f'{carry:.1f} s'}, median largest load share "
+        f"{'-' if share is None else f'{share:.2f}'})"
+    )
+
+
 def _eval(args: argparse.Namespace) -> int:
     from swarm_env.evaluation.harness import evaluate
     from swarm_env.evaluation.scenarios import get_scenario
@@ -112,7 +123,7 @@ def _eval(args: argparse.Namespace) -> int:
             f"{s['policy']} on {s['scenario']}: {s['episodes']} episodes, success {s['success_rate']:.0%}, "
             f"median time to goal {'-' if med is None else f'{med:.1f} s'}, IQM {s['time_to_goal_iqm_s']:.1f} s "
             f"[95% CI {lo:.1f}, {hi:.1f}], time/bound {'-' if ratio is None else f'{ratio:.2f}'}, "
-            f"safe rate {s['safe_rate_mean']:.1%}, failures {s['failures']}"
+            f"safe rate {s['safe_rate_mean']:.1%}, failures {s['failures']}" + _transport_text(s)
         )
     result = {"records": records, "summary": summary}
     if args.json:
@@ -151,19 +162,34 @@ def _render(args: argparse.Namespace) -> int:
     _, cfg = scenario.configs(**_overrides(args))[0]
     cfg = policy_config(args.policy, cfg)
     policy = resolve_policy(args.policy, cfg)
-    core = make_core(cfg, batch_size=1)
-    core.reset(seed=[episode_seed(scenario.seed if args.seed is None else args.seed, 0)])
-    if hasattr(policy, "bind"):
-        policy.bind(core)
-    renderer = Renderer(core, mode="rgb_array", fps=args.fps)
+    seed = episode_seed(scenario.seed if args.seed is None else args.seed, 0)
     every = max(1, round(1.0 / (args.fps * cfg.tick_s)))
-    frames = [renderer.draw(0)]
-    ticks = cfg.max_ticks if args.seconds is None else min(cfg.max_ticks, round(args.seconds / cfg.tick_s))
-    for t in range(1, ticks + 1):
-        act, _ = policy.predict(core.observe().reshape(core.N, -1))
-        core.step(np.asarray(act).reshape(1, core.N))
-        if t % every == 0:
-            frames.append(renderer.draw(0))
+    ticks = math.inf if args.seconds is None else round(args.seconds / cfg.tick_s)
+    frames: list[np.ndarray] = []
+    state: dict[str, Any] = {}
+
+    def grab(core: Any) -> None:
+        if "renderer" not in state:
+            state["renderer"] = Renderer(core, mode="rgb_array", fps=args.fps)
+        if core.tick[0] % every == 0 and core.tick[0] <= ticks:
+            frames.append(state["renderer"].draw(0))
+            state["time_s"] = float(core.time_s[0])
+
+    if scenario.transport is not None:  # form, grip and carry: the whole transport episode
+        from swarm_env.physics.transport import run_transport
+
+        run_transport(cfg, policy, seed, on_tick=grab, **scenario.transport)
+    else:
+        core = make_core(cfg, batch_size=1)
+        core.reset(seed=[seed])
+        if hasattr(policy, "bind"):
+            policy.bind(core)
+        grab(core)
+        for _ in range(min(cfg.max_ticks, ticks)):
+            act, _ = policy.predict(core.observe().reshape(core.N, -1))
+            core.step(np.asarray(act).reshape(1, core.N))
+            grab(core)
+    renderer = state["renderer"]
     renderer.close()
     from PIL import Image
 
@@ -175,7 +201,7 @@ def _render(args: argparse.Namespace) -> int:
         images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=1000 / args.fps, loop=0)
     atomic_write_bytes(out, buf.getvalue())
     shown = len(frames) if out.suffix.lower() == ".gif" else 1
-    print(f"wrote {out} ({shown} frame(s), {core.time_s[0]:.1f} s simulated)")
+    print(f"wrote {out} ({shown} frame(s), up to {state['time_s']:.1f} s simulated)")
     return 0
 
 

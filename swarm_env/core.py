@@ -476,6 +476,16 @@ class Core:
         )
 
     # ------------------------------------------------------------------ faults
+    def schedule_events(self, b: int, events: Sequence[Sequence[Any]]) -> None:
+        """Add fault events ``(time_s, kind, target[, angle_rad])`` to env b's schedule, times in seconds since its
+        reset (an event already due is applied after the next step). Validated like ``EnvConfig.fault_events``; the
+        next reset of env b draws a fresh schedule from the config again."""
+        if not (isinstance(b, (int, np.integer)) and 0 <= b < self.B):
+            raise ValueError(f"env index must be an integer in [0, {self.B}), got {b!r}")
+        new = _faults.parse_events(events, self.N)
+        self._events[b] = sorted([*self._events[b], *new], key=lambda ev: ev.time_s)
+        self._next_event_tick[b] = self._event_tick(b)
+
     def _event_tick(self, b: int) -> int:
         ev = self._events[b]
         if not ev:
@@ -569,6 +579,11 @@ class Core:
         )
 
     # ------------------------------------------------------------------ views
+    def robot_positions_m(self, b: int) -> NDArray[np.float64]:
+        """(N, 2) robot centres of env b, metres: on the path at their angles here; where they really are in a
+        physics backend. What the renderer draws."""
+        return self.body.robot_position_m(self.angle_rad[b])
+
     @property
     def time_s(self) -> NDArray[np.float64]:
         """(B,) simulated seconds since reset."""
@@ -634,11 +649,22 @@ class Core:
         return s.reshape(self.B, 4 * self.N).astype(np.float32)
 
 
-def make_core(config: EnvConfig | Mapping[str, Any] | None = None, batch_size: int = 1, **overrides: Any) -> Core:
-    """The core for ``config.backend``: the kinematic ``Core`` or the pymunk backend (imported only then)."""
+def make_core(
+    config: EnvConfig | Mapping[str, Any] | None = None,
+    batch_size: int = 1,
+    *,
+    physics: Any = None,
+    **overrides: Any,
+) -> Core:
+    """The core for ``config.backend``: the kinematic ``Core`` or the pymunk backend (imported only then).
+
+    ``physics``: ``swarm_env.physics.PhysicsParams`` (or a dict of its fields) for the pymunk backend; it is an
+    error to give it for the kinematic one."""
     cfg = as_config(config, **overrides)
     if cfg.backend == "pymunk":
         from swarm_env.physics import PymunkCore
 
-        return PymunkCore(cfg, batch_size)
+        return PymunkCore(cfg, batch_size, params=physics)
+    if physics is not None:
+        raise ValueError("physics=... only applies to backend='pymunk'; this config's backend is 'kinematic'")
     return Core(cfg, batch_size)

@@ -100,3 +100,4 @@ register_policy(
 register_policy("alg2", "baselines.paper:Alg2Policy", summary="paper's Algorithm 2: +/-tau if a gap wins by > psi")
 register_policy("midpoint", "baselines.paper:MidpointPolicy", summary="naive move to the neighbours' midpoint")
 register_policy("oracle", "baselines.oracle:OraclePolicy", summary="centralised full-information minimax-time plan")
+register_policy("ppo", "agents.learned:LearnedPolicy", summary="shared-parameter PPO, the shipped checkpoint (agents/)")

@@ -10,9 +10,13 @@
 What a frame shows (world axes: +x right, +y up, so counter-clockwise on screen is counter-clockwise around gc):
 
 - the body (polygon or disc), its enclosing shadow circle C = (gc, rad) dashed, and gc as a cross;
-- each robot at its real position on the path (radius ``robot_radius_m``, at least a few pixels): live robots
-  blue discs, stuck robots (present, not live) purple squares, crashed robots a grey x where they left, robots that
-  joined during the episode with a teal ring; a thin ray joins each live robot to its shadow on C;
+- each robot at its real position (radius ``robot_radius_m``, at least a few pixels): live robots blue discs,
+  stuck robots (present, not live) purple squares, crashed robots a grey x where they left, robots that joined
+  during the episode with a teal ring; a thin ray joins each live robot to its shadow on C. Positions come from the
+  core's ``robot_positions_m(b)`` when it has one (the pymunk backend: where the bodies really are), else from the
+  angles on the path; a core with ``robot_headings_rad(b)`` gets a heading tick on each live robot, one with
+  ``grip_mask(b)`` a dark ring on each robot that holds the lifted body, and one with ``body_pose_m(b)`` its body
+  drawn where it has been carried (the resting body stays in the background);
 - the gap from each live robot to the next live one as a band on C: green up to 2*pi/n + delta (the goal bound),
   amber up to theta (still safe), red above theta (unsafe);
 - text: simulated time, robots alive (and stuck / crashed when there are any), the largest gap, safe / goal, and
@@ -57,6 +61,8 @@ JOINED_RGB = (23, 170, 190)
 GAP_GOAL_RGB = (44, 160, 44)  # gap <= 2*pi/n + delta
 GAP_SAFE_RGB = (245, 160, 0)  # gap <= theta
 GAP_UNSAFE_RGB = (214, 39, 40)  # gap > theta
+GRIP_RGB = (20, 20, 20)  # ring around a robot that holds the lifted body
+CARRIED_RGB = (180, 190, 205)  # the body where it has been carried to
 
 MIN_ROBOT_PX = 4  # a robot is never drawn smaller than this radius, pixels
 GAP_BAND_PX = 5  # width of the gap bands on the shadow circle, pixels
@@ -173,6 +179,7 @@ class Renderer:
         pg = self._pg
         surf = self._surface
         surf.blit(self._background, (0, 0))
+        self._draw_carried_body(surf, b)
         self._draw_gaps(surf, b)
         self._draw_robots(surf, b)
         self._draw_text(surf, b)
@@ -282,6 +289,33 @@ class Renderer:
         self._pg.draw.line(surf, CRASHED_RGB, (x - r, y - r), (x + r, y + r), 3)
         self._pg.draw.line(surf, CRASHED_RGB, (x - r, y + r), (x + r, y - r), 3)
 
+    def _positions_m(self, b: int) -> NDArray[np.float64]:
+        """(N, 2) robot centres of env b in metres: the core's real ones if it has them, else on the path."""
+        real = getattr(self.core, "robot_positions_m", None)
+        if real is not None:
+            return np.asarray(real(b), dtype=np.float64)
+        return self._body.robot_position_m(self.core.angle_rad[b])
+
+    def _draw_carried_body(self, surf: Any, b: int) -> None:
+        pose = getattr(self.core, "body_pose_m", None)
+        if pose is None:
+            return
+        x, y, a = pose(b)
+        if abs(x - self._gc[0]) + abs(y - self._gc[1]) + abs(a) < 1e-12:
+            return  # at rest: the background shows it
+        c, s = math.cos(a), math.sin(a)
+        if self._body.is_circle:
+            t = np.linspace(0.0, TWO_PI, 96, endpoint=False)
+            local = self._body.rad_m * np.stack([np.cos(t), np.sin(t)], axis=1)
+        else:
+            local = self._body.vertices - self._gc
+        world = np.stack([x + c * local[:, 0] - s * local[:, 1], y + s * local[:, 0] + c * local[:, 1]], axis=1)
+        outline = self.to_pixels(world).tolist()
+        self._pg.draw.polygon(surf, CARRIED_RGB, outline)
+        self._pg.draw.lines(surf, BODY_EDGE_RGB, True, outline, 2)
+        start, now = self.to_pixels(self._gc).tolist(), self.to_pixels(np.array([x, y])).tolist()
+        self._pg.draw.line(surf, GC_RGB, start, now, 1)
+
     def _draw_gaps(self, surf: Any, b: int) -> None:
         core = self.core
         live = np.flatnonzero(core.live[b])
@@ -313,7 +347,7 @@ class Renderer:
             sl = slice(first[k], first[k] + m[k])
             draw.polygon(surf, rgb, outer[sl].tolist() + inner[sl][::-1].tolist())
         # Shadow robots: a tick across the band at each live robot's angle, and a ray from the robot to it.
-        pos = self.to_pixels(self._body.robot_position_m(a0)).tolist()
+        pos = self.to_pixels(self._positions_m(b)[live]).tolist()
         u = np.stack([np.cos(a0), -np.sin(a0)], axis=1)
         c = np.array([cx, cy])
         tick0 = (c + (r_in - 3) * u).tolist()
@@ -329,13 +363,22 @@ class Renderer:
         idx = np.flatnonzero(shown)
         if idx.size == 0:
             return
-        pos = self.to_pixels(self._body.robot_position_m(core.angle_rad[b, idx]))
+        pos = self.to_pixels(self._positions_m(b)[idx])
         r = self._robot_px
+        headings = getattr(core, "robot_headings_rad", None)
+        heading = headings(b) if headings is not None else None
+        grips = getattr(core, "grip_mask", None)
+        grip = grips(b) if grips is not None else np.zeros(core.N, dtype=bool)
         for (x, y), i in zip(pos, idx):
             if core.live[b, i]:
                 self._robot(surf, x, y, r, LIVE_RGB, LIVE_EDGE_RGB)
+                if heading is not None:  # a tick from the centre to the rim along the heading (y is down on screen)
+                    h = float(heading[i])
+                    self._pg.draw.line(surf, LIVE_EDGE_RGB, (x, y), (x + r * math.cos(h), y - r * math.sin(h)), 2)
+                if grip[i]:
+                    self._pg.draw.circle(surf, GRIP_RGB, (x, y), r + 2, 2)
                 if core.joined[b, i]:
-                    self._pg.draw.circle(surf, JOINED_RGB, (x, y), r + 3, 2)
+                    self._pg.draw.circle(surf, JOINED_RGB, (x, y), r + 3 + 2 * int(grip[i]), 2)
             elif core.present[b, i]:
                 self._square(surf, x, y, r, STUCK_RGB, STUCK_EDGE_RGB)
             else:

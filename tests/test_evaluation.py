@@ -18,6 +18,7 @@ SCHEMA = {
     "reached_goal", "time_to_goal_s", "settle_time_s", "lower_bound_s", "time_to_goal_over_lower_bound", "safe_rate",
     "goal_rate", "min_fault_margin", "failures", "recovery_times_s", "safe_during_recovery", "distance_rad",
     "reversals", "final_max_gap_rad", "final_max_gap_excess_rad", "n_alive_final",
+    "transport_success", "transport_time_s", "tipped", "max_load_share",
 }
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
@@ -179,3 +180,16 @@ def test_cli_render_lists_and_help(tmp_path, capsys):
         with pytest.raises(SystemExit) as e:
             main(cmd)
         assert e.value.code == 0
+
+
+def test_a_transport_episode_with_a_failure_runs_through_eval_and_render(tmp_path, capsys):
+    out = tmp_path / "t.json"
+    assert main(["eval", "--policy", "alg2", "--scenario", "transport", "--episodes", "1", "--json", str(out),
+                 "--quiet"]) == 0
+    (rec,) = json.loads(out.read_text())["records"]
+    assert set(rec) == SCHEMA
+    assert rec["failures"] == 1 and rec["transport_success"] is not None and rec["tipped"] is not None
+    assert "transport success" in capsys.readouterr().out
+    png = tmp_path / "t.png"
+    assert main(["render", "--policy", "alg2", "--scenario", "transport", "--out", str(png), "--seconds", "8"]) == 0
+    assert png.stat().st_size > 0

@@ -27,7 +27,13 @@ Record schema (one JSON object per episode; times in seconds, angles in radians;
 ``final_max_gap_rad``          the largest gap at the end, and its excess over 2*pi/n
 ``final_max_gap_excess_rad``
 ``n_alive_final``              live robots at the end
+``transport_success``          transport scenarios only (null elsewhere): the body reached its target
+``transport_time_s``           without tipping; seconds from gripping to arrival (null if it did not);
+``tipped``, ``max_load_share``  the body lost static equilibrium; the largest single robot's share of the
+                               weight while carried (``swarm_env.physics.loads``)
 =============================  =====================================================================
+
+A transport episode's other fields cover the whole episode, forming and carrying.
 """
 
 from __future__ import annotations
@@ -45,9 +51,9 @@ import numpy as np
 from swarm_env.config import EnvConfig
 from swarm_env.core import Core, make_core
 from swarm_env.evaluation.scenarios import Scenario, get_scenario
+from swarm_env.metrics import episode_records
 from swarm_env.policies import Policy, make_policy, policy_spec
 
-FAILURE_KINDS = ("crash", "stuck", "corrupt")
 MAX_ROBOTS_PER_BATCH = 1 << 16  # keeps one batch's arrays around 10 MB
 
 
@@ -98,46 +104,6 @@ def run_episodes(
     return episode_records(core, seeds)
 
 
-def episode_records(core: Core, seeds: Sequence[int]) -> list[dict[str, Any]]:
-    """The records of every env of a core whose episodes have ended (see the module docstring)."""
-    cfg, ep, m = core.config, core.episode, core.metrics
-    lbs = core.lower_bound_s()
-    ticks = np.maximum(core.tick, 1)
-    out = []
-    for b in range(core.B):
-        ttg = float(ep.time_to_goal_s[b])
-        lb = float(lbs[b])
-        fails = [e for e in ep.event_records(core, b) if e["kind"] in FAILURE_KINDS]
-        n = int(m.n_alive[b])
-        out.append(
-            {
-                "seed": int(seeds[b]),
-                "n_robots": cfg.n_robots,
-                "body": core.body.name,
-                "theta": cfg.theta_rad,
-                "delta": cfg.delta_rad,
-                "episode_s": cfg.episode_s,
-                "reached_goal": not math.isnan(ttg),
-                "time_to_goal_s": None if math.isnan(ttg) else ttg,
-                "settle_time_s": None if math.isnan(ep.goal_since_s[b]) else float(ep.goal_since_s[b]),
-                "lower_bound_s": None if math.isnan(lb) else lb,
-                "time_to_goal_over_lower_bound": ttg / lb if (not math.isnan(ttg) and lb > 0) else None,
-                "safe_rate": float(ep.ticks_safe[b] / ticks[b]),
-                "goal_rate": float(ep.ticks_goal[b] / ticks[b]),
-                "min_fault_margin": int(ep.min_fault_margin[b]),
-                "failures": len(fails),
-                "recovery_times_s": [e["recovery_time_s"] for e in fails],
-                "safe_during_recovery": all(e["safe_during_recovery"] is True for e in fails) if fails else None,
-                "distance_rad": float(core.distance_rad[b].sum()),
-                "reversals": int(core.reversals[b].sum()),
-                "final_max_gap_rad": float(m.max_gap_rad[b]),
-                "final_max_gap_excess_rad": float(m.max_gap_rad[b] - 2 * math.pi / max(n, 1)),
-                "n_alive_final": n,
-            }
-        )
-    return out
-
-
 @dataclass(frozen=True)
 class _Task:
     """One batch of episodes, picklable for worker processes and Ray."""
@@ -148,10 +114,21 @@ class _Task:
     config: dict[str, Any]
     seeds: tuple[int, ...]
     first_episode: int
+    transport: dict[str, Any] | None = None
 
 
 def _run_task(task: _Task) -> list[dict[str, Any]]:
-    recs = run_episodes(task.policy, EnvConfig.from_kwargs(task.config), task.seeds)
+    cfg = EnvConfig.from_kwargs(task.config)
+    if task.transport is None:
+        recs = run_episodes(task.policy, cfg, task.seeds)
+    else:
+        from swarm_env.physics.transport import run_transport
+
+        cfg = policy_config(task.policy, cfg)
+        recs = [
+            run_transport(cfg, resolve_policy(task.policy, cfg), int(s), **task.transport)["record"]
+            for s in task.seeds
+        ]
     for k, r in enumerate(recs):
         r.update(policy=task.policy, scenario=task.scenario, variant=task.variant, episode=task.first_episode + k)
     return recs
@@ -176,7 +153,8 @@ def plan_tasks(
         seeds = [episode_seed(base, index + i) for i in range(eps)]
         per = max(1, min(math.ceil(eps / max(workers, 1)), MAX_ROBOTS_PER_BATCH // cfg.n_slots))
         for s in range(0, eps, per):
-            tasks.append(_Task(policy, scenario.id, label, cfg.to_dict(), tuple(seeds[s : s + per]), index + s))
+            chunk = tuple(seeds[s : s + per])
+            tasks.append(_Task(policy, scenario.id, label, cfg.to_dict(), chunk, index + s, scenario.transport))
         index += eps
     return tasks
 

@@ -33,6 +33,9 @@ class Scenario:
     episodes: int = 50
     seed: int = 0
     tags: tuple[str, ...] = field(default_factory=tuple)
+    transport: dict[str, Any] | None = None
+    """For a transport scenario: the keyword arguments of ``swarm_env.physics.transport.run_transport`` (form the
+    structure, grip the body, carry it to a target); None for structure forming alone."""
 
     @property
     def id(self) -> str:
@@ -116,6 +119,17 @@ register_scenario(
             ("n1000", {"n_robots": 1000, "robot_radius_m": 0.002}),
         ),
         episodes=4, seed=6000, tags=("formation",),
+    )
+)
+
+register_scenario(
+    Scenario(
+        "transport", 0,
+        "pymunk backend: 8 robots form around a square, grip it and carry it 1.1 m; one crash 2 s into the carry",
+        (("square8", {"n_robots": 8, "body": "square", "delta_rad": 0.4, "backend": "pymunk"}),),
+        episodes=5, seed=7000, tags=("transport", "failures"),
+        transport={"target_m": [1.0, 0.5], "form_s": 60.0, "transport_s": 60.0,
+                   "transport_events": [[2.0, "crash", 3]]},
     )
 )
 

@@ -15,6 +15,9 @@ Per (policy, scenario):
   followed by an entry into G; ``safe_during_recovery_rate``: fraction of episodes with failures whose
   recoveries all stayed safe.
 - ``final_excess_median_rad``: median of the final max gap minus 2*pi/n.
+- transport scenarios only (None elsewhere): ``transport_success_rate`` (carried to the target without tipping),
+  ``transport_time_median_s`` (over successes) and ``max_load_share_median`` (the largest single robot's share of
+  the weight while carried).
 """
 
 from __future__ import annotations
@@ -62,6 +65,19 @@ def stratified_iqm_ci(strata: Sequence[np.ndarray], confidence: float = 0.95, se
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
+def _transport(recs: list[dict[str, Any]]) -> dict[str, Any]:
+    carried = [r for r in recs if r.get("transport_success") is not None]
+    if not carried:
+        return {"transport_success_rate": None, "transport_time_median_s": None, "max_load_share_median": None}
+    ok = [r["transport_time_s"] for r in carried if r["transport_success"]]
+    shares = [r["max_load_share"] for r in carried if r["max_load_share"] is not None]
+    return {
+        "transport_success_rate": len(ok) / len(carried),
+        "transport_time_median_s": _median(ok),
+        "max_load_share_median": _median(shares),
+    }
+
+
 def summarize(records: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     """One summary per (policy, scenario), in first-seen order (definitions in the module docstring)."""
     groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
@@ -100,6 +116,7 @@ def summarize(records: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
                     sum(bool(r["safe_during_recovery"]) for r in with_fail) / len(with_fail) if with_fail else None
                 ),
                 "final_excess_median_rad": float(np.median([r["final_max_gap_excess_rad"] for r in recs])),
+                **_transport(recs),
             }
         )
     return out

@@ -1,0 +1,264 @@
+"""The transport phase: form the structure, grip the body, carry it to a target point (pymunk backend).
+
+``run_transport(config, policy, seed, target_m=(x, y), ...)`` runs one episode in three parts:
+
+1. **Forming.** The policy (any ``swarm_env.Policy``, or a registered name such as ``"alg2"``) runs on a
+   ``PymunkCore`` until the structure reaches the goal state G(delta) (and, with ``hold_s``, stays there that long),
+   or until ``form_s`` seconds have passed (then the episode fails: the body is never lifted).
+2. **Gripping.** Every live robot grips the body with a pymunk ``PivotJoint``; the body becomes dynamic (mass
+   ``body_mass_kg``); stuck robots are left on the floor (``PymunkCore.start_transport``).
+3. **Carrying.** The robots drive the body toward ``target_m`` (their drive controller, not the policy: the grips
+   fix the structure) until its centre of gravity is within ``tolerance_m`` of the target (success), the body tips
+   over (``stop_on_tip``), or ``transport_s`` seconds have passed. Faults keep happening: the config's schedule and
+   rates run on, and ``transport_events`` (``(seconds after gripping, kind, target)``) add events relative to the
+   grip; a crash releases that robot's grip.
+
+Every carrying tick records each gripping robot's vertical load (``swarm_env.physics.loads``: the least-norm
+non-negative forces in static equilibrium with the weight; none when the body's gc is outside the grippers'
+convex hull: tipped). The result is a plain dict (see ``run_transport``) that the evaluation suite's ``transport``
+scenario reads.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from swarm_env.config import EnvConfig, as_config
+from swarm_env.metrics import episode_records
+from swarm_env.physics.params import PhysicsParams
+
+__all__ = ["run_transport"]
+
+
+def _policy(policy: Any, cfg: EnvConfig) -> Any:
+    if isinstance(policy, str):
+        from swarm_env.policies import make_policy
+
+        return make_policy(policy, cfg)
+    if not hasattr(policy, "predict"):
+        raise ValueError(
+            f"policy must be a registered policy name (e.g. 'alg2') or an object with predict(), got {policy!r}"
+        )
+    return policy
+
+
+def run_transport(
+    config: EnvConfig | Mapping[str, Any] | None = None,
+    policy: Any = "alg2",
+    seed: int | None = 0,
+    *,
+    target_m: Sequence[float] = (1.0, 0.0),
+    form_s: float = 60.0,
+    hold_s: float = 0.0,
+    transport_s: float = 120.0,
+    body_mass_kg: float = 10.0,
+    gravity_mps2: float = 9.81,
+    speed_mps: float | None = None,
+    tolerance_m: float = 0.05,
+    transport_events: Sequence[Sequence[Any]] = (),
+    stop_on_tip: bool = True,
+    options: Mapping[str, Any] | None = None,
+    params: PhysicsParams | Mapping[str, Any] | None = None,
+    on_tick: Callable[[Any], None] | None = None,
+    **overrides: Any,
+) -> dict[str, Any]:
+    """Form the structure with ``policy``, then grip the body and carry it to ``target_m``; one episode.
+
+    Parameters
+    ----------
+    config : EnvConfig or mapping, optional
+        The task (``backend`` is ignored: transport needs the pymunk backend); keyword ``overrides`` change fields.
+    policy : Policy or str
+        Forms the structure: an object with SB3's ``predict`` over (M, obs_dim) observations, or a registered name.
+    seed : int, optional
+        Seed of the reset (initial angles, periods, phases, random faults).
+    target_m : (2,) float
+        Where the body's centre of gravity should go, metres (world frame; the body starts with gc at
+        ``config.body_geometry.gc``).
+    form_s, hold_s, transport_s : float
+        Time limit for forming, how long the goal state must hold before gripping, time limit for carrying, seconds.
+    body_mass_kg, gravity_mps2 : float
+        The body's mass (kg) and gravity (m/s^2): the weight the robots carry.
+    speed_mps : float, optional
+        Cruise speed of the body, m/s (default omega / 2); it slows down linearly within 2 * speed / 1 s of the
+        target (``PymunkCore.start_transport``).
+    tolerance_m : float
+        Arrival: the body's gc within this distance of the target, metres.
+    transport_events : sequence of (seconds after gripping, kind, target)
+        Fault events timed from the grip (kinds as in ``swarm_env.faults``), e.g. ``[(2.0, "crash", 3)]``.
+    stop_on_tip : bool
+        End the episode (failed) on the first tick the body has no static equilibrium.
+    options : mapping, optional
+        Reset options (``angles``, ``phases``, ``periods``).
+    params : PhysicsParams or mapping, optional
+    on_tick : callable, optional
+        Called with the core after every tick of both phases (the renderer uses it to collect frames).
+
+    Returns
+    -------
+    dict with
+        ``record`` (the episode's evaluation record, ``swarm_env.evaluation.harness``, transport fields filled),
+        ``formed`` (bool), ``time_to_form_s`` (seconds from reset to gripping, None if never formed),
+        ``transport_time_s`` (seconds from gripping to arrival, None if it did not arrive), ``success`` (arrived
+        and never tipped), ``tipped`` (bool), ``tip_time_s`` (seconds after gripping, or None), ``max_load_share``
+        (largest single load / weight over the carrying ticks that were not tipped; None if none),
+        ``final_distance_m``, ``weight_n``, ``n_grippers_start``, ``events`` (every fault event, as
+        ``EpisodeStats.event_records``), and per carrying tick: ``time_s`` (T,) seconds after gripping,
+        ``body_xy_m`` (T, 2), ``body_angle_rad`` (T,), ``tipped_per_tick`` (T,) bool, ``n_grippers`` (T,) int,
+        ``loads_n`` (T, N) newtons (NaN for robots not gripping, and on tipped ticks).
+    """
+    from swarm_env.physics.core import PymunkCore
+
+    cfg = as_config(config, **overrides)
+    for name, v in (("form_s", form_s), ("transport_s", transport_s), ("tolerance_m", tolerance_m)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+    if not (isinstance(hold_s, (int, float)) and math.isfinite(hold_s) and hold_s >= 0):
+        raise ValueError(f"hold_s must be a finite number >= 0 (seconds), got {hold_s!r}")
+    target = np.asarray(target_m, dtype=np.float64).reshape(-1)
+    if target.shape != (2,) or not np.all(np.isfinite(target)):
+        raise ValueError(f"target_m must be two finite numbers (x, y) in metres, got {target_m!r}")
+    pol = _policy(policy, cfg)
+    core = PymunkCore(cfg, batch_size=1, params=params)
+    core.reset(seed=seed, options=options)
+    if hasattr(pol, "bind"):  # a centralised controller (the oracle) sees the full state
+        pol.bind(core)
+    dt = cfg.tick_s
+    dim = core.layout.dim
+    hold_ticks = round(hold_s / dt)
+    formed = False
+    in_goal = 0
+    for _ in range(round(form_s / dt) + 1):
+        in_goal = in_goal + 1 if core.metrics.goal[0] else 0
+        if in_goal > hold_ticks:
+            formed = True
+            break
+        actions, _ = pol.predict(core.observe().reshape(-1, dim), deterministic=True)
+        core.step(np.asarray(actions).reshape(1, core.N))
+        if on_tick is not None:
+            on_tick(core)
+    weight = float(body_mass_kg) * float(gravity_mps2)
+    result: dict[str, Any] = {
+        "formed": formed,
+        "time_to_form_s": float(core.time_s[0]) if formed else None,
+        "transport_time_s": None,
+        "success": False,
+        "tipped": False,
+        "tip_time_s": None,
+        "max_load_share": None,
+        "final_distance_m": float(np.hypot(*(core.body.gc - target))),
+        "weight_n": weight,
+        "n_grippers_start": 0,
+        "time_s": np.zeros(0),
+        "body_xy_m": np.zeros((0, 2)),
+        "body_angle_rad": np.zeros(0),
+        "tipped_per_tick": np.zeros(0, dtype=bool),
+        "n_grippers": np.zeros(0, dtype=np.int64),
+        "loads_n": np.zeros((0, core.N)),
+    }
+    if not formed:
+        result["events"] = core.episode.event_records(core, 0)
+        result["record"] = _record(core, seed, result)
+        return result
+    core.start_transport(
+        [0], target_m=target, body_mass_kg=body_mass_kg, gravity_mps2=gravity_mps2, speed_mps=speed_mps
+    )
+    t0 = float(core.time_s[0])
+    if transport_events:
+        core.schedule_events(0, [(t0 + float(e[0]), *e[1:]) for e in transport_events])
+    result["n_grippers_start"] = int(core.gripping[0].sum())
+    times, xy, ang, tips, grips, loads = [], [], [], [], [], []
+    zero = np.zeros((1, core.N))
+    for _ in range(round(transport_s / dt)):
+        core.step_commands(zero)
+        if on_tick is not None:
+            on_tick(core)
+        t = float(core.time_s[0]) - t0
+        times.append(t)
+        xy.append(core.body_pose[0, :2].copy())
+        ang.append(float(core.body_pose[0, 2]))
+        tips.append(bool(core.tipped[0]))
+        grips.append(int(core.gripping[0].sum()))
+        loads.append(core.load_n[0].copy())
+        if core.tipped[0] and not result["tipped"]:
+            result["tipped"] = True
+            result["tip_time_s"] = t
+            if stop_on_tip:
+                break
+        if float(np.hypot(*(core.body_pose[0, :2] - target))) <= tolerance_m:
+            result["transport_time_s"] = t
+            break
+    loads_arr = np.array(loads).reshape(-1, core.N)
+    ok = ~np.array(tips, dtype=bool)
+    shares = np.nanmax(loads_arr[ok], axis=1) / weight if ok.any() and weight > 0 else np.zeros(0)
+    result.update(
+        success=result["transport_time_s"] is not None and not result["tipped"],
+        max_load_share=float(shares.max()) if shares.size else None,
+        final_distance_m=float(np.hypot(*(core.body_pose[0, :2] - target))),
+        time_s=np.array(times),
+        body_xy_m=np.array(xy).reshape(-1, 2),
+        body_angle_rad=np.array(ang),
+        tipped_per_tick=np.array(tips, dtype=bool),
+        n_grippers=np.array(grips, dtype=np.int64),
+        loads_n=loads_arr,
+        events=core.episode.event_records(core, 0),
+    )
+    result["record"] = _record(core, seed, result)
+    return result
+
+
+def _record(core: Any, seed: int | None, result: dict[str, Any]) -> dict[str, Any]:
+    """The evaluation record of the episode (``swarm_env.metrics.episode_records``) with its transport fields."""
+    rec = episode_records(core, [0 if seed is None else seed])[0]
+    rec.update(
+        transport_success=bool(result["success"]),
+        transport_time_s=result["transport_time_s"],
+        tipped=bool(result["tipped"]),
+        max_load_share=result["max_load_share"],
+    )
+    return rec
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m swarm_env.physics.transport``: one episode per seed, summarised (the numbers in docs/physics.md)."""
+    import argparse
+    import warnings
+
+    parser = argparse.ArgumentParser(description="Form the structure with a policy, then carry the body to a target.")
+    parser.add_argument("--body", default="square")
+    parser.add_argument("--n", type=int, default=8, help="robots")
+    parser.add_argument("--delta", type=float, default=0.4, help="goal slack delta, rad")
+    parser.add_argument("--policy", default="alg2")
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--target", type=float, nargs=2, default=(1.0, 0.5), metavar=("X", "Y"))
+    parser.add_argument("--crash", type=float, nargs=2, action="append", default=None, metavar=("AFTER_S", "ROBOT"),
+                        help="crash ROBOT AFTER_S seconds after gripping (repeatable)")
+    args = parser.parse_args(argv)
+    events = [(t, "crash", int(i)) for t, i in (args.crash or [])]
+    print(f"{args.body}, n = {args.n}, delta = {args.delta}, policy {args.policy}, target {tuple(args.target)}, "
+          f"crashes {events or 'none'}")
+    print(f"{'seed':>4} {'formed s':>8} {'carry s':>8} {'success':>7} {'tipped':>6} {'max share':>9} "
+          f"{'grippers':>8} {'max |sum f - W| N':>17}")
+    for seed in range(args.seeds):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            r = run_transport(n_robots=args.n, body=args.body, delta_rad=args.delta, policy=args.policy, seed=seed,
+                              target_m=args.target, transport_events=events)
+        ok = ~r["tipped_per_tick"]
+        err = float(np.abs(np.nansum(r["loads_n"][ok], axis=1) - r["weight_n"]).max()) if ok.any() else math.nan
+
+        def f(v: Any) -> str:
+            return "-" if v is None else f"{v:.1f}"
+
+        share = "-" if r["max_load_share"] is None else f"{r['max_load_share']:.3f}"
+        grips = f"{r['n_grippers_start']}->{r['n_grippers'][-1] if len(r['n_grippers']) else '-'}"
+        print(f"{seed:>4} {f(r['time_to_form_s']):>8} {f(r['transport_time_s']):>8} {r['success']!s:>7} "
+              f"{r['tipped']!s:>6} {share:>9} {grips:>8} {err:>17.1e}")
+
+
+if __name__ == "__main__":
+    main()

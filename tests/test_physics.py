@@ -1,0 +1,414 @@
+"""The pymunk backend: same contract as the kinematic core, real contacts, faults in sync, transport and loads."""
+
+import copy
+import math
+import pickle
+import warnings
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pymunk")
+
+from pettingzoo.test import parallel_api_test  # noqa: E402
+
+import swarm_env  # noqa: E402
+from swarm_env.core import Core, make_core  # noqa: E402
+from swarm_env.observations import ObsLayout  # noqa: E402
+from swarm_env.physics import PhysicsError, PhysicsParams, PymunkCore  # noqa: E402
+from swarm_env.physics import kernels as K  # noqa: E402
+from swarm_env.physics.agreement import clustered_angles  # noqa: E402
+from swarm_env.physics.core import record_layout  # noqa: E402
+from swarm_env.physics.loads import supported, vertical_loads  # noqa: E402
+from swarm_env.physics.transport import run_transport  # noqa: E402
+
+TWO_PI = 2.0 * math.pi
+
+
+def alg2(config, psi=0.2):
+    """Algorithm 2 (baselines.paper.Alg2Policy; a local copy of its rule if that is not importable)."""
+    try:
+        from baselines.paper import Alg2Policy
+    except ImportError:
+        return _LocalAlg2(config, psi)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the Table 1 psi sits on the paper's bound: a documented warning
+        return Alg2Policy(config, psi_rad=psi)
+
+
+class _LocalAlg2:
+    def __init__(self, config, psi):
+        self.layout = ObsLayout(config.k_hops, config.n_slots, config.privileged_obs, config.tau_radps)
+        self.psi = psi
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        ahead = obs[:, self.layout.own_gap_ahead] * math.pi
+        behind = obs[:, self.layout.own_gap_behind] * math.pi
+        return np.where(ahead > behind + self.psi, 1.0, np.where(ahead < behind - self.psi, -1.0, 0.0)), state
+
+
+def path_error_m(core, b):
+    """(N,) distance of each present robot's centre from the body, minus the robot radius (0: touching it)."""
+    geo = core.body
+    p = core.position_m[b]
+    if geo.is_circle:
+        return np.hypot(*(p - geo.gc).T) - geo.rad_m - core.config.robot_radius_m
+    v = geo.vertices
+    a, e = v, np.roll(v, -1, axis=0) - v
+    u = np.clip(np.einsum("nij,ij->ni", p[:, None, :] - a[None], e) / np.einsum("ij,ij->i", e, e), 0.0, 1.0)
+    q = a[None] + u[..., None] * e[None]
+    return np.hypot(*(p[:, None, :] - q).transpose(2, 0, 1)).min(axis=1) - core.config.robot_radius_m
+
+
+# ----------------------------------------------------------------------------------------------- construction
+def test_make_core_and_the_env_build_the_pymunk_backend():
+    assert type(make_core(n_robots=3, backend="pymunk")) is PymunkCore
+    assert type(make_core(n_robots=3)) is Core
+    env = swarm_env.parallel_env(n_robots=3, backend="pymunk")
+    assert isinstance(env.core, PymunkCore)
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"body": "square", "action_type": "discrete"}])
+def test_parallel_api(kwargs):
+    parallel_api_test(swarm_env.parallel_env(n_robots=6, backend="pymunk", episode_s=3.0, **kwargs), num_cycles=40)
+
+
+def test_bad_parameters_raise_value_errors():
+    with pytest.raises(ValueError, match="robot_radius_m > 0"):
+        PymunkCore(n_robots=3, robot_radius_m=0.0)
+    with pytest.raises(ValueError, match="substeps"):
+        PhysicsParams(substeps=0)
+    with pytest.raises(ValueError, match="drive_force_n"):
+        PhysicsParams(drive_force_n=float("nan"))
+    with pytest.raises(ValueError, match="unknown PhysicsParams"):
+        PymunkCore(n_robots=3, params={"substep": 3})
+    core = PymunkCore(n_robots=3)
+    core.reset(seed=0)
+    with pytest.raises(ValueError, match="target_m"):
+        core.start_transport(target_m=(float("nan"), 0.0))
+
+
+@pytest.mark.parametrize("body", ["circle", "square", "triangle"])
+def test_reset_puts_robots_on_the_path_at_their_angles_heading_along_it(body):
+    core = PymunkCore(n_robots=7, body=body, batch_size=2)
+    core.reset(seed=1)
+    for b in range(2):
+        assert core.check_sync(b) == []
+        assert np.allclose(core.position_m[b], core.body.robot_position_m(core.angle_rad[b]), atol=1e-12)
+        # heading along the counter-clockwise tangent: perpendicular to the ray on a circle, to the edge's normal
+        k = np.searchsorted(core.body.path_vertex_angle, core.angle_rad[b], side="right") - 1
+        normal = core.angle_rad[b] if core.body.is_circle else core.body.path_normal_angle[k]
+        assert np.allclose(np.mod(core.heading_rad[b] - normal - math.pi / 2 + math.pi, TWO_PI) - math.pi, 0.0)
+
+
+def test_reset_of_some_envs_rebuilds_only_their_spaces():
+    core = PymunkCore(n_robots=5, batch_size=3)
+    core.reset(seed=0)
+    for _ in range(10):
+        core.step(np.ones((3, 5)))
+    kept = [core._worlds[0].space, core._worlds[2].space]
+    before = core.angle_rad.copy()
+    core.reset(env_ids=[1])
+    assert [core._worlds[0].space, core._worlds[2].space] == kept
+    assert np.array_equal(core.angle_rad[[0, 2]], before[[0, 2]])
+    assert all(core.check_sync(b) == [] for b in range(3))
+
+
+# ----------------------------------------------------------------------------------------------- motion
+@pytest.mark.parametrize("body", ["circle", "square", "triangle"])
+def test_robots_follow_the_path_and_the_bookkeeping_is_the_measured_motion(body):
+    core = PymunkCore(n_robots=4, body=body)
+    core.reset(seed=0, options={"angles": np.arange(4) * TWO_PI / 4 + 0.1})
+    kin = Core(n_robots=4, body=body)
+    kin.reset(seed=0, options={"angles": np.arange(4) * TWO_PI / 4 + 0.1})
+    prev = core.angle_rad.copy()
+    for t in range(300):
+        a = np.ones((1, 4)) if t < 150 else -np.ones((1, 4))
+        core.step(a)
+        kin.step(a)
+        d = np.mod(core.angle_rad - prev + math.pi, TWO_PI) - math.pi
+        # speed = angle change / tick, clipped to +/- tau (the observation's bound), which it beats by < 1 %
+        assert np.allclose(core.speed_radps, np.clip(d / core.config.tick_s, -core.tau_radps, core.tau_radps))
+        assert np.all(np.abs(d / core.config.tick_s) <= 1.01 * core.tau_radps)
+        prev = core.angle_rad.copy()
+        # On the path (the body's true offset curve: edges and corner arcs) within 0.5 mm on the circle and 5 mm on
+        # polygons, where the heading lags for a moment when the curvature jumps to 1 / r at a corner arc.
+        assert np.abs(path_error_m(core, 0)).max() < (5e-4 if body == "circle" else 5e-3)
+    assert np.all(core.reversals == 1)  # one reversal at t = 150, none from corners or solver noise
+    # Slower than the kinematic core, but not by much: the outer wheel saturates first (circle: by r / R), robots
+    # slow down on the corner arcs (a wheel stops on an arc of radius r).
+    ratio = core.distance_rad / kin.distance_rad
+    assert np.all((ratio > 0.9) & (ratio <= 1.0))
+
+
+def test_alg2_time_to_goal_agrees_with_the_kinematic_core_within_15_percent():
+    """The issue's agreement test (the full table: python -m swarm_env.physics.agreement, docs/physics.md): same
+    initial state (robots bunched in an arc, far from the goal), both backends, Algorithm 2."""
+    for body in ("circle", "square"):
+        for seed in range(3):
+            times = []
+            for cls in (Core, PymunkCore):
+                core = cls(n_robots=6, body=body, delta_rad=0.3)
+                pol = alg2(core.config)
+                start = clustered_angles(6, seed, 1.2 * core.min_sep_rad)
+                core.reset(seed=seed, options={"angles": start})
+                for _ in range(400):
+                    a, _ = pol.predict(core.observe().reshape(-1, core.layout.dim))
+                    core.step(np.asarray(a).reshape(1, core.N))
+                    if not math.isnan(core.episode.time_to_goal_s[0]):
+                        break
+                times.append(core.episode.time_to_goal_s[0])
+            kin, phys = times
+            assert math.isfinite(kin) and math.isfinite(phys), (body, seed, times)
+            assert abs(phys - kin) <= 0.15 * kin, (body, seed, times)
+
+
+@pytest.mark.parametrize(("body", "n"), [("circle", 20), ("square", 20), ("triangle", 20), ("square", 40)])
+def test_robots_never_pass_each_other_under_adversarial_commands(body, n):
+    """Pairs driven head-on, then random full-speed pushing, every tick: the cyclic order never changes."""
+    B = 2
+    core = PymunkCore(n_robots=n, body=body, batch_size=B, synchronous=True, period_ticks=1)
+    core.reset(seed=1)
+    rng = np.random.default_rng(0)
+    order = np.argsort(core.angle_rad, axis=1)
+    unwrapped = core.angle_rad.copy()
+    prev = core.angle_rad.copy()
+    r = core.config.robot_radius_m
+    closest = np.inf
+    for t in range(160):
+        if t % 40 < 20:
+            a = np.tile(np.where(np.arange(n) % 2 == 0, 1.0, -1.0), (B, 1)) * (1 if t % 80 < 40 else -1)
+        else:
+            a = rng.choice([-1.0, 1.0], size=(B, n))
+        core.step(a)
+        unwrapped += np.mod(core.angle_rad - prev + math.pi, TWO_PI) - math.pi
+        prev = core.angle_rad.copy()
+        for b in range(B):
+            p = core.position_m[b, order[b]]
+            closest = min(closest, np.hypot(*(np.roll(p, -1, axis=0) - p).T).min())
+            assert np.abs(path_error_m(core, b)).max() < r  # nobody climbs out of the ring
+    assert np.all(core.order_violations == 0)
+    for b in range(B):
+        u = unwrapped[b, order[b]]
+        gaps = np.diff(np.append(u, u[0] + TWO_PI))
+        assert np.all(gaps > 0) and np.all(gaps < TWO_PI)
+    # Contacts: a head-on impact at 2 * omega overlaps at most 2 * omega * substep before pymunk pushes apart
+    dt = core.config.tick_s / core.params.substeps
+    assert closest > 2 * r - 2 * core.config.max_speed_mps * dt - 2e-3
+
+
+def test_a_robot_cannot_push_a_live_neighbour_that_holds_still():
+    core = PymunkCore(n_robots=2, synchronous=True, period_ticks=1)
+    core.reset(seed=0, options={"angles": [0.0, 0.2]})
+    for _ in range(60):
+        core.step(np.array([[1.0, 0.0]]))
+    assert abs(core.angle_rad[0, 1] - 0.2) < 5e-3  # traction against traction: the pusher stalls
+    gap = core.angle_rad[0, 1] - core.angle_rad[0, 0]
+    assert gap == pytest.approx(core.min_sep_rad, abs=2e-3)
+
+
+# ----------------------------------------------------------------------------------------------- NaN guard
+def test_non_finite_commands_are_refused_before_anything_changes():
+    core = PymunkCore(n_robots=4, synchronous=True, period_ticks=1)
+    core.reset(seed=0)
+    core.step(np.ones((1, 4)))
+    angle, pos, tick = core.angle_rad.copy(), core.position_m.copy(), core.tick.copy()
+    cmd = np.full((1, 4), 0.05)
+    cmd[0, 2] = np.nan
+    with pytest.raises(PhysicsError, match="robot 2"):
+        core.step_commands(cmd)
+    with pytest.raises(ValueError):  # PhysicsError is a ValueError too
+        core.step_commands(cmd * np.inf)
+    assert np.array_equal(core.angle_rad, angle) and np.array_equal(core.position_m, pos)
+    assert np.array_equal(core.tick, tick)
+    core.step(np.ones((1, 4)))  # still usable
+    assert np.all(np.isfinite(core.position_m))
+    with pytest.raises(ValueError, match="NaN"):
+        core.step(np.full((1, 4), np.nan))  # the action path is the base class's check
+
+
+def test_the_kernels_report_non_finite_state_instead_of_passing_it_on():
+    core = PymunkCore(n_robots=3)
+    core.reset(seed=0)
+    core.step(np.zeros((1, 3)))
+    state = core._state.copy()
+    robot = int(np.flatnonzero(core._rec[0, :, 0] == K.KIND_ROBOT)[0])
+    offsets, stride = record_layout()
+    assert stride == 6 and sorted(offsets) == list(range(6))
+    state[0, robot, offsets[1]] = np.nan  # a robot's x
+    out = np.zeros_like(core._out)
+    bad = K.drive_kernel(
+        state, core._n_rec, core._rec, offsets, core._mode, np.zeros((1, 3)), core._par, core._path, core._seg,
+        core.transporting, core._tr_rec, core._tr_target, core._tr_speed, np.zeros((1, 3, 3)), out,
+    )
+    assert bad > 0
+    with pytest.raises(PhysicsError, match="not finite"):
+        core._path_pose(0, float("nan"))
+
+
+# ----------------------------------------------------------------------------------------------- pickling
+def test_pickle_and_deepcopy_continue_identically():
+    core = PymunkCore(n_robots=8, body="square", batch_size=2, fault_events=((1.0, "crash", 2), (1.5, "stuck", 4)))
+    core.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        core.step(rng.uniform(-1, 1, (2, 8)))
+    clones = [pickle.loads(pickle.dumps(core)), copy.deepcopy(core)]
+    for a in rng.uniform(-1, 1, (30, 2, 8)):
+        for c in (core, *clones):
+            c.step(a)
+    for c in clones:
+        assert np.array_equal(c.angle_rad, core.angle_rad)
+        assert np.array_equal(c.position_m, core.position_m)
+        assert all(c.check_sync(b) == [] for b in range(2))
+    env = swarm_env.parallel_env(n_robots=4, backend="pymunk", seed=0)
+    env.reset(seed=0)
+    clone = pickle.loads(pickle.dumps(env))
+    acts = {a: np.array([0.5], dtype=np.float32) for a in env.agents}
+    assert np.array_equal(env.step(acts)[0]["robot_1"], clone.step(acts)[0]["robot_1"])
+
+
+# ----------------------------------------------------------------------------------------------- faults
+def test_crash_stuck_join_and_corrupt_keep_the_spaces_in_sync():
+    events = ((0.5, "crash", 1), (1.0, "stuck", 3), (1.5, "join", 6), (2.0, "corrupt", 1))
+    core = PymunkCore(n_robots=6, n_spare=1, batch_size=2, fault_events=events, synchronous=True)
+    core.reset(seed=4)
+    rng = np.random.default_rng(1)
+    stuck_at = None
+    for t in range(40):
+        core.step(rng.uniform(-1, 1, (2, 7)))
+        for b in range(2):
+            assert core.check_sync(b) == [], (t, b)
+        w = core._worlds[0]
+        if t >= 5:  # crashed: gone from the space
+            assert w.robot[1] is None and not core.present[0, 1]
+        if t >= 10:  # stuck: a kinematic obstacle that never moves
+            assert w.robot[3].body_type == w.robot[3].KINEMATIC
+            stuck_at = core.position_m[0, 3].copy() if stuck_at is None else stuck_at
+            assert np.array_equal(core.position_m[0, 3], stuck_at)
+        if t == 14:  # joined this tick (tick 15 = 1.5 s), put down at its angle
+            assert core.live[0, 6] and core.joined[0, 6]
+            assert np.allclose(core.position_m[0, 6], core.body.robot_position_m(core.angle_rad[0, 6]), atol=1e-12)
+    kinds = [e["kind"] for e in core.episode.event_records(core, 0)]
+    assert kinds == ["crash", "stuck", "join", "corrupt"]
+    assert np.all(core.order_violations == 0)
+
+
+def test_a_stuck_robot_is_an_obstacle_its_neighbours_cannot_pass():
+    core = PymunkCore(n_robots=3, synchronous=True, period_ticks=1, fault_events=((0.1, "stuck", 1),))
+    core.reset(seed=0, options={"angles": [0.0, 0.5, 3.0]})
+    for _ in range(150):
+        core.step(np.array([[1.0, 0.0, -1.0]]))  # robot 0 drives into the stuck robot 1
+    assert not core.live[0, 1] and core.present[0, 1]
+    assert core.angle_rad[0, 1] == pytest.approx(0.5, abs=1e-12)
+    assert core.angle_rad[0, 0] < 0.5 - 0.9 * core.min_sep_rad
+    assert core.order_violations[0] == 0
+
+
+# ----------------------------------------------------------------------------------------------- loads
+def test_vertical_loads_are_the_least_norm_non_negative_equilibrium():
+    from scipy.optimize import minimize
+
+    rng = np.random.default_rng(0)
+    solved = 0
+    for _ in range(30):
+        k = int(rng.integers(3, 12))
+        ang = rng.uniform(0, TWO_PI, k)
+        p = np.stack([np.cos(ang), np.sin(ang)], axis=1) * rng.uniform(1.0, 2.5, (k, 1))
+        gc = rng.normal(0.0, 0.3, 2)
+        weight = 98.1
+        f = vertical_loads(p, gc, weight)
+        assert (f is None) == (not supported(p, gc))
+        if f is None:
+            continue
+        solved += 1
+        assert f.min() >= 0.0
+        assert f.sum() == pytest.approx(weight, rel=1e-12)
+        assert np.abs(f @ (p - gc)).max() < 1e-9 * weight
+        cons = {"type": "eq", "fun": lambda x, p=p, gc=gc, w=weight: np.concatenate([[x.sum() - w], x @ (p - gc)])}
+        qp = minimize(lambda x: 0.5 * x @ x, np.full(k, weight / k), jac=lambda x: x, bounds=[(0, None)] * k,
+                      constraints=[cons], method="SLSQP", options={"ftol": 1e-14, "maxiter": 500})
+        assert np.linalg.norm(f) <= np.linalg.norm(qp.x) * (1 + 1e-7)
+    assert solved >= 10
+    # Symmetric grippers share evenly; two opposite ones carry half each (gc on the hull's edge); two close ones
+    # on one side cannot (tip-over).
+    ring = np.stack([np.cos(np.arange(6) * TWO_PI / 6), np.sin(np.arange(6) * TWO_PI / 6)], axis=1)
+    assert np.allclose(vertical_loads(ring, (0, 0), 60.0), 10.0)
+    assert np.allclose(vertical_loads([[1.0, 0.0], [-1.0, 0.0]], (0, 0), 10.0), 5.0)
+    assert vertical_loads([[1.0, 0.0], [1.0, 0.5]], (0, 0), 10.0) is None
+
+
+# ----------------------------------------------------------------------------------------------- transport
+@pytest.mark.parametrize("body", ["circle", "square"])
+def test_transport_with_a_crash_reports_loads_that_sum_to_the_weight(body):
+    res = run_transport(
+        n_robots=8, body=body, seed=0, target_m=(0.6, 0.3), delta_rad=0.4, transport_events=[(2.0, "crash", 3)]
+    )
+    assert res["formed"] and res["success"] and not res["tipped"]
+    assert res["n_grippers_start"] == 8 and res["n_grippers"][-1] == 7  # the crash released one grip
+    assert res["final_distance_m"] <= 0.05
+    assert 0.0 < res["transport_time_s"] < 30.0
+    loads = res["loads_n"]
+    ok = ~res["tipped_per_tick"]
+    assert ok.all()
+    assert np.allclose(np.nansum(loads[ok], axis=1), res["weight_n"], rtol=1e-9)
+    assert np.all(np.nan_to_num(loads) >= 0.0)
+    after = res["time_s"] > 2.1
+    assert np.all(np.isnan(loads[after, 3]))  # the crashed robot carries nothing
+    assert 1 / 8 <= res["max_load_share"] < 0.5
+    assert res["events"][0]["kind"] == "crash"
+    assert abs(res["body_angle_rad"]).max() < 0.05  # carried without spinning
+
+
+def test_transport_tips_over_when_gc_leaves_the_grippers_hull():
+    res = run_transport(
+        n_robots=3, seed=0, target_m=(1.0, 0.0), delta_rad=0.5, transport_events=[(0.5, "crash", 0)]
+    )
+    assert res["formed"] and res["tipped"] and not res["success"]
+    assert res["tip_time_s"] == pytest.approx(0.5, abs=0.15)
+    assert res["tipped_per_tick"][-1] and np.all(np.isnan(res["loads_n"][-1]))
+    untipped = ~res["tipped_per_tick"]
+    assert np.allclose(np.nansum(res["loads_n"][untipped], axis=1), res["weight_n"])
+
+
+def test_transport_keeps_the_structure_in_the_bodys_frame():
+    core = PymunkCore(n_robots=6)
+    core.reset(seed=0, options={"angles": np.arange(6) * TWO_PI / 6})
+    core.step(np.zeros((1, 6)))
+    gaps = core.metrics.max_gap_rad.copy()
+    core.start_transport(target_m=(0.5, -0.4))
+    assert core.gripping[0].all() and core.check_sync(0) == []
+    for _ in range(60):
+        core.step_commands(np.zeros((1, 6)))
+    assert np.hypot(*(core.body_pose[0, :2] - core.body.gc)) > 0.2  # it moved
+    assert core.metrics.max_gap_rad == pytest.approx(gaps, abs=1e-3)
+    assert np.allclose(np.nansum(core.load_n[0]), 10.0 * 9.81)
+    assert not core.tipped[0]
+
+
+# ----------------------------------------------------------------------------------------------- expensive
+@pytest.mark.expensive
+@pytest.mark.parametrize("body", ["circle", "square", "triangle", "random"])
+def test_crowded_adversarial_pushing_keeps_the_order(body):
+    """60 robots (half the perimeter covered), 400 ticks of head-on and random pushing: no robot gets past."""
+    n, B = 60, 2
+    core = PymunkCore(n_robots=n, body=body, batch_size=B, synchronous=True, period_ticks=1)
+    core.reset(seed=1)
+    rng = np.random.default_rng(0)
+    for t in range(400):
+        if t % 40 < 20:
+            a = np.tile(np.where(np.arange(n) % 2 == 0, 1.0, -1.0), (B, 1)) * (1 if t % 80 < 40 else -1)
+        else:
+            a = rng.choice([-1.0, 1.0], size=(B, n))
+        core.step(a)
+    assert np.all(core.order_violations == 0)
+    assert all(np.abs(path_error_m(core, b)).max() < core.config.robot_radius_m for b in range(B))
+
+
+@pytest.mark.expensive
+def test_agreement_over_eight_seeds():
+    from swarm_env.physics.agreement import compare
+
+    for body in ("circle", "square"):
+        rows = compare(body, 6, 0.3, range(8))
+        assert all(abs(r["rel_diff"]) <= 0.15 for r in rows), rows
