@@ -113,10 +113,12 @@ register_scenario(
 )
 register_scenario(
     Scenario(
-        "large", 0, "100 and 1000 robots on the circle (robot radius 2 mm so that 1000 fit)",
+        "large", 0,
+        "100 and 1000 robots on the circle (robot radius 2 mm so that 1000 fit); delta = 2*pi/n, i.e. no gap over "
+        "twice the ideal (delta = 0.2 rad would make random starts of 1000 robots goal states already)",
         (
-            ("n100", {"n_robots": 100, "robot_radius_m": 0.002}),
-            ("n1000", {"n_robots": 1000, "robot_radius_m": 0.002}),
+            ("n100", {"n_robots": 100, "robot_radius_m": 0.002, "delta_rad": 2 * math.pi / 100}),
+            ("n1000", {"n_robots": 1000, "robot_radius_m": 0.002, "delta_rad": 2 * math.pi / 1000}),
         ),
         episodes=4, seed=6000, tags=("formation",),
     )
