@@ -1,0 +1,109 @@
+"""A learned policy: a stable-baselines3 PPO checkpoint behind the Policy protocol.
+
+>>> import swarm_env
+>>> from swarm_env.config import EnvConfig
+>>> policy = swarm_env.make_policy("ppo", EnvConfig(n_robots=12))  # the shipped checkpoint
+>>> policy.metadata["env_id"]
+'swarm_env/StructureForming-v0'
+
+``LearnedPolicy(config, checkpoint=None)`` loads ``checkpoint`` (default: ``agents/checkpoints/ppo_default.zip``,
+the one shipped with the package) and its metadata sidecar (``agents.checkpoint``), checks that the policy fits the
+env of ``config`` (same ``k_hops``, ``privileged_obs``, ``action_type``, hence ``obs_dim``; n, the body and the
+faults may differ) and raises ``ValueError`` if not. ``predict`` has SB3's shape: observations ``(M, obs_dim)``
+(or ``(obs_dim,)``, or core-shaped ``(B, N, obs_dim)``) -> actions with the observation's leading shape, float32 in
+[-1, 1] (continuous) or int64 in {0, 1, 2} (discrete). Rows of absent robots (all zeros) get the stop action, as
+with the scripted policies.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.checkpoint import check_metadata, read_metadata, zip_path
+from swarm_env.config import EnvConfig
+
+CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
+DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "ppo_default.zip"
+
+
+class LearnedPolicy:
+    """A PPO checkpoint (``PPO.save`` zip + sidecar JSON) as a batched policy for ``config``.
+
+    Parameters
+    ----------
+    config : EnvConfig
+        The env the policy will act in; checked against the checkpoint's metadata.
+    checkpoint : path, optional
+        ``NAME.zip`` (or ``NAME``) with ``NAME.json`` beside it; default: the shipped ``ppo_default``.
+    deterministic : bool
+        Default of ``predict``'s ``deterministic``: the mean action (True) or a sample of the Gaussian.
+    threads : int or None
+        torch threads to use; None leaves torch's setting alone.
+    """
+
+    def __init__(
+        self,
+        config: EnvConfig,
+        checkpoint: str | os.PathLike | None = None,
+        deterministic: bool = True,
+        threads: int | None = None,
+    ) -> None:
+        if not isinstance(config, EnvConfig):
+            raise ValueError(f"LearnedPolicy needs an EnvConfig, got {type(config).__name__}")
+        path = zip_path(DEFAULT_CHECKPOINT if checkpoint is None else checkpoint)
+        self.metadata = read_metadata(path)
+        check_metadata(self.metadata, config, source=f"checkpoint {path}")
+        if not path.is_file():
+            raise ValueError(f"checkpoint {path} is missing (its sidecar exists); retrain with `python -m train.ppo`")
+        try:
+            import torch
+            from stable_baselines3 import PPO
+        except ImportError as err:
+            raise ValueError(
+                f"LearnedPolicy needs torch and stable-baselines3: pip install 'swarm_env[train]' ({err})"
+            ) from err
+        if threads is not None:
+            torch.set_num_threads(threads)
+        # Only the network is needed: the schedules are replaced so that no training closure is unpickled.
+        model = PPO.load(path, device="cpu", custom_objects={"learning_rate": 0.0, "lr_schedule": lambda _: 0.0,
+                                                            "clip_range": lambda _: 0.0})
+        self.policy = model.policy
+        self.policy.set_training_mode(False)
+        self.config = config
+        self.checkpoint = path
+        self.obs_dim = int(self.metadata["observation"]["obs_dim"])
+        self.discrete = config.action_type == "discrete"
+        self.deterministic = deterministic
+        self._torch = torch
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool | None = None,
+    ) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation, dtype=np.float32)
+        if obs.ndim == 0 or obs.shape[-1] != self.obs_dim:
+            raise ValueError(
+                f"LearnedPolicy.predict: observations must be (M, {self.obs_dim}), got shape {obs.shape}; build the "
+                "env and the policy from the same config"
+            )
+        lead = obs.shape[:-1]
+        rows = obs.reshape(-1, self.obs_dim)
+        det = self.deterministic if deterministic is None else deterministic
+        with self._torch.no_grad():
+            act = self.policy._predict(self._torch.as_tensor(rows), deterministic=det).numpy()
+        absent = ~np.any(rows != 0.0, axis=1)
+        if self.discrete:
+            out = np.where(absent, 1, act.reshape(-1)).astype(np.int64)
+        else:
+            out = np.where(absent, 0.0, np.clip(act.reshape(-1), -1.0, 1.0)).astype(np.float32)
+        return out.reshape(lead), state
+
+    def __repr__(self) -> str:
+        return f"LearnedPolicy(checkpoint={str(self.checkpoint)!r}, steps={self.metadata.get('training_steps')})"

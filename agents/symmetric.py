@@ -1,0 +1,132 @@
+"""A mirror-symmetric actor-critic for SB3: the same MLPs, with the task's reflection symmetry built in.
+
+The task looks the same in a mirror: reflect the ring (clockwise <-> counter-clockwise) and a robot's gaps ahead and
+behind swap, every neighbour's speed changes sign, and the right action is the old one negated (NOTES.md: the paper
+counts clockwise, we count counter-clockwise, and "move toward the larger gap" is the same rule). A plain MLP does not
+know this, and the reward cannot tell it: moving every robot the same way changes no gap, so no reward term sees the
+common mode, and with a clipped Gaussian policy the mean drifts there until all robots circle the body together and
+nothing is learnt any more (observed in training: success fell from 0.8 to 0 within a million steps).
+
+``SymmetricActorCriticPolicy`` makes the mean action odd and the value even under the reflection M of the
+observation::
+
+    mean(o) = (f(o) - f(M o)) / 2,        V(o) = (v(o) + v(M o)) / 2,
+
+with f and v SB3's usual ``MlpPolicy`` networks (same ``net_arch``). So an evenly spread ring (M o = o) gets action
+exactly 0, and a drift of every robot in one direction is impossible by construction. The reflection of the local
+observation (``swarm_env.observations``): gaps in reverse order, speeds in reverse order and negated, neighbour
+flags in reverse order, ``plans`` unchanged.
+
+``gap_scale`` multiplies the gap features (rad / pi) before the networks: the midpoint-like response the policy
+has to learn is steep (full speed once the two own gaps differ by 0.1 rad, i.e. 0.03 in observation units), and an
+MLP initialised with small weights climbs to such a slope slowly. A fixed scale, saved with the policy's
+constructor arguments, makes it a slope of order 1. Continuous actions only; no privileged observation (the ring part
+would have to be re-read backwards with a data-dependent length).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+
+def mirror_index(k_hops: int) -> tuple[np.ndarray, np.ndarray]:
+    """(perm, sign) with ``mirror(o) = o[..., perm] * sign`` for the local observation of ``k_hops``."""
+    k = k_hops
+    g = np.arange(2 * k + 2)[::-1]  # gaps (r_m, r_m+1), m = -k-1 .. k  ->  reversed
+    s = 2 * k + 2 + np.arange(2 * k + 1)[::-1]  # speeds of r_-k .. r_k  ->  reversed, negated
+    n = 4 * k + 3 + np.arange(2 * k)[::-1]  # live flags of r_-k .. r_-1, r_1 .. r_k  ->  reversed
+    perm = np.concatenate([g, s, n, [6 * k + 3]])
+    sign = np.ones(6 * k + 4, dtype=np.float32)
+    sign[2 * k + 2 : 4 * k + 3] = -1.0
+    return perm.astype(np.int64), sign
+
+
+class SymmetricActorCriticPolicy(ActorCriticPolicy):
+    """SB3's ``ActorCriticPolicy`` (MLP) made equivariant to the ring's reflection (see the module docstring)."""
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        *args: Any,
+        gap_scale: float = 1.0,
+        **kwargs: Any,
+    ):
+        if not isinstance(action_space, spaces.Box):
+            raise ValueError("SymmetricActorCriticPolicy needs continuous actions (action_type='continuous')")
+        dim = int(np.prod(observation_space.shape))
+        if (dim - 4) % 6 or dim < 10:
+            raise ValueError(
+                f"SymmetricActorCriticPolicy needs the local observation of size 6 k + 4 (no privileged_obs), got {dim}"
+            )
+        super().__init__(observation_space, action_space, *args, **kwargs)
+        if not self.share_features_extractor:
+            raise ValueError("SymmetricActorCriticPolicy needs share_features_extractor=True (the default)")
+        k = (dim - 4) // 6
+        perm, sign = mirror_index(k)
+        scale = np.ones(dim, dtype=np.float32)
+        scale[: 2 * k + 2] = gap_scale
+        self.gap_scale = float(gap_scale)
+        self.register_buffer("mirror_perm", torch.as_tensor(perm), persistent=False)
+        self.register_buffer("mirror_sign", torch.as_tensor(sign), persistent=False)
+        self.register_buffer("input_scale", torch.as_tensor(scale), persistent=False)
+        assert isinstance(self.action_dist, DiagGaussianDistribution)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), "gap_scale": self.gap_scale}
+
+    def mirror(self, obs: torch.Tensor) -> torch.Tensor:
+        return obs[..., self.mirror_perm] * self.mirror_sign
+
+    def _both(self, obs: torch.Tensor) -> torch.Tensor:
+        """The scaled observations and their mirror images, stacked: (2M, obs_dim)."""
+        obs = obs.float() * self.input_scale
+        return torch.cat([obs, self.mirror(obs)], dim=0)
+
+    def _mean_and_value(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        m = obs.shape[0]
+        both = self._both(obs)
+        features = self.extract_features(both)
+        latent_pi, latent_vf = self.mlp_extractor(features)
+        mean = self.action_net(latent_pi)
+        value = self.value_net(latent_vf)
+        return 0.5 * (mean[:m] - mean[m:]), 0.5 * (value[:m] + value[m:])
+
+    def _mean(self, obs: torch.Tensor) -> torch.Tensor:
+        m = obs.shape[0]
+        both = self._both(obs)
+        features = self.extract_features(both)
+        latent_pi = self.mlp_extractor.forward_actor(features)
+        mean = self.action_net(latent_pi)
+        return 0.5 * (mean[:m] - mean[m:])
+
+    def forward(self, obs: torch.Tensor, deterministic: bool = False):
+        mean, values = self._mean_and_value(obs)
+        dist = self.action_dist.proba_distribution(mean, self.log_std)
+        actions = dist.get_actions(deterministic=deterministic)
+        log_prob = dist.log_prob(actions)
+        return actions.reshape((-1, *self.action_space.shape)), values, log_prob
+
+    def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor):
+        mean, values = self._mean_and_value(obs)
+        dist = self.action_dist.proba_distribution(mean, self.log_std)
+        return values, dist.log_prob(actions), dist.entropy()
+
+    def get_distribution(self, obs: torch.Tensor):
+        return self.action_dist.proba_distribution(self._mean(obs), self.log_std)
+
+    def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        return self.get_distribution(observation).get_actions(deterministic=deterministic)
+
+    def predict_values(self, obs: torch.Tensor) -> torch.Tensor:
+        m = obs.shape[0]
+        both = self._both(obs)
+        latent_vf = self.mlp_extractor.forward_critic(self.extract_features(both))
+        value = self.value_net(latent_vf)
+        return 0.5 * (value[:m] + value[m:])

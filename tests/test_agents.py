@@ -1,0 +1,168 @@
+"""The learned policy: the shipped checkpoint loads by name, fits its env, runs through PettingZoo, and meets its
+targets against the paper's policies (the full check on the fixed seeds is ``expensive``)."""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("torch")
+
+import swarm_env  # noqa: E402
+from agents.checkpoint import read_metadata, sidecar_path  # noqa: E402
+from agents.learned import DEFAULT_CHECKPOINT, LearnedPolicy  # noqa: E402
+from swarm_env.config import EnvConfig  # noqa: E402
+from swarm_env.core import Core  # noqa: E402
+from train.evaluate import evaluate  # noqa: E402
+
+
+def scripted(name: str, cfg: EnvConfig):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # Alg2's ThresholdWarning at Table 1 values (NOTES.md item 4)
+        return swarm_env.make_policy(name, cfg)
+
+
+def test_shipped_checkpoint_is_small_and_described():
+    assert DEFAULT_CHECKPOINT.is_file()
+    assert DEFAULT_CHECKPOINT.stat().st_size < 5 * 2**20
+    meta = read_metadata(DEFAULT_CHECKPOINT)
+    assert meta["env_id"] == swarm_env.ENV_ID
+    assert meta["env_version"] == swarm_env.__version__
+    assert meta["observation"]["obs_dim"] == 16 and meta["observation"]["k_hops"] == 2
+    assert meta["action"]["action_type"] == "continuous"
+    assert meta["training_steps"] > 0
+    assert meta["command"].startswith("python -m train.ppo")
+    assert all(g["n_robots"] <= 20 for g in meta["curriculum"]), "trained with n <= 20 only"
+    json.loads(sidecar_path(DEFAULT_CHECKPOINT).read_text())
+
+
+def test_ppo_is_registered_and_loads_the_shipped_checkpoint_by_name():
+    assert "ppo" in {s.name for s in swarm_env.registered_policies()}
+    pol = swarm_env.make_policy("ppo", EnvConfig(n_robots=7))
+    assert isinstance(pol, LearnedPolicy) and isinstance(pol, swarm_env.Policy)
+    assert pol.checkpoint == DEFAULT_CHECKPOINT
+
+
+def test_a_mismatched_env_is_refused_with_what_to_do():
+    with pytest.raises(ValueError, match="k_hops.*train.ppo|train.ppo.*k_hops|k_hops"):
+        swarm_env.make_policy("ppo", EnvConfig(k_hops=1))
+    with pytest.raises(ValueError, match="action_type"):
+        swarm_env.make_policy("ppo", EnvConfig(action_type="discrete"))
+
+
+def test_predict_takes_rows_single_observations_and_core_batches():
+    cfg = EnvConfig(n_robots=5)
+    pol = swarm_env.make_policy("ppo", cfg)
+    core = Core(cfg, batch_size=3)
+    core.reset(seed=1)
+    obs = core.observe()
+    a3, _ = pol.predict(obs)
+    a2, _ = pol.predict(obs.reshape(15, -1))
+    a1, _ = pol.predict(obs[0, 0])
+    assert a3.shape == (3, 5) and a2.shape == (15,) and a1.shape == ()
+    assert a3.dtype == np.float32 and np.all(np.abs(a2) <= 1.0)
+    np.testing.assert_array_equal(a3.reshape(-1), a2)
+    assert float(a1) == a2[0]
+    with pytest.raises(ValueError, match="obs_dim|16"):
+        pol.predict(np.zeros((4, 9), dtype=np.float32))
+
+
+def test_shipped_policy_runs_on_the_pettingzoo_env():
+    env = swarm_env.parallel_env(n_robots=8, episode_s=5.0, crash_rate_hz=0.5, min_live_robots=4, seed=3)
+    pol = swarm_env.make_policy("ppo", env.config)
+    obs, _ = env.reset(seed=3)
+    steps = 0
+    while env.agents:
+        names = list(env.agents)
+        act, _ = pol.predict(np.stack([obs[a] for a in names]))
+        actions = {a: act[i : i + 1] for i, a in enumerate(names)}
+        assert all(env.action_space(a).contains(actions[a]) for a in names)
+        obs, rewards, terms, truncs, infos = env.step(actions)
+        steps += 1
+    assert steps == env.config.max_ticks
+    assert all(math.isfinite(r) for r in rewards.values())
+
+
+def test_shipped_policy_spreads_robots_better_than_algorithm_2_quick():
+    """A fast version of the n = 10 target: 16 seeds, all must reach G(0.2)."""
+    cfg = EnvConfig(n_robots=10)
+    seeds = list(range(16))
+    ours = evaluate(swarm_env.make_policy("ppo", cfg), cfg, seeds)
+    alg2 = evaluate(scripted("alg2", cfg), cfg, seeds)
+    assert ours["success_rate"] >= alg2["success_rate"]
+    assert ours["success_rate"] == 1.0
+
+
+def test_the_mirror_of_an_observation_is_the_observation_of_the_mirrored_ring():
+    from agents.symmetric import mirror_index
+
+    cfg = EnvConfig(n_robots=7, period_ticks=1, synchronous=True)
+    rng = np.random.default_rng(0)
+    angles = np.sort(rng.uniform(0, 2 * np.pi, 7))
+    act = rng.uniform(-1, 1, (1, 7))
+    a, b = Core(cfg), Core(cfg)
+    a.reset(seed=0, options={"angles": angles})
+    b.reset(seed=0, options={"angles": (-angles) % (2 * np.pi)})
+    a.step(act)
+    b.step(-act)
+    perm, sign = mirror_index(cfg.k_hops)
+    oa, ob = a.observe()[0], b.observe()[0]
+    np.testing.assert_allclose(ob, oa[:, perm] * sign, atol=1e-5)
+
+
+def test_the_symmetric_policy_is_odd_in_the_mirror_and_its_value_even():
+    import torch
+
+    from agents.symmetric import mirror_index
+
+    pol = swarm_env.make_policy("ppo", EnvConfig(n_robots=9))
+    core = Core(EnvConfig(n_robots=9), batch_size=2)
+    core.reset(seed=4)
+    obs = core.observe().reshape(18, -1)
+    perm, sign = mirror_index(2)
+    mirrored = obs[:, perm] * sign
+    a, _ = pol.predict(obs)
+    am, _ = pol.predict(mirrored)
+    np.testing.assert_allclose(am, -a, atol=1e-6)
+    with torch.no_grad():
+        v = pol.policy.predict_values(torch.as_tensor(obs)).numpy()
+        vm = pol.policy.predict_values(torch.as_tensor(mirrored)).numpy()
+    np.testing.assert_allclose(vm, v, atol=1e-5)
+
+
+TARGET_SEEDS = list(range(100))
+CRASH = {"n_robots": 12, "theta_rad": 2 * math.pi / 3, "crash_rate_hz": 0.05, "min_live_robots": 6}
+
+
+@pytest.mark.expensive
+@pytest.mark.parametrize("n", [10, 20])
+def test_target_random_starts(n):
+    cfg = EnvConfig(n_robots=n)
+    ours = evaluate(swarm_env.make_policy("ppo", cfg), cfg, TARGET_SEEDS)
+    alg2 = evaluate(scripted("alg2", cfg), cfg, TARGET_SEEDS)
+    mid = evaluate(scripted("midpoint", cfg), cfg, TARGET_SEEDS)
+    assert ours["success_rate"] >= alg2["success_rate"]
+    assert ours["success_rate"] >= mid["success_rate"]
+    assert ours["time_to_goal_median_s"] <= mid["time_to_goal_median_s"]
+
+
+@pytest.mark.expensive
+def test_target_crash_failures_safe_rate():
+    cfg = EnvConfig(**CRASH)
+    ours = evaluate(swarm_env.make_policy("ppo", cfg), cfg, TARGET_SEEDS)
+    alg2 = evaluate(scripted("alg2", cfg), cfg, TARGET_SEEDS)
+    assert ours["safe_rate"] >= alg2["safe_rate"]
+
+
+@pytest.mark.expensive
+@pytest.mark.parametrize("n", [39, 100])
+def test_target_larger_groups_without_retraining(n):
+    cfg = EnvConfig(n_robots=n, robot_radius_m=0.02)
+    ours = evaluate(swarm_env.make_policy("ppo", cfg), cfg, TARGET_SEEDS)
+    mid = evaluate(scripted("midpoint", cfg), cfg, TARGET_SEEDS)
+    assert ours["success_rate"] >= mid["success_rate"]

@@ -1,0 +1,112 @@
+"""The learning curve of a training run: task metrics against wall-clock time, read from its TensorBoard logs.
+
+    python -m train.plot RUN_DIR [--out docs/learning_curve.png] [--no-baselines]
+
+RUN_DIR is a folder written by ``python -m train.ppo`` (it holds ``tb/events.out.tfevents.*`` and ``args.json``).
+Plots, for every evaluation scenario, the success rate (reached G(delta)) and the median time to goal against the
+wall-clock time since the start of training, with Algorithm 2 and the midpoint rule on the same seeds as dashed
+lines (unless ``--no-baselines``). Uses matplotlib's Agg backend: no display needed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+
+def read_scalars(run_dir: Path) -> dict[str, list[tuple[float, int, float]]]:
+    """Every scalar tag of the run's TensorBoard logs -> [(wall_time, step, value)]."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    files = sorted((run_dir / "tb").glob("events.out.tfevents.*"))
+    if not files:
+        raise ValueError(f"{run_dir}/tb holds no TensorBoard event file; give a folder written by train.ppo")
+    out: dict[str, list[tuple[float, int, float]]] = {}
+    for f in files:
+        acc = EventAccumulator(str(f), size_guidance={"scalars": 0})
+        acc.Reload()
+        for tag in acc.Tags()["scalars"]:
+            out.setdefault(tag, []).extend((e.wall_time, e.step, e.value) for e in acc.Scalars(tag))
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m train.plot", description=__doc__.split("\n\n")[0])
+    p.add_argument("run_dir", help="a run folder written by python -m train.ppo")
+    p.add_argument("--out", default="docs/learning_curve.png", help="the PNG to write")
+    p.add_argument("--no-baselines", action="store_true", help="do not draw Algorithm 2 and midpoint on the seeds")
+    args = p.parse_args(argv)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    run_dir = Path(args.run_dir)
+    scalars = read_scalars(run_dir)
+    run_args = json.loads((run_dir / "args.json").read_text())
+    scen = [e["name"] for e in run_args["eval"]]
+    wall = scalars.get("time/wall_s")
+    if not wall:
+        raise ValueError(f"{run_dir}: no evaluation was logged (time/wall_s); was eval_every_steps 0?")
+    # The evaluation callback records time/wall_s with the eval metrics; pair them by step.
+    wall_by_step = {s: v for _, s, v in wall}
+
+    refs: dict[str, dict[str, dict[str, float]]] = {}
+    if not args.no_baselines:
+        import swarm_env
+        from swarm_env.config import EnvConfig
+        from train.evaluate import evaluate
+
+        seeds = list(range(run_args["eval_seed"], run_args["eval_seed"] + run_args["eval_episodes"]))
+        for e in run_args["eval"]:
+            cfg = EnvConfig().replace(**{k: v for k, v in e.items() if k != "name"})
+            refs[e["name"]] = {}
+            for name in ("alg2", "midpoint"):
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    refs[e["name"]][name] = evaluate(swarm_env.make_policy(name, cfg), cfg, seeds)
+
+    fig, axes = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, name in enumerate(scen):
+        c = colors[k % len(colors)]
+        for ax, metric in zip(axes, ("success_rate", "time_to_goal_median_s")):
+            logged = scalars.get(f"eval/{name}/{metric}", [])
+            pts = sorted((wall_by_step[s], v) for _, s, v in logged if s in wall_by_step)
+            if not pts:
+                continue
+            xs = [x / 60.0 for x, _ in pts]
+            ys = [v if v < 999 else math.nan for _, v in pts]  # inf (half the episodes failed) is logged as 1e3
+            ax.plot(xs, ys, "-o", color=c, ms=3, label=f"ppo {name}")
+            for ref, style in (("midpoint", "--"), ("alg2", ":")):
+                if name in refs:
+                    v = refs[name][ref][metric]
+                    if math.isfinite(v):
+                        ax.axhline(v, color=c, ls=style, lw=1, label=f"{ref} {name}")
+    axes[0].set_ylabel("success rate (reached G(0.2))")
+    axes[0].set_ylim(-0.02, 1.02)
+    axes[1].set_ylabel("median time to goal (s)")
+    axes[1].set_xlabel("wall-clock training time (min)")
+    axes[1].set_ylim(bottom=0)
+    steps = max(s for _, s, _ in wall)
+    fig.suptitle(
+        f"PPO on swarm_env: {run_dir.name}\n{steps:,} agent-steps; evaluation on {run_args['eval_episodes']} fixed "
+        "seeds (dashed: midpoint, dotted: Algorithm 2)",
+        fontsize=9,
+    )
+    axes[0].legend(fontsize=7, ncol=3, loc="lower right")
+    fig.tight_layout()
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,318 @@
+"""Shared-parameter PPO (stable-baselines3) on the batched core: one policy drives every robot of every env.
+
+    python -m train.ppo [--config FILE] [--total-steps N] [--seed S] [--out DIR]
+
+Reads top to bottom: the arguments, the training envs (a curriculum of cores side by side in ``train.vec_env``),
+the model, the evaluation callback, the loop, the checkpoint. A run goes to ``{out}/{run_name}/`` with
+``run_name = StructureForming-v0__{exp_name}__{seed}__{unix time}``: TensorBoard logs (``tb/``), ``final.zip``
+and ``best.zip`` with their metadata sidecars (``agents.checkpoint``), ``args.json`` and ``eval.jsonl`` (one line
+per evaluation). ``--config`` is a TOML file whose top-level keys are the arguments below, plus an ``[env]`` table
+(base ``EnvConfig`` fields, e.g. reward weights), ``[[curriculum]]`` tables (one per core: ``envs`` = how many
+environments, and the config fields that differ from ``[env]``) and ``[[eval]]`` tables (``name`` and config
+fields of a fixed evaluation scenario). Command-line flags override the file. See docs/training.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import inspect
+import json
+import math
+import os
+import sys
+import time
+import tomllib
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+DEFAULT_ENV: dict[str, Any] = {
+    "episode_s": 30.0,
+    "reward_var": 0.0,
+    "reward_unsafe": 0.5,
+    "reward_goal": 0.2,
+    "reward_local": 0.3,
+}
+"""Base config of the training envs (EnvConfig fields): shorter episodes than the task's 60 s, and reward weights
+that put the robot's own term first (docs/training.md, "Rewards")."""
+
+DEFAULT_CURRICULUM: list[dict[str, Any]] = [
+    {"envs": 40, "n_robots": 5},
+    {"envs": 24, "n_robots": 8, "body": "square"},
+    {"envs": 20, "n_robots": 10},
+    {"envs": 16, "n_robots": 12, "theta_rad": 2 * math.pi / 3, "crash_rate_hz": 0.1, "min_live_robots": 4},
+    {"envs": 14, "n_robots": 14, "body": "ngon"},
+    {"envs": 12, "n_robots": 16, "body": "random", "crash_rate_hz": 0.05, "min_live_robots": 8},
+    {"envs": 10, "n_robots": 20},
+]
+"""One core per entry: n <= 20, several bodies, crash failures in two of them (about 1300 slots in all)."""
+
+DEFAULT_EVAL: list[dict[str, Any]] = [
+    {"name": "n10", "n_robots": 10},
+    {"name": "n20", "n_robots": 20},
+    {"name": "crash12", "n_robots": 12, "theta_rad": 2 * math.pi / 3, "crash_rate_hz": 0.05, "min_live_robots": 6},
+]
+"""Evaluation scenarios (Table 1 defaults, 60 s episodes, delta 0.2 rad) on fixed seeds."""
+
+
+@dataclass
+class Args:
+    config: str | None = None
+    """TOML file with any of these arguments and [env], [[curriculum]], [[eval]] tables (flags override it)"""
+    total_steps: int = 12_000_000
+    """agent-steps to train for (one agent-step = one robot slot for one 0.1 s tick)"""
+    seed: int = 1
+    """seed of the envs, the policy's initialisation and its sampling"""
+    out: str = "runs"
+    """folder that receives the run folder {out}/{run_name}/"""
+    exp_name: str = "ppo"
+    """experiment name, part of the run name"""
+    threads: int = 2
+    """torch threads (the speed target is for 2 cores)"""
+    learning_rate: float = 1.5e-3
+    """Adam step size at the start (annealed linearly to 0 with --anneal-lr)"""
+    anneal_lr: bool = True
+    """anneal the learning rate linearly to 0 over the run"""
+    n_steps: int = 32
+    """rollout length per slot, ticks"""
+    batch_size: int = 2048
+    """minibatch size, agent-steps"""
+    n_epochs: int = 4
+    """passes over each rollout"""
+    gamma: float = 0.98
+    """discount per 0.1 s tick (0.98: a horizon of about 5 s)"""
+    gae_lambda: float = 0.95
+    """GAE lambda"""
+    keep_idle: float = 0.25
+    """fraction of the rows where a robot does not plan (its action is ignored) kept for the value loss"""
+    clip_range: float = 0.2
+    """PPO ratio clip"""
+    target_kl: float = 0.03
+    """stop a rollout's epochs early when the approximate KL divergence exceeds 1.5 times this (0: never)"""
+    ent_coef: float = 0.0
+    """entropy bonus weight"""
+    vf_coef: float = 0.5
+    """value loss weight"""
+    max_grad_norm: float = 0.5
+    """gradient norm clip"""
+    log_std_init: float = -1.0
+    """initial log standard deviation of the Gaussian actions"""
+    policy: str = "symmetric"
+    """actor-critic: 'symmetric' (agents.symmetric: SB3's MLP made mirror-equivariant) or 'mlp' (SB3's MlpPolicy)"""
+    gap_scale: float = 8.0
+    """symmetric policy only: factor applied to the gap features before the MLPs (see agents.symmetric)"""
+    net_arch: str = "64,64"
+    """hidden layer sizes of the policy and of the value MLP, comma-separated"""
+    eval_every_steps: int = 1_000_000
+    """agent-steps between evaluations (0: only at the end)"""
+    eval_episodes: int = 64
+    """episodes per evaluation scenario (seeds eval_seed .. eval_seed + eval_episodes - 1)"""
+    eval_seed: int = 100_000
+    """first evaluation seed (apart from the seeds the targets are measured on)"""
+    env: dict[str, Any] = field(default_factory=lambda: dict(DEFAULT_ENV))
+    """base EnvConfig fields of the training envs (from the TOML [env] table)"""
+    curriculum: list[dict[str, Any]] = field(default_factory=lambda: [dict(g) for g in DEFAULT_CURRICULUM])
+    """training cores (from the TOML [[curriculum]] tables)"""
+    eval: list[dict[str, Any]] = field(default_factory=lambda: [dict(e) for e in DEFAULT_EVAL])
+    """evaluation scenarios (from the TOML [[eval]] tables)"""
+
+
+TABLE_ONLY = ("env", "curriculum", "eval")
+
+
+def _field_docs(cls: type) -> dict[str, str]:
+    """The docstring under each field of a dataclass (what --help shows)."""
+    tree = ast.parse(inspect.getsource(cls))
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    docs = {}
+    for a, b in zip(body, body[1:]):
+        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
+            docs[a.target.id] = str(b.value.value)  # type: ignore[union-attr]
+    return docs
+
+
+def parse_args(argv: Sequence[str] | None = None) -> Args:
+    """Args from TOML (``--config``) and flags; flags win."""
+    docs = _field_docs(Args)
+    p = argparse.ArgumentParser(prog="python -m train.ppo", description=__doc__.split("\n\n")[0])
+    for f in dataclasses.fields(Args):
+        if f.name in TABLE_ONLY:
+            continue
+        flag = "--" + f.name.replace("_", "-")
+        default = f.default
+        if f.type in ("bool",):
+            p.add_argument(
+                flag, action=argparse.BooleanOptionalAction, default=None, help=f"{docs[f.name]} (default: {default})"
+            )
+        else:
+            typ = {"int": int, "float": float, "str": str, "str | None": str}[str(f.type)]
+            p.add_argument(flag, type=typ, default=None, help=f"{docs[f.name]} (default: {default})")
+    ns = p.parse_args(argv)
+    values: dict[str, Any] = {}
+    if ns.config:
+        path = Path(ns.config)
+        if not path.is_file():
+            raise ValueError(f"--config {path}: no such file")
+        with path.open("rb") as fh:
+            values.update(tomllib.load(fh))
+        known = {f.name for f in dataclasses.fields(Args)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"{path}: unknown key(s) {unknown}; known: {', '.join(sorted(known))}")
+    values.update({k: v for k, v in vars(ns).items() if v is not None})
+    return Args(**values)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+
+    # Threads are set before torch does any work: the target is a 2-core machine.
+    os.environ.setdefault("OMP_NUM_THREADS", str(args.threads))
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import configure
+
+    from agents.checkpoint import make_metadata, write_json_atomic
+    from swarm_env.config import EnvConfig
+    from train.evaluate import evaluate, format_metrics
+    from train.vec_env import MaskedRolloutBuffer, SwarmVecEnv
+
+    torch.set_num_threads(args.threads)
+    # MaskedRolloutBuffer draws minibatches from the rows that matter only, so their count varies anyway.
+    warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
+    run_name = f"StructureForming-v0__{args.exp_name}__{args.seed}__{int(time.time())}"
+    run_dir = Path(args.out) / run_name
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(run_dir / "args.json", dataclasses.asdict(args))
+
+    # ------------------------------------------------------------------ envs
+    base = EnvConfig.from_kwargs(args.env)
+    venv = SwarmVecEnv.from_groups(base, args.curriculum)
+    eval_base = EnvConfig()  # the task as specified: Table 1, 60 s, delta 0.2 rad
+    scenarios = {e["name"]: eval_base.replace(**{k: v for k, v in e.items() if k != "name"}) for e in args.eval}
+    eval_seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
+    print(f"{run_name}: {venv.num_envs} slots in {len(venv.cores)} cores, obs_dim {venv.layout.dim}", flush=True)
+
+    # ------------------------------------------------------------------ model
+    lr0 = args.learning_rate
+    lr = (lambda progress_remaining: lr0 * progress_remaining) if args.anneal_lr else lr0
+    arch = [int(x) for x in args.net_arch.split(",") if x.strip()]
+    policy_kwargs: dict[str, Any] = {"net_arch": {"pi": arch, "vf": arch}, "log_std_init": args.log_std_init}
+    if args.policy not in ("symmetric", "mlp"):
+        raise ValueError(f"--policy must be 'symmetric' or 'mlp', got {args.policy!r}")
+    policy_class: Any = "MlpPolicy"
+    if args.policy == "symmetric":
+        from agents.symmetric import SymmetricActorCriticPolicy
+
+        policy_class = SymmetricActorCriticPolicy
+        policy_kwargs["gap_scale"] = args.gap_scale
+    model = PPO(
+        policy_class,
+        venv,
+        learning_rate=lr,
+        n_steps=args.n_steps,
+        batch_size=args.batch_size,
+        n_epochs=args.n_epochs,
+        gamma=args.gamma,
+        gae_lambda=args.gae_lambda,
+        clip_range=args.clip_range,
+        target_kl=args.target_kl or None,
+        normalize_advantage=False,  # MaskedRolloutBuffer normalises over the rows whose action mattered
+        ent_coef=args.ent_coef,
+        vf_coef=args.vf_coef,
+        max_grad_norm=args.max_grad_norm,
+        rollout_buffer_class=MaskedRolloutBuffer,
+        rollout_buffer_kwargs={"plans_index": venv.layout.plans, "keep_idle": args.keep_idle, "seed": args.seed},
+        policy_kwargs=policy_kwargs,
+        seed=args.seed,
+        device="cpu",
+        verbose=0,
+    )
+    model.set_logger(configure(str(run_dir / "tb"), ["tensorboard", "csv"]))
+
+    def save(name: str, extra: dict[str, Any] | None = None) -> Path:
+        path = run_dir / f"{name}.zip"
+        model.save(path)
+        meta = make_metadata(
+            base,
+            training_steps=model.num_timesteps,
+            curriculum=args.curriculum,
+            train_args={k: v for k, v in dataclasses.asdict(args).items() if k not in TABLE_ONLY},
+            extra={"command": "python -m train.ppo " + " ".join(sys.argv[1:] if argv is None else argv),
+                   **(extra or {})},
+        )
+        write_json_atomic(path.with_suffix(".json"), meta)
+        return path
+
+    # ------------------------------------------------------------------ evaluation callback
+    class EvalCallback(BaseCallback):
+        """Task metrics of the deterministic policy on fixed seeds, to TensorBoard (eval/...) and eval.jsonl."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.next_eval = args.eval_every_steps
+            self.t0 = time.perf_counter()
+            self.best: tuple[float, ...] | None = None
+
+        def _on_step(self) -> bool:
+            if args.eval_every_steps and self.num_timesteps >= self.next_eval:
+                self.next_eval += args.eval_every_steps
+                self.run()
+            return True
+
+        def run(self) -> dict[str, dict[str, float]]:
+            t = time.perf_counter()
+            results = {name: evaluate(self.model.policy, cfg, eval_seeds) for name, cfg in scenarios.items()}
+            wall = time.perf_counter() - self.t0
+            for name, m in results.items():
+                for key, v in m.items():
+                    if key != "episodes":
+                        self.logger.record(f"eval/{name}/{key}", min(v, 1e3))
+            self.logger.record("time/wall_s", wall)
+            self.logger.record("time/agent_steps_per_s", self.num_timesteps / max(wall, 1e-9))
+            line = {"steps": self.num_timesteps, "wall_s": wall, "eval_s": time.perf_counter() - t, **results}
+            with (run_dir / "eval.jsonl").open("a") as fh:
+                fh.write(json.dumps(line) + "\n")
+            print(f"[{wall:7.1f} s, {self.num_timesteps:>11,d} steps]", flush=True)
+            for name, m in results.items():
+                print(f"    {name:<8} {format_metrics(m)}", flush=True)
+            # Best = most successes, then fastest on average (time to goal is the tightest target), then safest.
+            ms = list(results.values())
+            score = (
+                sum(m["success_rate"] for m in ms),
+                -sum(m["time_to_goal_mean_s"] for m in ms),
+                sum(m["safe_rate"] for m in ms),
+            )
+            save("latest", {"eval": results, "eval_seeds": eval_seeds})
+            if self.best is None or score >= self.best:
+                self.best = score
+                save("best", {"eval": results, "eval_seeds": eval_seeds})
+            return results
+
+    # ------------------------------------------------------------------ loop
+    callback = EvalCallback()
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=args.total_steps, callback=callback, progress_bar=False)
+    train_s = time.perf_counter() - t0
+    results = callback.run()
+    model.logger.dump(model.num_timesteps)
+    final = save("final", {"eval": results, "eval_seeds": eval_seeds, "train_wall_s": train_s})
+    print(
+        f"trained {model.num_timesteps:,d} agent-steps in {train_s:.0f} s "
+        f"({model.num_timesteps / train_s:,.0f} agent-steps/s); checkpoints in {run_dir} ({final.name}, best.zip)",
+        flush=True,
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    try:
+        sys.exit(main())
+    except ValueError as err:
+        print(f"python -m train.ppo: error: {err}", file=sys.stderr)
+        sys.exit(2)

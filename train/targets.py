@@ -1,0 +1,86 @@
+"""Check a learned policy against the targets of issue 6 on fixed seeds, beside Algorithm 2 and the midpoint rule.
+
+    python -m train.targets [--checkpoint agents/checkpoints/ppo_default.zip] [--seeds 100] [--json FILE]
+
+Every scenario runs the Table 1 defaults (``EnvConfig()``: 60 s episodes, delta 0.2 rad) with seeds 0 .. seeds-1,
+in one batch of the core per policy (``train.evaluate``). Targets:
+
+- ``n10``, ``n20`` (random starts): success rate >= alg2's and >= midpoint's; median time to goal <= midpoint's;
+- ``crash12`` (theta = 2*pi/3, n = 12, crash_rate_hz 0.05, min_live_robots 6): safe rate >= alg2's;
+- ``n39``, ``n100`` (robot_radius_m 0.02 so that 100 fit; the policy never saw n > 20): success >= midpoint's.
+
+Prints one row per (scenario, policy) and PASS/FAIL per target; exit status 1 if one fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+import warnings
+from collections.abc import Sequence
+
+import swarm_env
+from swarm_env.config import EnvConfig
+from train.evaluate import evaluate, format_metrics
+
+SCENARIOS: dict[str, dict] = {
+    "n10": {"n_robots": 10},
+    "n20": {"n_robots": 20},
+    "crash12": {"n_robots": 12, "theta_rad": 2 * math.pi / 3, "crash_rate_hz": 0.05, "min_live_robots": 6},
+    "n39": {"n_robots": 39, "robot_radius_m": 0.02},
+    "n100": {"n_robots": 100, "robot_radius_m": 0.02},
+}
+
+# (scenario, metric, other policy, "ge" = ours >= theirs, "le" = ours <= theirs)
+TARGETS = [
+    ("n10", "success_rate", "alg2", "ge"),
+    ("n10", "success_rate", "midpoint", "ge"),
+    ("n10", "time_to_goal_median_s", "midpoint", "le"),
+    ("n20", "success_rate", "alg2", "ge"),
+    ("n20", "success_rate", "midpoint", "ge"),
+    ("n20", "time_to_goal_median_s", "midpoint", "le"),
+    ("crash12", "safe_rate", "alg2", "ge"),
+    ("n39", "success_rate", "midpoint", "ge"),
+    ("n100", "success_rate", "midpoint", "ge"),
+]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m train.targets", description=__doc__.split("\n\n")[0])
+    p.add_argument("--checkpoint", default=None, help="checkpoint zip (default: the shipped agents/checkpoints one)")
+    p.add_argument("--seeds", type=int, default=100, help="episodes per scenario: seeds 0 .. seeds-1")
+    p.add_argument("--json", default=None, help="also write every metric to this JSON file")
+    args = p.parse_args(argv)
+    seeds = list(range(args.seeds))
+    results: dict[str, dict[str, dict[str, float]]] = {}
+    for name, overrides in SCENARIOS.items():
+        cfg = EnvConfig(**overrides)
+        results[name] = {}
+        for pol_name in ("ppo", "alg2", "midpoint"):
+            kwargs = {"checkpoint": args.checkpoint} if pol_name == "ppo" and args.checkpoint else {}
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # Alg2's ThresholdWarning at Table 1 values (NOTES.md item 4)
+                policy = swarm_env.make_policy(pol_name, cfg, **kwargs)
+            t = time.perf_counter()
+            m = evaluate(policy, cfg, seeds)
+            results[name][pol_name] = m
+            print(f"{name:<8} {pol_name:<9} {format_metrics(m)}   ({time.perf_counter() - t:.1f} s)", flush=True)
+    ok = True
+    print()
+    for scen, metric, other, how in TARGETS:
+        ours, theirs = results[scen]["ppo"][metric], results[scen][other][metric]
+        passed = ours >= theirs if how == "ge" else ours <= theirs
+        ok &= passed
+        sign = ">=" if how == "ge" else "<="
+        print(f"{'PASS' if passed else 'FAIL'}  {scen:<8} {metric:<22} ppo {ours:.4g} {sign} {other} {theirs:.4g}")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"seeds": args.seeds, "results": results}, fh, indent=2)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
