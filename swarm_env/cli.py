@@ -336,8 +336,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    args = parser.parse_args(argv)
+    if argv and argv[0] in ("train", "bench"):
+        # Everything after these goes to their own scripts (argparse's REMAINDER drops leading --options).
+        rest = argv[1:]
+        if argv[0] == "bench":
+            which = rest[0] if rest and not rest[0].startswith("-") else "core"
+            args = argparse.Namespace(func=_bench, which=which, bench_args=rest[1:] if rest[:1] == [which] else rest)
+        else:
+            args = argparse.Namespace(func=_train, train_args=rest)
+    else:
+        args = parser.parse_args(argv)
     try:
         return args.func(args)
     except ValueError as err:

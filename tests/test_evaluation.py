@@ -176,7 +176,7 @@ def test_cli_render_lists_and_help(tmp_path, capsys):
     assert main(["scenarios"]) == 0 and main(["policies"]) == 0
     out = capsys.readouterr().out
     assert "paper-n39-v0" in out and "oracle" in out
-    for cmd in (["--help"], ["eval", "--help"], ["leaderboard", "--help"], ["render", "--help"]):
+    for cmd in (["--help"], ["eval", "--help"], ["leaderboard", "--help"], ["render", "--help"], ["train", "--help"]):
         with pytest.raises(SystemExit) as e:
             main(cmd)
         assert e.value.code == 0
