@@ -1,8 +1,8 @@
 """Task metrics of a policy on the batched core, over a fixed set of seeds.
 
-A small stand-in for the evaluation harness of ``swarm_env.evaluation`` (issue 5): it drives ``swarm_env.core.Core``
-directly, one batch of ``len(seeds)`` environments, with any object that has SB3's ``predict`` (scripted and learned
-policies alike), and reads the episode statistics the core keeps (``core.episode``).
+The training-side summary of the evaluation harness: ``swarm_env.evaluation.harness.run_episodes`` runs one batch of
+``len(seeds)`` episodes on the core with any object that has SB3's ``predict`` (scripted and learned policies alike;
+the harness is the one episode loop), and this module condenses its records into the numbers training logs.
 
 Metrics of one scenario (every episode runs its full ``episode_s``; the core never ends an episode at the goal):
 
@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from swarm_env.config import EnvConfig, as_config
-from swarm_env.core import Core
+from swarm_env.evaluation.harness import run_episodes
 
 
 def evaluate(
@@ -44,24 +44,29 @@ def evaluate(
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ValueError("evaluate() needs at least one seed")
-    core = Core(cfg, batch_size=len(seeds))
-    core.reset(seed=seeds)
-    B, N = core.B, core.N
-    for _ in range(cfg.max_ticks):
-        obs = core.observe().reshape(B * N, -1)
-        actions, _ = policy.predict(obs, deterministic=deterministic)
-        core.step(np.asarray(actions).reshape(B, N))
-    ep = core.episode
-    ticks = np.maximum(core.tick, 1)
-    ttg = np.where(np.isnan(ep.time_to_goal_s), np.inf, ep.time_to_goal_s)
+    recs = run_episodes(_Deterministic(policy, deterministic), cfg, seeds)
+    ttg = np.array([r["time_to_goal_s"] if r["reached_goal"] else np.inf for r in recs])
     return {
         "success_rate": float(np.mean(np.isfinite(ttg))),
-        "goal_at_end_rate": float(np.mean(core.metrics.goal)),
+        "goal_at_end_rate": float(np.mean([r["settle_time_s"] is not None for r in recs])),
         "time_to_goal_median_s": float(np.median(ttg)),
         "time_to_goal_mean_s": float(np.mean(np.minimum(ttg, cfg.episode_s))),
-        "safe_rate": float(np.mean(ep.ticks_safe / ticks)),
+        "safe_rate": float(np.mean([r["safe_rate"] for r in recs])),
         "episodes": float(len(seeds)),
     }
+
+
+class _Deterministic:
+    """Pass the caller's ``deterministic`` flag through the harness (which asks for deterministic actions)."""
+
+    def __init__(self, policy: Any, deterministic: bool) -> None:
+        self.policy, self.deterministic = policy, deterministic
+
+    def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True):
+        return self.policy.predict(obs, state=state, episode_start=episode_start, deterministic=self.deterministic)
+
+    def __getattr__(self, name: str) -> Any:  # e.g. the oracle's bind(core)
+        return getattr(self.policy, name)
 
 
 def format_metrics(m: Mapping[str, float]) -> str:
