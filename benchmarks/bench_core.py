@@ -86,22 +86,7 @@ def swarm_pettingzoo(n_robots: int = PZ_N_ROBOTS) -> Workload:
     env.reset(seed=SEED)
     slot = {a: i for i, a in enumerate(env.possible_agents)}
     pool = np.random.default_rng(SEED).uniform(-1.0, 1.0, (ACTION_POOL, len(slot), 1)).astype(np.float32)
-    k = 0
-
-    def run(n: int) -> int:
-        nonlocal k
-        done = 0
-        for _ in range(n):
-            if not env.agents:
-                env.reset()
-            row = pool[k % ACTION_POOL]
-            k += 1
-            actions = {a: row[slot[a]] for a in env.agents}
-            env.step(actions)
-            done += len(actions)
-        return done
-
-    return Workload(f"swarm_env parallel_env n={n_robots}", "agent-steps/s", run)
+    return Workload(f"swarm_env parallel_env n={n_robots}", "agent-steps/s", _parallel_loop(env, slot, pool))
 
 
 def mpe2_simple_spread(max_cycles: int, n_agents: int = PZ_N_ROBOTS) -> Workload:
@@ -117,6 +102,11 @@ def mpe2_simple_spread(max_cycles: int, n_agents: int = PZ_N_ROBOTS) -> Workload
     space = env.action_space(env.possible_agents[0])
     rng = np.random.default_rng(SEED)
     pool = rng.uniform(space.low, space.high, (ACTION_POOL, len(slot), *space.shape)).astype(space.dtype)
+    return Workload(f"mpe2 simple_spread_v3 N={n_agents}", "agent-steps/s", _parallel_loop(env, slot, pool))
+
+
+def _parallel_loop(env: Any, slot: dict[str, int], pool: np.ndarray) -> Callable[[int], int]:
+    """The one loop both PettingZoo envs are driven by: pre-drawn per-agent actions, reset when every agent is done."""
     k = 0
 
     def run(n: int) -> int:
@@ -132,7 +122,7 @@ def mpe2_simple_spread(max_cycles: int, n_agents: int = PZ_N_ROBOTS) -> Workload
             done += len(actions)
         return done
 
-    return Workload(f"mpe2 simple_spread_v3 N={n_agents}", "agent-steps/s", run)
+    return run
 
 
 FAULTS = dict(
