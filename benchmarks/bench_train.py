@@ -17,6 +17,7 @@ torch runs with 2 threads (the target: >= 30k agent-steps/s on 2 cores with the 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import statistics
 import sys
@@ -33,8 +34,8 @@ from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.vec_env import VecEnv  # noqa: E402
 
 from swarm_env.config import EnvConfig  # noqa: E402
-from train.ppo import Args  # noqa: E402
-from train.vec_env import MaskedRolloutBuffer, SwarmVecEnv  # noqa: E402
+from train.ppo import Args, make_model  # noqa: E402
+from train.vec_env import SwarmVecEnv  # noqa: E402
 
 TARGET = 30_000.0
 
@@ -78,34 +79,6 @@ class ReplayVecEnv(VecEnv):
         return [False] * self.num_envs
 
 
-def make_model(venv: VecEnv, args: Args, policy: str, plans_index: int) -> PPO:
-    arch = [int(x) for x in args.net_arch.split(",")]
-    policy_class = "MlpPolicy"
-    if policy == "symmetric":
-        from agents.symmetric import SymmetricActorCriticPolicy
-
-        policy_class = SymmetricActorCriticPolicy
-    return PPO(
-        policy_class,
-        venv,
-        learning_rate=args.learning_rate,
-        n_steps=args.n_steps,
-        batch_size=args.batch_size,
-        n_epochs=args.n_epochs,
-        gamma=args.gamma,
-        gae_lambda=args.gae_lambda,
-        clip_range=args.clip_range,
-        target_kl=None,  # every epoch runs: the same work in every round
-        normalize_advantage=False,
-        rollout_buffer_class=MaskedRolloutBuffer,
-        rollout_buffer_kwargs={"plans_index": plans_index, "keep_idle": args.keep_idle, "seed": 0},
-        policy_kwargs={"net_arch": {"pi": arch, "vf": arch}, "log_std_init": args.log_std_init},
-        seed=0,
-        device="cpu",
-        verbose=0,
-    )
-
-
 def timed_learn(model: PPO, steps: int) -> float:
     t = time.perf_counter()
     model.learn(total_timesteps=steps, reset_num_timesteps=False)
@@ -139,8 +112,10 @@ def main(argv=None) -> int:
     )
     ok = True
     for pol in policies:
-        ours_m = make_model(venv, args, pol, venv.layout.plans)
-        ceil_m = make_model(replay, args, pol, venv.layout.plans)
+        # The training model (train.ppo.make_model), with every epoch run so that each round does the same work.
+        bench_args = dataclasses.replace(args, policy=pol, target_kl=0.0, seed=0)
+        ours_m = make_model(bench_args, venv)
+        ceil_m = make_model(bench_args, replay, plans_index=venv.layout.plans)
         for m in (ours_m, ceil_m):  # warm-up: numba, first resets, allocator
             m.learn(total_timesteps=args.n_steps * venv.num_envs)
         ours, ceil = [], []

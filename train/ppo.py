@@ -167,20 +167,66 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
     return Args(**values)
 
 
+def make_model(args: Args, venv: Any, plans_index: int | None = None) -> Any:
+    """The PPO model of ``args`` over ``venv``: what training runs, and what benchmarks/bench_train.py times.
+    ``plans_index`` (the observation's planning flag) defaults to ``venv.layout.plans`` of a SwarmVecEnv."""
+    from stable_baselines3 import PPO
+
+    from train.vec_env import MaskedRolloutBuffer
+
+    lr0 = args.learning_rate
+    lr = (lambda progress_remaining: lr0 * progress_remaining) if args.anneal_lr else lr0
+    arch = [int(x) for x in args.net_arch.split(",") if x.strip()]
+    policy_kwargs: dict[str, Any] = {"net_arch": {"pi": arch, "vf": arch}, "log_std_init": args.log_std_init}
+    if args.policy not in ("symmetric", "mlp"):
+        raise ValueError(f"--policy must be 'symmetric' or 'mlp', got {args.policy!r}")
+    policy_class: Any = "MlpPolicy"
+    if args.policy == "symmetric":
+        from agents.symmetric import SymmetricActorCriticPolicy
+
+        policy_class = SymmetricActorCriticPolicy
+        policy_kwargs["gap_scale"] = args.gap_scale
+    return PPO(
+        policy_class,
+        venv,
+        learning_rate=lr,
+        n_steps=args.n_steps,
+        batch_size=args.batch_size,
+        n_epochs=args.n_epochs,
+        gamma=args.gamma,
+        gae_lambda=args.gae_lambda,
+        clip_range=args.clip_range,
+        target_kl=args.target_kl or None,
+        normalize_advantage=False,  # MaskedRolloutBuffer normalises over the rows whose action mattered
+        ent_coef=args.ent_coef,
+        vf_coef=args.vf_coef,
+        max_grad_norm=args.max_grad_norm,
+        rollout_buffer_class=MaskedRolloutBuffer,
+        rollout_buffer_kwargs={
+            "plans_index": venv.layout.plans if plans_index is None else plans_index,
+            "keep_idle": args.keep_idle,
+            "seed": args.seed,
+        },
+        policy_kwargs=policy_kwargs,
+        seed=args.seed,
+        device="cpu",
+        verbose=0,
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
 
     # Threads are set before torch does any work: the target is a 2-core machine.
     os.environ.setdefault("OMP_NUM_THREADS", str(args.threads))
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.logger import configure
 
     from agents.checkpoint import make_metadata, write_json_atomic
     from swarm_env.config import EnvConfig
     from train.evaluate import evaluate, format_metrics
-    from train.vec_env import MaskedRolloutBuffer, SwarmVecEnv
+    from train.vec_env import SwarmVecEnv
 
     torch.set_num_threads(args.threads)
     # MaskedRolloutBuffer draws minibatches from the rows that matter only, so their count varies anyway.
@@ -199,40 +245,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"{run_name}: {venv.num_envs} slots in {len(venv.cores)} cores, obs_dim {venv.layout.dim}", flush=True)
 
     # ------------------------------------------------------------------ model
-    lr0 = args.learning_rate
-    lr = (lambda progress_remaining: lr0 * progress_remaining) if args.anneal_lr else lr0
-    arch = [int(x) for x in args.net_arch.split(",") if x.strip()]
-    policy_kwargs: dict[str, Any] = {"net_arch": {"pi": arch, "vf": arch}, "log_std_init": args.log_std_init}
-    if args.policy not in ("symmetric", "mlp"):
-        raise ValueError(f"--policy must be 'symmetric' or 'mlp', got {args.policy!r}")
-    policy_class: Any = "MlpPolicy"
-    if args.policy == "symmetric":
-        from agents.symmetric import SymmetricActorCriticPolicy
-
-        policy_class = SymmetricActorCriticPolicy
-        policy_kwargs["gap_scale"] = args.gap_scale
-    model = PPO(
-        policy_class,
-        venv,
-        learning_rate=lr,
-        n_steps=args.n_steps,
-        batch_size=args.batch_size,
-        n_epochs=args.n_epochs,
-        gamma=args.gamma,
-        gae_lambda=args.gae_lambda,
-        clip_range=args.clip_range,
-        target_kl=args.target_kl or None,
-        normalize_advantage=False,  # MaskedRolloutBuffer normalises over the rows whose action mattered
-        ent_coef=args.ent_coef,
-        vf_coef=args.vf_coef,
-        max_grad_norm=args.max_grad_norm,
-        rollout_buffer_class=MaskedRolloutBuffer,
-        rollout_buffer_kwargs={"plans_index": venv.layout.plans, "keep_idle": args.keep_idle, "seed": args.seed},
-        policy_kwargs=policy_kwargs,
-        seed=args.seed,
-        device="cpu",
-        verbose=0,
-    )
+    model = make_model(args, venv)
     model.set_logger(configure(str(run_dir / "tb"), ["tensorboard", "csv"]))
 
     def save(name: str, extra: dict[str, Any] | None = None) -> Path:
