@@ -352,9 +352,9 @@ def _demo(args: argparse.Namespace) -> int:
 
     rollout(core, policy, on_tick=show, stop=lambda c: not c.live[0].any())
     info = episode_metrics(core, 0)
-    ttg = info["time_to_goal_s"]  # NaN until the goal is reached
+    ttg = info["time_to_goal_s"]  # NOT_YET (-1.0) until the goal is reached
     print(
-        f"goal state G(delta) reached {'never' if math.isnan(ttg) else f'at {ttg:.1f} s'}; "
+        f"goal state G(delta) reached {'never' if ttg < 0 else f'at {ttg:.1f} s'}; "
         f"lower bound {info['lower_bound_s']:.1f} s; ideal gap 2*pi/n = {2 * math.pi / cfg.n_robots:.4f} rad"
     )
     return 0

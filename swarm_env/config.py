@@ -234,6 +234,11 @@ class EnvConfig:
         )
         for name in ("crash_rate_hz", "stuck_rate_hz", "join_rate_hz", "corrupt_rate_hz"):
             number(name, 0.0, MAX_RATE_HZ)
+        need(
+            self.join_rate_hz == 0.0 or self.n_spare > 0,
+            f"join_rate_hz = {self.join_rate_hz!r} but n_spare = 0: robots join into spare slots, so no robot would "
+            "ever join; give n_spare >= 1 (e.g. n_spare = n_robots // 2) or join_rate_hz = 0",
+        )
         expected = sum(self.fault_rates_hz.values()) * self.episode_s
         need(
             expected <= MAX_EVENTS,

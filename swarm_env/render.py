@@ -92,6 +92,21 @@ def _fmt_margin(value: Any) -> str:
     return str(int(v)) if v == int(v) else f"{v:.2f}"
 
 
+def check_display() -> None:
+    """Raise ValueError when a ``"human"`` window could not be shown: on Linux with neither ``DISPLAY`` nor
+    ``WAYLAND_DISPLAY`` set (pygame would open no window and draw nowhere), unless ``SDL_VIDEODRIVER`` names a
+    headless driver on purpose (``dummy``, ``offscreen``)."""
+    import sys
+
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        if os.environ.get("SDL_VIDEODRIVER") in ("dummy", "offscreen"):
+            return  # an explicit headless SDL driver: the caller knows the window is not shown
+        raise ValueError(
+            'render_mode="human" needs a display (DISPLAY or WAYLAND_DISPLAY is not set): use render_mode="rgb_array" '
+            "and save the frames (swarm-env render writes GIF and mp4), or run under a display (e.g. xvfb-run)"
+        )
+
+
 class Renderer:
     """Draws environment ``b`` of a core, to an array or to a window.
 
@@ -114,6 +129,8 @@ class Renderer:
             raise ValueError(f"frame size must be whole pixels, at least 64 x 64, got {width!r} x {height!r}")
         if not (isinstance(fps, (int, float, np.integer, np.floating)) and fps > 0):
             raise ValueError(f"fps must be a number > 0, got {fps!r}")
+        if mode == "human":
+            check_display()
         pg = _import_pygame()
         self._pg = pg
         self.core = core

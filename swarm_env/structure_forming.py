@@ -33,8 +33,16 @@ from swarm_env.core import RESET_OPTIONS, Core, make_core
 from swarm_env.records import episode_records
 from swarm_env.task import ENV_ID
 
-__all__ = ["ENV_ID", "StructureFormingEnv", "env", "parallel_env", "raw_env"]
+__all__ = ["ENV_ID", "NOT_YET", "StructureFormingEnv", "env", "parallel_env", "raw_env"]
 TWO_PI = 2.0 * math.pi
+NOT_YET = -1.0
+INFO_SETS = ("full", "lean")
+"""The values of the env's ``infos`` argument: every metric, or ``active`` only."""
+ENV_ARGUMENTS = ("config", "seed", "render_mode", "max_cycles", "fixed_roster", "infos")
+"""The env's own keyword arguments, besides the ``EnvConfig`` fields."""
+"""The value of a time info that is not defined yet (``time_to_goal_s`` before the goal, ...): a negative time, never
+NaN, so that infos compare equal with ``==`` (PettingZoo's seed tests) and stack into tensors. The episode record
+keeps None for the same cases."""
 
 
 class StructureFormingEnv(ParallelEnv):
@@ -106,17 +114,22 @@ class StructureFormingEnv(ParallelEnv):
     | ``render_mode`` | None, ``"rgb_array"`` or ``"human"`` |
     | ``max_cycles`` | episode length in steps (ticks), instead of ``episode_s`` (not both) |
     | ``fixed_roster`` | False (default: ``agents`` = live robots) or True (``agents`` = ``possible_agents``) |
+    | ``infos`` | ``"full"`` (default: every metric, see Infos) or ``"lean"`` (``active`` only) |
 
     ## Infos
-    ``infos[agent]`` holds numbers and booleans only, the same keys at every step (so that TorchRL, RLlib and
-    SuperSuit can stack them), NaN where a value is not defined yet: the robot's ``active`` (live), ``angle_rad``,
+    ``infos[agent]`` holds finite numbers and booleans only, the same keys at every step (so that TorchRL, RLlib and
+    SuperSuit can stack them, and PettingZoo's seed tests compare them with ``==``), ``NOT_YET`` = -1.0 where a time
+    is not defined yet. With ``infos="full"`` (the default): the robot's ``active`` (live), ``angle_rad``,
     ``distance_rad`` (travelled since reset) and ``reversals`` (direction changes), and the env-wide ``time_s``,
     ``max_gap_rad``, ``min_gap_rad``, ``gap_var``, ``n_alive``, ``safe``, ``goal``, ``fault_margin``,
-    ``time_to_goal_s`` and ``settle_time_s`` (NaN until the goal is reached), ``lower_bound_s`` (NaN with no live
-    robot), ``n_events`` (fault events so far) and ``order_violations`` (ticks on which robots passed each other:
-    always 0 on the kinematic core, see docs/physics.md); definitions in ``swarm_env.metrics``. The structured episode
-    data (the list of fault events with each one's ``recovery_time_s`` and ``safe_during_recovery``, and the
-    episode record that the evaluation harness writes) comes from ``env.episode_record()``, at any step.
+    ``time_to_goal_s`` (-1.0 until the goal is first reached), ``settle_time_s`` (-1.0 while not in the goal),
+    ``lower_bound_s`` (-1.0 with no live robot), ``n_events`` (fault events so far) and ``order_violations`` (ticks
+    on which robots passed each other: always 0 on the kinematic core, see docs/physics.md); definitions in
+    ``swarm_env.metrics``. With ``infos="lean"``: ``active`` only, which TorchRL turns into the mask its losses take
+    (docs/frameworks.md) and which costs a wrapper that makes a tensor of every info a fraction of the full set.
+    The structured episode data (the list of fault events with each one's ``recovery_time_s`` and
+    ``safe_during_recovery``, and the episode record that the evaluation harness writes) comes from
+    ``env.episode_record()``, at any step, with either setting.
 
     ## Version History
     * v0: initial release. The ``lower_bound_s`` info now counts each robot's first planning tick and the
@@ -145,12 +158,21 @@ class StructureFormingEnv(ParallelEnv):
         render_mode: str | None = None,
         max_cycles: int | None = None,
         fixed_roster: bool = False,
+        infos: str = "full",
         **overrides: Any,
     ) -> None:
+        _check_keys(overrides)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        if render_mode == "human":
+            from swarm_env.render import check_display
+
+            check_display()
         if not isinstance(fixed_roster, bool):
             raise ValueError(f"fixed_roster must be True or False, got {fixed_roster!r}")
+        if infos not in INFO_SETS:
+            raise ValueError(f"infos must be one of {', '.join(map(repr, INFO_SETS))}, got {infos!r}")
+        self.infos = infos
         self.config = as_config(config, **overrides)
         if max_cycles is not None:
             self.config = _with_max_cycles(self.config, max_cycles, "episode_s" in overrides)
@@ -289,6 +311,9 @@ class StructureFormingEnv(ParallelEnv):
 
     def _infos(self, agents: list[str]) -> dict[str, dict[str, Any]]:
         core = self.core
+        if self.infos == "lean":
+            live = core.live[0]
+            return {ag: {"active": bool(live[self.agent_name_mapping[ag]])} for ag in agents}
         shared = episode_metrics(core, 0)
         idx = [self.agent_name_mapping[ag] for ag in agents]
         live = core.live[0]
@@ -345,8 +370,9 @@ class StructureFormingEnv(ParallelEnv):
 
 
 def episode_metrics(core: Core, b: int) -> dict[str, float | int | bool]:
-    """The env-wide metrics of env b at this tick (definitions in ``swarm_env.metrics``): numbers and booleans
-    only, NaN where undefined (time to goal before the goal, lower bound with no live robot)."""
+    """The env-wide metrics of env b at this tick (definitions in ``swarm_env.metrics``): finite numbers and
+    booleans only, ``NOT_YET`` (-1.0) where a time is undefined (time to goal before the goal, settle time outside
+    the goal, lower bound with no live robot)."""
     m, ep = core.metrics, core.episode
     return {
         "time_s": float(core.tick[b] * core.config.tick_s),
@@ -357,12 +383,34 @@ def episode_metrics(core: Core, b: int) -> dict[str, float | int | bool]:
         "safe": bool(m.safe[b]),
         "goal": bool(m.goal[b]),
         "fault_margin": int(m.fault_margin[b]),
-        "time_to_goal_s": float(ep.time_to_goal_s[b]),
-        "settle_time_s": float(ep.goal_since_s[b]),
-        "lower_bound_s": float(core.lower_bound_s([b])[b]),
+        "time_to_goal_s": _or_not_yet(ep.time_to_goal_s[b]),
+        "settle_time_s": _or_not_yet(ep.goal_since_s[b]),
+        "lower_bound_s": _or_not_yet(core.lower_bound_s([b])[b]),
         "n_events": len(ep.events[b]),
         "order_violations": int(core.order_violations[b]),
     }
+
+
+def _check_keys(overrides: Mapping[str, Any]) -> None:
+    """Unknown keyword arguments raise with a suggestion among the config's fields and the env's own arguments."""
+    import dataclasses
+    import difflib
+
+    known = {f.name for f in dataclasses.fields(EnvConfig)} | set(ENV_ARGUMENTS)
+    for key in overrides:
+        if key not in known:
+            close = difflib.get_close_matches(key, known, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            fields = ", ".join(sorted(known - set(ENV_ARGUMENTS)))
+            raise ValueError(
+                f"unknown env argument {key!r}{hint} Known keys: the env's own arguments ({', '.join(ENV_ARGUMENTS)}) "
+                f"and the EnvConfig fields ({fields})"
+            )
+
+
+def _or_not_yet(t_s: float) -> float:
+    t = float(t_s)
+    return t if math.isfinite(t) else NOT_YET
 
 
 def _with_max_cycles(config: EnvConfig, max_cycles: Any, episode_s_given: bool) -> EnvConfig:

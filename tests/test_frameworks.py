@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import swarm_env
+from swarm_env.structure_forming import NOT_YET
 
 N = 4
 # robot 1 crashes at 1 s (tick 10), robot 2 gets stuck at 1.5 s, the spare slot 4 joins at 2 s (tick 20)
@@ -33,18 +34,18 @@ def test_infos_hold_numbers_and_booleans_only_with_the_same_keys_every_step():
     _, infos = env.reset(seed=0)
     keys = set(infos["robot_0"])
     assert {"active", "time_to_goal_s", "settle_time_s", "lower_bound_s", "n_events"} <= keys
-    seen_nan = False
+    seen_not_yet = False
     while env.agents:
         _, _, _, _, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
         for info in infos.values():
             assert set(info) == keys
         for v in _flat_values(infos):
-            assert type(v) in (bool, int, float), v
-        seen_nan |= any(isinstance(v, float) and math.isnan(v) for v in _flat_values(infos))
-    assert seen_nan, "time_to_goal_s is NaN before the goal (random actions do not reach it in 3 s)"
+            assert type(v) in (bool, int, float) and math.isfinite(v), v
+        seen_not_yet |= any(info["time_to_goal_s"] == NOT_YET for info in infos.values())
+    assert seen_not_yet, "time_to_goal_s is NOT_YET before the goal (random actions do not reach it in 3 s)"
     assert infos["robot_0"]["n_events"] == 3
-    if math.isnan(infos["robot_0"]["time_to_goal_s"]):
-        assert env.episode_record()["time_to_goal_s"] is None  # the record keeps None where infos carry NaN
+    if infos["robot_0"]["time_to_goal_s"] == NOT_YET:
+        assert env.episode_record()["time_to_goal_s"] is None  # the record keeps None where infos carry NOT_YET
 
 
 def test_episode_record_keeps_the_structured_data_the_harness_reports():
@@ -164,7 +165,8 @@ def test_torchrl_pettingzoo_wrapper_passes_check_env_specs_and_rolls_out_through
     assert active[15, 4] == 0 and active[25, 4] == 1
     info = td["next", "robot", "info"]
     assert info["active"].shape == (200, N + 1)
-    assert bool(info["time_to_goal_s"].isnan().any()) or bool((info["time_to_goal_s"] >= 0).all())
+    assert not info["time_to_goal_s"].isnan().any()
+    assert bool(((info["time_to_goal_s"] == NOT_YET) | (info["time_to_goal_s"] >= 0)).all())
     assert group["action"].shape == (200, N + 1, 1)
     assert not td["next", "done"].any()  # 200 of 300 ticks: no time limit yet
 

@@ -256,7 +256,7 @@ def test_config_fuzz_only_clean_errors_escape_and_accepted_configs_step(kwargs, 
         allowed(err)
         return
     if cfg.backend == "pymunk" and cfg.n_slots > 12:
-        cfg = cfg.replace(n_robots=min(cfg.n_robots, 6), n_spare=0)  # pymunk spaces cost ~1 ms a robot per step
+        cfg = cfg.replace(n_robots=min(cfg.n_robots, 6), n_spare=0, join_rate_hz=0.0)  # pymunk: ~1 ms a robot per step
     check_core(cfg, data)
     check_env(cfg, data)
 
