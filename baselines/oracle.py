@@ -20,8 +20,9 @@ At the start of an episode, and again after every fault event, it solves for the
 On the circle, with every robot planning every tick, it reaches the goal at the bound's tick (tested). How far
 it stays above the bound elsewhere, and why, is measured in ``docs/benchmark.md``.
 
-It needs the full state, not the robots' local observations: the harness calls ``bind(core)`` before the
-episode (any policy with a ``bind`` method gets the core), and ``predict`` reads the core's state.
+It needs the full state, not the robots' local observations: it is a privileged policy (``privileged = True``),
+so the rollout hands ``observe_state`` a read-only snapshot of the state before every ``predict``
+(``swarm_env.snapshot``), and ``predict`` plans on that snapshot. It never gets the core.
 """
 
 from __future__ import annotations
@@ -36,85 +37,94 @@ from swarm_env.config import EnvConfig
 from swarm_env.core import speed_cap
 from swarm_env.lower_bound import goal_targets, lower_bound_s
 from swarm_env.metrics import EPS_RAD
+from swarm_env.snapshot import StateSnapshot
 
 TWO_PI = 2.0 * math.pi
 
 
 class OraclePolicy:
-    """Drive every robot to its clock-aware minimax-time target (see the module docstring). Call ``bind(core)``
-    first."""
+    """Drive every robot to its clock-aware minimax-time target (see the module docstring). A privileged policy: the
+    rollout calls ``observe_state(state)`` with a ``StateSnapshot`` before every ``predict``."""
+
+    privileged = True
 
     def __init__(self, config: EnvConfig) -> None:
         self.config = config
-        self.core: Any = None
+        self.snapshot: StateSnapshot | None = None  # this tick's snapshot of the full state
 
-    def bind(self, core: Any) -> None:
-        """Give the oracle the batched core it controls (its full information)."""
-        self.core = core
-        shape = core.angle_rad.shape
+    def observe_state(self, state: StateSnapshot) -> None:
+        """This tick's read-only snapshot of the full state; the first of a rollout starts the oracle's memory."""
+        if state.first:
+            self._start(state)
+        self.snapshot = state
+
+    def _start(self, state: StateSnapshot) -> None:
+        """Forget the last rollout: follow the robots of a new batch from their present angles."""
+        shape = state.angle_rad.shape
         self.target = np.zeros(shape)  # unwrapped target angles
         self.position = np.zeros(shape)  # unwrapped current angles, consistent with target
-        self.last_angle = core.angle_rad.copy()
-        self.planned_events = np.full(core.B, -1)
-        self.planned_tick = np.full(core.B, -1)
-        self.arrival_tick = np.zeros(core.B, dtype=np.int64)  # the tick by which every robot is at its target
+        self.last_angle = state.angle_rad.copy()
+        self.planned_events = np.full(state.B, -1)
+        self.planned_tick = np.full(state.B, -1)
+        self.arrival_tick = np.zeros(state.B, dtype=np.int64)  # the tick by which every robot is at its target
         # The core's per-tick speed cap: on the circle the geometric limit, elsewhere tau (the path clips more).
-        self.top_radps = float(getattr(core.travel, "v_radps", core.tau_radps))
+        self.top_radps = float(getattr(state.travel, "v_radps", state.tau_radps))
 
     def _plan(self, b: int) -> None:
-        core = self.core
-        cfg = core.config
-        live = np.flatnonzero(core.live[b])
-        self.position[b] = core.angle_rad[b]
-        self.target[b] = core.angle_rad[b]
-        self.arrival_tick[b] = core.tick[b]
+        state = self.snapshot
+        cfg = state.config
+        live = np.flatnonzero(state.live[b])
+        self.position[b] = state.angle_rad[b]
+        self.target[b] = state.angle_rad[b]
+        self.arrival_tick[b] = state.tick[b]
         if len(live) > 1:
             # The bound's own clock: stopped robots wait for their next planning tick, moving ones are free now.
-            start = np.where(core.cmd_radps[b, live] == 0.0, core.countdown_ticks[b, live], 0)
-            at_rest = bool(np.all(core.speed_radps[b, live] == 0.0))
-            room = core.min_sep_rad + 2.0 * self.top_radps * cfg.tick_s
-            stuck = core.angle_rad[b, core.present[b] & ~core.live[b]]  # obstacles: never passed
+            start = np.where(state.cmd_radps[b, live] == 0.0, state.countdown_ticks[b, live], 0)
+            at_rest = bool(np.all(state.speed_radps[b, live] == 0.0))
+            room = state.min_sep_rad + 2.0 * self.top_radps * cfg.tick_s
+            stuck = state.angle_rad[b, state.present[b] & ~state.live[b]]  # obstacles: never passed
             # Aim a hair inside the goal so that rounding cannot leave a gap just outside it.
             delta = max(cfg.delta_rad - EPS_RAD, 0.0)
             if stuck.size:
-                delta = self._reachable_delta(core.angle_rad[b, live], delta, stuck)
+                delta = self._reachable_delta(state.angle_rad[b, live], delta, stuck)
             ticks, q = goal_targets(
-                core.angle_rad[b, live], delta_rad=delta, travel=core.travel, min_sep_rad=core.min_sep_rad,
-                clock=core.clock_of(start, from_rest=at_rest), target_sep_rad=min(room, TWO_PI / len(live)),
+                state.angle_rad[b, live], delta_rad=delta, travel=state.travel, min_sep_rad=state.min_sep_rad,
+                clock=state.clock_of(start, from_rest=at_rest), target_sep_rad=min(room, TWO_PI / len(live)),
                 obstacles_rad=stuck,
             )
             if math.isfinite(ticks):
                 self.target[b, live] = q
-                self.arrival_tick[b] = core.tick[b] + round(ticks / cfg.tick_s)
-        self.planned_events[b] = len(core.episode.events[b])
-        self.planned_tick[b] = core.tick[b]
+                self.arrival_tick[b] = state.tick[b] + round(ticks / cfg.tick_s)
+        self.planned_events[b] = state.n_events[b]
+        self.planned_tick[b] = state.tick[b]
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True) -> tuple[np.ndarray, Any]:
-        core = self.core
-        if core is None:
-            raise ValueError("the oracle needs the full state: call policy.bind(core) before predict()")
-        cfg = core.config
+        snap = self.snapshot
+        if snap is None:
+            raise ValueError("the oracle needs the full state: call observe_state(state) with a "
+                             "swarm_env.snapshot.StateSnapshot before predict() (the rollout does)")
+        cfg = snap.config
         # Follow the robots' motion in unwrapped angles.
-        step = np.mod(core.angle_rad - self.last_angle + math.pi, TWO_PI) - math.pi
+        step = np.mod(snap.angle_rad - self.last_angle + math.pi, TWO_PI) - math.pi
         self.position += step
-        self.last_angle = core.angle_rad.copy()
-        n_events = np.array([len(e) for e in core.episode.events])
+        self.last_angle = snap.angle_rad.copy()
+        n_events = snap.n_events
         # Plan at a new episode (the tick went back, or never planned) and after every fault event.
-        stale = (n_events != self.planned_events) | (core.tick < self.planned_tick) | (self.planned_tick < 0)
+        stale = (n_events != self.planned_events) | (snap.tick < self.planned_tick) | (self.planned_tick < 0)
         for b in np.flatnonzero(stale):
             self._plan(int(b))
-        remaining = np.where(core.live, self.target - self.position, 0.0)
+        remaining = np.where(snap.live, self.target - self.position, 0.0)
         # A robot planning now moves in this tick and the next ones: the ticks up to the arrival tick are its
         # budget; past it, leftover corrections are spread over one planning period.
-        left = (self.arrival_tick - core.tick)[:, None]
-        m = np.where(left >= 1, left, core.period_ticks).astype(np.float64)
-        speed = np.zeros(core.angle_rad.shape)
-        plans = core.plans
-        if core.body.is_circle and cfg.max_accel_radps2 is None:
+        left = (self.arrival_tick - snap.tick)[:, None]
+        m = np.where(left >= 1, left, snap.period_ticks).astype(np.float64)
+        speed = np.zeros(snap.angle_rad.shape)
+        plans = snap.plans
+        if snap.body.is_circle and cfg.max_accel_radps2 is None:
             speed[plans] = remaining[plans] / (m[plans] * cfg.tick_s)
         elif plans.any():
             speed[plans] = self._command(remaining[plans], m[plans], plans)
-        frac = (speed / core.tau_radps).reshape(-1)
+        frac = (speed / snap.tau_radps).reshape(-1)
         if self.config.action_type == "discrete":
             return np.where(np.abs(frac) < 0.5, 1, np.where(frac > 0, 2, 0)).astype(np.int64), state
         # float64, not the action space's float32: a float32 speed misses a target by ~1e-7 rad, more than the
@@ -125,10 +135,10 @@ class OraclePolicy:
         """``delta``, or, when stuck robots wall off G(delta), the least goal slack they leave reachable (to
         1e-6 rad): the goal is then out of reach for anyone, and the tightest reachable ring is what keeps the
         structure safe."""
-        core = self.core
+        state = self.snapshot
 
         def reachable(d: float) -> bool:
-            return math.isfinite(lower_bound_s(angles, delta_rad=d, travel=core.travel, min_sep_rad=core.min_sep_rad,
+            return math.isfinite(lower_bound_s(angles, delta_rad=d, travel=state.travel, min_sep_rad=state.min_sep_rad,
                                                obstacles_rad=stuck, tol_s=1e-3))
 
         if reachable(delta):
@@ -142,12 +152,12 @@ class OraclePolicy:
     def _command(self, remaining: np.ndarray, m: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """The constant command (rad/s) that covers ``remaining`` radians in ``m`` ticks for the robots ``rows``
         (a (B, N) mask): see ``command_kernel``."""
-        core, cfg = self.core, self.core.config
-        body = core.body
+        state, cfg = self.snapshot, self.snapshot.config
+        body = state.body
         du = -1.0 if cfg.max_accel_radps2 is None else cfg.max_accel_radps2 * cfg.tick_s
         out = np.empty(remaining.shape)
         command_kernel(
-            remaining, m.astype(np.int64), core.speed_radps[rows], core.angle_rad[rows], du, core.tau_radps,
+            remaining, m.astype(np.int64), state.speed_radps[rows], state.angle_rad[rows], du, state.tau_radps,
             cfg.tick_s, body.is_circle, body.path_vertex_angle, body.path_normal_angle, body.path_h_m,
             cfg.max_speed_mps, out,
         )

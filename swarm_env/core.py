@@ -29,6 +29,7 @@ joined) is neither. Safe/goal metrics count live robots only; observations show 
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any, Protocol, runtime_checkable
@@ -315,7 +316,8 @@ class Core:
     ):
         if not (isinstance(batch_size, (int, np.integer)) and batch_size >= 1):
             raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
-        self.config = as_config(config, **overrides)
+        # The core's own copy: a policy built from the same config object (and its cached body) cannot reach it.
+        self.config = copy.deepcopy(as_config(config, **overrides))
         cfg = self.config
         if backend_impl is None:
             if cfg.backend != "kinematic":

@@ -4,6 +4,7 @@ Every caller that runs episodes goes through ``rollout``: the evaluation harness
 ``swarm-env demo``, the reproduction of the paper's experiment and the transport phase. A tick of the loop is::
 
     obs = core.observe()                       # (B, N, obs_dim)
+    policy.observe_state(snapshot)             # privileged policies only: a read-only copy of the state
     actions, _ = policy.predict(obs (B*N, obs_dim), episode_start=..., deterministic=...)
     core.step(actions (B, N))                  # or core.step_commands(phase.commands(core))
     phase.after_tick(core); on_tick(core)
@@ -16,8 +17,12 @@ the phases of one episode and the record fields they produce; scenarios name the
 harness and the renderer run every scenario the same way.
 
 ``episode_start`` is True for every row on the first policy call of a rollout and False afterwards (SB3's
-convention); ``deterministic`` is passed through (True by default: evaluation). A policy with a ``bind(core)``
-method gets the core before the first tick (a centralised controller such as the oracle sees the full state).
+convention); ``deterministic`` is passed through (True by default: evaluation).
+
+A policy never gets the core: a local policy sees its observation and nothing else. A privileged policy (one that
+declares ``privileged = True`` and has ``observe_state``: the oracle) also gets a read-only ``StateSnapshot`` of
+the state before every ``predict`` (``swarm_env.snapshot``: copies, not views of the core's arrays). A policy with
+a ``bind`` method is refused: policies used to get the live core through it.
 """
 
 from __future__ import annotations
@@ -27,6 +32,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from swarm_env.snapshot import StateSource, wants_state
 
 if TYPE_CHECKING:
     from swarm_env.core import Core
@@ -114,8 +121,7 @@ def rollout(
     """
     if not hasattr(policy, "predict"):
         raise ValueError(f"policy must have SB3's predict(observation, ...), got {policy!r}")
-    if hasattr(policy, "bind"):
-        policy.bind(core)
+    source = StateSource(core) if wants_state(policy) else None
     B, N = core.B, core.N
     start = np.ones(B * N, dtype=bool)
     ticks = 0
@@ -127,6 +133,8 @@ def rollout(
             cmd = phase.commands(core)
             if cmd is None:
                 obs = core.observe().reshape(B * N, -1)
+                if source is not None:
+                    policy.observe_state(source.snapshot(core))  # type: ignore[attr-defined]
                 actions, _ = policy.predict(obs, episode_start=start, deterministic=deterministic)
                 start[:] = False
                 core.step(np.asarray(actions).reshape(B, N))

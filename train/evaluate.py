@@ -128,7 +128,7 @@ class _Deterministic:
     def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True):
         return self.policy.predict(obs, state=state, episode_start=episode_start, deterministic=self.deterministic)
 
-    def __getattr__(self, name: str) -> Any:  # e.g. the oracle's bind(core)
+    def __getattr__(self, name: str) -> Any:  # e.g. the oracle's privileged flag and observe_state
         return getattr(self.policy, name)
 
 

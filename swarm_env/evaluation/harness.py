@@ -10,6 +10,7 @@ The records follow the schema of ``swarm_env.records``.
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 from collections.abc import Callable, Sequence
@@ -24,6 +25,7 @@ from swarm_env.evaluation.scenarios import Scenario, episode_seed, get_scenario
 from swarm_env.policies import Policy, make_policy, policy_spec
 from swarm_env.records import EpisodeRecord, episode_records, label_records
 from swarm_env.rollout import EpisodePlan, episode_plan, rollout
+from swarm_env.snapshot import wants_state
 
 MAX_ROBOTS_PER_BATCH = 1 << 16  # keeps one batch's arrays around 10 MB
 
@@ -60,7 +62,8 @@ def run_episodes(
     runs the seeds one by one. ``on_tick(core)`` is called after every tick.
     """
     cfg = policy_config(policy, config) if isinstance(policy, str) else config
-    pol = resolve_policy(policy, cfg) if isinstance(policy, str) else policy
+    # The policy's own copy of the config: what its factory does to it cannot reach the cores built below.
+    pol = resolve_policy(policy, copy.deepcopy(cfg)) if isinstance(policy, str) else policy
     plan = EpisodePlan() if plan is None else plan
     seeds = [int(s) for s in seeds]
     records: list[EpisodeRecord] = []
@@ -261,7 +264,7 @@ def evaluate(
     if episodes is not None and (not isinstance(episodes, int) or episodes < 1):
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
     for _, cfg in sc.configs(**(overrides or {})):  # validate the policy against every variant before running
-        resolve_policy(policy, policy_config(policy, cfg))
+        wants_state(resolve_policy(policy, policy_config(policy, cfg)))  # refuses bind(), an undeclared state hook
     tasks = plan_tasks(policy, sc, episodes=episodes, seed=seed, overrides=overrides, workers=workers)
     return run_tasks(tasks, workers=workers, engine=engine, progress=progress, desc=f"{policy} on {sc.id}")
 
