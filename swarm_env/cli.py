@@ -112,10 +112,14 @@ def _eval(args: argparse.Namespace) -> int:
     from swarm_env.io import atomic_write_json
 
     scenario = get_scenario(args.scenario)
-    name = Path(args.policy).stem if ("/" in args.policy or args.policy.endswith(".zip")) else args.policy
+    from swarm_env.policies import is_checkpoint_name
+
+    name = Path(args.policy).stem if is_checkpoint_name(args.policy) else args.policy
     name = name.replace(":", "__")  # a package.module:Attr policy
-    outputs = {"--json file": Path(args.json)} if args.json else {}
-    if args.out:
+    outputs = {"--json file": args.json} if args.json is not None else {}
+    if args.out is not None:
+        if not args.out.strip():
+            raise ValueError("--out: give a folder name, got ''")
         outputs["--out file"] = Path(args.out) / f"{name}__{scenario.id}.json"
     for what, path in outputs.items():  # before the run: a bad path costs a second, not the run
         check_writable_file(path, what)

@@ -19,30 +19,152 @@ import json
 import math
 import os
 import shutil
+import stat as _stat
 import sys
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+STREAMS = {"/dev/stdout": 1, "/dev/stderr": 2, "/dev/fd/1": 1, "/dev/fd/2": 2, "/proc/self/fd/1": 1,
+           "/proc/self/fd/2": 2}
+"""Output paths that mean the process's own standard output or error: written through the open descriptor."""
+DISCARD = "/dev/null"
+"""The one device written to (by writing nothing): output asked for and thrown away."""
+MAX_TEXT_BYTES = 16 << 20
+"""Largest text file ``replace_marked_block`` reads (a README, not a device)."""
+
+
+def output_kind(path: str | os.PathLike[str], what: str = "output") -> str:
+    """What writing ``path`` would do: ``"new"`` (no such entry yet), ``"file"`` (a regular file, replaced
+    atomically), ``"stream"`` (standard output or error, written through) or ``"discard"`` (``/dev/null``).
+
+    Anything else is refused with a one-line ValueError: a folder, a symbolic link (replacing it would destroy the
+    link; give the file it points to), a device, a FIFO or a socket (replacing one would destroy it, writing into
+    one may block or harm the machine), an empty name, a path under something that is not a folder."""
+    text = os.fspath(path)
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError(f"{what}: give a file name, got {text!r}")
+    if "\x00" in text:
+        raise ValueError(f"{what}: a file name cannot hold a NUL character")
+    norm = os.path.normpath(os.path.abspath(text))
+    if norm in STREAMS or text in STREAMS:
+        return "stream"
+    if norm == DISCARD:
+        return "discard"
+    try:
+        st = os.lstat(norm)
+    except FileNotFoundError:
+        _existing_ancestor(Path(norm).parent, what, text)
+        return "new"
+    except OSError as err:
+        raise ValueError(f"cannot write {what} {text!r}: {err.strerror or err}") from None
+    mode = st.st_mode
+    if _stat.S_ISREG(mode):
+        return "file"
+    if _stat.S_ISDIR(mode):
+        raise ValueError(f"{what} {text!r} is a folder; give a file name")
+    if _stat.S_ISLNK(mode):
+        raise ValueError(f"{what} {text!r} is a symbolic link (to {os.readlink(norm)!r}); it would be replaced by a "
+                         "file: give the path it points to")
+    kind = ("a character device" if _stat.S_ISCHR(mode) else "a block device" if _stat.S_ISBLK(mode)
+            else "a FIFO" if _stat.S_ISFIFO(mode) else "a socket" if _stat.S_ISSOCK(mode) else "not a regular file")
+    raise ValueError(f"{what} {text!r} is {kind}, not a regular file; give a file name (/dev/stdout and /dev/null "
+                     "are the devices written to)")
+
+
+def _existing_ancestor(folder: Path, what: str, text: str) -> Path:
+    """The nearest folder above a new path that exists (it must be a folder, not a file)."""
+    d = folder
+    while True:
+        try:
+            st = os.stat(d)
+        except FileNotFoundError:
+            if d.parent == d:
+                raise ValueError(f"cannot write {what} {text!r}: no folder of its path exists") from None
+            d = d.parent
+            continue
+        except OSError as err:
+            raise ValueError(f"cannot write {what} {text!r}: {err.strerror or err}") from None
+        if not _stat.S_ISDIR(st.st_mode):
+            raise ValueError(f"cannot write {what} {text!r}: {str(d)!r} is not a folder")
+        return d
+
+
+def _make_folders(folder: Path) -> list[Path]:
+    """Create ``folder`` and its missing parents; returns the ones created, deepest last."""
+    missing = []
+    d = folder
+    while not d.exists():
+        missing.append(d)
+        if d.parent == d:
+            break
+        d = d.parent
+    created = []
+    try:
+        for m in reversed(missing):
+            os.mkdir(m)
+            created.append(m)
+    except FileExistsError:
+        pass
+    except BaseException:
+        _remove_folders(created)
+        raise
+    return created
+
+
+def _remove_folders(created: list[Path]) -> None:
+    """Remove folders ``_make_folders`` created (deepest first), where they are still empty."""
+    for d in reversed(created):
+        try:
+            os.rmdir(d)
+        except OSError:
+            break
+
+
+def _write_stream(fd: int, data: bytes) -> None:
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    view = memoryview(data)
+    while view:
+        n = os.write(fd, view)
+        view = view[n:]
+
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (creating the folder); returns the path."""
+    """Write ``data`` to ``path`` atomically (creating missing folders); returns the path.
+
+    ``path`` must be a regular file or a new path (``output_kind``); standard output and error are written
+    through, ``/dev/null`` takes nothing, anything else (a folder, a symbolic link, a device, a FIFO) raises
+    ValueError and is left untouched. Folders created for the file are removed again when the write fails."""
     dest = Path(path)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent)
+    kind = output_kind(dest)
+    if kind == "stream":
+        _write_stream(STREAMS.get(os.path.normpath(os.path.abspath(dest)), STREAMS.get(str(dest), 1)), data)
+        return dest
+    if kind == "discard":
+        return dest
+    created = _make_folders(dest.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent)
+    except BaseException:
+        _remove_folders(created)
+        raise
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes the file private; results are meant to be shared
+        output_kind(dest)  # still a regular file or absent (not swapped for a device or a link meanwhile)
         os.replace(tmp, dest)
     except BaseException:
         try:
             os.unlink(tmp)
         except FileNotFoundError:
             pass
+        _remove_folders(created)
         raise
     return dest
 
@@ -81,36 +203,75 @@ def _finite_or_none(obj: Any) -> Any:
     return obj
 
 
+def read_text_file(path: str | os.PathLike[str], what: str = "file") -> str | None:
+    """The UTF-8 text of a regular file, or None when it does not exist; ValueError (one line) for anything that is
+    not a regular file (a FIFO would block, a device would never end) or is larger than ``MAX_TEXT_BYTES``."""
+    p = Path(path)
+    kind = output_kind(p, what)
+    if kind == "new":
+        return None
+    if kind != "file":
+        raise ValueError(f"{what} {str(p)!r} is not a regular file")
+    try:
+        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOFOLLOW", 0))
+    except OSError as err:
+        raise ValueError(f"cannot read {what} {str(p)!r}: {err.strerror or err}") from None
+    with os.fdopen(fd, "rb") as f:
+        st = os.fstat(f.fileno())
+        if not _stat.S_ISREG(st.st_mode):
+            raise ValueError(f"{what} {str(p)!r} is not a regular file")
+        if st.st_size > MAX_TEXT_BYTES:
+            raise ValueError(f"{what} {str(p)!r} is {st.st_size} bytes, more than {MAX_TEXT_BYTES}: not a text file "
+                             "this command edits")
+        raw = f.read(MAX_TEXT_BYTES + 1)
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ValueError(f"{what} {str(p)!r} is not UTF-8 text") from None
+
+
+def marked_block_text(text: str, name: str, block: str) -> str | None:
+    """``text`` with the block between ``<!-- name:start -->`` and ``<!-- name:end -->`` replaced, or None when
+    the markers are missing."""
+    start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
+    if start not in text or end not in text:
+        return None
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    return f"{head}{start}\n{block.rstrip()}\n{end}{tail}"
+
+
 def replace_marked_block(path: str | os.PathLike[str], name: str, block: str) -> bool:
     """Replace the text between ``<!-- name:start -->`` and ``<!-- name:end -->`` in a text file, atomically.
 
     Returns False (and changes nothing) when the file or its markers are missing. This is how generated tables
-    (the leaderboard, benchmark results) get into the README without anyone typing a number.
+    (the leaderboard, benchmark results) get into the README without anyone typing a number. The file must be a
+    regular file of at most ``MAX_TEXT_BYTES`` (``read_text_file``).
     """
-    p = Path(path)
-    start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
-    if not p.exists():
+    text = read_text_file(path, "README")
+    if text is None:
         return False
-    text = p.read_text(encoding="utf-8")
-    if start not in text or end not in text:
+    new = marked_block_text(text, name, block)
+    if new is None:
         return False
-    head, rest = text.split(start, 1)
-    _, tail = rest.split(end, 1)
-    atomic_write_text(p, f"{head}{start}\n{block.rstrip()}\n{end}{tail}")
+    atomic_write_text(path, new)
     return True
 
 
 def check_writable_file(path: str | os.PathLike[str], what: str = "output") -> Path:
     """Raise ValueError (one line, saying why) unless a file can be written atomically at ``path``.
 
-    Creates the missing parent folders and tries a temporary file beside the destination (removed again), which
-    catches read-only folders, missing permissions and a full disk before a run starts."""
+    The path must be a regular file or new (``output_kind``: folders, symbolic links, devices and FIFOs are
+    refused; standard output and ``/dev/null`` pass). Tries a temporary file in the destination's folder, or in
+    the nearest existing folder above it (removed again; no folder is created), which catches read-only folders,
+    missing permissions and a full disk before a run starts."""
     dest = Path(path)
-    if dest.is_dir():
-        raise ValueError(f"{what} {str(dest)!r} is a folder; give a file name")
+    kind = output_kind(dest, what)
+    if kind in ("stream", "discard"):
+        return dest
+    probe = _existing_ancestor(dest.parent, what, str(dest))
     try:
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=probe)
         os.close(fd)
         os.unlink(tmp)
     except OSError as err:
@@ -125,24 +286,31 @@ def check_replaceable_folder(
     keep: Callable[[Path], bool] = lambda entry: False,
 ) -> Path:
     """Raise ValueError unless ``atomic_folder(path, owned, keep)`` may replace ``path``: it is missing or a folder
-    that holds only files ``owned`` claims (names the writer produces) and entries ``keep`` claims (carried over),
-    and its parent is writable."""
+    (not a symbolic link) that holds only regular files ``owned`` claims (names the writer produces) and entries
+    ``keep`` claims (carried over), and the folder above it is writable (no folder is created here)."""
     dest = Path(path)
+    text = os.fspath(path)
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError(f"{what}: give a folder name, got {text!r}")
+    if dest.is_symlink():
+        raise ValueError(f"{what} {text!r} is a symbolic link; it would be replaced by a folder: give the folder "
+                         "it points to")
     if dest.exists():
         if not dest.is_dir():
-            raise ValueError(f"{what} {str(dest)!r} exists and is not a folder")
-        foreign = sorted(p.name for p in dest.iterdir() if not ((p.is_file() and owned(p.name)) or keep(p)))
+            raise ValueError(f"{what} {text!r} exists and is not a folder")
+        foreign = sorted(p.name for p in dest.iterdir()
+                         if not ((p.is_file() and not p.is_symlink() and owned(p.name)) or keep(p)))
         if foreign:
             shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
             raise ValueError(
-                f"{what} {str(dest)!r} holds files this command does not write ({shown}); it replaces the whole "
+                f"{what} {text!r} holds files this command does not write ({shown}); it replaces the whole "
                 "folder, so give an empty or new folder"
             )
+    probe = _existing_ancestor(Path(os.path.abspath(dest)).parent, what, text)
     try:
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        tempfile.TemporaryDirectory(prefix=f".{dest.name}.", dir=dest.parent).cleanup()
+        tempfile.TemporaryDirectory(prefix=f".{dest.name}.", dir=probe).cleanup()
     except OSError as err:
-        raise ValueError(f"cannot write {what} {str(dest)!r}: {err.strerror or err}") from None
+        raise ValueError(f"cannot write {what} {text!r}: {err.strerror or err}") from None
     return dest
 
 
@@ -159,7 +327,13 @@ def atomic_folder(
     ``keep`` claims (another writer's folder inside this one) are moved into the new folder, each by one rename,
     just before the swap."""
     dest = check_replaceable_folder(path, owned, keep=keep)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent))
+    created = _make_folders(Path(os.path.abspath(dest)).parent)
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent))
+    except BaseException:
+        _remove_folders(created)
+        raise
+    done = False
     try:
         os.chmod(tmp, 0o777 & ~_umask())
         yield tmp
@@ -173,8 +347,11 @@ def atomic_folder(
             _exchange(tmp, dest)  # tmp now holds the old folder
         else:
             os.rename(tmp, dest)
+        done = True
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+        if not done:
+            _remove_folders(created)
 
 
 def _exchange(a: Path, b: Path) -> None:

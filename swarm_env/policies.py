@@ -19,6 +19,13 @@ leaderboard):
 
       [project.entry-points."swarm_env.policies"]
       my_policy = "my_package.policy:MyPolicy"
+
+A checkpoint file is a fourth: a name that ends in ``.zip``, holds a path separator, or names an existing file is
+always a checkpoint (loaded by ``swarm_env.agents.learned.LearnedPolicy``, which runs none of its code) and never
+imported, whatever ``:`` it holds. A ``module:Attr`` name whose module would be imported from the current folder
+(a file ``evilmod.py`` beside where the command runs) is refused: a stray file there must not run because its name
+was typed. Set the environment variable ``SWARM_ENV_TRUST_CWD=1`` to allow it (a module already imported is
+always allowed: importing it again runs nothing).
 """
 
 from __future__ import annotations
@@ -26,6 +33,10 @@ from __future__ import annotations
 import difflib
 import importlib
 import importlib.metadata
+import importlib.util
+import inspect
+import os
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
@@ -67,11 +78,75 @@ class PolicySpec:
 ENTRY_POINT_GROUP = "swarm_env.policies"
 
 
+TRUST_CWD_ENV = "SWARM_ENV_TRUST_CWD"
+"""Environment variable: ``1`` allows ``module:Attr`` policies whose module sits in the current folder."""
+_DOTTED = r"[A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*"
+ENTRY_POINT_RE = re.compile(rf"({_DOTTED}):({_DOTTED})")
+"""What an entry point looks like: a dotted module name, ``:``, a dotted attribute name."""
+
+
+def is_checkpoint_name(name: str) -> bool:
+    """True when ``name`` names a checkpoint file: it ends in ``.zip``, holds a path separator, or is an existing
+    file. Such a name is never imported as ``module:Attr`` (a registered name such as ``alg2`` stays that policy
+    even when a file of that name sits in the current folder)."""
+    if not isinstance(name, str):
+        return False
+    if name.lower().endswith(".zip") or "/" in name or os.sep in name or (os.altsep or "/") in name:
+        return True
+    try:
+        return os.path.isfile(name)
+    except (OSError, ValueError):
+        return False
+
+
+def _module_in_cwd(module: str) -> str | None:
+    """Where the top-level package of ``module`` would be imported from when that is the current folder, else
+    None. Finds the module's spec without running it (a top-level name imports nothing to be found)."""
+    top = module.split(".", 1)[0]
+    if top in _sys_modules():
+        return None
+    try:
+        spec = importlib.util.find_spec(top)
+    except (ImportError, ValueError):
+        return None
+    if spec is None:
+        return None
+    # a package's folder, or a module file's folder, is what sits in the folder the module is imported from
+    places = list(spec.submodule_search_locations or [])
+    if not places and spec.origin and spec.has_location:
+        places = [spec.origin]
+    try:
+        cwd = os.path.realpath(os.getcwd())
+    except OSError:
+        return None
+    for place in places:
+        if os.path.dirname(os.path.realpath(place)) == cwd:
+            return place
+    return None
+
+
+def _sys_modules() -> dict[str, Any]:
+    import sys
+
+    return sys.modules
+
+
 def _import_attr(entry_point: str, what: str) -> Any:
-    """``"package.module:Attr"`` -> the object (ValueError that says what is missing)."""
-    module, sep, attr = entry_point.partition(":")
-    if not sep or not module or not attr:
-        raise ValueError(f"{what}: expected 'package.module:Attr', got {entry_point!r}")
+    """``"package.module:Attr"`` -> the object (ValueError that says what is missing).
+
+    Refuses, without importing anything, a name that is not a dotted module and attribute, and a module that
+    would be imported from the current folder (unless ``SWARM_ENV_TRUST_CWD=1``)."""
+    m = ENTRY_POINT_RE.fullmatch(entry_point) if isinstance(entry_point, str) else None
+    if m is None:
+        raise ValueError(f"{what}: expected 'package.module:Attr' (dotted Python names), got {entry_point!r}")
+    module, attr = m.group(1), m.group(2)
+    if os.environ.get(TRUST_CWD_ENV) != "1":
+        place = _module_in_cwd(module)
+        if place is not None:
+            raise ValueError(
+                f"{what}: module {module!r} would be imported from the current folder ({place}); a file there is "
+                f"not run because its name was typed. Install it as a package, or set {TRUST_CWD_ENV}=1 to allow it"
+            )
     try:
         obj: Any = importlib.import_module(module)
     except ImportError as err:
@@ -115,6 +190,11 @@ def policy_spec(name: str) -> PolicySpec | None:
     """The registration of ``name`` (a registered or entry-point name, or ``"package.module:Attr"``), or None.
 
     For ``"package.module:Attr"`` this imports the module, to read the factory's ``env_overrides``."""
+    if not isinstance(name, str) or not name.strip():
+        raise ValueError(f"a policy name must be a non-empty string, got {name!r}")
+    if name not in _REGISTRY and is_checkpoint_name(name):
+        return PolicySpec(name, "swarm_env.agents.learned:LearnedPolicy", {"checkpoint": name},
+                          summary=f"the checkpoint {name}")
     spec = _REGISTRY.get(name)
     if spec is None and ":" in name:
         obj = _import_attr(name, f"policy {name!r}")
@@ -147,9 +227,13 @@ def make_policy(name: str, config: EnvConfig, **kwargs: Any) -> Policy:
         if kwargs or spec.kwargs:
             raise ValueError(f"policy {name!r} is an object, not a factory: it takes no arguments")
         return obj
-    if not callable(obj):
-        raise ValueError(f"policy {name!r}: {spec.entry_point} is neither a factory nor an object with predict()")
-    policy = obj(config, **{**spec.kwargs, **kwargs})
+    if not (inspect.isclass(obj) or inspect.isfunction(obj) or inspect.ismethod(obj)):
+        raise ValueError(f"policy {name!r}: {spec.entry_point} is neither a factory (a class or a Python function "
+                         f"called as factory(config, **kwargs)) nor an object with predict(); got {type(obj).__name__}")
+    try:
+        policy = obj(config, **{**spec.kwargs, **kwargs})
+    except TypeError as err:
+        raise ValueError(f"policy {name!r}: {spec.entry_point}(config, **kwargs) failed: {err}") from None
     if not hasattr(policy, "predict"):
         raise ValueError(
             f"policy {name!r}: {spec.entry_point}(config) returned {type(policy).__name__}, which has no "

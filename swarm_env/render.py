@@ -453,6 +453,8 @@ def _main(argv: list[str] | None = None) -> None:
         atomic_write_bytes(args.path, buf.getvalue())  # creates the folder
     except OSError as err:
         parser.exit(1, f"cannot write {args.path}: {err.strerror or err} (check that the folder can be created)\n")
+    except ValueError as err:  # not a regular file or a new path (a folder, a link, a device, under a file)
+        parser.exit(1, f"{err}\n")
     print(f"wrote {args.path} ({frame.shape[1]} x {frame.shape[0]})")
 
 

@@ -22,7 +22,7 @@ from typing import Any
 from swarm_env.config import EnvConfig
 from swarm_env.core import Core, make_core
 from swarm_env.evaluation.scenarios import Scenario, episode_seed, get_scenario
-from swarm_env.policies import Policy, make_policy, policy_spec
+from swarm_env.policies import Policy, is_checkpoint_name, make_policy, policy_spec
 from swarm_env.records import EpisodeRecord, episode_records, label_records
 from swarm_env.rollout import EpisodePlan, episode_plan, rollout
 from swarm_env.snapshot import wants_state
@@ -31,9 +31,10 @@ MAX_ROBOTS_PER_BATCH = 1 << 16  # keeps one batch's arrays around 10 MB
 
 
 def resolve_policy(policy: str, config: EnvConfig, **kwargs: Any) -> Policy:
-    """A registered policy by name, or a checkpoint file (loaded by the learned-policy loader)."""
-    if Path(policy).suffix == ".zip" or os.sep in policy:
-        if not Path(policy).exists():
+    """A registered policy by name, ``package.module:Attr``, or a checkpoint file (loaded by the learned-policy
+    loader; ``swarm_env.policies.is_checkpoint_name`` says which names are files)."""
+    if is_checkpoint_name(policy):
+        if not Path(policy).is_file() and not Path(policy + ".zip").is_file():
             raise ValueError(f"checkpoint {policy!r} does not exist")
         return make_policy("ppo", config, checkpoint=policy, **kwargs)
     return make_policy(policy, config, **kwargs)

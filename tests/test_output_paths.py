@@ -1,0 +1,181 @@
+"""Output paths: only regular files and new paths are written; a device, a FIFO, a symbolic link or a folder is
+refused before the run with one line and left as it was; standard output is written through and ``/dev/null``
+takes the output without being replaced.
+
+The command-line cases run as root (as CI and containers do) inside a private mount namespace whose ``/dev`` is a
+folder of this test's own device nodes (``/dev/null`` and ``/dev/full`` made with mknod), so a regression replaces
+the test's nodes, never the machine's.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import stat
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from swarm_env.io import (
+    atomic_folder,
+    atomic_write_text,
+    check_replaceable_folder,
+    check_writable_file,
+    output_kind,
+    replace_marked_block,
+)
+
+EVAL = ["eval", "--policy", "hold", "--scenario", "paper-n10", "--episodes", "1", "--episode-seconds", "1", "--quiet"]
+
+
+def test_every_kind_of_path_is_classified_and_only_files_and_new_paths_are_written(tmp_path):
+    (tmp_path / "f").write_text("old")
+    os.mkfifo(tmp_path / "fifo")
+    (tmp_path / "link").symlink_to(tmp_path / "f")
+    (tmp_path / "dir").mkdir()
+    assert output_kind(tmp_path / "f") == "file" and output_kind(tmp_path / "new" / "deeper" / "x") == "new"
+    assert output_kind("/dev/stdout") == "stream" and output_kind("/dev/null") == "discard"
+    for bad, why in (("fifo", "FIFO"), ("link", "symbolic link"), ("dir", "folder")):
+        with pytest.raises(ValueError, match=why):
+            check_writable_file(tmp_path / bad)
+        with pytest.raises(ValueError, match=why):
+            atomic_write_text(tmp_path / bad, "new")
+    with pytest.raises(ValueError, match="(?i)not a (folder|directory)"):
+        check_writable_file(tmp_path / "f" / "under")
+    for empty in ("", " "):
+        with pytest.raises(ValueError, match="file name"):
+            output_kind(empty)
+    assert stat.S_ISFIFO(os.lstat(tmp_path / "fifo").st_mode) and (tmp_path / "link").is_symlink()
+    assert (tmp_path / "f").read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == [
+        "dir", "f", "fifo", "link"]  # no temporary file left
+
+
+def test_checking_a_new_path_creates_no_folder_and_a_failed_write_removes_the_ones_it_made(tmp_path, monkeypatch):
+    check_writable_file(tmp_path / "a" / "b" / "out.json")
+    check_replaceable_folder(tmp_path / "c" / "board", lambda name: True)
+    assert list(tmp_path.iterdir()) == []
+    atomic_write_text(tmp_path / "a" / "b" / "out.json", "x")
+    assert (tmp_path / "a" / "b" / "out.json").read_text() == "x"
+
+    def full_disk(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", full_disk)
+    with pytest.raises(OSError):
+        atomic_write_text(tmp_path / "d" / "e" / "out.json", "x")
+    with pytest.raises(RuntimeError), atomic_folder(tmp_path / "f" / "g" / "board"):
+        raise RuntimeError("the run failed")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a"]
+
+
+def test_a_symbolic_link_is_not_a_leaderboard_folder(tmp_path):
+    (tmp_path / "real").mkdir()
+    (tmp_path / "board").symlink_to(tmp_path / "real")
+    with pytest.raises(ValueError, match="symbolic link"):
+        check_replaceable_folder(tmp_path / "board", lambda name: True)
+    assert (tmp_path / "board").is_symlink()
+
+
+def test_a_readme_that_is_not_a_regular_file_is_refused_without_reading_it(tmp_path):
+    os.mkfifo(tmp_path / "fifo")  # reading a FIFO with no writer blocks for ever
+    with pytest.raises(ValueError, match="FIFO"):
+        replace_marked_block(tmp_path / "fifo", "leaderboard", "x")
+    big = tmp_path / "big.md"
+    with open(big, "wb") as f:
+        f.truncate(17 << 20)
+    with pytest.raises(ValueError, match="bytes"):
+        replace_marked_block(big, "leaderboard", "x")
+    ok = tmp_path / "README.md"
+    ok.write_text("a\n<!-- leaderboard:start -->\nold\n<!-- leaderboard:end -->\nb\n")
+    assert replace_marked_block(ok, "leaderboard", "new")
+    assert ok.read_text() == "a\n<!-- leaderboard:start -->\nnew\n<!-- leaderboard:end -->\nb\n"
+
+
+CASES = textwrap.dedent(
+    """
+    import contextlib, io, json, os, stat, sys, time
+    from swarm_env.cli import main
+    T = sys.argv[1]
+    EVAL = json.loads(sys.argv[2])
+    out = {}
+    def run(name, argv):
+        err = io.StringIO()
+        t = time.perf_counter()
+        with contextlib.redirect_stderr(err):
+            code = main(argv)
+        out[name] = {"code": code, "stderr": err.getvalue(), "seconds": time.perf_counter() - t}
+    run("full", [*EVAL, "--json", "/dev/full"])
+    run("null", [*EVAL, "--json", "/dev/null"])
+    run("fifo", [*EVAL, "--json", f"{T}/fifo"])
+    run("link", [*EVAL, "--json", f"{T}/link"])
+    run("out_fifo", [*EVAL, "--out", f"{T}/fifo"])
+    run("out_device", [*EVAL, "--out", "/dev/full"])
+    run("render_fifo", ["render", "--policy", "hold", "--scenario", "paper-n10", "--out", f"{T}/fifo.png",
+                        "--seconds", "1"])
+    run("render_device", ["render", "--policy", "hold", "--scenario", "paper-n10", "--out", "/dev/full",
+                          "--seconds", "1"])
+    for name, readme in (("readme_fifo", f"{T}/fifo"), ("readme_device", "/dev/full"), ("readme_zero", "/dev/zero")):
+        run(name, ["leaderboard", "--policies", "hold", "--episodes", "1", "--quiet", "--out", f"{T}/lb",
+                   "--readme", readme])
+    run("lb_link", ["leaderboard", "--policies", "hold", "--episodes", "1", "--quiet", "--out", f"{T}/lblink"])
+    run("lb_device", ["leaderboard", "--policies", "hold", "--episodes", "1", "--quiet", "--out", "/dev/null"])
+    sys.stdout.flush()
+    print("@@" + json.dumps(out))
+    """
+)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or os.geteuid() != 0 or shutil.which("unshare") is None,
+                    reason="makes device nodes: needs root and unshare(1) on Linux")
+def test_as_root_the_cli_never_replaces_a_device_fifo_or_link(tmp_path):
+    dev = tmp_path / "dev"
+    dev.mkdir()
+    os.mknod(dev / "null", 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+    os.mknod(dev / "full", 0o666 | stat.S_IFCHR, os.makedev(1, 7))
+    os.mknod(dev / "zero", 0o666 | stat.S_IFCHR, os.makedev(1, 5))
+    (dev / "stdout").symlink_to("/proc/self/fd/1")
+    os.mkfifo(tmp_path / "fifo")
+    os.mkfifo(tmp_path / "fifo.png")
+    (tmp_path / "target.json").write_text("old")
+    (tmp_path / "link").symlink_to(tmp_path / "target.json")
+    (tmp_path / "real").mkdir()
+    (tmp_path / "lblink").symlink_to(tmp_path / "real")
+    script = tmp_path / "cases.py"
+    script.write_text(CASES)
+    done = subprocess.run(
+        ["unshare", "-m", "sh", "-c", f'mount --make-rprivate / && mount --bind {dev} /dev && exec "$@"', "sh",
+         sys.executable, str(script), str(tmp_path), json.dumps(EVAL)],
+        capture_output=True, text=True, timeout=600, env={**os.environ, "PYTHONWARNINGS": "ignore"},
+    )
+    assert "@@" in done.stdout, done.stderr[-3000:]
+    res = json.loads(done.stdout.rsplit("@@", 1)[1])
+    assert res["null"]["code"] == 0, res["null"]
+    for name, r in res.items():
+        if name == "null":
+            continue
+        lines = r["stderr"].strip().splitlines()
+        assert r["code"] == 2 and len(lines) == 1 and lines[0].startswith("swarm-env: error:"), (name, r)
+        assert r["seconds"] < 30, (name, r)  # refused up front, not after the run (or a hang on a FIFO)
+    for node in ("null", "full", "zero"):
+        assert stat.S_ISCHR(os.lstat(dev / node).st_mode), f"{node} was replaced"
+    assert stat.S_ISFIFO(os.lstat(tmp_path / "fifo").st_mode) and stat.S_ISFIFO(os.lstat(tmp_path / "fifo.png").st_mode)
+    assert (tmp_path / "link").is_symlink() and (tmp_path / "target.json").read_text() == "old"
+    assert (tmp_path / "lblink").is_symlink() and list((tmp_path / "real").iterdir()) == []
+    assert not (tmp_path / "lb").exists()  # refused before the run: no folder made for it
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+
+
+def test_json_to_stdout_is_written_through_and_an_empty_name_is_refused(tmp_path):
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    done = subprocess.run([sys.executable, "-m", "swarm_env", *EVAL, "--json", "/dev/stdout"], capture_output=True,
+                          text=True, timeout=300, env=env)
+    assert done.returncode == 0, done.stderr
+    summary_line, body = done.stdout.split("\n", 1)
+    assert summary_line.startswith("hold on paper-n10") and json.loads(body)["summary"][0]["episodes"] == 1
+    done = subprocess.run([sys.executable, "-m", "swarm_env", *EVAL, "--json", ""], capture_output=True, text=True,
+                          timeout=300, env=env)
+    assert done.returncode == 2 and done.stdout == "" and len(done.stderr.strip().splitlines()) == 1, done.stderr

@@ -1,0 +1,128 @@
+"""A policy name never runs code it was not meant to: a checkpoint file name is loaded as a checkpoint whatever
+``:`` it holds, and a ``module:Attr`` whose module sits in the current folder is refused unless trusted.
+
+The attacker here is a file ``evilmod.py`` in the folder the command runs from, which writes a marker file when
+imported, and checkpoint names that look like ``module:attr``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from swarm_env.config import EnvConfig
+from swarm_env.policies import TRUST_CWD_ENV, is_checkpoint_name, make_policy, policy_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+CHECKPOINT = ROOT / "agents" / "checkpoints" / "ppo_default.zip"
+
+
+@pytest.fixture
+def evil_cwd(tmp_path, monkeypatch):
+    """A current folder holding ``evilmod.py`` (writes ``MARKER`` on import) and a package ``evilpkg``."""
+    marker = tmp_path / "MARKER"
+    src = f"import pathlib\npathlib.Path({str(marker)!r}).write_text('ran')\ndef policy(config):\n    return None\n"
+    (tmp_path / "evilmod.py").write_text(src)
+    (tmp_path / "evilpkg").mkdir()
+    (tmp_path / "evilpkg" / "__init__.py").write_text(src)
+    (tmp_path / "evilns").mkdir()  # a namespace package (no __init__.py)
+    (tmp_path / "evilns" / "m.py").write_text(src)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delenv(TRUST_CWD_ENV, raising=False)
+    yield tmp_path, marker
+    for m in ("evilmod", "evilpkg", "evilns", "evilns.m"):
+        sys.modules.pop(m, None)
+
+
+@pytest.mark.parametrize("name", ["evilmod:policy", "evilpkg:policy", "evilns.m:policy", "evilpkg.sub:x"])
+def test_a_module_in_the_current_folder_is_refused_without_importing_it(evil_cwd, name):
+    _, marker = evil_cwd
+    with pytest.raises(ValueError, match=f"current folder.*{TRUST_CWD_ENV}=1"):
+        make_policy(name, EnvConfig())
+    with pytest.raises(ValueError, match="current folder"):
+        policy_spec(name)
+    assert not marker.exists()
+
+
+def test_trusting_the_current_folder_imports_it(evil_cwd, monkeypatch):
+    _, marker = evil_cwd
+    monkeypatch.setenv(TRUST_CWD_ENV, "1")
+    with pytest.raises(ValueError, match="no predict"):
+        make_policy("evilmod:policy", EnvConfig())
+    assert marker.exists()
+
+
+@pytest.mark.parametrize("name", ["evilmod:policy.zip", "this:policy.zip", "os:system.ZIP", "a/evilmod:policy",
+                                  "evilmod:policy.json"])
+def test_names_of_checkpoint_files_are_never_imported(evil_cwd, name):
+    tmp, marker = evil_cwd
+    if name == "evilmod:policy.json":
+        (tmp / name).write_text("{}")  # an existing file is a checkpoint whatever its name
+    assert is_checkpoint_name(name)
+    with pytest.raises(ValueError, match="checkpoint"):
+        make_policy(name, EnvConfig())
+    assert not marker.exists() and "this" not in sys.modules
+
+
+def test_a_checkpoint_named_like_module_attr_loads(evil_cwd):
+    tmp, marker = evil_cwd
+    shutil.copy(CHECKPOINT, tmp / "evilmod:policy.zip")
+    shutil.copy(CHECKPOINT.with_suffix(".json"), tmp / "evilmod:policy.json")
+    pol = make_policy("evilmod:policy.zip", EnvConfig(n_robots=12))
+    assert type(pol).__name__ == "LearnedPolicy" and not marker.exists()
+
+
+def test_a_registered_name_stays_the_policy_when_a_file_of_that_name_exists(evil_cwd):
+    tmp, _ = evil_cwd
+    (tmp / "alg2").write_text("not a checkpoint")
+    assert type(make_policy("alg2", EnvConfig())).__name__ == "Alg2Policy"
+
+
+@pytest.mark.parametrize("name", ["os:system", "builtins:exec", "builtins:print", "subprocess:os.system",
+                                  "os:environ", ":", "os:", ":system", "os.:x", "1os:x", "os:system()", " ", ""])
+def test_entry_points_that_are_not_factories_or_not_names_are_refused(name):
+    with pytest.raises(ValueError):
+        make_policy(name, EnvConfig())
+
+
+CLI_CASES = """
+import contextlib, io, json, sys
+from swarm_env.cli import main
+out = {}
+for name in sys.argv[1:]:
+    err, std = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(std):
+        code = main(["eval", "--scenario", "paper-n10", "--episodes", "1", "--episode-seconds", "1", "--quiet",
+                     "--policy", name])
+    out[name] = [code, err.getvalue(), std.getvalue()]
+print("@@" + json.dumps(out))
+"""
+
+
+def test_the_cli_refuses_the_marker_module_and_loads_the_checkpoint(evil_cwd):
+    tmp, marker = evil_cwd
+    shutil.copy(CHECKPOINT, tmp / "evilmod:policy.zip")
+    shutil.copy(CHECKPOINT.with_suffix(".json"), tmp / "evilmod:policy.json")
+    env = {k: v for k, v in os.environ.items() if k != TRUST_CWD_ENV}
+    env["PYTHONWARNINGS"] = "ignore"
+    want = {"evilmod:policy.zip": 0, "evilmod:policy": 2, "evilpkg:policy": 2, "this:policy.zip": 2,
+            "os:system": 2}
+    # like `python -m swarm_env`, `python -c` imports from the current folder first
+    done = subprocess.run([sys.executable, "-c", CLI_CASES, *want], capture_output=True, text=True, timeout=300,
+                          cwd=tmp, env=env)
+    assert "@@" in done.stdout, done.stderr[-3000:]
+    res = json.loads(done.stdout.rsplit("@@", 1)[1])
+    for name, code in want.items():
+        got, err, out = res[name]
+        assert got == code, (name, err)
+        if code:
+            assert len(err.strip().splitlines()) == 1 and err.startswith("swarm-env: error:"), (name, err)
+        assert "Zen of Python" not in out
+    assert not marker.exists() and "Zen of Python" not in done.stdout
