@@ -153,22 +153,17 @@ def _eval(args: argparse.Namespace) -> int:
 
 
 def _leaderboard(args: argparse.Namespace) -> int:
-    from swarm_env.evaluation.leaderboard import run_leaderboard, table_text
+    from swarm_env.evaluation.suites import get_suite, run_leaderboard
 
     policies = [p.strip() for p in args.policies.split(",")] if args.policies else None
-    if args.out is None:
-        args.out = f"leaderboard/{args.suite}" if args.suite.startswith("v1") else "leaderboard"
+    suite = get_suite(args.suite)
+    out = suite.out if args.out is None else args.out
     result = run_leaderboard(
-        args.suite, args.out, workers=args.workers, engine=args.engine, policies=policies,
+        args.suite, out, workers=args.workers, engine=args.engine, policies=policies,
         readme=args.readme, progress=not args.quiet, episodes=args.episodes,
     )
-    print(f"Leaderboard ({args.suite} suite; {len(result['records'])} episodes; written to {args.out}/LEADERBOARD.md)")
-    if "tracks" in result:
-        from swarm_env.evaluation.leaderboard_v1 import board_text
-
-        print(board_text(result))
-    else:
-        print(table_text(result["rows"]))
+    print(f"Leaderboard ({args.suite} suite; {len(result['records'])} episodes; written to {out}/LEADERBOARD.md)")
+    print(suite.board.text(result))
     for p, why in result["skipped"].items():
         print(f"skipped {p}: {why}")
     return 0
@@ -285,13 +280,14 @@ def mp4_bytes(frames: list[np.ndarray], fps: int) -> bytes:
 
 
 def _scenarios(args: argparse.Namespace) -> int:
-    from swarm_env.evaluation.scenarios import SCENARIOS, SUITES, TRACKS, v1_scenarios
+    from swarm_env.evaluation.scenarios import SCENARIOS, TRACKS, v1_scenarios
+    from swarm_env.evaluation.suites import SUITES
 
     print("v0 scenarios:")
     for s in SCENARIOS.values():
         if s.version == 0:
             print("  " + s.summary_line())
-    print(f"  quick suite: {', '.join(SUITES['quick'])}; full suite: every v0 scenario")
+    print(f"  quick suite: {', '.join(s for s, _ in SUITES['quick'].scenarios)}; full suite: every v0 scenario")
     print("v1 tracks (suite v1 ranks on the test split; train on the train split):")
     for track, what in TRACKS.items():
         print(f"  {track}: {what}")
@@ -369,14 +365,15 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     lb = sub.add_parser("leaderboard", help="every registered policy on a suite; writes and prints the leaderboard")
+    from swarm_env.evaluation.suites import SUITES
+
     lb.add_argument(
-        "--suite", choices=["quick", "full", "v1", "v1-quick", "v1-train"], default="quick",
-        help="quick/full: the v0 suites; v1: every track's test split; v1-quick: the same, fewer episodes; "
-        "v1-train: the train split (for tuning) (default quick)",
+        "--suite", choices=list(SUITES), default="quick",
+        help="; ".join(f"{s.name}: {s.description}" for s in SUITES.values()) + " (default quick)",
     )
     lb.add_argument(
-        "--out", help="folder for LEADERBOARD.md, leaderboard.json, plots (default: leaderboard, and leaderboard/SUITE "
-        "for the v1 suites)",
+        "--out", help="folder for LEADERBOARD.md, leaderboard.json, plots (default: the suite's, "
+        + ", ".join(f"{s.out} for {s.name}" for s in SUITES.values()) + ")",
     )
     lb.add_argument("--workers", type=_positive_int, default=1, help="worker processes (local engine)")
     lb.add_argument("--engine", choices=["local", "ray"], default="local", help="local processes or a Ray cluster")

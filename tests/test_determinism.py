@@ -12,8 +12,8 @@ import warnings
 import pytest
 
 import swarm_env
+from swarm_env.evaluation.board import available_policies
 from swarm_env.evaluation.harness import episode_seed, evaluate, run_episodes
-from swarm_env.evaluation.leaderboard import available_policies
 from swarm_env.evaluation.scenarios import get_scenario
 
 POLICIES = [p.name for p in swarm_env.registered_policies()]

@@ -9,7 +9,7 @@ import pytest
 from swarm_env.cli import main
 from swarm_env.config import EnvConfig
 from swarm_env.evaluation import leaderboard as lb
-from swarm_env.evaluation import scenarios
+from swarm_env.evaluation import scenarios, suites
 from swarm_env.evaluation.harness import episode_seed, evaluate, run_episodes, trace_episode
 from swarm_env.evaluation.stats import iqm, stratified_iqm_ci, summarize
 from swarm_env.records import RECORD_FIELDS
@@ -89,8 +89,8 @@ def test_every_scenario_builds_and_the_suites_resolve():
     for s in scenarios.SCENARIOS.values():
         for _, cfg in s.configs():
             assert cfg.episode_s > 0
-    assert [s.id for s, _ in scenarios.suite("quick")] == list(scenarios.SUITES["quick"])
-    assert {s.id for s, _ in scenarios.suite("full")} == {s.id for s in scenarios.SCENARIOS.values() if s.version == 0}
+    assert [s.id for s, _ in suites.suite("quick")] == [s for s, _ in suites.SUITES["quick"].scenarios]
+    assert {s.id for s, _ in suites.suite("full")} == {s.id for s in scenarios.SCENARIOS.values() if s.version == 0}
     assert scenarios.get_scenario("paper-n10").id == "paper-n10-v0"
     with pytest.raises(ValueError, match="bump its version"):
         scenarios.register_scenario(scenarios.get_scenario("paper-n10"))
@@ -146,15 +146,12 @@ def test_summary_counts_unreached_episodes_as_the_episode_length():
     assert s["time_to_goal_iqm_s"] == pytest.approx(60.0)
 
 
-def test_leaderboard_writes_files_ranks_and_embeds_in_the_readme(tmp_path, monkeypatch):
-    monkeypatch.setitem(scenarios.QUICK_EPISODES, "paper-n10-v0", 2)
-    monkeypatch.setitem(scenarios.QUICK_EPISODES, "paper-n20-v0", 2)
-    monkeypatch.setitem(scenarios.QUICK_EPISODES, "failures-v0", 2)
-    monkeypatch.setitem(scenarios.QUICK_EPISODES, "polygons-v0", 1)
+def test_leaderboard_writes_files_ranks_and_embeds_in_the_readme(tmp_path, suite_episodes):
+    suite_episodes("quick", {"paper-n10-v0": 2, "paper-n20-v0": 2, "failures-v0": 2, "polygons-v0": 1})
     readme = tmp_path / "README.md"
     readme.write_text(f"# x\n\nbefore\n{lb.START}\nold table\n{lb.END}\nafter\n")
     out = tmp_path / "lb"
-    res = lb.run_leaderboard("quick", out, policies=["hold", "midpoint", "alg2"], readme=readme, progress=False)
+    res = suites.run_leaderboard("quick", out, policies=["hold", "midpoint", "alg2"], readme=readme, progress=False)
     assert [r["policy"] for r in res["rows"]][-1] == "hold"
     assert res["rows"][0]["success_rate"] >= res["rows"][1]["success_rate"]
     for f in ("LEADERBOARD.md", "leaderboard.json", "time_to_goal_cdf.png", "max_gap_trace.png", "safe_rate.png"):

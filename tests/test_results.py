@@ -10,13 +10,12 @@ import pytest
 
 import swarm_env
 from swarm_env.evaluation import leaderboard as lb
-from swarm_env.evaluation import scenarios
+from swarm_env.evaluation import suites
 
 
 @pytest.fixture
-def tiny_quick_suite(monkeypatch):
-    for sid, n in (("paper-n10-v0", 2), ("paper-n20-v0", 1), ("failures-v0", 2), ("polygons-v0", 1)):
-        monkeypatch.setitem(scenarios.QUICK_EPISODES, sid, n)
+def tiny_quick_suite(suite_episodes):
+    suite_episodes("quick", {"paper-n10-v0": 2, "paper-n20-v0": 1, "failures-v0": 2, "polygons-v0": 1})
 
 
 def test_leaderboard_records_provenance_and_touches_a_readme_only_when_asked(tiny_quick_suite, tmp_path, monkeypatch):
@@ -26,14 +25,14 @@ def test_leaderboard_records_provenance_and_touches_a_readme_only_when_asked(tin
     readme.write_text(original)
     figures = {}
     monkeypatch.setattr(lb, "atomic_savefig", lambda fig, path, **kw: figures.__setitem__(path.name, fig))
-    res = lb.run_leaderboard("quick", tmp_path / "lb", policies=["hold", "alg2"], progress=False)
+    res = suites.run_leaderboard("quick", tmp_path / "lb", policies=["hold", "alg2"], progress=False)
     assert readme.read_text() == original, "no --readme: the README in the working folder must stay as it was"
 
     prov = json.loads((tmp_path / "lb" / "leaderboard.json").read_text())["provenance"]
     assert prov["suite"] == "quick" and prov["package_version"] == swarm_env.__version__
     assert prov["numpy_version"] == np.__version__ and prov["python_version"]
     by_id = {s["scenario"]["id"]: s for s in prov["scenarios"]}
-    assert set(by_id) == {sc.id for sc, _ in scenarios.suite("quick")}
+    assert set(by_id) == {sc.id for sc, _ in suites.suite("quick")}
     assert len(by_id["polygons-v0"]["variants"]) == 5 and len(by_id["polygons-v0"]["seeds"]) == 5
     (n10,) = by_id["paper-n10-v0"]["variants"].values()
     assert n10["n_robots"] == 10 and n10["tick_s"] > 0  # the full config
@@ -59,7 +58,7 @@ def test_leaderboard_records_provenance_and_touches_a_readme_only_when_asked(tin
     texts = [t.get_text() for t in bars_ax.texts]
     assert len(texts) == 2 and all(t.endswith("%") for t in texts)
 
-    lb.run_leaderboard("quick", tmp_path / "lb", policies=["hold"], progress=False, readme=readme)
+    suites.run_leaderboard("quick", tmp_path / "lb", policies=["hold"], progress=False, readme=readme)
     text = readme.read_text()
     assert "OLD TABLE" not in text and "Quick-suite leaderboard" in text
 

@@ -261,7 +261,7 @@ def test_sigkill_of_the_leaderboard_at_50_moments_leaves_the_old_or_the_new_fold
 
 # ------------------------------------------------------------------ the folder writer itself
 def test_atomic_folder_swaps_the_set_keeps_nested_boards_and_cleans_up_on_error(tmp_path):
-    from swarm_env.evaluation.leaderboard import is_other_board, is_output
+    from swarm_env.evaluation.board import is_other_board, is_output
     from swarm_env.io import atomic_folder, atomic_write_text
 
     out = tmp_path / "board"

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.stats import trim_mean
 
-from swarm_env.evaluation import leaderboard_v1, scenarios
+from swarm_env.evaluation import board, leaderboard_v1, scenarios, suites
 from swarm_env.evaluation.scores import (
     episode_failed,
     episode_score,
@@ -121,18 +121,17 @@ def test_v1_splits_have_disjoint_seeds_and_test_only_parameter_values():
         train = {key(cfg) for sc in scenarios.v1_scenarios("train", track) for _, cfg in sc.configs()}
         test = {key(cfg) for sc in scenarios.v1_scenarios("test", track) for _, cfg in sc.configs()}
         assert test and not train & test, track
-    assert [s for s, _ in scenarios.suite("v1")] == scenarios.v1_scenarios("test")
-    assert all(s.split == "test" for s, _ in scenarios.suite("v1-quick"))
-    assert all(s.split == "train" for s, _ in scenarios.suite("v1-train"))
-    assert all(s.version == 0 for s, _ in scenarios.suite("full"))
+    assert [s for s, _ in suites.suite("v1")] == scenarios.v1_scenarios("test")
+    assert all(s.split == "test" for s, _ in suites.suite("v1-quick"))
+    assert all(s.split == "train" for s, _ in suites.suite("v1-train"))
+    assert all(s.version == 0 for s, _ in suites.suite("full"))
     with pytest.raises(ValueError, match="split"):
         scenarios.v1_scenarios("validation")
 
 
-def test_v1_leaderboard_writes_tables_headroom_and_profiles(tmp_path, monkeypatch):
-    small = [(scenarios.get_scenario("precision-test-v1"), 3), (scenarios.get_scenario("resilience-test-v1"), 3)]
-    monkeypatch.setattr(leaderboard_v1, "suite", lambda name: small)
-    res = leaderboard_v1.run_v1("v1", tmp_path, ["oracle", "midpoint", "hold"], {}, progress=False)
+def test_v1_leaderboard_writes_tables_headroom_and_profiles(tmp_path, suite_episodes):
+    suite_episodes("v1", entries=[("precision-test-v1", 3), ("resilience-test-v1", 3)])
+    res = suites.run_leaderboard("v1", tmp_path, policies=["oracle", "midpoint", "hold"], progress=False)
     md = (tmp_path / "LEADERBOARD.md").read_text()
     assert "## precision" in md and "## resilience" in md and "## Overall" in md
     assert md.count("Headroom:") == 2 and "performance_profiles.png" in md
@@ -166,13 +165,12 @@ def test_scenarios_command_shows_tracks_and_splits(capsys):
     assert "train precision-train-v1" in out and "test  precision-test-v1" in out and "paper-n10-v0" in out
 
 
-def test_v1_leaderboard_does_not_rank_a_policy_on_variants_it_did_not_run(tmp_path, monkeypatch):
+def test_v1_leaderboard_does_not_rank_a_policy_on_variants_it_did_not_run(tmp_path, monkeypatch, suite_episodes):
     """Algorithm 1's privileged observation is not run above PRIVILEGED_MAX_SLOTS: it is left out of the ranking
     of a track with such a variant, shown on the variants every policy ran, and the overall table drops them."""
-    small = [(scenarios.get_scenario("resilience-test-v1"), 2)]  # variants with 30 and 18 slots
-    monkeypatch.setattr(leaderboard_v1, "suite", lambda name: small)
-    monkeypatch.setattr(leaderboard_v1, "PRIVILEGED_MAX_SLOTS", 20)
-    res = leaderboard_v1.run_v1("v1", tmp_path, ["alg1", "midpoint"], {}, progress=False)
+    suite_episodes("v1", entries=[("resilience-test-v1", 2)])  # variants with 30 and 18 slots
+    monkeypatch.setattr(board, "PRIVILEGED_MAX_SLOTS", 20)
+    res = suites.run_leaderboard("v1", tmp_path, policies=["alg1", "midpoint"], progress=False)
     track = res["tracks"]["resilience"]
     assert [r["policy"] for r in track["rows"]] == ["midpoint"]
     assert [r["policy"] for r in track["partial_rows"]] == ["alg1"] and track["partial_rows"][0]["rank"] is None
@@ -180,3 +178,25 @@ def test_v1_leaderboard_does_not_rank_a_policy_on_variants_it_did_not_run(tmp_pa
     assert res["overall"]["tasks"] == [["resilience-test-v1", "n12-crash0.02-burst2"]]
     assert {r["episodes"] for r in res["overall"]["rows"]} == {2}
     assert not any(r["policy"] == "alg1" and r["variant"].startswith("n20") for r in res["records"])
+
+
+def test_a_new_suite_is_one_registry_entry_that_the_cli_offers_and_runs(tmp_path, monkeypatch, capsys):
+    from swarm_env.cli import main
+
+    new = board.Suite("tiny-train", "one precision variant", (("precision-train-v1", 2),), suites.SUITES["v1"].board,
+                      scoring=suites.SUITES["v1"].scoring, out=str(tmp_path / "tiny"), split="train",
+                      ranks_on="v1", tracks=scenarios.TRACKS)
+    monkeypatch.setitem(suites.SUITES, new.name, new)
+    assert main(["leaderboard", "--suite", "tiny-train", "--policies", "hold,midpoint", "--quiet"]) == 0
+    data = json.loads((tmp_path / "tiny" / "leaderboard.json").read_text())
+    assert data["suite"] == "tiny-train" and data["split"] == "train"
+    assert len(data["records"]) == 2 * 2 * 3  # 2 policies x 2 episodes x 3 variants
+    assert "--suite v1" in (tmp_path / "tiny" / "LEADERBOARD.md").read_text()
+    assert "precision:" in capsys.readouterr().out  # the suite's board prints its text
+    with pytest.raises(ValueError, match="fixes its own episodes"):
+        new.entries(episodes=3)
+    with pytest.raises(ValueError, match="already exists"):
+        suites.register_suite(new)
+    monkeypatch.delitem(suites.SUITES, new.name)
+    with pytest.raises(SystemExit):
+        main(["leaderboard", "--suite", "tiny-train"])

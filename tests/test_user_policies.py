@@ -115,12 +115,10 @@ def test_the_pages_single_env_loop_runs(user_package, capsys):
     assert float(bound) > 0
 
 
-def test_leaderboard_takes_module_attr_policies(user_package, tmp_path, monkeypatch):
-    from swarm_env.evaluation import leaderboard as lb
-    from swarm_env.evaluation import scenarios
+def test_leaderboard_takes_module_attr_policies(user_package, tmp_path, suite_episodes):
+    from swarm_env.evaluation import suites as lb
 
-    for sid, n in (("paper-n10-v0", 1), ("paper-n20-v0", 1), ("failures-v0", 1), ("polygons-v0", 1)):
-        monkeypatch.setitem(scenarios.QUICK_EPISODES, sid, n)
+    suite_episodes("quick", {"paper-n10-v0": 1, "paper-n20-v0": 1, "failures-v0": 1, "polygons-v0": 1})
     res = lb.run_leaderboard("quick", tmp_path / "lb", policies=["mypolicies:Spread", "hold"], progress=False)
     assert {r["policy"] for r in res["rows"]} == {"mypolicies:Spread", "hold"}
     assert res["provenance"]["policies"]["mypolicies:Spread"]["entry_point"] == "mypolicies:Spread"

@@ -20,7 +20,8 @@ import numpy as np
 
 from swarm_env.core import Core
 from swarm_env.evaluation.harness import evaluate, run_episodes
-from swarm_env.evaluation.scenarios import get_scenario, suite
+from swarm_env.evaluation.scenarios import get_scenario
+from swarm_env.evaluation.suites import suite
 
 FORMATION_V0 = ("paper-n3-v0", "paper-n10-v0", "paper-n20-v0", "paper-n39-v0", "polygons-v0", "realism-v0",
                 "large-v0")

@@ -1,4 +1,4 @@
-"""The leaderboard: every registered policy on a suite, ranked, written as Markdown, JSON and plots.
+"""The v0 board: every policy on a v0 suite, ranked, written as Markdown, JSON and plots.
 
 ``swarm-env leaderboard --suite quick`` writes ``LEADERBOARD.md``, ``leaderboard.json`` and three PNG plots into
 ``--out``; with ``--readme PATH`` (only then) it also embeds the ranked table in that file between the markers
@@ -31,55 +31,13 @@ from typing import Any
 
 import numpy as np
 
-from swarm_env.evaluation.harness import plan_tasks, policy_config, resolve_policy, run_tasks, trace_episode
-from swarm_env.evaluation.scenarios import get_scenario, suite
+from swarm_env.evaluation.board import BoardRun, suite_provenance
+from swarm_env.evaluation.harness import trace_episode
+from swarm_env.evaluation.scenarios import get_scenario
 from swarm_env.evaluation.stats import summarize
-from swarm_env.io import (
-    atomic_folder,
-    atomic_savefig,
-    atomic_write_json,
-    atomic_write_text,
-    check_replaceable_folder,
-    check_writable_file,
-    replace_marked_block,
-)
-from swarm_env.policies import policy_spec, registered_policies
-from swarm_env.provenance import provenance, scenario_provenance
+from swarm_env.io import atomic_savefig, atomic_write_json, atomic_write_text
 
 START, END = "<!-- leaderboard:start -->", "<!-- leaderboard:end -->"
-FILES = ("LEADERBOARD.md", "leaderboard.json")
-
-
-def is_output(name: str) -> bool:
-    """The files of a leaderboard folder (the folder is replaced as a whole, so it may hold nothing else)."""
-    return name in FILES or name.endswith(".png")
-
-
-def is_other_board(entry: Path) -> bool:
-    """A board of its own inside a board's folder (``leaderboard/v1`` in ``leaderboard``): carried over as it is."""
-    return entry.is_dir() and (entry / "leaderboard.json").is_file()
-
-
-COMMAND = "swarm-env leaderboard --suite {suite}"
-
-
-def available_policies(
-    extra: list[str] | None = None, only: list[str] | None = None
-) -> tuple[list[str], dict[str, str]]:
-    """Registered policies (and the ``package.module:Attr`` names in ``extra``) that can be built here, and the
-    reason for each one that cannot; with ``only``, just those (building a policy can mean importing torch)."""
-    from swarm_env.config import EnvConfig
-
-    ok, skipped = [], {}
-    for name in [spec.name for spec in registered_policies()] + [p for p in extra or [] if ":" in p]:
-        if only is not None and name not in only:
-            continue
-        try:
-            resolve_policy(name, policy_config(name, EnvConfig()))
-            ok.append(name)
-        except (ValueError, ImportError) as err:
-            skipped[name] = str(err).splitlines()[0]
-    return ok, skipped
 
 
 def rank_rows(records: list[dict[str, Any]], failure_scenarios: set[str]) -> list[dict[str, Any]]:
@@ -246,110 +204,47 @@ def plot_all(records: list[dict[str, Any]], out: Path, trace_policies: list[str]
         plt.close(fig)
 
 
-def _policy_provenance(name: str) -> dict[str, Any]:
-    """A policy's entry point and the env overrides it runs with (applied on top of each variant's config)."""
-    spec = policy_spec(name)
-    assert spec is not None, name  # every ranked name resolved before
-    return {"entry_point": spec.entry_point, "env_overrides": dict(spec.env_overrides), "kwargs": dict(spec.kwargs)}
+class RankBoard:
+    """The v0 board: one ranked table over the suite's episodes, a table per scenario, three plots."""
 
-
-def suite_provenance(
-    prov: dict[str, Any], entries: list[tuple[Any, int]], records: list[dict[str, Any]], names: list[str]
-) -> dict[str, Any]:
-    """The run's provenance (taken as it started) with every scenario's and every policy's."""
-    return prov | dict(
-        scenarios=[
-            scenario_provenance(sc, [r for r in records if r["scenario"] == sc.id and r["policy"] == names[0]])
-            if names else scenario_provenance(sc, [])
-            for sc, _ in entries
-        ],
-        policies={p: _policy_provenance(p) for p in names},
-    )
-
-
-def run_leaderboard(
-    suite_name: str = "quick",
-    out: str | Path = "leaderboard",
-    *,
-    workers: int = 1,
-    engine: str = "local",
-    policies: list[str] | None = None,
-    readme: str | Path | None = None,
-    progress: bool = True,
-    episodes: int | None = None,
-) -> dict[str, Any]:
-    """Evaluate every policy on the suite, write the results, return them; ``readme``: a file whose leaderboard
-    block is replaced (None: touch no README). The v1 suites are ``swarm_env.evaluation.leaderboard_v1``'s.
-
-    ``out`` is replaced as one set of files (``swarm_env.io.atomic_folder``): a reader sees the complete old
-    leaderboard or the complete new one. It and ``readme`` are checked before anything runs. ``episodes`` overrides
-    the suite's episodes per variant (a smoke run; the published leaderboard uses the suite's)."""
-    entries = suite(suite_name)
-    if episodes is not None:
-        if suite_name.startswith("v1"):
-            raise ValueError("episodes applies to the v0 suites (quick, full); a v1 suite fixes its own")
-        if not (isinstance(episodes, int) and episodes >= 1):
-            raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
-        entries = [(sc, episodes) for sc, _ in entries]
-    out = check_replaceable_folder(out, is_output, "leaderboard folder", keep=is_other_board)
-    if readme is not None and Path(readme).exists():
-        check_writable_file(readme, "README")
-    prov = provenance(suite=suite_name)  # before anything is written: the commit's state as the run starts
-    names, skipped = available_policies(policies, only=policies)
-    if policies is not None:
-        unknown = [p for p in policies if p not in names and p not in skipped]
-        if unknown:
-            known = ", ".join(s.name for s in registered_policies())
-            raise ValueError(f"unknown policy {unknown[0]!r}; registered: {known}")
-        names = [p for p in names if p in policies]
-    if suite_name.startswith("v1"):
-        from swarm_env.evaluation.leaderboard_v1 import readme_block, run_v1
-
-        # the board's files as one set, like the v0 board's
-        with atomic_folder(out, is_output, keep=is_other_board) as folder:
-            result = run_v1(
-                suite_name, folder, names, skipped, workers=workers, engine=engine, progress=progress, prov=prov
-            )
-        if readme is not None and suite_name == "v1":  # the README shows the ranking suite only
-            replace_marked_block(readme, "leaderboard-v1", readme_block(result, out))
-        return result
-    tasks = [t for p in names for sc, eps in entries for t in plan_tasks(p, sc, episodes=eps, workers=workers)]
-    records = run_tasks(tasks, workers=workers, engine=engine, progress=progress, desc=f"leaderboard {suite_name}")
-    failure_ids = {sc.id for sc, _ in entries if "failures" in sc.tags}
-    rows = rank_rows(records, failure_ids)
-    summaries = summarize(records)
-    trace = [p for p in ("alg2", "midpoint", "oracle", "ppo") if p in names]
-    command = COMMAND.format(suite=suite_name) + ("" if episodes is None else f" --episodes {episodes}")
-    scen_lines = "\n".join(f"- `{sc.id}` ({eps} episodes per variant): {sc.description}" for sc, eps in entries)
-    skipped_lines = "".join(f"\n- `{p}` was skipped: {why}" for p, why in skipped.items())
-    md = (
-        f"# Leaderboard ({suite_name} suite)\n\nGenerated by `{command}`; regenerate it with the same command. "
-        f"Python {platform.python_version()}, {len(records)} episodes.\n\n{table_markdown(rows)}\n"
-        f"Columns and ranking: `swarm_env/evaluation/leaderboard.py`; per-episode record schema: "
-        f"`swarm_env/records.py`.\n\n## Scenarios\n\n{scen_lines}{skipped_lines}\n\n"
-        f"## Per scenario\n\n{per_scenario_markdown(summaries)}\n"
-        f"## Plots\n\n![time to goal CDF](time_to_goal_cdf.png)\n\n![max gap trace](max_gap_trace.png)\n\n"
-        f"![safe rate](safe_rate.png)\n"
-    )
-    result = {
-        "suite": suite_name,
-        "command": command,
-        "scenarios": [{"id": sc.id, "episodes_per_variant": eps} for sc, eps in entries],
-        "rows": rows,
-        "summary": summaries,
-        "skipped": skipped,
-        "records": records,
-        "provenance": suite_provenance(prov, entries, records, names),
-    }
-    with atomic_folder(out, is_output, keep=is_other_board) as folder:
+    def write(self, run: BoardRun, folder: Path) -> dict[str, Any]:
+        entries, records, names = run.entries, run.records, run.names
+        failure_ids = {sc.id for sc, _ in entries if "failures" in sc.tags}
+        rows = rank_rows(records, failure_ids)
+        summaries = summarize(records)
+        trace = [p for p in ("alg2", "midpoint", "oracle", "ppo") if p in names]
+        scen_lines = "\n".join(f"- `{sc.id}` ({eps} episodes per variant): {sc.description}" for sc, eps in entries)
+        skipped_lines = "".join(f"\n- `{p}` was skipped: {why}" for p, why in run.skipped.items())
+        md = (
+            f"# Leaderboard ({run.suite.name} suite)\n\nGenerated by `{run.command}`; regenerate it with the same "
+            f"command. Python {platform.python_version()}, {len(records)} episodes.\n\n{table_markdown(rows)}\n"
+            f"Columns and ranking: `swarm_env/evaluation/leaderboard.py`; per-episode record schema: "
+            f"`swarm_env/records.py`.\n\n## Scenarios\n\n{scen_lines}{skipped_lines}\n\n"
+            f"## Per scenario\n\n{per_scenario_markdown(summaries)}\n"
+            f"## Plots\n\n![time to goal CDF](time_to_goal_cdf.png)\n\n![max gap trace](max_gap_trace.png)\n\n"
+            f"![safe rate](safe_rate.png)\n"
+        )
+        result = {
+            "suite": run.suite.name,
+            "command": run.command,
+            "scenarios": [{"id": sc.id, "episodes_per_variant": eps} for sc, eps in entries],
+            "rows": rows,
+            "summary": summaries,
+            "skipped": run.skipped,
+            "records": records,
+            "provenance": suite_provenance(run.prov or {}, entries, records, names),
+        }
         plot_all(records, folder, trace, next(iter(sorted(failure_ids)), None))
         atomic_write_text(folder / "LEADERBOARD.md", md)
         atomic_write_json(folder / "leaderboard.json", result)
-    if readme is not None:
+        return result
+
+    def readme_block(self, result: dict[str, Any], out: Path) -> str:
         rel = Path(out)
-        block = (
-            f"{suite_name.capitalize()}-suite leaderboard, generated by `{command}` (details: [{rel}/LEADERBOARD.md]"
-            f"({rel}/LEADERBOARD.md)):\n\n{table_markdown(rows)}"
+        return (
+            f"{result['suite'].capitalize()}-suite leaderboard, generated by `{result['command']}` (details: "
+            f"[{rel}/LEADERBOARD.md]({rel}/LEADERBOARD.md)):\n\n{table_markdown(result['rows'])}"
         )
-        replace_marked_block(readme, "leaderboard", block)
-    return result
+
+    def text(self, result: dict[str, Any]) -> str:
+        return table_text(result["rows"])

@@ -1,10 +1,10 @@
-"""The v1 leaderboard: every registered policy on the tracks of suite v1, ranked by normalised score.
+"""The board of a suite of tracks (v1 and its successors): every policy on every track, ranked by normalised score.
 
 ``swarm-env leaderboard --suite v1`` runs the test split of every track (``v1-quick``: the same with fewer
 episodes; ``v1-train``: the train split, the only one to look at while choosing parameters) and writes
-``LEADERBOARD.md``, ``leaderboard.json`` and ``performance_profiles.png`` into ``--out``. Scores and statistics are
-defined in ``swarm_env.evaluation.scores``; tracks and splits in ``swarm_env.evaluation.scenarios`` and
-``docs/benchmark.md``.
+``LEADERBOARD.md``, ``leaderboard.json`` and ``performance_profiles.png`` into ``--out``. The suites are registered
+in ``swarm_env.evaluation.suites``; each names the scoring this board uses (``swarm_env.evaluation.scores``);
+tracks and splits are in ``swarm_env.evaluation.scenarios`` and ``docs/benchmark.md``.
 
 Per track, a table ranked by IQM score (ties: lower failure rate first) with the track's main figures, and a
 headroom line: the best scripted local policy (alg1, alg2 or midpoint, by IQM), the oracle and the bound (a score
@@ -23,12 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from swarm_env.config import EnvConfig
-from swarm_env.evaluation.harness import plan_tasks, policy_config, run_tasks
-from swarm_env.evaluation.scenarios import TRACKS, suite
+from swarm_env.evaluation.board import PRIVILEGED_MAX_SLOTS, BoardRun, Scoring, suite_provenance
 from swarm_env.evaluation.scores import (
-    episode_failed,
-    episode_score,
     iqm_with_ci,
     median_with_ci,
     performance_profile,
@@ -39,18 +35,6 @@ from swarm_env.io import atomic_savefig, atomic_write_json, atomic_write_text
 SCRIPTED_LOCAL = ("alg1", "alg2", "midpoint")
 """The scripted policies a track's headroom is measured against."""
 HEADROOM_SCRIPTED_IQM, HEADROOM_SCRIPTED_FAIL, HEADROOM_ORACLE_IQM = 0.6, 0.3, 0.95
-PRIVILEGED_MAX_SLOTS = 1000
-"""A policy with the privileged (whole-ring) observation is not run above this many slots: its observation is
-2 floats per slot per robot (10000 robots: 800 MB per env) and Algorithm 1's step is O(n^2)."""
-COMMAND = "swarm-env leaderboard --suite {suite}"
-
-
-def _runs(policy: str, cfg: EnvConfig) -> bool:
-    """Whether the board runs ``policy`` on a variant (see PRIVILEGED_MAX_SLOTS)."""
-    c = policy_config(policy, cfg)
-    return not (c.privileged_obs and c.n_slots > PRIVILEGED_MAX_SLOTS)
-
-
 def _figures(recs: list[dict[str, Any]], kind: str) -> dict[str, Any]:
     """The track's main figures for one policy (beside its score)."""
     med = lambda xs: float(np.median(xs)) if len(xs) else None  # noqa: E731
@@ -75,7 +59,9 @@ def _figures(recs: list[dict[str, Any]], kind: str) -> dict[str, Any]:
             "max_load_share_median": med(shares)}
 
 
-def _table(recs: list[dict[str, Any]], kinds: dict[str, str], tasks: list[tuple[str, str]]) -> list[dict[str, Any]]:
+def _table(
+    recs: list[dict[str, Any]], kinds: dict[str, str], tasks: list[tuple[str, str]], scoring: Scoring
+) -> list[dict[str, Any]]:
     """One row per policy over ``tasks`` ((scenario, variant) pairs), ranked by IQM score."""
     by: dict[str, dict[tuple[str, str], list[dict[str, Any]]]] = defaultdict(lambda: defaultdict(list))
     for r in recs:
@@ -84,13 +70,13 @@ def _table(recs: list[dict[str, Any]], kinds: dict[str, str], tasks: list[tuple[
     for policy, per_task in by.items():
         if not all(t in per_task for t in tasks):
             continue  # not run on every task of this table (see PRIVILEGED_MAX_SLOTS)
-        scores = [[episode_score(r, kinds[t[0]]) for r in sorted(per_task[t], key=lambda r: r["episode"])]
+        scores = [[scoring.score(r, kinds[t[0]]) for r in sorted(per_task[t], key=lambda r: r["episode"])]
                   for t in tasks]
         flat = [r for t in tasks for r in per_task[t]]
         point, lo, hi = iqm_with_ci(scores)
         kind_set = {kinds[t[0]] for t in tasks}
         row = {"policy": policy, "episodes": len(flat), "iqm": point, "iqm_ci95": [lo, hi],
-               "fail_rate": float(np.mean([episode_failed(r, kinds[r["scenario"]]) for r in flat])),
+               "fail_rate": float(np.mean([scoring.failed(r, kinds[r["scenario"]]) for r in flat])),
                "scores": scores}
         if len(kind_set) == 1:
             row.update(_figures(flat, kind_set.pop()))
@@ -210,93 +196,94 @@ def plot_profiles(sections: dict[str, list[dict[str, Any]]], path: Path) -> None
     plt.close(fig)
 
 
-def run_v1(
-    suite_name: str, out: str | Path, names: list[str], skipped: dict[str, str], *, workers: int = 1,
-    engine: str = "local", progress: bool = True, prov: dict[str, Any] | None = None,
-) -> dict[str, Any]:
-    """Evaluate ``names`` on a v1 suite, write LEADERBOARD.md, leaderboard.json and the profile plot; return it.
-    ``prov``: the run's provenance as it started (``swarm_env.provenance``), completed and stored in the JSON."""
-    entries = suite(suite_name)
-    kinds = {sc.id: sc.score_kind for sc, _ in entries}
-    not_run = {(p, sc.id, label) for p in names for sc, _ in entries for label, cfg in sc.configs()
-               if not _runs(p, cfg)}
-    tasks = [t for p in names for sc, eps in entries for t in plan_tasks(p, sc, episodes=eps, workers=workers)
-             if (p, t.scenario, t.variant) not in not_run]
-    records = run_tasks(tasks, workers=workers, engine=engine, progress=progress, desc=f"leaderboard {suite_name}")
-    track_tasks: dict[str, list[tuple[str, str]]] = defaultdict(list)
-    for sc, _ in entries:
-        for label, _cfg in sc.configs():
-            track_tasks[sc.track or sc.name].append((sc.id, label))
-    tracks: dict[str, Any] = {}
-    for track, tlist in track_tasks.items():
-        kind = kinds[tlist[0][0]]
-        recs = [r for r in records if (r["scenario"], r["variant"]) in set(tlist)]
-        rows = _table(recs, kinds, tlist)
-        # A policy not run on some variant is not ranked; it is shown on the variants that every policy ran.
-        ran = [t for t in tlist if not any((p, *t) in not_run for p in names)]
-        partial = _table([r for r in recs if r["policy"] not in {x["policy"] for x in rows}], kinds, ran) if ran else []
-        for r in partial:
-            r["rank"] = None
-        tracks[track] = {"kind": kind, "tasks": [list(t) for t in tlist], "rows": rows, "pairs": _pairs(rows),
-                         "partial_rows": partial, "partial_tasks": [list(t) for t in ran],
-                         "headroom": _headroom(rows),
-                         "not_run": sorted({f"{p} on {v}" for p, s, v in not_run if (s, v) in set(tlist)})}
-    # Overall: every track's tasks that every ranked policy ran.
-    ran_all = [t for tl in track_tasks.values() for t in tl if not any((p, *t) in not_run for p in names)]
-    overall_rows = _table(records, kinds, ran_all)
-    overall = {"tasks": [list(t) for t in ran_all], "rows": overall_rows, "pairs": _pairs(overall_rows)}
+class TrackBoard:
+    """A board of tracks: per track a table ranked by IQM score with its headroom, then the overall table and the
+    performance profiles (the module docstring)."""
 
-    out = Path(out)
-    plot_profiles({**{t: v["rows"] for t, v in tracks.items()}, "overall": overall_rows},
-                  out / "performance_profiles.png")
-    command = COMMAND.format(suite=suite_name)
-    split = "train" if suite_name == "v1-train" else "test"
-    parts = [
-        f"# Leaderboard (suite {suite_name}, {split} split)\n\nGenerated by `{command}`; regenerate it with the same "
-        f"command. Python {platform.python_version()}, {len(records)} episodes. Scores in [0, 1] (1: the clock-aware "
-        "bound); IQM with 95 % stratified-bootstrap CIs; definitions in `docs/benchmark.md` and "
-        "`swarm_env/evaluation/scores.py`.\n"
-    ]
-    if split == "train":
-        parts.append("\nThis is the **train** split: the one to look at while tuning. Rankings use the test split "
-                     "(`--suite v1`).\n")
-    for track, v in tracks.items():
-        scen = sorted({t[0] for t in v["tasks"]})
-        parts.append(f"\n## {track}\n\n{TRACKS.get(track, '')}. Scenarios: {', '.join(f'`{s}`' for s in scen)}.\n\n")
-        parts.append(_md_table(v["rows"], v["kind"]))
-        parts.append("\n" + _headroom_md(v["headroom"]) + "\n" + _ties_md(v["pairs"]))
-        if v["not_run"]:
-            parts.append(f"\nNot run: {', '.join(v['not_run'])} (privileged observation above "
-                         f"{PRIVILEGED_MAX_SLOTS} slots), so not ranked here.")
-            if v["partial_rows"]:
-                labels = ", ".join(t[1] for t in v["partial_tasks"])
-                parts.append(f" On the variants every policy ran ({labels}):\n\n"
-                             + _md_table(v["partial_rows"], v["kind"]))
-            parts.append("\n")
-    n_head = sum(v["headroom"]["has_headroom"] for v in tracks.values())
-    parts.append(f"\n## Overall\n\nOver the {len(ran_all)} tasks (scenario variants) that every policy ran. "
-                 f"Tracks with headroom: {n_head} of {len(tracks)}.\n\n{_md_table(overall_rows, None)}\n"
-                 f"{_ties_md(overall['pairs'])}\n### Probability of improvement, every pair\n\n"
-                 f"{_pairs_md(overall['pairs'])}\n## Performance profiles\n\n"
-                 "![performance profiles](performance_profiles.png)\n")
-    if skipped:
-        parts.append("\n" + "".join(f"- `{p}` was skipped: {why}\n" for p, why in skipped.items()))
-    atomic_write_text(out / "LEADERBOARD.md", "".join(parts))
-    strip = lambda rows: [{k: v for k, v in r.items() if k != "scores"} for r in rows]  # noqa: E731
-    result = {
-        "suite": suite_name, "command": command, "split": split,
-        "scenarios": [{"id": sc.id, "track": sc.track, "episodes_per_variant": eps} for sc, eps in entries],
-        "tracks": {t: {**v, "rows": strip(v["rows"]), "partial_rows": strip(v["partial_rows"])}
-                   for t, v in tracks.items()},
-        "overall": {**overall, "rows": strip(overall_rows)},
-        "tracks_with_headroom": n_head, "skipped": skipped, "records": records,
-    }
-    if prov is not None:
-        from swarm_env.evaluation.leaderboard import suite_provenance
+    def write(self, run: BoardRun, folder: Path) -> dict[str, Any]:
+        suite, entries, names, records, not_run = run.suite, run.entries, run.names, run.records, run.not_run
+        assert suite.scoring is not None, suite.name
+        scoring = suite.scoring
+        kinds = {sc.id: sc.score_kind for sc, _ in entries}
+        track_tasks: dict[str, list[tuple[str, str]]] = defaultdict(list)
+        for sc, _ in entries:
+            for label, _cfg in sc.configs():
+                track_tasks[sc.track or sc.name].append((sc.id, label))
+        tracks: dict[str, Any] = {}
+        for track, tlist in track_tasks.items():
+            kind = kinds[tlist[0][0]]
+            recs = [r for r in records if (r["scenario"], r["variant"]) in set(tlist)]
+            rows = _table(recs, kinds, tlist, scoring)
+            # A policy not run on some variant is not ranked; it is shown on the variants that every policy ran.
+            ran = [t for t in tlist if not any((p, *t) in not_run for p in names)]
+            partial = (_table([r for r in recs if r["policy"] not in {x["policy"] for x in rows}], kinds, ran, scoring)
+                       if ran else [])
+            for r in partial:
+                r["rank"] = None
+            tracks[track] = {"kind": kind, "tasks": [list(t) for t in tlist], "rows": rows, "pairs": _pairs(rows),
+                             "partial_rows": partial, "partial_tasks": [list(t) for t in ran],
+                             "headroom": _headroom(rows),
+                             "not_run": sorted({f"{p} on {v}" for p, s, v in not_run if (s, v) in set(tlist)})}
+        # Overall: every track's tasks that every ranked policy ran.
+        ran_all = [t for tl in track_tasks.values() for t in tl if not any((p, *t) in not_run for p in names)]
+        overall_rows = _table(records, kinds, ran_all, scoring)
+        overall = {"tasks": [list(t) for t in ran_all], "rows": overall_rows, "pairs": _pairs(overall_rows)}
 
-        result["provenance"] = suite_provenance(prov, entries, records, names)
-    atomic_write_json(out / "leaderboard.json", result)
-    return result
+        out = Path(folder)
+        plot_profiles({**{t: v["rows"] for t, v in tracks.items()}, "overall": overall_rows},
+                      out / "performance_profiles.png")
+        command, split = run.command, suite.split
+        parts = [
+            f"# Leaderboard (suite {suite.name}, {split} split)\n\nGenerated by `{command}`; regenerate it with the "
+            f"same command. Python {platform.python_version()}, {len(records)} episodes. Scores in [0, 1] (1: the "
+            "clock-aware bound); IQM with 95 % stratified-bootstrap CIs; definitions in `docs/benchmark.md` and "
+            "`swarm_env/evaluation/scores.py`.\n"
+        ]
+        if split == "train":
+            parts.append("\nThis is the **train** split: the one to look at while tuning. Rankings use the test "
+                         f"split (`--suite {suite.ranks_on}`).\n")
+        for track, v in tracks.items():
+            scen = sorted({t[0] for t in v["tasks"]})
+            parts.append(f"\n## {track}\n\n{suite.tracks.get(track, '')}. Scenarios: "
+                         f"{', '.join(f'`{s}`' for s in scen)}.\n\n")
+            parts.append(_md_table(v["rows"], v["kind"]))
+            parts.append("\n" + _headroom_md(v["headroom"]) + "\n" + _ties_md(v["pairs"]))
+            if v["not_run"]:
+                parts.append(f"\nNot run: {', '.join(v['not_run'])} (privileged observation above "
+                             f"{PRIVILEGED_MAX_SLOTS} slots), so not ranked here.")
+                if v["partial_rows"]:
+                    labels = ", ".join(t[1] for t in v["partial_tasks"])
+                    parts.append(f" On the variants every policy ran ({labels}):\n\n"
+                                 + _md_table(v["partial_rows"], v["kind"]))
+                parts.append("\n")
+        n_head = sum(v["headroom"]["has_headroom"] for v in tracks.values())
+        parts.append(f"\n## Overall\n\nOver the {len(ran_all)} tasks (scenario variants) that every policy ran. "
+                     f"Tracks with headroom: {n_head} of {len(tracks)}.\n\n{_md_table(overall_rows, None)}\n"
+                     f"{_ties_md(overall['pairs'])}\n### Probability of improvement, every pair\n\n"
+                     f"{_pairs_md(overall['pairs'])}\n## Performance profiles\n\n"
+                     "![performance profiles](performance_profiles.png)\n")
+        if run.skipped:
+            parts.append("\n" + "".join(f"- `{p}` was skipped: {why}\n" for p, why in run.skipped.items()))
+        atomic_write_text(out / "LEADERBOARD.md", "".join(parts))
+        strip = lambda rows: [{k: v for k, v in r.items() if k != "scores"} for r in rows]  # noqa: E731
+        result = {
+            "suite": suite.name, "command": command, "split": split,
+            "scenarios": [{"id": sc.id, "track": sc.track, "episodes_per_variant": eps} for sc, eps in entries],
+            "tracks": {t: {**v, "rows": strip(v["rows"]), "partial_rows": strip(v["partial_rows"])}
+                       for t, v in tracks.items()},
+            "overall": {**overall, "rows": strip(overall_rows)},
+            "tracks_with_headroom": n_head, "skipped": run.skipped, "records": records,
+        }
+        if run.prov is not None:
+            result["provenance"] = suite_provenance(run.prov, entries, records, names)
+        atomic_write_json(out / "leaderboard.json", result)
+        return result
+
+    def readme_block(self, result: dict[str, Any], out: Path) -> str:
+        return readme_block(result, out)
+
+    def text(self, result: dict[str, Any]) -> str:
+        return board_text(result)
 
 
 def readme_block(result: dict[str, Any], out: str | Path) -> str:

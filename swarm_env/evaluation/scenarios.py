@@ -291,21 +291,6 @@ def v1_scenarios(split: str, track: str | None = None) -> list[Scenario]:
             and (track is None or t == track)]
 
 
-SUITES: dict[str, tuple[str, ...]] = {
-    # Quick: the paper's mid-size groups, failures and polygons, with fewer episodes (under 3 minutes for every
-    # registered policy on 2 cores).
-    "quick": ("paper-n10-v0", "paper-n20-v0", "failures-v0", "polygons-v0"),
-    "full": (),  # every v0 scenario, resolved when asked for
-    # v1: the test split of every track (what the v1 leaderboard ranks on); v1-train: the train split, for
-    # training and tuning; v1-quick: the test split with fewer episodes (the board `make run` prints).
-    "v1": (),
-    "v1-train": (),
-    "v1-quick": (),
-}
-QUICK_EPISODES = {"paper-n10-v0": 100, "paper-n20-v0": 100, "failures-v0": 100, "polygons-v0": 20}
-"""Episodes per variant in the quick suite (the full suite uses each scenario's own count)."""
-
-
 def get_scenario(name: str) -> Scenario:
     """A scenario by id (``paper-n10-v0``) or by name (``paper-n10``: the newest version)."""
     if name in SCENARIOS:
@@ -325,24 +310,3 @@ def scenario_config(name: str, **overrides: Any) -> EnvConfig:
     if len(sc.variants) != 1:
         raise ValueError(f"scenario {sc.id!r} has {len(sc.variants)} variants; name a one-variant scenario")
     return sc.configs(**overrides)[0][1]
-
-
-V1_QUICK_EPISODES = {"precision": 8, "scale": 1, "resilience": 8, "realism": 8, "bodies": 3, "transport": 1}
-"""Episodes per variant of each track in the quick v1 board (the test split, fewer episodes)."""
-
-
-def suite(name: str) -> list[tuple[Scenario, int]]:
-    """The scenarios of a suite with the episodes per variant to run."""
-    if name not in SUITES:
-        raise ValueError(f"unknown suite {name!r}; choose one of {', '.join(SUITES)}")
-    if name == "quick":
-        return [(SCENARIOS[s], QUICK_EPISODES[s]) for s in SUITES[name]]
-    if name in ("v1", "v1-quick"):
-        tests = v1_scenarios("test")
-        if name == "v1":
-            return [(s, s.episodes) for s in tests]
-        return [(s, V1_QUICK_EPISODES[s.track]) for s in tests if s.track is not None]
-    if name == "v1-train":
-        return [(s, s.episodes) for s in v1_scenarios("train")]
-    names = SUITES[name] or tuple(s.id for s in SCENARIOS.values() if s.version == 0)
-    return [(SCENARIOS[s], SCENARIOS[s].episodes) for s in names]

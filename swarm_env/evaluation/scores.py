@@ -164,3 +164,18 @@ def tasks_of(records: Sequence[Mapping[str, Any]], kinds: Mapping[str, str]) -> 
         out.setdefault(r["policy"], {}).setdefault((r["scenario"], r["variant"]), []).append(episode_score(r, kind))
     return out
 
+
+
+class V1Scoring:
+    """The scores of suite v1 (``episode_score``, ``episode_failed``)."""
+
+    name = "v1"
+
+    def score(self, record: Mapping[str, Any], kind: str) -> float:
+        return episode_score(record, kind)
+
+    def failed(self, record: Mapping[str, Any], kind: str) -> bool:
+        return episode_failed(record, kind)
+
+
+V1_SCORING = V1Scoring()

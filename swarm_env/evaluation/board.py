@@ -1,0 +1,167 @@
+"""What every leaderboard shares: the suite object, the policies a board can run, the run plan and provenance.
+
+A *suite* (``Suite``) is a name, its scenarios with the episodes per variant to run, the board that writes its
+results and the scoring that board uses. The registry of suites is ``swarm_env.evaluation.suites``; the boards are
+``swarm_env.evaluation.leaderboard`` (the v0 ranked table) and ``swarm_env.evaluation.leaderboard_v1`` (per-track
+normalised scores). A board gets a ``BoardRun`` (what was run and its records) and writes its files into a folder.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+from swarm_env.config import EnvConfig
+from swarm_env.evaluation.harness import _Task, plan_tasks, policy_config, resolve_policy
+from swarm_env.evaluation.scenarios import Scenario, get_scenario
+from swarm_env.policies import policy_spec, registered_policies
+from swarm_env.provenance import scenario_provenance
+
+FILES = ("LEADERBOARD.md", "leaderboard.json")
+COMMAND = "swarm-env leaderboard --suite {suite}"
+PRIVILEGED_MAX_SLOTS = 1000
+"""A policy with the privileged (whole-ring) observation is not run above this many slots: its observation is
+2 floats per slot per robot (10000 robots: 800 MB per env) and Algorithm 1's step is O(n^2)."""
+
+
+def is_output(name: str) -> bool:
+    """The files of a leaderboard folder (the folder is replaced as a whole, so it may hold nothing else)."""
+    return name in FILES or name.endswith(".png")
+
+
+def is_other_board(entry: Path) -> bool:
+    """A board of its own inside a board's folder (``leaderboard/v1`` in ``leaderboard``): carried over as it is."""
+    return entry.is_dir() and (entry / "leaderboard.json").is_file()
+
+
+class Scoring(Protocol):
+    """How a board turns an episode record into a normalised score (``swarm_env.evaluation.scores``)."""
+
+    name: str
+
+    def score(self, record: Mapping[str, Any], kind: str) -> float: ...
+
+    def failed(self, record: Mapping[str, Any], kind: str) -> bool: ...
+
+
+@dataclass(frozen=True)
+class BoardRun:
+    """One run of a suite, as a board receives it: the suite, what ran, the records and the run's provenance."""
+
+    suite: Suite
+    entries: list[tuple[Scenario, int]]
+    names: list[str]
+    """The policies run (registered names or ``package.module:Attr``), in order."""
+    skipped: dict[str, str]
+    """Policies that could not be built here, with the reason."""
+    not_run: set[tuple[str, str, str]]
+    """(policy, scenario id, variant) left out of the run (see ``PRIVILEGED_MAX_SLOTS``)."""
+    records: list[dict[str, Any]]
+    prov: dict[str, Any] | None
+    """The run's provenance as it started (``swarm_env.provenance``), or None."""
+    command: str
+
+
+class Board(Protocol):
+    """A leaderboard writer: ``write`` puts its files into ``folder`` and returns the result (also its JSON)."""
+
+    def write(self, run: BoardRun, folder: Path) -> dict[str, Any]: ...
+
+    def readme_block(self, result: dict[str, Any], out: Path) -> str: ...
+
+    def text(self, result: dict[str, Any]) -> str: ...
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A named set of scenarios, run with ``episodes`` per variant each, written by ``board`` scored by
+    ``scoring``; a new track version is one more ``Suite`` in ``swarm_env.evaluation.suites``."""
+
+    name: str
+    description: str
+    scenarios: tuple[tuple[str, int], ...]
+    """(scenario id, episodes per variant) in board order."""
+    board: Board
+    scoring: Scoring | None = None
+    """The episode scores of a board with normalised scores (None: the v0 table, which ranks raw figures)."""
+    out: str = "leaderboard"
+    """The default output folder."""
+    readme_marker: str | None = None
+    """The README block (``<!-- marker:start -->``) that ``--readme`` replaces; None: this suite touches none."""
+    split: str | None = None
+    """``train`` or ``test`` for a suite of tracks."""
+    ranks_on: str | None = None
+    """For a suite of a train split: the suite that ranks on the test split."""
+    tracks: Mapping[str, str] = field(default_factory=dict)
+    """Track name -> what makes it hard, for a suite of tracks."""
+    episodes_override: bool = False
+    """Whether ``--episodes`` may replace the suite's episode counts (a smoke run of a suite that fixes nothing)."""
+
+    def entries(self, episodes: int | None = None) -> list[tuple[Scenario, int]]:
+        """(scenario, episodes per variant) of every scenario; ``episodes`` overrides the counts where allowed."""
+        if episodes is not None:
+            if not self.episodes_override:
+                raise ValueError(f"suite {self.name} fixes its own episodes; --episodes applies to the suites "
+                                 "that do not (quick, full)")
+            if not (isinstance(episodes, int) and episodes >= 1):
+                raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+        return [(get_scenario(s), episodes or eps) for s, eps in self.scenarios]
+
+
+def available_policies(
+    extra: list[str] | None = None, only: list[str] | None = None
+) -> tuple[list[str], dict[str, str]]:
+    """Registered policies (and the ``package.module:Attr`` names in ``extra``) that can be built here, and the
+    reason for each one that cannot; with ``only``, just those (building a policy can mean importing torch)."""
+    ok, skipped = [], {}
+    for name in [spec.name for spec in registered_policies()] + [p for p in extra or [] if ":" in p]:
+        if only is not None and name not in only:
+            continue
+        try:
+            resolve_policy(name, policy_config(name, EnvConfig()))
+            ok.append(name)
+        except (ValueError, ImportError) as err:
+            skipped[name] = str(err).splitlines()[0]
+    return ok, skipped
+
+
+def runs_on(policy: str, cfg: EnvConfig) -> bool:
+    """Whether a board runs ``policy`` on a variant (see PRIVILEGED_MAX_SLOTS)."""
+    c = policy_config(policy, cfg)
+    return not (c.privileged_obs and c.n_slots > PRIVILEGED_MAX_SLOTS)
+
+
+def plan(
+    names: Sequence[str], entries: Sequence[tuple[Scenario, int]], workers: int = 1,
+    runs: Callable[[str, EnvConfig], bool] | None = None,
+) -> tuple[list[_Task], set[tuple[str, str, str]]]:
+    """The tasks of a board run and the (policy, scenario id, variant) it leaves out."""
+    runs = runs_on if runs is None else runs
+    not_run = {(p, sc.id, label) for p in names for sc, _ in entries for label, cfg in sc.configs()
+               if not runs(p, cfg)}
+    tasks = [t for p in names for sc, eps in entries for t in plan_tasks(p, sc, episodes=eps, workers=workers)
+             if (p, t.scenario, t.variant) not in not_run]
+    return tasks, not_run
+
+
+def _policy_provenance(name: str) -> dict[str, Any]:
+    """A policy's entry point and the env overrides it runs with (applied on top of each variant's config)."""
+    spec = policy_spec(name)
+    assert spec is not None, name  # every ranked name resolved before
+    return {"entry_point": spec.entry_point, "env_overrides": dict(spec.env_overrides), "kwargs": dict(spec.kwargs)}
+
+
+def suite_provenance(
+    prov: dict[str, Any], entries: list[tuple[Any, int]], records: list[dict[str, Any]], names: list[str]
+) -> dict[str, Any]:
+    """The run's provenance (taken as it started) with every scenario's and every policy's."""
+    return prov | dict(
+        scenarios=[
+            scenario_provenance(sc, [r for r in records if r["scenario"] == sc.id and r["policy"] == names[0]])
+            if names else scenario_provenance(sc, [])
+            for sc, _ in entries
+        ],
+        policies={p: _policy_provenance(p) for p in names},
+    )

@@ -1,0 +1,116 @@
+"""The registry of suites: what ``swarm-env leaderboard --suite NAME`` runs, and how it is written and scored.
+
+A suite (``swarm_env.evaluation.board.Suite``) is a name, its scenarios with the episodes per variant, its board
+writer and its scoring. ``run_leaderboard`` is the same for every suite: plan the tasks, run them, hand the
+records to the suite's board. A new version of the tracks is one more entry of ``SUITES``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from swarm_env.evaluation.board import (
+    COMMAND,
+    BoardRun,
+    Suite,
+    available_policies,
+    is_other_board,
+    is_output,
+    plan,
+)
+from swarm_env.evaluation.harness import run_tasks
+from swarm_env.evaluation.leaderboard import RankBoard
+from swarm_env.evaluation.leaderboard_v1 import TrackBoard
+from swarm_env.evaluation.scenarios import SCENARIOS, TRACKS, Scenario, v1_scenarios
+from swarm_env.evaluation.scores import V1_SCORING
+from swarm_env.io import atomic_folder, check_replaceable_folder, check_writable_file, replace_marked_block
+from swarm_env.policies import registered_policies
+from swarm_env.provenance import provenance
+
+QUICK_EPISODES = {"paper-n10-v0": 100, "paper-n20-v0": 100, "failures-v0": 100, "polygons-v0": 20}
+"""Episodes per variant in the quick suite: the paper's mid-size groups, failures and polygons (under 3 minutes
+for every registered policy on 2 cores)."""
+V1_QUICK_EPISODES = {"precision": 8, "scale": 1, "resilience": 8, "realism": 8, "bodies": 3, "transport": 1}
+"""Episodes per variant of each track in the quick v1 board (the test split, fewer episodes)."""
+
+SUITES: dict[str, Suite] = {}
+
+
+def register_suite(s: Suite) -> None:
+    """Add a suite (its name must be new)."""
+    if s.name in SUITES:
+        raise ValueError(f"suite {s.name!r} already exists; register a new name")
+    SUITES[s.name] = s
+
+
+def _own(scenarios: list[Scenario]) -> tuple[tuple[str, int], ...]:
+    return tuple((s.id, s.episodes) for s in scenarios)
+
+
+_RANK, _TRACKS = RankBoard(), TrackBoard()
+register_suite(Suite("quick", "the v0 quick suite: paper n10 and n20, failures, polygons, fewer episodes",
+                     tuple(QUICK_EPISODES.items()), _RANK, readme_marker="leaderboard", episodes_override=True))
+register_suite(Suite("full", "every v0 scenario", _own([s for s in SCENARIOS.values() if s.version == 0]), _RANK,
+                     readme_marker="leaderboard", episodes_override=True))
+_V1 = dict(board=_TRACKS, scoring=V1_SCORING, tracks=TRACKS)
+register_suite(Suite("v1", "every v1 track's test split (what the v1 board ranks on)", _own(v1_scenarios("test")),
+                     out="leaderboard/v1", readme_marker="leaderboard-v1", split="test", **_V1))
+register_suite(Suite("v1-quick", "the v1 test split with fewer episodes (the board `make run` prints)",
+                     tuple((s.id, V1_QUICK_EPISODES[s.track or ""]) for s in v1_scenarios("test")),
+                     out="leaderboard/v1-quick", split="test", **_V1))
+register_suite(Suite("v1-train", "every v1 track's train split (for training and tuning)", _own(v1_scenarios("train")),
+                     out="leaderboard/v1-train", split="train", ranks_on="v1", **_V1))
+
+
+def get_suite(name: str) -> Suite:
+    """A registered suite by name."""
+    if name not in SUITES:
+        raise ValueError(f"unknown suite {name!r}; choose one of {', '.join(SUITES)}")
+    return SUITES[name]
+
+
+def suite(name: str) -> list[tuple[Scenario, int]]:
+    """The scenarios of a suite with the episodes per variant to run."""
+    return get_suite(name).entries()
+
+
+def run_leaderboard(
+    suite_name: str = "quick",
+    out: str | Path | None = None,
+    *,
+    workers: int = 1,
+    engine: str = "local",
+    policies: list[str] | None = None,
+    readme: str | Path | None = None,
+    progress: bool = True,
+    episodes: int | None = None,
+) -> dict[str, Any]:
+    """Evaluate every policy on the suite, write the suite's board into ``out`` (default: the suite's folder) and
+    return its result; ``readme``: a file whose block for this suite is replaced (None: touch no README).
+
+    ``out`` is replaced as one set of files (``swarm_env.io.atomic_folder``): a reader sees the complete old
+    leaderboard or the complete new one. It and ``readme`` are checked before anything runs. ``episodes`` overrides
+    the suite's episodes per variant where the suite allows it (a smoke run; the published board uses the suite's)."""
+    s = get_suite(suite_name)
+    entries = s.entries(episodes)
+    out = check_replaceable_folder(s.out if out is None else out, is_output, "leaderboard folder", keep=is_other_board)
+    if readme is not None and Path(readme).exists():
+        check_writable_file(readme, "README")
+    prov = provenance(suite=suite_name)  # before anything is written: the commit's state as the run starts
+    names, skipped = available_policies(policies, only=policies)
+    if policies is not None:
+        unknown = [p for p in policies if p not in names and p not in skipped]
+        if unknown:
+            known = ", ".join(spec.name for spec in registered_policies())
+            raise ValueError(f"unknown policy {unknown[0]!r}; registered: {known}")
+        names = [p for p in names if p in policies]
+    tasks, not_run = plan(names, entries, workers)
+    records = run_tasks(tasks, workers=workers, engine=engine, progress=progress, desc=f"leaderboard {suite_name}")
+    command = COMMAND.format(suite=suite_name) + ("" if episodes is None else f" --episodes {episodes}")
+    run = BoardRun(s, entries, names, skipped, not_run, records, prov, command)
+    with atomic_folder(out, is_output, keep=is_other_board) as folder:  # the board's files as one set
+        result = s.board.write(run, folder)
+    if readme is not None and s.readme_marker is not None:
+        replace_marked_block(readme, s.readme_marker, s.board.readme_block(result, out))
+    return result
