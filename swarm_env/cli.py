@@ -7,7 +7,6 @@
 ``scenarios``      the registered scenarios, one line each
 ``policies``       the registered policies, one line each
 ``train``          shared-parameter PPO (``swarm_env.train.ppo``; the ``train`` extra)
-``bench``          the side-by-side speed benchmarks (``benchmarks/``, from a source checkout)
 ``demo``           one short episode, its metrics (the PettingZoo env's infos) printed as it runs
 =================  ==========================================================================================
 
@@ -21,7 +20,6 @@ from __future__ import annotations
 import argparse
 import io
 import math
-import subprocess
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -314,14 +312,6 @@ def _train(args: argparse.Namespace) -> int:
     return int(train_main(args.train_args) or 0)
 
 
-def _bench(args: argparse.Namespace) -> int:
-    root = Path(__file__).resolve().parent.parent / "benchmarks"
-    script = root / f"bench_{args.which}.py"
-    if not script.exists():
-        raise ValueError(f"benchmark {script} not found: run it from a source checkout of swarm_env")
-    return subprocess.call([sys.executable, str(script), *args.bench_args])
-
-
 def _demo(args: argparse.Namespace) -> int:
     from swarm_env.core import make_core
     from swarm_env.evaluation.harness import policy_config
@@ -422,10 +412,6 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("train_args", nargs=argparse.REMAINDER)
     tr.set_defaults(func=_train)
 
-    be = sub.add_parser("bench", help="the speed benchmarks (from a source checkout)")
-    be.add_argument("which", nargs="?", default="core", help="core (default), physics or train")
-    be.add_argument("bench_args", nargs=argparse.REMAINDER)
-    be.set_defaults(func=_bench)
 
     d = sub.add_parser("demo", help="one short episode, its metrics printed as it runs")
     d.add_argument("--policy", default="alg2", help="a registered policy name (see `swarm-env policies`)")
@@ -441,14 +427,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    if argv and argv[0] in ("train", "bench"):
-        # Everything after these goes to their own scripts (argparse's REMAINDER drops leading --options).
-        rest = argv[1:]
-        if argv[0] == "bench":
-            which = rest[0] if rest and not rest[0].startswith("-") else "core"
-            args = argparse.Namespace(func=_bench, which=which, bench_args=rest[1:] if rest[:1] == [which] else rest)
-        else:
-            args = argparse.Namespace(func=_train, train_args=rest)
+    if argv and argv[0] == "train":
+        # Everything after it goes to the training script (argparse's REMAINDER drops leading --options).
+        args = argparse.Namespace(func=_train, train_args=argv[1:])
     else:
         args = parser.parse_args(argv)
     from concurrent.futures import BrokenExecutor

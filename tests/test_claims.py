@@ -21,9 +21,9 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from swarm_env.baselines.claims_numbers import angles_from_gaps, theorem5_psi_range, theorem5_range, worst_stop_profile
+from studies.claims_numbers import angles_from_gaps, theorem5_psi_range, theorem5_range, worst_stop_profile
 from swarm_env.baselines.paper import Alg1CappedPolicy, Alg1Policy, Alg2Policy, MidpointPolicy, ThresholdWarning
-from swarm_env.baselines.reproduce import rollout
+from studies.reproduce import rollout
 from swarm_env.config import EnvConfig
 from swarm_env.core import Core
 from swarm_env.lower_bound import goal_targets
@@ -221,7 +221,7 @@ def test_theorem1_localeven_chain_opens_like_a_fan():
 
 # Theorem 1 in continuous time: shrink the tick. Algorithm 1 plans every tick (its assumption 2: planning is
 # instantaneous), so a smaller tick is a smaller step tau * lambda. The full study (tick 0.1 / 0.01 / 0.001 s):
-# python -m swarm_env.baselines.continuous_time (docs/continuous_time.md).
+# python -m studies.continuous_time (docs/continuous_time.md).
 
 
 def alg1_late_excess(n: int, tick_s: float, period_s: float, policy=Alg1Policy, B: int = 10, horizon_s=30.0, **kw):
@@ -828,7 +828,7 @@ def test_midpoint_rule_oscillates_and_half_gain_damps_it():
 def test_reproduction_report_states_its_denominators_and_sensitivity(tmp_path):
     """The reproduction report on a small run: it says "closest start found", gives the paper's and our
     denominators, marks delta as our choice and has a sweep row per start and definition."""
-    from swarm_env.baselines import reproduce
+    from studies import reproduce
 
     sizes = range(2, 5)
     results = {name: reproduce.run_experiment(2, sizes, 60.0, progress=False, arc_rad=arc)
@@ -846,7 +846,7 @@ def test_reproduction_report_states_its_denominators_and_sensitivity(tmp_path):
 
 @pytest.mark.expensive
 def test_study_commands_write_their_reports(tmp_path):
-    from swarm_env.baselines import continuous_time, reproduce
+    from studies import continuous_time, reproduce
 
     out = tmp_path / "rep"
     assert reproduce.main(["--seeds", "2", "--sweep-seeds", "1", "--max-n", "4", "--out", str(out), "--quiet"]) == 0

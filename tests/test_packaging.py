@@ -44,6 +44,12 @@ def test_the_wheel_installs_next_to_a_package_named_baselines(tmp_path):
         names = set(z.namelist())
     for sub in ("baselines/paper.py", "agents/learned.py", "train/ppo.py", "agents/checkpoints/ppo_default.zip"):
         assert f"swarm_env/{sub}" in names, sub
+    # The studies and doc generators stay in the source checkout.
+    study_modules = {p.name for p in (ROOT / "studies").glob("*.py")} - {"__init__.py"}
+    assert study_modules, "no studies found"
+    shipped = {n.rsplit("/", 1)[-1] for n in names} - {"transport.py"}  # swarm_env/physics/transport.py is library
+    assert not (study_modules & shipped), study_modules & shipped
+    assert not any("/templates/" in n or n.startswith("studies/") for n in names)
 
     venv = tmp_path / "clean"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)

@@ -17,7 +17,7 @@ from swarm_env.core import Core, make_core  # noqa: E402
 from swarm_env.observations import ObsLayout  # noqa: E402
 from swarm_env.physics import PhysicsError, PhysicsParams, PymunkCore  # noqa: E402
 from swarm_env.physics import kernels as K  # noqa: E402
-from swarm_env.physics.agreement import clustered_angles  # noqa: E402
+from studies.agreement import clustered_angles  # noqa: E402
 from swarm_env.physics.core import record_layout  # noqa: E402
 from swarm_env.physics.loads import supported, vertical_loads  # noqa: E402
 from swarm_env.physics.transport import run_transport  # noqa: E402
@@ -142,7 +142,7 @@ def test_robots_follow_the_path_and_the_bookkeeping_is_the_measured_motion(body)
 
 
 def test_alg2_time_to_goal_agrees_with_the_kinematic_core_within_15_percent():
-    """The issue's agreement test (the full table: python -m swarm_env.physics.agreement, docs/physics.md): same
+    """The issue's agreement test (the full table: python -m studies.agreement, docs/physics.md): same
     initial state (robots bunched in an arc, far from the goal), both backends, Algorithm 2."""
     for body in ("circle", "square"):
         for seed in range(3):
@@ -407,7 +407,7 @@ def test_crowded_adversarial_pushing_keeps_the_order(body):
 
 @pytest.mark.expensive
 def test_agreement_over_eight_seeds():
-    from swarm_env.physics.agreement import compare
+    from studies.agreement import compare
 
     for body in ("circle", "square"):
         rows = compare(body, 6, 0.3, range(8))

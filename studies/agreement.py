@@ -1,7 +1,7 @@
 """Do the two backends agree? Algorithm 2's time to goal from the same initial state, kinematic vs pymunk.
 
-    python -m swarm_env.physics.agreement                      # the table quoted in docs/physics.md
-    python -m swarm_env.physics.agreement --seeds 20 --n 6 8 10 --delta 0.3 0.3 0.4
+    python -m studies.agreement                      # the table quoted in docs/physics.md
+    python -m studies.agreement --seeds 20 --n 6 8 10 --delta 0.3 0.3 0.4
 
 Each row: one body, group size n, goal slack delta and seed. Both backends start from the same angles (robots
 bunched in an arc, ``clustered_angles``: far from the goal, so that the time to goal is long and means something),

@@ -1,6 +1,6 @@
 """Reproduce the paper's experiment (Section 4, Figs. 9 and 10): Algorithm 2 with Table 1 on random starts.
 
-    python -m swarm_env.baselines.reproduce [--seeds 100] [--out docs/reproduction]
+    python -m studies.reproduce [--seeds 100] [--out docs/reproduction]
 
 The protocol: for every group size n = 2 .. 39 and every seed s = 0 .. seeds-1, n robots start at uniformly random
 angles (the core's random reset, seeded with s, the same seed for every n as in the paper's "for each round ... the
@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from studies.templating import render
 from swarm_env.baselines.paper import Alg2Policy, ThresholdWarning
 from swarm_env.config import EnvConfig
 from swarm_env.core import Core, make_core
@@ -53,7 +54,7 @@ from swarm_env.io import atomic_savefig, atomic_write_text
 from swarm_env.rollout import Phase
 from swarm_env.rollout import rollout as run_rollout
 
-COMMAND = "python -m swarm_env.baselines.reproduce"
+COMMAND = "python -m studies.reproduce"
 SIZES = tuple(range(2, 40))
 PAPER_EPISODES = 4000
 """The paper's denominator: 100 rounds x 40 group sizes ("0 to 39"); 89.625 % of it is 3585 runs."""
@@ -618,137 +619,38 @@ def markdown(
             closeness = "closest to the paper's of all the starts we tried (the sweep below)"
         else:
             closeness = f"close to the paper's (the sweep below finds a start of {closest} closer)"
-        arc_text = f"""
-
-## The closest start found: a random half circle (a hypothesis, not a reproduction)
-
-The paper does not say how its random initial angles are drawn. If every episode instead starts with its robots
-uniformly inside a random half circle (the `half_circle` columns), the *stop* times come {closeness}:
-{a_st["within_8_18_pct"]:.1f} % within 8-18 s (paper 89.625 %),
-maximum {_fmt(a_st["max_s"], " s")} (paper 25 s), per-size means {_fmt(a5["min_mean_s"])}-{_fmt(a5["max_mean_s"], " s")}
-for n > 5, nearly flat in n. A half circle has to open up to the whole circle: its two ends travel about pi/2
-each, at most (pi/2) / tau = 15.7 s at full speed, whatever n is. But it does not match the paper's spread: the
-per-size std reaches {_fmt(a5["max_std_s"], " s", 2)} for n > 5 (paper: < 0.5 s; it falls to
-{_fmt(per_a[max(per_a)][2], " s", 2)} at n = {max(per_a)}), and only {a_st["within_12_14_pct"]:.1f} % of the runs stop
-within 12-14 s (paper: 92.106 %). And the share within 8-18 s depends on the width of the start: see the sweep.
-This is consistent with the paper having measured the stop time from clustered starts, but it is our guess, not
-something the paper states. Even then the goal G({DELTA_RAD:g}) is reached in only
-{arc["goal_s"]["reached_pct"]:.1f} % of the episodes ({arc["largest_n"]["goal_end_pct"]:.0f} % at
-n = {arc["largest_n"]["n"]}): the spreading front leaves a staircase of gaps behind it that Algorithm 2's
-threshold cannot see."""
+        arc_text = render(
+            "reproduction_half_circle.md", closeness=closeness, a_st=a_st, arc=arc, DELTA_RAD=DELTA_RAD,
+            half_max=_fmt(a_st["max_s"], " s"), half_min_mean=_fmt(a5["min_mean_s"]),
+            half_max_mean=_fmt(a5["max_mean_s"], " s"), half_max_std=_fmt(a5["max_std_s"], " s", 2),
+            half_std_largest_n=_fmt(per_a[max(per_a)][2], " s", 2), half_largest_n=max(per_a),
+        )
     sweep_text = ""
     if sweep:
-        sweep_text = f"""
-
-## Sensitivity: the start and the definition of convergence
-
-The same experiment ({sweep_seeds} seeds x n = {sizes[0]}..{sizes[-1]} = {sweep_seeds * n_sizes} runs per row) from
-robots uniform inside a random arc of each width (`uniform`: the core's uniform start), with four definitions of the
-convergence time: *stop* (Algorithm 2 terminates), the first time in G({DELTA_RAD:g}) (our delta), in
-G({WIDE_DELTA_RAD:g}) (a looser delta) and in S(pi). Runs that never get there count as outside every window; means
-and stds are over the runs that do. Paper: 89.625 % within 8-18 s, 92.106 % within 12-14 s, per-size std < 0.5 s.
-
-| start arc | convergence time | within 8-18 s | within 12-14 s | largest per-size std, n > 5 | mean | max | reached |
-| --- | --- | --- | --- | --- | --- | --- | --- |
-{_sweep_rows(sweep)}
-
-![sensitivity]({rel}/sensitivity.png)
-
-{_sweep_verdict(sweep)}"""
+        sweep_text = render(
+            "reproduction_sweep.md", sweep_seeds=sweep_seeds, sizes=sizes, n_max=sizes[-1],
+            sweep_runs=sweep_seeds * n_sizes, DELTA_RAD=DELTA_RAD, WIDE_DELTA_RAD=WIDE_DELTA_RAD,
+            sweep_rows=_sweep_rows(sweep), rel=rel, sweep_verdict=_sweep_verdict(sweep),
+        )
     cfg = table1_config(2)
     path_m = float(np.max(cfg.body_geometry.path_h_m))
     v_real = cfg.max_speed_mps / path_m
     tau = cfg.tau_radps
-    standoff_cm = 100 * cfg.body_geometry.standoff_m
-    slow_pct = 100 * (tau / v_real - 1)
-    arc_head = " half circle: stop | half circle: goal |" if arc else ""
-    arc_sep = " --- | --- |" if arc else ""
-    arc_head2 = " half circle: stop mean (s) | half circle: stop std (s) | half circle: reach G |" if arc else ""
-    arc_sep2 = " --- | --- | --- |" if arc else ""
-    return (
-        f"""# Reproducing the paper's experiment (Section 4, Figs. 9 and 10)
-
-Generated by `{command}` (run from the repository root).
-That command rewrites this file, the figures and the data in `{out.as_posix()}/`; its simulations took
-{runtime_s:.0f} s of wall time here. Do not edit by hand; the paper's theorems are checked in [claims.md](claims.md).
-
-**Protocol.** Algorithm 2 (`swarm_env.baselines.paper.Alg2Policy`, psi = 0.2 rad) with the paper's Table 1
-(`EnvConfig()` defaults: body radius 2 m, omega 0.2 m/s so tau = 0.1 rad/s, tick 0.1 s, planning period 5 ticks =
-0.5 s, psi = 0.2 rad), robot radius 5 cm so neighbours stay >= 0.049 rad apart, random planning phases in
-[0, period). **delta = {DELTA_RAD:g} rad is our choice**: the paper defines G(delta) but gives no value for its
-experiment. {seeds} seeds x group sizes n = {sizes[0]} .. {sizes[-1]}, the same seeds for every size: {n_sizes} sizes,
-{episodes} runs per protocol. The paper runs 100 rounds of "size 0 to 39", 40 sizes, 4000 runs (its 89.625 % is
-3585 of 4000); sizes 0 and 1 have no structure to form, so we run n >= 2 and state our own denominators. The main
-protocol (`uniform`) starts from the core's random reset: angles uniform among configurations whose gaps are >= the
-least separation. All the seeds of one size run in one batch of `swarm_env.core.Core`, for at most {horizon_s:g} s
-of simulated time.
-
-Two definitions of "convergence time", both recorded per episode (the sweep below adds two more):
-
-* **stop**: Algorithm 2 terminates (Lemma 2): the end of the last tick in which any robot moved, confirmed by
-  no robot moving for 2 planning periods afterwards (0 s if no robot ever moves). {uni["terminated_pct"]:.1f} %
-  of the uniform episodes terminated within the horizon.
-* **goal**: the first time the structure is in G(delta): every gap <= 2 pi / n + delta, delta = {DELTA_RAD:g} rad.
-  An episode that stops outside G never gets there and counts as "never" (not within 8-18 s, and not in the means,
-  which are over the episodes that reach G).
-
-## Our numbers beside the paper's
-
-| claim (paper, Section 4) | paper | uniform: stop | uniform: goal |{arc_head}
-| --- | --- | --- | --- |{arc_sep}
-{_claim_rows(summaries)}
-
-Means and stds are over the episodes that reach the event (all of them for *stop*). At the end of the uniform
-runs {uni["goal_end_pct"]:.1f} % of the episodes are in G({DELTA_RAD:g}) and {uni["safe_end_pct"]:.1f} % in the safe
-state S(pi) (unsafe episodes at the end, by group size: {_unsafe_text(uni)}; two robots whose gaps differ by at most
-psi stop with a gap up to pi + psi/2 > pi, see Theorem 5 in claims.md).
-
-**Fig. 9.** The paper plots each run's convergence time against its round (x: the round, y: the time, every group
-size of a round in one column). The left panels do the same (colour: the group size); the histograms on the right
-are ours, not the paper's. Per-episode data: `{out.as_posix()}/episodes_<protocol>.csv`; every number here:
-`{out.as_posix()}/summary.json`.
-
-![Fig. 9]({rel}/fig9_convergence.png)
-
-![Fig. 10]({rel}/fig10_mean_std.png)
-
-## Where we differ from the paper, and why
-
-1. **From uniform starts the convergence time depends on n, and is short.** The paper reports times of 8-18 s
-   independent of n above 5 (mean < 14 s, std < 0.5 s). Here the *stop* time falls with n: the per-size mean
-   peaks at {_fmt(top[1], " s")} (n = {top[0]}) and falls to {_fmt(per_u[max(per_u)][1], " s")} at
-   n = {max(per_u)}; within a size it spreads over seconds (largest per-size std for n > 5:
-   {_fmt(s5["max_std_s"], " s", 2)}). Only {st["within_8_18_pct"]:.1f} % of the episodes stop within 8-18 s.
-   The reason is the threshold: a robot moves only when its two gaps differ by more than
-   psi = 0.2 rad, and with many robots the random gaps (mean 2 pi / n) rarely differ that much, so few robots move
-   and they stop soon.
-2. **Algorithm 2 stops outside the goal state.** Stopping means every robot sees
-   |gap ahead - gap behind| <= psi, which allows a staircase of gaps whose largest is far above 2 pi / n + delta.
-   With psi = 0.2 rad and n = 39 the ideal gap 2 pi / 39 = {big["ideal_gap_rad"]:.3f} rad is already below psi:
-   at n = {big["n"]} only {big["goal_end_pct"]:.0f} % of the uniform episodes end in G({DELTA_RAD:g}) (median final
-   max gap {big["median_max_gap_end_rad"]:.3f} rad, against {big["ideal_gap_rad"] + DELTA_RAD:.3f} rad for the goal).
-   Overall {100 - gl["reached_pct"]:.1f} % of the uniform episodes never reach G. Theorem 6 only promises G for
-   delta > n tau Delta_t = 0.05 n rad, i.e. n <= 3 at delta = 0.2 (claims.md, which also shows that the bound
-   needs n psi / 4). So the two definitions differ: *stop* is what Lemma 2 guarantees and what the paper's figures
-   can measure for every run ("all the distributions have successfully converged"); *goal* is what the task needs.
-3. **The bound pi/tau = 31.4 s** is Algorithm 1's (Theorem 1), not a bound for Algorithm 2 (Theorem 4 gives a
-   far looser one, about 3.9e4 s at Table 1). No episode here takes longer than
-   {_fmt(max(st["max_s"], a_st["max_s"] if a_st else 0.0), " s")} to stop, under either protocol.
-4. **The threshold sits on the paper's own constraint.** psi > 4 tau Delta_t = 0.2 rad fails by equality at
-   Table 1; `Alg2Policy` warns, and the run keeps the paper's values. In our discrete-time core this is harmless:
-   the variance still drops on every tick (claims.md, Lemma 2).
-5. **The robots are {100 * (1 - v_real / tau):.1f} % slower than tau.** The core moves the robots' centres on a
-   path {standoff_cm:g} cm outside the body and caps the angular speed at omega / {path_m:g} m = {v_real:.4f} rad/s,
-   while tau = omega / rad = {tau:g} rad/s, so a move takes about {slow_pct:.1f} % longer than at tau (reported to the
-   core's owners).{arc_text}{sweep_text}
-
-## Per group size
-
-| n | uniform: stop mean (s) | uniform: stop std (s) | uniform: goal mean (s) | uniform: reach G |{arc_head2}
-| --- | --- | --- | --- | --- |{arc_sep2}
-"""
-        + "\n".join(rows)
-        + "\n"
+    return render(
+        "reproduction.md", command=command, out_path=out.as_posix(), runtime_s=runtime_s, rel=rel,
+        DELTA_RAD=DELTA_RAD, seeds=seeds, sizes=sizes, n_max=sizes[-1], n_sizes=n_sizes, episodes=episodes,
+        horizon_s=horizon_s, uni=uni, st=st, gl=gl, big=big, s5=s5, top=top,
+        claim_rows=_claim_rows(summaries), unsafe_text=_unsafe_text(uni),
+        top_mean=_fmt(top[1], " s"), mean_largest_n=_fmt(per_u[max(per_u)][1], " s"), largest_n=max(per_u),
+        max_std_gt5=_fmt(s5["max_std_s"], " s", 2), goal_gap_rad=big["ideal_gap_rad"] + DELTA_RAD,
+        never_goal_pct=100 - gl["reached_pct"],
+        longest_stop=_fmt(max(st["max_s"], a_st["max_s"] if a_st else 0.0), " s"),
+        slower_pct=100 * (1 - v_real / tau), standoff_cm=100 * cfg.body_geometry.standoff_m, path_m=path_m,
+        v_real=v_real, tau=tau, slow_pct=100 * (tau / v_real - 1),
+        arc_head=" half circle: stop | half circle: goal |" if arc else "", arc_sep=" --- | --- |" if arc else "",
+        arc_head2=" half circle: stop mean (s) | half circle: stop std (s) | half circle: reach G |" if arc else "",
+        arc_sep2=" --- | --- | --- |" if arc else "", arc_text=arc_text, sweep_text=sweep_text,
+        size_rows="\n".join(rows),
     )
 
 

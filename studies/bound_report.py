@@ -1,6 +1,6 @@
 """How tight the clock-aware bound is, and how it moved the v0 figures: the numbers quoted in docs/benchmark.md.
 
-    python -m swarm_env.evaluation.bound_report [--episodes 20] [--workers 2]
+    python -m studies.bound_report [--episodes 20] [--workers 2]
 
 1. The oracle against the clock-aware bound on every v0 formation scenario without faults: median and largest
    time / bound, the share of episodes that reach G exactly at the bound's tick, and the share of the oracle's
