@@ -22,8 +22,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from studies.claims_numbers import angles_from_gaps, theorem5_psi_range, theorem5_range, worst_stop_profile
-from swarm_env.baselines.paper import Alg1CappedPolicy, Alg1Policy, Alg2Policy, MidpointPolicy, ThresholdWarning
 from studies.reproduce import rollout
+from swarm_env.baselines.paper import Alg1CappedPolicy, Alg1Policy, Alg2Policy, MidpointPolicy, ThresholdWarning
 from swarm_env.config import EnvConfig
 from swarm_env.core import Core
 from swarm_env.lower_bound import goal_targets

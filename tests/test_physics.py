@@ -13,11 +13,11 @@ pytest.importorskip("pymunk")
 from pettingzoo.test import parallel_api_test  # noqa: E402
 
 import swarm_env  # noqa: E402
+from studies.agreement import clustered_angles  # noqa: E402
 from swarm_env.core import Core, make_core  # noqa: E402
 from swarm_env.observations import ObsLayout  # noqa: E402
 from swarm_env.physics import PhysicsError, PhysicsParams, PymunkCore  # noqa: E402
 from swarm_env.physics import kernels as K  # noqa: E402
-from studies.agreement import clustered_angles  # noqa: E402
 from swarm_env.physics.core import record_layout  # noqa: E402
 from swarm_env.physics.loads import supported, vertical_loads  # noqa: E402
 from swarm_env.physics.transport import run_transport  # noqa: E402
