@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-# The targets.
+# The targets each row is checked against.
 PZ_N_ROBOTS = 10
 PZ_RATIO_TARGET = 25.0  # ours / mpe2 simple_spread_v3, agent-steps/s
 CORE_B, CORE_N = 4096, 16

@@ -15,7 +15,7 @@ Rows (env-steps/s: one environment advanced one 0.1 s tick):
 
 Every round runs every workload once, in an order that reverses from round to round, so the two backends are
 measured seconds apart under the same load; the table shows the median rate over rounds of each backend and the
-median of the per-round ratios kinematic / pymunk. The target of issue 7 is >= 2000 env-steps/s for the pymunk
+median of the per-round ratios kinematic / pymunk. The target is >= 2000 env-steps/s for the pymunk
 backend at n = 20 on one core (checked on both Core.step rows).
 """
 

@@ -142,7 +142,7 @@ def test_robots_follow_the_path_and_the_bookkeeping_is_the_measured_motion(body)
 
 
 def test_alg2_time_to_goal_agrees_with_the_kinematic_core_within_15_percent():
-    """The issue's agreement test (the full table: python -m studies.agreement, docs/physics.md): same
+    """The agreement test (the full table: python -m studies.agreement, docs/physics.md): same
     initial state (robots bunched in an arc, far from the goal), both backends, Algorithm 2."""
     for body in ("circle", "square"):
         for seed in range(3):

@@ -1,4 +1,4 @@
-"""Check a learned policy against the targets of issue 6 on fixed seeds, beside Algorithm 2 and the midpoint rule.
+"""Check a learned policy against the v0 targets on fixed seeds, beside Algorithm 2 and the midpoint rule.
 
     python -m swarm_env.train.targets [--checkpoint agents/checkpoints/ppo_default.zip] [--seeds 100] [--json FILE]
 
