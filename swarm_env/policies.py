@@ -62,20 +62,30 @@ class Policy(Protocol):
 
 @dataclass(frozen=True)
 class PolicySpec:
-    """A registered policy: its name, entry point ``"module:attr"``, default kwargs, a one-line summary, and the
-    config fields the env must have for it (``env_overrides``: e.g. Algorithm 1's privileged observation)."""
+    """A registered policy: its name, entry point ``"module:attr"``, default kwargs, a one-line summary, the
+    config fields the env must have for it (``env_overrides``: e.g. Algorithm 1's privileged observation), and
+    ``tags`` (``SCRIPTED_LOCAL_TAG``: a scripted rule on the local observation, what the boards' headroom lines
+    measure against)."""
 
     name: str
     entry_point: str
     kwargs: dict[str, Any] = field(default_factory=dict)
     summary: str = ""
     env_overrides: dict[str, Any] = field(default_factory=dict)
+    tags: tuple[str, ...] = ()
+
+    @property
+    def scripted_local(self) -> bool:
+        """A scripted (not learned) rule that reads the local observation only."""
+        return SCRIPTED_LOCAL_TAG in self.tags
 
     def load(self) -> Callable[..., Policy]:
         return _import_attr(self.entry_point, f"policy {self.name!r}")
 
 
 ENTRY_POINT_GROUP = "swarm_env.policies"
+SCRIPTED_LOCAL_TAG = "scripted-local"
+"""The tag of a registered scripted rule that reads the local observation only (no learning, no privileged view)."""
 
 
 TRUST_CWD_ENV = "SWARM_ENV_TRUST_CWD"
@@ -178,12 +188,21 @@ def _load_entry_points() -> None:
 
 
 def register_policy(
-    name: str, entry_point: str, *, summary: str = "", env_overrides: dict[str, Any] | None = None, **kwargs: Any
+    name: str, entry_point: str, *, summary: str = "", env_overrides: dict[str, Any] | None = None,
+    tags: tuple[str, ...] = (), **kwargs: Any
 ) -> None:
-    """Register a policy factory under ``name`` (re-registering replaces it)."""
+    """Register a policy factory under ``name`` (re-registering replaces it); ``tags`` e.g.
+    ``(SCRIPTED_LOCAL_TAG,)``."""
     if ":" not in entry_point:
         raise ValueError(f"entry_point must look like 'package.module:attr', got {entry_point!r}")
-    _REGISTRY[name] = PolicySpec(name, entry_point, dict(kwargs), summary, dict(env_overrides or {}))
+    if isinstance(tags, str) or not all(isinstance(t, str) for t in tags):
+        raise ValueError(f"tags must be a tuple of strings, got {tags!r}")
+    _REGISTRY[name] = PolicySpec(name, entry_point, dict(kwargs), summary, dict(env_overrides or {}), tuple(tags))
+
+
+def scripted_local_policies() -> list[str]:
+    """The names of every registered scripted local rule (tag ``SCRIPTED_LOCAL_TAG``), sorted."""
+    return [s.name for s in registered_policies() if s.scripted_local]
 
 
 def policy_spec(name: str) -> PolicySpec | None:
@@ -250,12 +269,27 @@ register_policy(
     summary="paper's Algorithm 1 with idealised global information (privileged observation)",
     env_overrides={"privileged_obs": True},
 )
+_LOCAL = (SCRIPTED_LOCAL_TAG,)
 register_policy(
-    "alg2", "swarm_env.baselines.paper:Alg2Policy", summary="paper's Algorithm 2: +/-tau if a gap wins by > psi"
+    "alg2", "swarm_env.baselines.paper:Alg2Policy", summary="paper's Algorithm 2: +/-tau if a gap wins by > psi",
+    tags=_LOCAL,
 )
 register_policy(
-    "midpoint", "swarm_env.baselines.paper:MidpointPolicy", summary="naive move to the neighbours' midpoint"
+    "midpoint", "swarm_env.baselines.paper:MidpointPolicy", summary="naive move to the neighbours' midpoint",
+    tags=_LOCAL,
 )
+_C = "swarm_env.baselines.consensus"
+register_policy("window", f"{_C}:wide_window", tags=_LOCAL,
+                summary="wide-window averaging: head for the mean position of every neighbour in view")
+register_policy("heavyball", f"{_C}:heavy_ball", tags=_LOCAL,
+                summary="wide window + heavy-ball momentum on the robot's own speed (accelerated consensus)")
+register_policy("feedforward", f"{_C}:feed_forward", tags=_LOCAL,
+                summary="wide window + feed-forward of the neighbours' broadcast speeds")
+register_policy("filtered", f"{_C}:filtered", tags=_LOCAL,
+                summary="feed-forward with Kalman-filtered gaps and the robot's own measured period (noise)")
+register_policy("faultaware", f"{_C}:fault_aware", tags=_LOCAL,
+                summary="feed-forward that skips stuck neighbours, detects lost ones and closes their hole fast")
+
 register_policy(
     "oracle", "swarm_env.baselines.oracle:OraclePolicy", summary="centralised full-information minimax-time plan"
 )
