@@ -278,7 +278,7 @@ def mp4_bytes(frames: list[np.ndarray], fps: int) -> bytes:
 
 
 def _scenarios(args: argparse.Namespace) -> int:
-    from swarm_env.evaluation.scenarios import SCENARIOS, TRACKS, v1_scenarios
+    from swarm_env.evaluation.scenarios import SCENARIOS, TRACKS, TRACKS_V2, track_scenarios
     from swarm_env.evaluation.suites import SUITES
 
     print("v0 scenarios:")
@@ -286,15 +286,16 @@ def _scenarios(args: argparse.Namespace) -> int:
         if s.version == 0:
             print("  " + s.summary_line())
     print(f"  quick suite: {', '.join(s for s, _ in SUITES['quick'].scenarios)}; full suite: every v0 scenario")
-    print("v1 tracks (suite v1 ranks on the test split; train on the train split):")
-    for track, what in TRACKS.items():
-        print(f"  {track}: {what}")
-        for split in ("train", "test"):
-            for s in v1_scenarios(split, track):
-                seeds = s.seeds()
-                labels = ", ".join(label for label, _ in s.variants)
-                print(f"    {split:<5} {s.id:<30} {len(s.variants)} x {s.episodes} episodes, base seed {s.seed} "
-                      f"({len(seeds)} seeds), variants: {labels}")
+    for version, tracks in ((1, TRACKS), (2, TRACKS_V2)):
+        print(f"v{version} tracks (suite v{version} ranks on the test split; train on the train split):")
+        for track, what in tracks.items():
+            print(f"  {track}: {what}")
+            for split in ("train", "test"):
+                for s in track_scenarios(version, split, track):
+                    seeds = s.seeds()
+                    labels = ", ".join(label for label, _ in s.variants)
+                    print(f"    {split:<5} {s.id:<30} {len(s.variants)} x {s.episodes} episodes, base seed {s.seed} "
+                          f"({len(seeds)} seeds), variants: {labels}")
     return 0
 
 

@@ -33,7 +33,7 @@ from scipy.stats import trim_mean
 
 from swarm_env.config import EnvConfig, as_config
 from swarm_env.evaluation.harness import plan_tasks, run_episodes
-from swarm_env.evaluation.scenarios import Scenario, get_scenario, scenario_config
+from swarm_env.evaluation.scenarios import Scenario, get_scenario, matching_test_variant, scenario_config
 from swarm_env.evaluation.scores import episode_failed, episode_score
 
 
@@ -80,6 +80,14 @@ def training_scenario(name: str) -> Scenario:
     return sc
 
 
+def refuse_test_config(cfg: EnvConfig, what: str) -> None:
+    """Raise ValueError if ``cfg`` poses the task of a test-split variant (given as raw config fields, not by id)."""
+    hit = matching_test_variant(cfg)
+    if hit is not None:
+        raise ValueError(f"{what} poses the task of the test-split variant {hit}, held out for the leaderboard: "
+                         "train and select on train-split scenarios only (`swarm-env scenarios` lists them)")
+
+
 def evaluate_scenario(policy: Any, name: str, episodes: int | None = None, **overrides: Any) -> dict[str, float]:
     """Score ``policy`` on every variant of the v1 train-split scenario ``name`` with the scenario's own seeds
     (the episodes the v1-train board runs; ``episodes`` per variant, default the scenario's). Returns
@@ -116,6 +124,7 @@ def eval_configs(entries: Sequence[Mapping[str, Any]]) -> dict[str, EnvConfig]:
         if scenario is not None:
             training_scenario(scenario)
         out[name] = EnvConfig().replace(**e) if scenario is None else scenario_config(scenario, **e)
+        refuse_test_config(out[name], f"evaluation entry {name!r}")
     return out
 
 

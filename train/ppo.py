@@ -198,6 +198,20 @@ def resolve_curriculum(groups: Sequence[dict[str, Any]]) -> list[dict[str, Any]]
     return out
 
 
+def training_groups(env: dict[str, Any], groups: Sequence[dict[str, Any]]) -> tuple[Any, list[dict[str, Any]]]:
+    """The base config (``[env]``) and the curriculum's groups as config fields (``resolve_curriculum``). A group
+    that poses the task of a test-split variant is refused, whether it names a scenario or gives raw config fields
+    (``swarm_env.evaluation.scenarios.matching_test_variant``)."""
+    from swarm_env.config import EnvConfig, as_config
+    from swarm_env.train.evaluate import refuse_test_config
+
+    base = EnvConfig.from_kwargs(env)
+    curriculum = resolve_curriculum(groups)
+    for g in curriculum:
+        refuse_test_config(as_config(base, **{k: v for k, v in g.items() if k != "envs"}), f"curriculum group {g}")
+    return base, curriculum
+
+
 def linear_schedule(lr0: float) -> Any:
     """``lr0 * progress_remaining``, clamped at 0 as SB3's ``get_linear_fn`` is: progress_remaining goes below 0 when
     the last rollout overshoots ``total_steps`` (30 000 steps with 1372 slots train 43 904), and a negative rate
@@ -264,7 +278,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     from stable_baselines3.common.logger import configure
 
     from swarm_env.agents.checkpoint import make_metadata
-    from swarm_env.config import EnvConfig
     from swarm_env.io import atomic_write_json
     from swarm_env.task import ENV_NAME
     from swarm_env.train.evaluate import eval_configs, evaluate, evaluate_scenario, format_metrics, training_scenario
@@ -273,14 +286,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     # MaskedRolloutBuffer draws minibatches from the rows that matter only, so their count varies anyway.
     warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
+    base, curriculum = training_groups(args.env, args.curriculum)  # before anything is written
     run_name = f"{ENV_NAME}__{args.exp_name}__{args.seed}__{int(time.time())}"
     run_dir = Path(args.out) / run_name
     run_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_json(run_dir / "args.json", dataclasses.asdict(args), indent=2)
 
     # ------------------------------------------------------------------ envs
-    base = EnvConfig.from_kwargs(args.env)
-    curriculum = resolve_curriculum(args.curriculum)
     venv = SwarmVecEnv.from_groups(base, curriculum)
     # v1 scenarios (a track's train split) are measured by their score on their own seeds, others by task metrics
     scored = [e for e in args.eval if "scenario" in e and training_scenario(e["scenario"]).track is not None]

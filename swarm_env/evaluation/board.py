@@ -40,6 +40,12 @@ class Scoring(Protocol):
     """How a board turns an episode record into a normalised score (``swarm_env.evaluation.scores``)."""
 
     name: str
+    references: tuple[str, ...]
+    """Policies whose records some scores need (run beside the board's policies on the same seeds)."""
+
+    def prepare(self, records: Sequence[Mapping[str, Any]]) -> Scoring:
+        """The scorer of ``records`` (it reads the references' records among them)."""
+        ...
 
     def score(self, record: Mapping[str, Any], kind: str) -> float: ...
 

@@ -210,7 +210,7 @@ class TrackBoard:
     def write(self, run: BoardRun, folder: Path) -> dict[str, Any]:
         suite, entries, names, records, not_run = run.suite, run.entries, run.names, run.records, run.not_run
         assert suite.scoring is not None, suite.name
-        scoring = suite.scoring
+        scoring = suite.scoring.prepare(records)
         kinds = {sc.id: sc.score_kind for sc, _ in entries}
         track_tasks: dict[str, list[tuple[str, str]]] = defaultdict(list)
         for sc, _ in entries:

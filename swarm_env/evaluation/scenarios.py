@@ -44,9 +44,9 @@ class Scenario:
     """For a transport scenario: the keyword arguments of ``swarm_env.physics.transport.run_transport`` (form the
     structure, grip the body, carry it to a target); None for structure forming alone."""
     track: str | None = None
-    """The v1 track this scenario belongs to (``TRACKS``); None for v0 scenarios."""
+    """The track this scenario belongs to (``TRACKS`` for v1, ``TRACKS_V2`` for v2); None for v0 scenarios."""
     split: str | None = None
-    """``train`` or ``test`` for a v1 track's scenarios: train on the first, rank on the second only."""
+    """``train`` or ``test`` for a track's scenarios: train on the first, rank on the second only."""
 
     @property
     def id(self) -> str:
@@ -263,32 +263,179 @@ V1: dict[str, dict[str, Any]] = {
 """Per track and split: the variants (label, config overrides), episodes per variant and the base seed."""
 
 
-def _register_v1() -> None:
-    for track, splits in V1.items():
+def _register_tracks(tracks: dict[str, dict[str, Any]], version: int, about: dict[str, str]) -> None:
+    for track, splits in tracks.items():
         for split, spec in splits.items():
-            desc = f"{TRACKS[track]} ({split} split)"
-            common = {"episodes": spec["episodes"], "seed": spec["seed"], "tags": ("v1", track), "track": track,
-                      "split": split}
+            desc = f"{about[track]} ({split} split)"
+            common = {"episodes": spec["episodes"], "seed": spec["seed"], "tags": (f"v{version}", track),
+                      "track": track, "split": split}
             if "carry" in spec:
                 # One scenario per carried body: each has its own transport plan and its own seeds.
                 for k, (label, cfg, run) in enumerate(spec["carry"]):
-                    register_scenario(Scenario(f"{track}-{split}-{label}", 1, desc, ((label, cfg),),
+                    register_scenario(Scenario(f"{track}-{split}-{label}", version, desc, ((label, cfg),),
                                                transport=run, **{**common, "seed": spec["seed"] + 100 * k}))
             else:
-                register_scenario(Scenario(f"{track}-{split}", 1, desc, tuple(spec["variants"]), **common))
+                register_scenario(Scenario(f"{track}-{split}", version, desc, tuple(spec["variants"]), **common))
 
 
-_register_v1()
+_register_tracks(V1, 1, TRACKS)
+
+
+def track_scenarios(version: int, split: str, track: str | None = None) -> list[Scenario]:
+    """The scenarios of suite ``version``'s tracks in a split (``train`` or ``test``), of one track or all, in track
+    order."""
+    about = {1: TRACKS, 2: TRACKS_V2}.get(version)
+    if about is None:
+        raise ValueError(f"no tracks of version {version!r}; the track versions are 1 and 2")
+    if split not in ("train", "test"):
+        raise ValueError(f"split must be 'train' or 'test', got {split!r}")
+    if track is not None and track not in about:
+        raise ValueError(f"unknown track {track!r}; choose one of {', '.join(about)}")
+    return [s for t in about for s in SCENARIOS.values() if s.track == t and s.split == split
+            and s.version == version and (track is None or t == track)]
 
 
 def v1_scenarios(split: str, track: str | None = None) -> list[Scenario]:
     """The v1 scenarios of a split (``train`` or ``test``), of one track or all, in track order."""
-    if split not in ("train", "test"):
-        raise ValueError(f"split must be 'train' or 'test', got {split!r}")
-    if track is not None and track not in TRACKS:
-        raise ValueError(f"unknown track {track!r}; choose one of {', '.join(TRACKS)}")
-    return [s for t in TRACKS for s in SCENARIOS.values() if s.track == t and s.split == split
-            and (track is None or t == track)]
+    return track_scenarios(1, split, track)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Suite v2 (docs/benchmark.md): the v1 tracks with a formation score that asks for holding G, resilience scored
+# against the oracle's own safe time under a tighter theta (2 x the ideal gap; v1: 2.2 x), and test splits whose
+# parameter values no train split of any track uses, some outside the train ranges. Every knob of a track is in
+# V2_KNOBS or V2 below.
+# --------------------------------------------------------------------------------------------------------------
+
+V2_KNOBS: dict[str, dict[str, float]] = {
+    "precision": {"delta_x_ideal": 0.05, "episode_s": 60.0},
+    "scale": {"delta_x_ideal": 0.5, "episode_s": 30.0},
+    "resilience": {"theta_x_ideal": 2.0, "delta_x_ideal": 0.1, "min_live_fraction": 0.7, "episode_s": 60.0},
+    "realism": {"delta_x_ideal": 0.1, "episode_s": 60.0},
+    "bodies": {"delta_x_ideal": 0.03, "episode_s": 60.0},
+    "transport": {"delta_rad": 0.4},
+}
+"""Per v2 track, the numbers every variant shares (multiples of the ideal gap 2*pi/n, episode lengths)."""
+
+TRACKS_V2: dict[str, str] = {
+    "precision": "a tight goal: delta = 0.05 x the ideal gap 2*pi/n, reached and held; 10 to 60 robots on the circle",
+    "scale": "300 to 3000 robots, delta = 0.5 x the ideal gap, reached and held",
+    "resilience": "theta = 2 x the ideal gap (a crash beside gaps above the ideal opens an unsafe gap), bursts of "
+                  "crashes and stuck robots, joins; safe time against the oracle's",
+    "realism": "sensor noise, lost messages, actuator lag, jittered planning periods, delta = 0.1 x the ideal gap, "
+               "reached and held",
+    "bodies": "elongated and random polygons, delta = 0.03 x the ideal gap, reached and held",
+    "transport": "pymunk: form around a body, grip it and carry it; crashes during the carry",
+}
+"""The v2 tracks and what makes each hard."""
+
+
+def _v2_precision(n: int) -> tuple[str, dict[str, Any]]:
+    k = V2_KNOBS["precision"]
+    return f"n{n}", {"n_robots": n, "delta_rad": k["delta_x_ideal"] * _ideal(n), "episode_s": k["episode_s"]}
+
+
+def _v2_scale(n: int) -> tuple[str, dict[str, Any]]:
+    k, g = V2_KNOBS["scale"], _ideal(n)
+    return f"n{n}", {"n_robots": n, "delta_rad": k["delta_x_ideal"] * g, "robot_radius_m": 0.1 * g,
+                     "max_speed_mps": 2.0 * g, "episode_s": k["episode_s"]}
+
+
+def _v2_resilience(n: int, crash: float, stuck: float, join: float, burst_s: float, burst: int) -> tuple[str, dict]:
+    k, g = V2_KNOBS["resilience"], _ideal(n)
+    events = tuple((burst_s, "crash" if j % 2 == 0 else "stuck", -1) for j in range(burst))
+    return f"n{n}-crash{crash:g}-stuck{stuck:g}-join{join:g}-burst{burst}", {
+        "n_robots": n, "n_spare": n // 2, "theta_rad": k["theta_x_ideal"] * g, "delta_rad": k["delta_x_ideal"] * g,
+        "crash_rate_hz": crash, "stuck_rate_hz": stuck, "join_rate_hz": join,
+        "min_live_robots": math.ceil(k["min_live_fraction"] * n), "fault_events": events, "episode_s": k["episode_s"],
+    }
+
+
+def _v2_realism(n: int, noise: float, loss: float, accel: float, kmin: int, kmax: int) -> tuple[str, dict]:
+    k = V2_KNOBS["realism"]
+    return f"n{n}-noise{noise:g}-loss{loss:g}-accel{accel:g}-k{kmin}to{kmax}", {
+        "n_robots": n, "sensor_noise_rad": noise, "message_loss_prob": loss, "max_accel_radps2": accel,
+        "period_ticks": kmin, "period_max_ticks": kmax, "delta_rad": k["delta_x_ideal"] * _ideal(n),
+        "episode_s": k["episode_s"],
+    }
+
+
+def _v2_bodies(label: str, n: int, **body: Any) -> tuple[str, dict[str, Any]]:
+    k = V2_KNOBS["bodies"]
+    return label, {"n_robots": n, "delta_rad": k["delta_x_ideal"] * _ideal(n), "episode_s": k["episode_s"], **body}
+
+
+def _v2_carry(label: str, n: int, body: dict[str, Any], crash_s: tuple[float, ...]) -> tuple[str, dict, dict]:
+    cfg = {"n_robots": n, "delta_rad": V2_KNOBS["transport"]["delta_rad"], "backend": "pymunk", **body}
+    run = {"target_m": [1.0, 0.5], "form_s": 60.0, "transport_s": 60.0,
+           "transport_events": [[t, "crash", k] for k, t in enumerate(crash_s)]}
+    return label, cfg, run
+
+
+V2: dict[str, dict[str, Any]] = {
+    "precision": {
+        "train": {"variants": [_v2_precision(n) for n in (10, 20, 40)], "episodes": 16, "seed": 21_000},
+        "test": {"variants": [_v2_precision(n) for n in (15, 60)], "episodes": 24, "seed": 21_500},
+    },
+    "scale": {
+        "train": {"variants": [_v2_scale(100), _v2_scale(1000)], "episodes": 4, "seed": 22_000},
+        "test": {"variants": [_v2_scale(300), _v2_scale(3000)], "episodes": 4, "seed": 22_500},
+    },
+    "resilience": {
+        "train": {"variants": [_v2_resilience(16, 0.02, 0.01, 0.03, 20.0, 2),
+                               _v2_resilience(24, 0.03, 0.01, 0.04, 30.0, 3)], "episodes": 16, "seed": 23_000},
+        "test": {"variants": [_v2_resilience(18, 0.05, 0.02, 0.06, 25.0, 4),
+                              _v2_resilience(32, 0.04, 0.03, 0.05, 40.0, 2)], "episodes": 24, "seed": 23_500},
+    },
+    "realism": {
+        "train": {"variants": [_v2_realism(12, 0.005, 0.1, 0.2, 3, 8), _v2_realism(20, 0.01, 0.2, 0.3, 3, 8)],
+                  "episodes": 16, "seed": 24_000},
+        "test": {"variants": [_v2_realism(14, 0.02, 0.15, 0.1, 2, 10), _v2_realism(28, 0.015, 0.3, 0.15, 4, 9)],
+                 "episodes": 24, "seed": 24_500},
+    },
+    "bodies": {
+        "train": {"variants": [_v2_bodies("rectangle3", 12, body="rectangle", body_aspect=3.0),
+                               _v2_bodies("triangle", 12, body="triangle"),
+                               _v2_bodies("random1", 12, body="random", body_seed=1),
+                               _v2_bodies("random2", 12, body="random", body_seed=2)],
+                  "episodes": 8, "seed": 25_000},
+        "test": {"variants": [_v2_bodies("rectangle5", 14, body="rectangle", body_aspect=5.0),
+                              _v2_bodies("pentagon", 14, body="ngon", body_sides=5),
+                              _v2_bodies("random101", 14, body="random", body_seed=101),
+                              _v2_bodies("random102-n18", 18, body="random", body_seed=102)],
+                 "episodes": 12, "seed": 25_500},
+    },
+    "transport": {
+        "train": {"carry": [_v2_carry("square8", 8, {"body": "square"}, (2.0,))], "episodes": 4, "seed": 26_000},
+        "test": {"carry": [_v2_carry("rectangle11", 11, {"body": "rectangle", "body_aspect": 1.5}, (2.0, 4.0)),
+                           _v2_carry("hexagon9", 9, {"body": "ngon", "body_sides": 6}, (3.0,))],
+                 "episodes": 4, "seed": 26_500},
+    },
+}
+"""Suite v2, per track and split: the variants (label, config overrides), episodes per variant and the base seed."""
+
+_register_tracks(V2, 2, TRACKS_V2)
+
+
+TASK_FIELDS_IGNORED = ("episode_s", "k_hops", "action_type", "privileged_obs", "reward_var", "reward_unsafe",
+                       "reward_goal", "reward_local")
+"""Config fields that do not change the task a variant poses (its length, what a policy sees, training rewards)."""
+
+
+def matching_test_variant(cfg: EnvConfig) -> str | None:
+    """``scenario id/variant`` of a test-split variant (any track version) whose task ``cfg`` poses (every config
+    field equal but those in ``TASK_FIELDS_IGNORED``), or None: how training refuses held-out data given as raw
+    config fields."""
+    def key(c: EnvConfig) -> dict[str, Any]:
+        return {k: v for k, v in c.to_dict().items() if k not in TASK_FIELDS_IGNORED}
+
+    mine = key(cfg)
+    for sc in SCENARIOS.values():
+        if sc.split == "test":
+            for label, c in sc.configs():
+                if key(c) == mine:
+                    return f"{sc.id}/{label}"
+    return None
 
 
 def get_scenario(name: str) -> Scenario:

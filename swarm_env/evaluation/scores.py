@@ -177,5 +177,70 @@ class V1Scoring:
     def failed(self, record: Mapping[str, Any], kind: str) -> bool:
         return episode_failed(record, kind)
 
+    references: tuple[str, ...] = ()
+    """Policies whose records the scores need (none)."""
+
+    def prepare(self, records: Sequence[Mapping[str, Any]]) -> V1Scoring:
+        """A scorer for ``records`` (v1 scores need nothing but the record)."""
+        return self
+
 
 V1_SCORING = V1Scoring()
+
+
+REFERENCE_POLICY = "oracle"
+"""The policy whose safe time normalises the v2 resilience score (it runs on the same seeds)."""
+
+
+class V2Scoring:
+    """The scores of suite v2 (``docs/benchmark.md``):
+
+    - **formation**: ``lower_bound_s / settle_time_s``, the bound over the time from which the state stayed in
+      G(delta) to the end of the episode; 0 if it was not in G at the end (reaching G and leaving it scores 0).
+    - **resilience**: the episode's ``safe_rate`` (fraction of ticks in S(theta)) over the oracle's on the same
+      seed, at most 1: what the oracle, which re-solves its targets after every event, kept safe is what was
+      possible. 1 where the oracle was never safe and neither was the policy.
+    - **transport**: as in v1.
+
+    ``prepare(records)`` reads the oracle's records (``REFERENCE_POLICY``) among ``records`` and returns a scorer.
+    """
+
+    name = "v2"
+    references: tuple[str, ...] = (REFERENCE_POLICY,)
+    reference_kinds = ("resilience",)
+
+    def __init__(self, reference_safe: Mapping[tuple[str, str, int], float] | None = None) -> None:
+        self.reference_safe = dict(reference_safe or {})
+
+    def prepare(self, records: Sequence[Mapping[str, Any]]) -> V2Scoring:
+        """A scorer with the reference policy's safe rates of ``records`` (by scenario, variant and seed)."""
+        return V2Scoring({(r["scenario"], r["variant"], int(r["seed"])): float(r["safe_rate"]) for r in records
+                          if r["policy"] == REFERENCE_POLICY})
+
+    def score(self, record: Mapping[str, Any], kind: str) -> float:
+        if kind == "formation":
+            t, lb = record["settle_time_s"], record["lower_bound_s"]
+            if t is None:
+                return 0.0
+            if t <= 0 or not lb:
+                return 1.0  # started in G and stayed (or the bound is 0: nothing to do)
+            return float(min(1.0, lb / t))
+        if kind == "resilience":
+            key = (record["scenario"], record["variant"], int(record["seed"]))
+            if key not in self.reference_safe:
+                raise ValueError(f"no {REFERENCE_POLICY} record of {key[0]}/{key[1]} seed {key[2]}: the v2 resilience "
+                                 f"score needs the {REFERENCE_POLICY} run on the same seeds (prepare(records))")
+            ref, mine = self.reference_safe[key], float(record["safe_rate"])
+            if ref <= 0.0:
+                return 1.0  # nothing was kept safe by the oracle: no policy is held to more
+            return float(min(1.0, mine / ref))
+        return episode_score(record, kind)
+
+    def failed(self, record: Mapping[str, Any], kind: str) -> bool:
+        """Not in G at the end (formation); as in v1 otherwise."""
+        if kind == "formation":
+            return record["settle_time_s"] is None
+        return episode_failed(record, kind)
+
+
+V2_SCORING = V2Scoring()

@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from swarm_env.config import EnvConfig
 from swarm_env.evaluation.board import (
     COMMAND,
     BoardRun,
@@ -22,8 +23,8 @@ from swarm_env.evaluation.board import (
 from swarm_env.evaluation.harness import run_tasks
 from swarm_env.evaluation.leaderboard import RankBoard
 from swarm_env.evaluation.leaderboard_v1 import TrackBoard
-from swarm_env.evaluation.scenarios import SCENARIOS, TRACKS, Scenario, v1_scenarios
-from swarm_env.evaluation.scores import V1_SCORING
+from swarm_env.evaluation.scenarios import SCENARIOS, TRACKS, TRACKS_V2, Scenario, track_scenarios, v1_scenarios
+from swarm_env.evaluation.scores import V1_SCORING, V2_SCORING
 from swarm_env.io import atomic_folder, check_replaceable_folder, check_writable_file, replace_marked_block
 from swarm_env.policies import registered_policies
 from swarm_env.provenance import provenance
@@ -61,6 +62,21 @@ register_suite(Suite("v1-quick", "the v1 test split with fewer episodes (the boa
                      out="leaderboard/v1-quick", split="test", **_V1))
 register_suite(Suite("v1-train", "every v1 track's train split (for training and tuning)", _own(v1_scenarios("train")),
                      out="leaderboard/v1-train", split="train", ranks_on="v1", **_V1))
+
+
+V2_QUICK_EPISODES = {"precision": 5, "scale": 5, "resilience": 5, "realism": 5, "bodies": 5, "transport": 5}
+"""Episodes per variant of each track in the quick v2 board (the test split; at least 5 a task, so that no pair is
+told apart on fewer)."""
+_V2 = dict(board=_TRACKS, scoring=V2_SCORING, tracks=TRACKS_V2)
+register_suite(Suite("v2", "every v2 track's test split (what the v2 board ranks on)",
+                     _own(track_scenarios(2, "test")), out="leaderboard/v2", readme_marker="leaderboard-v2",
+                     split="test", **_V2))
+register_suite(Suite("v2-quick", "the v2 test split with fewer episodes (5 a task)",
+                     tuple((s.id, V2_QUICK_EPISODES[s.track or ""]) for s in track_scenarios(2, "test")),
+                     out="leaderboard/v2-quick", split="test", **_V2))
+register_suite(Suite("v2-train", "every v2 track's train split (for training and tuning)",
+                     _own(track_scenarios(2, "train")), out="leaderboard/v2-train", split="train", ranks_on="v2",
+                     **_V2))
 
 
 def get_suite(name: str) -> Suite:
@@ -105,6 +121,8 @@ def run_leaderboard(
             known = ", ".join(spec.name for spec in registered_policies())
             raise ValueError(f"unknown policy {unknown[0]!r}; registered: {known}")
         names = [p for p in names if p in policies]
+    if s.scoring is not None:  # the policies its scores are normalised by run too
+        names += [p for p in s.scoring.references if p not in names]
     tasks, not_run = plan(names, entries, workers)
     records = run_tasks(tasks, workers=workers, engine=engine, progress=progress, desc=f"leaderboard {suite_name}")
     command = COMMAND.format(suite=suite_name) + ("" if episodes is None else f" --episodes {episodes}")
@@ -114,3 +132,54 @@ def run_leaderboard(
     if readme is not None and s.readme_marker is not None:
         replace_marked_block(readme, s.readme_marker, s.board.readme_block(result, out))
     return result
+
+
+def scoring_of(scenario: Scenario) -> Any:
+    """The scoring of the first registered suite with normalised scores that holds ``scenario``."""
+    for s in SUITES.values():
+        if s.scoring is not None and any(i == scenario.id for i, _ in s.scenarios):
+            return s.scoring
+    raise ValueError(f"scenario {scenario.id!r} is in no suite with normalised scores; name a track's scenario "
+                     "(`swarm-env scenarios`)")
+
+
+def evaluate_scenario(
+    policy: str | Any, scenario_id: str, episodes: int | None = None, seed: int | None = None, *,
+    workers: int = 1, progress: bool = False,
+) -> dict[str, Any]:
+    """Score ``policy`` on every variant of a track's scenario under its suite's scoring: what a tuner calls.
+
+    ``policy`` is a registered name (or ``package.module:Attr``, or a checkpoint) or a policy object with
+    ``predict`` (run in this process). ``episodes`` per variant and the base ``seed`` default to the scenario's
+    (its board's episodes). The reference policies of the scoring (the oracle, for v2 resilience) run on the same
+    seeds. Returns ``{"iqm", "fail_rate", "tasks": {variant: [score per episode]}, "records"}`` (the policy's
+    records)."""
+    from swarm_env.evaluation.harness import evaluate, plan_tasks, run_episodes
+    from swarm_env.evaluation.scenarios import get_scenario
+    from swarm_env.evaluation.scores import iqm_with_ci
+    from swarm_env.records import label_records
+    from swarm_env.rollout import episode_plan
+
+    sc = get_scenario(scenario_id)
+    scoring = scoring_of(sc)
+    if isinstance(policy, str):
+        name = policy
+        records = evaluate(policy, sc, episodes=episodes, seed=seed, workers=workers, progress=progress)
+    else:
+        if not callable(getattr(policy, "predict", None)):
+            raise ValueError(f"policy must be a registered name or an object with predict(), got {policy!r}")
+        name = "<object>"
+        records = []
+        for t in plan_tasks(name, sc, episodes=episodes, seed=seed):
+            recs = run_episodes(policy, EnvConfig.from_kwargs(t.config), t.seeds, plan=episode_plan(t.transport))
+            records += label_records(recs, policy=name, scenario=t.scenario, variant=t.variant,
+                                     first_episode=t.first_episode)
+    refs = [r for p in scoring.references if p != name and sc.score_kind in getattr(scoring, "reference_kinds", ())
+            for r in evaluate(p, sc, episodes=episodes, seed=seed, workers=workers, progress=progress)]
+    scorer = scoring.prepare(records + refs)
+    tasks: dict[str, list[float]] = {}
+    for r in sorted(records, key=lambda r: r["episode"]):
+        tasks.setdefault(r["variant"], []).append(scorer.score(r, sc.score_kind))
+    return {"iqm": iqm_with_ci(list(tasks.values()))[0],
+            "fail_rate": sum(scorer.failed(r, sc.score_kind) for r in records) / len(records),
+            "tasks": tasks, "records": records}
