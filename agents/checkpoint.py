@@ -24,7 +24,6 @@ local observation does not depend on them.
 from __future__ import annotations
 
 import datetime as _dt
-import io
 import json
 import math
 import os
@@ -40,8 +39,16 @@ from swarm_env.config import EnvConfig
 from swarm_env.task import ENV_ID
 
 FORMAT = 1
-MAX_TENSOR_BYTES = 64 << 20  # a policy.pth larger than this is refused (the shipped one is about 50 kB)
 MAX_LAYERS, MAX_WIDTH = 8, 4096  # bounds on a described architecture, so a sidecar cannot ask for a huge network
+MAX_PARAMS = 1 << 21
+"""Most parameters of a described network (8 MiB of float32; the shipped one has about 10 000): counted from the
+sidecar before anything is built."""
+MAX_ZIP_BYTES = 64 << 20
+"""Largest checkpoint zip read (the shipped one is about 300 kB)."""
+MAX_ZIP_ENTRIES = 64
+"""Most entries of a checkpoint zip (SB3 writes six)."""
+MAX_SIDECAR_BYTES = 16 << 20
+"""Largest sidecar JSON read."""
 
 
 def sidecar_path(checkpoint: str | os.PathLike) -> Path:
@@ -176,6 +183,17 @@ def architecture_of(meta: Mapping[str, Any], source: str = "checkpoint") -> dict
     return out
 
 
+def param_count(desc: Mapping[str, Any], obs_dim: int, action_type: str) -> int:
+    """Parameters of the SB3 actor-critic ``desc`` describes (``architecture_of``), counted without building it:
+    two MLPs (policy and value) of widths ``net_arch`` on ``obs_dim`` inputs, the action head (1 output and a
+    log-std for continuous actions, 3 logits for discrete ones) and the value head."""
+    widths = [int(obs_dim), *[int(w) for w in desc["net_arch"]]]
+    mlp = sum(a * b + b for a, b in zip(widths[:-1], widths[1:], strict=True))
+    last = widths[-1]
+    head = (last + 1 + 1) if action_type == "continuous" else (last * 3 + 3)
+    return 2 * mlp + head + last + 1
+
+
 def _spaces_of(meta: Mapping[str, Any], source: str) -> tuple[Any, Any]:
     from gymnasium import spaces
 
@@ -207,58 +225,107 @@ def sb3_policy(desc: Mapping[str, Any]) -> tuple[Any, dict[str, Any]]:
 
 
 def build_policy_network(meta: Mapping[str, Any], source: str = "checkpoint") -> Any:
-    """An untrained SB3 actor-critic with the architecture and spaces ``meta`` describes (CPU)."""
-    cls, kwargs = sb3_policy(architecture_of(meta, source))
+    """An untrained SB3 actor-critic with the architecture and spaces ``meta`` describes (CPU). Its parameter
+    count is computed first (``param_count``): a network of more than ``MAX_PARAMS`` is refused unbuilt."""
+    desc = architecture_of(meta, source)
     obs_space, act_space = _spaces_of(meta, source)
-    try:
-        return cls(obs_space, act_space, lambda _: 0.0, **kwargs)
+    n = param_count(desc, obs_space.shape[0], meta["action"]["action_type"])
+    if n > MAX_PARAMS:
+        raise ValueError(f"{source}: the sidecar describes a network of {n} parameters ({4 * n / 2**20:.0f} MiB), "
+                         f"more than {MAX_PARAMS}; it is not loaded")
+    cls, kwargs = sb3_policy(desc)
+    try:  # no orthogonal initialisation: the weights are overwritten, and its QR costs seconds per layer
+        return cls(obs_space, act_space, lambda _: 0.0, **kwargs, ortho_init=False)
     except ValueError as err:
         raise ValueError(f"{source}: the sidecar describes a network that cannot be built ({_one_line(err)})") from None
+
+
+_CACHE: dict[tuple, Any] = {}
+
+
+def _file_key(path: Path) -> tuple:
+    st = path.stat()
+    return (str(path.resolve()), st.st_ino, st.st_size, st.st_mtime_ns)
 
 
 def load_policy_network(checkpoint: str | os.PathLike, meta: Mapping[str, Any] | None = None) -> Any:
     """The trained network of ``checkpoint``, rebuilt from its sidecar and loaded without unpickling any object.
 
-    Only the zip's ``policy.pth`` entry is read, as tensors (``torch.load(weights_only=True)``), and it must match
-    the described network exactly. Every failure (not a zip, a missing or corrupt entry, tensors of other shapes,
-    a sidecar that describes something else) raises ``ValueError`` with a one-line reason.
+    Only the zip's ``policy.pth`` entry is read, as float32 tensors (``swarm_env.agents.state_file``: a bounded
+    reader, no pickle machinery), and it must match the described network exactly. The cost is bounded before
+    anything is read or built: the zip's size and entries (``MAX_ZIP_BYTES``, ``MAX_ZIP_ENTRIES``), policy.pth's
+    size (the described network's tensors plus 1 MiB), the network's parameters (``MAX_PARAMS``). Every failure
+    raises ``ValueError`` with a one-line reason.
+
+    A process loads each checkpoint once: the network is kept, keyed by the zip's and the sidecar's identity,
+    size and modification time, and shared (it is only used for inference).
     """
-    import pickle
-
-    import torch
-
     path = zip_path(checkpoint)
     source = f"checkpoint {path}"
     meta = read_metadata(path) if meta is None else meta
-    net = build_policy_network(meta, source)
     try:
+        described = json.dumps([architecture_of(meta, source), meta.get("observation"), meta.get("action")],
+                               sort_keys=True, default=str)
+        key: tuple | None = (_file_key(path), _file_key(sidecar_path(path)), described)
+    except (OSError, TypeError, ValueError):
+        key = None
+    if key is not None and key in _CACHE:
+        return _CACHE[key]
+    net = build_policy_network(meta, source)
+    import torch
+
+    shapes = {k: tuple(v.shape) for k, v in net.state_dict().items()}
+    budget = sum(4 * int(np.prod(s, dtype=np.int64)) for s in shapes.values()) + (1 << 20)
+    raw = _read_entry(path, "policy.pth", budget, source)
+    from swarm_env.agents.state_file import read_state
+
+    arrays = read_state(raw, shapes, source)
+    if not all(np.isfinite(a).all() for a in arrays.values()):
+        raise ValueError(f"{source}: policy.pth holds non-finite weights")
+    with torch.no_grad():
+        net.load_state_dict({k: torch.from_numpy(a) for k, a in arrays.items()}, strict=True)
+    net.set_training_mode(False)
+    if key is not None:
+        if len(_CACHE) >= 8:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = net
+    return net
+
+
+def _read_entry(path: Path, name: str, budget: int, source: str) -> bytes:
+    """One entry of the checkpoint zip, read within ``budget`` bytes (ValueError, one line, for anything else)."""
+    try:
+        size = path.stat().st_size
+        if not path.is_file():
+            raise ValueError(f"{source} is not a regular file")
+        if size > MAX_ZIP_BYTES:
+            raise ValueError(f"{source} is {size} bytes, more than {MAX_ZIP_BYTES}: not a policy checkpoint")
         with zipfile.ZipFile(path) as zf:
-            info = zf.getinfo("policy.pth")
-            if info.file_size > MAX_TENSOR_BYTES:
-                raise ValueError(f"{source}: policy.pth is {info.file_size} bytes, more than {MAX_TENSOR_BYTES}")
-            raw = zf.read(info)
+            infos = zf.infolist()
+            if len(infos) > MAX_ZIP_ENTRIES:
+                raise ValueError(f"{source} has {len(infos)} entries, more than {MAX_ZIP_ENTRIES}")
+            try:
+                info = zf.getinfo(name)
+            except KeyError:
+                raise ValueError(f"{source} has no {name} entry: it is not a stable-baselines3 checkpoint") from None
+            if info.flag_bits & 0x1:
+                raise ValueError(f"{source}: {name} is encrypted")
+            if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
+                raise ValueError(f"{source}: {name} is compressed with method {info.compress_type}; "
+                                 "stable-baselines3 writes stored or deflated entries")
+            if info.file_size > budget:
+                raise ValueError(f"{source}: {name} is {info.file_size} bytes, more than the {budget} its network "
+                                 "needs")
+            with zf.open(info) as f:
+                raw = f.read(budget + 1)
+            if len(raw) > budget:
+                raise ValueError(f"{source}: {name} inflates past the {budget} bytes its network needs")
+            return raw
     except FileNotFoundError:
         raise ValueError(f"{source} does not exist") from None
-    except KeyError:
-        raise ValueError(f"{source} has no policy.pth entry: it is not a stable-baselines3 checkpoint") from None
-    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError) as err:
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, NotImplementedError, RuntimeError,
+            UnicodeDecodeError) as err:
         raise ValueError(f"{source} is not a readable zip file ({_one_line(err)})") from None
-    try:
-        state = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, TypeError, OSError, KeyError,
-            AttributeError, zipfile.BadZipFile) as err:
-        raise ValueError(f"{source}: policy.pth cannot be read as plain tensors ({_one_line(err)})") from None
-    if not isinstance(state, Mapping) or not all(isinstance(v, torch.Tensor) for v in state.values()):
-        raise ValueError(f"{source}: policy.pth must hold a mapping of names to tensors")
-    try:
-        net.load_state_dict(state, strict=True)
-    except RuntimeError as err:
-        raise ValueError(f"{source}: its tensors do not fit the network its sidecar describes "
-                         f"({_one_line(err)}); the sidecar and the zip belong to different policies") from None
-    if not all(bool(torch.isfinite(p).all()) for p in net.parameters()):
-        raise ValueError(f"{source}: policy.pth holds non-finite weights")
-    net.set_training_mode(False)
-    return net
 
 
 def _one_line(err: BaseException) -> str:
@@ -276,16 +343,24 @@ def read_metadata(checkpoint: str | os.PathLike) -> dict[str, Any]:
             "swarm_env.agents.checkpoint.make_metadata"
         )
     try:
-        if side.stat().st_size > 16 << 20:
+        if side.stat().st_size > MAX_SIDECAR_BYTES:
             raise ValueError(f"metadata sidecar {side} is larger than 16 MB: it is not a checkpoint sidecar")
-        meta = json.loads(side.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as err:
+        with open(side, "rb") as f:
+            text = f.read(MAX_SIDECAR_BYTES + 1).decode("utf-8")
+        meta = json.loads(text)
+    except (ValueError, UnicodeDecodeError, RecursionError) as err:  # json errors; ints of too many digits
         raise ValueError(f"metadata sidecar {side} is not valid JSON ({_one_line(err)})") from None
     except OSError as err:
         raise ValueError(f"metadata sidecar {side} cannot be read ({_one_line(err)})") from None
     if not isinstance(meta, dict) or meta.get("env_id") != ENV_ID:
         got = meta.get("env_id") if isinstance(meta, dict) else None
         raise ValueError(f"checkpoint {checkpoint} was trained for env {got!r}, not {ENV_ID!r}")
+    for key in ("observation", "action", "config", "train", "policy"):
+        if key in meta and not isinstance(meta[key], dict) and not (key == "policy" and meta[key] is None):
+            raise ValueError(f"metadata sidecar {side}: {key!r} must be an object, got {type(meta[key]).__name__}")
+    for key in ("observation", "action"):
+        if key not in meta:
+            raise ValueError(f"metadata sidecar {side} has no {key!r} object: it does not describe a policy")
     return meta
 
 
@@ -294,6 +369,8 @@ def check_metadata(meta: Mapping[str, Any], config: EnvConfig, source: str = "ch
     want = spec_of(config)
     have_obs = meta.get("observation", {})
     have_act = meta.get("action", {})
+    if not isinstance(have_obs, Mapping) or not isinstance(have_act, Mapping):
+        raise ValueError(f"{source}: the sidecar's observation and action must be objects")
     problems = []
     for key in ("k_hops", "privileged_obs", "obs_dim"):
         if have_obs.get(key) != want["observation"][key]:
@@ -306,6 +383,7 @@ def check_metadata(meta: Mapping[str, Any], config: EnvConfig, source: str = "ch
         )
     if problems:
         trained = meta.get("config", {})
+        trained = trained if isinstance(trained, Mapping) else {}
         hint = ", ".join(f"{k}={trained.get(k)!r}" for k in ("k_hops", "action_type", "privileged_obs") if k in trained)
         raise ValueError(
             f"{source} does not fit this env ({'; '.join(problems)}). Build the env with {hint}, "
