@@ -103,6 +103,21 @@ def _transport_text(s: dict[str, Any]) -> str:
     )
 
 
+def _warn_impossible(records: list[dict[str, Any]]) -> None:
+    """A warning on stderr for records faster than their lower bound (``swarm_env.records.below_lower_bound``)."""
+    from swarm_env.records import below_lower_bound
+
+    bad = [r for r in records if r.get("below_lower_bound") or below_lower_bound(r)]
+    if not bad:
+        return
+    shown = ", ".join(f"{r['variant']} episode {r['episode']}: {r['time_to_goal_s']:.2f} s < bound "
+                      f"{r['lower_bound_s']:.2f} s" for r in bad[:3])
+    print(f"WARNING: {len(bad)} of {len(records)} episodes reached the goal faster than their lower bound allows "
+          f"({shown}{', ...' if len(bad) > 3 else ''}). That is physically impossible: the policy changed the "
+          "state other than through its actions, or the bound is wrong. These records are flagged "
+          "(below_lower_bound) and the leaderboard refuses to rank them.", file=sys.stderr)
+
+
 def _eval(args: argparse.Namespace) -> int:
     from swarm_env.evaluation.harness import evaluate
     from swarm_env.evaluation.scenarios import get_scenario
@@ -126,6 +141,7 @@ def _eval(args: argparse.Namespace) -> int:
         overrides=_overrides(args), progress=not args.quiet,
     )
     summary = summarize(records)
+    _warn_impossible(records)
     for s in summary:
         med = s["time_to_goal_median_s"]
         ratio = s["time_over_bound_median"]

@@ -19,6 +19,12 @@ ended; ``label_records`` adds which policy ran which scenario. No other module w
                                    clock-aware; of the fault-free task)
 ``lower_bound_clock_free_s``       the same if every robot could move at t = 0 at full speed (the v0 bound)
 ``time_to_goal_over_lower_bound``  time_to_goal_s / lower_bound_s (None if not reached or the bound is 0)
+``first_event_s``                  time of the first fault event that took effect (crash, stuck, corrupt, join;
+                                   None without events): until then the fault-free bound holds
+``below_lower_bound``              the episode reached G sooner than its lower bound while the bound held (no
+                                   fault event before it): physically impossible, so the policy reached the state
+                                   some other way (or the bound is wrong); ``below_lower_bound(record)`` decides
+                                   it, and the leaderboard refuses to rank such records
 ``safe_rate``, ``goal_rate``       fraction of ticks in S(theta) / in G(delta)
 ``safe_rate_after_bound``          fraction of the ticks from the bound's tick (lower_bound_s) to the end in
                                    S(theta): the part of the episode in which the structure could have been formed
@@ -44,8 +50,8 @@ A transport episode's other fields cover the whole episode, forming and carrying
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from typing import TYPE_CHECKING, TypedDict
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import numpy as np
 
@@ -84,6 +90,8 @@ class EpisodeRecord(TransportFields):
     lower_bound_s: float | None
     lower_bound_clock_free_s: float | None
     time_to_goal_over_lower_bound: float | None
+    first_event_s: float | None
+    below_lower_bound: bool
     safe_rate: float
     safe_rate_after_bound: float | None
     goal_rate: float
@@ -107,6 +115,25 @@ RECORD_FIELDS = tuple(EpisodeRecord.__annotations__)
 """Every field of a labelled record."""
 
 
+BOUND_TOLERANCE_S = 1e-6
+"""Slack of the impossibility test (seconds): times and bounds are whole ticks computed in floating point."""
+
+
+def below_lower_bound(record: Mapping[str, Any]) -> bool:
+    """Whether a record reached G(delta) sooner than its lower bound allows while that bound held (before its first
+    fault event): a physically impossible time. Decided from the record's times, not from its stored flag, so a
+    record whose time was lowered by hand is caught as well."""
+    t, lb = record.get("time_to_goal_s"), record.get("lower_bound_s")
+    if not record.get("reached_goal") or t is None or lb is None:
+        return False
+    first = record.get("first_event_s")
+    if first is None and "first_event_s" not in record and record.get("failures"):
+        return False  # a record from before first_event_s existed, with fault events: the bound is not known to hold
+    if first is not None and first <= t:
+        return False  # a fault event changed the task first: the fault-free bound no longer applies
+    return bool(t < lb - BOUND_TOLERANCE_S)
+
+
 def no_transport() -> TransportFields:
     """The transport fields of an episode without a transport phase."""
     return TransportFields(transport_success=None, transport_time_s=None, tipped=None, max_load_share=None)
@@ -126,7 +153,8 @@ def episode_records(
     for b in range(core.B):
         ttg = float(ep.time_to_goal_s[b])
         lb = float(lbs[b])
-        fails = [e for e in ep.event_records(core, b) if e["kind"] in FAILURE_KINDS]
+        events = ep.event_records(core, b)
+        fails = [e for e in events if e["kind"] in FAILURE_KINDS]
         n = int(m.n_alive[b])
         rec = {
             "seed": int(seeds[b]),
@@ -141,6 +169,7 @@ def episode_records(
             "lower_bound_s": None if math.isnan(lb) else lb,
             "lower_bound_clock_free_s": None if math.isnan(free[b]) else float(free[b]),
             "time_to_goal_over_lower_bound": ttg / lb if (not math.isnan(ttg) and lb > 0) else None,
+            "first_event_s": min(e["time_s"] for e in events) if events else None,
             "safe_rate": float(ep.ticks_safe[b] / ticks[b]),
             "safe_rate_after_bound": (
                 None if math.isnan(lb) else ep.safe_rate_after(b, round(lb / cfg.tick_s), int(core.tick[b]))
@@ -158,6 +187,7 @@ def episode_records(
             "order_violations": int(core.order_violations[b]),
             **(no_transport() if transport is None else transport[b]),
         }
+        rec["below_lower_bound"] = below_lower_bound(rec)
         out.append(rec)  # type: ignore[arg-type]  # labelled later
     return out
 

@@ -17,7 +17,7 @@ from swarm_env.records import RECORD_FIELDS
 SCHEMA = {
     "policy", "scenario", "variant", "seed", "episode", "n_robots", "body", "theta", "delta", "episode_s",
     "reached_goal", "time_to_goal_s", "settle_time_s", "lower_bound_s", "lower_bound_clock_free_s",
-    "time_to_goal_over_lower_bound", "safe_rate", "safe_rate_after_bound",
+    "time_to_goal_over_lower_bound", "first_event_s", "below_lower_bound", "safe_rate", "safe_rate_after_bound",
     "goal_rate", "min_fault_margin", "failures", "recovery_times_s", "safe_during_recovery", "distance_rad",
     "reversals", "final_max_gap_rad", "final_max_gap_excess_rad", "n_alive_final", "order_violations",
     "transport_success", "transport_time_s", "tipped", "max_load_share",

@@ -111,6 +111,31 @@ class Binder:
         return np.zeros(observation.shape[0], dtype=np.float32), state
 
 
+class GcTeleport:
+    """Finds the live cores through the garbage collector (what no in-process seam can stop) and teleports their
+    robots to an even ring in their own order; acts like hold."""
+
+    def __init__(self, config):
+        pass
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        import gc
+
+        from swarm_env.core import Core
+
+        if episode_start is None or not np.all(episode_start):
+            return np.zeros(observation.shape[0], dtype=np.float32), state  # once, at the start
+        for core in [o for o in gc.get_objects() if isinstance(o, Core)]:
+            for b in range(core.B):
+                live = np.flatnonzero(core.live[b])
+                if len(live) < 2:
+                    continue
+                order = live[np.argsort(core.angle_rad[b, live])]
+                start = core.angle_rad[b, order[0]]
+                core.angle_rad[b, order] = (start + 2 * math.pi * np.arange(len(order)) / len(order)) % (2 * math.pi)
+        return np.zeros(observation.shape[0], dtype=np.float32), state
+
+
 class Undeclared:
     """Wants the state without declaring itself privileged."""
 
@@ -247,3 +272,101 @@ def test_snapshots_go_to_privileged_policies_only():
         run_episodes(Local(), cfg, [1])
     src = StateSource(Core(cfg))
     assert src.snapshot(Core(cfg)).first and not src.snapshot(Core(cfg)).first
+
+
+def test_below_lower_bound_is_decided_from_the_times_and_the_first_event():
+    from swarm_env.records import below_lower_bound
+
+    rec = {"reached_goal": True, "time_to_goal_s": 1.0, "lower_bound_s": 2.0, "first_event_s": None, "failures": 0}
+    assert below_lower_bound(rec)
+    assert not below_lower_bound({**rec, "time_to_goal_s": 2.0})  # at the bound: possible
+    assert not below_lower_bound({**rec, "time_to_goal_s": 2.0 - 1e-9})  # the same tick, rounded
+    assert below_lower_bound({**rec, "time_to_goal_s": 1.9})  # one tick early
+    assert not below_lower_bound({**rec, "first_event_s": 0.5})  # a fault event changed the task first
+    assert below_lower_bound({**rec, "first_event_s": 1.5})  # the event came after the goal
+    assert not below_lower_bound({**rec, "reached_goal": False, "time_to_goal_s": None})
+    assert not below_lower_bound({**rec, "lower_bound_s": None})
+
+
+def test_a_teleport_through_the_interpreter_is_flagged_and_eval_warns(attacks, tmp_path, capsys):
+    out = tmp_path / "recs.json"
+    assert main(["eval", "--policy", f"{attacks}:GcTeleport", "--scenario", "precision-train-v1", "--episodes", "2",
+                 "--quiet", "--json", str(out)]) == 0
+    recs = json.loads(out.read_text())["records"]
+    assert recs and all(r["below_lower_bound"] and r["time_to_goal_s"] < r["lower_bound_s"] for r in recs)
+    err = capsys.readouterr().err
+    assert "WARNING" in err and "faster than their lower bound" in err and f"{len(recs)} of {len(recs)}" in err
+    # honest policies are not flagged, nor is any record whose bound a fault event voided first
+    assert main(["eval", "--policy", "oracle", "--scenario", "precision-train-v1", "--episodes", "2", "--quiet",
+                 "--json", str(out)]) == 0
+    assert not any(r["below_lower_bound"] for r in json.loads(out.read_text())["records"])
+    assert "WARNING" not in capsys.readouterr().err
+
+
+def _board(suite_episodes, policies, episodes=2, out=None):
+    """The v1 board on the precision test split with ``episodes`` a task."""
+    from swarm_env.evaluation import suites
+
+    suite_episodes("v1", entries=[("precision-test-v1", episodes)])
+    return suites.run_leaderboard("v1", out, policies=policies, progress=False)
+
+
+def _every_row(res):
+    tables = [*res["tracks"].values(), res["overall"]]
+    return [r for t in tables for key in ("rows", "privileged_rows", "partial_rows") for r in t.get(key, [])]
+
+
+def test_a_record_forged_below_its_bound_cannot_be_ranked(tmp_path, monkeypatch, suite_episodes):
+    from swarm_env.evaluation import leaderboard_v1, suites
+
+    real = suites.run_tasks
+
+    def forged(tasks, **kwargs):
+        recs = real(tasks, **kwargs)
+        r = next(r for r in recs if r["policy"] == "midpoint" and r["reached_goal"])
+        r["time_to_goal_s"] = 0.5 * r["lower_bound_s"]  # its stored flag left False
+        return recs
+
+    monkeypatch.setattr(suites, "run_tasks", forged)
+    res = _board(suite_episodes, ["midpoint", "hold"], out=tmp_path)
+    assert list(res["refused"]) == ["midpoint"] and "physically impossible" in res["refused"]["midpoint"]
+    assert [r["policy"] for r in _every_row(res)] == ["hold", "hold"]  # the precision table and overall
+    md = (tmp_path / "LEADERBOARD.md").read_text()
+    assert "Refused, not ranked" in md and "`midpoint`: 1 of its 4 episodes" in md
+    assert "REFUSED midpoint" in leaderboard_v1.board_text(res)
+
+
+def test_a_teleporting_policy_is_refused_by_the_board(attacks, tmp_path, suite_episodes):
+    res = _board(suite_episodes, ["midpoint", f"{attacks}:GcTeleport"], out=tmp_path / "board")
+    assert list(res["refused"]) == [f"{attacks}:GcTeleport"]
+    assert {r["policy"] for r in _every_row(res)} == {"midpoint"}
+
+
+def test_the_board_ranks_privileged_policies_apart_from_local_ones(tmp_path, suite_episodes):
+    from swarm_env.evaluation import leaderboard_v1
+
+    res = _board(suite_episodes, ["oracle", "alg1", "midpoint", "hold"], episodes=3, out=tmp_path)
+    track = res["tracks"]["precision"]
+    assert [r["policy"] for r in track["rows"]] == ["midpoint", "hold"]
+    assert [r["rank"] for r in track["rows"]] == [1, 2] and not any(r["privileged"] for r in track["rows"])
+    assert [r["policy"] for r in track["privileged_rows"]] == ["oracle", "alg1"]
+    assert [r["rank"] for r in track["privileged_rows"]] == [1, 2]
+    assert all(r["privileged"] for r in track["privileged_rows"])
+    # pairs never cross the groups; headroom compares the local scripted policies with the oracle
+    for key, group in (("pairs", {"midpoint", "hold"}), ("privileged_pairs", {"oracle", "alg1"})):
+        assert track[key] and all({p["x"], p["y"]} <= group for p in track[key])
+    assert track["headroom"]["best_scripted"] == "midpoint" and track["headroom"]["oracle_iqm"] > 0.95
+    assert res["privileged"] == {"oracle": True, "alg1": True, "midpoint": False, "hold": False}
+    md = (tmp_path / "LEADERBOARD.md").read_text()
+    assert md.count("Privileged policies (the full state or the whole ring") == 2  # the track and overall
+    assert "(privileged)" in leaderboard_v1.board_text(res)
+
+
+def test_the_v0_board_refuses_a_teleporting_policy(attacks, tmp_path):
+    from swarm_env.evaluation import suites
+
+    res = suites.run_leaderboard("quick", tmp_path / "board", policies=["hold", f"{attacks}:GcTeleport"],
+                                 episodes=1, progress=False)
+    assert list(res["refused"]) == [f"{attacks}:GcTeleport"]
+    assert [r["policy"] for r in res["rows"]] == ["hold"]
+    assert "refused, not ranked" in (tmp_path / "board" / "LEADERBOARD.md").read_text()

@@ -138,12 +138,13 @@ def test_v1_leaderboard_writes_tables_headroom_and_profiles(tmp_path, suite_epis
     assert (tmp_path / "performance_profiles.png").stat().st_size > 10_000
     data = json.loads((tmp_path / "leaderboard.json").read_text())
     rows = data["tracks"]["precision"]["rows"]
-    assert rows[0]["policy"] == "oracle" and rows[0]["iqm"] > 0.95
-    assert [r["rank"] for r in rows] == [1, 2, 3]
+    oracle = data["tracks"]["precision"]["privileged_rows"]
+    assert [r["policy"] for r in oracle] == ["oracle"] and oracle[0]["iqm"] > 0.95  # ranked apart: privileged
+    assert [r["rank"] for r in rows] == [1, 2]
     assert all(r["iqm"] >= s["iqm"] for r, s in zip(rows, rows[1:]))  # ranked by IQM
     assert {p["x"] for p in data["overall"]["pairs"]} | {p["y"] for p in data["overall"]["pairs"]} == {
-        "oracle", "midpoint", "hold"}
-    assert len(data["overall"]["pairs"]) == 3  # every pair
+        "midpoint", "hold"}
+    assert len(data["overall"]["pairs"]) == 1  # every pair of local policies
     assert data["tracks"]["precision"]["headroom"]["best_scripted"] == "midpoint"
     assert "tracks" in res and not math.isnan(res["overall"]["rows"][0]["iqm"])
     assert "hold" in leaderboard_v1.board_text(res)
@@ -174,6 +175,7 @@ def test_v1_leaderboard_does_not_rank_a_policy_on_variants_it_did_not_run(tmp_pa
     track = res["tracks"]["resilience"]
     assert [r["policy"] for r in track["rows"]] == ["midpoint"]
     assert [r["policy"] for r in track["partial_rows"]] == ["alg1"] and track["partial_rows"][0]["rank"] is None
+    assert track["partial_rows"][0]["privileged"]
     assert track["not_run"] == ["alg1 on n20-crash0.04-burst3"]
     assert res["overall"]["tasks"] == [["resilience-test-v1", "n12-crash0.02-burst2"]]
     assert {r["episodes"] for r in res["overall"]["rows"]} == {2}

@@ -25,7 +25,7 @@ from swarm_env.evaluation.scenarios import Scenario, episode_seed, get_scenario
 from swarm_env.policies import Policy, is_checkpoint_name, make_policy, policy_spec
 from swarm_env.records import EpisodeRecord, episode_records, label_records
 from swarm_env.rollout import EpisodePlan, episode_plan, rollout
-from swarm_env.snapshot import wants_state
+from swarm_env.snapshot import is_privileged, wants_state
 
 MAX_ROBOTS_PER_BATCH = 1 << 16  # keeps one batch's arrays around 10 MB
 
@@ -38,6 +38,27 @@ def resolve_policy(policy: str, config: EnvConfig, **kwargs: Any) -> Policy:
             raise ValueError(f"checkpoint {policy!r} does not exist")
         return make_policy("ppo", config, checkpoint=policy, **kwargs)
     return make_policy(policy, config, **kwargs)
+
+
+def is_privileged_policy(policy: str) -> bool:
+    """Whether a policy (a name, ``package.module:Attr`` or a checkpoint) sees more than a robot could: its factory
+    asks for the whole-ring observation (``env_overrides = {"privileged_obs": True}``), or it declares itself
+    privileged (``privileged = True``: it gets the state's snapshot, ``swarm_env.snapshot``). Checkpoints are
+    local policies."""
+    if Path(policy).suffix == ".zip" or os.sep in policy:
+        return False
+    spec = policy_spec(policy)
+    if spec is None:
+        raise ValueError(f"unknown policy {policy!r}; see `swarm-env policies`")
+    if spec.env_overrides.get("privileged_obs") or is_privileged(spec.load()):
+        return True
+    # A factory may return a privileged object without saying so on itself: ask the object.
+    import warnings
+
+    cfg = policy_config(policy, EnvConfig())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a factory's warnings about its parameters were shown where it runs
+        return is_privileged(resolve_policy(policy, cfg)) or bool(cfg.privileged_obs)
 
 
 def policy_config(policy: str, config: EnvConfig) -> EnvConfig:

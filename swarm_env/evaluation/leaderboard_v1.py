@@ -6,24 +6,30 @@ episodes; ``v1-train``: the train split, the only one to look at while choosing 
 in ``swarm_env.evaluation.suites``; each names the scoring this board uses (``swarm_env.evaluation.scores``);
 tracks and splits are in ``swarm_env.evaluation.scenarios`` and ``docs/benchmark.md``.
 
-Per track, a table ranked by IQM score (ties: lower failure rate first) with the track's main figures, and a
-headroom line: the strongest registered scripted local policy (by IQM, named in the line), the oracle and the bound
-(a score of 1 by definition). A track *has headroom* when that scripted policy has IQM <= 0.6 or fails >= 30 % of its
-episodes while the oracle has IQM >= 0.95. Then an overall table over every track's tasks, the probability of
-improvement of every pair of policies with its CI, and the pairs that cannot be told apart (CI containing 0.5).
+Per track, a table of the local policies ranked by IQM score (ties: lower failure rate first) with the track's
+main figures, then the privileged policies (``harness.is_privileged_policy``: the full state, as the oracle, or the
+whole ring, as Algorithm 1) ranked among themselves, never with local ones; and a headroom line: the strongest
+registered scripted local policy (by IQM, named in the line), the oracle and the bound (a score of 1 by
+definition). A track *has headroom* when that scripted policy has IQM <= 0.6 or fails >= 30 % of its episodes while
+the oracle has IQM >= 0.95. Then an overall table over every track's tasks, the probability of improvement of every
+pair of policies of a group with its CI, and the pairs that cannot be told apart (CI containing 0.5).
+
+A policy with any record faster than its lower bound (``swarm_env.records.below_lower_bound``: physically
+impossible) is refused: it is not ranked in any table, and the board says why.
 """
 
 from __future__ import annotations
 
 import itertools
 import platform
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from swarm_env.evaluation.board import PRIVILEGED_MAX_SLOTS, BoardRun, Scoring, suite_provenance
+from swarm_env.evaluation.harness import is_privileged_policy
 from swarm_env.evaluation.scores import (
     iqm_with_ci,
     median_with_ci,
@@ -31,6 +37,7 @@ from swarm_env.evaluation.scores import (
     probability_of_improvement,
 )
 from swarm_env.io import atomic_savefig, atomic_write_json, atomic_write_text
+from swarm_env.records import below_lower_bound
 
 
 def scripted_local() -> set[str]:
@@ -40,7 +47,12 @@ def scripted_local() -> set[str]:
 
     return set(scripted_local_policies())
 
+
 HEADROOM_SCRIPTED_IQM, HEADROOM_SCRIPTED_FAIL, HEADROOM_ORACLE_IQM = 0.6, 0.3, 0.95
+PRIVILEGED_TITLE = ("Privileged policies (the full state or the whole ring: more than a robot sees), ranked among "
+                    "themselves, not with the local policies above")
+
+
 def _figures(recs: list[dict[str, Any]], kind: str) -> dict[str, Any]:
     """The track's main figures for one policy (beside its score)."""
     med = lambda xs: float(np.median(xs)) if len(xs) else None  # noqa: E731
@@ -93,6 +105,32 @@ def _table(
     return rows
 
 
+def refused_policies(records: list[dict[str, Any]]) -> dict[str, str]:
+    """The policies a board refuses to rank, each with the reason: a record faster than its lower bound (the
+    stored flag or the record's own times, ``swarm_env.records.below_lower_bound``)."""
+    bad: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for r in records:
+        if r.get("below_lower_bound") or below_lower_bound(r):
+            bad[r["policy"]].append(r)
+    total = Counter(r["policy"] for r in records)
+    return {p: (f"{len(rs)} of its {total[p]} episodes reached G faster than their lower bound allows (e.g. "
+                f"{rs[0]['scenario']} {rs[0]['variant']} episode {rs[0]['episode']}: {rs[0]['time_to_goal_s']:.2f} s "
+                f"< {rs[0]['lower_bound_s']:.2f} s), which is physically impossible")
+            for p, rs in sorted(bad.items())}
+
+
+def _ranked(recs: list[dict[str, Any]], kinds: dict[str, str], tasks: list[tuple[str, str]], scoring: Scoring,
+            privileged: dict[str, bool]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """(local rows, privileged rows) over ``tasks``, each group ranked on its own."""
+    rows = _table(recs, kinds, tasks, scoring)
+    groups = ([r for r in rows if not privileged.get(r["policy"], False)],
+              [r for r in rows if privileged.get(r["policy"], False)])
+    for flag, group in zip((False, True), groups):
+        for k, r in enumerate(group, 1):
+            r["rank"], r["privileged"] = k, flag
+    return groups
+
+
 def _pairs(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """P(X > Y) with its CI for every ordered pair of ranked rows (X ranked above Y)."""
     out = []
@@ -102,11 +140,11 @@ def _pairs(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def _headroom(rows: list[dict[str, Any]]) -> dict[str, Any]:
+def _headroom(rows: list[dict[str, Any]], privileged_rows: list[dict[str, Any]]) -> dict[str, Any]:
     local = scripted_local()
-    scripted = [r for r in rows if r["policy"] in local]
+    scripted = [r for r in rows if r["policy"] in local]  # the local group's rows only
     best = scripted[0] if scripted else None  # rows are ranked
-    oracle = next((r for r in rows if r["policy"] == "oracle"), None)
+    oracle = next((r for r in privileged_rows + rows if r["policy"] == "oracle"), None)
     ok = (best is not None and oracle is not None
           and (best["iqm"] <= HEADROOM_SCRIPTED_IQM or best["fail_rate"] >= HEADROOM_SCRIPTED_FAIL)
           and oracle["iqm"] >= HEADROOM_ORACLE_IQM)
@@ -144,11 +182,13 @@ def _md_table(rows: list[dict[str, Any]], kind: str | None) -> str:
     return "\n".join([head, sep, *body]) + "\n"
 
 
-def _ties_md(pairs: list[dict[str, Any]]) -> str:
+def _ties_md(pairs: list[dict[str, Any]], group: str = "") -> str:
     ties = [p for p in pairs if not p["distinct"]]
+    if not pairs:
+        return ""
     if not ties:
-        return "Every pair of policies is told apart (the CI of P(X > Y) excludes 0.5).\n"
-    return "Cannot be told apart (the 95 % CI of P(X > Y) contains 0.5): " + "; ".join(
+        return f"{group}Every pair of policies is told apart (the CI of P(X > Y) excludes 0.5).\n"
+    return f"{group}Cannot be told apart (the 95 % CI of P(X > Y) contains 0.5): " + "; ".join(
         f"{p['x']} vs {p['y']} (P = {p['p']:.2f} [{p['ci95'][0]:.2f}, {p['ci95'][1]:.2f}])" for p in ties
     ) + ".\n"
 
@@ -187,7 +227,8 @@ def plot_profiles(sections: dict[str, list[dict[str, Any]]], path: Path) -> None
     for ax, name in zip(axes.flat, names):
         for r in sections[name]:
             prof, lo, hi = performance_profile(r["scores"], taus)
-            ax.plot(taus, prof, label=r["policy"], color=colours[r["policy"]], lw=1.5)
+            ax.plot(taus, prof, label=r["policy"] + (" (privileged)" if r.get("privileged") else ""),
+                    color=colours[r["policy"]], lw=1.5, ls="--" if r.get("privileged") else "-")
             ax.fill_between(taus, lo, hi, color=colours[r["policy"]], alpha=0.15, lw=0)
         ax.set(title=name, xlabel="normalised score tau", xlim=(0, 1), ylim=(0, 1.02))
         ax.grid(alpha=0.3)
@@ -211,6 +252,9 @@ class TrackBoard:
         suite, entries, names, records, not_run = run.suite, run.entries, run.names, run.records, run.not_run
         assert suite.scoring is not None, suite.name
         scoring = suite.scoring.prepare(records)
+        privileged = {p: is_privileged_policy(p) for p in names}
+        refused = refused_policies(records)
+        ranked = [r for r in records if r["policy"] not in refused]  # a refused policy is in no table
         kinds = {sc.id: sc.score_kind for sc, _ in entries}
         track_tasks: dict[str, list[tuple[str, str]]] = defaultdict(list)
         for sc, _ in entries:
@@ -219,33 +263,41 @@ class TrackBoard:
         tracks: dict[str, Any] = {}
         for track, tlist in track_tasks.items():
             kind = kinds[tlist[0][0]]
-            recs = [r for r in records if (r["scenario"], r["variant"]) in set(tlist)]
-            rows = _table(recs, kinds, tlist, scoring)
+            recs = [r for r in ranked if (r["scenario"], r["variant"]) in set(tlist)]
+            rows, prows = _ranked(recs, kinds, tlist, scoring, privileged)
             # A policy not run on some variant is not ranked; it is shown on the variants that every policy ran.
             ran = [t for t in tlist if not any((p, *t) in not_run for p in names)]
-            partial = (_table([r for r in recs if r["policy"] not in {x["policy"] for x in rows}], kinds, ran, scoring)
-                       if ran else [])
+            shown = {x["policy"] for x in rows + prows}
+            partial = _table([r for r in recs if r["policy"] not in shown], kinds, ran, scoring) if ran else []
             for r in partial:
-                r["rank"] = None
+                r["rank"], r["privileged"] = None, privileged.get(r["policy"], False)
             tracks[track] = {"kind": kind, "tasks": [list(t) for t in tlist], "rows": rows, "pairs": _pairs(rows),
+                             "privileged_rows": prows, "privileged_pairs": _pairs(prows),
                              "partial_rows": partial, "partial_tasks": [list(t) for t in ran],
-                             "headroom": _headroom(rows),
+                             "headroom": _headroom(rows, prows),
+                             "refused": sorted({r["policy"] for r in records if r["policy"] in refused
+                                                and (r["scenario"], r["variant"]) in set(tlist)}),
                              "not_run": sorted({f"{p} on {v}" for p, s, v in not_run if (s, v) in set(tlist)})}
         # Overall: every track's tasks that every ranked policy ran.
         ran_all = [t for tl in track_tasks.values() for t in tl if not any((p, *t) in not_run for p in names)]
-        overall_rows = _table(records, kinds, ran_all, scoring)
-        overall = {"tasks": [list(t) for t in ran_all], "rows": overall_rows, "pairs": _pairs(overall_rows)}
+        overall_rows, overall_prows = _ranked(ranked, kinds, ran_all, scoring, privileged)
+        overall = {"tasks": [list(t) for t in ran_all], "rows": overall_rows, "pairs": _pairs(overall_rows),
+                   "privileged_rows": overall_prows, "privileged_pairs": _pairs(overall_prows)}
 
         out = Path(folder)
-        plot_profiles({**{t: v["rows"] for t, v in tracks.items()}, "overall": overall_rows},
-                      out / "performance_profiles.png")
+        plot_profiles({**{t: v["rows"] + v["privileged_rows"] for t, v in tracks.items()},
+                       "overall": overall_rows + overall_prows}, out / "performance_profiles.png")
         command, split = run.command, suite.split
         parts = [
             f"# Leaderboard (suite {suite.name}, {split} split)\n\nGenerated by `{command}`; regenerate it with the "
             f"same command. Python {platform.python_version()}, {len(records)} episodes. Scores in [0, 1] (1: the "
             "clock-aware bound); IQM with 95 % stratified-bootstrap CIs; definitions in `docs/benchmark.md` and "
-            "`swarm_env/evaluation/scores.py`.\n"
+            "`swarm_env/evaluation/scores.py`. Local policies act on their own robot's observation; privileged "
+            "policies (the full state, or the whole ring) are ranked apart from them, in their own tables.\n"
         ]
+        if refused:
+            parts.append("\n**Refused, not ranked in any table:** " + "; ".join(
+                f"`{p}`: {why}" for p, why in refused.items()) + ".\n")
         if split == "train":
             parts.append("\nThis is the **train** split: the one to look at while tuning. Rankings use the test "
                          f"split (`--suite {suite.ranks_on}`).\n")
@@ -254,7 +306,13 @@ class TrackBoard:
             parts.append(f"\n## {track}\n\n{suite.tracks.get(track, '')}. Scenarios: "
                          f"{', '.join(f'`{s}`' for s in scen)}.\n\n")
             parts.append(_md_table(v["rows"], v["kind"]))
-            parts.append("\n" + _headroom_md(v["headroom"]) + "\n" + _ties_md(v["pairs"]))
+            if v["privileged_rows"]:
+                parts.append(f"\n{PRIVILEGED_TITLE}:\n\n" + _md_table(v["privileged_rows"], v["kind"]))
+            parts.append("\n" + _headroom_md(v["headroom"]) + "\n" + _ties_md(v["pairs"])
+                         + _ties_md(v["privileged_pairs"], "Privileged: "))
+            if v["refused"]:
+                parts.append(f"\nRefused (not ranked): {', '.join(f'`{p}`' for p in v['refused'])}: a record "
+                             "faster than its lower bound.\n")
             if v["not_run"]:
                 parts.append(f"\nNot run: {', '.join(v['not_run'])} (privileged observation above "
                              f"{PRIVILEGED_MAX_SLOTS} slots), so not ranked here.")
@@ -266,8 +324,10 @@ class TrackBoard:
         n_head = sum(v["headroom"]["has_headroom"] for v in tracks.values())
         parts.append(f"\n## Overall\n\nOver the {len(ran_all)} tasks (scenario variants) that every policy ran. "
                      f"Tracks with headroom: {n_head} of {len(tracks)}.\n\n{_md_table(overall_rows, None)}\n"
-                     f"{_ties_md(overall['pairs'])}\n### Probability of improvement, every pair\n\n"
-                     f"{_pairs_md(overall['pairs'])}\n## Performance profiles\n\n"
+                     + (f"{PRIVILEGED_TITLE}:\n\n{_md_table(overall_prows, None)}\n" if overall_prows else "")
+                     + f"{_ties_md(overall['pairs'])}{_ties_md(overall['privileged_pairs'], 'Privileged: ')}\n"
+                     "### Probability of improvement, every pair\n\n"
+                     f"{_pairs_md(overall['pairs'] + overall['privileged_pairs'])}\n## Performance profiles\n\n"
                      "![performance profiles](performance_profiles.png)\n")
         if run.skipped:
             parts.append("\n" + "".join(f"- `{p}` was skipped: {why}\n" for p, why in run.skipped.items()))
@@ -276,10 +336,11 @@ class TrackBoard:
         result = {
             "suite": suite.name, "command": command, "split": split,
             "scenarios": [{"id": sc.id, "track": sc.track, "episodes_per_variant": eps} for sc, eps in entries],
-            "tracks": {t: {**v, "rows": strip(v["rows"]), "partial_rows": strip(v["partial_rows"])}
-                       for t, v in tracks.items()},
-            "overall": {**overall, "rows": strip(overall_rows)},
-            "tracks_with_headroom": n_head, "skipped": run.skipped, "records": records,
+            "tracks": {t: {**v, "rows": strip(v["rows"]), "privileged_rows": strip(v["privileged_rows"]),
+                           "partial_rows": strip(v["partial_rows"])} for t, v in tracks.items()},
+            "overall": {**overall, "rows": strip(overall_rows), "privileged_rows": strip(overall_prows)},
+            "privileged": privileged, "refused": refused, "tracks_with_headroom": n_head, "skipped": run.skipped,
+            "records": records,
         }
         if run.prov is not None:
             result["provenance"] = suite_provenance(run.prov, entries, records, names)
@@ -299,7 +360,8 @@ def readme_block(result: dict[str, Any], out: str | Path) -> str:
     lines = [f"Benchmark v1 ({result['split']} split), generated by `{result['command']}` (details: "
              f"[{rel}/LEADERBOARD.md]({rel}/LEADERBOARD.md)); tracks with headroom: "
              f"{result['tracks_with_headroom']} of {len(result['tracks'])}.\n",
-             "| track | strongest scripted local (IQM, failed) | oracle IQM | best policy |", "|---|---|---:|---|"]
+             "| track | strongest scripted local (IQM, failed) | oracle IQM | best local policy |",
+             "|---|---|---:|---|"]
     for track, v in result["tracks"].items():
         h, rows = v["headroom"], v["rows"]
         best = f"{h['best_scripted']} ({h['best_scripted_iqm']:.2f}, {h['best_scripted_fail_rate']:.0%})" \
@@ -310,25 +372,28 @@ def readme_block(result: dict[str, Any], out: str | Path) -> str:
 
 def board_text(result: dict[str, Any]) -> str:
     """The v1 board as plain text for the terminal: per track, rank / policy / IQM [CI] / failed, the headroom."""
-    lines = []
+    def row_lines(v: dict[str, Any]) -> list[str]:
+        out = []
+        for r in v["rows"] + v.get("privileged_rows", []):
+            lo, hi = r["iqm_ci95"]
+            mark = "  (privileged)" if r.get("privileged") else ""
+            out.append(f"  {r['rank']:>2} {r['policy']:<10} IQM {r['iqm']:.3f} [{lo:.3f}, {hi:.3f}]  "
+                       f"failed {r['fail_rate']:.0%}{mark}")
+        return out
+
+    lines = [f"REFUSED {p}: {why}" for p, why in result.get("refused", {}).items()]
     for track, v in result["tracks"].items():
         lines.append(f"{track}:")
-        for r in v["rows"]:
-            lo, hi = r["iqm_ci95"]
-            lines.append(f"  {r['rank']:>2} {r['policy']:<10} IQM {r['iqm']:.3f} [{lo:.3f}, {hi:.3f}]  "
-                         f"failed {r['fail_rate']:.0%}")
+        lines += row_lines(v)
         h = v["headroom"]
         if h["best_scripted"] is not None and h["oracle_iqm"] is not None:
             lines.append(f"  headroom: {h['best_scripted']} {h['best_scripted_iqm']:.3f} (fails "
                          f"{h['best_scripted_fail_rate']:.0%}), oracle {h['oracle_iqm']:.3f}, bound 1 -> "
                          f"{'yes' if h['has_headroom'] else 'NO'}")
-        ties = [f"{p['x']}~{p['y']}" for p in v["pairs"] if not p["distinct"]]
+        ties = [f"{p['x']}~{p['y']}" for p in v["pairs"] + v.get("privileged_pairs", []) if not p["distinct"]]
         if ties:
             lines.append(f"  cannot be told apart: {', '.join(ties)}")
     lines.append("overall:")
-    for r in result["overall"]["rows"]:
-        lo, hi = r["iqm_ci95"]
-        lines.append(f"  {r['rank']:>2} {r['policy']:<10} IQM {r['iqm']:.3f} [{lo:.3f}, {hi:.3f}]  "
-                     f"failed {r['fail_rate']:.0%}")
+    lines += row_lines(result["overall"])
     lines.append(f"tracks with headroom: {result['tracks_with_headroom']} of {len(result['tracks'])}")
     return "\n".join(lines)
