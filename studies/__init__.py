@@ -10,4 +10,6 @@ Markdown reports are filled from the templates in ``studies/templates/``.
 - ``bound_report``: the oracle against the clock-aware bound, quoted in ``docs/benchmark.md``.
 - ``agreement``: kinematic against pymunk backend, quoted in ``docs/physics.md``.
 - ``transport``: form, grip and carry episodes on the pymunk backend, quoted in ``docs/physics.md``.
+- ``tune_baselines``: the consensus rules' parameters tuned per track on a train split (optuna), written to
+  ``baselines/tuned/``.
 """

@@ -289,6 +289,9 @@ register_policy("filtered", f"{_C}:filtered", tags=_LOCAL,
                 summary="feed-forward with Kalman-filtered gaps and the robot's own measured period (noise)")
 register_policy("faultaware", f"{_C}:fault_aware", tags=_LOCAL,
                 summary="feed-forward that skips stuck neighbours, detects lost ones and closes their hole fast")
+for _track in ("precision", "scale", "resilience", "realism", "bodies"):
+    register_policy(f"tuned_{_track}", f"{_C}:ConsensusPolicy", tags=_LOCAL, tuned=_track,
+                    summary=f"every consensus idea, parameters tuned on the {_track} train split (optuna TPE)")
 
 register_policy(
     "oracle", "swarm_env.baselines.oracle:OraclePolicy", summary="centralised full-information minimax-time plan"

@@ -371,3 +371,27 @@ def test_headroom_is_measured_against_the_strongest_tagged_rule_and_new_rules_jo
         "mine", "swarm_env.baselines.simple:HoldPolicy", tags=(policies.SCRIPTED_LOCAL_TAG,)))
     assert leaderboard_v1._headroom(rows)["best_scripted"] == "mine"
     assert leaderboard_v1._headroom([row("oracle", 1.0), row("midpoint", 0.3)])["has_headroom"]
+
+
+def test_the_shipped_tuned_file_holds_every_formation_track_and_the_tuned_rules_use_it():
+    data = load_tuned("v1")
+    for track in ("precision", "scale", "resilience", "realism", "bodies"):
+        entry = data["tracks"][track]
+        assert entry["trials"] >= 1 and 0.0 < entry["train_iqm"] <= 1.0
+        pol = swarm_env.make_policy(f"tuned_{track}", EnvConfig())
+        assert pol.params == ConsensusParams.from_dict(entry["params"])
+        assert swarm_env.policies.policy_spec(f"tuned_{track}").scripted_local
+    with pytest.raises(ValueError, match="no tuned parameters for track"):
+        ConsensusPolicy(EnvConfig(), tuned="juggling")
+
+
+def test_the_tuning_study_runs_on_train_splits_only():
+    from studies import tune_baselines
+
+    with pytest.raises(ValueError, match="not a train split"):
+        tune_baselines.entries("v1", "precision")
+    with pytest.raises(ValueError, match="pymunk"):
+        tune_baselines.entries("v1-train", "transport")
+    with pytest.raises(ValueError, match="no scenario of track"):
+        tune_baselines.entries("v1-train", "juggling")
+    assert all(sc.split == "train" for sc, _ in tune_baselines.entries("v1-train", "scale"))
