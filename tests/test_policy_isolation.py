@@ -312,7 +312,7 @@ def _board(suite_episodes, policies, episodes=2, out=None):
 
 
 def _every_row(res):
-    tables = [*res["tracks"].values(), res["overall"]]
+    tables = [*res["tracks"].values(), *res["overall"].values()]
     return [r for t in tables for key in ("rows", "privileged_rows", "partial_rows") for r in t.get(key, [])]
 
 
@@ -358,7 +358,9 @@ def test_the_board_ranks_privileged_policies_apart_from_local_ones(tmp_path, sui
     assert track["headroom"]["best_scripted"] == "midpoint" and track["headroom"]["oracle_iqm"] > 0.95
     assert res["privileged"] == {"oracle": True, "alg1": True, "midpoint": False, "hold": False}
     md = (tmp_path / "LEADERBOARD.md").read_text()
-    assert md.count("Privileged policies (the full state or the whole ring") == 2  # the track and overall
+    assert md.count("Privileged policies (the full state or the whole ring") == 1  # one track: no overall table
+    # 3 episodes a task: no pair is called either way
+    assert {p["verdict"] for p in track["pairs"] + track["privileged_pairs"]} == {"too few episodes"}
     assert "(privileged)" in leaderboard_v1.board_text(res)
 
 

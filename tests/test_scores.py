@@ -142,11 +142,12 @@ def test_v1_leaderboard_writes_tables_headroom_and_profiles(tmp_path, suite_epis
     assert [r["policy"] for r in oracle] == ["oracle"] and oracle[0]["iqm"] > 0.95  # ranked apart: privileged
     assert [r["rank"] for r in rows] == [1, 2]
     assert all(r["iqm"] >= s["iqm"] for r, s in zip(rows, rows[1:]))  # ranked by IQM
-    assert {p["x"] for p in data["overall"]["pairs"]} | {p["y"] for p in data["overall"]["pairs"]} == {
-        "midpoint", "hold"}
-    assert len(data["overall"]["pairs"]) == 1  # every pair of local policies
+    formation = data["overall"]["formation"]
+    assert {p["x"] for p in formation["pairs"]} | {p["y"] for p in formation["pairs"]} == {"midpoint", "hold"}
+    assert len(formation["pairs"]) == 1  # every pair of local policies
+    assert set(data["overall"]) == {"formation", "resilience"}  # one table per score kind
     assert data["tracks"]["precision"]["headroom"]["best_scripted"] == "midpoint"
-    assert "tracks" in res and not math.isnan(res["overall"]["rows"][0]["iqm"])
+    assert "tracks" in res and not math.isnan(res["overall"]["formation"]["rows"][0]["iqm"])
     assert "hold" in leaderboard_v1.board_text(res)
     # resilience shows the median recovery time with its CI wherever a policy recovered
     assert "its 95% CI (s)" in md
@@ -168,7 +169,8 @@ def test_scenarios_command_shows_tracks_and_splits(capsys):
 
 def test_v1_leaderboard_does_not_rank_a_policy_on_variants_it_did_not_run(tmp_path, monkeypatch, suite_episodes):
     """Algorithm 1's privileged observation is not run above PRIVILEGED_MAX_SLOTS: it is left out of the ranking
-    of a track with such a variant, shown on the variants every policy ran, and the overall table drops them."""
+    of a track with such a variant, shown on the variants every policy ran; the overall table keeps every task and
+    lists Algorithm 1 as missing one."""
     suite_episodes("v1", entries=[("resilience-test-v1", 2)])  # variants with 30 and 18 slots
     monkeypatch.setattr(board, "PRIVILEGED_MAX_SLOTS", 20)
     res = suites.run_leaderboard("v1", tmp_path, policies=["alg1", "midpoint"], progress=False)
@@ -177,8 +179,12 @@ def test_v1_leaderboard_does_not_rank_a_policy_on_variants_it_did_not_run(tmp_pa
     assert [r["policy"] for r in track["partial_rows"]] == ["alg1"] and track["partial_rows"][0]["rank"] is None
     assert track["partial_rows"][0]["privileged"]
     assert track["not_run"] == ["alg1 on n20-crash0.04-burst3"]
-    assert res["overall"]["tasks"] == [["resilience-test-v1", "n12-crash0.02-burst2"]]
-    assert {r["episodes"] for r in res["overall"]["rows"]} == {2}
+    overall = res["overall"]["resilience"]
+    assert overall["tasks"] == [["resilience-test-v1", label] for label in ("n20-crash0.04-burst3",
+                                                                               "n12-crash0.02-burst2")]
+    assert [r["policy"] for r in overall["rows"] + overall["privileged_rows"]] == ["midpoint"]
+    assert overall["missing"] == {"alg1": ["resilience-test-v1/n20-crash0.04-burst3"]}
+    assert {r["episodes"] for r in overall["rows"]} == {4}
     assert not any(r["policy"] == "alg1" and r["variant"].startswith("n20") for r in res["records"])
 
 

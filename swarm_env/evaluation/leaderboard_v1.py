@@ -11,8 +11,10 @@ main figures, then the privileged policies (``harness.is_privileged_policy``: th
 whole ring, as Algorithm 1) ranked among themselves, never with local ones; and a headroom line: the strongest
 registered scripted local policy (by IQM, named in the line), the oracle and the bound (a score of 1 by
 definition). A track *has headroom* when that scripted policy has IQM <= 0.6 or fails >= 30 % of its episodes while
-the oracle has IQM >= 0.95. Then an overall table over every track's tasks, the probability of improvement of every
-pair of policies of a group with its CI, and the pairs that cannot be told apart (CI containing 0.5).
+the oracle has IQM >= 0.95. Then the overall tables, one per score kind, over every task of that kind in the suite
+(a fixed set), each task weighing the same; the probability of improvement of every pair of policies of a table
+with its CI, and the verdict (``scores.compare_pairs``: Holm-corrected over the table's pairs; "too few episodes"
+below 5 episodes a task).
 
 A policy with any record faster than its lower bound (``swarm_env.records.below_lower_bound``: physically
 impossible) is refused: it is not ranked in any table, and the board says why.
@@ -20,7 +22,6 @@ impossible) is refused: it is not ranked in any table, and the board says why.
 
 from __future__ import annotations
 
-import itertools
 import platform
 from collections import Counter, defaultdict
 from pathlib import Path
@@ -31,10 +32,13 @@ import numpy as np
 from swarm_env.evaluation.board import PRIVILEGED_MAX_SLOTS, BoardRun, Scoring, suite_provenance
 from swarm_env.evaluation.harness import is_privileged_policy
 from swarm_env.evaluation.scores import (
+    ALPHA,
+    MIN_EPISODES_PER_TASK,
+    compare_pairs,
+    equal_weight_iqm_with_ci,
     iqm_with_ci,
     median_with_ci,
     performance_profile,
-    probability_of_improvement,
 )
 from swarm_env.io import atomic_savefig, atomic_write_json, atomic_write_text
 from swarm_env.records import below_lower_bound
@@ -49,6 +53,10 @@ def scripted_local() -> set[str]:
 
 
 HEADROOM_SCRIPTED_IQM, HEADROOM_SCRIPTED_FAIL, HEADROOM_ORACLE_IQM = 0.6, 0.3, 0.95
+OVERALL_NOTE = ("One table per score kind (formation, resilience and transport scores measure different things, so "
+                "they are not pooled), over every task of the suite's tracks of that kind, each task weighing the "
+                "same whatever its episode count (the equal-weight IQM of `docs/benchmark.md`). A policy that did "
+                "not run every task of a table is listed as missing, not ranked on fewer tasks.")
 PRIVILEGED_TITLE = ("Privileged policies (the full state or the whole ring: more than a robot sees), ranked among "
                     "themselves, not with the local policies above")
 
@@ -78,9 +86,11 @@ def _figures(recs: list[dict[str, Any]], kind: str) -> dict[str, Any]:
 
 
 def _table(
-    recs: list[dict[str, Any]], kinds: dict[str, str], tasks: list[tuple[str, str]], scoring: Scoring
+    recs: list[dict[str, Any]], kinds: dict[str, str], tasks: list[tuple[str, str]], scoring: Scoring,
+    equal_weights: bool = False,
 ) -> list[dict[str, Any]]:
-    """One row per policy over ``tasks`` ((scenario, variant) pairs), ranked by IQM score."""
+    """One row per policy over ``tasks`` ((scenario, variant) pairs), ranked by IQM score; ``equal_weights``: every
+    task weighs the same in the IQM and the failure rate, whatever its episode count (the overall tables)."""
     by: dict[str, dict[tuple[str, str], list[dict[str, Any]]]] = defaultdict(lambda: defaultdict(list))
     for r in recs:
         by[r["policy"]][(r["scenario"], r["variant"])].append(r)
@@ -91,11 +101,12 @@ def _table(
         scores = [[scoring.score(r, kinds[t[0]]) for r in sorted(per_task[t], key=lambda r: r["episode"])]
                   for t in tasks]
         flat = [r for t in tasks for r in per_task[t]]
-        point, lo, hi = iqm_with_ci(scores)
+        point, lo, hi = (equal_weight_iqm_with_ci if equal_weights else iqm_with_ci)(scores)
         kind_set = {kinds[t[0]] for t in tasks}
+        failed = [[scoring.failed(r, kinds[t[0]]) for r in per_task[t]] for t in tasks]
+        fail_rate = np.mean([np.mean(f) for f in failed]) if equal_weights else np.mean(np.concatenate(failed))
         row = {"policy": policy, "episodes": len(flat), "iqm": point, "iqm_ci95": [lo, hi],
-               "fail_rate": float(np.mean([scoring.failed(r, kinds[r["scenario"]]) for r in flat])),
-               "scores": scores}
+               "fail_rate": float(fail_rate), "scores": scores}
         if len(kind_set) == 1:
             row.update(_figures(flat, kind_set.pop()))
         rows.append(row)
@@ -119,10 +130,13 @@ def refused_policies(records: list[dict[str, Any]]) -> dict[str, str]:
             for p, rs in sorted(bad.items())}
 
 
+Rows = list[dict[str, Any]]
+
+
 def _ranked(recs: list[dict[str, Any]], kinds: dict[str, str], tasks: list[tuple[str, str]], scoring: Scoring,
-            privileged: dict[str, bool]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+            privileged: dict[str, bool], equal_weights: bool = False) -> tuple[Rows, Rows]:
     """(local rows, privileged rows) over ``tasks``, each group ranked on its own."""
-    rows = _table(recs, kinds, tasks, scoring)
+    rows = _table(recs, kinds, tasks, scoring, equal_weights)
     groups = ([r for r in rows if not privileged.get(r["policy"], False)],
               [r for r in rows if privileged.get(r["policy"], False)])
     for flag, group in zip((False, True), groups):
@@ -132,11 +146,33 @@ def _ranked(recs: list[dict[str, Any]], kinds: dict[str, str], tasks: list[tuple
 
 
 def _pairs(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """P(X > Y) with its CI for every ordered pair of ranked rows (X ranked above Y)."""
-    out = []
-    for x, y in itertools.combinations(rows, 2):
-        p, lo, hi = probability_of_improvement(x["scores"], y["scores"])
-        out.append({"x": x["policy"], "y": y["policy"], "p": p, "ci95": [lo, hi], "distinct": not lo <= 0.5 <= hi})
+    """Every pair of a table's ranked rows (X ranked above Y) compared: P(X > Y) with its CI, the p-value, its Holm
+    correction over the table's tested pairs and the verdict (``scores.compare_pairs``)."""
+    return compare_pairs([(r["policy"], r["scores"]) for r in rows])
+
+
+def _overall(track_tasks: dict[str, list[tuple[str, str]]], kinds: dict[str, str], records: list[dict[str, Any]],
+             scoring: Scoring, privileged: dict[str, bool], names: list[str]) -> dict[str, dict[str, Any]]:
+    """One table per score kind over every task of the suite's tracks of that kind (a fixed set: it does not depend
+    on which policies ran), every task weighing the same; a policy without records on some of them is listed under
+    ``missing`` with those tasks instead of being ranked."""
+    by_kind: dict[str, dict[str, Any]] = {}
+    for track, tlist in track_tasks.items():
+        v = by_kind.setdefault(kinds[tlist[0][0]], {"tracks": [], "tasks": []})
+        v["tracks"].append(track)
+        v["tasks"] += tlist
+    out = {}
+    for kind, v in by_kind.items():
+        tasks = v["tasks"]
+        recs = [r for r in records if (r["scenario"], r["variant"]) in set(tasks)]
+        rows, prows = _ranked(recs, kinds, tasks, scoring, privileged, equal_weights=True)
+        ranked = {r["policy"] for r in rows + prows}
+        have: dict[str, set[tuple[str, str]]] = defaultdict(set)
+        for r in recs:
+            have[r["policy"]].add((r["scenario"], r["variant"]))
+        missing = {p: [f"{s}/{lab}" for s, lab in tasks if (s, lab) not in have[p]] for p in names if p not in ranked}
+        out[kind] = {"tracks": v["tracks"], "tasks": [list(t) for t in tasks], "rows": rows, "pairs": _pairs(rows),
+                     "privileged_rows": prows, "privileged_pairs": _pairs(prows), "missing": missing}
     return out
 
 
@@ -183,20 +219,29 @@ def _md_table(rows: list[dict[str, Any]], kind: str | None) -> str:
 
 
 def _ties_md(pairs: list[dict[str, Any]], group: str = "") -> str:
-    ties = [p for p in pairs if not p["distinct"]]
     if not pairs:
         return ""
-    if not ties:
-        return f"{group}Every pair of policies is told apart (the CI of P(X > Y) excludes 0.5).\n"
-    return f"{group}Cannot be told apart (the 95 % CI of P(X > Y) contains 0.5): " + "; ".join(
-        f"{p['x']} vs {p['y']} (P = {p['p']:.2f} [{p['ci95'][0]:.2f}, {p['ci95'][1]:.2f}])" for p in ties
-    ) + ".\n"
+    ties = [p for p in pairs if p["verdict"] == "not distinct"]
+    few = [p for p in pairs if p["verdict"] == "too few episodes"]
+    n = pairs[0]["family"]
+    compared = f"the {n} pairs of this table compared" if n > 1 else "the one pair of this table compared"
+    out = []
+    if ties:
+        out.append(f"{group}Cannot be told apart (Holm-corrected p >= {ALPHA} over {compared}): " + "; ".join(
+                       f"{p['x']} vs {p['y']} (P = {p['p']:.2f} [{p['ci95'][0]:.2f}, {p['ci95'][1]:.2f}], "
+                       f"p = {p['p_holm']:.3g})" for p in ties) + ".\n")
+    elif n:
+        out.append(f"{group}Every pair compared is told apart (Holm-corrected p < {ALPHA} over {compared}).\n")
+    if few:
+        out.append(f"{group}Too few episodes to compare (fewer than {MIN_EPISODES_PER_TASK} of a policy on some "
+                   "task): " + "; ".join(f"{p['x']} vs {p['y']}" for p in few) + ".\n")
+    return "".join(out)
 
 
 def _headroom_md(h: dict[str, Any]) -> str:
     if h["best_scripted"] is None or h["oracle_iqm"] is None:
         return "Headroom: needs a scripted policy and the oracle on the board.\n"
-    verdict = "has headroom" if h["has_headroom"] else "**no headroom** by the target"
+    verdict = "has headroom" if h["has_headroom"] else "has **no headroom** by the target"
     return (f"Headroom: strongest scripted local policy {h['best_scripted']} IQM {h['best_scripted_iqm']:.3f} "
             f"(fails {h['best_scripted_fail_rate']:.0%}); oracle IQM {h['oracle_iqm']:.3f}; bound 1. "
             f"The track {verdict} (scripted IQM <= {HEADROOM_SCRIPTED_IQM} or fails >= "
@@ -204,9 +249,10 @@ def _headroom_md(h: dict[str, Any]) -> str:
 
 
 def _pairs_md(pairs: list[dict[str, Any]]) -> str:
-    lines = ["| X | Y | P(X > Y) [95% CI] | told apart |", "|---|---|---|---|"]
+    lines = ["| X | Y | P(X > Y) [95% CI] | p (Holm) | told apart |", "|---|---|---|---:|---|"]
+    said = {"distinct": "yes", "not distinct": "no"}
     lines += [f"| {p['x']} | {p['y']} | {p['p']:.2f} [{p['ci95'][0]:.2f}, {p['ci95'][1]:.2f}] "
-              f"| {'yes' if p['distinct'] else 'no'} |" for p in pairs]
+              f"| {_fmt(p['p_holm'], '.3g')} | {said.get(p['verdict'], p['verdict'])} |" for p in pairs]
     return "\n".join(lines) + "\n"
 
 
@@ -278,22 +324,22 @@ class TrackBoard:
                              "refused": sorted({r["policy"] for r in records if r["policy"] in refused
                                                 and (r["scenario"], r["variant"]) in set(tlist)}),
                              "not_run": sorted({f"{p} on {v}" for p, s, v in not_run if (s, v) in set(tlist)})}
-        # Overall: every track's tasks that every ranked policy ran.
-        ran_all = [t for tl in track_tasks.values() for t in tl if not any((p, *t) in not_run for p in names)]
-        overall_rows, overall_prows = _ranked(ranked, kinds, ran_all, scoring, privileged)
-        overall = {"tasks": [list(t) for t in ran_all], "rows": overall_rows, "pairs": _pairs(overall_rows),
-                   "privileged_rows": overall_prows, "privileged_pairs": _pairs(overall_prows)}
+        overall = _overall(track_tasks, kinds, ranked, scoring, privileged, [p for p in names if p not in refused])
 
         out = Path(folder)
         plot_profiles({**{t: v["rows"] + v["privileged_rows"] for t, v in tracks.items()},
-                       "overall": overall_rows + overall_prows}, out / "performance_profiles.png")
+                       **{f"overall {k}": v["rows"] + v["privileged_rows"] for k, v in overall.items()
+                          if len(v["tracks"]) > 1}}, out / "performance_profiles.png")
         command, split = run.command, suite.split
         parts = [
             f"# Leaderboard (suite {suite.name}, {split} split)\n\nGenerated by `{command}`; regenerate it with the "
             f"same command. Python {platform.python_version()}, {len(records)} episodes. Scores in [0, 1] (1: the "
             "clock-aware bound); IQM with 95 % stratified-bootstrap CIs; definitions in `docs/benchmark.md` and "
             "`swarm_env/evaluation/scores.py`. Local policies act on their own robot's observation; privileged "
-            "policies (the full state, or the whole ring) are ranked apart from them, in their own tables.\n"
+            "policies (the full state, or the whole ring) are ranked apart from them, in their own tables. Two "
+            f"policies are told apart when the p-value of P(X > Y) = 1/2, Holm-corrected over the pairs of its "
+            f"table, is below {ALPHA}; a pair with fewer than {MIN_EPISODES_PER_TASK} episodes of a policy on some "
+            "task is not compared (too few episodes). Each pair's bootstrap is seeded by the two policies' names.\n"
         ]
         if refused:
             parts.append("\n**Refused, not ranked in any table:** " + "; ".join(
@@ -322,13 +368,26 @@ class TrackBoard:
                                  + _md_table(v["partial_rows"], v["kind"]))
                 parts.append("\n")
         n_head = sum(v["headroom"]["has_headroom"] for v in tracks.values())
-        parts.append(f"\n## Overall\n\nOver the {len(ran_all)} tasks (scenario variants) that every policy ran. "
-                     f"Tracks with headroom: {n_head} of {len(tracks)}.\n\n{_md_table(overall_rows, None)}\n"
-                     + (f"{PRIVILEGED_TITLE}:\n\n{_md_table(overall_prows, None)}\n" if overall_prows else "")
-                     + f"{_ties_md(overall['pairs'])}{_ties_md(overall['privileged_pairs'], 'Privileged: ')}\n"
-                     "### Probability of improvement, every pair\n\n"
-                     f"{_pairs_md(overall['pairs'] + overall['privileged_pairs'])}\n## Performance profiles\n\n"
-                     "![performance profiles](performance_profiles.png)\n")
+        parts.append(f"\n## Overall\n\nTracks with headroom: {n_head} of {len(tracks)}. {OVERALL_NOTE}\n")
+        single = [f"{kind} ({v['tracks'][0]})" for kind, v in overall.items() if len(v["tracks"]) == 1]
+        if single:
+            parts.append(f"\nOne track of its kind, so its track table is its overall table: {', '.join(single)}.\n")
+        for kind, v in overall.items():
+            if len(v["tracks"]) == 1:
+                continue
+            parts.append(f"\n### {kind}: {', '.join(v['tracks'])} ({len(v['tasks'])} tasks)\n\n"
+                         + _md_table(v["rows"], None))
+            if v["privileged_rows"]:
+                parts.append(f"\n{PRIVILEGED_TITLE}:\n\n" + _md_table(v["privileged_rows"], None))
+            if v["missing"]:
+                parts.append("\nNot ranked here, missing tasks: " + "; ".join(
+                    f"`{p}` ({len(m)} of {len(v['tasks'])}: {', '.join(m)})" for p, m in v["missing"].items()) + ".\n")
+            parts.append("\n" + _ties_md(v["pairs"]) + _ties_md(v["privileged_pairs"], "Privileged: "))
+        parts.append("\n### Probability of improvement, every pair\n\n")
+        for kind, v in overall.items():
+            if len(v["tracks"]) > 1 and (v["pairs"] or v["privileged_pairs"]):
+                parts.append(f"{kind}:\n\n{_pairs_md(v['pairs'] + v['privileged_pairs'])}\n")
+        parts.append("## Performance profiles\n\n![performance profiles](performance_profiles.png)\n")
         if run.skipped:
             parts.append("\n" + "".join(f"- `{p}` was skipped: {why}\n" for p, why in run.skipped.items()))
         atomic_write_text(out / "LEADERBOARD.md", "".join(parts))
@@ -338,7 +397,8 @@ class TrackBoard:
             "scenarios": [{"id": sc.id, "track": sc.track, "episodes_per_variant": eps} for sc, eps in entries],
             "tracks": {t: {**v, "rows": strip(v["rows"]), "privileged_rows": strip(v["privileged_rows"]),
                            "partial_rows": strip(v["partial_rows"])} for t, v in tracks.items()},
-            "overall": {**overall, "rows": strip(overall_rows), "privileged_rows": strip(overall_prows)},
+            "overall": {k: {**v, "rows": strip(v["rows"]), "privileged_rows": strip(v["privileged_rows"])}
+                        for k, v in overall.items()},
             "privileged": privileged, "refused": refused, "tracks_with_headroom": n_head, "skipped": run.skipped,
             "records": records,
         }
@@ -390,10 +450,16 @@ def board_text(result: dict[str, Any]) -> str:
             lines.append(f"  headroom: {h['best_scripted']} {h['best_scripted_iqm']:.3f} (fails "
                          f"{h['best_scripted_fail_rate']:.0%}), oracle {h['oracle_iqm']:.3f}, bound 1 -> "
                          f"{'yes' if h['has_headroom'] else 'NO'}")
-        ties = [f"{p['x']}~{p['y']}" for p in v["pairs"] + v.get("privileged_pairs", []) if not p["distinct"]]
-        if ties:
-            lines.append(f"  cannot be told apart: {', '.join(ties)}")
-    lines.append("overall:")
-    lines += row_lines(result["overall"])
+        pairs = v["pairs"] + v.get("privileged_pairs", [])
+        for verdict, said in (("not distinct", "cannot be told apart"), ("too few episodes", "too few episodes")):
+            named = [f"{p['x']}~{p['y']}" for p in pairs if p.get("verdict") == verdict]
+            if named:
+                lines.append(f"  {said}: {', '.join(named)}")
+    for kind, v in result["overall"].items():
+        if len(v["tracks"]) == 1:
+            continue  # its track's table
+        lines.append(f"overall {kind} (every task weighs the same):")
+        lines += row_lines(v)
+        lines += [f"  missing {p}: {len(m)} of {len(v['tasks'])} tasks" for p, m in v.get("missing", {}).items()]
     lines.append(f"tracks with headroom: {result['tracks_with_headroom']} of {len(result['tracks'])}")
     return "\n".join(lines)

@@ -25,11 +25,22 @@ are the runs of that task):
 - **Probability of improvement** P(X > Y): for every task, the fraction of episode pairs (x from X, y from Y) with
   x > y, ties counting one half (the Mann-Whitney U statistic divided by the number of pairs,
   ``scipy.stats.mannwhitneyu``), averaged over tasks; its CI from a stratified bootstrap that resamples X's and Y's
-  episodes of every task independently. Two policies *cannot be told apart* when that CI contains 0.5.
+  episodes of every task independently (``PAIR_RESAMPLES`` resamples, seeded by ``pair_seed``: from the two
+  policies' names alone, so a verdict never depends on the run or on which other policies ran).
+- **Told apart** (``compare_pairs``): the two-sided bootstrap p-value of P(X > Y) = 1/2 (twice the smaller share of
+  resamples on either side of 1/2, ``(k + 1) / (R + 1)``), corrected with Holm's step-down method over the
+  comparisons of a table; a pair is told apart when its corrected p-value is below ``ALPHA``. A pair with fewer
+  than ``MIN_EPISODES_PER_TASK`` episodes of either policy on some task is not tested at all ("too few episodes")
+  and is left out of the correction.
+- **Equal-weight IQM** (``equal_weight_iqm_with_ci``, the overall tables): every task weighs the same whatever its
+  episode count (each episode of a task with n episodes weighs 1/n); the interquartile mean trims 25 % of the
+  *weight* from each end (an episode straddling a cut counts in part). With equal counts divisible by 4 it is the
+  pooled IQM.
 """
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -37,6 +48,13 @@ import numpy as np
 
 RESAMPLES = 2000  # bootstrap resamples
 CONFIDENCE = 0.95
+PAIR_RESAMPLES = 10_000
+"""Bootstrap resamples of a pairwise comparison: its p-value cannot go below 2 / (R + 1) = 2e-4, which leaves Holm
+room for a table of up to 250 pairs at ALPHA."""
+ALPHA = 0.05
+"""Family-wise error rate of the comparisons of a table (Holm)."""
+MIN_EPISODES_PER_TASK = 5
+"""Fewest episodes of each policy on every task for a pair to be tested at all."""
 SCORE_KINDS = ("formation", "resilience", "transport")
 
 
@@ -133,6 +151,15 @@ def probability_of_improvement(
     x_tasks: Sequence[Sequence[float]], y_tasks: Sequence[Sequence[float]], seed: int = 0
 ) -> tuple[float, float, float]:
     """(P(X > Y), CI low, CI high) over paired tasks (``x_tasks[k]`` and ``y_tasks[k]`` are the same task)."""
+    point, boot = _improvement_boot(x_tasks, y_tasks, np.random.default_rng(seed), RESAMPLES)
+    lo, hi = _ci(boot)
+    return point, lo, hi
+
+
+def _improvement_boot(
+    x_tasks: Sequence[Sequence[float]], y_tasks: Sequence[Sequence[float]], rng: np.random.Generator, reps: int
+) -> tuple[float, np.ndarray]:
+    """P(X > Y) and its ``reps`` stratified-bootstrap resamples."""
     from scipy.stats import mannwhitneyu
 
     if len(x_tasks) != len(y_tasks):
@@ -141,17 +168,96 @@ def probability_of_improvement(
     if not pairs:
         raise ValueError("no task has episodes of both policies")
     point = float(np.mean([mannwhitneyu(x, y).statistic / (len(x) * len(y)) for x, y in pairs]))
-    rng = np.random.default_rng(seed)
-    boot = np.zeros(RESAMPLES)
+    boot = np.zeros(reps)
     for x, y in pairs:
         # S[i, j] = 1 if x_i > y_j, 1/2 if equal: a resample with counts cx, cy of each episode scores
         # cx . S . cy / (n m), the same pair average as on the resampled lists, without building them.
         s = (x[:, None] > y[None, :]) + 0.5 * (x[:, None] == y[None, :])
-        cx = rng.multinomial(len(x), np.full(len(x), 1 / len(x)), RESAMPLES)
-        cy = rng.multinomial(len(y), np.full(len(y), 1 / len(y)), RESAMPLES)
+        cx = rng.multinomial(len(x), np.full(len(x), 1 / len(x)), reps)
+        cy = rng.multinomial(len(y), np.full(len(y), 1 / len(y)), reps)
         boot += np.einsum("rn,nm,rm->r", cx, s, cy) / (len(x) * len(y))
     boot /= len(pairs)
+    return point, boot
+
+
+def pair_seed(x: str, y: str) -> int:
+    """The bootstrap seed of the comparison of policies ``x`` and ``y``: a hash of their two names, in either order
+    (stable across runs, machines and whichever other policies ran)."""
+    a, b = sorted((str(x), str(y)))
+    return int.from_bytes(hashlib.sha256(f"{a}\0{b}".encode()).digest()[:8], "little")
+
+
+def compare_pair(
+    x: str, x_tasks: Sequence[Sequence[float]], y: str, y_tasks: Sequence[Sequence[float]]
+) -> dict[str, Any]:
+    """P(X > Y) with its 95 % CI, the two-sided bootstrap p-value of P(X > Y) = 1/2 and the fewest episodes of
+    either policy on a task. The bootstrap runs with the names in sorted order and ``pair_seed``: swapping X and Y
+    gives 1 - P, the mirrored CI and the same p-value."""
+    flip = str(x) > str(y)
+    a_tasks, b_tasks = (y_tasks, x_tasks) if flip else (x_tasks, y_tasks)
+    point, boot = _improvement_boot(a_tasks, b_tasks, np.random.default_rng(pair_seed(x, y)), PAIR_RESAMPLES)
     lo, hi = _ci(boot)
+    if flip:
+        point, lo, hi = 1.0 - point, 1.0 - hi, 1.0 - lo
+    side = min(int(np.sum(boot <= 0.5)), int(np.sum(boot >= 0.5)))
+    p_value = min(1.0, 2.0 * (side + 1) / (len(boot) + 1))
+    fewest = min(min(len(a), len(b)) for a, b in zip(x_tasks, y_tasks))
+    return {"x": x, "y": y, "p": point, "ci95": [lo, hi], "p_value": p_value, "min_episodes": int(fewest)}
+
+
+def holm(p_values: Sequence[float]) -> list[float]:
+    """Holm's step-down adjusted p-values, in the input order: the k-th smallest of m is multiplied by m - k + 1
+    (k from 1), made non-decreasing in that order, capped at 1. A comparison is significant at level alpha when its
+    adjusted p-value is below alpha; the family-wise error rate is then at most alpha."""
+    p = np.asarray(p_values, dtype=np.float64)
+    if p.size == 0:
+        return []
+    if not np.all((p >= 0) & (p <= 1)):
+        raise ValueError(f"p-values must lie in [0, 1], got {p_values!r}")
+    order = np.argsort(p, kind="stable")
+    m = p.size
+    adj = np.minimum(1.0, np.maximum.accumulate((m - np.arange(m)) * p[order]))
+    out = np.empty(m)
+    out[order] = adj
+    return [float(v) for v in out]
+
+
+def compare_pairs(named_tasks: Sequence[tuple[str, Sequence[Sequence[float]]]]) -> list[dict[str, Any]]:
+    """Every pair of a table's policies (in the given order: X before Y) compared (``compare_pair``), with the
+    verdict: ``distinct`` when the Holm-corrected p-value over the tested pairs of this table is below ALPHA,
+    ``not distinct`` otherwise, ``too few episodes`` (untested, outside the correction) when some task has fewer than
+    MIN_EPISODES_PER_TASK episodes of either policy. ``distinct`` is True for the first verdict only."""
+    import itertools
+
+    out = [compare_pair(x, xt, y, yt) for (x, xt), (y, yt) in itertools.combinations(named_tasks, 2)]
+    tested = [c for c in out if c["min_episodes"] >= MIN_EPISODES_PER_TASK]
+    for c, adj in zip(tested, holm([c["p_value"] for c in tested])):
+        c["p_holm"], c["verdict"] = adj, "distinct" if adj < ALPHA else "not distinct"
+    for c in out:
+        if c["min_episodes"] < MIN_EPISODES_PER_TASK:
+            c["p_holm"], c["verdict"] = None, "too few episodes"
+        c["distinct"] = c["verdict"] == "distinct"
+        c["family"] = len(tested)
+    return out
+
+
+def _wiqm_rows(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Weighted interquartile mean along the last axis: ``weights`` (n,) sum to 1; the middle half of the weight."""
+    order = np.argsort(values, axis=-1, kind="stable")
+    v = np.take_along_axis(values, order, axis=-1)
+    w = weights[order]
+    top = np.cumsum(w, axis=-1)
+    inside = np.clip(np.minimum(top, 0.75) - np.maximum(top - w, 0.25), 0.0, None)
+    return np.sum(v * inside, axis=-1) / np.sum(inside, axis=-1)
+
+
+def equal_weight_iqm_with_ci(tasks: Sequence[Sequence[float]], seed: int = 0) -> tuple[float, float, float]:
+    """(IQM, CI low, CI high) with every task weighing the same (module docstring), and the stratified bootstrap
+    of ``iqm_with_ci``."""
+    t = _tasks(tasks)
+    weights = np.concatenate([np.full(len(x), 1.0 / (len(x) * len(t))) for x in t])
+    point = float(_wiqm_rows(np.concatenate(t), weights))
+    lo, hi = _ci(_wiqm_rows(_resample(t, np.random.default_rng(seed), RESAMPLES), weights))
     return point, lo, hi
 
 
