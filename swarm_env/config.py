@@ -56,6 +56,8 @@ def is_real(x: Any) -> bool:
 
 
 BACKENDS = ("kinematic", "pymunk")
+MOVING_WAITS = ("own_period", "longest_period")
+"""Values of ``EnvConfig.moving_wait``."""
 """The values of ``EnvConfig.backend`` (``swarm_env.core.make_core`` builds the core of each)."""
 
 
@@ -100,7 +102,12 @@ class EnvConfig:
     """All robots plan on the same ticks (phase 0) instead of at random phases (paper Alg. 2 assumption 2)."""
     replan_when_stopped: bool = True
     """A robot commanded to stop plans again on the next tick (Alg. 2: "else Wait(lambda)"); a moving robot waits
-    its period (Wait(Delta_t)). False means every robot waits its full period."""
+    as ``moving_wait`` says (Wait(Delta_t)). False means a stopped robot waits its full period too."""
+    moving_wait: str = "own_period"
+    """How long a robot that chose to move holds its command before it plans again (Algorithm 2's Wait(Delta_t)):
+    ``own_period``, its own planning period (in [kappa_min, kappa_max] ticks); ``longest_period``, the largest
+    period of the environment's robots, for every robot (kappa_max, or more if reset pins longer periods): the
+    paper's Delta_t. The two agree when every robot has the same period."""
 
     backend: str = "kinematic"
     """``kinematic``: the batched numpy/numba kernel; ``pymunk``: two-wheeled robots with real contacts
@@ -214,6 +221,11 @@ class EnvConfig:
                 f"period_max_ticks must be an integer >= period_ticks ({self.period_ticks}) and <= {MAX_TICKS}, "
                 f"or None, got {self.period_max_ticks!r}",
             )
+        need(
+            self.moving_wait in MOVING_WAITS,
+            f"moving_wait must be 'own_period' (each robot holds a move for its own period) or 'longest_period' "
+            f"(for kappa_max ticks, the paper's Delta_t), got {self.moving_wait!r}",
+        )
         for name in ("synchronous", "replan_when_stopped", "privileged_obs"):
             v = getattr(self, name)
             need(isinstance(v, bool), f"{name} must be True or False, got {v!r}")

@@ -7,8 +7,9 @@ directly: the dynamics exist only here. Arrays are batch-first, (B, N) or (B, N,
 One tick (``Core.step``), for every environment at once:
 
 1. Planning. A robot whose countdown is 0 takes its new command (the action, scaled to rad/s); it plans again
-   after its period (``period_ticks``, per robot in [kappa_min, kappa_max]), or after one tick if it chose to stop
-   and ``replan_when_stopped`` (Algorithm 2's ``Wait(lambda)``). Other robots keep their last command.
+   after its period (``period_ticks``, per robot in [kappa_min, kappa_max]; kappa_max for every robot with
+   ``moving_wait="longest_period"``, the paper's Wait(Delta_t)), or after one tick if it chose to stop and
+   ``replan_when_stopped`` (Algorithm 2's ``Wait(lambda)``). Other robots keep their last command.
 2. Actuation. The actual angular speed follows the command, at most ``max_accel_radps2 * tick_s`` per tick
    (instantly by default), and is clipped to the body's geometric limit omega * h / d**2 at the robot's angle.
 3. Order. A robot moves towards a neighbour by at most half the free space between them (all of it if the
@@ -344,6 +345,7 @@ class Core:
         self.speed_radps = np.zeros(shape)
         self.msg_speed_radps = np.zeros(shape)
         self.period_ticks = np.full(shape, cfg.period_ticks, dtype=np.int64)
+        self._longest_hold = np.full(shape, cfg.period_range_ticks[1], dtype=np.int64)  # moving_wait="longest_period"
         self.countdown_ticks = np.zeros(shape, dtype=np.int64)
         self.distance_rad = np.zeros(shape)
         self.reversals = np.zeros(shape, dtype=np.int64)
@@ -444,6 +446,7 @@ class Core:
             self.joined[b] = False
             self.period_ticks[b] = kmin
             self.period_ticks[b, :n] = per
+            self._longest_hold[b] = max(kmax, int(np.max(per)))  # Delta_t: the largest period of all the robots
             self.countdown_ticks[b] = 0
             self.countdown_ticks[b, :n] = ph
             self._keys[b] = rng.integers(0, 2**63, dtype=np.uint64)
@@ -628,8 +631,9 @@ class Core:
         """Planning and actuation of one tick (``plan_kernel``), the first thing every backend's ``move`` does:
         afterwards ``speed_radps`` holds each live robot's target angular speed for the tick."""
         cfg, body = self.config, self.body
+        hold = self.period_ticks if cfg.moving_wait == "own_period" else self._longest_hold
         plan_kernel(
-            self.angle_rad, self.live, self.cmd_radps, self.speed_radps, self.period_ticks, self.countdown_ticks,
+            self.angle_rad, self.live, self.cmd_radps, self.speed_radps, hold, self.countdown_ticks,
             command_radps, cfg.replan_when_stopped, self._max_dv, body.is_circle, body.path_vertex_angle,
             body.path_normal_angle, body.path_h_m, cfg.max_speed_mps,
         )

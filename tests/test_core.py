@@ -102,6 +102,23 @@ def test_planning_periods_and_replan_when_stopped():
     assert not np.any(core2.plans)
 
 
+def test_moving_wait_own_period_or_longest_period():
+    """A moving robot holds its command for its own period by default, for the longest period with
+    moving_wait="longest_period" (the paper's Delta_t = kappa_max); a stopped one replans next tick either way."""
+    for wait, hold in (("own_period", 3), ("longest_period", 7)):
+        core = Core(n_robots=2, period_ticks=3, period_max_ticks=7, moving_wait=wait)
+        core.reset(seed=0, options={"angles": [0.0, math.pi], "periods": [3, 7], "phases": [0, 0]})
+        core.step(np.array([[1.0, 0.0]]))
+        ticks = 1
+        while not core.plans[0, 0]:
+            assert core.plans[0, 1]  # the stopped robot plans on every tick
+            core.step(np.zeros((1, 2)))
+            ticks += 1
+        assert ticks == hold
+    with pytest.raises(ValueError, match="moving_wait"):
+        Core(n_robots=2, moving_wait="kappa_max")
+
+
 def test_heterogeneous_periods_and_phases_are_drawn_in_range():
     core = Core(n_robots=50, period_ticks=3, period_max_ticks=7, batch_size=4)
     core.reset(seed=2)

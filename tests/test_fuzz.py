@@ -120,6 +120,7 @@ FIELDS = {
     "period_max_ticks": st.one_of(st.none(), ints(1, 12)),
     "synchronous": flags(),
     "replan_when_stopped": flags(),
+    "moving_wait": st.sampled_from(["own_period", "longest_period", "own", None]),
     "backend": st.sampled_from(["kinematic", "kinematic", "kinematic", "pymunk", "box2d", None]),
     "theta_rad": field(pos(0.1, math.pi)),
     "delta_rad": field(pos(0, 1)),
