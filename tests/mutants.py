@@ -13,6 +13,7 @@ Each mutant's docstring says what it changes and why it is a plausible slip.
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 from collections.abc import Callable
@@ -160,6 +161,43 @@ class StoppedWaitsFullPeriodCore(_core.Core):
         self.countdown_ticks[stopped] = self.period_ticks[stopped] - 1
 
 
+class WaitLongestPeriodCore(_core.Core):
+    """Algorithm 2's ``Wait(Delta_t)`` as the longest period whatever the config says: every robot that plans a
+    move holds it for kappa_max ticks (the paper's reading, ``moving_wait="longest_period"``) even under the
+    default ``moving_wait="own_period"``; the two agree when every period is equal."""
+
+    def _step(self, command_radps):
+        planning = self.live & (self.countdown_ticks == 0)
+        super()._step(command_radps)
+        moving = planning & (self.cmd_radps != 0.0)
+        longest = np.maximum(self.config.period_range_ticks[1], self.period_ticks.max(axis=1, keepdims=True))
+        self.countdown_ticks[moving] = np.broadcast_to(longest, self.countdown_ticks.shape)[moving] - 1
+
+
+class IgnoresSpeedMapCore(_core.Core):
+    """The core ignoring the body's speed map: every robot is capped at omega / (rad + robot radius), the speed on
+    the enclosing circle's path, as if every body were its circle (the paper's tau = omega / rad taken as the
+    real robots' angular speed everywhere); on a polygon the robots then run too fast near the vertices."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        body = copy.copy(self.body)
+        body.is_circle = True
+        body.path_h_m = np.array([body.rad_m + body.standoff_m])
+        self.body = body
+
+
+class Alg2NotStrict(_paper.Alg2Policy):
+    """``>=`` for ``>``: a robot whose two gaps differ by exactly psi moves (the paper: "if xi_i > xi_{i-1} + psi")."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        rows, lead = self._rows(observation, self.layout.local_dim)
+        ahead, behind = self._gaps_rad(rows)
+        psi = self.psi_rad
+        frac = np.where(ahead >= behind + psi, 1.0, np.where(ahead <= behind - psi, -1.0, 0.0))
+        return self._encode(frac, self._absent(rows), lead), state
+
+
 # ================================================================================================ metrics
 _REAL_GAP_STATS = _metrics.gap_stats_kernel
 
@@ -225,6 +263,9 @@ MUTANTS: dict[str, tuple[str, Callable[[], list[tuple[object, str, object]]]]] =
     "alg2_dropped_wait": (DroppedWaitCore.__doc__, lambda: [(_core, "Core", DroppedWaitCore)]),
     "alg2_stopped_waits_full_period": (StoppedWaitsFullPeriodCore.__doc__,
                                        lambda: [(_core, "Core", StoppedWaitsFullPeriodCore)]),
+    "alg2_threshold_not_strict": (Alg2NotStrict.__doc__, _policy("Alg2Policy", Alg2NotStrict)),
+    "alg2_wait_longest_period": (WaitLongestPeriodCore.__doc__, lambda: [(_core, "Core", WaitLongestPeriodCore)]),
+    "core_ignores_speed_map": (IgnoresSpeedMapCore.__doc__, lambda: [(_core, "Core", IgnoresSpeedMapCore)]),
     "metrics_goal_without_delta": (_goal_without_delta.__doc__,
                                    lambda: [(_metrics, "gap_stats_kernel", _wrap_gap_stats(_goal_without_delta))]),
     "metrics_max_gap_skips_wrap": (_max_gap_skips_wrap.__doc__,

@@ -28,6 +28,7 @@ from swarm_env.config import EnvConfig
 from swarm_env.core import Core
 from swarm_env.lower_bound import goal_targets
 from swarm_env.observations import GAP_SCALE_RAD
+from swarm_env.task import layout_for
 
 TWO_PI = 2.0 * math.pi
 FLOAT_EPS = 1e-12  # rounding slack on variances and angles
@@ -217,6 +218,102 @@ def test_theorem1_localeven_chain_opens_like_a_fan():
         core.step(pol.predict(core.observe())[0])
     # the fan has closed the ring: every gap within one step of 2 pi / k (the discrete-time chatter)
     assert core.metrics.max_gap_rad[0] - TWO_PI / k <= 2 * tau * cfg.tick_s
+
+
+def test_theorem1_localeven_chain_closes_at_the_interpolated_speeds():
+    """The interpolation once more, with unequal distances and opposite speeds. Gaps ahead of robots 0..5: x, x, x,
+    g3, g4, x with g3 < g4 < x. Robots 0, 1, 2 see equal gaps (LocalEven); robot 5 (D = x - g4 > 0) and robot 4
+    (D = g4 - g3 > 0) move at +tau, robot 3 (D = g3 - x < 0) at -tau. For robot 0 the nearest UnEven robot behind
+    is 1 hop away (s_L = +tau), ahead 3 hops (s_R = -tau): s_0 = (minL s_R + minR s_L) / (minL + minR) =
+    (1 (-tau) + 3 tau) / 4 = tau / 2; robot 1 moves at 0, robot 2 at -tau / 2, and the chain r5 .. r3 closes
+    evenly. Pairing each distance with its own side's speed gives robot 0 -tau / 2; stopping, bang-bang or
+    flipped LocalEven speeds give 0 or -tau / 2. Radius-0 robots reach tau exactly (as in the fan test)."""
+    n, x, g3 = 6, 1.2, 0.6
+    gaps = np.array([x, x, x, g3, TWO_PI - 4 * x - g3, x])
+    assert g3 < gaps[4] < x
+    cfg = EnvConfig(n_robots=n, robot_radius_m=0.0, episode_s=5.0, **ALG1)
+    tau = cfg.tau_radps
+    pol = Alg1Policy(cfg)
+    core = Core(cfg)
+    core.reset(seed=0, options={"angles": angles_from_gaps(gaps, 0.5)})
+    want = tau * np.array([0.5, 0.0, -0.5, -1.0, 1.0, 1.0])
+    for _ in range(10):
+        np.testing.assert_allclose(pol.speeds_radps(core.observe()[0]), want, atol=1e-9)
+        core.step(pol.predict(core.observe())[0])
+        np.testing.assert_allclose(core.speed_radps[0], want, atol=1e-9)
+        g = np.mod(np.roll(core.angle_rad[0], -1) - core.angle_rad[0], TWO_PI)
+        chain = g[[5, 0, 1, 2]]  # the four gaps of the chain r5 .. r3 shrink alike: it stays evenly spaced
+        assert chain.max() - chain.min() < 1e-9
+
+
+# Theorem 1 on polygons. The paper maps any convex body to its enclosing circle and plans on the shadows' angles;
+# on a polygon a robot's fastest angular speed is omega * h / d^2 (docs/paper.md, slip 1), below tau = omega / rad
+# near the vertices (0.068 rad/s at a square's corners, 0.084 at a hexagon's) and capped at tau elsewhere.
+POLYGONS = ["square", "ngon"]  # ngon: the regular hexagon (body_sides = 6)
+
+
+class SpeedMapCheck:
+    """on_tick callback: the largest travel time of one robot's move in one tick, in ticks, on the body's exact
+    travel-time map (``ConvexBody.travel_time``: the speed limit min(tau, omega h / d^2) integrated along the
+    path), and how many moves ran at the limit yet covered less than 0.9 tau lambda (the speed map binding)."""
+
+    def __init__(self, core: Core, then=None) -> None:
+        cfg = core.config
+        self.travel = cfg.body_geometry.travel_time(cfg.max_speed_mps, cfg.tau_radps)
+        self.tick_s, self.tau = cfg.tick_s, cfg.tau_radps
+        self.prev = core.angle_rad.copy()
+        self.worst_ticks = 0.0
+        self.slowed = 0
+        self.then = then
+
+    def __call__(self, core: Core, moved: np.ndarray) -> None:
+        d = core.angle_rad - self.prev
+        d = np.where(d > math.pi, d - TWO_PI, np.where(d < -math.pi, d + TWO_PI, d))
+        t = np.abs(self.travel.forward(self.prev + d) - self.travel.forward(self.prev)) / self.tick_s
+        self.worst_ticks = max(self.worst_ticks, float(t[core.live].max()))
+        self.slowed += int(np.sum(core.live & (t > 0.99) & (np.abs(d) < 0.9 * self.tau * self.tick_s)))
+        self.prev = core.angle_rad.copy()
+        if self.then is not None:
+            self.then(core, moved)
+
+
+@pytest.mark.parametrize("body", POLYGONS)
+@pytest.mark.parametrize("n,batch", [(3, 40), (10, 40), (39, 20)])
+def test_theorem1_on_a_polygon_within_pi_over_tau(body, n, batch):
+    """Algorithm 1 on a square and a hexagon: random starts and the tight bunch at three places (on a vertex, on an
+    edge, between): every run stabilises in G(0.2) within pi / tau although the robots are slower than tau near
+    the vertices. No move covers more than the body's speed map allows in one tick (up to 2 %: the kernel reads
+    the limit at the start of the tick), and the map binds (moves at the limit that cover less than 0.9 tau
+    lambda): the core runs the paper's model on the polygon, not on its enclosing circle."""
+    cfg = EnvConfig(n_robots=n, body=body, episode_s=HORIZON_S, **ALG1)
+    starts = [None] * batch + [bunched(n, cfg, 1.0 + 1e-9) + a for a in (0.0, math.pi / 8, math.pi / 4)]
+    core = Core(cfg, batch_size=len(starts))
+    reset_each(core, range(len(starts)), starts)
+    tr = Tracker(core)
+    check = SpeedMapCheck(core, then=tr)
+    r = rollout(core, Alg1Policy(cfg), cfg.max_ticks, stop_early=False, on_tick=check)
+    assert r.goal_end.all()
+    last = tr.last_outside_goal
+    assert (np.where(last >= 0, last + 1, 0) * cfg.tick_s).max() <= math.pi / cfg.tau_radps
+    assert check.worst_ticks <= 1.02
+    assert check.slowed > 0
+
+
+@pytest.mark.parametrize("body", POLYGONS)
+def test_theorem3_on_a_polygon_small_delta_needs_a_small_step(body):
+    """Theorem 3 on a polygon, as on the circle: at tick 0.01 s Algorithm 1 stabilises n = 10 and n = 39 in
+    G(0.02) within pi / tau; at the benchmark's tick 0.1 s the chatter keeps n = 39 outside G(0.02) at the end."""
+    B, delta = 3, 0.02
+    for n, tick, reached in ((10, 0.01, True), (39, 0.01, True), (39, 0.1, False)):
+        cfg = EnvConfig(n_robots=n, body=body, delta_rad=delta, episode_s=35.0, tick_s=tick, **ALG1)
+        core = Core(cfg, batch_size=B)
+        core.reset(seed=list(range(B)))
+        tr = Tracker(core)
+        r = rollout(core, Alg1Policy(cfg), cfg.max_ticks, stop_early=False, on_tick=tr)
+        if reached:
+            assert r.goal_end.all() and (tr.last_outside_goal.max() + 1) * tick <= math.pi / cfg.tau_radps
+        else:
+            assert not r.goal_end.any()
 
 
 # Theorem 1 in continuous time: shrink the tick. Algorithm 1 plans every tick (its assumption 2: planning is
@@ -415,6 +512,36 @@ def test_theorem2_alg1_just_above_the_boundary_needs_a_small_step():
             assert not tr.ever_safe.any()
 
 
+def boundary_excess(tick_s: float, tol_rad: float, n: int = 6, B: int = 8, horizon_s: float = 40.0):
+    """Theorem 2's boundary n = 2 pi / theta under Algorithm 1 at a tick and an equality tolerance: (the largest
+    gap's excess over 2 pi / n at the end of the run, per env; whether any tick of any run was safe)."""
+    cfg = EnvConfig(n_robots=n, theta_rad=TWO_PI / n, episode_s=horizon_s, tick_s=tick_s, **ALG1)
+    core = Core(cfg, batch_size=B)
+    core.reset(seed=list(range(B)))
+    ever_safe = np.zeros(B, dtype=bool)
+
+    def on_tick(c, moved):
+        ever_safe[:] |= c.metrics.safe
+
+    rollout(core, Alg1Policy(cfg, tol_rad=tol_rad), cfg.max_ticks, stop_early=False, on_tick=on_tick)
+    return core.metrics.max_gap_rad - TWO_PI / n, bool(ever_safe.any())
+
+
+def test_theorem2_boundary_excess_vanishes_as_the_tick_and_the_tolerance_shrink():
+    """At n = 2 pi / theta the only safe state is the exactly even one, and Algorithm 1 misses it by what the
+    discretisation leaves: the step tau * lambda (chatter) and the equality tolerance. Both shrinking, the excess
+    shrinks with them (0.021 rad at tick 0.1 s and tolerance 1e-3 rad, 0.0016 at 0.01 s, 0.0002 at 0.001 s with
+    tolerance 1e-6, worst of 8 runs): the continuous, exact-equality limit the theorem is stated in reaches the
+    boundary. The tick alone is not enough: at 0.01 s a tolerance of 1e-6 rad (below the step 1e-3) chatters."""
+    coarse, safe_coarse = boundary_excess(0.1, 1e-3)
+    fine, safe_fine = boundary_excess(0.01, 1e-3)
+    finest, safe_finest = boundary_excess(0.001, 1e-6, horizon_s=30.0)
+    assert not (safe_coarse or safe_fine or safe_finest)  # exactly even is never reached in finite precision
+    assert np.all(coarse > 0) and np.all(fine > 0) and np.all(finest > 0)
+    assert fine.max() < coarse.max() / 5 and finest.max() < fine.max() / 5
+    assert finest.max() < 3 * 0.1 * 0.001  # a few steps tau * lambda of the finest tick
+
+
 # ================================================================================================ Lemma 1
 # "If xi_i(t) > xi_{i+1}(t) + psi then ... xi_i(t0 + Delta_t) > xi_{i+1}(t0)": garbled as printed; its proof shows
 # what is meant: a robot that plans a move (|D| > psi) keeps the sign of its gap difference D for its whole round,
@@ -434,7 +561,7 @@ def lemma1_flips(cfg: EnvConfig, psi: float, core: Core, ticks: int) -> list[tup
         core.step(pol.predict(core.observe())[0])
         started = planning & (core.cmd_radps[:, :n] != 0.0)
         direction[started] = np.sign(core.cmd_radps[:, :n][started])
-        left[started] = core.period_ticks[:, :n][started]
+        left[started] = core.countdown_ticks[:, :n][started] + 1  # the round: until it plans again
         left[planning & ~started] = 0
         d = own_diffs_rad(core)[:, :n]
         bad = (left > 0) & (d * direction <= 0.0)
@@ -487,6 +614,94 @@ def test_alg2_stopped_robot_plans_again_next_tick():
     assert moved == crossed + 1
 
 
+def test_alg2_threshold_is_strict_at_d_equal_psi():
+    """Algorithm 2 moves only if the larger gap beats the other by *more* than psi: at |D| = psi exactly it stops.
+    The gaps are 0.75 and 0.5 in the observation's units (pi rad), exact in float32; psi is their difference in
+    radians, exact too (Sterbenz: the two are within a factor of 2), so the policy's ``behind + psi`` equals
+    ``ahead`` bit for bit; the next smaller psi the sum can resolve makes both robots move."""
+    cfg = EnvConfig(n_robots=3, episode_s=1.0)
+    lay = layout_for(cfg)
+    core = Core(cfg)
+    core.reset(seed=0)
+    rows = np.repeat(core.observe()[0, :1], 2, axis=0)
+    big, small = np.float32(0.75), np.float32(0.5)
+    rows[0, lay.own_gap_ahead], rows[0, lay.own_gap_behind] = big, small  # D = +psi
+    rows[1, lay.own_gap_ahead], rows[1, lay.own_gap_behind] = small, big  # D = -psi
+    ahead, behind = float(big) * GAP_SCALE_RAD, float(small) * GAP_SCALE_RAD
+    psi = ahead - behind
+    assert behind + psi == ahead and ahead - psi == behind
+    np.testing.assert_array_equal(alg2(cfg, psi).predict(rows)[0], [0.0, 0.0])
+    below = math.nextafter(ahead, 0.0) - behind  # the next psi down that the sum resolves: behind + psi < ahead
+    assert below < psi and behind + below < ahead and ahead - below > behind
+    np.testing.assert_array_equal(alg2(cfg, below).predict(rows)[0], [1.0, -1.0])
+
+
+# Algorithm 2's Wait(Delta_t) with unequal periods. The paper's Delta_t is the largest period of all the robots
+# (kappa_max); the core's default holds a move for the robot's own period, moving_wait="longest_period" for
+# kappa_max. The two agree when the periods are equal (Table 1); here the periods are 3 .. 7 ticks.
+MIXED = {"period_ticks": 3, "period_max_ticks": 7}
+WAITS = ["own_period", "longest_period"]
+
+
+@pytest.mark.parametrize("wait", WAITS)
+def test_alg2_wait_delta_t_with_unequal_periods(wait):
+    """A robot that moves plans again after its own period (the default) or after kappa_max (the paper's
+    Delta_t); a stopped one on the next tick either way; and in every window of kappa_max ticks every robot plans
+    at least once (the paper's line before Theorem 4, which makes 2 Delta_t of stillness mean termination)."""
+    cfg = EnvConfig(n_robots=3, episode_s=20.0, moving_wait=wait, **MIXED)
+    kmax = cfg.period_range_ticks[1]
+    core = Core(cfg)
+    # D = (0.4, -0.2, -0.2): robot 0 (period 3) moves, robots 1, 2 (periods 7, 5) stay inside the dead band
+    g2 = (TWO_PI - 0.6) / 3
+    core.reset(seed=0, options={"angles": angles_from_gaps(np.array([g2 + 0.4, g2 + 0.2, g2])),
+                                "periods": [3, 7, 5], "phases": [0, 0, 0]})
+    pol = alg2(cfg, 0.3)
+    plan_ticks = [[] for _ in range(3)]
+    for t in range(60):
+        for i in np.flatnonzero(core.plans[0, :3]):
+            plan_ticks[i].append(t)
+        core.step(pol.predict(core.observe())[0])
+    first_move_hold = plan_ticks[0][1] - plan_ticks[0][0]
+    assert first_move_hold == (3 if wait == "own_period" else kmax)
+    for ticks in plan_ticks:
+        assert np.diff(ticks).max() <= kmax and ticks[0] == 0
+    assert plan_ticks[2][:3] == [0, 1, 2]  # stopped: Wait(lambda)
+
+
+@pytest.mark.parametrize("wait", WAITS)
+@pytest.mark.parametrize("n,batch", [(2, 150), (3, 150), (5, 100), (10, 60), (39, 40)])
+def test_lemma2_theorem4_unequal_periods_inside_the_hypothesis(n, batch, wait):
+    """Periods of 3 .. 7 ticks (kappa_min < kappa_max) and psi = 0.3 > 4 tau Delta_t = 0.28 (Delta_t = kappa_max
+    = 0.7 s), random phases, both readings of Wait(Delta_t): no robot's D flips inside a moving round (Lemma 1),
+    every run terminates, the variance drops on every moving tick by more than the proof's 2 sum d^2 (Lemma 2),
+    and the slowest stop is far inside Theorem 4's bound, which now depends on kappa:
+    2 (7 + 3) pi^2 / (3 tau^2 lambda) = 65797 s."""
+    cfg = EnvConfig(n_robots=n, episode_s=60.0, moving_wait=wait, **MIXED)
+    psi = 0.3
+    assert psi > 4 * tau_dt(cfg) and theorem4_bound_s(cfg) == pytest.approx(65797, abs=1)
+    core = Core(cfg, batch_size=batch)
+    core.reset(seed=list(range(batch)))
+    assert len(np.unique(core.period_ticks[:, :n])) > 1 or n == 2
+    r, tr = run(cfg, alg2(cfg, psi), core, cfg.max_ticks)
+    assert r.terminated.all() and r.stop_tick.max() * cfg.tick_s < 25.0
+    assert tr.var_rise == [] and tr.min_drop_ratio >= 2.0
+    core.reset(seed=list(range(batch)))
+    assert lemma1_flips(cfg, psi, core, 200) == []
+
+
+@pytest.mark.parametrize("wait", WAITS)
+def test_lemma2_unequal_periods_below_the_hypothesis(wait):
+    """Finding: with periods of 3 .. 7 ticks Table 1's psi = 0.2 is below 4 tau Delta_t = 0.28, and the variance
+    does rise on some ticks (two robots, 150 random starts; more often when every move lasts kappa_max ticks),
+    while every run still terminates."""
+    cfg = EnvConfig(n_robots=2, episode_s=60.0, moving_wait=wait, **MIXED)
+    core = Core(cfg, batch_size=150)
+    core.reset(seed=list(range(150)))
+    r, tr = run(cfg, alg2(cfg, 0.2), core, cfg.max_ticks)
+    assert r.terminated.all()
+    assert len(tr.var_rise) > 0
+
+
 # ================================================================================================ Lemma 2
 # "Algorithm 2 terminates", and its proof: the variance var = sum (xi_i - 2 pi / n)^2 drops with every move,
 # by at least 2 eta^2 (eta = the step of one robot in one tick). Checked per tick, per batch of environments,
@@ -535,6 +750,26 @@ def test_lemma2_table1_from_any_state_and_phases(case):
     assert r.terminated[0]
     assert tr.var_rise == []
     assert tr.min_drop_ratio >= 2.0 or tr.min_drop_ratio == np.inf
+
+
+@pytest.mark.parametrize("body", ["square", "ngon", "triangle"])
+@pytest.mark.parametrize("n,batch", [(2, 100), (5, 60), (10, 60), (39, 30)])
+def test_lemma1_lemma2_on_a_polygon(body, n, batch):
+    """Algorithm 2 at Table 1 on a square, a hexagon and a triangle: the robots' speeds now vary with their
+    position (omega h / d^2, below tau near the vertices), so the steps of one tick differ from robot to robot;
+    still no D flips inside a moving round, every run terminates, and the variance drops on every moving tick
+    by more than 2 sum d^2."""
+    cfg = EnvConfig(n_robots=n, body=body, episode_s=60.0)
+    core = Core(cfg, batch_size=batch)
+    core.reset(seed=list(range(batch)))
+    tr = Tracker(core)
+    check = SpeedMapCheck(core, then=tr)
+    r = rollout(core, alg2(cfg), cfg.max_ticks, on_tick=check)
+    assert r.terminated.all()
+    assert tr.var_rise == [] and tr.min_drop_ratio >= 2.0
+    assert check.worst_ticks <= 1.02
+    core.reset(seed=list(range(batch)))
+    assert lemma1_flips(cfg, 0.2, core, 200) == []
 
 
 def test_lemma2_counterexample_variance_rises_below_the_constraint():
@@ -883,7 +1118,8 @@ def test_full_sweep_theorem1_and_lemma2_every_group_size():
 MUTANT_NAMES = [
     "alg1_localeven_bang_bang", "alg1_localeven_stop", "alg1_localeven_sign_flipped", "alg1_sign_flipped",
     "alg1_pairing_swapped", "alg2_sign_flipped", "alg2_threshold_unscaled", "alg2_lower_threshold_sign",
-    "alg2_dropped_wait", "alg2_stopped_waits_full_period", "metrics_goal_without_delta",
+    "alg2_dropped_wait", "alg2_stopped_waits_full_period", "alg2_threshold_not_strict", "alg2_wait_longest_period",
+    "core_ignores_speed_map", "metrics_goal_without_delta",
     "metrics_max_gap_skips_wrap", "metrics_variance_unsquared",
 ]
 
