@@ -14,9 +14,11 @@ robots clockwise and calls clockwise positive: it is the mirror image, so "move 
 is literally the same rule, +tau when the gap ahead is larger.
 
 Timing is the core's job: a policy is called every tick and returns an action for every robot; the core applies it
-only on the ticks where the robot plans (observation ``plans`` = 1), holds a moving robot's command for its period
-(Algorithm 2's ``Wait(Delta_t)``) and, with ``replan_when_stopped``, lets a stopped robot plan again on the next
-tick (``Wait(lambda)``). So the policies here are pure functions of the current observation: no state.
+only on the ticks where the robot plans (observation ``plans`` = 1), holds a moving robot's command (Algorithm 2's
+``Wait(Delta_t)``: for the robot's own period by default, for the longest period kappa_max, the paper's Delta_t,
+with ``EnvConfig.moving_wait="longest_period"``; the same when every period is equal) and, with
+``replan_when_stopped``, lets a stopped robot plan again on the next tick (``Wait(lambda)``). So the policies here
+are pure functions of the current observation: no state.
 
 All the arithmetic is batched over robots: numpy for Algorithm 2 and the midpoint rule, a numba loop over rows for
 Algorithm 1 (its searches for the nearest UnEven robot stop at the first one, so a call costs less than a core step).
@@ -109,8 +111,10 @@ class Alg2Policy(_ScriptedPolicy):
     """Algorithm 2 as written: move at +tau toward the larger gap if it beats the other by more than psi.
 
     ``ahead > behind + psi`` -> +tau (counter-clockwise, toward r_{i+1}); ``ahead < behind - psi`` -> -tau;
-    otherwise stop. The waits (``Wait(Delta_t)`` while moving, ``Wait(lambda)`` when stopped) are the core's
-    (``period_ticks``, ``replan_when_stopped``).
+    otherwise stop (strictly: at |D| = psi exactly the robot stops). The waits (``Wait(Delta_t)`` while moving,
+    ``Wait(lambda)`` when stopped) are the core's (``period_ticks``, ``moving_wait``, ``replan_when_stopped``). The
+    paper's Delta_t is the longest period of all the robots; the core's default holds a move for the robot's own
+    period instead, which differs from the paper only when the periods differ (docs/paper.md, slip 11).
 
     Parameters
     ----------

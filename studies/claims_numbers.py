@@ -244,6 +244,107 @@ def capped_excess() -> dict[str, float]:
     return out
 
 
+def theorem2_limit(n: int = 6, B: int = 8) -> list[dict[str, Any]]:
+    """n = 2 pi / theta under Algorithm 1: the largest gap's excess over 2 pi / n at the end of 40 s (30 s at the
+    finest tick), by tick and equality tolerance (the test: test_theorem2_boundary_excess_vanishes_*)."""
+    rows = []
+    for tick_s, tol, horizon_s in ((0.1, 1e-3, 40.0), (0.01, 1e-3, 40.0), (0.01, 1e-6, 40.0), (0.001, 1e-3, 30.0),
+                                   (0.001, 1e-6, 30.0)):
+        cfg = EnvConfig(n_robots=n, theta_rad=TWO_PI / n, episode_s=horizon_s, tick_s=tick_s, **ALG1)
+        core = Core(cfg, batch_size=B)
+        core.reset(seed=list(range(B)))
+        ever_safe = np.zeros(B, dtype=bool)
+
+        def on_tick(c: Core, moved: np.ndarray, ever_safe: np.ndarray = ever_safe) -> None:
+            ever_safe[:] |= c.metrics.safe
+
+        rollout(core, Alg1Policy(cfg, tol_rad=tol), cfg.max_ticks, stop_early=False, on_tick=on_tick)
+        ex = core.metrics.max_gap_rad - TWO_PI / n
+        rows.append({"tick_s": tick_s, "tol_rad": tol, "horizon_s": horizon_s, "excess_max_rad": float(ex.max()),
+                     "excess_min_rad": float(ex.min()), "ever_safe": bool(ever_safe.any())})
+    return rows
+
+
+def _alg2_sweep(cfg_of, psi: float, B: int, sizes: Sequence[int]) -> dict[str, Any]:
+    """Algorithm 2 over group sizes: terminated share, slowest stop, variance rises, smallest drop ratio."""
+    rises, worst, slowest, terminated, runs = 0, np.inf, 0.0, 0, 0
+    for n in sizes:
+        cfg = cfg_of(n)
+        core = Core(cfg, batch_size=B)
+        core.reset(seed=list(range(B)))
+        prev_var = core.metrics.gap_var.copy()
+        prev = core.angle_rad.copy()
+        acc = {"rises": 0, "worst": np.inf}
+
+        def on_tick(c: Core, moved: np.ndarray, prev_var=prev_var, prev=prev, acc=acc) -> None:
+            d = np.mod(c.angle_rad - prev + math.pi, TWO_PI) - math.pi
+            sq = np.sum(np.where(c.live, d * d, 0.0), axis=1)
+            dv = c.metrics.gap_var - prev_var
+            acc["rises"] += int(np.sum(moved & (dv > 1e-12)))
+            if moved.any():
+                acc["worst"] = min(acc["worst"], float(np.min(-dv[moved] / sq[moved])))
+            prev_var[:] = c.metrics.gap_var
+            prev[:] = c.angle_rad
+
+        r = rollout(core, _alg2(cfg, psi), cfg.max_ticks, on_tick=on_tick)
+        rises += acc["rises"]
+        worst = min(worst, acc["worst"])
+        slowest = max(slowest, float(r.stop_tick.max() * cfg.tick_s))
+        terminated += int(r.terminated.sum())
+        runs += B
+    return {"runs": runs, "terminated": terminated, "slowest_stop_s": slowest, "variance_rises": rises,
+            "min_drop_ratio": worst}
+
+
+UNEQUAL = {"period_ticks": 3, "period_max_ticks": 7}
+"""Unequal planning periods for Algorithm 2: 3 .. 7 ticks, so Delta_t = kappa_max = 0.7 s and 4 tau Delta_t = 0.28."""
+
+
+def unequal_periods(B: int = 100) -> dict[str, Any]:
+    """Algorithm 2 with periods of 3 .. 7 ticks under both readings of Wait(Delta_t), psi = 0.3 (inside
+    psi > 4 tau Delta_t) and 0.2 (Table 1's, below it), every n = 2..39; and how far the two readings' runs drift
+    apart from the same starts."""
+    out: dict[str, Any] = {}
+    for wait in ("own_period", "longest_period"):
+        for psi in (0.3, 0.2):
+            out[f"{wait}_psi{psi:g}"] = _alg2_sweep(
+                lambda n, wait=wait: EnvConfig(n_robots=n, episode_s=60.0, moving_wait=wait, **UNEQUAL),
+                psi, B, range(2, 40))
+    cfg = EnvConfig(n_robots=10, episode_s=20.0, **UNEQUAL)
+    kmin, kmax = cfg.period_range_ticks
+    out["theorem4_bound_s"] = 2 * (kmax + kmin) * math.pi**2 / (kmin * cfg.tau_radps**2 * cfg.tick_s)
+    return out
+
+
+def polygons(B: int = 40) -> list[dict[str, Any]]:
+    """Algorithm 1 (slowest stabilisation in G(0.2), random starts and tight bunches) and Algorithm 2 at Table 1
+    (smallest variance drop ratio, slowest stop) on a square, a hexagon and a triangle."""
+    rows = []
+    for body in ("square", "ngon", "triangle"):
+        for n in (3, 10, 39):
+            cfg = EnvConfig(n_robots=n, body=body, episode_s=50.0, **ALG1)
+            starts = [None] * B + [_bunch(n, cfg, 1.0 + 1e-9) + a for a in (0.0, math.pi / 8, math.pi / 4)]
+            core = Core(cfg, batch_size=len(starts))
+            core.reset(seed=list(range(len(starts))))
+            for k, ang in enumerate(starts):
+                if ang is not None:
+                    core.reset(seed=[k], options={"angles": ang}, env_ids=[k])
+            last = np.zeros(core.B, dtype=np.int64)
+
+            def on_tick(c: Core, moved: np.ndarray, last: np.ndarray = last) -> None:
+                last[~c.metrics.goal] = c.tick[0]
+
+            r = rollout(core, Alg1Policy(cfg), cfg.max_ticks, stop_early=False, on_tick=on_tick)
+            lim = cfg.body_geometry.speed_limit_radps(np.linspace(0.0, TWO_PI, 4096), cfg.max_speed_mps)
+            a2 = _alg2_sweep(lambda n, body=body: EnvConfig(n_robots=n, body=body, episode_s=60.0), 0.2, 100, [n])
+            rows.append({"body": body, "n": n, "alg1_goal_end": bool(r.goal_end.all()),
+                         "alg1_stabilised_max_s": float(last.max() * cfg.tick_s),
+                         "slowest_limit_radps": float(min(lim.min(), cfg.tau_radps)),
+                         "alg2_min_drop_ratio": a2["min_drop_ratio"], "alg2_slowest_stop_s": a2["slowest_stop_s"],
+                         "alg2_variance_rises": a2["variance_rises"]})
+    return rows
+
+
 # ---------------------------------------------------------------------------------------------------- output
 def stop_state_table(psis: Sequence[float] = (0.2, 0.25)) -> list[dict[str, Any]]:
     cfg = EnvConfig()
@@ -283,9 +384,28 @@ def markdown(data: dict[str, Any], runtime_s: float) -> str:
     r5p, r5c = theorem5_range(math.pi, 0.05, printed=True), theorem5_range(math.pi, 0.05, printed=False)
     r12, r12psi = theorem5_range(1.2, 0.05, printed=False), theorem5_psi_range(1.2, 0.21)
     sh = {int(k): v for k, v in sh.items()}  # keyed by n ("6" in the JSON): a template field {sh[6]} looks up int 6
+    t2 = "\n".join(
+        f"| {r['tick_s']:g} | {r['tol_rad']:g} | {r['horizon_s']:g} | {r['excess_max_rad']:.2e} | "
+        f"{r['excess_min_rad']:.2e} | {'yes' if r['ever_safe'] else 'no'} |"
+        for r in data["theorem2_limit"]
+    )
+    up = data["unequal_periods"]
+    tu = "\n".join(
+        f"| {wait} | {psi:g} | {up[f'{wait}_psi{psi:g}']['terminated']} / {up[f'{wait}_psi{psi:g}']['runs']} | "
+        f"{up[f'{wait}_psi{psi:g}']['slowest_stop_s']:.1f} | {up[f'{wait}_psi{psi:g}']['variance_rises']} | "
+        f"{up[f'{wait}_psi{psi:g}']['min_drop_ratio']:.2f} |"
+        for wait in ("own_period", "longest_period") for psi in (0.3, 0.2)
+    )
+    tp = "\n".join(
+        f"| {r['body']} | {r['n']} | {r['slowest_limit_radps']:.4f} | "
+        f"{r['alg1_stabilised_max_s']:.1f}{'' if r['alg1_goal_end'] else ' (not all in G)'} | "
+        f"{r['alg2_min_drop_ratio']:.1f} | {r['alg2_slowest_stop_s']:.1f} | {r['alg2_variance_rises']} |"
+        for r in data["polygons"]
+    )
     return render(
         "claims_numbers.md", COMMAND=COMMAND, runtime_s=runtime_s, t1=t1, stop_rows="\n".join(lines), head=head,
         b2=b2, l2=l2, nt=nt, sh=sh, ce=ce, mp=mp, cx=cx, t6=t6, t5=t5, r5p=r5p, r5c=r5c, r12=r12, r12psi=r12psi,
+        t2=t2, tu=tu, tp=tp, up=up,
     )
 
 
@@ -298,6 +418,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "theorem1": theorem1_rows(),
         "capped": capped_excess(),
         "theorem2_boundary": theorem2_boundary(),
+        "theorem2_limit": theorem2_limit(),
+        "unequal_periods": unequal_periods(),
+        "polygons": polygons(),
         "lemma2": lemma2_table1(),
         "no_termination": no_termination_share(),
         "stop_states": stop_state_table(),

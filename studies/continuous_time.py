@@ -100,6 +100,8 @@ def run_case(n: int, tick_s: float, variant: str, seeds: int) -> dict[str, Any]:
     never = last_out_small >= cfg.max_ticks  # outside G(small delta) at the end of the run
     stab_small = np.where(never, np.inf, last_out_small * tick_s)
     speed = np.abs(core.speed_radps[:, :n])
+    moving_end = speed.max(axis=1) > 1e-9
+    uneven_end = np.sum(np.abs(_own_diffs_rad(core)[:, :n]) > policy.tol_rad, axis=1)  # UnEven robots per run
     return {
         "n": n,
         "tick_s": tick_s,
@@ -114,7 +116,10 @@ def run_case(n: int, tick_s: float, variant: str, seeds: int) -> dict[str, Any]:
         "stabilised_small_max_s": float(stab_small.max()),
         "stabilised_small_pct": 100.0 * float(np.mean(~never)),
         "even_ever_pct": 100.0 * float(even_ever.mean()),
-        "moving_at_end_pct": 100.0 * float(np.mean(speed.max(axis=1) > 1e-9)),
+        "moving_at_end_pct": 100.0 * float(np.mean(moving_end)),
+        "moving_at_end_runs": int(moving_end.sum()),
+        "moving_one_uneven_runs": int(np.sum(moving_end & (uneven_end == 1))),
+        "moving_most_uneven": int(uneven_end[moving_end].max()) if moving_end.any() else 0,
         "end_speed_max_radps": float(speed.max()),
     }
 
@@ -206,8 +211,26 @@ def markdown(rows: list[dict[str, Any]], *, command: str, runtime_s: float, out:
     cells = {f"{name}_{sz[0]}{tk[0]}": rows_of[n, t]
              for name, rows_of in (("a", a), ("c", c), ("h", h))
              for sz, n in (("small", small), ("big", big)) for tk, t in (("coarse", coarse), ("fine", fine))}
+    held = [(h[n, fine]["late_excess_max_rad"], a[n, coarse]["late_excess_max_rad"]) for n in (small, big)]
+    held_verdict = ("does not help, and its worst case is worse" if all(x > y for x, y in held)
+                    else "does not help")
+    small_ticks = [t for t in sorted(ticks, reverse=True) if t < coarse]
+    lone = [(t, n, a[n, t]) for t in small_ticks for n in (big, small)]
+
+    def _count(n: int, r: dict[str, Any]) -> str:
+        most = f", at most {r['moving_most_uneven']} in a run" if r["moving_most_uneven"] > 1 else ""
+        return f"{r['moving_one_uneven_runs']} of {r['moving_at_end_runs']} (n = {n}{most})"
+
+    lone_text = "; ".join(
+        f"at {t:g} s, " + " and ".join(_count(n, r) for tt, n, r in lone if tt == t) for t in small_ticks
+    )
+    lone_verdict = ("So the lone UnEven robot is the common end, not the only one."
+                    if any(r["moving_most_uneven"] > 1 for *_, r in lone)
+                    else "Every run that still moves has a single UnEven robot.")
     return render(
-        "continuous_time.md", command=command, runtime_s=runtime_s, rel=rel, out_path=out.as_posix(),
+        "continuous_time.md", command=command, held_verdict=held_verdict, lone_text=lone_text,
+        lone_verdict=lone_verdict, runtime_s=runtime_s, rel=rel,
+        out_path=out.as_posix(),
         table_head=TABLE_HEAD.format(small=SMALL_DELTA_RAD), table_rows="\n".join(lines),
         seeds_per_case=rows[0]["runs"] - 1, small=small, big=big, fine=fine, coarse=coarse, bound=bound,
         worst_g=worst_g, HORIZON_S=HORIZON_S, LATE_S=LATE_S, SMALL_DELTA_RAD=SMALL_DELTA_RAD, VARIANTS=VARIANTS,

@@ -609,6 +609,10 @@ def markdown(
     s5 = st["n_gt5"]
     top = max(per_u.values(), key=lambda p: p[1])
     a_st = arc["stop_s"] if arc else None
+    cfg = table1_config(2)
+    path_m = float(np.max(cfg.body_geometry.path_h_m))
+    v_real = cfg.max_speed_mps / path_m
+    tau = cfg.tau_radps
     arc_text = ""
     if arc:
         a5 = a_st["n_gt5"]
@@ -624,6 +628,7 @@ def markdown(
             half_max=_fmt(a_st["max_s"], " s"), half_min_mean=_fmt(a5["min_mean_s"]),
             half_max_mean=_fmt(a5["max_mean_s"], " s"), half_max_std=_fmt(a5["max_std_s"], " s", 2),
             half_std_largest_n=_fmt(per_a[max(per_a)][2], " s", 2), half_largest_n=max(per_a),
+            quarter_turn_tau_s=(math.pi / 2) / tau, quarter_turn_real_s=(math.pi / 2) / v_real, v_real=v_real,
         )
     sweep_text = ""
     if sweep:
@@ -632,10 +637,6 @@ def markdown(
             sweep_runs=sweep_seeds * n_sizes, DELTA_RAD=DELTA_RAD, WIDE_DELTA_RAD=WIDE_DELTA_RAD,
             sweep_rows=_sweep_rows(sweep), rel=rel, sweep_verdict=_sweep_verdict(sweep),
         )
-    cfg = table1_config(2)
-    path_m = float(np.max(cfg.body_geometry.path_h_m))
-    v_real = cfg.max_speed_mps / path_m
-    tau = cfg.tau_radps
     return render(
         "reproduction.md", command=command, out_path=out.as_posix(), runtime_s=runtime_s, rel=rel,
         DELTA_RAD=DELTA_RAD, seeds=seeds, sizes=sizes, n_max=sizes[-1], n_sizes=n_sizes, episodes=episodes,

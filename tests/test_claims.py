@@ -347,7 +347,8 @@ def alg1_late_excess(n: int, tick_s: float, period_s: float, policy=Alg1Policy, 
 def test_theorem1_chatter_is_the_step_size():
     """The residual excess over 2 pi / n and the chattering shrink with the step: tick 0.1 s -> 0.01 s (planning
     every tick) cuts the excess by more than 5x and the reversals stop; keeping the planning period at 0.1 s while
-    the tick shrinks changes neither (the step is tau times the planning period)."""
+    the tick shrinks does not help: the excess stays above half the coarse one (in the tick study its worst case is
+    larger) and the chattering goes on (the step is tau times the planning period)."""
     n = 10
     coarse, rev_coarse = alg1_late_excess(n, 0.1, 0.1)
     fine, rev_fine = alg1_late_excess(n, 0.01, 0.01)
@@ -1019,7 +1020,7 @@ def test_theorem6_with_n_psi_over_4_holds_inside_the_hypothesis(n, psi):
     assert tr.var_rise == [] and tr.min_drop_ratio >= 2.0  # and Lemma 2's variance argument holds here too
 
 
-def test_note7_alg2_stops_early_and_uneven_at_n39():
+def test_alg2_stops_early_and_uneven_at_n39():
     """Table 1's psi = 0.2 with n = 39: the ideal gap 2 pi / 39 = 0.161 rad is below psi, so
     Algorithm 2 stops in uneven structures outside G(0.2) (max gap > 0.361 rad)."""
     n = 39
