@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test test-benchmarl bench lint
+.PHONY: run test test-benchmarl bench lint chromium
 
 # BenchMARL needs torchrl<0.12 (the main pins have a newer one): its own venv and constraints file.
 BM_VENV  := .venv-benchmarl
@@ -18,13 +18,18 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/pip install --quiet -c constraints.txt -e ".[dev]"
 	touch $(STAMP)
 
+# The quick v1 board, and its web page (site/v1-quick/index.html, viewed with no network; the path is printed).
 run: $(STAMP)
-	$(BIN)/swarm-env leaderboard --suite v1-quick --out leaderboard/v1-quick --workers 2
+	$(BIN)/swarm-env leaderboard --suite v1-quick --out leaderboard/v1-quick --workers 2 --html site/v1-quick
 
 # CI (CI=true) also runs the tests marked `expensive`, and the BenchMARL tests in their own venv.
-test: $(STAMP)
+# tests/test_html.py opens the web leaderboard in Debian's headless Chromium: installed here when missing.
+test: $(STAMP) chromium
 	$(BIN)/python -m pytest -q -n 2 $(if $(CI),-m "expensive or not expensive",)
 	$(if $(CI),$(MAKE) test-benchmarl,)
+
+chromium:
+	@command -v chromium >/dev/null || (apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y chromium)
 
 $(BM_STAMP): pyproject.toml constraints-benchmarl.txt
 	$(PYTHON) -m venv $(BM_VENV)

@@ -123,3 +123,8 @@ V1_CHECKPOINT = CHECKPOINT_DIR / "ppo_v1.zip"
 def ppo_v1(config: EnvConfig, **kwargs: Any) -> LearnedPolicy:
     """The PPO trained on the v1 train splits (``agents/checkpoints/ppo_v1.toml``; docs/training.md)."""
     return LearnedPolicy(config, checkpoint=kwargs.pop("checkpoint", V1_CHECKPOINT), **kwargs)
+
+
+# The checkpoint each factory loads when given none (what a board's provenance hashes).
+LearnedPolicy.default_checkpoint = DEFAULT_CHECKPOINT  # type: ignore[attr-defined]
+ppo_v1.default_checkpoint = V1_CHECKPOINT  # type: ignore[attr-defined]

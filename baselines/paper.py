@@ -45,6 +45,10 @@ TOL_DEFAULT_RAD = 1e-3
 """Algorithm 1's equality tolerance (see :class:`Alg1Policy`)."""
 
 
+_WARNED: set[tuple[float, float]] = set()
+"""(psi, bound) pairs already warned about in this process."""
+
+
 class ThresholdWarning(UserWarning):
     """Algorithm 2's threshold breaks the paper's constraint psi > 4 * tau * Delta_t (Lemma 1)."""
 
@@ -125,8 +129,9 @@ class Alg2Policy(_ScriptedPolicy):
     Warns
     -----
     ThresholdWarning
-        When ``psi_rad <= 4 * tau * Delta_t``, Delta_t being the config's longest planning period in seconds: the
-        paper's Lemma 1 (and with it Lemma 2's termination proof) assumes ``psi > 4 * tau * Delta_t``. The Table 1
+        Once per process and value, when ``psi_rad <= 4 * tau * Delta_t``, Delta_t being the config's longest
+        planning period in seconds: the paper's Lemma 1 (and with it Lemma 2's termination proof) assumes
+        ``psi > 4 * tau * Delta_t``. The Table 1
         defaults (tau = 0.1 rad/s, period 0.5 s, psi = 0.2 rad) sit exactly on the boundary 4 * 0.1 * 0.5 = 0.2, so
         the default warns: that is a property of the paper's parameters (docs/paper.md, slip 4), not a bug here.
     """
@@ -139,7 +144,10 @@ class Alg2Policy(_ScriptedPolicy):
         self.psi_rad = psi
         bound = 4.0 * self.tau_radps * self.longest_period_s
         self.constraint_rad = bound
-        if psi <= bound * (1.0 + 1e-12):
+        if psi <= bound * (1.0 + 1e-12) and (psi, bound) not in _WARNED:
+            # once per process and (psi, bound): a run builds the policy once per variant and batch, and Python's
+            # own once-per-location filter sees a new location for each caller
+            _WARNED.add((psi, bound))
             at = "exactly on" if math.isclose(psi, bound, rel_tol=1e-9) else "below"
             warnings.warn(
                 f"Algorithm 2 threshold psi = {psi:g} rad is {at} the paper's bound 4 * tau * Delta_t = "

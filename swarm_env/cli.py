@@ -47,6 +47,31 @@ def _positive_int(text: str) -> int:
     return v
 
 
+def _json_object(text: str) -> dict[str, Any]:
+    """``--policy-kwargs``: a JSON object, e.g. ``{"psi_rad": 0.05}``."""
+    import json
+
+    try:
+        v = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise argparse.ArgumentTypeError(f"expected a JSON object such as '{{\"psi_rad\": 0.05}}', got {text!r} "
+                                         f"({err.msg})") from None
+    if not isinstance(v, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object of keyword arguments, got {text!r}")
+    return v
+
+
+def _add_policy_kwargs(p: argparse.ArgumentParser, *, per_policy: bool = False) -> None:
+    if per_policy:
+        p.add_argument("--policy-kwargs", type=_json_object, metavar="JSON",
+                       help='keyword arguments of policies\' factories, by policy name, e.g. '
+                            '\'{"alg2": {"psi_rad": 0.05}}\' (checked before the run)')
+    else:
+        p.add_argument("--policy-kwargs", type=_json_object, metavar="JSON",
+                       help='keyword arguments of the policy\'s factory, e.g. \'{"psi_rad": 0.05}\' (checked before '
+                            "the run)")
+
+
 def parse_faults(text: str) -> dict[str, float]:
     """``crash:0.05,join:0.02`` -> {"crash_rate_hz": 0.05, "join_rate_hz": 0.02}; ``none`` -> every rate 0."""
     kinds = ("crash", "stuck", "join", "corrupt")
@@ -138,7 +163,7 @@ def _eval(args: argparse.Namespace) -> int:
         check_writable_file(path, what)
     records = evaluate(
         args.policy, scenario, episodes=args.episodes, seed=args.seed, workers=args.workers, engine=args.engine,
-        overrides=_overrides(args), progress=not args.quiet,
+        overrides=_overrides(args), progress=not args.quiet, policy_kwargs=args.policy_kwargs, variant=args.variant,
     )
     summary = summarize(records)
     _warn_impossible(records)
@@ -158,8 +183,9 @@ def _eval(args: argparse.Namespace) -> int:
     block = scenario_provenance(scenario, records, **_overrides(args))
     # each variant's config as the policy ran it (a policy's env overrides, e.g. a privileged view, applied)
     block["variants"] = {k: policy_config(args.policy, EnvConfig.from_kwargs(v)).to_dict()
-                         for k, v in block["variants"].items()}
-    prov = provenance(**block, policy=args.policy, base_seed=args.seed if args.seed is not None else scenario.seed)
+                         for k, v in block["variants"].items() if args.variant is None or k == args.variant}
+    prov = provenance(**block, policy=args.policy, base_seed=args.seed if args.seed is not None else scenario.seed,
+                      policy_kwargs=args.policy_kwargs or {})
     result = {"provenance": prov, "records": records, "summary": summary}
     for path in outputs.values():
         atomic_write_json(path, result)
@@ -172,14 +198,24 @@ def _leaderboard(args: argparse.Namespace) -> int:
     policies = [p.strip() for p in args.policies.split(",")] if args.policies else None
     suite = get_suite(args.suite)
     out = suite.out if args.out is None else args.out
+    if args.html is not None:  # before the run: a bad page folder costs a second, not the run
+        from swarm_env.evaluation.html import is_page_file
+        from swarm_env.io import check_replaceable_folder
+
+        check_replaceable_folder(args.html, is_page_file, "--html folder")
     result = run_leaderboard(
         args.suite, out, workers=args.workers, engine=args.engine, policies=policies,
-        readme=args.readme, progress=not args.quiet, episodes=args.episodes,
+        readme=args.readme, progress=not args.quiet, episodes=args.episodes, policy_kwargs=args.policy_kwargs,
     )
     print(f"Leaderboard ({args.suite} suite; {len(result['records'])} episodes; written to {out}/LEADERBOARD.md)")
     print(suite.board.text(result))
     for p, why in result["skipped"].items():
         print(f"skipped {p}: {why}")
+    if args.html is not None:
+        from swarm_env.evaluation.html import write_html
+
+        page = write_html(result, args.html)
+        print(f"web page: {page.resolve()}")
     return 0
 
 
@@ -206,7 +242,7 @@ def _render(args: argparse.Namespace) -> int:
     else:
         raise ValueError(f"--variant: {scenario.id} has no variant {args.variant!r}; its variants: {', '.join(labels)}")
     cfg = policy_config(args.policy, cfg)
-    policy = resolve_policy(args.policy, cfg)
+    policy = resolve_policy(args.policy, cfg, **(args.policy_kwargs or {}))
     base_seed = scenario.seed if args.seed is None else args.seed
     seed = episode_seed(base_seed, 0)
     title = f"{args.policy} | {scenario.id} | variant {variant} | seed {base_seed}"
@@ -326,7 +362,7 @@ def _train(args: argparse.Namespace) -> int:
         from swarm_env.train.ppo import main as train_main
     except ImportError as err:
         raise ValueError(f'training needs the optional extra: pip install "swarm_env[train]" ({err})') from None
-    return int(train_main(args.train_args) or 0)
+    return int(train_main(args.train_args, prog="swarm-env train") or 0)
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -337,7 +373,7 @@ def _demo(args: argparse.Namespace) -> int:
 
     cfg = EnvConfig(n_robots=args.n_robots, body=args.body, episode_s=args.episode_seconds)
     cfg = policy_config(args.policy, cfg)
-    policy = swarm_env.make_policy(args.policy, cfg)
+    policy = swarm_env.make_policy(args.policy, cfg, **(args.policy_kwargs or {}))
     core = make_core(cfg, batch_size=1)
     core.reset(seed=[args.seed])
     print(
@@ -390,6 +426,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     lb.add_argument("--episodes", type=_positive_int, help="episodes per variant (a smoke run; default: the suite's)")
     lb.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_policy_kwargs(lb, per_policy=True)
+    lb.add_argument("--html", metavar="DIR", help="also write the board as a static web page into DIR (index.html, "
+                    "plots, animations; viewed with no network)")
     lb.set_defaults(func=_leaderboard)
 
     ev = sub.add_parser("eval", help="one policy on one scenario")
@@ -405,6 +444,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--out", help="folder to write POLICY__SCENARIO.json into")
     ev.add_argument("--json", help="file to write {records, summary} into")
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
+    ev.add_argument("--variant", help="only this variant of the scenario (default: all; see `swarm-env scenarios`)")
+    _add_policy_kwargs(ev)
     _add_overrides(ev)
     ev.set_defaults(func=_eval)
 
@@ -418,6 +459,7 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--seed", type=int, help="base seed (default: the scenario's)")
     rd.add_argument("--fps", type=_positive_int, default=10, help="frames per second of simulated time")
     rd.add_argument("--seconds", type=float, help="simulated seconds to show (default: the whole episode)")
+    _add_policy_kwargs(rd)
     _add_overrides(rd)
     rd.set_defaults(func=_render)
 
@@ -437,6 +479,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--episode-seconds", type=float, default=30.0, help="episode length, seconds of simulated time")
     d.add_argument("--seed", type=int, default=0, help="seed of the episode")
     d.add_argument("--print-every", type=float, default=5.0, help="print a row every this many simulated seconds")
+    _add_policy_kwargs(d)
     d.set_defaults(func=_demo)
     return p
 

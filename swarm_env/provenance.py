@@ -7,6 +7,10 @@ config, the seeds.
 
 from __future__ import annotations
 
+import hashlib
+import importlib.metadata
+import importlib.util
+import os
 import platform
 import subprocess
 import sys
@@ -81,3 +85,46 @@ def scenario_provenance(scenario: Any, records: Iterable[Mapping[str, Any]], **o
         "variants": {label: cfg.to_dict() for label, cfg in scenario.configs(**overrides)},
         "seeds": [int(r["seed"]) for r in records],
     }
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """The SHA-256 of a file's bytes, hex."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def code_provenance(entry_point: str, checkpoint: str | os.PathLike | None = None) -> dict[str, Any]:
+    """Which code a policy ran: ``{"distribution", "version", "module", "source_sha256"}`` of the module of its
+    ``"module:attr"`` entry point (the installed distribution that provides the module's top-level package, by
+    ``importlib.metadata``, None for a module outside any; the hash of the module's source file), and with a
+    ``checkpoint`` its path and ``checkpoint_sha256`` (the file's bytes). A value that cannot be found is None."""
+    module = entry_point.partition(":")[0]
+    top = module.split(".", 1)[0]
+    dists = importlib.metadata.packages_distributions().get(top) or []
+    dist = dists[0] if dists else None
+    try:
+        version = importlib.metadata.version(dist) if dist else None
+    except importlib.metadata.PackageNotFoundError:
+        version = None
+    try:
+        spec = importlib.util.find_spec(module)
+    except (ImportError, ValueError):
+        spec = None
+    origin = spec.origin if spec is not None and spec.has_location else None
+    source = origin if origin and os.path.isfile(origin) else None
+    out: dict[str, Any] = {
+        "distribution": dist,
+        "version": version,
+        "module": module,
+        "source_sha256": file_sha256(source) if source else None,
+    }
+    if checkpoint is not None:
+        path = Path(checkpoint)
+        if not path.is_file() and path.with_name(path.name + ".zip").is_file():
+            path = path.with_name(path.name + ".zip")  # the learned-policy loader's convention: .zip optional
+        out["checkpoint"] = str(checkpoint)
+        out["checkpoint_sha256"] = file_sha256(path) if path.is_file() else None
+    return out

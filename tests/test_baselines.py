@@ -93,7 +93,10 @@ def test_alg2_psi_is_configurable(action_type):
         Alg2Policy(cfg, psi_rad=-0.1)
 
 
-def test_alg2_warns_on_the_table1_boundary():
+def test_alg2_warns_on_the_table1_boundary(monkeypatch):
+    import swarm_env.baselines.paper as paper
+
+    monkeypatch.setattr(paper, "_WARNED", set())  # whatever warned earlier in this process
     cfg = EnvConfig()
     with pytest.warns(ThresholdWarning, match=r"exactly on.*4 \* tau \* Delta_t.*own Table 1 values.*kept on purpose"):
         Alg2Policy(cfg)
@@ -103,6 +106,9 @@ def test_alg2_warns_on_the_table1_boundary():
     # Delta_t is the longest planning period: 10 ticks = 1 s makes the bound 0.4 rad
     with pytest.warns(ThresholdWarning, match="below"):
         Alg2Policy(cfg.replace(period_max_ticks=10), psi_rad=0.25)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        Alg2Policy(cfg)  # once per process and value: a run builds the policy many times
 
 
 # --------------------------------------------------------------------------------------------- midpoint

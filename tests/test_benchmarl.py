@@ -53,6 +53,10 @@ def test_task_builds_a_torchrl_env_with_one_robot_group_and_state():
     td = env.rollout(30, break_when_any_done=False)
     active = td["next", "robot", "observation"][..., -1]
     assert active[5, 1] == 1 and active[15, 1] == 0 and active[15, 4] == 0 and active[25, 4] == 1
+    assert set(td["next", "robot", "info"].keys()) == {"active"}  # lean infos by default
+    full = SwarmTask.STRUCTURE_FORMING.get_task({**TASK_CONFIG, "infos": "full"})
+    td = full.get_env_fun(num_envs=1, continuous_actions=False, seed=0, device="cpu")().rollout(3)
+    assert "time_to_goal_s" in td["next", "robot", "info"].keys()
     assert SwarmTask.STRUCTURE_FORMING.get_from_yaml().config["n_robots"] == 8  # the packaged default
 
 

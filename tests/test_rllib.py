@@ -31,20 +31,41 @@ def test_parallel_pettingzoo_env_wraps_the_fixed_roster_through_joins_and_render
     assert env.render().ndim == 3  # RLlib calls par_env.render(render_mode)
 
 
+def test_rllib_cli_takes_the_env_flags_and_checks_them_before_ray_starts():
+    from swarm_env.train.rllib import parse_args, train
+
+    args = parse_args(["--body", "triangle", "--stuck-rate-hz", "0.1", "--sensor-noise-rad", "0.02",
+                       "--message-loss-prob", "0.25", "--crash-rate-hz", "0.0"])
+    cfg = swarm_env.EnvConfig.from_kwargs(args.env_config())
+    assert (cfg.body, cfg.stuck_rate_hz, cfg.sensor_noise_rad, cfg.message_loss_prob, cfg.crash_rate_hz) == (
+        "triangle", 0.1, 0.02, 0.25, 0.0)
+    import ray
+
+    for bad, match in ((["--body", "blob"], "body"), (["--message-loss-prob", "1.5"], "message_loss_prob")):
+        with pytest.raises(ValueError, match=match):
+            train(parse_args(bad))
+        assert not ray.is_initialized()
+
+
 @pytest.mark.expensive
 def test_shared_policy_ppo_trains_with_two_env_runners_on_a_local_ray(tmp_path: Path):
     from swarm_env.train.rllib import Args, train
 
     # High fault rates: robots crash and join in most episodes of 5 s (50 ticks)
     args = Args(env_runners=2, iterations=2, train_batch=400, minibatch=200, epochs=1, n_robots=6, n_spare=2,
-                episode_s=5.0, crash_rate_hz=0.4, join_rate_hz=0.4, out=str(tmp_path), quiet=True)
+                episode_s=5.0, crash_rate_hz=0.4, join_rate_hz=0.4, stuck_rate_hz=0.2, body="square",
+                sensor_noise_rad=0.01, message_loss_prob=0.1, out=str(tmp_path), quiet=True)
     summary = train(args)
     assert summary["env_runners_healthy"] == 2
     steps = [it["agent_steps"] for it in summary["iterations"]]
     # every env step is one tick of all 8 slots; each iteration samples at least train_batch env steps
     assert steps[0] >= 400 * 8 and steps[1] > steps[0]
     assert summary["iterations"][-1]["episodes"] >= 8  # 800 env steps of 50-tick episodes: faults hit many
+    last = summary["iterations"][-1]
+    assert isinstance(last["episode_return_mean"], float)  # episodes ended: their returns are in the summary
+    assert last["episode_return_min"] <= last["episode_return_mean"] <= last["episode_return_max"]
     on_disk = json.loads((Path(summary["run_dir"]) / "summary.json").read_text())
+    assert on_disk["env_config"]["body"] == "square" and on_disk["env_config"]["message_loss_prob"] == 0.1
     assert on_disk["provenance"]["package_version"] == swarm_env.__version__
     assert on_disk["provenance"]["seeds"] == [0]
     assert (Path(summary["checkpoint"]) / "learner_group").is_dir()

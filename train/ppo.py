@@ -138,10 +138,13 @@ def _field_docs(cls: type) -> dict[str, str]:
     return docs
 
 
-def parse_args(argv: Sequence[str] | None = None) -> Args:
-    """Args from TOML (``--config``) and flags; flags win."""
+PROG = "python -m swarm_env.train.ppo"
+
+
+def parse_args(argv: Sequence[str] | None = None, prog: str = PROG) -> Args:
+    """Args from TOML (``--config``) and flags; flags win. ``prog``: the command shown in usage and errors."""
     docs = _field_docs(Args)
-    p = argparse.ArgumentParser(prog="python -m swarm_env.train.ppo", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     for f in dataclasses.fields(Args):
         if f.name in TABLE_ONLY:
             continue
@@ -268,8 +271,8 @@ def make_model(args: Args, venv: Any, layout: Any = None) -> Any:
     )
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = parse_args(argv)
+def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
+    args = parse_args(argv, prog)
 
     # Threads are set before torch does any work: the target is a 2-core machine.
     os.environ.setdefault("OMP_NUM_THREADS", str(args.threads))

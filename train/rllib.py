@@ -11,7 +11,10 @@ the episode ends (an agent that reappears after its termination is an error), he
 crash or have not joined yet stay in the dicts, inactive, with zero observations and reward 0.
 
 A run writes ``{out}/rllib__{seed}__{unix time}/``: ``summary.json`` (arguments, env config, provenance, per
-iteration the agent-steps sampled and the wall-clock seconds) and ``checkpoint/`` (``Algorithm.save``).
+iteration the agent-steps sampled, the episodes so far, the mean, least and largest return of the episodes that
+ended in it, and the wall-clock seconds) and ``checkpoint/`` (``Algorithm.save``). The env flags (``--body``,
+``--crash-rate-hz``, ``--stuck-rate-hz``, ``--join-rate-hz``, ``--sensor-noise-rad``, ``--message-loss-prob``, ...)
+are ``EnvConfig`` fields, checked before Ray starts.
 """
 
 from __future__ import annotations
@@ -59,6 +62,14 @@ class Args:
     """Poisson rate of crash failures per env, 1/s"""
     join_rate_hz: float = 0.05
     """Poisson rate of robots joining per env, 1/s"""
+    stuck_rate_hz: float = 0.0
+    """Poisson rate of robots getting stuck per env, 1/s"""
+    body: str = "circle"
+    """body preset: circle, triangle, square, rectangle, ngon, random"""
+    sensor_noise_rad: float = 0.0
+    """standard deviation of the Gaussian noise on every measured gap, radians"""
+    message_loss_prob: float = 0.0
+    """probability that a neighbour's message is lost, in [0, 1)"""
     address: str | None = None
     """Ray cluster to connect to (ray.init(address=...)); None starts a local Ray"""
     out: str = "runs"
@@ -73,6 +84,10 @@ class Args:
             "episode_s": self.episode_s,
             "crash_rate_hz": self.crash_rate_hz,
             "join_rate_hz": self.join_rate_hz,
+            "stuck_rate_hz": self.stuck_rate_hz,
+            "body": self.body,
+            "sensor_noise_rad": self.sensor_noise_rad,
+            "message_loss_prob": self.message_loss_prob,
             "min_live_robots": max(2, self.n_robots // 2),
         }
 
@@ -142,13 +157,22 @@ def agent_steps_sampled(result: dict[str, Any]) -> int:
 def train(args: Args) -> dict[str, Any]:
     """Train; returns the summary that ``summary.json`` holds."""
     import ray
-    from ray.rllib.utils.metrics import ENV_RUNNER_RESULTS, NUM_EPISODES_LIFETIME
+    from ray.rllib.utils.metrics import (
+        ENV_RUNNER_RESULTS,
+        EPISODE_RETURN_MAX,
+        EPISODE_RETURN_MEAN,
+        EPISODE_RETURN_MIN,
+        NUM_EPISODES_LIFETIME,
+    )
 
     from swarm_env.io import atomic_write_json
     from swarm_env.provenance import provenance
 
     if args.env_runners < 0 or args.iterations < 1:
         raise ValueError("--env-runners must be >= 0 and --iterations >= 1")
+    from swarm_env.config import EnvConfig
+
+    EnvConfig.from_kwargs(args.env_config())  # a bad body, rate, noise or loss fails here, before Ray starts
     started_here = not ray.is_initialized()
     if started_here:
         ray.init(address=args.address, include_dashboard=False, log_to_driver=False)
@@ -164,12 +188,19 @@ def train(args: Args) -> dict[str, Any]:
                 "iteration": i + 1,
                 "agent_steps": agent_steps_sampled(result),
                 "episodes": int(result[ENV_RUNNER_RESULTS].get(NUM_EPISODES_LIFETIME, 0)),
+                # episode returns (the sum over every robot of the episode's rewards) of the episodes that ended in
+                # this iteration; None before the first one ends
+                "episode_return_mean": _finite(result[ENV_RUNNER_RESULTS].get(EPISODE_RETURN_MEAN)),
+                "episode_return_min": _finite(result[ENV_RUNNER_RESULTS].get(EPISODE_RETURN_MIN)),
+                "episode_return_max": _finite(result[ENV_RUNNER_RESULTS].get(EPISODE_RETURN_MAX)),
                 "wall_s": time.perf_counter() - t0,
             })
             if not args.quiet:
                 it = iters[-1]
+                ret = it["episode_return_mean"]
                 print(f"iteration {it['iteration']}: {it['agent_steps']} agent-steps, "
-                      f"{it['agent_steps'] / it['wall_s']:.0f} agent-steps/s", flush=True)
+                      f"{it['agent_steps'] / it['wall_s']:.0f} agent-steps/s, mean episode return "
+                      f"{'-' if ret is None else f'{ret:.2f}'}", flush=True)
         algo.save(str((run_dir / "checkpoint").resolve()))
     finally:
         algo.stop()
@@ -186,6 +217,17 @@ def train(args: Args) -> dict[str, Any]:
     atomic_write_json(run_dir / "summary.json", summary)
     summary["run_dir"] = str(run_dir)
     return summary
+
+
+def _finite(x: Any) -> float | None:
+    """A metric as a JSON number, or None when RLlib has none yet (missing or NaN)."""
+    import math
+
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
 
 
 def parse_args(argv: list[str] | None = None) -> Args:

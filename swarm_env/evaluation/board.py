@@ -17,7 +17,7 @@ from swarm_env.config import EnvConfig
 from swarm_env.evaluation.harness import _Task, plan_tasks, policy_config, resolve_policy
 from swarm_env.evaluation.scenarios import Scenario, get_scenario
 from swarm_env.policies import policy_spec, registered_policies
-from swarm_env.provenance import scenario_provenance
+from swarm_env.provenance import code_provenance, scenario_provenance
 
 FILES = ("LEADERBOARD.md", "leaderboard.json")
 COMMAND = "swarm-env leaderboard --suite {suite}"
@@ -68,6 +68,9 @@ class BoardRun:
     prov: dict[str, Any] | None
     """The run's provenance as it started (``swarm_env.provenance``), or None."""
     command: str
+    """The command that reruns the board: every argument, the policies by name (``leaderboard_command``)."""
+    policy_kwargs: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    """Policy name -> keyword arguments its factory got on top of its registered ones (``--policy-kwargs``)."""
 
 
 class Board(Protocol):
@@ -117,16 +120,18 @@ class Suite:
 
 
 def available_policies(
-    extra: list[str] | None = None, only: list[str] | None = None
+    extra: list[str] | None = None, only: list[str] | None = None,
+    policy_kwargs: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> tuple[list[str], dict[str, str]]:
     """Registered policies (and the ``package.module:Attr`` names in ``extra``) that can be built here, and the
-    reason for each one that cannot; with ``only``, just those (building a policy can mean importing torch)."""
+    reason for each one that cannot; with ``only``, just those (building a policy can mean importing torch);
+    ``policy_kwargs``: policy name -> keyword arguments each is built with."""
     ok, skipped = [], {}
     for name in [spec.name for spec in registered_policies()] + [p for p in extra or [] if ":" in p]:
         if only is not None and name not in only:
             continue
         try:
-            resolve_policy(name, policy_config(name, EnvConfig()))
+            resolve_policy(name, policy_config(name, EnvConfig()), **dict((policy_kwargs or {}).get(name) or {}))
             ok.append(name)
         except (ValueError, ImportError) as err:
             skipped[name] = str(err).splitlines()[0]
@@ -142,25 +147,41 @@ def runs_on(policy: str, cfg: EnvConfig) -> bool:
 def plan(
     names: Sequence[str], entries: Sequence[tuple[Scenario, int]], workers: int = 1,
     runs: Callable[[str, EnvConfig], bool] | None = None,
+    policy_kwargs: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> tuple[list[_Task], set[tuple[str, str, str]]]:
-    """The tasks of a board run and the (policy, scenario id, variant) it leaves out."""
+    """The tasks of a board run and the (policy, scenario id, variant) it leaves out; ``policy_kwargs``: policy
+    name -> its factory's keyword arguments."""
+    kw = policy_kwargs or {}
     runs = runs_on if runs is None else runs
     not_run = {(p, sc.id, label) for p in names for sc, _ in entries for label, cfg in sc.configs()
                if not runs(p, cfg)}
-    tasks = [t for p in names for sc, eps in entries for t in plan_tasks(p, sc, episodes=eps, workers=workers)
+    tasks = [t for p in names for sc, eps in entries
+             for t in plan_tasks(p, sc, episodes=eps, workers=workers, policy_kwargs=kw.get(p))
              if (p, t.scenario, t.variant) not in not_run]
     return tasks, not_run
 
 
-def _policy_provenance(name: str) -> dict[str, Any]:
-    """A policy's entry point and the env overrides it runs with (applied on top of each variant's config)."""
+def _policy_provenance(name: str, kwargs: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """A policy's entry point, the env overrides it runs with (applied on top of each variant's config), its
+    keyword arguments (registered, then ``kwargs`` from the command line) and its code: distribution and version,
+    the hash of its module's source, and of its checkpoint file for a learned policy
+    (``swarm_env.provenance.code_provenance``)."""
     spec = policy_spec(name)
     assert spec is not None, name  # every ranked name resolved before
-    return {"entry_point": spec.entry_point, "env_overrides": dict(spec.env_overrides), "kwargs": dict(spec.kwargs)}
+    all_kwargs = {**spec.kwargs, **(kwargs or {})}
+    checkpoint = all_kwargs.get("checkpoint")
+    if checkpoint is None:
+        try:
+            checkpoint = getattr(spec.load(), "default_checkpoint", None)
+        except ValueError:
+            checkpoint = None
+    return {"entry_point": spec.entry_point, "env_overrides": dict(spec.env_overrides), "kwargs": all_kwargs,
+            "code": code_provenance(spec.entry_point, checkpoint)}
 
 
 def suite_provenance(
-    prov: dict[str, Any], entries: list[tuple[Any, int]], records: list[dict[str, Any]], names: list[str]
+    prov: dict[str, Any], entries: list[tuple[Any, int]], records: list[dict[str, Any]], names: list[str],
+    policy_kwargs: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """The run's provenance (taken as it started) with every scenario's and every policy's."""
     return prov | dict(
@@ -169,5 +190,5 @@ def suite_provenance(
             if names else scenario_provenance(sc, [])
             for sc, _ in entries
         ],
-        policies={p: _policy_provenance(p) for p in names},
+        policies={p: _policy_provenance(p, (policy_kwargs or {}).get(p)) for p in names},
     )

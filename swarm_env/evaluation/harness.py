@@ -13,9 +13,9 @@ from __future__ import annotations
 import copy
 import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -76,6 +76,7 @@ def run_episodes(
     *,
     on_tick: Callable[[Core], None] | None = None,
     plan: EpisodePlan | None = None,
+    policy_kwargs: Mapping[str, Any] | None = None,
 ) -> list[EpisodeRecord]:
     """Run one batch of episodes (one per seed) through ``swarm_env.rollout``; returns their records (unlabelled).
 
@@ -85,7 +86,7 @@ def run_episodes(
     """
     cfg = policy_config(policy, config) if isinstance(policy, str) else config
     # The policy's own copy of the config: what its factory does to it cannot reach the cores built below.
-    pol = resolve_policy(policy, copy.deepcopy(cfg)) if isinstance(policy, str) else policy
+    pol = resolve_policy(policy, copy.deepcopy(cfg), **(policy_kwargs or {})) if isinstance(policy, str) else policy
     plan = EpisodePlan() if plan is None else plan
     seeds = [int(s) for s in seeds]
     records: list[EpisodeRecord] = []
@@ -108,11 +109,14 @@ class _Task:
     seeds: tuple[int, ...]
     first_episode: int
     transport: dict[str, Any] | None = None
+    policy_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments of the policy's factory, on top of its registered ones."""
 
 
 def _run_task(task: _Task) -> list[EpisodeRecord]:
     cfg = EnvConfig.from_kwargs(task.config)
-    recs = run_episodes(task.policy, cfg, task.seeds, plan=episode_plan(task.transport))
+    recs = run_episodes(task.policy, cfg, task.seeds, plan=episode_plan(task.transport),
+                        policy_kwargs=task.policy_kwargs)
     return label_records(
         recs, policy=task.policy, scenario=task.scenario, variant=task.variant, first_episode=task.first_episode
     )
@@ -126,19 +130,26 @@ def plan_tasks(
     seed: int | None = None,
     overrides: dict[str, Any] | None = None,
     workers: int = 1,
+    policy_kwargs: Mapping[str, Any] | None = None,
+    variants: Sequence[str] | None = None,
 ) -> list[_Task]:
     """Split a scenario's episodes into batches: at most ``MAX_ROBOTS_PER_BATCH`` robots, and at least one batch
-    per worker so that every worker has work."""
+    per worker so that every worker has work. ``variants``: only these (each keeps the seeds it has in the whole
+    scenario)."""
     eps = scenario.episodes if episodes is None else int(episodes)
     base = scenario.seed if seed is None else int(seed)
     tasks = []
     index = 0
     for label, cfg in scenario.configs(**(overrides or {})):
+        if variants is not None and label not in variants:
+            index += eps
+            continue
         seeds = [episode_seed(base, index + i) for i in range(eps)]
         per = max(1, min(math.ceil(eps / max(workers, 1)), MAX_ROBOTS_PER_BATCH // cfg.n_slots))
         for s in range(0, eps, per):
             chunk = tuple(seeds[s : s + per])
-            tasks.append(_Task(policy, scenario.id, label, cfg.to_dict(), chunk, index + s, scenario.transport))
+            tasks.append(_Task(policy, scenario.id, label, cfg.to_dict(), chunk, index + s, scenario.transport,
+                               dict(policy_kwargs or {})))
         index += eps
     return tasks
 
@@ -276,22 +287,35 @@ def evaluate(
     engine: str = "local",
     overrides: dict[str, Any] | None = None,
     progress: bool = True,
+    policy_kwargs: Mapping[str, Any] | None = None,
+    variant: str | None = None,
 ) -> list[EpisodeRecord]:
     """Every episode record of ``policy`` on ``scenario`` (a name or a Scenario).
 
-    ``overrides`` replace config fields of every variant (e.g. ``{"n_robots": 39}``). Bad names or overrides
-    raise ValueError before anything runs.
+    ``overrides`` replace config fields of every variant (e.g. ``{"n_robots": 39}``); ``policy_kwargs`` go to the
+    policy's factory (on top of its registered ones); ``variant``: only that variant of the scenario (with the
+    seeds it has in the whole scenario). Bad names, overrides, variants or keyword arguments raise ValueError before
+    anything runs.
     """
     sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
     if episodes is not None and (not isinstance(episodes, int) or episodes < 1):
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
-    for _, cfg in sc.configs(**(overrides or {})):  # validate the policy against every variant before running
-        wants_state(resolve_policy(policy, policy_config(policy, cfg)))  # refuses bind(), an undeclared state hook
-    tasks = plan_tasks(policy, sc, episodes=episodes, seed=seed, overrides=overrides, workers=workers)
+    labels = [label for label, _ in sc.configs(**(overrides or {}))]
+    if variant is not None and variant not in labels:
+        raise ValueError(f"--variant: {sc.id} has no variant {variant!r}; its variants: {', '.join(labels)}")
+    for label, cfg in sc.configs(**(overrides or {})):  # validate the policy against every variant before running
+        if variant is not None and label != variant:
+            continue
+        # refuses bind(), an undeclared state hook, keyword arguments the factory does not take
+        wants_state(resolve_policy(policy, policy_config(policy, cfg), **(policy_kwargs or {})))
+    tasks = plan_tasks(policy, sc, episodes=episodes, seed=seed, overrides=overrides, workers=workers,
+                       policy_kwargs=policy_kwargs, variants=None if variant is None else [variant])
     return run_tasks(tasks, workers=workers, engine=engine, progress=progress, desc=f"{policy} on {sc.id}")
 
 
-def trace_episode(policy: str, config: EnvConfig, seed: int) -> dict[str, Any]:
+def trace_episode(
+    policy: str, config: EnvConfig, seed: int, policy_kwargs: Mapping[str, Any] | None = None
+) -> dict[str, Any]:
     """One episode with its max gap at every tick and its fault events (for plots)."""
     times, gaps = [], []
     holder: dict[str, Any] = {}
@@ -301,6 +325,6 @@ def trace_episode(policy: str, config: EnvConfig, seed: int) -> dict[str, Any]:
         times.append(float(core.time_s[0]))
         gaps.append(float(core.metrics.max_gap_rad[0]))
 
-    rec = run_episodes(policy, config, [seed], on_tick=tick)[0]
+    rec = run_episodes(policy, config, [seed], on_tick=tick, policy_kwargs=policy_kwargs)[0]
     core = holder["core"]
     return {"time_s": times, "max_gap_rad": gaps, "events": core.episode.event_records(core, 0), "record": rec}

@@ -142,8 +142,12 @@ def safe_rate_ylim(rates: list[float]) -> tuple[float, float]:
     return max(0.0, lo - 0.25 * span), 1.0 + 0.12 * span
 
 
-def plot_all(records: list[dict[str, Any]], out: Path, trace_policies: list[str], failure_scenario: str | None) -> None:
-    """Time-to-goal CDF of every policy; max gap vs time with failure markers; labelled safe-rate bars."""
+def plot_all(
+    records: list[dict[str, Any]], out: Path, trace_policies: list[str], failure_scenario: str | None,
+    policy_kwargs: dict[str, Any] | None = None,
+) -> None:
+    """Time-to-goal CDF of every policy; max gap vs time with failure markers; labelled safe-rate bars
+    (``policy_kwargs``: policy name -> its factory's keyword arguments, for the traced episodes)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -175,7 +179,7 @@ def plot_all(records: list[dict[str, Any]], out: Path, trace_policies: list[str]
         fig, ax = plt.subplots(figsize=(7, 4.5))
         events: list[float] = []
         for p in trace_policies:
-            tr = trace_episode(p, cfg, sc.seed)
+            tr = trace_episode(p, cfg, sc.seed, (policy_kwargs or {}).get(p))
             ax.plot(tr["time_s"], tr["max_gap_rad"], label=p, lw=1.2, color=colours.get(p))
             events = [e["time_s"] for e in tr["events"] if e["kind"] in ("crash", "stuck", "corrupt")]
         for k, t in enumerate(events):
@@ -237,9 +241,9 @@ class RankBoard:
             "skipped": run.skipped,
             "refused": refused,
             "records": records,
-            "provenance": suite_provenance(run.prov or {}, entries, records, names),
+            "provenance": suite_provenance(run.prov or {}, entries, records, names, run.policy_kwargs),
         }
-        plot_all(records, folder, trace, next(iter(sorted(failure_ids)), None))
+        plot_all(records, folder, trace, next(iter(sorted(failure_ids)), None), dict(run.policy_kwargs))
         atomic_write_text(folder / "LEADERBOARD.md", md)
         atomic_write_json(folder / "leaderboard.json", result)
         return result

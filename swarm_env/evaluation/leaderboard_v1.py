@@ -176,9 +176,7 @@ def _overall(track_tasks: dict[str, list[tuple[str, str]]], kinds: dict[str, str
     return out
 
 
-def _headroom(rows: list[dict[str, Any]], privileged_rows: list[dict[str, Any]] | None = None) -> dict[str, Any]:
-    """The headroom line: the strongest scripted local policy among ``rows``, the oracle among either group."""
-    privileged_rows = privileged_rows or []
+def _headroom(rows: list[dict[str, Any]], privileged_rows: list[dict[str, Any]]) -> dict[str, Any]:
     local = scripted_local()
     scripted = [r for r in rows if r["policy"] in local]  # the local group's rows only
     best = scripted[0] if scripted else None  # rows are ranked
@@ -405,7 +403,7 @@ class TrackBoard:
             "records": records,
         }
         if run.prov is not None:
-            result["provenance"] = suite_provenance(run.prov, entries, records, names)
+            result["provenance"] = suite_provenance(run.prov, entries, records, names, run.policy_kwargs)
         atomic_write_json(out / "leaderboard.json", result)
         return result
 

@@ -7,12 +7,14 @@ records to the suite's board. A new version of the tracks is one more entry of `
 
 from __future__ import annotations
 
+import json
+import shlex
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from swarm_env.config import EnvConfig
 from swarm_env.evaluation.board import (
-    COMMAND,
     BoardRun,
     Suite,
     available_policies,
@@ -101,32 +103,47 @@ def run_leaderboard(
     readme: str | Path | None = None,
     progress: bool = True,
     episodes: int | None = None,
+    policy_kwargs: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """Evaluate every policy on the suite, write the suite's board into ``out`` (default: the suite's folder) and
     return its result; ``readme``: a file whose block for this suite is replaced (None: touch no README).
 
     ``out`` is replaced as one set of files (``swarm_env.io.atomic_folder``): a reader sees the complete old
     leaderboard or the complete new one. It and ``readme`` are checked before anything runs. ``episodes`` overrides
-    the suite's episodes per variant where the suite allows it (a smoke run; the published board uses the suite's)."""
+    the suite's episodes per variant where the suite allows it (a smoke run; the published board uses the suite's).
+    ``policy_kwargs``: policy name -> keyword arguments of its factory (each name must be one of the policies run).
+    The result's ``command`` reruns the board: ``leaderboard_command`` of these arguments and the policies run."""
     s = get_suite(suite_name)
     entries = s.entries(episodes)
+    out_arg = s.out if out is None else out  # as given: the recorded command names the folder the same way
     out = check_replaceable_folder(s.out if out is None else out, is_output, "leaderboard folder", keep=is_other_board)
     if readme is not None and Path(readme).exists():
         check_writable_file(readme, "README")
     prov = provenance(suite=suite_name)  # before anything is written: the commit's state as the run starts
-    names, skipped = available_policies(policies, only=policies)
+    if policy_kwargs is not None and not (
+        isinstance(policy_kwargs, Mapping) and all(isinstance(v, Mapping) for v in policy_kwargs.values())
+    ):
+        raise ValueError('--policy-kwargs takes policy names to JSON objects of keyword arguments, e.g. '
+                         f'{{"alg2": {{"psi_rad": 0.25}}}}; got {policy_kwargs!r}')
+    names, skipped = available_policies(policies, only=policies, policy_kwargs=policy_kwargs)
+    for p in policy_kwargs or {}:
+        if p in skipped:
+            raise ValueError(f"--policy-kwargs for {p!r}: {skipped[p]}")
     if policies is not None:
         unknown = [p for p in policies if p not in names and p not in skipped]
         if unknown:
             known = ", ".join(spec.name for spec in registered_policies())
             raise ValueError(f"unknown policy {unknown[0]!r}; registered: {known}")
         names = [p for p in names if p in policies]
+    asked = list(names)  # the recorded command names these: a rerun adds the references the same way
     if s.scoring is not None:  # the policies its scores are normalised by run too
         names += [p for p in s.scoring.references if p not in names]
-    tasks, not_run = plan(names, entries, workers)
+    kwargs = check_policy_kwargs(policy_kwargs, names, entries)
+    tasks, not_run = plan(names, entries, workers, policy_kwargs=kwargs)
     records = run_tasks(tasks, workers=workers, engine=engine, progress=progress, desc=f"leaderboard {suite_name}")
-    command = COMMAND.format(suite=suite_name) + ("" if episodes is None else f" --episodes {episodes}")
-    run = BoardRun(s, entries, names, skipped, not_run, records, prov, command)
+    command = leaderboard_command(suite_name, out_arg, asked, workers=workers, engine=engine, readme=readme,
+                                  episodes=episodes, policy_kwargs=kwargs)
+    run = BoardRun(s, entries, names, skipped, not_run, records, prov, command, kwargs)
     with atomic_folder(out, is_output, keep=is_other_board) as folder:  # the board's files as one set
         result = s.board.write(run, folder)
     if readme is not None and s.readme_marker is not None:
@@ -183,3 +200,45 @@ def evaluate_scenario(
     return {"iqm": iqm_with_ci(list(tasks.values()))[0],
             "fail_rate": sum(scorer.failed(r, sc.score_kind) for r in records) / len(records),
             "tasks": tasks, "records": records}
+
+
+def check_policy_kwargs(
+    policy_kwargs: Mapping[str, Mapping[str, Any]] | None, names: Sequence[str], entries: Sequence[tuple[Scenario, int]]
+) -> dict[str, dict[str, Any]]:
+    """``policy_kwargs`` as plain dicts, each checked by building its policy for a variant of the suite (a name not
+    run, a keyword its factory does not take, a value it refuses: ValueError before anything runs)."""
+    from swarm_env.evaluation.harness import policy_config, resolve_policy
+
+    if policy_kwargs is None:
+        return {}
+    if not isinstance(policy_kwargs, Mapping):
+        raise ValueError(f"policy_kwargs must map policy names to keyword arguments, got {policy_kwargs!r}")
+    out: dict[str, dict[str, Any]] = {}
+    for name, kw in policy_kwargs.items():
+        if name not in names:
+            raise ValueError(f"--policy-kwargs names {name!r}, which this board does not run (it runs "
+                             f"{', '.join(names)})")
+        if not isinstance(kw, Mapping) or not all(isinstance(k, str) for k in kw):
+            raise ValueError(f"--policy-kwargs for {name!r} must be a JSON object of keyword arguments, got {kw!r}")
+        out[name] = dict(kw)
+        _, cfg = entries[0][0].configs()[0]
+        resolve_policy(name, policy_config(name, cfg), **out[name])  # ValueError names the keyword that failed
+    return out
+
+
+def leaderboard_command(
+    suite_name: str, out: str | Path, policies: Sequence[str], *, workers: int = 1, engine: str = "local",
+    readme: str | Path | None = None, episodes: int | None = None,
+    policy_kwargs: Mapping[str, Mapping[str, Any]] | None = None,
+) -> str:
+    """The ``swarm-env leaderboard`` command line that reruns a board: every argument, the policies run by name
+    (registered names, ``package.module:Attr`` or checkpoint files, as given), shell-quoted."""
+    args = ["swarm-env", "leaderboard", "--suite", suite_name, "--out", Path(out).as_posix(),
+            "--policies", ",".join(policies), "--workers", str(workers), "--engine", engine]
+    if episodes is not None:
+        args += ["--episodes", str(episodes)]
+    if policy_kwargs:
+        args += ["--policy-kwargs", json.dumps(dict(policy_kwargs), sort_keys=True, separators=(",", ":"))]
+    if readme is not None:
+        args += ["--readme", Path(readme).as_posix()]
+    return shlex.join(args)

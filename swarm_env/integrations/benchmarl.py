@@ -12,7 +12,8 @@
 The task's config holds ``EnvConfig`` fields plus ``max_cycles`` (episode length in steps; default 300, 30 s);
 ``get_task()`` without a config uses ``DEFAULT_CONFIG``. Each BenchMARL env is TorchRL's ``PettingZooWrapper``
 over the fixed-roster env (all robots in one group ``"robot"``, absent robots inactive with zero observations),
-with the global state (``return_state``) for MAPPO's centralised critic. Continuous and discrete actions both work
+with the global state (``return_state``) for MAPPO's centralised critic, and lean infos (``active`` only; give
+``"infos": "full"`` in the task config for every metric). Continuous and discrete actions both work
 (BenchMARL's ``prefer_continuous_actions`` picks ``action_type``).
 
 Needs the ``benchmarl`` extra, which pins torchrl < 0.12: install it with its own constraints file
@@ -42,6 +43,7 @@ class SwarmTaskClass(PettingZooClass):
 
         config = dict(self.config)
         config["action_type"] = "continuous" if continuous_actions else "discrete"
+        config.setdefault("infos", "lean")  # TorchRL makes a tensor of every info at every step: keep `active` only
 
         def make():
             env = swarm_env.make(swarm_env.ENV_ID, fixed_roster=True, seed=seed, **config)
