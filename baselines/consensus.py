@@ -170,11 +170,14 @@ class ConsensusParams:
 
 
 TUNED_PACKAGE = "swarm_env.baselines.tuned"
-TUNED_FILES = {"v1": "v1.json"}
+TUNED_FILES = {"v1": "v1.json", "v2": "v2.json"}
 """Tuned parameter files shipped in the package, by the suite whose train split they were tuned on."""
+DEFAULT_TUNED_SUITE = "v2"
+"""The file the ``tuned_<track>`` policies read: the newest suite's (its train splits pose the same tasks as v1's,
+under the reach-and-hold formation score; v1's file stays for reproducing the v1 study)."""
 
 
-def load_tuned(suite: str = "v1", text: str | None = None) -> dict[str, Any]:
+def load_tuned(suite: str = DEFAULT_TUNED_SUITE, text: str | None = None) -> dict[str, Any]:
     """The tuned-parameter file of ``suite`` (or the JSON ``text``), validated: ``{"suite", "tracks": {track:
     {"params": {...}, ...}}}`` with every track's parameters complete, known and finite; ValueError otherwise."""
     if text is None:
@@ -194,7 +197,7 @@ def load_tuned(suite: str = "v1", text: str | None = None) -> dict[str, Any]:
     return data
 
 
-def tuned_params(track: str, suite: str = "v1") -> ConsensusParams:
+def tuned_params(track: str, suite: str = DEFAULT_TUNED_SUITE) -> ConsensusParams:
     """The parameters tuned on ``track``'s train split of ``suite`` (ValueError for an unknown track)."""
     data = load_tuned(suite)
     if track not in data["tracks"]:
@@ -369,14 +372,14 @@ class ConsensusPolicy:
         The rule's parameters (default: every idea off, the midpoint rule); keyword arguments override fields.
     tuned : str, optional
         A track name: start from the parameters tuned on that track's train split (``tuned_suite``'s file).
-    tuned_suite : str, default "v1"
-        Which suite's tuned-parameter file ``tuned`` reads.
+    tuned_suite : str, default "v2"
+        Which suite's tuned-parameter file ``tuned`` reads (``v1`` or ``v2``).
     **overrides
         Fields of :class:`ConsensusParams`.
     """
 
     def __init__(self, config: EnvConfig, params: ConsensusParams | dict[str, Any] | None = None,
-                 tuned: str | None = None, tuned_suite: str = "v1", **overrides: Any) -> None:
+                 tuned: str | None = None, tuned_suite: str = DEFAULT_TUNED_SUITE, **overrides: Any) -> None:
         if not isinstance(config, EnvConfig):
             raise ValueError(f"ConsensusPolicy needs an EnvConfig, got {type(config).__name__}")
         if tuned is not None and params is not None:

@@ -44,12 +44,20 @@ TWO_PI = 2.0 * math.pi
 
 class OraclePolicy:
     """Drive every robot to its clock-aware minimax-time target (see the module docstring). A privileged policy: the
-    rollout calls ``observe_state(state)`` with a ``StateSnapshot`` before every ``predict``."""
+    rollout calls ``observe_state(state)`` with a ``StateSnapshot`` before every ``predict``.
+
+    ``hold=True`` (registered as ``oracle_hold``) reaches G and stays: a robot's command lasts until its next
+    planning tick, so a trip that ends at the bound's tick between two planning ticks runs on past the target and
+    leaves G; with ``hold`` every leg ends on one of the robot's planning ticks, where it stops. It then reaches G
+    up to a planning period minus a tick after the bound's tick and holds it to the end."""
 
     privileged = True
 
-    def __init__(self, config: EnvConfig) -> None:
+    def __init__(self, config: EnvConfig, hold: bool = False) -> None:
+        if not isinstance(hold, (bool, np.bool_)):
+            raise ValueError(f"hold must be True or False, got {hold!r}")
         self.config = config
+        self.hold = bool(hold)  # every leg ends on a planning tick (see the class docstring)
         self.snapshot: StateSnapshot | None = None  # this tick's snapshot of the full state
 
     def observe_state(self, state: StateSnapshot) -> None:
@@ -117,7 +125,14 @@ class OraclePolicy:
         # A robot planning now moves in this tick and the next ones: the ticks up to the arrival tick are its
         # budget; past it, leftover corrections are spread over one planning period.
         left = (self.arrival_tick - snap.tick)[:, None]
-        m = np.where(left >= 1, left, snap.period_ticks).astype(np.float64)
+        per = snap.period_ticks
+        if self.hold:
+            # A moving robot keeps its command until its next planning tick: a trip that ends between two of them
+            # carries on past its target. Each leg lasts whole planning periods, up to the first planning tick at
+            # or after the arrival tick, so that the robot stops on its target there and holds.
+            m = np.where(left >= 1, -(-left // per) * per, per).astype(np.float64)
+        else:
+            m = np.where(left >= 1, left, per).astype(np.float64)
         speed = np.zeros(snap.angle_rad.shape)
         plans = snap.plans
         if snap.body.is_circle and cfg.max_accel_radps2 is None:

@@ -6,9 +6,10 @@ One study per track: a seeded TPE sampler (optuna's ``TPESampler``, 12 random st
 below; every trial runs ``swarm_env.baselines.consensus.ConsensusPolicy`` with the trial's parameters on every
 episode of the track's train-split scenarios of ``--suite`` (a train suite: test ids are refused) and scores it
 with that suite's scoring; the objective is the IQM of the episode scores (the board's statistic). The first trials
-are the hand-set registered rules (``feedforward``, ``faultaware``, ``filtered``), so the study starts from the
-best of them. The study runs in this process, one episode batch at a time (the machine may be shared: run it
-under ``nice``); it takes a few minutes per track on 2 cores.
+are the hand-set registered rules (``feedforward``, ``faultaware``, ``filtered``) and, for v2, the track's v1
+tuned parameters (``WARM_START``), so the study starts from the best of them. The study runs in this process,
+one episode batch at a time (the machine may be shared: run it under ``nice``); it takes a few minutes per track
+on 2 cores.
 
 ``--write`` stores the best parameters, their train IQM, the number of trials, the search space and this command
 in ``baselines/tuned/<suite's version>.json`` (the file the ``tuned_<track>`` policies read), keeping the other
@@ -31,7 +32,14 @@ from typing import Any
 
 import numpy as np
 
-from swarm_env.baselines.consensus import ConsensusParams, ConsensusPolicy, fault_aware, feed_forward, filtered
+from swarm_env.baselines.consensus import (
+    ConsensusParams,
+    ConsensusPolicy,
+    fault_aware,
+    feed_forward,
+    filtered,
+    tuned_params,
+)
 from swarm_env.evaluation import harness
 from swarm_env.evaluation.harness import run_episodes
 from swarm_env.evaluation.scores import iqm_with_ci
@@ -42,6 +50,9 @@ from swarm_env.records import label_records
 ROOT = Path(__file__).resolve().parents[1]
 TUNED_DIR = ROOT / "baselines" / "tuned"
 START_UP_TRIALS = 12
+WARM_START = {"v2-train": ("v1",)}
+"""Suites whose study also starts from another suite's tuned parameters (v2's train splits pose v1's train tasks
+under other scores)."""
 SPACE = {
     "window": "int 1 .. k_hops + 1", "gain": "float 0.3 .. 3 (log)", "momentum": "float 0 .. 0.8",
     "feedforward": "float 0 .. 1.5", "filter_alpha": "float 0.1 .. 1", "period_mix": "float 0 .. 1",
@@ -148,6 +159,11 @@ def main(argv: list[str] | None = None) -> int:
     study = optuna.create_study(direction="maximize", sampler=sampler, study_name=f"{args.suite}-{args.track}")
     for make in (feed_forward, fault_aware, filtered):
         study.enqueue_trial(as_trial(make(cfg0).params))
+    for version in WARM_START.get(args.suite, ()):
+        try:
+            study.enqueue_trial(as_trial(tuned_params(args.track, version)))
+        except ValueError:
+            pass  # that suite's file has no entry for this track
     start = time.perf_counter()
     refs = references(args.suite, args.track)
 

@@ -297,6 +297,10 @@ register_policy(
     "oracle", "swarm_env.baselines.oracle:OraclePolicy", summary="centralised full-information minimax-time plan"
 )
 register_policy(
+    "oracle_hold", "swarm_env.baselines.oracle:OraclePolicy", hold=True,
+    summary="the oracle with every leg ending on a planning tick: reaches G a little later and holds it",
+)
+register_policy(
     "ppo", "swarm_env.agents.learned:LearnedPolicy", summary="shared-parameter PPO, the shipped checkpoint (agents/)"
 )
 register_policy(

@@ -363,24 +363,28 @@ def test_headroom_is_measured_against_the_strongest_tagged_rule_and_new_rules_jo
     def row(name, iqm):
         return {"policy": name, "iqm": iqm, "fail_rate": 0.0}
 
-    rows = [row("oracle", 1.0), row("ppo_v1", 0.9), row("alg1", 0.85), row("mine", 0.8), row("window", 0.7),
-            row("midpoint", 0.3)]
-    h = leaderboard_v1._headroom(rows)
+    privileged = [row("oracle", 1.0), row("alg1", 0.85)]
+    rows = [row("ppo_v1", 0.9), row("mine", 0.8), row("window", 0.7), row("midpoint", 0.3)]
+    h = leaderboard_v1._headroom(rows, privileged)
     assert h["best_scripted"] == "window" and not h["has_headroom"]
     monkeypatch.setitem(policies._REGISTRY, "mine", policies.PolicySpec(
         "mine", "swarm_env.baselines.simple:HoldPolicy", tags=(policies.SCRIPTED_LOCAL_TAG,)))
-    assert leaderboard_v1._headroom(rows)["best_scripted"] == "mine"
-    assert leaderboard_v1._headroom([row("oracle", 1.0), row("midpoint", 0.3)])["has_headroom"]
+    assert leaderboard_v1._headroom(rows, privileged)["best_scripted"] == "mine"
+    assert leaderboard_v1._headroom([row("midpoint", 0.3)], privileged)["has_headroom"]
 
 
-def test_the_shipped_tuned_file_holds_every_formation_track_and_the_tuned_rules_use_it():
-    data = load_tuned("v1")
+@pytest.mark.parametrize("suite", ["v1", "v2"])
+def test_the_shipped_tuned_files_hold_every_formation_track_and_the_tuned_rules_use_v2(suite):
+    data = load_tuned(suite)
+    assert data["tuned_on"] == f"{suite}-train"
     for track in ("precision", "scale", "resilience", "realism", "bodies"):
         entry = data["tracks"][track]
         assert entry["trials"] >= 1 and 0.0 < entry["train_iqm"] <= 1.0
-        pol = swarm_env.make_policy(f"tuned_{track}", EnvConfig())
+        pol = swarm_env.make_policy(f"tuned_{track}", EnvConfig(), tuned_suite=suite)
         assert pol.params == ConsensusParams.from_dict(entry["params"])
         assert swarm_env.policies.policy_spec(f"tuned_{track}").scripted_local
+    assert swarm_env.make_policy("tuned_scale", EnvConfig()).params == ConsensusPolicy(
+        EnvConfig(), tuned="scale", tuned_suite="v2").params
     with pytest.raises(ValueError, match="no tuned parameters for track"):
         ConsensusPolicy(EnvConfig(), tuned="juggling")
 

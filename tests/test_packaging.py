@@ -43,7 +43,7 @@ def test_the_wheel_installs_next_to_a_package_named_baselines(tmp_path):
         assert tops == {"swarm_env"}, tops
         names = set(z.namelist())
     for sub in ("baselines/paper.py", "agents/learned.py", "train/ppo.py", "agents/checkpoints/ppo_default.zip",
-                "baselines/tuned/v1.json"):
+                "baselines/tuned/v1.json", "baselines/tuned/v2.json"):
         assert f"swarm_env/{sub}" in names, sub
     # The studies and doc generators stay in the source checkout.
     study_modules = {p.name for p in (ROOT / "studies").glob("*.py")} - {"__init__.py"}

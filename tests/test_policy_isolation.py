@@ -372,3 +372,28 @@ def test_the_v0_board_refuses_a_teleporting_policy(attacks, tmp_path):
     assert list(res["refused"]) == [f"{attacks}:GcTeleport"]
     assert [r["policy"] for r in res["rows"]] == ["hold"]
     assert "refused, not ranked" in (tmp_path / "board" / "LEADERBOARD.md").read_text()
+
+
+def test_the_committed_boards_hold_no_record_below_its_bound():
+    """Records that reach G before the fault-free bound exist on the committed boards, all after a fault event
+    (a crash leaves fewer robots, whose goal may be nearer): none is flagged, no policy refused."""
+    from pathlib import Path
+
+    from swarm_env.evaluation.leaderboard_v1 import refused_policies
+    from swarm_env.records import below_lower_bound
+
+    root = Path(__file__).resolve().parents[1] / "leaderboard"
+    boards = sorted(root.glob("**/leaderboard.json"))
+    assert boards
+    early = 0
+    for path in boards:
+        recs = json.loads(path.read_text())["records"]
+        assert refused_policies(recs) == {}, path
+        for r in recs:
+            if r["reached_goal"] and r["lower_bound_s"] and r["time_to_goal_s"] < r["lower_bound_s"] - 1e-6:
+                early += 1
+                assert not below_lower_bound(r)
+                first = r.get("first_event_s")
+                assert (first is not None and first <= r["time_to_goal_s"]) or ("first_event_s" not in r
+                                                                                  and r["failures"] > 0)
+    assert early > 0  # the rule is exercised, not vacuous

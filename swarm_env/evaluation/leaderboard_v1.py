@@ -176,7 +176,9 @@ def _overall(track_tasks: dict[str, list[tuple[str, str]]], kinds: dict[str, str
     return out
 
 
-def _headroom(rows: list[dict[str, Any]], privileged_rows: list[dict[str, Any]]) -> dict[str, Any]:
+def _headroom(rows: list[dict[str, Any]], privileged_rows: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+    """The headroom line: the strongest scripted local policy among ``rows``, the oracle among either group."""
+    privileged_rows = privileged_rows or []
     local = scripted_local()
     scripted = [r for r in rows if r["policy"] in local]  # the local group's rows only
     best = scripted[0] if scripted else None  # rows are ranked

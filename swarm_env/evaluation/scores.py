@@ -170,14 +170,26 @@ def _improvement_boot(
     point = float(np.mean([mannwhitneyu(x, y).statistic / (len(x) * len(y)) for x, y in pairs]))
     boot = np.zeros(reps)
     for x, y in pairs:
-        # S[i, j] = 1 if x_i > y_j, 1/2 if equal: a resample with counts cx, cy of each episode scores
-        # cx . S . cy / (n m), the same pair average as on the resampled lists, without building them.
-        s = (x[:, None] > y[None, :]) + 0.5 * (x[:, None] == y[None, :])
-        cx = rng.multinomial(len(x), np.full(len(x), 1 / len(x)), reps)
-        cy = rng.multinomial(len(y), np.full(len(y), 1 / len(y)), reps)
-        boot += np.einsum("rn,nm,rm->r", cx, s, cy) / (len(x) * len(y))
+        # A resample with counts cx, cy of each episode scores sum_ij cx_i cy_j S_ij / (n m), S_ij = 1 if x_i > y_j,
+        # 1/2 if equal: the same pair average as on the resampled lists, without building them. With y sorted,
+        # sum_j cy_j S_ij = (draws of y below x_i) + (draws equal) / 2, read off the cumulative counts: O(n + m) per
+        # resample instead of O(n m). Every term is a multiple of 1/2, so the sums are exact.
+        cx, cy = _counts(len(x), rng, reps), _counts(len(y), rng, reps)
+        order = np.argsort(y, kind="stable")
+        ys = y[order]
+        cum = np.concatenate([np.zeros((reps, 1)), np.cumsum(cy[:, order], axis=1)], axis=1)
+        below = cum[:, np.searchsorted(ys, x, side="left")]
+        upto = cum[:, np.searchsorted(ys, x, side="right")]
+        boot += np.sum(cx * (0.5 * (below + upto)), axis=1) / (len(x) * len(y))
     boot /= len(pairs)
     return point, boot
+
+
+def _counts(n: int, rng: np.random.Generator, reps: int) -> np.ndarray:
+    """(reps, n) how often each of n episodes is drawn in each of ``reps`` resamples of n draws with replacement
+    (multinomial counts; one bincount over all rows, much faster than ``rng.multinomial`` row by row)."""
+    idx = rng.integers(0, n, (reps, n)) + (np.arange(reps) * n)[:, None]
+    return np.bincount(idx.ravel(), minlength=reps * n).reshape(reps, n)
 
 
 def pair_seed(x: str, y: str) -> int:
