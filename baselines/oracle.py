@@ -34,7 +34,7 @@ import numba
 import numpy as np
 
 from swarm_env.config import EnvConfig
-from swarm_env.core import speed_cap
+from swarm_env.core import path_advance, speed_cap
 from swarm_env.lower_bound import goal_targets, lower_bound_s
 from swarm_env.metrics import EPS_RAD
 from swarm_env.snapshot import StateSnapshot
@@ -174,17 +174,19 @@ class OraclePolicy:
         command_kernel(
             remaining, m.astype(np.int64), state.speed_radps[rows], state.angle_rad[rows], du, state.tau_radps,
             cfg.tick_s, body.is_circle, body.path_vertex_angle, body.path_normal_angle, body.path_h_m,
-            cfg.max_speed_mps, out,
+            cfg.max_speed_mps, core.integrated_motion, out,
         )
         return out
 
 
 @numba.njit(cache=True)
-def command_kernel(remaining, m, s0, x0, du, tau, dt, circle, v_angle, v_normal, v_h, omega, out):
+def command_kernel(remaining, m, s0, x0, du, tau, dt, circle, v_angle, v_normal, v_h, omega, integrated, out):
     """For every robot k, the constant command in [-tau, tau] that covers ``remaining[k]`` radians in ``m[k]``
     ticks, by bisection on the increasing map command -> distance: the core's actuation rolled forward without
     neighbours (the speed moves towards the command by at most ``du`` rad/s per tick, ``du < 0``: at once, and
-    is capped by the path's speed limit omega * cos(phi - a)**2 / h at the robot's angle, as in the step kernel).
+    is capped by the path's speed limit omega * cos(phi - a)**2 / h, as in the step kernel: along the path within
+    the tick when ``integrated`` (``path_advance``; the speed the next tick ramps from is the tick's mean), at the
+    start-of-tick angle otherwise).
     """
     for r in range(remaining.shape[0]):
         lo, hi = -tau, tau
@@ -198,10 +200,15 @@ def command_kernel(remaining, m, s0, x0, du, tau, dt, circle, v_angle, v_normal,
                     s = w
                 else:
                     s = s + min(max(w - s, -du), du)
-                lim = speed_cap(x % TWO_PI, circle, v_angle, v_normal, v_h, omega)
-                s = min(max(s, -lim), lim)
-                x += s * dt
-                dist += s * dt
+                if integrated:
+                    d = path_advance(x % TWO_PI, s, dt, v_angle, v_normal, v_h, omega)
+                    s = d / dt
+                else:
+                    lim = speed_cap(x % TWO_PI, circle, v_angle, v_normal, v_h, omega)
+                    s = min(max(s, -lim), lim)
+                    d = s * dt
+                x += d
+                dist += d
             if dist < remaining[r]:
                 lo = w
             else:

@@ -59,6 +59,8 @@ BACKENDS = ("kinematic", "pymunk")
 MOVING_WAITS = ("own_period", "longest_period")
 """Values of ``EnvConfig.moving_wait``."""
 """The values of ``EnvConfig.backend`` (``swarm_env.core.make_core`` builds the core of each)."""
+PATH_MOTIONS = ("integrated", "euler")
+"""The values of ``EnvConfig.path_motion`` (docs/physics.md, "Motion at vertices")."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -112,6 +114,13 @@ class EnvConfig:
     backend: str = "kinematic"
     """``kinematic``: the batched numpy/numba kernel; ``pymunk``: two-wheeled robots with real contacts
     (``swarm_env.physics``, the ``physics`` extra). Observations, actions, faults and metrics are the same."""
+    path_motion: str = "integrated"
+    """How a tick's motion follows the path's speed limit omega * h / d**2, which changes along the path and jumps
+    at its vertices. ``integrated``: the robot moves at min(|speed|, limit where it is) throughout the tick, the
+    limit integrated in closed form along each edge and across vertices. ``euler``: the step angle += speed *
+    tick_s with the speed capped at the start-of-tick angle, which lets a robot that starts a tick just before a
+    vertex cross it at the old edge's limit (the motion of scenario suites v0 and v1, which pin it). The two are
+    the same on the circle."""
 
     theta_rad: float = math.pi
     """theta of the safe state S(theta): every window of this angle holds a live robot; in (0, pi]."""
@@ -183,6 +192,11 @@ class EnvConfig:
         need(
             self.backend in BACKENDS,
             f"unknown backend {self.backend!r}: choose 'kinematic' (the batched kernel) or 'pymunk' (physics extra)",
+        )
+        need(
+            self.path_motion in PATH_MOTIONS,
+            f"unknown path_motion {self.path_motion!r}: choose 'integrated' (the limit followed within the tick) "
+            "or 'euler' (the limit of the start-of-tick angle, as in suites v0 and v1)",
         )
         if isinstance(self.body, str):
             need(

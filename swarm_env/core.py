@@ -54,19 +54,22 @@ RESET_OPTIONS = ("angles", "phases", "periods")
 @numba.njit(cache=True, error_model="numpy")
 def plan_kernel(
     angle, live, cmd, speed, period, countdown, command, replan_stopped, max_dv, circle, v_angle, v_normal, v_h,
-    omega,
+    omega, want,
 ):
     """Planning and actuation of one tick, for every backend: afterwards ``speed`` holds the angular speed each live
     robot drives at this tick (0 for the others), which the backend's motion then realises as far as it can.
 
     A robot whose countdown is 0 takes its new command; the speed steps towards the command by at most ``max_dv``
-    (< 0: instantly) and is clipped to the geometric limit omega * h / d**2 = omega * cos(phi - a)**2 / h on the path
-    edge at the robot's angle (``speed_cap``, inlined)."""
+    (< 0: instantly): that speed goes to ``want`` (what the robot asks of its wheels all tick long, which the
+    integrated motion caps wherever the robot is, ``path_advance``); ``speed`` is it clipped to the geometric limit
+    omega * h / d**2 = omega * cos(phi - a)**2 / h on the path edge at the robot's start-of-tick angle
+    (``speed_cap``, inlined)."""
     B, N = angle.shape
     for b in range(B):
         for i in range(N):
             if not live[b, i]:
                 speed[b, i] = 0.0
+                want[b, i] = 0.0
                 continue
             if countdown[b, i] == 0:
                 c = command[b, i]
@@ -81,6 +84,7 @@ def plan_kernel(
                 elif dv < -max_dv:
                     dv = -max_dv
                 v = speed[b, i] + dv
+            want[b, i] = v
             lim = speed_cap(angle[b, i], circle, v_angle, v_normal, v_h, omega)
             if v > lim:
                 v = lim
@@ -101,6 +105,89 @@ def speed_cap(phi, circle, v_angle, v_normal, v_h, omega):
 
 
 @numba.njit(cache=True, inline="always")
+def _edge_time(u, v, h, omega, tan_uc, uc):
+    """The antiderivative of the time density max(1 / v, h / (omega * cos(u)**2)) (seconds per radian) at local
+    angle ``u`` on an edge at distance ``h`` (a robot at angular speed ``v`` where the path allows it: within
+    |u| < uc, tan(uc) = ``tan_uc``); continuous and increasing in u."""
+    lo = math.tan(min(u, -uc)) * h / omega
+    mid = (min(max(u, -uc), uc) + uc) / v
+    hi = (math.tan(max(u, uc)) - tan_uc) * h / omega
+    return lo + mid + hi
+
+
+@numba.njit(cache=True, inline="always")
+def _edge_angle(t, v, h, omega, tan_uc, uc):
+    """The local angle u with ``_edge_time(u) = t`` (its inverse)."""
+    t_lo = -tan_uc * h / omega
+    t_hi = t_lo + 2.0 * uc / v
+    if t < t_lo:
+        return math.atan(t * omega / h)
+    if t > t_hi:
+        return math.atan(tan_uc + (t - t_hi) * omega / h)
+    return -uc + (t - t_lo) * v
+
+
+@numba.njit(cache=True, inline="always")
+def path_advance(phi, w, dt, v_angle, v_normal, v_h, omega):
+    """How far (radians, signed) a robot at angle ``phi`` in [0, 2*pi) moves in ``dt`` seconds on a polygon's path
+    when it asks for the angular speed ``w`` (rad/s): it moves at min(|w|, omega * cos(phi - a)**2 / h) wherever
+    it is, the limit of the edge it is on, so a robot that reaches a vertex within the tick goes on at the next
+    edge's limit for the rest of it. Exact: on an edge the time to cover an angle has a closed form (``_edge_time``;
+    the geometric limit is unimodal on an edge, so a robot whose limit allows |w| at both ends of its step moves
+    w * dt, the fast path)."""
+    if w == 0.0 or dt <= 0.0:
+        return 0.0
+    v = abs(w)
+    sgn = 1.0 if w > 0.0 else -1.0
+    E = v_angle.shape[0]
+    k = sector_of(phi, v_angle)
+    start = v_angle[k]
+    end = v_angle[k + 1] if k + 1 < E else v_angle[0] + TWO_PI
+    x = phi + TWO_PI if phi < start else phi  # unwrapped: start <= x < end
+    # Fast path: the limit allows |w| at both ends of the step, on one edge, hence all along it.
+    y = x + w * dt
+    if start <= y <= end:
+        cs0 = math.cos(x - v_normal[k])
+        cs1 = math.cos(y - v_normal[k])
+        h = v_h[k]
+        if omega * cs0 * cs0 >= v * h and omega * cs1 * cs1 >= v * h:
+            return w * dt
+    moved = 0.0
+    left = dt
+    for _ in range(64 * E):  # a robot crosses at most a few vertices a tick; the cap only guards the loop
+        a = v_normal[k]
+        h = v_h[k]
+        c = h * v / omega
+        tan_uc = math.sqrt((1.0 - c) / c) if c < 1.0 else 0.0
+        uc = math.atan(tan_uc)
+        u = x - a
+        u = u - TWO_PI * math.floor(u / TWO_PI + 0.5)
+        # The motion backwards mirrors the motion forwards (the density is even in u).
+        u0 = sgn * u
+        u_end = u0 + (end - x if sgn > 0.0 else x - start)
+        t0 = _edge_time(u0, v, h, omega, tan_uc, uc)
+        need = _edge_time(u_end, v, h, omega, tan_uc, uc) - t0
+        if need >= left:
+            u1 = _edge_angle(t0 + left, v, h, omega, tan_uc, uc)
+            moved += sgn * min(max(u1 - u0, 0.0), u_end - u0)
+            return moved
+        left -= need
+        if sgn > 0.0:
+            moved += end - x
+            k = k + 1 if k + 1 < E else 0
+            start = v_angle[k]
+            end = v_angle[k + 1] if k + 1 < E else v_angle[0] + TWO_PI
+            x = start
+        else:
+            moved -= x - start
+            k = k - 1 if k > 0 else E - 1
+            start = v_angle[k]
+            end = v_angle[k + 1] if k + 1 < E else v_angle[0] + TWO_PI
+            x = end
+    return moved
+
+
+@numba.njit(cache=True, inline="always")
 def account_motion(b, i, d, dt, still, max_speed, speed, distance, reversals, last_dir):
     """The bookkeeping of a robot that moved by ``d`` rad this tick, for every backend: its speed d / dt (clipped to
     +/- ``max_speed``), the distance travelled, and its direction for the reversal count (changes of at most
@@ -115,10 +202,14 @@ def account_motion(b, i, d, dt, still, max_speed, speed, distance, reversals, la
 
 
 @numba.njit(cache=True, error_model="numpy")
-def move_kernel(angle, live, speed, nxt, prv, dt, min_sep, distance, reversals, last_dir):
+def move_kernel(
+    angle, live, speed, nxt, prv, dt, min_sep, distance, reversals, last_dir, integrated, want, v_angle, v_normal,
+    v_h, omega,
+):
     """The kinematic motion of one tick, in place: every live robot moves by ``speed * dt`` (``plan_kernel``'s
-    speeds), at most half the free space towards a live neighbour and all of it towards a stuck one (module
-    docstring), then the bookkeeping (``account_motion``)."""
+    speeds; ``integrated``: as far as ``want`` takes it along the path within the speed limit, ``path_advance``),
+    at most half the free space towards a live neighbour and all of it towards a stuck one (module docstring),
+    then the bookkeeping (``account_motion``)."""
     B, N = angle.shape
     dx = np.zeros(N)
     inf = math.inf
@@ -126,7 +217,10 @@ def move_kernel(angle, live, speed, nxt, prv, dt, min_sep, distance, reversals, 
         for i in range(N):
             if not live[b, i]:
                 continue
-            d = speed[b, i] * dt
+            if integrated:
+                d = path_advance(angle[b, i], want[b, i], dt, v_angle, v_normal, v_h, omega)
+            else:
+                d = speed[b, i] * dt
             # Free space ahead and behind (half of it towards a live neighbour, which may move too); computed
             # both ways and clipped without branches, since random commands make branches unpredictable.
             j = nxt[b, i]
@@ -254,9 +348,11 @@ class KinematicBackend:
     def move(self, command_radps: NDArray[np.float64]) -> None:
         c = self.core
         c.plan(command_radps)
+        body = c.body
         move_kernel(
             c.angle_rad, c.live, c.speed_radps, c.nxt, c.prv, c.config.tick_s, c.min_sep_rad, c.distance_rad,
-            c.reversals, c._last_dir,
+            c.reversals, c._last_dir, c.integrated_motion, c._want_radps, body.path_vertex_angle,
+            body.path_normal_angle, body.path_h_m, c.config.max_speed_mps,
         )
 
     def reset(self, env_ids: NDArray[np.int64]) -> None:
@@ -343,6 +439,9 @@ class Core:
         self.joined = np.zeros(shape, dtype=bool)
         self.cmd_radps = np.zeros(shape)
         self.speed_radps = np.zeros(shape)
+        self._want_radps = np.zeros(shape)  # plan_kernel's speed before the path's limit (integrated motion)
+        # The path's limit changes within a tick only on a polygon: on the circle both motions are speed * tick_s.
+        self.integrated_motion = cfg.path_motion == "integrated" and not self.body.is_circle
         self.msg_speed_radps = np.zeros(shape)
         self.period_ticks = np.full(shape, cfg.period_ticks, dtype=np.int64)
         self._longest_hold = np.full(shape, cfg.period_range_ticks[1], dtype=np.int64)  # moving_wait="longest_period"
@@ -635,7 +734,7 @@ class Core:
         plan_kernel(
             self.angle_rad, self.live, self.cmd_radps, self.speed_radps, hold, self.countdown_ticks,
             command_radps, cfg.replan_when_stopped, self._max_dv, body.is_circle, body.path_vertex_angle,
-            body.path_normal_angle, body.path_h_m, cfg.max_speed_mps,
+            body.path_normal_angle, body.path_h_m, cfg.max_speed_mps, self._want_radps,
         )
 
     # ------------------------------------------------------------------ faults
@@ -750,7 +849,11 @@ class Core:
             # The ramp climbs towards the commanded limit tau; the geometric limit is lower still (constant here).
             top = getattr(self.travel, "v_radps", self.tau_radps)
             return Clock(cfg.tick_s, start, accel, top if accel is not None else None)
-        # On a polygon the cap changes along the path; the kernel applies it at the start of each tick.
+        if self.integrated_motion:
+            # The motion follows the path's limit within the tick: the travel-time map bounds it exactly, and the
+            # ramp's reach bounds it apart (a robot's speed never exceeds what it asked for).
+            return Clock(cfg.tick_s, start, accel, self.tau_radps if accel is not None else None)
+        # path_motion "euler": the kernel applies the cap at the start-of-tick angle, rolled out by the bound.
         body, omega = self.body, cfg.max_speed_mps
         return Clock(cfg.tick_s, start, accel, self.tau_radps, lambda phi: body.speed_limit_radps(phi, omega))
 

@@ -30,10 +30,14 @@ def cyclic_order(core, b=0):
     seed=st.integers(0, 10_000),
     accel=st.sampled_from([None, 0.05]),
     actions=st.sampled_from(["random", "converge", "push"]),
+    motion=st.sampled_from(["integrated", "euler"]),
 )
-def test_invariants_hold_under_any_actions(n, body, seed, accel, actions):
-    """Cyclic order kept, gaps sum to 2*pi, speed limits respected, separation kept, robots at the standoff."""
-    core = Core(n_robots=n, body=body, max_accel_radps2=accel, robot_radius_m=0.1, batch_size=3)
+def test_invariants_hold_under_any_actions(n, body, seed, accel, actions, motion):
+    """Cyclic order kept, gaps sum to 2*pi, speed limits respected, separation kept, robots at the standoff.
+
+    The speed limit: ``integrated`` motion never covers more of the travel-time map than a tick (it follows the
+    limit along the path); ``euler`` motion never exceeds the start-of-tick limit."""
+    core = Core(n_robots=n, body=body, max_accel_radps2=accel, robot_radius_m=0.1, batch_size=3, path_motion=motion)
     core.reset(seed=seed)
     rng = np.random.default_rng(seed)
     orders = [cyclic_order(core, b) for b in range(3)]
@@ -48,8 +52,12 @@ def test_invariants_hold_under_any_actions(n, body, seed, accel, actions):
         before = core.angle_rad.copy()
         limit = np.minimum(tau, core.body.speed_limit_radps(before, core.config.max_speed_mps))
         core.step(a)
-        moved = np.abs(np.mod(core.angle_rad - before + math.pi, TWO_PI) - math.pi)
-        assert np.all(moved <= limit * core.config.tick_s + 1e-12)
+        step = np.mod(core.angle_rad - before + math.pi, TWO_PI) - math.pi
+        if motion == "euler":
+            assert np.all(np.abs(step) <= limit * core.config.tick_s + 1e-12)
+        else:
+            f = core.travel.forward
+            assert np.all(np.abs(f(before + step) - f(before)) <= core.config.tick_s + 1e-12)
         for b in range(3):
             assert cyclic_order(core, b) == orders[b]
             if n > 1:
@@ -138,15 +146,21 @@ def test_bounded_acceleration():
     assert speeds[-1] <= core.tau_radps + 1e-12
 
 
-def test_speed_is_limited_by_geometry_on_a_polygon():
+@pytest.mark.parametrize("motion", ["integrated", "euler"])
+def test_speed_is_limited_by_geometry_on_a_polygon(motion):
     # A long thin rectangle: at the ends of its long sides a robot turns slower than tau.
-    core = Core(n_robots=1, body="rectangle", body_aspect=4.0, synchronous=True, period_ticks=1)
+    core = Core(n_robots=1, body="rectangle", body_aspect=4.0, synchronous=True, period_ticks=1, path_motion=motion)
     phi = 0.3
     core.reset(seed=0, options={"angles": [phi]})
     core.step(np.ones((1, 1)))
-    expected = min(core.tau_radps, float(core.body.speed_limit_radps(phi, 0.2)))
-    assert core.speed_radps[0, 0] == pytest.approx(expected)
-    assert expected < core.tau_radps
+    start_limit = min(core.tau_radps, float(core.body.speed_limit_radps(phi, 0.2)))
+    assert start_limit < core.tau_radps
+    if motion == "euler":  # the limit of the start-of-tick angle, all tick long
+        assert core.speed_radps[0, 0] == pytest.approx(start_limit)
+    else:  # the limit followed along the path (it rises towards the middle of the short side): the travel-time map
+        f = core.travel
+        assert core.angle_rad[0, 0] == pytest.approx(float(f.inverse(f.forward(phi) + 0.1)), abs=1e-14)
+        assert start_limit < core.speed_radps[0, 0] < core.tau_radps
 
 
 def test_same_seed_same_trajectory_different_seed_differs():
@@ -336,11 +350,16 @@ def test_every_view_builds_its_core_through_make_core_and_the_backend_is_validat
     assert isinstance(make_core(n_robots=3).backend, KinematicBackend)
 
 
+@pytest.mark.parametrize("motion", ["euler", "integrated"])
 @pytest.mark.parametrize("body", ["triangle", "square", "rectangle", "random"])
-def test_speed_is_exactly_the_geometric_limit_at_sampled_angles_and_vertices(body):
+def test_speed_is_exactly_the_geometric_limit_at_sampled_angles_and_vertices(body, motion):
     # The limit is measured from the path itself, not from the formula the kernel uses: driving at omega along the
-    # path, the shadow turns at omega / |dp/dphi| (p: the robot's centre on the path at angle phi).
-    cfg = EnvConfig(n_robots=1, body=body, period_ticks=1, synchronous=True, max_speed_mps=0.2)
+    # path, the shadow turns at omega / |dp/dphi| (p: the robot's centre on the path at angle phi). The euler motion
+    # holds the start-of-tick limit for the tick; the integrated motion follows it, so its mean speed over a short
+    # tick (1 microsecond) is the limit where it starts.
+    tick, rel = (0.1, 1e-6) if motion == "euler" else (1e-6, 1e-5)
+    cfg = EnvConfig(n_robots=1, body=body, period_ticks=1, synchronous=True, max_speed_mps=0.2, tick_s=tick,
+                    episode_s=1.0, path_motion=motion)
     core = Core(cfg)
     geo = core.body
     rng = np.random.default_rng(7)
@@ -361,5 +380,5 @@ def test_speed_is_exactly_the_geometric_limit_at_sampled_angles_and_vertices(bod
         binding += expected < core.tau_radps
         core.reset(seed=0, options={"angles": [phi]})
         core.step(np.array([[float(sign)]]))
-        assert core.speed_radps[0, 0] == pytest.approx(sign * expected, rel=1e-6), (body, phi, sign)
+        assert core.speed_radps[0, 0] == pytest.approx(sign * expected, rel=rel), (body, phi, sign)
     assert binding >= len(vertices)  # the limit binds at the corners at least (else this would test nothing)
