@@ -453,7 +453,8 @@ def test_curriculum_names_train_split_scenarios_by_id_and_refuses_test_ids():
     prec = get_scenario("precision-train-v1")
     assert [g["n_robots"] for g in groups] == [10, 20, 40, 100, 4]
     for g, (_, cfg) in zip(groups, prec.variants):
-        assert g == {"envs": 3, **PAPER, **cfg, "episode_s": 5.0}  # the variant's own delta, the override on top
+        assert g == {"envs": 3, **PAPER, **cfg, "episode_s": 5.0, "path_motion": "euler"}  # the variant's own
+        # delta, the override on top, and the motion a v1 scenario pins
     assert groups[3]["delta_rad"] == pytest.approx(0.5 * 2 * math.pi / 100) and groups[4] == {"envs": 1, "n_robots": 4}
     for bad in ("precision-test-v1", "scale-test-v1", "bodies-test"):
         with pytest.raises(ValueError, match="test split"):

@@ -178,7 +178,6 @@ def resolve_curriculum(groups: Sequence[dict[str, Any]]) -> list[dict[str, Any]]
     **overrides}`` names a train-split scenario (``precision-train-v1``) and becomes one group per variant (only
     ``variant`` if given), each with ``envs`` environments of that variant's config and ``overrides`` on top
     (e.g. ``episode_s``). Groups without ``scenario`` are config fields already. Test-split ids are refused."""
-    from swarm_env.evaluation.scenarios import PAPER
     from swarm_env.train.evaluate import training_scenario
 
     out: list[dict[str, Any]] = []
@@ -197,7 +196,7 @@ def resolve_curriculum(groups: Sequence[dict[str, Any]]) -> list[dict[str, Any]]
             raise ValueError(f"curriculum group: scenario {sc.id!r} has no variant {want!r}; it has {labels}")
         for label, cfg in sc.variants:
             if want is None or label == want:
-                out.append({"envs": g.get("envs"), **PAPER, **cfg, **{k: v for k, v in g.items() if k != "envs"}})
+                out.append({"envs": g.get("envs"), **sc.base, **cfg, **{k: v for k, v in g.items() if k != "envs"}})
     return out
 
 

@@ -22,6 +22,9 @@ from swarm_env.config import EnvConfig
 
 PAPER = {"body": "circle", "body_radius_m": 2.0, "max_speed_mps": 0.2, "tick_s": 0.1, "period_ticks": 5}
 """Table 1 of the paper (docs/paper.md): a circle of radius 2 m, 0.2 m/s, 0.1 s ticks, a 5-tick planning period."""
+PINNED_BEFORE_V2 = {"path_motion": "euler"}
+"""Config fields that scenarios of versions 0 and 1 pin, so that their numbers stay those published: the motion
+that holds the start-of-tick speed limit for the whole tick (``EnvConfig.path_motion``; the same on the circle)."""
 
 
 def episode_seed(seed: int, index: int) -> int:
@@ -52,9 +55,15 @@ class Scenario:
     def id(self) -> str:
         return f"{self.name}-v{self.version}"
 
+    @property
+    def base(self) -> dict[str, Any]:
+        """The fields every variant starts from: the paper's (``PAPER``), and before version 2 the pinned ones
+        (``PINNED_BEFORE_V2``)."""
+        return {**PAPER, **(PINNED_BEFORE_V2 if self.version < 2 else {})}
+
     def configs(self, **overrides: Any) -> list[tuple[str, EnvConfig]]:
         """(variant label, EnvConfig) for every variant, with ``overrides`` applied on top."""
-        return [(label, EnvConfig.from_kwargs({**PAPER, **cfg, **overrides})) for label, cfg in self.variants]
+        return [(label, EnvConfig.from_kwargs({**self.base, **cfg, **overrides})) for label, cfg in self.variants]
 
     def summary_line(self) -> str:
         label, cfg = self.configs()[0]
