@@ -174,7 +174,7 @@ class OraclePolicy:
         command_kernel(
             remaining, m.astype(np.int64), state.speed_radps[rows], state.angle_rad[rows], du, state.tau_radps,
             cfg.tick_s, body.is_circle, body.path_vertex_angle, body.path_normal_angle, body.path_h_m,
-            cfg.max_speed_mps, core.integrated_motion, out,
+            cfg.max_speed_mps, cfg.path_motion == "integrated" and not body.is_circle, out,
         )
         return out
 

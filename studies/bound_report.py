@@ -8,6 +8,9 @@
    allowed), which is what keeps it above the bound on a dense ring.
 2. The v0 quick suite's median time / bound per policy against the clock-free bound (what v0 reported) and the
    clock-aware one (what records report now); times to goal are unchanged.
+
+``--path-motion integrated --scenarios polygons-v0 bodies-train-v1`` runs part 1 alone on those scenarios with the
+motion that follows the path's speed limit within a tick instead of the motion they pin (``EnvConfig.path_motion``).
 """
 
 from __future__ import annotations
@@ -16,9 +19,11 @@ import argparse
 from collections.abc import Sequence
 from typing import Any
 
+import numba
 import numpy as np
 
-from swarm_env.core import Core
+from swarm_env.config import PATH_MOTIONS
+from swarm_env.core import Core, path_advance
 from swarm_env.evaluation.harness import evaluate, run_episodes
 from swarm_env.evaluation.scenarios import get_scenario
 from swarm_env.evaluation.suites import suite
@@ -28,13 +33,25 @@ FORMATION_V0 = ("paper-n3-v0", "paper-n10-v0", "paper-n20-v0", "paper-n39-v0", "
 QUICK_POLICIES = ("alg1", "alg2", "midpoint", "oracle")
 
 
-def oracle_rows(episodes: int) -> list[dict[str, Any]]:
-    """Part 1 (see the module docstring), one row per scenario variant."""
+@numba.njit(cache=True)
+def _free_motion(angle, want, dt, v_angle, v_normal, v_h, omega):
+    """(B, N) how far each robot's ``want`` speed takes it in a tick on the path alone (integrated motion)."""
+    out = np.zeros(angle.shape)
+    for b in range(angle.shape[0]):
+        for i in range(angle.shape[1]):
+            out[b, i] = path_advance(angle[b, i], want[b, i], dt, v_angle, v_normal, v_h, omega)
+    return out
+
+
+def oracle_rows(episodes: int, scenarios: Sequence[str] = FORMATION_V0, path_motion: str | None = None,
+                ) -> list[dict[str, Any]]:
+    """Part 1 (see the module docstring), one row per scenario variant; ``path_motion`` overrides the scenarios'."""
     rows = []
-    for sid in FORMATION_V0:
+    for sid in scenarios:
         sc = get_scenario(sid)
         eps = min(episodes, sc.episodes)
-        for k, (label, cfg) in enumerate(sc.configs()):
+        extra = {} if path_motion is None else {"path_motion": path_motion}
+        for k, (label, cfg) in enumerate(sc.configs(**extra)):
             held = [0, 0]  # held-back robot-ticks, moving robot-ticks
             last: dict[str, np.ndarray] = {}
             du = np.inf if cfg.max_accel_radps2 is None else cfg.max_accel_radps2 * cfg.tick_s
@@ -46,8 +63,12 @@ def oracle_rows(episodes: int) -> list[dict[str, Any]]:
                 prev_angle = last.get("angle", core.angle_rad)
                 cmd = core.cmd_radps
                 want = np.clip(cmd, prev_speed - du, prev_speed + du)
-                lim = core.body.speed_limit_radps(prev_angle, core.config.max_speed_mps)
-                cap = np.minimum(np.abs(want), lim)
+                body, omega = core.body, core.config.max_speed_mps
+                if core.integrated_motion:  # the limit followed along the path
+                    cap = np.abs(_free_motion(prev_angle, want, core.config.tick_s, body.path_vertex_angle,
+                                              body.path_normal_angle, body.path_h_m, omega)) / core.config.tick_s
+                else:  # the start-of-tick limit
+                    cap = np.minimum(np.abs(want), body.speed_limit_radps(prev_angle, omega))
                 moving = core.live & (cap > 1e-9)
                 held[0] += int(np.sum(moving & (np.abs(core.speed_radps) < cap * (1 - 1e-6))))
                 held[1] += int(np.sum(moving))
@@ -82,15 +103,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=20, help="episodes per variant for part 1 (default 20)")
     ap.add_argument("--workers", type=int, default=1, help="worker processes for part 2")
+    ap.add_argument("--scenarios", nargs="+", default=list(FORMATION_V0),
+                    help="scenario ids for part 1 (default: every v0 formation scenario without faults)")
+    ap.add_argument("--path-motion", choices=PATH_MOTIONS, default=None,
+                    help="run part 1 alone with this motion instead of the one the scenarios pin")
     args = ap.parse_args(argv)
     if args.episodes < 1 or args.workers < 1:
         raise SystemExit("--episodes and --workers must be >= 1")
-    print("1. oracle vs the clock-aware bound (v0 formation scenarios, no faults)")
-    print(f"{'scenario':<16}{'variant':<12}{'eps':>4}{'median t/b':>12}{'max t/b':>9}{'at bound':>10}"
+    motion = "" if args.path_motion is None else f", path_motion={args.path_motion}"
+    print(f"1. oracle vs the clock-aware bound ({' '.join(args.scenarios)}{motion})")
+    print(f"{'scenario':<20}{'variant':<12}{'eps':>4}{'median t/b':>12}{'max t/b':>9}{'at bound':>10}"
           f"{'held back':>11}{'bound (s)':>11}")
-    for r in oracle_rows(args.episodes):
-        print(f"{r['scenario']:<16}{r['variant']:<12}{r['episodes']:>4}{r['median']:>12.3f}{r['max']:>9.3f}"
+    for r in oracle_rows(args.episodes, args.scenarios, args.path_motion):
+        print(f"{r['scenario']:<20}{r['variant']:<12}{r['episodes']:>4}{r['median']:>12.3f}{r['max']:>9.3f}"
               f"{r['at_bound']:>10.0%}{r['held_back']:>11.1%}{r['bound_median_s']:>11.2f}")
+    if args.path_motion is not None:
+        return 0
     print("\n2. v0 quick suite: median time / bound against the clock-free (v0) and the clock-aware bound")
     print(f"{'scenario':<16}{'policy':<10}{'clock-free':>12}{'clock-aware':>13}{'change':>9}")
     for r in quick_rows(args.workers):

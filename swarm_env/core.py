@@ -12,9 +12,12 @@ One tick (``Core.step``), for every environment at once:
    ``replan_when_stopped`` (Algorithm 2's ``Wait(lambda)``). Other robots keep their last command.
 2. Actuation. The actual angular speed follows the command, at most ``max_accel_radps2 * tick_s`` per tick
    (instantly by default), and is clipped to the body's geometric limit omega * h / d**2 at the robot's angle.
-3. Order. A robot moves towards a neighbour by at most half the free space between them (all of it if the
-   neighbour is stuck), the free space being the gap minus the least separation: neighbours never collide or
-   pass, whatever both do, and no sequential resolution is needed.
+3. Motion and order. A robot moves at min(|speed|, the limit where it is) all tick long, the limit followed along
+   its edge and across a vertex it reaches (``path_advance``, exact; ``path_motion="integrated"``), or by
+   speed * tick_s with the start-of-tick limit (``path_motion="euler"``, suites v0 and v1). It moves towards a
+   neighbour by at most half the free space between them (all of it if the neighbour is stuck), the free space
+   being the gap minus the least separation: neighbours never collide or pass, whatever both do, and no
+   sequential resolution is needed.
 4. The tick counter advances; speed messages reach the neighbours (or get lost); scheduled fault events of this
    tick are applied (``swarm_env.faults``); per-tick metrics and the episode's statistics are updated
    (``swarm_env.metrics``).
@@ -54,7 +57,7 @@ RESET_OPTIONS = ("angles", "phases", "periods")
 @numba.njit(cache=True, error_model="numpy")
 def plan_kernel(
     angle, live, cmd, speed, period, countdown, command, replan_stopped, max_dv, circle, v_angle, v_normal, v_h,
-    omega, want,
+    omega, want, edge,
 ):
     """Planning and actuation of one tick, for every backend: afterwards ``speed`` holds the angular speed each live
     robot drives at this tick (0 for the others), which the backend's motion then realises as far as it can.
@@ -63,7 +66,7 @@ def plan_kernel(
     (< 0: instantly): that speed goes to ``want`` (what the robot asks of its wheels all tick long, which the
     integrated motion caps wherever the robot is, ``path_advance``); ``speed`` is it clipped to the geometric limit
     omega * h / d**2 = omega * cos(phi - a)**2 / h on the path edge at the robot's start-of-tick angle
-    (``speed_cap``, inlined)."""
+    (``speed_cap``, written out), and ``edge`` gets that edge on a polygon."""
     B, N = angle.shape
     for b in range(B):
         for i in range(N):
@@ -85,7 +88,13 @@ def plan_kernel(
                     dv = -max_dv
                 v = speed[b, i] + dv
             want[b, i] = v
-            lim = speed_cap(angle[b, i], circle, v_angle, v_normal, v_h, omega)
+            if circle:
+                lim = omega / v_h[0]
+            else:  # speed_cap written out, to keep the edge for the motion
+                k = sector_of(angle[b, i], v_angle)
+                edge[b, i] = k
+                cs = math.cos(angle[b, i] - v_normal[k])
+                lim = omega * cs * cs / v_h[k]
             if v > lim:
                 v = lim
             elif v < -lim:
@@ -96,7 +105,8 @@ def plan_kernel(
 @numba.njit(cache=True, inline="always")
 def speed_cap(phi, circle, v_angle, v_normal, v_h, omega):
     """The geometric speed limit omega * h / d**2 = omega * cos(phi - a)**2 / h (rad/s) on the path edge at angle
-    ``phi``; on the circle omega / h. Inlined into its kernels (plan_kernel, the oracle's command search)."""
+    ``phi``; on the circle omega / h. Inlined into the oracle's command search; plan_kernel writes it out, keeping the
+    edge for the motion."""
     if circle:
         return omega / v_h[0]
     k = sector_of(phi, v_angle)
@@ -135,23 +145,42 @@ def path_advance(phi, w, dt, v_angle, v_normal, v_h, omega):
     edge's limit for the rest of it. Exact: on an edge the time to cover an angle has a closed form (``_edge_time``;
     the geometric limit is unimodal on an edge, so a robot whose limit allows |w| at both ends of its step moves
     w * dt, the fast path)."""
+    return path_advance_on(sector_of(phi, v_angle), phi, w, dt, v_angle, v_normal, v_h, omega)
+
+
+@numba.njit(cache=True, inline="always")
+def path_advance_on(k, phi, w, dt, v_angle, v_normal, v_h, omega):
+    """``path_advance`` for a robot known to be on edge ``k`` (``sector_of(phi, v_angle)``)."""
     if w == 0.0 or dt <= 0.0:
         return 0.0
     v = abs(w)
     sgn = 1.0 if w > 0.0 else -1.0
     E = v_angle.shape[0]
-    k = sector_of(phi, v_angle)
     start = v_angle[k]
     end = v_angle[k + 1] if k + 1 < E else v_angle[0] + TWO_PI
     x = phi + TWO_PI if phi < start else phi  # unwrapped: start <= x < end
-    # Fast path: the limit allows |w| at both ends of the step, on one edge, hence all along it.
-    y = x + w * dt
-    if start <= y <= end:
-        cs0 = math.cos(x - v_normal[k])
-        cs1 = math.cos(y - v_normal[k])
-        h = v_h[k]
-        if omega * cs0 * cs0 >= v * h and omega * cs1 * cs1 >= v * h:
-            return w * dt
+    # Two fast paths on one edge, in local coordinates mirrored for the motion backwards (u0 grows with the motion;
+    # the limit omega * cos(u)**2 / h is even in u and largest at u = 0).
+    h = v_h[k]
+    u = x - v_normal[k]
+    u0 = sgn * (u - TWO_PI * math.floor(u / TWO_PI + 0.5))
+    room = end - x if sgn > 0.0 else x - start
+    cs0 = math.cos(u0)
+    if omega * cs0 * cs0 >= v * h:
+        # |w| allowed at the start: if it is at the end too, it is all along (the limit is unimodal).
+        step = v * dt
+        if step <= room:
+            cs1 = math.cos(u0 + step)
+            if omega * cs1 * cs1 >= v * h:
+                return w * dt
+    else:
+        # The limit binds at the start: tan(u) grows at omega / h while it binds; it binds all along if it still
+        # does at the end and the limit never rose above |w| on the way (past u = 0 it only falls).
+        u1 = math.atan(math.tan(u0) + omega * dt / h)
+        if u1 - u0 <= room:
+            cs1 = math.cos(u1)
+            if u0 >= 0.0 or (u1 <= 0.0 and omega * cs1 * cs1 <= v * h):
+                return sgn * (u1 - u0)
     moved = 0.0
     left = dt
     for _ in range(64 * E):  # a robot crosses at most a few vertices a tick; the cap only guards the loop
@@ -203,8 +232,8 @@ def account_motion(b, i, d, dt, still, max_speed, speed, distance, reversals, la
 
 @numba.njit(cache=True, error_model="numpy")
 def move_kernel(
-    angle, live, speed, nxt, prv, dt, min_sep, distance, reversals, last_dir, integrated, want, v_angle, v_normal,
-    v_h, omega,
+    angle, live, speed, nxt, prv, dt, min_sep, distance, reversals, last_dir, integrated, want, edge, v_angle,
+    v_normal, v_h, omega,
 ):
     """The kinematic motion of one tick, in place: every live robot moves by ``speed * dt`` (``plan_kernel``'s
     speeds; ``integrated``: as far as ``want`` takes it along the path within the speed limit, ``path_advance``),
@@ -217,10 +246,26 @@ def move_kernel(
         for i in range(N):
             if not live[b, i]:
                 continue
+            d = speed[b, i] * dt
             if integrated:
-                d = path_advance(angle[b, i], want[b, i], dt, v_angle, v_normal, v_h, omega)
-            else:
-                d = speed[b, i] * dt
+                # plan_kernel left the speed unclipped where the start-of-tick limit allows it: then the step is
+                # w * dt if it stays on the edge and the limit allows w at its end (the limit is unimodal on an
+                # edge), which spares most robots path_advance's closed form.
+                w = want[b, i]
+                k = edge[b, i]
+                x = angle[b, i]
+                fast = False
+                if w == speed[b, i]:
+                    y = x + d
+                    lo = v_angle[k]
+                    hi = v_angle[k + 1] if k + 1 < v_angle.shape[0] else v_angle[0] + TWO_PI
+                    if x < lo:
+                        y += TWO_PI
+                    if lo <= y <= hi:
+                        cs = math.cos(y - v_normal[k])
+                        fast = omega * cs * cs >= abs(w) * v_h[k]
+                if not fast:
+                    d = path_advance_on(k, x, w, dt, v_angle, v_normal, v_h, omega)
             # Free space ahead and behind (half of it towards a live neighbour, which may move too); computed
             # both ways and clipped without branches, since random commands make branches unpredictable.
             j = nxt[b, i]
@@ -351,7 +396,7 @@ class KinematicBackend:
         body = c.body
         move_kernel(
             c.angle_rad, c.live, c.speed_radps, c.nxt, c.prv, c.config.tick_s, c.min_sep_rad, c.distance_rad,
-            c.reversals, c._last_dir, c.integrated_motion, c._want_radps, body.path_vertex_angle,
+            c.reversals, c._last_dir, c.integrated_motion, c._want_radps, c._edge, body.path_vertex_angle,
             body.path_normal_angle, body.path_h_m, c.config.max_speed_mps,
         )
 
@@ -440,6 +485,7 @@ class Core:
         self.cmd_radps = np.zeros(shape)
         self.speed_radps = np.zeros(shape)
         self._want_radps = np.zeros(shape)  # plan_kernel's speed before the path's limit (integrated motion)
+        self._edge = np.zeros(shape, dtype=np.int64)  # plan_kernel's path edge of each robot (polygons)
         # The path's limit changes within a tick only on a polygon: on the circle both motions are speed * tick_s.
         self.integrated_motion = cfg.path_motion == "integrated" and not self.body.is_circle
         self.msg_speed_radps = np.zeros(shape)
@@ -734,7 +780,7 @@ class Core:
         plan_kernel(
             self.angle_rad, self.live, self.cmd_radps, self.speed_radps, hold, self.countdown_ticks,
             command_radps, cfg.replan_when_stopped, self._max_dv, body.is_circle, body.path_vertex_angle,
-            body.path_normal_angle, body.path_h_m, cfg.max_speed_mps, self._want_radps,
+            body.path_normal_angle, body.path_h_m, cfg.max_speed_mps, self._want_radps, self._edge,
         )
 
     # ------------------------------------------------------------------ faults
@@ -821,7 +867,8 @@ class Core:
 
         Clock-aware: no robot moves before its first planning tick, speeds ramp up under ``max_accel_radps2``, and
         the goal is only observed at tick ends (``swarm_env.lower_bound.Clock``). Exact on the circle for robots
-        that may change speed at any tick; a valid lower bound on polygons.
+        that may change speed at any tick; a valid lower bound on polygons for the integrated motion (for
+        ``path_motion="euler"`` a controller that uses the vertices can beat it by a tick).
         """
         ep = self.episode
         for b in self._env_ids(env_ids):
@@ -849,7 +896,7 @@ class Core:
             # The ramp climbs towards the commanded limit tau; the geometric limit is lower still (constant here).
             top = getattr(self.travel, "v_radps", self.tau_radps)
             return Clock(cfg.tick_s, start, accel, top if accel is not None else None)
-        if self.integrated_motion:
+        if cfg.path_motion == "integrated":
             # The motion follows the path's limit within the tick: the travel-time map bounds it exactly, and the
             # ramp's reach bounds it apart (a robot's speed never exceeds what it asked for).
             return Clock(cfg.tick_s, start, accel, self.tau_radps if accel is not None else None)

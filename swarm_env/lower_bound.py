@@ -90,12 +90,19 @@ ends at ``q`` by tick ``K`` (``q`` itself keeps the separation). The core's robo
 speed only at planning ticks and obey an order rule that holds a robot back near a
 moving neighbour, and the acceleration ramp does not survive that minimum: those
 are the gaps an oracle shows against this bound (``docs/benchmark.md`` measures them).
-With ``Clock.speed_limit_radps`` (a polygon) the reachable intervals come from rolling
-the core's Euler step out at full command instead of from the travel-time map, so the
-bound is one on the kernel's own motion. Without a clock the result is the
-*clock-free* bound, which lets every robot move from t = 0 along the continuous map: a
-relaxation, never above the clock-aware one on the circle (up to rounding to tick
-ends); on a polygon the two motions differ by up to a tick either way.
+On a polygon the core's default motion (``path_motion="integrated"``) follows the speed
+limit within each tick, so a robot at full command moves exactly along the travel-time
+map and any other command, or the order rule, only falls short of it: by comparison of
+the two motions, the map bounds every controller, and the bound is computed as on the
+circle. With ``Clock.speed_limit_radps`` (the core's ``path_motion="euler"``, which holds
+the start-of-tick cap for the whole tick) the reachable intervals come from rolling that
+Euler step out at full command instead. That step is not monotone in the start angle
+where the cap drops at a vertex (a robot that stops just before the vertex crosses it
+next tick at the old edge's cap), so a controller that uses the corners can beat that
+figure by a tick. Without a clock the result is the *clock-free* bound, which lets every
+robot move from t = 0 along the continuous map: a relaxation, never above the
+clock-aware one up to rounding to tick ends (for the euler motion on a polygon the two
+differ by up to a tick either way).
 
 Obstacles
 ---------
@@ -209,11 +216,11 @@ class Clock:
         The commanded speed limit in rad/s that the acceleration ramps up to, > 0; required with
         ``accel_radps2`` and with ``speed_limit_radps``.
     speed_limit_radps : callable or None
-        ``speed_limit_radps(phi_rad) -> rad/s``, vectorised: the speed cap the core applies at a robot's angle at
-        the start of each tick (its motion is an Euler step, ``x += min(speed, cap(x)) * tick_s``). Given, the
-        reachable intervals come from rolling that step forward and backward at full speed instead of from the
-        continuous travel-time map: on a polygon the cap changes within a tick, and the two differ by up to a
-        tick's worth of that change. None: the travel-time map (exact on the circle, where the cap is constant).
+        ``speed_limit_radps(phi_rad) -> rad/s``, vectorised: the speed cap the core's ``path_motion="euler"``
+        applies at a robot's angle at the start of each tick (an Euler step, ``x += min(speed, cap(x)) *
+        tick_s``). Given, the reachable intervals come from rolling that step forward and backward at full speed
+        instead of from the continuous travel-time map (the module docstring says where this falls short). None:
+        the travel-time map (exact on the circle and for the core's default, integrated, motion on a polygon).
     """
 
     tick_s: float

@@ -382,3 +382,38 @@ def test_speed_is_exactly_the_geometric_limit_at_sampled_angles_and_vertices(bod
         core.step(np.array([[float(sign)]]))
         assert core.speed_radps[0, 0] == pytest.approx(sign * expected, rel=rel), (body, phi, sign)
     assert binding >= len(vertices)  # the limit binds at the corners at least (else this would test nothing)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_integrated_motion_follows_the_travel_time_map_across_vertices(sign):
+    """At full command a lone robot on the 5:1 rectangle is where the exact travel-time map puts it, tick after tick,
+    across every vertex (starting a hair before one, where the limit drops); at half command it moves as a fine
+    integration of min(|w|, limit where it is) says. The euler motion overshoots at that vertex."""
+    cfg = dict(n_robots=1, body="rectangle", body_aspect=5.0, period_ticks=1, synchronous=True)
+    core = Core(**cfg)
+    f = core.travel
+    # The vertex where the limit drops most in the direction of travel, and a start just before it.
+    vs = core.body.path_vertex_angle
+    before = core.body.speed_limit_radps(vs - 1e-9, 0.2)
+    after = core.body.speed_limit_radps(vs, 0.2)
+    vertex = float(vs[np.argmax(before / after if sign > 0 else after / before)])
+    phi = vertex - 1e-6 if sign > 0 else vertex
+    core.reset(seed=0, options={"angles": [phi]})
+    for k in range(1, 301):
+        core.step(np.full((1, 1), sign))
+        want = float(np.mod(f.inverse(f.forward(phi) + sign * k * 0.1), TWO_PI))
+        assert abs(np.mod(core.angle_rad[0, 0] - want + math.pi, TWO_PI) - math.pi) < 1e-12, k
+    euler = Core(**cfg, path_motion="euler")
+    euler.reset(seed=0, options={"angles": [phi]})
+    euler.step(np.full((1, 1), sign))
+    first = float(f.inverse(f.forward(phi) + sign * 0.1))
+    assert sign * (euler.angle_rad[0, 0] - first) > 1e-3  # it crossed at the old edge's limit
+    # Half command, against a fine integration of the speed the motion allows.
+    core.reset(seed=0, options={"angles": [phi]})
+    w = 0.5 * core.tau_radps
+    x, h = phi, 1e-5
+    for k in range(1, 41):
+        core.step(np.full((1, 1), sign * 0.5))
+        for _ in range(round(0.1 / h)):
+            x += sign * min(w, float(core.body.speed_limit_radps(np.mod(x, TWO_PI), 0.2))) * h
+        assert abs(np.mod(core.angle_rad[0, 0] - x + math.pi, TWO_PI) - math.pi) < 1e-6, k

@@ -23,10 +23,11 @@ import numpy as np
 import pytest
 
 from swarm_env.config import EnvConfig
-from swarm_env.core import Core, path_advance
+from swarm_env.core import path_advance
 from swarm_env.evaluation.harness import run_episodes
 from swarm_env.lower_bound import _feasible_c_interval, _Problem
 from swarm_env.metrics import EPS_RAD
+from swarm_env.snapshot import StateSnapshot
 
 TWO_PI = 2.0 * math.pi
 EPS = 1e-9  # how far before a vertex the adversary stops (radians)
@@ -125,19 +126,21 @@ class Reach:
 
 
 class CornerAdversary:
-    """Full state; every robot plans every tick (``period_ticks=1``). See the module docstring."""
+    """A privileged policy (it plans on the state snapshot); every robot plans every tick (``period_ticks=1``). See
+    the module docstring."""
+
+    privileged = True
 
     def __init__(self, config: EnvConfig, reach: Reach) -> None:
         self.config = config
         self.reach = reach
-        self.core: Core | None = None
 
-    def bind(self, core: Core) -> None:
-        assert self.core is None or self.core is core
-        self.core = core
-        self.plans: list[tuple[int, np.ndarray] | None] = [None] * core.B
-        self.last = core.angle_rad.copy()
-        self.pos = core.angle_rad.copy()
+    def observe_state(self, state: StateSnapshot) -> None:
+        if state.first:
+            self.plans: list[tuple[int, np.ndarray] | None] = [None] * state.B
+            self.last = state.angle_rad.copy()
+            self.pos = state.angle_rad.copy()
+        self.core = state
 
     def _plan(self, b: int) -> tuple[int, np.ndarray]:
         core, r = self.core, self.reach
