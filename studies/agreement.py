@@ -8,7 +8,7 @@ bunched in an arc, ``clustered_angles``: far from the goal, so that the time to 
 the same periods and phases (the same seed), and run the registered ``alg2`` policy (psi = 0.2 rad) until the goal
 state or ``max_s``. The summary counts the seeds where both reach the goal and gives the relative difference of
 their times, and counts the seeds where only one of them does (Algorithm 2 can stop short of the goal for good:
-docs/paper.md, slip 7; which side of that knife edge a run lands on depends on millimetres).
+docs/paper.md, "Properties of the algorithms"; which side of that knife edge a run lands on depends on millimetres).
 """
 
 from __future__ import annotations
