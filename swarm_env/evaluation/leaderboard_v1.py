@@ -293,8 +293,8 @@ def plot_profiles(sections: dict[str, list[dict[str, Any]]], path: Path) -> None
 
 
 class TrackBoard:
-    """A board of tracks: per track a table ranked by IQM score with its headroom, then the overall table and the
-    performance profiles (the module docstring)."""
+    """A board of tracks: per track the local and the privileged policies ranked by IQM score with the headroom,
+    then the overall tables (one per score kind) and the performance profiles (the module docstring)."""
 
     def write(self, run: BoardRun, folder: Path) -> dict[str, Any]:
         suite, entries, names, records, not_run = run.suite, run.entries, run.names, run.records, run.not_run
