@@ -221,10 +221,10 @@ def _leaderboard(args: argparse.Namespace) -> int:
 
 def _render(args: argparse.Namespace) -> int:
     from swarm_env.core import make_core
-    from swarm_env.evaluation.harness import episode_seed, policy_config, resolve_policy
+    from swarm_env.evaluation.harness import episode_plan, episode_seed, policy_config, resolve_policy
     from swarm_env.evaluation.scenarios import get_scenario
     from swarm_env.render import Renderer
-    from swarm_env.rollout import episode_plan, rollout
+    from swarm_env.rollout import rollout
 
     out = Path(args.out)
     if out.suffix.lower() not in (".gif", ".png", ".mp4"):

@@ -44,10 +44,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from swarm_env import faults as _faults
 from swarm_env import metrics as _metrics
+from swarm_env.bounds import Bounds
 from swarm_env.config import BACKENDS, EnvConfig, as_config
-from swarm_env.lower_bound import Clock, ConstantSpeed, lower_bound_s
+from swarm_env.lower_bound import Clock
 from swarm_env.observations import observe_kernel
+from swarm_env.records import episode_records
 from swarm_env.ring import ccw, ring_gap, sector_of, wrap_angle
+from swarm_env.state import State
 from swarm_env.task import layout_for
 
 TWO_PI = 2.0 * math.pi
@@ -396,7 +399,7 @@ class KinematicBackend:
         body = c.body
         move_kernel(
             c.angle_rad, c.live, c.speed_radps, c.nxt, c.prv, c.config.tick_s, c.min_sep_rad, c.distance_rad,
-            c.reversals, c._last_dir, c.integrated_motion, c._want_radps, c._edge, body.path_vertex_angle,
+            c.reversals, c.last_dir, c.integrated_motion, c.want_radps, c.path_edge, body.path_vertex_angle,
             body.path_normal_angle, body.path_h_m, c.config.max_speed_mps,
         )
 
@@ -420,8 +423,8 @@ class KinematicBackend:
         return np.zeros(self.core.N, dtype=bool)
 
 
-class Core:
-    """State and dynamics of B environments of one config.
+class Core(State):
+    """B environments of one config: their state, its backend, the step and the metrics.
 
     Parameters
     ----------
@@ -433,19 +436,8 @@ class Core:
         How the robots move (``make_core`` passes the one ``config.backend`` names); None: the kinematic backend,
         for a config whose ``backend`` is ``"kinematic"``.
 
-    Attributes (all (B, N) unless noted; N = ``config.n_slots``)
-    -------------------------------------------------------------
-    angle_rad : float64, in [0, 2*pi), counter-clockwise around gc.
-    live, present : bool (see the module docstring). stuck robots are present and not live.
-    crashed : bool, robots that left the structure (their angle is where they left). joined : bool, robots that
-    arrived during the episode (in a spare slot).
-    cmd_radps, speed_radps : float64, the commanded and the actual angular speed (+ = counter-clockwise).
-    msg_speed_radps : float64, the speed each robot last reported to its neighbours (what they observe).
-    period_ticks, countdown_ticks : int64, planning period and ticks until the next planning.
-    distance_rad : float64, angle travelled since reset. reversals : int64, direction changes since reset.
-    tick : (B,) int64, ticks since reset.
-    order_violations : (B,) int64, ticks since reset on which the robots' cyclic order changed by motion: 0 here by
-    construction; a physics backend counts what its contacts let through (``swarm_env.physics``).
+    The state arrays (``angle_rad``, ``live``, ``present``, ..., ``tick``, ``order_violations``) are the ``State``'s
+    (``swarm_env.state``); the core adds ``backend``, the per-tick ``metrics`` and the ``episode`` statistics.
     """
 
     def __init__(
@@ -469,39 +461,9 @@ class Core:
             backend_impl = KinematicBackend()
         if not isinstance(backend_impl, Backend):
             raise ValueError(f"backend_impl must implement swarm_env.core.Backend, got {type(backend_impl).__name__}")
-        self.body = cfg.body_geometry
-        self.B = int(batch_size)
-        self.N = cfg.n_slots
-        self.tau_radps = cfg.tau_radps
-        self.min_sep_rad = cfg.min_separation_rad
+        State.__init__(self, cfg, batch_size)
         self.layout = layout_for(cfg)
         self._max_dv = -1.0 if cfg.max_accel_radps2 is None else cfg.max_accel_radps2 * cfg.tick_s
-        shape = (self.B, self.N)
-        self.angle_rad = np.zeros(shape)
-        self.live = np.zeros(shape, dtype=bool)
-        self.present = np.zeros(shape, dtype=bool)
-        self.crashed = np.zeros(shape, dtype=bool)
-        self.joined = np.zeros(shape, dtype=bool)
-        self.cmd_radps = np.zeros(shape)
-        self.speed_radps = np.zeros(shape)
-        self._want_radps = np.zeros(shape)  # plan_kernel's speed before the path's limit (integrated motion)
-        self._edge = np.zeros(shape, dtype=np.int64)  # plan_kernel's path edge of each robot (polygons)
-        # The path's limit changes within a tick only on a polygon: on the circle both motions are speed * tick_s.
-        self.integrated_motion = cfg.path_motion == "integrated" and not self.body.is_circle
-        self.msg_speed_radps = np.zeros(shape)
-        self.period_ticks = np.full(shape, cfg.period_ticks, dtype=np.int64)
-        self._longest_hold = np.full(shape, cfg.period_range_ticks[1], dtype=np.int64)  # moving_wait="longest_period"
-        self.countdown_ticks = np.zeros(shape, dtype=np.int64)
-        self.distance_rad = np.zeros(shape)
-        self.reversals = np.zeros(shape, dtype=np.int64)
-        self._last_dir = np.zeros(shape, dtype=np.int64)
-        self.nxt = np.full(shape, -1, dtype=np.int64)
-        self.prv = np.full(shape, -1, dtype=np.int64)
-        self.lnxt = np.full(shape, -1, dtype=np.int64)
-        self.tick = np.zeros(self.B, dtype=np.int64)
-        self.order_violations = np.zeros(self.B, dtype=np.int64)
-        self.metrics = _metrics.TickMetrics.empty(self.B)
-        self.episode = _metrics.EpisodeStats.empty(self.B)
         self.rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(self.B)]
         self._no_noise = np.zeros((0, 0, 0))
         self._noise = np.zeros((self.B, self.N, 2 * cfg.k_hops + 2)) if cfg.sensor_noise_rad > 0 else None
@@ -512,10 +474,11 @@ class Core:
         self._explicit_events = _faults.parse_events(cfg.fault_events, self.N)
         self._has_random_events = any(r > 0 for r in cfg.fault_rates_hz.values())
         # What the lower bound needs: the exact time to travel between two angles at the speed limits.
-        if self.body.is_circle:
-            self.travel: object = ConstantSpeed(min(self.tau_radps, cfg.max_speed_mps / float(self.body.path_h_m[0])))
-        else:
-            self.travel = self.body.travel_time(cfg.max_speed_mps, self.tau_radps)
+        self.bounds = Bounds(cfg)
+        self.travel = self.bounds.travel
+        self.monitor = _metrics.Monitor(self.B, self.bounds)
+        self.metrics = self.monitor.tick
+        self.episode = self.monitor.episode
         self.backend: Backend = backend_impl
         backend_impl.attach(self)
 
@@ -541,7 +504,7 @@ class Core:
             gives each reset env its own row.
         env_ids : array_like of int, optional
         """
-        ids = self._env_ids(env_ids)
+        ids = self.env_ids(env_ids)
         opts = self._validated_options(options, len(ids))
         if seed is not None:
             if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer, Sequence, np.ndarray)):
@@ -591,7 +554,7 @@ class Core:
             self.joined[b] = False
             self.period_ticks[b] = kmin
             self.period_ticks[b, :n] = per
-            self._longest_hold[b] = max(kmax, int(np.max(per)))  # Delta_t: the largest period of all the robots
+            self.longest_period_ticks[b] = max(kmax, int(np.max(per)))  # Delta_t: the largest period of all the robots
             self.countdown_ticks[b] = 0
             self.countdown_ticks[b, :n] = ph
             self._keys[b] = rng.integers(0, 2**63, dtype=np.uint64)
@@ -604,14 +567,13 @@ class Core:
         for arr in (self.cmd_radps, self.speed_radps, self.msg_speed_radps, self.distance_rad):
             arr[ids] = 0.0
         self.reversals[ids] = 0
-        self._last_dir[ids] = 0
+        self.last_dir[ids] = 0
         self.tick[ids] = 0
         self.order_violations[ids] = 0
         mask = np.zeros(self.B, dtype=bool)
         mask[ids] = True
         self.relink(mask)
-        self.metrics.update(self, mask)
-        self.episode.reset(self, mask)
+        self.monitor.reset(self, mask)
         self.backend.reset(ids)
 
     def _validated_options(self, options: Mapping[str, Any] | None, n_envs: int) -> dict[str, np.ndarray]:
@@ -666,23 +628,6 @@ class Core:
             if out["phases"].min() < 0 or np.any(out["phases"] >= hi):
                 raise ValueError("options['phases'] must lie in [0, period) ticks for each robot")
         return out
-
-    def _env_ids(self, env_ids: ArrayLike | None) -> NDArray[np.int64]:
-        """``env_ids`` (None: all) as a checked 1-D int64 array."""
-        if env_ids is None:
-            return np.arange(self.B)
-        ids = np.asarray(env_ids).reshape(-1)
-        if ids.size and not np.issubdtype(ids.dtype, np.integer):
-            raise ValueError(f"env_ids must be integers in [0, {self.B}), got {np.asarray(env_ids).tolist()!r:.200}")
-        ids = ids.astype(np.int64)
-        if ids.size and (ids.min() < 0 or ids.max() >= self.B):
-            raise ValueError(f"env_ids must lie in [0, {self.B}), got {ids.tolist()!r:.200}")
-        return ids
-
-    def _env_index(self, b: Any) -> int:
-        if isinstance(b, (bool, np.bool_)) or not (isinstance(b, (int, np.integer)) and 0 <= b < self.B):
-            raise ValueError(f"env index must be an integer in [0, {self.B}), got {b!r}")
-        return int(b)
 
     def relink(self, env_mask: NDArray[np.bool_] | None = None) -> None:
         """Rebuild the ring links after robots appeared, vanished or were moved out of order.
@@ -769,18 +714,17 @@ class Core:
         if hit.any():
             for b in np.flatnonzero(hit):
                 self._apply_events(int(b))
-        self.metrics.update(self, self._all)
-        self.episode.update(self)
+        self.monitor.update(self)
 
     def plan(self, command_radps: NDArray[np.float64]) -> None:
         """Planning and actuation of one tick (``plan_kernel``), the first thing every backend's ``move`` does:
         afterwards ``speed_radps`` holds each live robot's target angular speed for the tick."""
         cfg, body = self.config, self.body
-        hold = self.period_ticks if cfg.moving_wait == "own_period" else self._longest_hold
+        hold = self.period_ticks if cfg.moving_wait == "own_period" else self.longest_period_ticks
         plan_kernel(
             self.angle_rad, self.live, self.cmd_radps, self.speed_radps, hold, self.countdown_ticks,
             command_radps, cfg.replan_when_stopped, self._max_dv, body.is_circle, body.path_vertex_angle,
-            body.path_normal_angle, body.path_h_m, cfg.max_speed_mps, self._want_radps, self._edge,
+            body.path_normal_angle, body.path_h_m, cfg.max_speed_mps, self.want_radps, self.path_edge,
         )
 
     # ------------------------------------------------------------------ faults
@@ -788,7 +732,7 @@ class Core:
         """Add fault events ``(time_s, kind, target[, angle_rad])`` to env b's schedule, times in seconds since its
         reset (an event already due is applied after the next step). Validated like ``EnvConfig.fault_events``; the
         next reset of env b draws a fresh schedule from the config again."""
-        b = self._env_index(b)
+        b = self.env_index(b)
         queue = self._events[b]
         new = _faults.parse_events(events, self.N)
         if len(queue) + len(new) > _faults.MAX_EVENTS:
@@ -807,7 +751,7 @@ class Core:
             robots = self._apply_event(b, ev, rng)
             if robots:
                 self._relink_one(b)
-                self.episode.record_event(self, b, ev.kind, robots)
+                self.monitor.record_event(self, b, ev.kind, robots)
         self._next_event_tick[b] = queue.next_tick()
         self.backend.sync(b)
 
@@ -848,7 +792,7 @@ class Core:
             self.countdown_ticks[b, i] = 0 if self.config.synchronous else rng.integers(0, self.period_ticks[b, i])
             self.cmd_radps[b, i] = self.speed_radps[b, i] = self.msg_speed_radps[b, i] = 0.0
             self.distance_rad[b, i] = 0.0
-            self.reversals[b, i] = self._last_dir[b, i] = 0
+            self.reversals[b, i] = self.last_dir[b, i] = 0
             return [i]
         # corrupt: kick `target` live robots, one at a time, to free angles
         chosen = rng.choice(live, size=min(ev.target, len(live)), replace=False) if len(live) else []
@@ -870,39 +814,16 @@ class Core:
         that may change speed at any tick; a valid lower bound on polygons for the integrated motion (for
         ``path_motion="euler"`` a controller that uses the vertices can beat it by a tick).
         """
-        ep = self.episode
-        for b in self._env_ids(env_ids):
-            if math.isnan(ep.lower_bound_s[b]):
-                live = ep.start_live[b]
-                ep.lower_bound_s[b] = self.lower_bound_of(ep.start_angles_rad[b][live], ep.start_ticks[b][live])
-        return ep.lower_bound_s
+        return self.monitor.lower_bound_s(self, env_ids)
 
     def lower_bound_clock_free_s(self, env_ids: Sequence[int] | None = None) -> NDArray[np.float64]:
         """(B,) the clock-free bound of this episode's start: every robot may move at t = 0 at full speed (a looser
         figure than ``lower_bound_s``, kept for comparison with results reported against it)."""
-        ep = self.episode
-        for b in self._env_ids(env_ids):
-            if math.isnan(ep.lower_bound_clock_free_s[b]):
-                ep.lower_bound_clock_free_s[b] = self.lower_bound_of(ep.start_angles_rad[b][ep.start_live[b]])
-        return ep.lower_bound_clock_free_s
+        return self.monitor.lower_bound_clock_free_s(self, env_ids)
 
     def clock_of(self, start_ticks: NDArray[np.int64], *, from_rest: bool = True) -> Clock:
-        """The planning clock of robots that first plan in ``start_ticks`` ticks (the acceleration ramp applies
-        from rest only: a moving robot's speed is not known to the bound, which then leaves the ramp out)."""
-        cfg = self.config
-        accel = cfg.max_accel_radps2 if from_rest else None
-        start = np.asarray(start_ticks, dtype=np.int64)
-        if self.body.is_circle:
-            # The ramp climbs towards the commanded limit tau; the geometric limit is lower still (constant here).
-            top = getattr(self.travel, "v_radps", self.tau_radps)
-            return Clock(cfg.tick_s, start, accel, top if accel is not None else None)
-        if cfg.path_motion == "integrated":
-            # The motion follows the path's limit within the tick: the travel-time map bounds it exactly, and the
-            # ramp's reach bounds it apart (a robot's speed never exceeds what it asked for).
-            return Clock(cfg.tick_s, start, accel, self.tau_radps if accel is not None else None)
-        # path_motion "euler": the kernel applies the cap at the start-of-tick angle, rolled out by the bound.
-        body, omega = self.body, cfg.max_speed_mps
-        return Clock(cfg.tick_s, start, accel, self.tau_radps, lambda phi: body.speed_limit_radps(phi, omega))
+        """The planning clock of robots that first plan in ``start_ticks`` ticks (``Bounds.clock_of``)."""
+        return self.bounds.clock_of(start_ticks, from_rest=from_rest)
 
     def lower_bound_of(
         self,
@@ -912,42 +833,33 @@ class Core:
         from_rest: bool = True,
         obstacles: NDArray[np.float64] | None = None,
     ) -> float:
-        """The least time to the goal state from live robots at ``angles_rad`` (seconds): clock-aware when
-        ``start_ticks`` (ticks until each robot's next planning tick) is given, clock-free otherwise; stuck robots
-        at ``obstacles`` (radians) cannot be passed (inf if they wall off the goal)."""
-        angles_rad = np.asarray(angles_rad)
-        if angles_rad.ndim != 1 or angles_rad.dtype.kind not in "iuf" or not np.all(np.isfinite(angles_rad)):
-            raise ValueError(f"angles_rad must be a 1-D array of finite angles in radians, got {angles_rad!r:.200}")
-        if angles_rad.size == 0:
-            return math.nan
-        clock = None if start_ticks is None else self.clock_of(start_ticks, from_rest=from_rest)
-        return lower_bound_s(
-            angles_rad, delta_rad=self.config.delta_rad, travel=self.travel, min_sep_rad=self.min_sep_rad, clock=clock,
-            obstacles_rad=obstacles,
-        )
+        """The least time to the goal state from live robots at ``angles_rad`` (seconds; ``Bounds.lower_bound_of``):
+        clock-aware when ``start_ticks`` (ticks until each robot's next planning tick) is given, clock-free
+        otherwise; stuck robots at ``obstacles`` (radians) cannot be passed (inf if they wall off the goal)."""
+        return self.bounds.lower_bound_of(angles_rad, start_ticks, from_rest=from_rest, obstacles=obstacles)
+
+    def records(self, seeds: Sequence[int], transport: Sequence[Any] | None = None) -> list[Any]:
+        """The ``swarm_env.records.EpisodeRecord`` of every env, once its episode has ended (``seeds``: each env's
+        reset seed; ``transport``: each env's ``TransportFields``, None without a transport phase)."""
+        return episode_records(self, self.monitor, seeds, transport)
 
     # ------------------------------------------------------------------ views
     def robot_positions_m(self, b: int) -> NDArray[np.float64]:
         """(N, 2) robot centres of env b, metres (the backend's pose hook): on the path at their angles in the
         kinematic backend; where they really are in a physics backend. What the renderer draws."""
-        return self.backend.robot_positions_m(self._env_index(b))
+        return self.backend.robot_positions_m(self.env_index(b))
 
     def robot_headings_rad(self, b: int) -> NDArray[np.float64] | None:
         """(N,) the robots' headings in env b (radians), or None where the backend's robots have none."""
-        return self.backend.robot_headings_rad(self._env_index(b))
+        return self.backend.robot_headings_rad(self.env_index(b))
 
     def body_pose_m(self, b: int) -> tuple[float, float, float]:
         """(x, y, angle) of env b's body: its gc (metres) and how far it has turned (radians)."""
-        return self.backend.body_pose_m(self._env_index(b))
+        return self.backend.body_pose_m(self.env_index(b))
 
     def grip_mask(self, b: int) -> NDArray[np.bool_]:
         """(N,) the robots of env b that hold the body (none unless it is being carried)."""
-        return self.backend.grip_mask(self._env_index(b))
-
-    @property
-    def time_s(self) -> NDArray[np.float64]:
-        """(B,) simulated seconds since reset."""
-        return self.tick * self.config.tick_s
+        return self.backend.grip_mask(self.env_index(b))
 
     @property
     def truncated(self) -> NDArray[np.bool_]:
@@ -1026,17 +938,17 @@ def make_core(
     **overrides: Any,
 ) -> Core:
     """The core for ``config.backend`` (validated by ``EnvConfig``: one of ``BACKENDS``), the one way every view
-    builds its core: a ``Core`` with the kinematic backend, or a ``swarm_env.physics.PymunkCore`` (imported only
-    then).
+    builds its core: a ``Core`` with the kinematic backend, or one with ``swarm_env.physics.core.PymunkBackend``
+    (imported only then; its own attributes and calls are on ``core.backend``).
 
     ``physics``: ``swarm_env.physics.PhysicsParams`` (or a dict of its fields) for the pymunk backend; it is an
     error to give it for the kinematic one."""
     cfg = as_config(config, **overrides)
     assert cfg.backend in BACKENDS, cfg.backend
     if cfg.backend == "pymunk":
-        from swarm_env.physics import PymunkCore
+        from swarm_env.physics.core import PymunkBackend
 
-        return PymunkCore(cfg, batch_size, params=physics)
+        return Core(cfg, batch_size, backend_impl=PymunkBackend(physics))
     if physics is not None:
         raise ValueError("physics=... only applies to backend='pymunk'; this config's backend is 'kinematic'")
     return Core(cfg, batch_size)

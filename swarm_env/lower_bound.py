@@ -123,7 +123,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarm_env.metrics import EPS_RAD
+from swarm_env.goal import EPS_RAD
 
 __all__ = ["Clock", "ConstantSpeed", "TravelTime", "goal_targets", "lower_bound_s"]
 

@@ -14,25 +14,27 @@ Gaps here are measured between *live* robots (those that support the body), in r
   run of k + 1 consecutive gaps sums to <= theta (the paper's Fig. 3 made a number: docs/paper.md, definition 4); found
   with a sliding window in O(n).
 
-Equalities are tested with a tolerance of 1e-9 rad so that a gap of exactly theta counts as safe.
+The safe and goal tests are ``swarm_env.goal``'s (a gap of exactly a bound counts as within it).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numba
 import numpy as np
 
+from swarm_env.goal import EPS_RAD, in_goal, in_safe, safe_bound_rad
 from swarm_env.ring import ring_gap
 
 if TYPE_CHECKING:
-    from swarm_env.core import Core
+    from swarm_env.state import State
 
 TWO_PI = 2.0 * math.pi
-EPS_RAD = 1e-9
+__all__ = ["EPS_RAD", "EpisodeStats", "Monitor", "TickMetrics", "gap_stats_kernel"]
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -84,8 +86,8 @@ def gap_stats_kernel(
         min_gap[b] = mn
         gap_var[b] = sq
         gap_var_rel[b] = sq / (ideal * ideal * n)
-        safe[b] = n >= 2 and mx <= theta + EPS_RAD
-        goal[b] = mx <= ideal + delta + EPS_RAD
+        safe[b] = in_safe(mx, n, theta)
+        goal[b] = in_goal(mx, n, delta)
         if not safe[b]:
             margin[b] = -1
             continue
@@ -93,12 +95,12 @@ def gap_stats_kernel(
         # not fit. Each start costs O(1) amortised and the loop is nearly branch-free.
         total = 0.0
         best = 0
-        while best < n and total + ring[best] <= theta + EPS_RAD:
+        while best < n and total + ring[best] <= safe_bound_rad(theta):
             total += ring[best]
             best += 1
         for start in range(1, n):
             total += ring[start - 1 + best] - ring[start - 1]
-            while total > theta + EPS_RAD:
+            while total > safe_bound_rad(theta):
                 best -= 1
                 total -= ring[start + best]
         margin[b] = best - 1
@@ -131,8 +133,8 @@ class TickMetrics:
             fault_margin=np.full(batch_size, -1, dtype=np.int64),
         )
 
-    def update(self, core: Core, env_mask: np.ndarray) -> None:
-        """Recompute the metrics of the environments in ``env_mask`` from the core's state."""
+    def update(self, core: State, env_mask: np.ndarray) -> None:
+        """Recompute the metrics of the environments in ``env_mask`` from the state."""
         cfg = core.config
         gap_stats_kernel(
             core.angle_rad, core.live, core.lnxt, env_mask, cfg.theta_rad, cfg.delta_rad, self.max_gap_rad,
@@ -178,7 +180,7 @@ class EpisodeStats:
     - ``min_fault_margin``: the smallest fault margin seen.
     - ``safe_history``: (B, max_ticks + 1) whether the state was in S(theta) after each tick (column 0: at reset).
     - ``lower_bound_s``: least time any controller needs from the start to G, counting each robot's first planning
-      tick and the acceleration limit (``Core.lower_bound_s``, lazy); ``lower_bound_clock_free_s``: the same
+      tick and the acceleration limit (``Monitor.lower_bound_s``, lazy); ``lower_bound_clock_free_s``: the same
       without the clock (every robot may move at once at full speed), a looser figure kept for comparison.
     - ``events[b]``: one dict per fault event that took effect: ``time_s``, ``kind``, ``robots``, ``lower_bound_s``
       (from the state right after the event, clock-aware: a stopped robot waits for its next planning tick),
@@ -200,6 +202,8 @@ class EpisodeStats:
     safe_history: np.ndarray
     recovering: np.ndarray
     events: list[list[dict]]
+    bounds: Any = None
+    """What computes the events' lower bounds (the ``Monitor``'s)."""
 
     @classmethod
     def empty(cls, batch_size: int) -> EpisodeStats:
@@ -225,14 +229,13 @@ class EpisodeStats:
         h = self.safe_history[b, max(tick, 0) : ticks + 1]
         return float(h.mean()) if h.size else None
 
-    def reset(self, core: Core, env_mask: np.ndarray) -> None:
+    def reset(self, core: State, m: TickMetrics, env_mask: np.ndarray) -> None:
         if self.start_angles_rad.shape != core.angle_rad.shape:
             self.start_angles_rad = np.zeros_like(core.angle_rad)
             self.start_live = np.zeros_like(core.live)
             self.start_ticks = np.zeros_like(core.countdown_ticks)
         if self.safe_history.shape[1] != core.config.max_ticks + 1:
             self.safe_history = np.zeros((core.B, core.config.max_ticks + 1), dtype=bool)
-        m = core.metrics
         self.ticks_safe[env_mask] = 0
         self.ticks_goal[env_mask] = 0
         self.time_to_goal_s[env_mask] = np.where(m.goal[env_mask], 0.0, np.nan)
@@ -249,8 +252,7 @@ class EpisodeStats:
         for b in np.flatnonzero(env_mask):
             self.events[b] = []
 
-    def update(self, core: Core) -> None:
-        m = core.metrics
+    def update(self, core: State, m: TickMetrics) -> None:
         t = core.time_s
         any_done = episode_kernel(
             m.safe, m.goal, m.fault_margin, t, core.tick, self.ticks_safe, self.ticks_goal, self.time_to_goal_s,
@@ -265,7 +267,7 @@ class EpisodeStats:
                         ev["safe_during_recovery"] = unsafe_now == ev.pop("_unsafe_ticks_at")
                 self.recovering[b] = False
 
-    def record_event(self, core: Core, b: int, kind: str, robots: list[int]) -> None:
+    def record_event(self, core: State, b: int, kind: str, robots: list[int]) -> None:
         """Called by the core right after an event took effect in env b (before this tick's update)."""
         self.events[b].append(
             {
@@ -286,12 +288,61 @@ class EpisodeStats:
         )
         self.recovering[b] = True
 
-    def event_records(self, core: Core, b: int) -> list[dict]:
+    def event_records(self, core: State, b: int) -> list[dict]:
         """The events of env b as plain dicts, with each one's lower bound filled in (computed once)."""
         out = []
         for ev in self.events[b]:
             if ev["lower_bound_s"] is None:
-                lb = core.lower_bound_of(ev["_angles"], ev["_start_ticks"], from_rest=False, obstacles=ev["_obstacles"])
+                lb = self.bounds.lower_bound_of(
+                    ev["_angles"], ev["_start_ticks"], from_rest=False, obstacles=ev["_obstacles"]
+                )
                 ev["lower_bound_s"] = None if math.isinf(lb) else lb  # inf: stuck robots wall off the goal
             out.append({k: v for k, v in ev.items() if not k.startswith("_")})
         return out
+
+
+class Monitor:
+    """What is measured of B environments: the per-tick metrics (``tick``), the episode statistics (``episode``),
+    the fault events and the lower-bound cache. It reads the state and never writes it.
+
+    ``bounds`` computes lower bounds (``lower_bound_of(angles_rad, start_ticks, from_rest=, obstacles=)``, seconds);
+    the core hands it its ``swarm_env.bounds.Bounds``.
+    """
+
+    def __init__(self, batch_size: int, bounds: Any) -> None:
+        self.bounds = bounds
+        self.tick = TickMetrics.empty(batch_size)
+        self.episode = EpisodeStats.empty(batch_size)
+        self.episode.bounds = bounds
+        self._all = np.ones(batch_size, dtype=bool)
+
+    def reset(self, state: State, env_mask: np.ndarray) -> None:
+        """The environments in ``env_mask`` were reset: their metrics and a fresh episode."""
+        self.tick.update(state, env_mask)
+        self.episode.reset(state, self.tick, env_mask)
+
+    def update(self, state: State) -> None:
+        """After a tick: every environment's metrics and episode statistics."""
+        self.tick.update(state, self._all)
+        self.episode.update(state, self.tick)
+
+    def record_event(self, state: State, b: int, kind: str, robots: list[int]) -> None:
+        self.episode.record_event(state, b, kind, robots)
+
+    def lower_bound_s(self, state: State, env_ids: Sequence[int] | None = None) -> np.ndarray:
+        """(B,) the clock-aware least time from each episode's start to the goal (computed once per episode, for
+        the envs in ``env_ids``, all by default; the others may still be NaN)."""
+        ep = self.episode
+        for b in state.env_ids(env_ids):
+            if math.isnan(ep.lower_bound_s[b]):
+                live = ep.start_live[b]
+                ep.lower_bound_s[b] = self.bounds.lower_bound_of(ep.start_angles_rad[b][live], ep.start_ticks[b][live])
+        return ep.lower_bound_s
+
+    def lower_bound_clock_free_s(self, state: State, env_ids: Sequence[int] | None = None) -> np.ndarray:
+        """(B,) the clock-free bound of each episode's start (every robot may move at t = 0 at full speed)."""
+        ep = self.episode
+        for b in state.env_ids(env_ids):
+            if math.isnan(ep.lower_bound_clock_free_s[b]):
+                ep.lower_bound_clock_free_s[b] = self.bounds.lower_bound_of(ep.start_angles_rad[b][ep.start_live[b]])
+        return ep.lower_bound_clock_free_s

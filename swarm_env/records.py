@@ -56,7 +56,8 @@ from typing import TYPE_CHECKING, Any, TypedDict
 import numpy as np
 
 if TYPE_CHECKING:
-    from swarm_env.core import Core
+    from swarm_env.metrics import Monitor
+    from swarm_env.state import State
 
 FAILURE_KINDS = ("crash", "stuck", "corrupt")
 """Fault events that count as failures (a join is not one)."""
@@ -140,14 +141,15 @@ def no_transport() -> TransportFields:
 
 
 def episode_records(
-    core: Core, seeds: Sequence[int], transport: Sequence[TransportFields] | None = None
+    core: State, monitor: Monitor, seeds: Sequence[int], transport: Sequence[TransportFields] | None = None
 ) -> list[EpisodeRecord]:
-    """The records of every env of a core whose episodes have ended (unlabelled: see ``label_records``).
+    """The records of every env of a state whose episodes have ended, from what its monitor measured (unlabelled:
+    see ``label_records``; ``Core.records`` calls this).
 
     ``transport`` gives each env's transport fields (a transport phase's outcome); None elsewhere."""
-    cfg, ep, m = core.config, core.episode, core.metrics
-    lbs = core.lower_bound_s()
-    free = core.lower_bound_clock_free_s()
+    cfg, ep, m = core.config, monitor.episode, monitor.tick
+    lbs = monitor.lower_bound_s(core)
+    free = monitor.lower_bound_clock_free_s(core)
     ticks = np.maximum(core.tick, 1)
     out: list[EpisodeRecord] = []
     for b in range(core.B):

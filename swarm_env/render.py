@@ -37,11 +37,12 @@ import numpy as np
 from gymnasium.error import DependencyNotInstalled
 from numpy.typing import NDArray
 
+from swarm_env.goal import goal_bound_rad, safe_bound_rad
+
 if TYPE_CHECKING:
     from swarm_env.core import Core
 
 TWO_PI = 2.0 * math.pi
-EPS_RAD = 1e-9  # as in swarm_env.metrics: a gap of exactly a bound counts as within it
 MODES = ("rgb_array", "human")
 INSTALL_HINT = 'pygame is not installed; rendering needs the optional extra: pip install "swarm_env[render]"'
 
@@ -350,8 +351,8 @@ class Renderer:
         r_out = self._shadow_px + GAP_BAND_PX / 2.0
         outer = np.stack([cx + r_out * cs, cy - r_out * sn], axis=1)
         inner = np.stack([cx + r_in * cs, cy - r_in * sn], axis=1)
-        goal_bound = TWO_PI / n + cfg.delta_rad + EPS_RAD
-        safe_bound = cfg.theta_rad + EPS_RAD
+        goal_bound = goal_bound_rad(n, cfg.delta_rad)
+        safe_bound = safe_bound_rad(cfg.theta_rad)
         draw = self._pg.draw
         for k in range(n):
             g = gap[k]

@@ -13,8 +13,8 @@ An episode is a sequence of ``Phase`` objects. The default is one phase in which
 config's time limit. A phase can end early (``done``), replace the policy by its own angular speed commands
 (``commands``: the robots of a lifted body are driven by their controller, not by the policy), set the core up when
 it begins (``begin``: grip the body) and watch every tick (``after_tick``: record loads). An ``EpisodePlan`` is
-the phases of one episode and the record fields they produce; scenarios name their plan (``episode_plan``), so the
-harness and the renderer run every scenario the same way.
+the phases of one episode and the record fields they produce; a scenario's plan comes from
+``swarm_env.evaluation.harness.episode_plan``, so the harness and the renderer run every scenario the same way.
 
 ``episode_start`` is True for every row on the first policy call of a rollout and False afterwards (SB3's
 convention); ``deterministic`` is passed through (True by default: evaluation).
@@ -27,8 +27,8 @@ a ``bind`` method is refused: policies used to get the live core through it.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,7 +40,7 @@ if TYPE_CHECKING:
     from swarm_env.policies import Policy
     from swarm_env.records import TransportFields
 
-__all__ = ["EpisodePlan", "Phase", "episode_plan", "rollout"]
+__all__ = ["EpisodePlan", "Phase", "rollout"]
 
 
 class Phase:
@@ -93,16 +93,6 @@ class EpisodePlan:
     def record_fields(self) -> list[TransportFields] | None:
         """Per environment, the transport fields of the records of the last rollout; None: no transport phase."""
         return None
-
-
-def episode_plan(transport: Mapping[str, Any] | None = None) -> EpisodePlan:
-    """The plan of a scenario's episodes: the default one, or the transport plan with ``transport`` as the keyword
-    arguments of ``swarm_env.physics.transport.TransportPlan`` (form, grip, carry; pymunk backend)."""
-    if transport is None:
-        return EpisodePlan()
-    from swarm_env.physics.transport import TransportPlan
-
-    return TransportPlan(**transport)
 
 
 def rollout(

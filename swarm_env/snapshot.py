@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
+    from swarm_env.bounds import Bounds
     from swarm_env.config import EnvConfig
     from swarm_env.core import Core
     from swarm_env.geometry import ConvexBody
@@ -54,7 +55,8 @@ class StateSnapshot:
     config : EnvConfig
         The episode's config (a copy).
     body : ConvexBody
-        The body's path (a copy); ``travel`` its exact travel-time map (a copy), what the lower bound uses.
+        The body's path (a copy); ``travel`` its exact travel-time map and ``bounds`` the lower bound's
+        ``swarm_env.bounds.Bounds`` (copies).
     tau_radps, min_sep_rad : float
         The commanded angular speed limit (rad/s) and the least separation of two neighbours (radians).
     tick : (B,) int64
@@ -77,6 +79,7 @@ class StateSnapshot:
     config: EnvConfig
     body: ConvexBody
     travel: object
+    bounds: Bounds
     tau_radps: float
     min_sep_rad: float
     tick: NDArray[np.int64]
@@ -109,12 +112,10 @@ class StateSnapshot:
         return self.live & (self.countdown_ticks == 0)
 
     def clock_of(self, start_ticks: NDArray[np.int64], *, from_rest: bool = True) -> Clock:
-        """The planning clock of robots that first plan in ``start_ticks`` ticks: the core's own ``clock_of``, run on
-        this snapshot's copies (one definition of the clock, so the oracle plans against the bound it is scored
-        by)."""
-        from swarm_env.core import Core
-
-        return Core.clock_of(self, start_ticks, from_rest=from_rest)  # type: ignore[arg-type]
+        """The planning clock of robots that first plan in ``start_ticks`` ticks: ``Bounds.clock_of`` of this
+        snapshot's copy of the core's bounds (one definition of the clock, so the oracle plans against the bound it
+        is scored by)."""
+        return self.bounds.clock_of(start_ticks, from_rest=from_rest)
 
 
 class StateSource:
@@ -122,17 +123,17 @@ class StateSource:
     read-only copies of its arrays every tick. Holds no reference to the core between calls."""
 
     def __init__(self, core: Core) -> None:
-        self._config, self._body, self._travel = copy.deepcopy((core.config, core.body, core.travel))
+        self._config, self._body, self._bounds = copy.deepcopy((core.config, core.body, core.bounds))
         self._first = True
 
     def snapshot(self, core: Core) -> StateSnapshot:
         first, self._first = self._first, False
         return StateSnapshot(
-            config=self._config, body=self._body, travel=self._travel, tau_radps=float(core.tau_radps),
-            min_sep_rad=float(core.min_sep_rad), tick=_frozen(core.tick), angle_rad=_frozen(core.angle_rad),
-            live=_frozen(core.live), present=_frozen(core.present), cmd_radps=_frozen(core.cmd_radps),
-            speed_radps=_frozen(core.speed_radps), countdown_ticks=_frozen(core.countdown_ticks),
-            period_ticks=_frozen(core.period_ticks),
+            config=self._config, body=self._body, travel=self._bounds.travel, bounds=self._bounds,
+            tau_radps=float(core.tau_radps), min_sep_rad=float(core.min_sep_rad), tick=_frozen(core.tick),
+            angle_rad=_frozen(core.angle_rad), live=_frozen(core.live), present=_frozen(core.present),
+            cmd_radps=_frozen(core.cmd_radps), speed_radps=_frozen(core.speed_radps),
+            countdown_ticks=_frozen(core.countdown_ticks), period_ticks=_frozen(core.period_ticks),
             n_events=_frozen(np.fromiter((len(e) for e in core.episode.events), np.int64, core.B)), first=first,
         )
 

@@ -30,7 +30,6 @@ from pettingzoo.utils import parallel_to_aec
 from swarm_env import task
 from swarm_env.config import EnvConfig, as_config
 from swarm_env.core import RESET_OPTIONS, Core, make_core
-from swarm_env.records import episode_records
 from swarm_env.task import ENV_ID
 
 __all__ = ["ENV_ID", "NOT_YET", "StructureFormingEnv", "env", "parallel_env", "raw_env"]
@@ -335,7 +334,7 @@ class StructureFormingEnv(ParallelEnv):
         ``safe_during_recovery``. Call it at any step, typically after the last one."""
         if not self._has_reset:
             raise ValueError("episode_record() needs an episode: call reset() first")
-        rec = episode_records(self.core, [0])[0]
+        rec = self.core.records([0])[0]
         rec["seed"] = self._episode_seed
         rec["events"] = self.core.episode.event_records(self.core, 0)
         return rec

@@ -16,9 +16,12 @@ import swarm_env  # noqa: E402
 from studies.agreement import clustered_angles  # noqa: E402
 from swarm_env.core import Core, make_core  # noqa: E402
 from swarm_env.observations import ObsLayout  # noqa: E402
-from swarm_env.physics import PhysicsError, PhysicsParams, PymunkCore  # noqa: E402
+from swarm_env.physics import PhysicsError, PhysicsParams  # noqa: E402
 from swarm_env.physics import kernels as K  # noqa: E402
-from swarm_env.physics.core import record_layout  # noqa: E402
+from swarm_env.physics.core import (
+    PymunkBackend,  # noqa: E402
+    record_layout,  # noqa: E402
+)
 from swarm_env.physics.loads import supported, vertical_loads  # noqa: E402
 from swarm_env.physics.transport import run_transport  # noqa: E402
 
@@ -50,7 +53,7 @@ class _LocalAlg2:
 def path_error_m(core, b):
     """(N,) distance of each present robot's centre from the body, minus the robot radius (0: touching it)."""
     geo = core.body
-    p = core.position_m[b]
+    p = core.backend.position_m[b]
     if geo.is_circle:
         return np.hypot(*(p - geo.gc).T) - geo.rad_m - core.config.robot_radius_m
     v = geo.vertices
@@ -60,12 +63,20 @@ def path_error_m(core, b):
     return np.hypot(*(p[:, None, :] - q).transpose(2, 0, 1)).min(axis=1) - core.config.robot_radius_m
 
 
+
+def pymunk_core(config=None, batch_size=1, *, params=None, **overrides):
+    """A core on the pymunk backend (``make_core`` with ``backend="pymunk"``)."""
+    return make_core(config, batch_size, physics=params, **{**overrides, "backend": "pymunk"})
+
 # ----------------------------------------------------------------------------------------------- construction
 def test_make_core_and_the_env_build_the_pymunk_backend():
-    assert type(make_core(n_robots=3, backend="pymunk")) is PymunkCore
-    assert type(make_core(n_robots=3)) is Core
+    core = make_core(n_robots=3, backend="pymunk")
+    assert type(core) is Core and isinstance(core.backend, PymunkBackend)
+    assert type(make_core(n_robots=3).backend) is not PymunkBackend
     env = swarm_env.parallel_env(n_robots=3, backend="pymunk")
-    assert isinstance(env.core, PymunkCore)
+    assert isinstance(env.core.backend, PymunkBackend)
+    with pytest.raises(AttributeError):
+        core.position_m  # noqa: B018  (the backend's own attributes are on core.backend, not forwarded)
 
 
 @pytest.mark.parametrize("kwargs", [{}, {"body": "square", "action_type": "discrete"}])
@@ -75,49 +86,49 @@ def test_parallel_api(kwargs):
 
 def test_bad_parameters_raise_value_errors():
     with pytest.raises(ValueError, match="robot_radius_m >= 0.001 m"):
-        PymunkCore(n_robots=3, robot_radius_m=0.0)
+        pymunk_core(n_robots=3, robot_radius_m=0.0)
     with pytest.raises(ValueError, match="substeps"):
         PhysicsParams(substeps=0)
     with pytest.raises(ValueError, match="drive_force_n"):
         PhysicsParams(drive_force_n=float("nan"))
     with pytest.raises(ValueError, match="unknown PhysicsParams"):
-        PymunkCore(n_robots=3, params={"substep": 3})
-    core = PymunkCore(n_robots=3)
+        pymunk_core(n_robots=3, params={"substep": 3})
+    core = pymunk_core(n_robots=3)
     core.reset(seed=0)
     with pytest.raises(ValueError, match="target_m"):
-        core.start_transport(target_m=(float("nan"), 0.0))
+        core.backend.start_transport(target_m=(float("nan"), 0.0))
 
 
 @pytest.mark.parametrize("body", ["circle", "square", "triangle"])
 def test_reset_puts_robots_on_the_path_at_their_angles_heading_along_it(body):
-    core = PymunkCore(n_robots=7, body=body, batch_size=2)
+    core = pymunk_core(n_robots=7, body=body, batch_size=2)
     core.reset(seed=1)
     for b in range(2):
-        assert core.check_sync(b) == []
-        assert np.allclose(core.position_m[b], core.body.robot_position_m(core.angle_rad[b]), atol=1e-12)
+        assert core.backend.check_sync(b) == []
+        assert np.allclose(core.backend.position_m[b], core.body.robot_position_m(core.angle_rad[b]), atol=1e-12)
         # heading along the counter-clockwise tangent: perpendicular to the ray on a circle, to the edge's normal
         k = np.searchsorted(core.body.path_vertex_angle, core.angle_rad[b], side="right") - 1
         normal = core.angle_rad[b] if core.body.is_circle else core.body.path_normal_angle[k]
-        assert np.allclose(np.mod(core.heading_rad[b] - normal - math.pi / 2 + math.pi, TWO_PI) - math.pi, 0.0)
+        assert np.allclose(np.mod(core.backend.heading_rad[b] - normal - math.pi / 2 + math.pi, TWO_PI) - math.pi, 0.0)
 
 
 def test_reset_of_some_envs_rebuilds_only_their_spaces():
-    core = PymunkCore(n_robots=5, batch_size=3)
+    core = pymunk_core(n_robots=5, batch_size=3)
     core.reset(seed=0)
     for _ in range(10):
         core.step(np.ones((3, 5)))
-    kept = [core._worlds[0].space, core._worlds[2].space]
+    kept = [core.backend._worlds[0].space, core.backend._worlds[2].space]
     before = core.angle_rad.copy()
     core.reset(env_ids=[1])
-    assert [core._worlds[0].space, core._worlds[2].space] == kept
+    assert [core.backend._worlds[0].space, core.backend._worlds[2].space] == kept
     assert np.array_equal(core.angle_rad[[0, 2]], before[[0, 2]])
-    assert all(core.check_sync(b) == [] for b in range(3))
+    assert all(core.backend.check_sync(b) == [] for b in range(3))
 
 
 # ----------------------------------------------------------------------------------------------- motion
 @pytest.mark.parametrize("body", ["circle", "square", "triangle"])
 def test_robots_follow_the_path_and_the_bookkeeping_is_the_measured_motion(body):
-    core = PymunkCore(n_robots=4, body=body)
+    core = pymunk_core(n_robots=4, body=body)
     core.reset(seed=0, options={"angles": np.arange(4) * TWO_PI / 4 + 0.1})
     kin = Core(n_robots=4, body=body)
     kin.reset(seed=0, options={"angles": np.arange(4) * TWO_PI / 4 + 0.1})
@@ -147,8 +158,8 @@ def test_alg2_time_to_goal_agrees_with_the_kinematic_core_within_15_percent():
     for body in ("circle", "square"):
         for seed in range(3):
             times = []
-            for cls in (Core, PymunkCore):
-                core = cls(n_robots=6, body=body, delta_rad=0.3)
+            for backend in ("kinematic", "pymunk"):
+                core = make_core(n_robots=6, body=body, delta_rad=0.3, backend=backend)
                 pol = alg2(core.config)
                 start = clustered_angles(6, seed, 1.2 * core.min_sep_rad)
                 core.reset(seed=seed, options={"angles": start})
@@ -167,7 +178,7 @@ def test_alg2_time_to_goal_agrees_with_the_kinematic_core_within_15_percent():
 def test_robots_never_pass_each_other_under_adversarial_commands(body, n):
     """Pairs driven head-on, then random full-speed pushing, every tick: the cyclic order never changes."""
     B = 2
-    core = PymunkCore(n_robots=n, body=body, batch_size=B, synchronous=True, period_ticks=1)
+    core = pymunk_core(n_robots=n, body=body, batch_size=B, synchronous=True, period_ticks=1)
     core.reset(seed=1)
     rng = np.random.default_rng(0)
     order = np.argsort(core.angle_rad, axis=1)
@@ -184,7 +195,7 @@ def test_robots_never_pass_each_other_under_adversarial_commands(body, n):
         unwrapped += np.mod(core.angle_rad - prev + math.pi, TWO_PI) - math.pi
         prev = core.angle_rad.copy()
         for b in range(B):
-            p = core.position_m[b, order[b]]
+            p = core.backend.position_m[b, order[b]]
             closest = min(closest, np.hypot(*(np.roll(p, -1, axis=0) - p).T).min())
             assert np.abs(path_error_m(core, b)).max() < r  # nobody climbs out of the ring
     assert np.all(core.order_violations == 0)
@@ -193,12 +204,12 @@ def test_robots_never_pass_each_other_under_adversarial_commands(body, n):
         gaps = np.diff(np.append(u, u[0] + TWO_PI))
         assert np.all(gaps > 0) and np.all(gaps < TWO_PI)
     # Contacts: a head-on impact at 2 * omega overlaps at most 2 * omega * substep before pymunk pushes apart
-    dt = core.config.tick_s / core.params.substeps
+    dt = core.config.tick_s / core.backend.params.substeps
     assert closest > 2 * r - 2 * core.config.max_speed_mps * dt - 2e-3
 
 
 def test_a_robot_cannot_push_a_live_neighbour_that_holds_still():
-    core = PymunkCore(n_robots=2, synchronous=True, period_ticks=1)
+    core = pymunk_core(n_robots=2, synchronous=True, period_ticks=1)
     core.reset(seed=0, options={"angles": [0.0, 0.2]})
     for _ in range(60):
         core.step(np.array([[1.0, 0.0]]))
@@ -209,46 +220,47 @@ def test_a_robot_cannot_push_a_live_neighbour_that_holds_still():
 
 # ----------------------------------------------------------------------------------------------- NaN guard
 def test_non_finite_commands_are_refused_before_anything_changes():
-    core = PymunkCore(n_robots=4, synchronous=True, period_ticks=1)
+    core = pymunk_core(n_robots=4, synchronous=True, period_ticks=1)
     core.reset(seed=0)
     core.step(np.ones((1, 4)))
-    angle, pos, tick = core.angle_rad.copy(), core.position_m.copy(), core.tick.copy()
+    angle, pos, tick = core.angle_rad.copy(), core.backend.position_m.copy(), core.tick.copy()
     cmd = np.full((1, 4), 0.05)
     cmd[0, 2] = np.nan
     with pytest.raises(ValueError, match="robot 2"):  # Core.step_commands refuses it before the backend runs
         core.step_commands(cmd)
     with pytest.raises(ValueError):  # PhysicsError is a ValueError too
         core.step_commands(cmd * np.inf)
-    assert np.array_equal(core.angle_rad, angle) and np.array_equal(core.position_m, pos)
+    assert np.array_equal(core.angle_rad, angle) and np.array_equal(core.backend.position_m, pos)
     assert np.array_equal(core.tick, tick)
     core.step(np.ones((1, 4)))  # still usable
-    assert np.all(np.isfinite(core.position_m))
+    assert np.all(np.isfinite(core.backend.position_m))
     with pytest.raises(ValueError, match="NaN"):
         core.step(np.full((1, 4), np.nan))  # the action path is the base class's check
 
 
 def test_the_kernels_report_non_finite_state_instead_of_passing_it_on():
-    core = PymunkCore(n_robots=3)
+    core = pymunk_core(n_robots=3)
     core.reset(seed=0)
     core.step(np.zeros((1, 3)))
-    state = core._state.copy()
-    robot = int(np.flatnonzero(core._rec[0, :, 0] == K.KIND_ROBOT)[0])
+    state = core.backend._state.copy()
+    robot = int(np.flatnonzero(core.backend._rec[0, :, 0] == K.KIND_ROBOT)[0])
     offsets, stride = record_layout()
     assert stride == 6 and sorted(offsets) == list(range(6))
     state[0, robot, offsets[1]] = np.nan  # a robot's x
-    out = np.zeros_like(core._out)
+    be = core.backend
+    out = np.zeros_like(be._out)
     bad = K.drive_kernel(
-        state, core._n_rec, core._rec, offsets, core._mode, np.zeros((1, 3)), core._par, core._path, core._seg,
-        core.transporting, core._tr_rec, core._tr_target, core._tr_speed, np.zeros((1, 3, 3)), out,
+        state, be._n_rec, be._rec, offsets, be._mode, np.zeros((1, 3)), be._par, be._path, be._seg,
+        be.transporting, be._tr_rec, be._tr_target, be._tr_speed, np.zeros((1, 3, 3)), out,
     )
     assert bad > 0
     with pytest.raises(PhysicsError, match="not finite"):
-        core._path_pose(0, float("nan"))
+        core.backend._path_pose(0, float("nan"))
 
 
 # ----------------------------------------------------------------------------------------------- pickling
 def test_pickle_and_deepcopy_continue_identically():
-    core = PymunkCore(n_robots=8, body="square", batch_size=2, fault_events=((1.0, "crash", 2), (1.5, "stuck", 4)))
+    core = pymunk_core(n_robots=8, body="square", batch_size=2, fault_events=((1.0, "crash", 2), (1.5, "stuck", 4)))
     core.reset(seed=3)
     rng = np.random.default_rng(0)
     for _ in range(30):
@@ -259,8 +271,8 @@ def test_pickle_and_deepcopy_continue_identically():
             c.step(a)
     for c in clones:
         assert np.array_equal(c.angle_rad, core.angle_rad)
-        assert np.array_equal(c.position_m, core.position_m)
-        assert all(c.check_sync(b) == [] for b in range(2))
+        assert np.array_equal(c.backend.position_m, core.backend.position_m)
+        assert all(c.backend.check_sync(b) == [] for b in range(2))
     env = swarm_env.parallel_env(n_robots=4, backend="pymunk", seed=0)
     env.reset(seed=0)
     clone = pickle.loads(pickle.dumps(env))
@@ -271,31 +283,32 @@ def test_pickle_and_deepcopy_continue_identically():
 # ----------------------------------------------------------------------------------------------- faults
 def test_crash_stuck_join_and_corrupt_keep_the_spaces_in_sync():
     events = ((0.5, "crash", 1), (1.0, "stuck", 3), (1.5, "join", 6), (2.0, "corrupt", 1))
-    core = PymunkCore(n_robots=6, n_spare=1, batch_size=2, fault_events=events, synchronous=True)
+    core = pymunk_core(n_robots=6, n_spare=1, batch_size=2, fault_events=events, synchronous=True)
     core.reset(seed=4)
     rng = np.random.default_rng(1)
     stuck_at = None
     for t in range(40):
         core.step(rng.uniform(-1, 1, (2, 7)))
         for b in range(2):
-            assert core.check_sync(b) == [], (t, b)
-        w = core._worlds[0]
+            assert core.backend.check_sync(b) == [], (t, b)
+        w = core.backend._worlds[0]
         if t >= 5:  # crashed: gone from the space
             assert w.robot[1] is None and not core.present[0, 1]
         if t >= 10:  # stuck: a kinematic obstacle that never moves
             assert w.robot[3].body_type == w.robot[3].KINEMATIC
-            stuck_at = core.position_m[0, 3].copy() if stuck_at is None else stuck_at
-            assert np.array_equal(core.position_m[0, 3], stuck_at)
+            stuck_at = core.backend.position_m[0, 3].copy() if stuck_at is None else stuck_at
+            assert np.array_equal(core.backend.position_m[0, 3], stuck_at)
         if t == 14:  # joined this tick (tick 15 = 1.5 s), put down at its angle
             assert core.live[0, 6] and core.joined[0, 6]
-            assert np.allclose(core.position_m[0, 6], core.body.robot_position_m(core.angle_rad[0, 6]), atol=1e-12)
+            on_path = core.body.robot_position_m(core.angle_rad[0, 6])
+            assert np.allclose(core.backend.position_m[0, 6], on_path, atol=1e-12)
     kinds = [e["kind"] for e in core.episode.event_records(core, 0)]
     assert kinds == ["crash", "stuck", "join", "corrupt"]
     assert np.all(core.order_violations == 0)
 
 
 def test_a_stuck_robot_is_an_obstacle_its_neighbours_cannot_pass():
-    core = PymunkCore(n_robots=3, synchronous=True, period_ticks=1, fault_events=((0.1, "stuck", 1),))
+    core = pymunk_core(n_robots=3, synchronous=True, period_ticks=1, fault_events=((0.1, "stuck", 1),))
     core.reset(seed=0, options={"angles": [0.0, 0.5, 3.0]})
     for _ in range(150):
         core.step(np.array([[1.0, 0.0, -1.0]]))  # robot 0 drives into the stuck robot 1
@@ -372,18 +385,18 @@ def test_transport_tips_over_when_gc_leaves_the_grippers_hull():
 
 
 def test_transport_keeps_the_structure_in_the_bodys_frame():
-    core = PymunkCore(n_robots=6)
+    core = pymunk_core(n_robots=6)
     core.reset(seed=0, options={"angles": np.arange(6) * TWO_PI / 6})
     core.step(np.zeros((1, 6)))
     gaps = core.metrics.max_gap_rad.copy()
-    core.start_transport(target_m=(0.5, -0.4))
-    assert core.gripping[0].all() and core.check_sync(0) == []
+    core.backend.start_transport(target_m=(0.5, -0.4))
+    assert core.backend.gripping[0].all() and core.backend.check_sync(0) == []
     for _ in range(60):
         core.step_commands(np.zeros((1, 6)))
-    assert np.hypot(*(core.body_pose[0, :2] - core.body.gc)) > 0.2  # it moved
+    assert np.hypot(*(core.backend.body_pose[0, :2] - core.body.gc)) > 0.2  # it moved
     assert core.metrics.max_gap_rad == pytest.approx(gaps, abs=1e-3)
-    assert np.allclose(np.nansum(core.load_n[0]), 10.0 * 9.81)
-    assert not core.tipped[0]
+    assert np.allclose(np.nansum(core.backend.load_n[0]), 10.0 * 9.81)
+    assert not core.backend.tipped[0]
 
 
 # ----------------------------------------------------------------------------------------------- expensive
@@ -392,7 +405,7 @@ def test_transport_keeps_the_structure_in_the_bodys_frame():
 def test_crowded_adversarial_pushing_keeps_the_order(body):
     """60 robots (half the perimeter covered), 400 ticks of head-on and random pushing: no robot gets past."""
     n, B = 60, 2
-    core = PymunkCore(n_robots=n, body=body, batch_size=B, synchronous=True, period_ticks=1)
+    core = pymunk_core(n_robots=n, body=body, batch_size=B, synchronous=True, period_ticks=1)
     core.reset(seed=1)
     rng = np.random.default_rng(0)
     for t in range(400):
@@ -425,7 +438,6 @@ def test_outside_the_envelope_robots_pass_and_the_count_reaches_infos_and_record
     """docs/physics.md: pymunk keeps the order only while a robot moves well under its radius per substep. Outside,
     the violations are counted in ``order_violations``, the env's infos and the episode record; the kinematic core,
     same commands, keeps the order by construction."""
-    from swarm_env.records import episode_records
 
     cfg = dict(period_ticks=1, episode_s=10.0, **kwargs)
     counts = {}
@@ -438,7 +450,7 @@ def test_outside_the_envelope_robots_pass_and_the_count_reaches_infos_and_record
         core = env.core
         counts[backend] = int(core.order_violations[0])
         assert next(iter(infos.values()))["order_violations"] == counts[backend]
-        assert episode_records(core, [0])[0]["order_violations"] == counts[backend]
+        assert core.records([0])[0]["order_violations"] == counts[backend]
     assert counts["pymunk"] > 0 and counts["kinematic"] == 0
     # Inside the envelope again (omega * tick_s / substeps <= r / 10): the same commands keep the order.
     c = swarm_env.EnvConfig(backend="pymunk", **cfg)

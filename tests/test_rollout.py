@@ -10,7 +10,6 @@ import swarm_env
 from swarm_env.config import EnvConfig
 from swarm_env.core import Core
 from swarm_env.evaluation.harness import run_episodes
-from swarm_env.records import episode_records
 from swarm_env.rollout import Phase, rollout
 
 
@@ -47,7 +46,7 @@ def test_the_harness_records_are_those_of_a_hand_written_loop():
     for _ in range(cfg.max_ticks):
         act, _ = pol.predict(core.observe().reshape(12, -1))
         core.step(act.reshape(2, 6))
-    assert run_episodes("midpoint", cfg, seeds) == episode_records(core, seeds)
+    assert run_episodes("midpoint", cfg, seeds) == core.records(seeds)
 
 
 class Push(Phase):

@@ -23,8 +23,8 @@ from swarm_env.config import EnvConfig
 from swarm_env.core import Core, make_core
 from swarm_env.evaluation.scenarios import Scenario, episode_seed, get_scenario
 from swarm_env.policies import Policy, is_checkpoint_name, make_policy, policy_spec
-from swarm_env.records import EpisodeRecord, episode_records, label_records
-from swarm_env.rollout import EpisodePlan, episode_plan, rollout
+from swarm_env.records import EpisodeRecord, label_records
+from swarm_env.rollout import EpisodePlan, rollout
 from swarm_env.snapshot import is_privileged, wants_state
 
 MAX_ROBOTS_PER_BATCH = 1 << 16  # keeps one batch's arrays around 10 MB
@@ -69,6 +69,16 @@ def policy_config(policy: str, config: EnvConfig) -> EnvConfig:
     return config.replace(**spec.env_overrides)
 
 
+def episode_plan(transport: Mapping[str, Any] | None = None) -> EpisodePlan:
+    """The plan of a scenario's episodes: the default one, or the transport plan with ``transport`` as the keyword
+    arguments of ``swarm_env.physics.transport.TransportPlan`` (form, grip, carry; pymunk backend)."""
+    if transport is None:
+        return EpisodePlan()
+    from swarm_env.physics.transport import TransportPlan
+
+    return TransportPlan(**transport)
+
+
 def run_episodes(
     policy: str | Policy,
     config: EnvConfig,
@@ -94,7 +104,7 @@ def run_episodes(
         core = make_core(cfg, batch_size=len(batch))
         core.reset(seed=batch)
         rollout(core, pol, plan.phases(), on_tick=on_tick)
-        records += episode_records(core, batch, transport=plan.record_fields())
+        records += core.records(batch, transport=plan.record_fields())
     return records
 
 

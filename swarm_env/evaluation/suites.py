@@ -171,11 +171,10 @@ def evaluate_scenario(
     (its board's episodes). The reference policies of the scoring (the oracle, for v2 resilience) run on the same
     seeds. Returns ``{"iqm", "fail_rate", "tasks": {variant: [score per episode]}, "records"}`` (the policy's
     records)."""
-    from swarm_env.evaluation.harness import evaluate, plan_tasks, run_episodes
+    from swarm_env.evaluation.harness import episode_plan, evaluate, plan_tasks, run_episodes
     from swarm_env.evaluation.scenarios import get_scenario
     from swarm_env.evaluation.scores import iqm_with_ci
     from swarm_env.records import label_records
-    from swarm_env.rollout import episode_plan
 
     sc = get_scenario(scenario_id)
     scoring = scoring_of(sc)

@@ -1,7 +1,8 @@
 """The pymunk backend: two-wheeled robots with real contacts, simulated by pymunk.
 
 ``PymunkBackend`` implements ``swarm_env.core.Backend`` (the motion, sync and pose hooks the core calls);
-``PymunkCore`` is a ``Core`` built with it (``make_core`` with ``backend="pymunk"``). Same state arrays and the
+``make_core`` with ``backend="pymunk"`` builds a ``Core`` with it, and the backend's own attributes and calls are on
+``core.backend``. Same state arrays and the
 same step contract as the kinematic backend; only the motion of a tick differs. Each tick, the ``move`` hook lets
 the core plan and actuate (``Core.plan``: ``speed_radps`` then holds each live robot's target angular speed, within
 tau and the geometric limit), then moves the robots with pymunk and writes back what happened: ``angle_rad`` is each
@@ -42,7 +43,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarm_env.config import MIN_PHYSICS_RADIUS_M, EnvConfig, as_config
+from swarm_env.config import MIN_PHYSICS_RADIUS_M
 from swarm_env.core import Core
 from swarm_env.physics import kernels as K
 from swarm_env.physics.params import PhysicsError, PhysicsParams, as_params
@@ -129,8 +130,8 @@ class PymunkBackend:
     params : PhysicsParams or dict, optional
         How the physics is simulated (substeps, masses, drive, gains, solver).
 
-    Attributes (reachable on the ``PymunkCore`` too)
-    ------------------------------------------------
+    Attributes (on ``core.backend`` of a core built with ``backend="pymunk"``)
+    -------------------------------------------------------------------------
     position_m : (B, N, 2) float64, each robot's real centre in metres (last known one for crashed robots).
     heading_rad : (B, N) float64, each robot's heading (its body's angle; forward = wheels' positive direction).
     body_pose : (B, 3) float64, (x, y, angle) of the convex body's centre of gravity and rotation, metres, radians.
@@ -455,7 +456,7 @@ class PymunkBackend:
         c = self.core
         bad = K.writeback_kernel(
             self._state, self._n_rec, self._rec, self._off, self._mode, self._gc, self.transporting, self._tr_rec,
-            c.angle_rad, c.speed_radps, c.distance_rad, c.reversals, c._last_dir, c.present, c.nxt, cfg.tick_s,
+            c.angle_rad, c.speed_radps, c.distance_rad, c.reversals, c.last_dir, c.present, c.nxt, cfg.tick_s,
             c.tau_radps, p.still_rad, self.position_m, self.heading_rad, self._held, self._order_ok,
         )
         if bad:
@@ -519,7 +520,7 @@ class PymunkBackend:
         vertical load (``swarm_env.physics.loads``: least-norm, non-negative, static equilibrium of the weight
         ``body_mass_kg * gravity_mps2``) and ``tipped`` says where there is none (gc outside the grippers' hull).
         """
-        ids = self.core._env_ids(env_ids)
+        ids = self.core.env_ids(env_ids)
         tgt = np.asarray(target_m, dtype=np.float64).reshape(-1)
         if tgt.shape != (2,) or not np.all(np.isfinite(tgt)):
             raise ValueError(f"target_m must be two finite numbers (x, y) in metres, got {target_m!r}")
@@ -599,28 +600,28 @@ class PymunkBackend:
     # ------------------------------------------------------------------ checks and views
     def robot_positions_m(self, b: int) -> NDArray[np.float64]:
         """(N, 2) real robot centres of env b, metres (last known place for crashed ones). Render hook."""
-        b = self.core._env_index(b)
+        b = self.core.env_index(b)
         return self.position_m[b].copy()
 
     def robot_headings_rad(self, b: int) -> NDArray[np.float64]:
         """(N,) each robot's heading in env b (the direction its wheels drive forwards), radians. Render hook."""
-        b = self.core._env_index(b)
+        b = self.core.env_index(b)
         return self.heading_rad[b].copy()
 
     def body_pose_m(self, b: int) -> tuple[float, float, float]:
         """(x, y, angle): where env b's body's gc is (metres) and how far it has turned (radians). Render hook."""
-        b = self.core._env_index(b)
+        b = self.core.env_index(b)
         x, y, a = self.body_pose[b]
         return float(x), float(y), float(a)
 
     def grip_mask(self, b: int) -> NDArray[np.bool_]:
         """(N,) robots of env b that hold the lifted body. Render hook."""
-        b = self.core._env_index(b)
+        b = self.core.env_index(b)
         return self.gripping[b].copy()
 
     def check_sync(self, b: int) -> list[str]:
         """What is wrong between env b's arrays and its space (empty when they agree): for tests and debugging."""
-        b = self.core._env_index(b)
+        b = self.core.env_index(b)
         w = self._worlds[b]
         if w is None:
             return ["no space"]
@@ -649,41 +650,3 @@ class PymunkBackend:
                 if abs((a - self.core.angle_rad[b, i] + math.pi) % TWO_PI - math.pi) > 1e-9:
                     problems.append(f"robot {i}: angle {self.core.angle_rad[b, i]:.6f} but its body is at {a:.6f}")
         return problems
-
-
-class PymunkCore(Core):
-    """The batched core on the pymunk backend (what ``swarm_env.core.make_core`` builds for ``backend="pymunk"``).
-
-    Parameters
-    ----------
-    config : EnvConfig or mapping, optional
-        The task; its ``backend`` is set to ``"pymunk"``.
-    batch_size : int
-        B, the number of environments (one pymunk space each).
-    params : PhysicsParams or dict, optional
-        How the physics is simulated (substeps, masses, drive, gains, solver).
-    **overrides
-        Config fields.
-
-    The backend's attributes and methods (``position_m``, ``body_pose``, ``start_transport``, ``check_sync``, ...:
-    ``PymunkBackend``) are reachable on the core.
-    """
-
-    def __init__(
-        self,
-        config: EnvConfig | Mapping[str, Any] | None = None,
-        batch_size: int = 1,
-        *,
-        params: PhysicsParams | Mapping[str, Any] | None = None,
-        **overrides: Any,
-    ) -> None:
-        cfg = as_config(config, **overrides)
-        if cfg.backend != "pymunk":
-            cfg = cfg.replace(backend="pymunk")
-        super().__init__(cfg, batch_size, backend_impl=PymunkBackend(params))
-
-    def __getattr__(self, name: str) -> Any:
-        backend = self.__dict__.get("backend")
-        if backend is None or name.startswith("__"):
-            raise AttributeError(name)
-        return getattr(backend, name)

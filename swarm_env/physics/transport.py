@@ -3,10 +3,10 @@
 ``run_transport(config, policy, seed, target_m=(x, y), ...)`` runs one episode in three parts:
 
 1. **Forming.** The policy (any ``swarm_env.Policy``, or a registered name such as ``"alg2"``) runs on a
-   ``PymunkCore`` until the structure reaches the goal state G(delta) (and, with ``hold_s``, stays there that long),
+   pymunk core until the structure reaches the goal state G(delta) (and, with ``hold_s``, stays there that long),
    or until ``form_s`` seconds have passed (then the episode fails: the body is never lifted).
 2. **Gripping.** Every live robot grips the body with a pymunk ``PivotJoint``; the body becomes dynamic (mass
-   ``body_mass_kg``); stuck robots are left on the floor (``PymunkCore.start_transport``).
+   ``body_mass_kg``); stuck robots are left on the floor (``PymunkBackend.start_transport``, on ``core.backend``).
 3. **Carrying.** The robots drive the body toward ``target_m`` (their drive controller, not the policy: the grips
    fix the structure) until its centre of gravity is within ``tolerance_m`` of the target (success), the body tips
    over (``stop_on_tip``), or ``transport_s`` seconds have passed. Faults keep happening: the config's schedule and
@@ -29,7 +29,7 @@ import numpy as np
 
 from swarm_env.config import EnvConfig, as_config
 from swarm_env.physics.params import PhysicsParams
-from swarm_env.records import TransportFields, episode_records
+from swarm_env.records import TransportFields
 from swarm_env.rollout import EpisodePlan, Phase, rollout
 
 __all__ = ["TransportPlan", "run_transport"]
@@ -95,7 +95,7 @@ class TransportPlan(EpisodePlan):
         loads_arr = np.array(c.loads).reshape(-1, core.N)
         ok = ~np.array(c.tips, dtype=bool)
         shares = np.nanmax(loads_arr[ok], axis=1) / weight if ok.any() and weight > 0 else np.zeros(0)
-        pose = core.body_pose[0, :2] if f.formed else core.body.gc
+        pose = core.backend.body_pose[0, :2] if f.formed else core.body.gc
         result: dict[str, Any] = {
             "formed": f.formed,
             "time_to_form_s": f.time_s,
@@ -115,7 +115,7 @@ class TransportPlan(EpisodePlan):
             "loads_n": loads_arr,
             "events": core.episode.event_records(core, 0),
         }
-        result["record"] = episode_records(core, [0 if seed is None else seed], transport=[_fields(result)])[0]
+        result["record"] = core.records([0 if seed is None else seed], transport=[_fields(result)])[0]
         return result
 
     def record_fields(self) -> list[TransportFields]:
@@ -147,7 +147,7 @@ class _Forming(Phase):
         return round(self.plan.form_s / core.config.tick_s) + 1
 
     def begin(self, core: Any) -> None:
-        if not hasattr(core, "start_transport") or core.B != 1:
+        if core.config.backend != "pymunk" or core.B != 1:
             raise ValueError("a transport episode runs on a pymunk core of one environment (backend='pymunk')")
         self.plan.core = core
         self.hold_ticks = round(self.plan.hold_s / core.config.tick_s)
@@ -187,13 +187,13 @@ class _Carrying(Phase):
         p = self.plan
         if not p.forming.formed:
             return
-        core.start_transport(
+        core.backend.start_transport(
             [0], target_m=p.target, body_mass_kg=p.body_mass_kg, gravity_mps2=p.gravity_mps2, speed_mps=p.speed_mps
         )
         self.t0 = float(core.time_s[0])
         if p.transport_events:
             core.schedule_events(0, [(self.t0 + float(e[0]), *e[1:]) for e in p.transport_events])
-        self.n_grippers_start = int(core.gripping[0].sum())
+        self.n_grippers_start = int(core.backend.gripping[0].sum())
         self.zero = np.zeros((1, core.N))
 
     def done(self, core: Any) -> bool:
@@ -205,18 +205,18 @@ class _Carrying(Phase):
     def after_tick(self, core: Any) -> None:
         t = float(core.time_s[0]) - self.t0
         self.times.append(t)
-        self.xy.append(core.body_pose[0, :2].copy())
-        self.ang.append(float(core.body_pose[0, 2]))
-        self.tips.append(bool(core.tipped[0]))
-        self.grips.append(int(core.gripping[0].sum()))
-        self.loads.append(core.load_n[0].copy())
-        if core.tipped[0] and not self.tipped:
+        self.xy.append(core.backend.body_pose[0, :2].copy())
+        self.ang.append(float(core.backend.body_pose[0, 2]))
+        self.tips.append(bool(core.backend.tipped[0]))
+        self.grips.append(int(core.backend.gripping[0].sum()))
+        self.loads.append(core.backend.load_n[0].copy())
+        if core.backend.tipped[0] and not self.tipped:
             self.tipped = True
             self.tip_time_s = t
             if self.plan.stop_on_tip:
                 self.finished = True
                 return
-        if float(np.hypot(*(core.body_pose[0, :2] - self.plan.target))) <= self.plan.tolerance_m:
+        if float(np.hypot(*(core.backend.body_pose[0, :2] - self.plan.target))) <= self.plan.tolerance_m:
             self.transport_time_s = t
             self.finished = True
 
@@ -260,7 +260,7 @@ def run_transport(
         The body's mass (kg) and gravity (m/s^2): the weight the robots carry.
     speed_mps : float, optional
         Cruise speed of the body, m/s (default omega / 2); it slows down linearly within 2 * speed / 1 s of the
-        target (``PymunkCore.start_transport``).
+        target (``PymunkBackend.start_transport``, on ``core.backend``).
     tolerance_m : float
         Arrival: the body's gc within this distance of the target, metres.
     transport_events : sequence of (seconds after gripping, kind, target)

@@ -1,0 +1,98 @@
+"""The batched state: the (B, N) arrays of B environments of one config, and nothing that moves them.
+
+``State`` is what every part of the simulation reads and writes: the dynamics (``swarm_env.dynamics``), the
+backends (they receive the state and move it), the monitor (``swarm_env.metrics``), the records and the
+policies' read-only snapshots. ``swarm_env.core.Core`` is a ``State`` with its backend, its monitor and the step.
+
+Attributes (all (B, N) unless noted; N = ``config.n_slots``)
+-------------------------------------------------------------
+angle_rad : float64, in [0, 2*pi), counter-clockwise around gc.
+live, present : bool. A present robot is on the ring (live or stuck); a live one supports the body and moves.
+crashed : bool, robots that left the structure (their angle is where they left). joined : bool, robots that
+arrived during the episode (in a spare slot).
+cmd_radps, speed_radps : float64, the commanded and the actual angular speed (+ = counter-clockwise).
+msg_speed_radps : float64, the speed each robot last reported to its neighbours (what they observe).
+want_radps : float64, the speed planned this tick before the path's limit (what the integrated motion caps along
+the path); path_edge : int64, the path edge each robot plans on (polygons). integrated_motion : bool, the motion
+follows the path's limit within a tick (``path_motion="integrated"`` on a polygon).
+period_ticks, countdown_ticks : int64, planning period and ticks until the next planning.
+longest_period_ticks : int64, the longest planning period of the env's robots, in every slot (the paper's Delta_t:
+what a moving robot holds its command for with ``moving_wait="longest_period"``).
+distance_rad : float64, angle travelled since reset. reversals : int64, direction changes since reset.
+last_dir : int64, the sign of each robot's last nonzero move (0 before it first moved): how reversals are counted.
+nxt, prv : int64, the next / previous present robot around the ring (-1: none); lnxt : the next live one.
+tick : (B,) int64, ticks since reset.
+order_violations : (B,) int64, ticks since reset on which the robots' cyclic order changed by motion: 0 on the
+kinematic backend by construction; a physics backend counts what its contacts let through.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from swarm_env.config import EnvConfig
+
+
+class State:
+    """The (B, N) arrays of ``batch_size`` environments of ``config`` (module docstring), zero until a reset.
+
+    ``config`` is kept as given (``Core`` hands it its own copy); ``body`` is its geometry.
+    """
+
+    def __init__(self, config: EnvConfig, batch_size: int) -> None:
+        self.config = config
+        self.body = config.body_geometry
+        self.B = int(batch_size)
+        self.N = config.n_slots
+        self.tau_radps = config.tau_radps
+        self.min_sep_rad = config.min_separation_rad
+        shape = (self.B, self.N)
+        self.angle_rad = np.zeros(shape)
+        self.live = np.zeros(shape, dtype=bool)
+        self.present = np.zeros(shape, dtype=bool)
+        self.crashed = np.zeros(shape, dtype=bool)
+        self.joined = np.zeros(shape, dtype=bool)
+        self.cmd_radps = np.zeros(shape)
+        self.speed_radps = np.zeros(shape)
+        self.want_radps = np.zeros(shape)
+        self.path_edge = np.zeros(shape, dtype=np.int64)
+        # The path's limit changes within a tick only on a polygon: on the circle both motions are speed * tick_s.
+        self.integrated_motion = config.path_motion == "integrated" and not self.body.is_circle
+        self.msg_speed_radps = np.zeros(shape)
+        self.period_ticks = np.full(shape, config.period_ticks, dtype=np.int64)
+        self.longest_period_ticks = np.full(shape, config.period_range_ticks[1], dtype=np.int64)
+        self.countdown_ticks = np.zeros(shape, dtype=np.int64)
+        self.distance_rad = np.zeros(shape)
+        self.reversals = np.zeros(shape, dtype=np.int64)
+        self.last_dir = np.zeros(shape, dtype=np.int64)
+        self.nxt = np.full(shape, -1, dtype=np.int64)
+        self.prv = np.full(shape, -1, dtype=np.int64)
+        self.lnxt = np.full(shape, -1, dtype=np.int64)
+        self.tick = np.zeros(self.B, dtype=np.int64)
+        self.order_violations = np.zeros(self.B, dtype=np.int64)
+
+    @property
+    def time_s(self) -> NDArray[np.float64]:
+        """(B,) simulated seconds since reset."""
+        return self.tick * self.config.tick_s
+
+    def env_ids(self, env_ids: ArrayLike | None) -> NDArray[np.int64]:
+        """``env_ids`` (None: all) as a checked 1-D int64 array (ValueError outside [0, B))."""
+        if env_ids is None:
+            return np.arange(self.B)
+        ids = np.asarray(env_ids).reshape(-1)
+        if ids.size and not np.issubdtype(ids.dtype, np.integer):
+            raise ValueError(f"env_ids must be integers in [0, {self.B}), got {np.asarray(env_ids).tolist()!r:.200}")
+        ids = ids.astype(np.int64)
+        if ids.size and (ids.min() < 0 or ids.max() >= self.B):
+            raise ValueError(f"env_ids must lie in [0, {self.B}), got {ids.tolist()!r:.200}")
+        return ids
+
+    def env_index(self, b: Any) -> int:
+        """``b`` as a checked env index in [0, B) (ValueError otherwise)."""
+        if isinstance(b, (bool, np.bool_)) or not (isinstance(b, (int, np.integer)) and 0 <= b < self.B):
+            raise ValueError(f"env index must be an integer in [0, {self.B}), got {b!r}")
+        return int(b)
