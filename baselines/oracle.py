@@ -34,7 +34,7 @@ import numba
 import numpy as np
 
 from swarm_env.config import EnvConfig
-from swarm_env.core import path_advance, speed_cap
+from swarm_env.dynamics import path_advance, speed_cap
 from swarm_env.goal import EPS_RAD
 from swarm_env.lower_bound import goal_targets, lower_bound_s
 from swarm_env.snapshot import StateSnapshot

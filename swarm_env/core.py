@@ -1,8 +1,10 @@
-"""The batched kinematic core: B environments x N robot slots, one step kernel for every view of the task.
+"""The batched core: B environments x N robot slots, one step for every view of the task.
 
 The PettingZoo env is a batch of one, the training adapter a batch of many, the evaluator drives the core
-directly: the dynamics exist only here. Arrays are batch-first, (B, N) or (B, N, F); each environment has its own
-``np.random.Generator``, so a run does not depend on which other environments share its batch.
+directly. A core is a ``State`` (the arrays, ``swarm_env.state``) with a ``Backend`` that moves it, a ``Monitor``
+that measures it (``swarm_env.metrics``) and ``Bounds`` for its lower bounds (``swarm_env.bounds``); the dynamics
+every backend shares are ``swarm_env.dynamics``. Arrays are batch-first, (B, N) or (B, N, F); each environment has
+its own ``np.random.Generator``, so a run does not depend on which other environments share its batch.
 
 One tick (``Core.step``), for every environment at once:
 
@@ -13,7 +15,7 @@ One tick (``Core.step``), for every environment at once:
 2. Actuation. The actual angular speed follows the command, at most ``max_accel_radps2 * tick_s`` per tick
    (instantly by default), and is clipped to the body's geometric limit omega * h / d**2 at the robot's angle.
 3. Motion and order. A robot moves at min(|speed|, the limit where it is) all tick long, the limit followed along
-   its edge and across a vertex it reaches (``path_advance``, exact; ``path_motion="integrated"``), or by
+   its edge and across a vertex it reaches (``dynamics.path_advance``, exact; ``path_motion="integrated"``), or by
    speed * tick_s with the start-of-tick limit (``path_motion="euler"``, suites v0 and v1). It moves towards a
    neighbour by at most half the free space between them (all of it if the neighbour is stuck), the free space
    being the gap minus the least separation: neighbours never collide or pass, whatever both do, and no
@@ -22,9 +24,9 @@ One tick (``Core.step``), for every environment at once:
    tick are applied (``swarm_env.faults``); per-tick metrics and the episode's statistics are updated
    (``swarm_env.metrics``).
 
-Steps 1-2 are ``Core.plan`` (``plan_kernel``) whatever the backend; step 3 is the motion of the backend (a
-``Backend``'s ``move`` hook): ``KinematicBackend`` does it as described (``move_kernel``), the pymunk backend
-(``swarm_env.physics``) with real contacts. Both keep the same bookkeeping (``account_motion``).
+Steps 1-2 are ``dynamics.plan`` whatever the backend; step 3 is the motion of the backend (a ``Backend``'s
+``move`` hook): ``KinematicBackend`` does it as described (``dynamics.move``), the pymunk backend
+(``swarm_env.physics``) with real contacts. Both keep the same bookkeeping (``dynamics.account_motion``).
 
 Robot states: a *live* robot is controlled, moves and supports the body. A *stuck* robot is present (an obstacle
 its neighbours see and cannot pass) but neither moves nor supports. An absent slot (crashed, or spare and not yet
@@ -42,6 +44,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from swarm_env import dynamics
 from swarm_env import faults as _faults
 from swarm_env import metrics as _metrics
 from swarm_env.bounds import Bounds
@@ -49,283 +52,12 @@ from swarm_env.config import BACKENDS, EnvConfig, as_config
 from swarm_env.lower_bound import Clock
 from swarm_env.observations import observe_kernel
 from swarm_env.records import episode_records
-from swarm_env.ring import ccw, ring_gap, sector_of, wrap_angle
+from swarm_env.ring import ring_gap
 from swarm_env.state import State
 from swarm_env.task import layout_for
 
 TWO_PI = 2.0 * math.pi
 RESET_OPTIONS = ("angles", "phases", "periods")
-
-
-@numba.njit(cache=True, error_model="numpy")
-def plan_kernel(
-    angle, live, cmd, speed, period, countdown, command, replan_stopped, max_dv, circle, v_angle, v_normal, v_h,
-    omega, want, edge,
-):
-    """Planning and actuation of one tick, for every backend: afterwards ``speed`` holds the angular speed each live
-    robot drives at this tick (0 for the others), which the backend's motion then realises as far as it can.
-
-    A robot whose countdown is 0 takes its new command; the speed steps towards the command by at most ``max_dv``
-    (< 0: instantly): that speed goes to ``want`` (what the robot asks of its wheels all tick long, which the
-    integrated motion caps wherever the robot is, ``path_advance``); ``speed`` is it clipped to the geometric limit
-    omega * h / d**2 = omega * cos(phi - a)**2 / h on the path edge at the robot's start-of-tick angle
-    (``speed_cap``, written out), and ``edge`` gets that edge on a polygon."""
-    B, N = angle.shape
-    for b in range(B):
-        for i in range(N):
-            if not live[b, i]:
-                speed[b, i] = 0.0
-                want[b, i] = 0.0
-                continue
-            if countdown[b, i] == 0:
-                c = command[b, i]
-                cmd[b, i] = c
-                countdown[b, i] = 1 if (c == 0.0 and replan_stopped) else period[b, i]
-            countdown[b, i] -= 1
-            v = cmd[b, i]
-            if max_dv >= 0.0:
-                dv = v - speed[b, i]
-                if dv > max_dv:
-                    dv = max_dv
-                elif dv < -max_dv:
-                    dv = -max_dv
-                v = speed[b, i] + dv
-            want[b, i] = v
-            if circle:
-                lim = omega / v_h[0]
-            else:  # speed_cap written out, to keep the edge for the motion
-                k = sector_of(angle[b, i], v_angle)
-                edge[b, i] = k
-                cs = math.cos(angle[b, i] - v_normal[k])
-                lim = omega * cs * cs / v_h[k]
-            if v > lim:
-                v = lim
-            elif v < -lim:
-                v = -lim
-            speed[b, i] = v
-
-
-@numba.njit(cache=True, inline="always")
-def speed_cap(phi, circle, v_angle, v_normal, v_h, omega):
-    """The geometric speed limit omega * h / d**2 = omega * cos(phi - a)**2 / h (rad/s) on the path edge at angle
-    ``phi``; on the circle omega / h. Inlined into the oracle's command search; plan_kernel writes it out, keeping the
-    edge for the motion."""
-    if circle:
-        return omega / v_h[0]
-    k = sector_of(phi, v_angle)
-    cs = math.cos(phi - v_normal[k])
-    return omega * cs * cs / v_h[k]
-
-
-@numba.njit(cache=True, inline="always")
-def _edge_time(u, v, h, omega, tan_uc, uc):
-    """The antiderivative of the time density max(1 / v, h / (omega * cos(u)**2)) (seconds per radian) at local
-    angle ``u`` on an edge at distance ``h`` (a robot at angular speed ``v`` where the path allows it: within
-    |u| < uc, tan(uc) = ``tan_uc``); continuous and increasing in u."""
-    lo = math.tan(min(u, -uc)) * h / omega
-    mid = (min(max(u, -uc), uc) + uc) / v
-    hi = (math.tan(max(u, uc)) - tan_uc) * h / omega
-    return lo + mid + hi
-
-
-@numba.njit(cache=True, inline="always")
-def _edge_angle(t, v, h, omega, tan_uc, uc):
-    """The local angle u with ``_edge_time(u) = t`` (its inverse)."""
-    t_lo = -tan_uc * h / omega
-    t_hi = t_lo + 2.0 * uc / v
-    if t < t_lo:
-        return math.atan(t * omega / h)
-    if t > t_hi:
-        return math.atan(tan_uc + (t - t_hi) * omega / h)
-    return -uc + (t - t_lo) * v
-
-
-@numba.njit(cache=True, inline="always")
-def path_advance(phi, w, dt, v_angle, v_normal, v_h, omega):
-    """How far (radians, signed) a robot at angle ``phi`` in [0, 2*pi) moves in ``dt`` seconds on a polygon's path
-    when it asks for the angular speed ``w`` (rad/s): it moves at min(|w|, omega * cos(phi - a)**2 / h) wherever
-    it is, the limit of the edge it is on, so a robot that reaches a vertex within the tick goes on at the next
-    edge's limit for the rest of it. Exact: on an edge the time to cover an angle has a closed form (``_edge_time``;
-    the geometric limit is unimodal on an edge, so a robot whose limit allows |w| at both ends of its step moves
-    w * dt, the fast path)."""
-    return path_advance_on(sector_of(phi, v_angle), phi, w, dt, v_angle, v_normal, v_h, omega)
-
-
-@numba.njit(cache=True, inline="always")
-def path_advance_on(k, phi, w, dt, v_angle, v_normal, v_h, omega):
-    """``path_advance`` for a robot known to be on edge ``k`` (``sector_of(phi, v_angle)``)."""
-    if w == 0.0 or dt <= 0.0:
-        return 0.0
-    v = abs(w)
-    sgn = 1.0 if w > 0.0 else -1.0
-    E = v_angle.shape[0]
-    start = v_angle[k]
-    end = v_angle[k + 1] if k + 1 < E else v_angle[0] + TWO_PI
-    x = phi + TWO_PI if phi < start else phi  # unwrapped: start <= x < end
-    # Two fast paths on one edge, in local coordinates mirrored for the motion backwards (u0 grows with the motion;
-    # the limit omega * cos(u)**2 / h is even in u and largest at u = 0).
-    h = v_h[k]
-    u = x - v_normal[k]
-    u0 = sgn * (u - TWO_PI * math.floor(u / TWO_PI + 0.5))
-    room = end - x if sgn > 0.0 else x - start
-    cs0 = math.cos(u0)
-    if omega * cs0 * cs0 >= v * h:
-        # |w| allowed at the start: if it is at the end too, it is all along (the limit is unimodal).
-        step = v * dt
-        if step <= room:
-            cs1 = math.cos(u0 + step)
-            if omega * cs1 * cs1 >= v * h:
-                return w * dt
-    else:
-        # The limit binds at the start: tan(u) grows at omega / h while it binds; it binds all along if it still
-        # does at the end and the limit never rose above |w| on the way (past u = 0 it only falls).
-        u1 = math.atan(math.tan(u0) + omega * dt / h)
-        if u1 - u0 <= room:
-            cs1 = math.cos(u1)
-            if u0 >= 0.0 or (u1 <= 0.0 and omega * cs1 * cs1 <= v * h):
-                return sgn * (u1 - u0)
-    moved = 0.0
-    left = dt
-    for _ in range(64 * E):  # a robot crosses at most a few vertices a tick; the cap only guards the loop
-        a = v_normal[k]
-        h = v_h[k]
-        c = h * v / omega
-        tan_uc = math.sqrt((1.0 - c) / c) if c < 1.0 else 0.0
-        uc = math.atan(tan_uc)
-        u = x - a
-        u = u - TWO_PI * math.floor(u / TWO_PI + 0.5)
-        # The motion backwards mirrors the motion forwards (the density is even in u).
-        u0 = sgn * u
-        u_end = u0 + (end - x if sgn > 0.0 else x - start)
-        t0 = _edge_time(u0, v, h, omega, tan_uc, uc)
-        need = _edge_time(u_end, v, h, omega, tan_uc, uc) - t0
-        if need >= left:
-            u1 = _edge_angle(t0 + left, v, h, omega, tan_uc, uc)
-            moved += sgn * min(max(u1 - u0, 0.0), u_end - u0)
-            return moved
-        left -= need
-        if sgn > 0.0:
-            moved += end - x
-            k = k + 1 if k + 1 < E else 0
-            start = v_angle[k]
-            end = v_angle[k + 1] if k + 1 < E else v_angle[0] + TWO_PI
-            x = start
-        else:
-            moved -= x - start
-            k = k - 1 if k > 0 else E - 1
-            start = v_angle[k]
-            end = v_angle[k + 1] if k + 1 < E else v_angle[0] + TWO_PI
-            x = end
-    return moved
-
-
-@numba.njit(cache=True, inline="always")
-def account_motion(b, i, d, dt, still, max_speed, speed, distance, reversals, last_dir):
-    """The bookkeeping of a robot that moved by ``d`` rad this tick, for every backend: its speed d / dt (clipped to
-    +/- ``max_speed``), the distance travelled, and its direction for the reversal count (changes of at most
-    ``still`` rad count as no motion; a direction change counts once the robot moves the other way)."""
-    v = d / dt
-    speed[b, i] = v if abs(v) <= max_speed else (max_speed if v > 0.0 else -max_speed)
-    distance[b, i] += abs(d)
-    s = (d > still) - (d < -still)
-    last = last_dir[b, i]
-    reversals[b, i] += (s * last) < 0
-    last_dir[b, i] = s if s != 0 else last
-
-
-@numba.njit(cache=True, error_model="numpy")
-def move_kernel(
-    angle, live, speed, nxt, prv, dt, min_sep, distance, reversals, last_dir, integrated, want, edge, v_angle,
-    v_normal, v_h, omega,
-):
-    """The kinematic motion of one tick, in place: every live robot moves by ``speed * dt`` (``plan_kernel``'s
-    speeds; ``integrated``: as far as ``want`` takes it along the path within the speed limit, ``path_advance``),
-    at most half the free space towards a live neighbour and all of it towards a stuck one (module docstring),
-    then the bookkeeping (``account_motion``)."""
-    B, N = angle.shape
-    dx = np.zeros(N)
-    inf = math.inf
-    for b in range(B):
-        for i in range(N):
-            if not live[b, i]:
-                continue
-            d = speed[b, i] * dt
-            if integrated:
-                # plan_kernel left the speed unclipped where the start-of-tick limit allows it: then the step is
-                # w * dt if it stays on the edge and the limit allows w at its end (the limit is unimodal on an
-                # edge), which spares most robots path_advance's closed form.
-                w = want[b, i]
-                k = edge[b, i]
-                x = angle[b, i]
-                fast = False
-                if w == speed[b, i]:
-                    y = x + d
-                    lo = v_angle[k]
-                    hi = v_angle[k + 1] if k + 1 < v_angle.shape[0] else v_angle[0] + TWO_PI
-                    if x < lo:
-                        y += TWO_PI
-                    if lo <= y <= hi:
-                        cs = math.cos(y - v_normal[k])
-                        fast = omega * cs * cs >= abs(w) * v_h[k]
-                if not fast:
-                    d = path_advance_on(k, x, w, dt, v_angle, v_normal, v_h, omega)
-            # Free space ahead and behind (half of it towards a live neighbour, which may move too); computed
-            # both ways and clipped without branches, since random commands make branches unpredictable.
-            j = nxt[b, i]
-            k = prv[b, i]
-            fa = max(ccw(angle[b, j] - angle[b, i]) - min_sep, 0.0) * (0.5 if live[b, j] else 1.0)
-            fb = max(ccw(angle[b, i] - angle[b, k]) - min_sep, 0.0) * (0.5 if live[b, k] else 1.0)
-            if j == i:  # alone on the ring
-                fa = fb = TWO_PI
-            dx[i] = min(max(d, -fb), fa)
-        for i in range(N):
-            if not live[b, i]:
-                continue
-            d = dx[i]
-            angle[b, i] = wrap_angle(angle[b, i] + d)
-            account_motion(b, i, d, dt, 0.0, inf, speed, distance, reversals, last_dir)
-
-
-@numba.njit(cache=True)
-def relink_kernel(angle, present, live, env_mask, nxt, prv, lnxt):
-    """Recompute the ring links of the environments in ``env_mask`` from the angles.
-
-    nxt/prv link present robots (the physical ring); lnxt links live robots (the supporting ring used by the
-    metrics). Absent slots get -1. A lone robot links to itself.
-    """
-    B, N = angle.shape
-    for b in range(B):
-        if not env_mask[b]:
-            continue
-        order = np.argsort(angle[b])
-        for i in range(N):
-            nxt[b, i] = -1
-            prv[b, i] = -1
-            lnxt[b, i] = -1
-        first = -1
-        last = -1
-        lfirst = -1
-        llast = -1
-        for m in range(N):
-            i = order[m]
-            if present[b, i]:
-                if first < 0:
-                    first = i
-                else:
-                    nxt[b, last] = i
-                    prv[b, i] = last
-                last = i
-                if live[b, i]:
-                    if lfirst < 0:
-                        lfirst = i
-                    else:
-                        lnxt[b, llast] = i
-                    llast = i
-        if first >= 0:
-            nxt[b, last] = first
-            prv[b, first] = last
-        if lfirst >= 0:
-            lnxt[b, llast] = lfirst
 
 
 @numba.njit(cache=True)
@@ -357,7 +89,7 @@ class Backend(Protocol):
 
     - ``move(command_radps)``: planning, actuation and motion of one tick, (B, N) commands in rad/s. Afterwards
       ``angle_rad`` holds where every live robot is and ``speed_radps`` its speed this tick, and the distance,
-      reversal and direction bookkeeping is done (``account_motion``, shared by every backend).
+      reversal and direction bookkeeping is done (``dynamics.account_motion``, shared by every backend).
     - ``reset(env_ids)``: after ``Core.reset`` placed the robots of those envs (pose hook: put the bodies there).
     - ``sync(b)``: after fault events changed env b's arrays (robots appeared, vanished or were moved).
     - pose hooks for views: ``robot_positions_m(b)`` (N, 2) metres, ``robot_headings_rad(b)`` (N,) or None where
@@ -386,22 +118,16 @@ class Backend(Protocol):
 
 class KinematicBackend:
     """Robots that move exactly as planned on their path, within the speed limits and the order rule
-    (``Core.plan``, then ``move_kernel``); they have no heading, the body never moves and nobody grips it."""
+    (``dynamics.plan``, then ``dynamics.move``); they have no heading, the body never moves and nobody grips it."""
 
     name = "kinematic"
 
-    def attach(self, core: Core) -> None:
-        self.core = core
+    def attach(self, state: State) -> None:
+        self.core = state
 
     def move(self, command_radps: NDArray[np.float64]) -> None:
-        c = self.core
-        c.plan(command_radps)
-        body = c.body
-        move_kernel(
-            c.angle_rad, c.live, c.speed_radps, c.nxt, c.prv, c.config.tick_s, c.min_sep_rad, c.distance_rad,
-            c.reversals, c.last_dir, c.integrated_motion, c.want_radps, c.path_edge, body.path_vertex_angle,
-            body.path_normal_angle, body.path_h_m, c.config.max_speed_mps,
-        )
+        dynamics.plan(self.core, command_radps)
+        dynamics.move(self.core)
 
     def reset(self, env_ids: NDArray[np.int64]) -> None:
         pass
@@ -463,7 +189,6 @@ class Core(State):
             raise ValueError(f"backend_impl must implement swarm_env.core.Backend, got {type(backend_impl).__name__}")
         State.__init__(self, cfg, batch_size)
         self.layout = layout_for(cfg)
-        self._max_dv = -1.0 if cfg.max_accel_radps2 is None else cfg.max_accel_radps2 * cfg.tick_s
         self.rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(self.B)]
         self._no_noise = np.zeros((0, 0, 0))
         self._noise = np.zeros((self.B, self.N, 2 * cfg.k_hops + 2)) if cfg.sensor_noise_rad > 0 else None
@@ -639,12 +364,12 @@ class Core(State):
             mask = np.asarray(env_mask)
             if mask.shape != (self.B,) or mask.dtype != np.bool_:
                 raise ValueError(f"env_mask must be a bool array of shape ({self.B},), got {mask.dtype} {mask.shape}")
-        relink_kernel(self.angle_rad, self.present, self.live, mask, self.nxt, self.prv, self.lnxt)
+        dynamics.relink(self, mask)
 
     def _relink_one(self, b: int) -> None:
         """Relink env b alone: O(N), whatever the batch (fault events call this)."""
         s = slice(b, b + 1)
-        relink_kernel(
+        dynamics.relink_kernel(
             self.angle_rad[s], self.present[s], self.live[s], self._all[:1], self.nxt[s], self.prv[s], self.lnxt[s]
         )
 
@@ -717,15 +442,9 @@ class Core(State):
         self.monitor.update(self)
 
     def plan(self, command_radps: NDArray[np.float64]) -> None:
-        """Planning and actuation of one tick (``plan_kernel``), the first thing every backend's ``move`` does:
-        afterwards ``speed_radps`` holds each live robot's target angular speed for the tick."""
-        cfg, body = self.config, self.body
-        hold = self.period_ticks if cfg.moving_wait == "own_period" else self.longest_period_ticks
-        plan_kernel(
-            self.angle_rad, self.live, self.cmd_radps, self.speed_radps, hold, self.countdown_ticks,
-            command_radps, cfg.replan_when_stopped, self._max_dv, body.is_circle, body.path_vertex_angle,
-            body.path_normal_angle, body.path_h_m, cfg.max_speed_mps, self.want_radps, self.path_edge,
-        )
+        """Planning and actuation of one tick (``swarm_env.dynamics.plan``): afterwards ``speed_radps`` holds each
+        live robot's target angular speed for the tick."""
+        dynamics.plan(self, command_radps)
 
     # ------------------------------------------------------------------ faults
     def schedule_events(self, b: int, events: Sequence[Sequence[Any]]) -> None:

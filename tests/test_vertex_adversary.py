@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from swarm_env.config import EnvConfig
-from swarm_env.core import path_advance
+from swarm_env.dynamics import path_advance
 from swarm_env.evaluation.harness import run_episodes
 from swarm_env.lower_bound import _feasible_c_interval, _Problem
 from swarm_env.metrics import EPS_RAD

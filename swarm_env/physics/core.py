@@ -2,13 +2,13 @@
 
 ``PymunkBackend`` implements ``swarm_env.core.Backend`` (the motion, sync and pose hooks the core calls);
 ``make_core`` with ``backend="pymunk"`` builds a ``Core`` with it, and the backend's own attributes and calls are on
-``core.backend``. Same state arrays and the
-same step contract as the kinematic backend; only the motion of a tick differs. Each tick, the ``move`` hook lets
-the core plan and actuate (``Core.plan``: ``speed_radps`` then holds each live robot's target angular speed, within
-tau and the geometric limit), then moves the robots with pymunk and writes back what happened: ``angle_rad`` is each
-robot's real position's angle around gc (the paper's shadow robot), and speed, distance, reversals and direction
-are kept by the bookkeeping every backend shares (``swarm_env.core.account_motion``). Messages, faults, metrics,
-observations and rewards are the core's, so every policy runs unmodified.
+``core.backend``. Same state arrays and the same step contract as the kinematic backend; only the motion of a tick
+differs. Each tick, the ``move`` hook lets the shared dynamics plan and actuate (``dynamics.plan``: ``speed_radps``
+then holds each live robot's target angular speed, within tau and the geometric limit), then moves the robots with
+pymunk and writes back what happened: ``angle_rad`` is each robot's real position's angle around gc (the paper's
+shadow robot), and speed, distance, reversals and direction are kept by the bookkeeping every backend shares
+(``swarm_env.dynamics.account_motion``). Messages, faults, metrics, observations and rewards are the core's, so
+every policy runs unmodified.
 
 One pymunk ``Space`` per environment of the batch, rebuilt on reset, holds:
 
@@ -43,11 +43,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from swarm_env import dynamics
 from swarm_env.config import MIN_PHYSICS_RADIUS_M
-from swarm_env.core import Core
 from swarm_env.physics import kernels as K
 from swarm_env.physics.params import PhysicsError, PhysicsParams, as_params
 from swarm_env.ring import sector_index
+from swarm_env.state import State
 
 try:
     import pymunk
@@ -148,8 +149,8 @@ class PymunkBackend:
     def __init__(self, params: PhysicsParams | Mapping[str, Any] | None = None) -> None:
         self.params = as_params(dict(params) if isinstance(params, Mapping) else params)
 
-    def attach(self, core: Core) -> None:
-        self.core = core
+    def attach(self, state: State) -> None:
+        self.core = state
         cfg = self.core.config
         if not cfg.robot_radius_m >= MIN_PHYSICS_RADIUS_M:
             raise ValueError(
@@ -414,7 +415,7 @@ class PymunkBackend:
 
     # ------------------------------------------------------------------ the tick
     def move(self, command_radps: NDArray[np.float64]) -> None:
-        """Motion hook: planning and actuation by the core (``Core.plan``), then the motion of one tick by pymunk
+        """Motion hook: planning and actuation (``dynamics.plan``), then the motion of one tick by pymunk
         (module docstring)."""
         used = self.core.live & (self.core.countdown_ticks == 0)  # the commands the kernel takes this tick
         if not np.all(np.isfinite(command_radps[used])):
@@ -424,7 +425,7 @@ class PymunkBackend:
                 "anything changed (Core.step and Core.step_commands refuse these before a backend sees them)"
             )
         self._sync_all()
-        self.core.plan(command_radps)
+        dynamics.plan(self.core, command_radps)
         target = self.core.speed_radps
         if not np.all(np.isfinite(target)):
             b, i = np.argwhere(~np.isfinite(target))[0]
@@ -464,7 +465,7 @@ class PymunkBackend:
         if not self._order_ok.all():
             broken = ~self._order_ok
             self.core.order_violations += broken
-            self.core.relink(broken)
+            dynamics.relink(self.core, broken)
         if self.transporting.any():
             self._update_loads()
 

@@ -13,7 +13,7 @@ import math
 import numba
 import numpy as np
 
-from swarm_env.core import account_motion
+from swarm_env.dynamics import account_motion
 from swarm_env.ring import ccw, sector_of, wrap_angle, wrap_half_pi, wrap_pi
 
 TWO_PI = 2.0 * math.pi
