@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from swarm_env.config import EnvConfig, as_config
+from swarm_env.rollout import Phase, rollout
 
 TWO_PI = 2.0 * math.pi
 
@@ -47,11 +48,8 @@ def time_to_goal_s(
         warnings.simplefilter("ignore")  # Table 1's psi sits on the paper's bound: a documented ThresholdWarning
         pol = make_policy(policy, core.config, **policy_kwargs)
     core.reset(seed=seed, options={"angles": angles})
-    for _ in range(round(max_s / core.config.tick_s)):
-        if not math.isnan(core.episode.time_to_goal_s[0]):
-            break
-        actions, _ = pol.predict(core.observe().reshape(-1, core.layout.dim))
-        core.step(np.asarray(actions).reshape(1, core.N))
+    reached = lambda c: not math.isnan(c.episode.time_to_goal_s[0])  # noqa: E731
+    rollout(core, pol, [Phase(round(max_s / core.config.tick_s))], stop=reached)
     return float(core.episode.time_to_goal_s[0])
 
 

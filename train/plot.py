@@ -24,6 +24,8 @@ import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
+from swarm_env.io import atomic_savefig
+
 
 def read_scalars(run_dir: Path) -> dict[str, list[tuple[float, int, float]]]:
     """Every scalar tag of the run's TensorBoard logs -> [(wall_time, step, value)]."""
@@ -114,7 +116,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     fig.tight_layout()
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    atomic_savefig(fig, out, dpi=110)
     print(f"wrote {out}")
     return 0
 
@@ -152,7 +154,7 @@ def plot_tracks(
         fig.tight_layout()
         path = Path(out.format(track=name))
         path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=110)
+        atomic_savefig(fig, path, dpi=110)
         plt.close(fig)
         print(f"wrote {path}")
     return 0
