@@ -540,22 +540,15 @@ class Core(State):
         figure than ``lower_bound_s``, kept for comparison with results reported against it)."""
         return self.monitor.lower_bound_clock_free_s(self, env_ids)
 
-    def clock_of(self, start_ticks: NDArray[np.int64], *, from_rest: bool = True) -> Clock:
-        """The planning clock of robots that first plan in ``start_ticks`` ticks (``Bounds.clock_of``)."""
-        return self.bounds.clock_of(start_ticks, from_rest=from_rest)
+    def clock_of(self, *args: Any, **kwargs: Any) -> Clock:
+        """The planning clock of robots that first plan in ``start_ticks`` ticks: ``Bounds.clock_of`` of this core's
+        ``bounds``."""
+        return self.bounds.clock_of(*args, **kwargs)
 
-    def lower_bound_of(
-        self,
-        angles_rad: NDArray[np.float64],
-        start_ticks: NDArray[np.int64] | None = None,
-        *,
-        from_rest: bool = True,
-        obstacles: NDArray[np.float64] | None = None,
-    ) -> float:
-        """The least time to the goal state from live robots at ``angles_rad`` (seconds; ``Bounds.lower_bound_of``):
-        clock-aware when ``start_ticks`` (ticks until each robot's next planning tick) is given, clock-free
-        otherwise; stuck robots at ``obstacles`` (radians) cannot be passed (inf if they wall off the goal)."""
-        return self.bounds.lower_bound_of(angles_rad, start_ticks, from_rest=from_rest, obstacles=obstacles)
+    def lower_bound_of(self, *args: Any, **kwargs: Any) -> float:
+        """The least time to the goal state from live robots at ``angles_rad`` (seconds): ``Bounds.lower_bound_of``
+        of this core's ``bounds`` (clock-aware with ``start_ticks``; stuck robots as ``obstacles``)."""
+        return self.bounds.lower_bound_of(*args, **kwargs)
 
     def records(self, seeds: Sequence[int], transport: Sequence[Any] | None = None) -> list[Any]:
         """The ``swarm_env.records.EpisodeRecord`` of every env, once its episode has ended (``seeds``: each env's
