@@ -23,7 +23,8 @@ import numba
 import numpy as np
 
 from swarm_env.config import PATH_MOTIONS
-from swarm_env.core import Core, path_advance
+from swarm_env.core import Core
+from swarm_env.dynamics import path_advance
 from swarm_env.evaluation.harness import evaluate, run_episodes
 from swarm_env.evaluation.scenarios import get_scenario
 from swarm_env.evaluation.suites import suite

@@ -201,10 +201,10 @@ def animation_pair(rows: Sequence[Mapping[str, Any]]) -> list[str]:
 
 def _frames(policy: str, scenario_id: str, variant: str, seed: int, kwargs: Mapping[str, Any]) -> list[np.ndarray]:
     from swarm_env.core import make_core
-    from swarm_env.evaluation.harness import policy_config, resolve_policy
+    from swarm_env.evaluation.harness import episode_plan, policy_config, resolve_policy
     from swarm_env.evaluation.scenarios import get_scenario
     from swarm_env.render import Renderer
-    from swarm_env.rollout import episode_plan, rollout
+    from swarm_env.rollout import rollout
 
     sc = get_scenario(scenario_id)
     cfg = dict(sc.configs())[variant]
