@@ -282,9 +282,10 @@ class SpeedMapCheck:
 def test_theorem1_on_a_polygon_within_pi_over_tau(body, n, batch):
     """Algorithm 1 on a square and a hexagon: random starts and the tight bunch at three places (on a vertex, on an
     edge, between): every run stabilises in G(0.2) within pi / tau although the robots are slower than tau near
-    the vertices. No move covers more than the body's speed map allows in one tick (up to 2 %: the kernel reads
-    the limit at the start of the tick), and the map binds (moves at the limit that cover less than 0.9 tau
-    lambda): the core runs the paper's model on the polygon, not on its enclosing circle."""
+    the vertices. No move covers more than the body's speed map allows in one tick (the core integrates the limit
+    along the path within the tick, ``path_motion="integrated"``, the default: exact up to rounding), and the map
+    binds (moves at the limit that cover less than 0.9 tau lambda): the core runs the paper's model on the
+    polygon, not on its enclosing circle."""
     cfg = EnvConfig(n_robots=n, body=body, episode_s=HORIZON_S, **ALG1)
     starts = [None] * batch + [bunched(n, cfg, 1.0 + 1e-9) + a for a in (0.0, math.pi / 8, math.pi / 4)]
     core = Core(cfg, batch_size=len(starts))
@@ -295,7 +296,7 @@ def test_theorem1_on_a_polygon_within_pi_over_tau(body, n, batch):
     assert r.goal_end.all()
     last = tr.last_outside_goal
     assert (np.where(last >= 0, last + 1, 0) * cfg.tick_s).max() <= math.pi / cfg.tau_radps
-    assert check.worst_ticks <= 1.02
+    assert check.worst_ticks <= 1.0 + 1e-9
     assert check.slowed > 0
 
 
@@ -768,7 +769,7 @@ def test_lemma1_lemma2_on_a_polygon(body, n, batch):
     r = rollout(core, alg2(cfg), cfg.max_ticks, on_tick=check)
     assert r.terminated.all()
     assert tr.var_rise == [] and tr.min_drop_ratio >= 2.0
-    assert check.worst_ticks <= 1.02
+    assert check.worst_ticks <= 1.0 + 1e-9
     core.reset(seed=list(range(batch)))
     assert lemma1_flips(cfg, 0.2, core, 200) == []
 
