@@ -9,13 +9,13 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
-import numbers
 from collections.abc import Mapping
 from functools import cached_property
 from typing import Any, Literal
 
 import numpy as np
 
+from swarm_env.checks import is_int, is_real
 from swarm_env.faults import MAX_EVENTS, FaultEvent, parse_events
 from swarm_env.geometry import MAX_LENGTH_M, MIN_LENGTH_M, PRESETS, ConvexBody
 
@@ -43,16 +43,6 @@ MIN_PHYSICS_RADIUS_M = 1e-3
 """Smallest robot radius of the pymunk backend, metres (its discs need a positive moment of inertia)."""
 MAX_REWARD_WEIGHT = 1e6
 """Largest magnitude of a reward weight (rewards are float32)."""
-
-
-def is_int(x: Any) -> bool:
-    """A Python or numpy integer, not a bool."""
-    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
-
-
-def is_real(x: Any) -> bool:
-    """A Python or numpy real number, not a bool."""
-    return isinstance(x, (numbers.Real, np.floating, np.integer)) and not isinstance(x, (bool, np.bool_))
 
 
 BACKENDS = ("kinematic", "pymunk")

@@ -33,13 +33,14 @@ from __future__ import annotations
 
 import heapq
 import math
-import numbers
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numba
 import numpy as np
+
+from swarm_env.checks import is_int, is_real
 
 FAULT_KINDS = ("crash", "stuck", "join", "corrupt")
 TWO_PI = 2.0 * math.pi
@@ -59,8 +60,6 @@ class FaultEvent:
     angle_rad: float | None = None
 
 
-def _is_real(x: Any) -> bool:
-    return isinstance(x, (numbers.Real, np.floating, np.integer)) and not isinstance(x, (bool, np.bool_))
 
 
 def parse_events(events: Sequence[Sequence[Any]] | None, n_slots: int) -> tuple[FaultEvent, ...]:
@@ -79,13 +78,13 @@ def parse_events(events: Sequence[Sequence[Any]] | None, n_slots: int) -> tuple[
         if not isinstance(e, (tuple, list)) or len(e) not in (3, 4):
             raise ValueError(f"fault_events[{k}] must be (time_s, kind, target) or (time_s, 'join', slot, angle_rad)")
         t, kind, target = e[0], e[1], e[2]
-        if not _is_real(t) or not 0 <= float(t) <= MAX_EVENT_TIME_S:
+        if not is_real(t) or not 0 <= float(t) <= MAX_EVENT_TIME_S:
             raise ValueError(
                 f"fault_events[{k}]: time_s must be a number of seconds in [0, {MAX_EVENT_TIME_S:g}], got {t!r}"
             )
         if not isinstance(kind, str) or kind not in FAULT_KINDS:
             raise ValueError(f"fault_events[{k}]: unknown kind {kind!r}; choose one of {', '.join(FAULT_KINDS)}")
-        if not isinstance(target, (int, np.integer)) or isinstance(target, (bool, np.bool_)):
+        if not is_int(target):
             raise ValueError(f"fault_events[{k}]: target must be an integer, got {target!r}")
         if kind == "corrupt" and not 1 <= target <= max(n_slots, 1):
             raise ValueError(
@@ -99,7 +98,7 @@ def parse_events(events: Sequence[Sequence[Any]] | None, n_slots: int) -> tuple[
         if len(e) == 4:
             if kind != "join":
                 raise ValueError(f"fault_events[{k}]: only a join event takes an angle")
-            if not _is_real(e[3]) or not math.isfinite(e[3]):
+            if not is_real(e[3]) or not math.isfinite(e[3]):
                 raise ValueError(f"fault_events[{k}]: the join angle must be a finite number of radians")
             angle = float(e[3]) % TWO_PI
         out.append(FaultEvent(float(t), str(kind), int(target), angle))

@@ -17,6 +17,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from swarm_env.checks import is_real
 from swarm_env.ring import sector_index
 
 TWO_PI = 2.0 * math.pi
@@ -92,7 +93,7 @@ class ConvexBody:
         standoff_m: float = 0.0,
         name: str = "polygon",
     ) -> None:
-        if not (isinstance(standoff_m, (int, float, np.number)) and 0.0 <= standoff_m <= MAX_LENGTH_M):
+        if not (is_real(standoff_m) and 0.0 <= standoff_m <= MAX_LENGTH_M):
             raise ValueError(f"standoff_m must be a number in [0, {MAX_LENGTH_M:g}] metres, got {standoff_m!r}")
         self.name = name
         self.standoff_m = float(standoff_m)
@@ -100,7 +101,7 @@ class ConvexBody:
             raise ValueError("give exactly one of vertices=... (a polygon) or circle_radius_m=... (a circle)")
         if circle_radius_m is not None:
             if not (
-                isinstance(circle_radius_m, (int, float, np.number)) and MIN_LENGTH_M <= circle_radius_m <= MAX_LENGTH_M
+                is_real(circle_radius_m) and MIN_LENGTH_M <= circle_radius_m <= MAX_LENGTH_M
             ):
                 raise ValueError(
                     f"circle_radius_m must be a number in [{MIN_LENGTH_M:g}, {MAX_LENGTH_M:g}] metres, "
@@ -209,7 +210,7 @@ class ConvexBody:
         """
         if name not in PRESETS:
             raise ValueError(f"unknown body preset {name!r}; choose one of {', '.join(PRESETS)} or give vertices")
-        if not (isinstance(radius_m, (int, float, np.number)) and MIN_LENGTH_M <= radius_m <= MAX_LENGTH_M):
+        if not (is_real(radius_m) and MIN_LENGTH_M <= radius_m <= MAX_LENGTH_M):
             raise ValueError(
                 f"body radius must be a number in [{MIN_LENGTH_M:g}, {MAX_LENGTH_M:g}] metres, got {radius_m!r}"
             )
@@ -226,7 +227,7 @@ class ConvexBody:
             label = name if name != "ngon" else f"ngon{k}"
             return cls(v, standoff_m=standoff_m, name=label)
         if name == "rectangle":
-            if not (isinstance(aspect, (int, float, np.number)) and math.isfinite(aspect) and aspect > 0):
+            if not (is_real(aspect) and math.isfinite(aspect) and aspect > 0):
                 raise ValueError(f"rectangle aspect (width / height) must be a finite number > 0, got {aspect!r}")
             half_diag = radius_m
             hh = half_diag / math.sqrt(1 + aspect**2)

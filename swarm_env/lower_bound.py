@@ -123,7 +123,8 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarm_env.goal import EPS_RAD
+from swarm_env.checks import finite_float
+from swarm_env.goal import goal_bound_rad
 
 __all__ = ["Clock", "ConstantSpeed", "TravelTime", "goal_targets", "lower_bound_s"]
 
@@ -133,8 +134,6 @@ TWO_PI = 2.0 * math.pi  # radians in one turn
 # point (where n * s may round to a hair above 2*pi) is accepted.
 _SEP_RTOL = 1e-12
 
-# The core's goal test counts a gap up to EPS_RAD above 2*pi/n + delta as in the goal.
-_GOAL_EPS_RAD = EPS_RAD
 
 
 @runtime_checkable
@@ -230,7 +229,7 @@ class Clock:
     speed_limit_radps: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None
 
     def __post_init__(self) -> None:
-        dt = _finite_float(self.tick_s, "tick_s")
+        dt = finite_float(self.tick_s, "tick_s")
         if dt <= 0:
             raise ValueError(f"tick_s must be > 0 seconds, got {dt}; the paper uses 0.1 s.")
         c = np.asarray(self.start_ticks)
@@ -242,8 +241,8 @@ class Clock:
         object.__setattr__(self, "tick_s", dt)
         object.__setattr__(self, "start_ticks", c.astype(np.int64))
         if self.accel_radps2 is not None:
-            a = _finite_float(self.accel_radps2, "accel_radps2")
-            v = _finite_float(self.top_speed_radps if self.top_speed_radps is not None else math.nan,
+            a = finite_float(self.accel_radps2, "accel_radps2")
+            v = finite_float(self.top_speed_radps if self.top_speed_radps is not None else math.nan,
                               "top_speed_radps (required with accel_radps2)")
             if a <= 0 or v <= 0:
                 raise ValueError(f"accel_radps2 and top_speed_radps must be > 0, got {a} and {v}")
@@ -386,7 +385,7 @@ def goal_targets(
         a, b = prob.bounds(t_s)
     sep = prob.sep
     if target_sep_rad is not None:
-        wide = _finite_float(target_sep_rad, "target_sep_rad")
+        wide = finite_float(target_sep_rad, "target_sep_rad")
         if wide < prob.sep - 1e-15:
             raise ValueError(f"target_sep_rad must be >= min_sep_rad = {prob.sep}, got {wide}")
         sep = prob.widest_sep(a, b, min(wide, TWO_PI / prob.p.size))
@@ -448,10 +447,10 @@ class _Problem:
                 f"angles_rad must be finite radians; entries {bad.tolist()} are NaN or inf. "
                 "Drop failed robots before calling."
             )
-        delta = _finite_float(delta_rad, "delta_rad")
+        delta = finite_float(delta_rad, "delta_rad")
         if delta < 0:
             raise ValueError(f"delta_rad must be >= 0 radians, got {delta}; use 0 for the exact goal.")
-        sep = _finite_float(min_sep_rad, "min_sep_rad")
+        sep = finite_float(min_sep_rad, "min_sep_rad")
         if sep < 0:
             raise ValueError(f"min_sep_rad must be >= 0 radians, got {sep}; use 0 for point robots.")
         if n * sep > TWO_PI * (1.0 + _SEP_RTOL):
@@ -460,7 +459,7 @@ class _Problem:
                 f"(n * min_sep_rad = {n * sep:.6g} > 2*pi); use min_sep_rad <= 2*pi/n = {TWO_PI / n:.6g}."
             )
         sep = min(sep, TWO_PI / n)
-        tol = _finite_float(tol_s, "tol_s")
+        tol = finite_float(tol_s, "tol_s")
         if tol <= 0:
             raise ValueError(f"tol_s must be > 0 seconds, got {tol}; the default is 1e-9.")
         tmap = _as_travel(travel)
@@ -491,8 +490,8 @@ class _Problem:
         if clock is None:
             return cls(theta, order, p, f_p, gap, sep, tmap, tol, fence=fence)
         # Counted in ticks, the bound is compared with times the core observes; its goal test lets a gap exceed
-        # the goal by up to _GOAL_EPS_RAD, so this search does too (the bound stays below every observed time).
-        return cls(theta, order, p, f_p, gap + _GOAL_EPS_RAD, sep, tmap, tol, clock, clock.start_ticks[order],
+        # the goal by up to its tolerance, so this search does too (the bound stays below every observed time).
+        return cls(theta, order, p, f_p, goal_bound_rad(n, delta), sep, tmap, tol, clock, clock.start_ticks[order],
                    fence=fence)
 
     # ---- checks ---------------------------------------------------------------------
@@ -743,19 +742,6 @@ def _feasible_c_interval(
     if c_lo > c_hi:
         return None
     return c_lo, c_hi, big_a, big_b
-
-
-def _finite_float(x: float, name: str) -> float:
-    """``float(x)`` for a finite real scalar (0-d arrays too), else ValueError."""
-    value = math.nan
-    if not isinstance(x, bool):
-        try:
-            value = float(x)
-        except (TypeError, ValueError):
-            pass
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite real number, got {x!r}.")
-    return value
 
 
 def _as_travel(travel: TravelTime | float) -> TravelTime:

@@ -37,6 +37,7 @@ import numpy as np
 from gymnasium.error import DependencyNotInstalled
 from numpy.typing import NDArray
 
+from swarm_env.checks import is_real
 from swarm_env.goal import goal_bound_rad, safe_bound_rad
 
 if TYPE_CHECKING:
@@ -128,7 +129,7 @@ class Renderer:
         whole = isinstance(width, (int, np.integer)) and isinstance(height, (int, np.integer))
         if not whole or min(width, height) < 64:
             raise ValueError(f"frame size must be whole pixels, at least 64 x 64, got {width!r} x {height!r}")
-        if not (isinstance(fps, (int, float, np.integer, np.floating)) and fps > 0):
+        if not (is_real(fps) and fps > 0):
             raise ValueError(f"fps must be a number > 0, got {fps!r}")
         if mode == "human":
             check_display()

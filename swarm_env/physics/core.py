@@ -44,6 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarm_env import dynamics
+from swarm_env.checks import is_real
 from swarm_env.config import MIN_PHYSICS_RADIUS_M
 from swarm_env.physics import kernels as K
 from swarm_env.physics.params import PhysicsError, PhysicsParams, as_params
@@ -526,9 +527,9 @@ class PymunkBackend:
         if tgt.shape != (2,) or not np.all(np.isfinite(tgt)):
             raise ValueError(f"target_m must be two finite numbers (x, y) in metres, got {target_m!r}")
         for name, v in (("body_mass_kg", body_mass_kg), ("gravity_mps2", gravity_mps2), ("gain_per_s", gain_per_s)):
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            if not (is_real(v) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        if not (math.isfinite(turn_gain_per_s) and turn_gain_per_s >= 0):
+        if not (is_real(turn_gain_per_s) and math.isfinite(turn_gain_per_s) and turn_gain_per_s >= 0):
             raise ValueError(f"turn_gain_per_s must be a finite number >= 0, got {turn_gain_per_s!r}")
         speed = 0.5 * self.core.config.max_speed_mps if speed_mps is None else float(speed_mps)
         if not (math.isfinite(speed) and speed > 0):

@@ -10,6 +10,10 @@ import dataclasses
 import math
 from typing import Any
 
+import numpy as np
+
+from swarm_env.checks import is_int, is_real
+
 
 class PhysicsError(FloatingPointError, ValueError):
     """A non-finite number was about to enter a pymunk space, or came out of one.
@@ -72,17 +76,23 @@ class PhysicsParams:
             if not ok:
                 raise ValueError(msg)
 
+        # numpy scalars (from a parameter sweep, say) are plain numbers here, as in EnvConfig.
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, np.generic) and is_real(v):
+                object.__setattr__(self, f.name, v.item())
+
         def pos(name: str) -> None:
             v = getattr(self, name)
             need(
-                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0,
+                is_real(v) and math.isfinite(v) and v > 0,
                 f"PhysicsParams.{name} must be a finite number > 0, got {v!r}",
             )
 
         for name in ("substeps", "solver_iterations"):
             v = getattr(self, name)
             need(
-                isinstance(v, int) and not isinstance(v, bool) and v >= 1,
+                is_int(v) and v >= 1,
                 f"PhysicsParams.{name} must be an integer >= 1, got {v!r}",
             )
         for name in ("robot_mass_kg", "drive_force_n", "lateral_force_n", "heading_gain_per_s", "max_tilt_rad"):
@@ -93,7 +103,7 @@ class PhysicsParams:
         for name in ("robot_friction", "body_friction", "still_rad"):
             v = getattr(self, name)
             need(
-                isinstance(v, (int, float)) and math.isfinite(v) and v >= 0,
+                is_real(v) and math.isfinite(v) and v >= 0,
                 f"PhysicsParams.{name} must be a finite number >= 0, got {v!r}",
             )
 

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from swarm_env.checks import is_real
 from swarm_env.config import EnvConfig, as_config
 from swarm_env.physics.params import PhysicsParams
 from swarm_env.records import TransportFields
@@ -70,9 +71,9 @@ class TransportPlan(EpisodePlan):
         stop_on_tip: bool = True,
     ) -> None:
         for name, v in (("form_s", form_s), ("transport_s", transport_s), ("tolerance_m", tolerance_m)):
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            if not (is_real(v) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        if not (isinstance(hold_s, (int, float)) and math.isfinite(hold_s) and hold_s >= 0):
+        if not (is_real(hold_s) and math.isfinite(hold_s) and hold_s >= 0):
             raise ValueError(f"hold_s must be a finite number >= 0 (seconds), got {hold_s!r}")
         target = np.asarray(target_m, dtype=np.float64).reshape(-1)
         if target.shape != (2,) or not np.all(np.isfinite(target)):
