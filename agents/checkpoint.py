@@ -129,7 +129,8 @@ def make_metadata(
         "train": dict(train_args or {}),
         "training_steps": int(training_steps),
         **({"policy": architecture(train_args["policy"], train_args["net_arch"], train_args.get("log_std_init", 0.0),
-                                   train_args.get("gap_scale", 1.0), train_args.get("gap_norm", False))}
+                                   train_args.get("gap_scale", 1.0), train_args.get("gap_norm", False),
+                                   train_args.get("features"), train_args.get("base"))}
            if train_args and "policy" in train_args else {}),
         "git_commit": git_commit(),
         "created": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
@@ -141,13 +142,23 @@ def make_metadata(
 
 
 def architecture(
-    policy: str, net_arch: str | list[int], log_std_init: float, gap_scale: float, gap_norm: bool = False
+    policy: str, net_arch: str | list[int], log_std_init: float, gap_scale: float, gap_norm: bool = False,
+    features: str | list[str] | None = None, base: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The ``"policy"`` entry of a sidecar: what ``load_policy_network`` needs to rebuild the network."""
+    """The ``"policy"`` entry of a sidecar: what ``load_policy_network`` needs to rebuild the network. ``features``
+    and ``base`` (``swarm_env.agents.residual``) appear only when used, so older sidecars read the same."""
+    from swarm_env.agents.residual import validate_features
+
     widths = net_arch.split(",") if isinstance(net_arch, str) else net_arch
     arch = [int(x) for x in widths if str(x).strip()]
-    return {"class": policy, "net_arch": arch, "log_std_init": float(log_std_init), "gap_scale": float(gap_scale),
-            "gap_norm": bool(gap_norm)}
+    out = {"class": policy, "net_arch": arch, "log_std_init": float(log_std_init), "gap_scale": float(gap_scale),
+           "gap_norm": bool(gap_norm)}
+    feats = validate_features(features)
+    if feats:
+        out["features"] = feats
+    if base is not None:
+        out["base"] = dict(base)
+    return out
 
 
 def architecture_of(meta: Mapping[str, Any], source: str = "checkpoint") -> dict[str, Any]:
@@ -180,6 +191,16 @@ def architecture_of(meta: Mapping[str, Any], source: str = "checkpoint") -> dict
     if norm and cls != "symmetric":
         raise ValueError(f"{source}: gap_norm needs the 'symmetric' policy class, got {cls!r}")
     out["gap_norm"] = norm
+    from swarm_env.agents.residual import validate_base, validate_features
+
+    feats = validate_features(desc.get("features"), source)
+    base = validate_base(desc.get("base"), None, feats, source)
+    if (feats or base is not None) and cls != "symmetric":
+        raise ValueError(f"{source}: features and a base rule need the 'symmetric' policy class, got {cls!r}")
+    if feats:
+        out["features"] = feats
+    if base is not None:
+        out["base"] = base
     return out
 
 
@@ -194,7 +215,7 @@ def param_count(desc: Mapping[str, Any], obs_dim: int, action_type: str) -> int:
     return 2 * mlp + head + last + 1
 
 
-def _spaces_of(meta: Mapping[str, Any], source: str) -> tuple[Any, Any]:
+def _spaces_of(meta: Mapping[str, Any], source: str, n_features: int = 0) -> tuple[Any, Any]:
     from gymnasium import spaces
 
     obs, act = meta.get("observation", {}), meta.get("action", {})
@@ -205,7 +226,8 @@ def _spaces_of(meta: Mapping[str, Any], source: str) -> tuple[Any, Any]:
     if kind not in ("continuous", "discrete"):
         raise ValueError(f"{source}: the sidecar's action.action_type must be 'continuous' or 'discrete', got {kind!r}")
     # The network does not read the observation bounds; the sidecar records the layout, not the bounds.
-    return spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32), task.action_space_for(kind)
+    # the network's input: the observation, then the policy's own features (swarm_env.agents.residual)
+    return spaces.Box(-np.inf, np.inf, shape=(dim + n_features,), dtype=np.float32), task.action_space_for(kind)
 
 
 def sb3_policy(desc: Mapping[str, Any]) -> tuple[Any, dict[str, Any]]:
@@ -221,6 +243,10 @@ def sb3_policy(desc: Mapping[str, Any]) -> tuple[Any, dict[str, Any]]:
         cls = SymmetricActorCriticPolicy
         kwargs["gap_scale"] = float(desc["gap_scale"])
         kwargs["gap_norm"] = bool(desc.get("gap_norm", False))
+        if desc.get("features"):
+            kwargs["features"] = list(desc["features"])
+        if desc.get("base") is not None:
+            kwargs["base"] = dict(desc["base"])
     return cls, kwargs
 
 
@@ -228,7 +254,7 @@ def build_policy_network(meta: Mapping[str, Any], source: str = "checkpoint") ->
     """An untrained SB3 actor-critic with the architecture and spaces ``meta`` describes (CPU). Its parameter
     count is computed first (``param_count``): a network of more than ``MAX_PARAMS`` is refused unbuilt."""
     desc = architecture_of(meta, source)
-    obs_space, act_space = _spaces_of(meta, source)
+    obs_space, act_space = _spaces_of(meta, source, len(desc.get("features", [])))
     n = param_count(desc, obs_space.shape[0], meta["action"]["action_type"])
     if n > MAX_PARAMS:
         raise ValueError(f"{source}: the sidecar describes a network of {n} parameters ({4 * n / 2**20:.0f} MiB), "

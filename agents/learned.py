@@ -30,6 +30,7 @@ import numpy as np
 
 from swarm_env import task
 from swarm_env.agents.checkpoint import check_metadata, load_policy_network, read_metadata, zip_path
+from swarm_env.agents.residual import append_features, feature_values
 from swarm_env.config import EnvConfig
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
@@ -83,6 +84,9 @@ class LearnedPolicy:
         self.checkpoint = path
         self.obs_dim = int(self.metadata["observation"]["obs_dim"])
         self.layout = task.layout_for(config)
+        # the policy's own input features after the observation (agents.residual: e.g. the robot's reach)
+        self.features = list(getattr(self.policy, "features", []))
+        self.feature_values = feature_values(config, self.features)
         self.discrete = config.action_type == "discrete"
         self.deterministic = deterministic
         self._torch = torch
@@ -103,9 +107,10 @@ class LearnedPolicy:
         lead = obs.shape[:-1]
         rows = obs.reshape(-1, self.obs_dim)
         det = self.deterministic if deterministic is None else deterministic
-        with self._torch.no_grad():
-            act = self.policy._predict(self._torch.as_tensor(rows), deterministic=det).numpy()
         absent = task.idle_rows(rows, self.layout)
+        net_in = append_features(rows, self.feature_values, self.layout)
+        with self._torch.no_grad():
+            act = self.policy._predict(self._torch.as_tensor(net_in), deterministic=det).numpy()
         if self.discrete:
             out = np.where(absent, 1, act.reshape(-1)).astype(np.int64)
         else:

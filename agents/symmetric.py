@@ -27,6 +27,12 @@ gaps it sees) before ``gap_scale``: the policy then sees the shape of its neighb
 of 10000 robots (gaps of 6e-4 rad) looks like one of 10 (0.6 rad). Still local and of fixed size, and the mean is
 mirror-invariant, so the symmetry holds. Continuous actions only; no privileged observation (the ring part
 would have to be re-read backwards with a data-dependent length).
+
+``features`` (names from ``swarm_env.agents.residual.FEATURES``) are extra input columns after the observation,
+unchanged by the mirror; ``reach`` is treated as a gap (scaled with the gaps, and divided by their mean under
+``gap_norm``). ``base`` (a rule of ``swarm_env.agents.residual.BASE_RULES``) makes the policy residual: the mean
+is the rule's command, clipped to [-1, 1], plus the symmetric correction above, whose last layer starts at zero so
+that the untrained policy acts as the rule.
 """
 
 from __future__ import annotations
@@ -58,31 +64,55 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         *args: Any,
         gap_scale: float = 1.0,
         gap_norm: bool = False,
+        features: list[str] | None = None,
+        base: dict[str, Any] | None = None,
         **kwargs: Any,
     ):
+        from swarm_env.agents.residual import validate_base, validate_features
+
         if not isinstance(action_space, spaces.Box):
             raise ValueError("SymmetricActorCriticPolicy needs continuous actions (action_type='continuous')")
+        features = validate_features(features)
         dim = int(np.prod(observation_space.shape))
         try:
-            layout = task.ObsLayout.local(dim)
+            layout = task.ObsLayout.local(dim - len(features))
         except ValueError as err:
             raise ValueError(f"SymmetricActorCriticPolicy needs the local observation: {err}") from None
         super().__init__(observation_space, action_space, *args, **kwargs)
         if not self.share_features_extractor:
             raise ValueError("SymmetricActorCriticPolicy needs share_features_extractor=True (the default)")
+        base = validate_base(base, layout.k_hops, features)
         perm, sign = layout.mirror()
+        extra = np.arange(layout.local_dim, dim)
+        perm, sign = np.concatenate([perm, extra]), np.concatenate([sign, np.ones(len(extra), dtype=np.float32)])
         scale = np.ones(dim, dtype=np.float32)
         scale[layout.gaps] = gap_scale
+        # columns normalised and scaled like the gaps: the gaps and the reach feature
+        gap_like = list(range(layout.gaps.start, layout.gaps.stop))
+        if "reach" in features:
+            gap_like.append(layout.local_dim + features.index("reach"))
+            scale[gap_like[-1]] = gap_scale
         self.gap_scale = float(gap_scale)
         self.gap_norm = bool(gap_norm)
         self.gap_slice = layout.gaps
+        self.layout = layout
+        self.features = features
+        self.base = base
+        self.reach_index = layout.local_dim + features.index("reach") if "reach" in features else -1
+        self.register_buffer("gap_like", torch.as_tensor(gap_like), persistent=False)
+        if base is not None:
+            # the untrained policy is the base rule: the correction's last layer starts at zero
+            with torch.no_grad():
+                self.action_net.weight.zero_()
+                self.action_net.bias.zero_()
         self.register_buffer("mirror_perm", torch.as_tensor(perm), persistent=False)
         self.register_buffer("mirror_sign", torch.as_tensor(sign), persistent=False)
         self.register_buffer("input_scale", torch.as_tensor(scale), persistent=False)
         assert isinstance(self.action_dist, DiagGaussianDistribution)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        return {**super()._get_constructor_parameters(), "gap_scale": self.gap_scale, "gap_norm": self.gap_norm}
+        return {**super()._get_constructor_parameters(), "gap_scale": self.gap_scale, "gap_norm": self.gap_norm,
+                "features": list(self.features), "base": None if self.base is None else dict(self.base)}
 
     def mirror(self, obs: torch.Tensor) -> torch.Tensor:
         return obs[..., self.mirror_perm] * self.mirror_sign
@@ -91,10 +121,10 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         """The scaled observations and their mirror images, stacked: (2M, obs_dim)."""
         obs = obs.float()
         if self.gap_norm:
-            gaps = obs[..., self.gap_slice]
             # an idle row (all zeros) stays zeros
-            mean = gaps.mean(dim=-1, keepdim=True).clamp_min(1e-12)
-            obs = torch.cat([gaps / mean, obs[..., self.gap_slice.stop :]], dim=-1)
+            mean = obs[..., self.gap_slice].mean(dim=-1, keepdim=True).clamp_min(1e-12)
+            obs = obs.clone()
+            obs[..., self.gap_like] = obs[..., self.gap_like] / mean
         obs = obs * self.input_scale
         return torch.cat([obs, self.mirror(obs)], dim=0)
 
@@ -105,7 +135,16 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         latent_pi, latent_vf = self.mlp_extractor(features)
         mean = self.action_net(latent_pi)
         value = self.value_net(latent_vf)
-        return 0.5 * (mean[:m] - mean[m:]), 0.5 * (value[:m] + value[m:])
+        return self._plus_base(obs, 0.5 * (mean[:m] - mean[m:])), 0.5 * (value[:m] + value[m:])
+
+    def _plus_base(self, obs: torch.Tensor, correction: torch.Tensor) -> torch.Tensor:
+        """The correction plus the base rule's command (clipped to the action range), if there is a base rule."""
+        if self.base is None:
+            return correction
+        from swarm_env.agents.residual import base_command
+
+        command = base_command(obs.float(), self.layout, self.base, self.reach_index).clamp(-1.0, 1.0)
+        return correction + command.reshape(correction.shape)
 
     def _mean(self, obs: torch.Tensor) -> torch.Tensor:
         m = obs.shape[0]
@@ -113,7 +152,7 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         features = self.extract_features(both)
         latent_pi = self.mlp_extractor.forward_actor(features)
         mean = self.action_net(latent_pi)
-        return 0.5 * (mean[:m] - mean[m:])
+        return self._plus_base(obs, 0.5 * (mean[:m] - mean[m:]))
 
     def forward(self, obs: torch.Tensor, deterministic: bool = False):
         mean, values = self._mean_and_value(obs)

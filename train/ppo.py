@@ -110,6 +110,15 @@ class Args:
     """symmetric policy only: divide the gap features by their mean over the robot's neighbourhood (scale-free)"""
     net_arch: str = "64,64"
     """hidden layer sizes of the policy and of the value MLP, comma-separated"""
+    features: str = ""
+    """symmetric policy only: the policy's own input features after the observation, comma-separated
+    (agents.residual: 'reach', how far the robot gets in one planning period)"""
+    base: dict[str, Any] | None = None
+    """symmetric policy only, from the TOML [base] table: a scripted rule the policy learns a correction to
+    (agents.residual: {rule = "window", gain = 0.5, weights = [...]}); needs features = reach"""
+    value_warmup_steps: int = 0
+    """agent-steps at the start during which only the value net trains (the policy stays as initialised: with a
+    base rule, PPO's first updates then use a critic that has seen the rule's returns)"""
     eval_every_steps: int = 1_000_000
     """agent-steps between evaluations (0: only at the end)"""
     eval_episodes: int = 64
@@ -125,6 +134,7 @@ class Args:
 
 
 TABLE_ONLY = ("env", "curriculum", "eval")
+NO_FLAG = (*TABLE_ONLY, "base")  # set from the TOML file only
 
 
 def _field_docs(cls: type) -> dict[str, str]:
@@ -146,7 +156,7 @@ def parse_args(argv: Sequence[str] | None = None, prog: str = PROG) -> Args:
     docs = _field_docs(Args)
     p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     for f in dataclasses.fields(Args):
-        if f.name in TABLE_ONLY:
+        if f.name in NO_FLAG:
             continue
         flag = "--" + f.name.replace("_", "-")
         default = f.default
@@ -239,7 +249,10 @@ def make_model(args: Args, venv: Any, layout: Any = None) -> Any:
         raise ValueError(f"--policy must be 'symmetric' or 'mlp', got {args.policy!r}")
     if args.gap_norm and args.policy != "symmetric":
         raise ValueError("--gap-norm needs --policy symmetric")
-    arch = architecture(args.policy, args.net_arch, args.log_std_init, args.gap_scale, args.gap_norm)
+    if (args.features or args.base is not None) and args.policy != "symmetric":
+        raise ValueError("--features and a [base] rule need --policy symmetric")
+    arch = architecture(args.policy, args.net_arch, args.log_std_init, args.gap_scale, args.gap_norm,
+                        args.features, args.base)
     policy_class, policy_kwargs = sb3_policy(arch)
     return PPO(
         policy_class,
@@ -280,6 +293,7 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
     from stable_baselines3.common.logger import configure
 
     from swarm_env.agents.checkpoint import make_metadata
+    from swarm_env.agents.residual import FeaturedPolicy, validate_features
     from swarm_env.io import atomic_write_json
     from swarm_env.task import ENV_NAME
     from swarm_env.train.evaluate import eval_configs, evaluate, evaluate_scenario, format_metrics, training_scenario
@@ -295,7 +309,8 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
     atomic_write_json(run_dir / "args.json", dataclasses.asdict(args), indent=2)
 
     # ------------------------------------------------------------------ envs
-    venv = SwarmVecEnv.from_groups(base, curriculum)
+    features = validate_features(args.features, "--features")
+    venv = SwarmVecEnv.from_groups(base, curriculum, features=features)
     # v1 scenarios (a track's train split) are measured by their score on their own seeds, others by task metrics
     scored = [e for e in args.eval if "scenario" in e and training_scenario(e["scenario"]).track is not None]
     scenarios = eval_configs([e for e in args.eval if e not in scored])
@@ -330,6 +345,18 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
             self.t0 = time.perf_counter()
             self.best: tuple[float, ...] | None = None
 
+        def _on_training_start(self) -> None:
+            # with a base rule the untrained policy is that rule: measure it, so `best` starts from its score
+            if args.base is not None and args.eval_every_steps:
+                self.run()
+
+        def _on_rollout_end(self) -> None:
+            # value warm-up: the policy's parameters take no gradient until value_warmup_steps (train() runs next)
+            frozen = self.num_timesteps < args.value_warmup_steps
+            pol = self.model.policy
+            for p in [*pol.mlp_extractor.policy_net.parameters(), *pol.action_net.parameters(), pol.log_std]:
+                p.requires_grad_(not frozen)
+
         def _on_step(self) -> bool:
             if args.eval_every_steps and self.num_timesteps >= self.next_eval:
                 self.next_eval += args.eval_every_steps
@@ -338,11 +365,13 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
 
         def run(self) -> dict[str, dict[str, float]]:
             t = time.perf_counter()
-            results = {name: evaluate(self.model.policy, cfg, eval_seeds) for name, cfg in scenarios.items()}
+            # the harness binds the policy to each core, which sets the features of that config
+            pol = FeaturedPolicy(self.model.policy, features, venv.layout) if features else self.model.policy
+            results = {name: evaluate(pol, cfg, eval_seeds) for name, cfg in scenarios.items()}
             for e in scored:
                 e = dict(e)
                 name, sid = e.pop("name"), e.pop("scenario")
-                results[name] = evaluate_scenario(self.model.policy, sid, **e)
+                results[name] = evaluate_scenario(pol, sid, **e)
             wall = time.perf_counter() - self.t0
             for name, m in results.items():
                 for key, v in m.items():

@@ -66,6 +66,9 @@ class SwarmVecEnv(VecEnv):
         Environments per group.
     stagger : bool
         Cut the first episode of each environment at a random tick (see the module docstring).
+    features : sequence of str
+        The policy's own input features (``swarm_env.agents.residual.FEATURES``, e.g. ``["reach"]``), appended to
+        every observation row with its group's values (zeros on idle rows).
     """
 
     def __init__(
@@ -73,7 +76,10 @@ class SwarmVecEnv(VecEnv):
         configs: Sequence[EnvConfig | Mapping[str, Any]],
         batch_sizes: Sequence[int],
         stagger: bool = True,
+        features: Sequence[str] = (),
     ) -> None:
+        from swarm_env.agents.residual import feature_values, validate_features
+
         cfgs = [as_config(c) for c in configs]
         if not cfgs:
             raise ValueError("SwarmVecEnv needs at least one config")
@@ -96,18 +102,35 @@ class SwarmVecEnv(VecEnv):
         self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
         self.layout = self.cores[0].layout
         self.render_mode = None
-        super().__init__(int(self.offsets[-1]), task.observation_space(first), task.action_space(first))
+        self.features = validate_features(list(features), "SwarmVecEnv")
+        self._feature_values = [feature_values(c, self.features) for c in cfgs]
+        space = task.observation_space(first)
+        if self.features:
+            from gymnasium import spaces
+
+            space = spaces.Box(np.append(space.low, np.zeros(len(self.features), np.float32)),
+                               np.append(space.high, np.full(len(self.features), np.inf, np.float32)),
+                               dtype=np.float32)
+        super().__init__(int(self.offsets[-1]), space, task.action_space(first))
         self._pending_seed: int | None = None
         self._actions: np.ndarray | None = None
         self._limits = [np.full(core.B, core.config.max_ticks, dtype=np.int64) for core in self.cores]
         self._ret = np.zeros(self.num_envs)
         self._len = np.zeros(self.num_envs, dtype=np.int64)
         self._t0 = time.perf_counter()
-        self._obs = np.zeros((self.num_envs, self.layout.dim), dtype=np.float32)
+        self._obs = np.zeros((self.num_envs, self.layout.dim + len(self.features)), dtype=np.float32)
+
+    def _observe(self, g: int) -> np.ndarray:
+        """Group g's observation rows (B * N, dim), with the policy features appended."""
+        from swarm_env.agents.residual import append_features
+
+        core = self.cores[g]
+        return append_features(core.observe().reshape(core.B * core.N, -1), self._feature_values[g], self.layout)
 
     @classmethod
     def from_groups(
-        cls, base: EnvConfig | Mapping[str, Any] | None, groups: Sequence[Mapping[str, Any]], stagger: bool = True
+        cls, base: EnvConfig | Mapping[str, Any] | None, groups: Sequence[Mapping[str, Any]], stagger: bool = True,
+        features: Sequence[str] = (),
     ) -> SwarmVecEnv:
         """Build from a base config and groups ``{"envs": B, **config overrides}`` (the training curriculum)."""
         configs, sizes = [], []
@@ -117,7 +140,7 @@ class SwarmVecEnv(VecEnv):
                 raise ValueError(f"curriculum group {g} needs 'envs' (how many environments of that config)")
             sizes.append(int(g.pop("envs")))
             configs.append(as_config(base, **g))
-        return cls(configs, sizes, stagger=stagger)
+        return cls(configs, sizes, stagger=stagger, features=features)
 
     # ------------------------------------------------------------------ SB3 VecEnv API
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
@@ -140,7 +163,7 @@ class SwarmVecEnv(VecEnv):
             else:
                 self._limits[g][:] = limit
             lo, hi = self.offsets[g], self.offsets[g + 1]
-            self._obs[lo:hi] = core.observe().reshape(hi - lo, -1)
+            self._obs[lo:hi] = self._observe(g)
         self._ret[:] = 0.0
         self._len[:] = 0
         self._reset_seeds()
@@ -162,7 +185,7 @@ class SwarmVecEnv(VecEnv):
             live_before = core.live.copy()
             core.step(acts[lo:hi].reshape(B, N))
             r = core.rewards()
-            obs = core.observe().reshape(B * N, -1)
+            obs = self._observe(g)
             ended = core.tick >= self._limits[g]
             d = (live_before != core.live) | ended[:, None]
             rewards[lo:hi] = r.reshape(-1)
@@ -185,7 +208,7 @@ class SwarmVecEnv(VecEnv):
                 if ids.size:
                     core.reset(env_ids=ids)
                     self._limits[g][ids] = core.config.max_ticks
-                    obs = core.observe().reshape(B * N, -1)
+                    obs = self._observe(g)
             self._obs[lo:hi] = obs
         return self._obs.copy(), rewards, dones, infos
 

@@ -1,0 +1,156 @@
+"""Residual control on top of a scripted local rule: the policy's own features and base rules.
+
+A learned policy can start from a good hand-written rule instead of from nothing: the network's mean action is the
+rule's command plus a learned correction,
+
+    mean(o) = clip(base(o), -1, 1) + (f(o) - f(M o)) / 2,
+
+and the correction's last layer starts at zero, so the untrained policy *is* the rule (``agents.symmetric``). PPO
+then only has to learn what improves on it. The rule is computed inside the network from the same local
+observation, so the policy still acts on its own observation only, with one network for every robot and every n.
+
+**The robot's reach.** A local rule that turns a gap difference (radians) into a speed command (a fraction of the
+top speed tau) needs to know how far the robot gets in one planning period: the midpoint rule commands
+``(ahead - behind) / 2 / (period * tau)``. The observation has gaps and speeds but not that scale (its speeds are
+already divided by tau). ``FEATURES["reach"]`` is that number, ``tau * period_ticks * tick_s / pi`` (in the units
+of the observation's gaps): a fact about the robot itself (its top speed and its planning period, from its own
+config, what every scripted rule reads too), not about its neighbours. It is appended to the observation as one
+more column (0 on idle rows, like the rest of an idle row), by ``SwarmVecEnv(features=...)`` in training and by
+``LearnedPolicy`` when acting. Divided by the neighbourhood's mean gap (``gap_norm``) it is the fraction of a gap
+the robot covers per period: 0.08 at n = 10 with the paper's Table 1 values, 0.5 on the scale track. Without it a
+scale-free policy cannot tell these apart.
+
+**Base rules** (``BASE_RULES``; the sidecar's ``policy.base`` names one with its parameters, all plain numbers):
+
+- ``midpoint``, ``{"gain": g}``: ``g * (ahead - behind) / 2 / reach``, the midpoint rule of
+  ``swarm_env.baselines.paper.MidpointPolicy`` (same command when ``reach`` is its ``period_s * tau``);
+- ``window``, ``{"gain": g, "weights": [w_1, ..., w_{k+1}]}``: the weighted mean of the midpoints of the
+  symmetric pairs (r_-m, r_m), m = 1 .. k + 1 (the neighbours' positions from the observed gaps), i.e. where the
+  robot would sit if the neighbourhood were evenly spaced; ``weights`` [1, 0, ...] is ``midpoint``.
+
+Both are odd under the ring's reflection (swap ahead and behind and the command changes sign), as the symmetric
+network's correction is, so the whole policy stays mirror-equivariant.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from swarm_env import task
+from swarm_env.config import EnvConfig
+
+FEATURES: dict[str, str] = {
+    "reach": "tau * period_ticks * tick_s / pi: how far the robot gets in one planning period, in gap units",
+}
+"""Policy-side input features appended to the observation, by name."""
+
+BASE_RULES: dict[str, tuple[str, ...]] = {"midpoint": ("gain",), "window": ("gain", "weights")}
+"""Base rules and their parameters."""
+
+
+def feature_values(config: EnvConfig, features: Sequence[str]) -> np.ndarray:
+    """The value of each named feature for a robot of ``config`` (float32, one per feature)."""
+    out = []
+    for name in features:
+        if name == "reach":
+            out.append(config.tau_radps * config.period_ticks * config.tick_s / task.GAP_SCALE_RAD)
+        else:
+            raise ValueError(f"unknown policy feature {name!r}; known: {', '.join(FEATURES)}")
+    return np.asarray(out, dtype=np.float32)
+
+
+def append_features(obs: np.ndarray, values: np.ndarray, layout: task.ObsLayout) -> np.ndarray:
+    """``obs`` (..., dim) with the feature ``values`` appended to every row (zeros on idle rows)."""
+    obs = np.asarray(obs, dtype=np.float32)
+    if values.size == 0:
+        return obs
+    live = ~task.idle_rows(obs, layout)
+    extra = np.where(live[..., None], values.astype(np.float32), np.float32(0.0))
+    return np.concatenate([obs, extra], axis=-1)
+
+
+def validate_features(features: Any, source: str = "policy") -> list[str]:
+    """The feature list of a sidecar or of training arguments, checked (ValueError naming what is wrong)."""
+    if features is None:
+        return []
+    if isinstance(features, str):
+        features = [f for f in features.split(",") if f.strip()]
+    if not isinstance(features, list | tuple) or not all(isinstance(f, str) for f in features):
+        raise ValueError(f"{source}: features must be a list of names, got {features!r}")
+    feats = [f.strip() for f in features]
+    unknown = [f for f in feats if f not in FEATURES]
+    if unknown or len(set(feats)) != len(feats):
+        raise ValueError(f"{source}: features {feats!r}: each at most once, from {', '.join(FEATURES)}")
+    return feats
+
+
+def validate_base(base: Any, k_hops: int | None, features: Sequence[str], source: str = "policy") -> dict | None:
+    """A base-rule description ``{"rule": name, **params}`` checked and normalised (None: no base rule)."""
+    if base is None:
+        return None
+    if not isinstance(base, Mapping):
+        raise ValueError(f"{source}: base must be an object like {{'rule': 'midpoint', 'gain': 0.5}}, got {base!r}")
+    rule = base.get("rule")
+    if rule not in BASE_RULES:
+        raise ValueError(f"{source}: unknown base rule {rule!r}; known: {', '.join(BASE_RULES)}")
+    extra = sorted(set(base) - {"rule", *BASE_RULES[rule]})
+    if extra:
+        raise ValueError(f"{source}: base rule {rule!r} takes {list(BASE_RULES[rule])}, got also {extra}")
+    if "reach" not in features:
+        raise ValueError(f"{source}: a base rule needs the 'reach' feature (features = ['reach'])")
+    gain = base.get("gain")
+    if isinstance(gain, bool) or not isinstance(gain, int | float) or not (math.isfinite(gain) and 0 < gain <= 100):
+        raise ValueError(f"{source}: base gain must be a number in (0, 100], got {gain!r}")
+    out: dict[str, Any] = {"rule": rule, "gain": float(gain)}
+    if rule == "window":
+        w = base.get("weights")
+        if (not isinstance(w, list) or not 1 <= len(w) <= 64
+                or not all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) and x >= 0
+                           for x in w) or sum(w) <= 0):
+            raise ValueError(f"{source}: window weights must be 1..64 numbers >= 0, not all 0, got {w!r}")
+        if k_hops is not None and len(w) > k_hops + 1:
+            raise ValueError(f"{source}: {len(w)} window weights but k_hops = {k_hops} sees {k_hops + 1} pairs")
+        out["weights"] = [float(x) for x in w]
+    return out
+
+
+def base_command(obs: Any, layout: task.ObsLayout, base: Mapping[str, Any], reach_index: int) -> Any:
+    """The base rule's command (fraction of tau, not clipped) for rows ``obs`` (torch, (M, dim + features))."""
+    import torch
+
+    k = layout.k_hops
+    gaps = obs[..., layout.gaps]
+    reach = obs[..., reach_index].clamp_min(1e-12)
+    ahead = gaps[..., k + 1 :]  # gaps (r_0, r_1), (r_1, r_2), ...
+    behind = torch.flip(gaps[..., : k + 1], dims=(-1,))  # gaps (r_-1, r_0), (r_-2, r_-1), ...
+    if base["rule"] == "midpoint":
+        offset = (ahead[..., 0] - behind[..., 0]) / 2.0
+    else:
+        w = torch.as_tensor(base["weights"], dtype=obs.dtype)
+        m = len(base["weights"])
+        # midpoint of the pair (r_-m, r_m) relative to the robot: (sum of m gaps ahead - sum of m behind) / 2
+        mids = (torch.cumsum(ahead, -1)[..., :m] - torch.cumsum(behind, -1)[..., :m]) / 2.0
+        offset = (mids * w).sum(-1) / w.sum()
+    return float(base["gain"]) * offset / reach
+
+
+class FeaturedPolicy:
+    """An SB3 policy network whose input has policy features appended, behind ``predict`` for any config: the
+    evaluation harness calls ``bind(core)`` before each episode batch, which sets the feature values."""
+
+    def __init__(self, policy: Any, features: Sequence[str], layout: task.ObsLayout) -> None:
+        self.policy, self.features, self.layout = policy, list(features), layout
+        self.values: np.ndarray | None = None
+
+    def bind(self, core: Any) -> None:
+        self.values = feature_values(core.config, self.features)
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
+        if self.values is None:
+            raise ValueError("FeaturedPolicy.predict before bind(core): the features depend on the env's config")
+        obs = append_features(observation, self.values, self.layout)
+        return self.policy.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
