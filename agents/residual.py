@@ -139,18 +139,14 @@ def base_command(obs: Any, layout: task.ObsLayout, base: Mapping[str, Any], reac
 
 
 class FeaturedPolicy:
-    """An SB3 policy network whose input has policy features appended, behind ``predict`` for any config: the
-    evaluation harness calls ``bind(core)`` before each episode batch, which sets the feature values."""
+    """An SB3 policy network whose input has policy features appended, behind ``predict`` for one ``config``
+    (training evaluates the network it trains this way; ``LearnedPolicy`` does the same for a checkpoint)."""
 
-    def __init__(self, policy: Any, features: Sequence[str], layout: task.ObsLayout) -> None:
-        self.policy, self.features, self.layout = policy, list(features), layout
-        self.values: np.ndarray | None = None
-
-    def bind(self, core: Any) -> None:
-        self.values = feature_values(core.config, self.features)
+    def __init__(self, policy: Any, features: Sequence[str], config: EnvConfig) -> None:
+        self.policy, self.features = policy, list(features)
+        self.layout = task.layout_for(config)
+        self.values = feature_values(config, self.features)
 
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
-        if self.values is None:
-            raise ValueError("FeaturedPolicy.predict before bind(core): the features depend on the env's config")
         obs = append_features(observation, self.values, self.layout)
         return self.policy.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)

@@ -44,7 +44,8 @@ def evaluate(
 
     Parameters
     ----------
-    policy : object with ``predict(obs (M, obs_dim)) -> (actions (M,) or (M, 1), state)``
+    policy : object with ``predict(obs (M, obs_dim)) -> (actions (M,) or (M, 1), state)``, or a factory
+        ``policy(config) -> such an object`` (for a policy whose inputs depend on the config; ``for_config``)
     config : EnvConfig or mapping
     seeds : sequence of int
         Episode b starts from ``Core.reset(seed=seeds)``, so a seed gives the same start for every policy.
@@ -53,7 +54,7 @@ def evaluate(
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ValueError("evaluate() needs at least one seed")
-    recs = run_episodes(_Deterministic(policy, deterministic), cfg, seeds)
+    recs = run_episodes(_Deterministic(for_config(policy, cfg), deterministic), cfg, seeds)
     ttg = np.array([r["time_to_goal_s"] if r["reached_goal"] else np.inf for r in recs])
     return {
         "success_rate": float(np.mean(np.isfinite(ttg))),
@@ -100,8 +101,9 @@ def evaluate_scenario(policy: Any, name: str, episodes: int | None = None, **ove
     fails: list[bool] = []
     out: dict[str, float] = {}
     for task in plan_tasks("eval", sc, episodes=episodes, overrides=overrides):
-        pol = policy if isinstance(policy, str) else _Deterministic(policy, True)
-        recs = run_episodes(pol, as_config(task.config), task.seeds)
+        cfg = as_config(task.config)
+        pol = policy if isinstance(policy, str) else _Deterministic(for_config(policy, cfg), True)
+        recs = run_episodes(pol, cfg, task.seeds)
         s = [episode_score(r, sc.score_kind) for r in recs]
         scores += s
         fails += [episode_failed(r, sc.score_kind) for r in recs]
@@ -126,6 +128,15 @@ def eval_configs(entries: Sequence[Mapping[str, Any]]) -> dict[str, EnvConfig]:
         out[name] = EnvConfig().replace(**e) if scenario is None else scenario_config(scenario, **e)
         refuse_test_config(out[name], f"evaluation entry {name!r}")
     return out
+
+
+def for_config(policy: Any, config: EnvConfig) -> Any:
+    """``policy`` itself if it has ``predict``, else ``policy(config)`` (a factory of a policy for that config)."""
+    if hasattr(policy, "predict"):
+        return policy
+    if not callable(policy):
+        raise ValueError(f"expected a policy with predict() or a factory policy(config), got {type(policy).__name__}")
+    return policy(config)
 
 
 class _Deterministic:

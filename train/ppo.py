@@ -365,8 +365,9 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
 
         def run(self) -> dict[str, dict[str, float]]:
             t = time.perf_counter()
-            # the harness binds the policy to each core, which sets the features of that config
-            pol = FeaturedPolicy(self.model.policy, features, venv.layout) if features else self.model.policy
+            # with policy features, a factory: the features' values depend on each scenario's config
+            net = self.model.policy
+            pol = (lambda cfg: FeaturedPolicy(net, features, cfg)) if features else net
             results = {name: evaluate(pol, cfg, eval_seeds) for name, cfg in scenarios.items()}
             for e in scored:
                 e = dict(e)
