@@ -26,7 +26,11 @@ scale-free policy cannot tell these apart.
   ``swarm_env.baselines.paper.MidpointPolicy`` (same command when ``reach`` is its ``period_s * tau``);
 - ``window``, ``{"gain": g, "weights": [w_1, ..., w_{k+1}]}``: the weighted mean of the midpoints of the
   symmetric pairs (r_-m, r_m), m = 1 .. k + 1 (the neighbours' positions from the observed gaps), i.e. where the
-  robot would sit if the neighbourhood were evenly spaced; ``weights`` [1, 0, ...] is ``midpoint``.
+  robot would sit if the neighbourhood were evenly spaced; ``weights`` [1, 0, ...] is ``midpoint``;
+- ``consensus``, ``{"gain", "window", "momentum", "feedforward", "deadband", "skip_stuck", "period_mix"}``: the
+  stateless part of the local consensus rule of ``swarm_env.baselines.consensus`` (same parameters and meaning;
+  its gap filter, measured period and fault alarm keep state between ticks, which a feed-forward network has
+  not). ``period_mix`` > 0 needs the ``reach_longest`` feature.
 
 Both are odd under the ring's reflection (swap ahead and behind and the command changes sign), as the symmetric
 network's correction is, so the whole policy stays mirror-equivariant.
@@ -45,10 +49,15 @@ from swarm_env.config import EnvConfig
 
 FEATURES: dict[str, str] = {
     "reach": "tau * period_ticks * tick_s / pi: how far the robot gets in one planning period, in gap units",
+    "reach_longest": "the same over the longest planning period of the config (jittered periods)",
 }
 """Policy-side input features appended to the observation, by name."""
 
-BASE_RULES: dict[str, tuple[str, ...]] = {"midpoint": ("gain",), "window": ("gain", "weights")}
+BASE_RULES: dict[str, tuple[str, ...]] = {
+    "midpoint": ("gain",),
+    "window": ("gain", "weights"),
+    "consensus": ("gain", "window", "momentum", "feedforward", "deadband", "skip_stuck", "period_mix"),
+}
 """Base rules and their parameters."""
 
 
@@ -56,8 +65,9 @@ def feature_values(config: EnvConfig, features: Sequence[str]) -> np.ndarray:
     """The value of each named feature for a robot of ``config`` (float32, one per feature)."""
     out = []
     for name in features:
-        if name == "reach":
-            out.append(config.tau_radps * config.period_ticks * config.tick_s / task.GAP_SCALE_RAD)
+        if name in ("reach", "reach_longest"):
+            ticks = config.period_range_ticks[0 if name == "reach" else 1]
+            out.append(config.tau_radps * ticks * config.tick_s / task.GAP_SCALE_RAD)
         else:
             raise ValueError(f"unknown policy feature {name!r}; known: {', '.join(FEATURES)}")
     return np.asarray(out, dtype=np.float32)
@@ -106,6 +116,27 @@ def validate_base(base: Any, k_hops: int | None, features: Sequence[str], source
     if isinstance(gain, bool) or not isinstance(gain, int | float) or not (math.isfinite(gain) and 0 < gain <= 100):
         raise ValueError(f"{source}: base gain must be a number in (0, 100], got {gain!r}")
     out: dict[str, Any] = {"rule": rule, "gain": float(gain)}
+    if rule == "consensus":
+        missing = sorted(set(BASE_RULES[rule]) - set(base))
+        if missing:
+            raise ValueError(f"{source}: base rule 'consensus' needs {missing}")
+        w = base["window"]
+        if isinstance(w, bool) or not isinstance(w, int | float) or w != int(w) or not 1 <= w <= 64:
+            raise ValueError(f"{source}: consensus window must be a whole number of hops in 1..64, got {w!r}")
+        if k_hops is not None and w > k_hops + 1:
+            raise ValueError(f"{source}: consensus window {w} but k_hops = {k_hops} sees {k_hops + 1} hops")
+        out["window"] = int(w)
+        for key, lo, hi in (("momentum", 0.0, 0.999), ("feedforward", 0.0, 2.0), ("deadband", 0.0, 10.0),
+                            ("period_mix", 0.0, 1.0)):
+            v = base[key]
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and lo <= v <= hi):
+                raise ValueError(f"{source}: consensus {key} must be a number in [{lo:g}, {hi:g}], got {v!r}")
+            out[key] = float(v)
+        if not isinstance(base["skip_stuck"], bool):
+            raise ValueError(f"{source}: consensus skip_stuck must be true or false, got {base['skip_stuck']!r}")
+        out["skip_stuck"] = base["skip_stuck"]
+        if out["period_mix"] > 0 and "reach_longest" not in features:
+            raise ValueError(f"{source}: consensus period_mix > 0 needs the 'reach_longest' feature")
     if rule == "window":
         w = base.get("weights")
         if (not isinstance(w, list) or not 1 <= len(w) <= 64
@@ -118,15 +149,21 @@ def validate_base(base: Any, k_hops: int | None, features: Sequence[str], source
     return out
 
 
-def base_command(obs: Any, layout: task.ObsLayout, base: Mapping[str, Any], reach_index: int) -> Any:
+def base_command(obs: Any, layout: task.ObsLayout, base: Mapping[str, Any], reach_index: int,
+                 longest_index: int = -1) -> Any:
     """The base rule's command (fraction of tau, not clipped) for rows ``obs`` (torch, (M, dim + features))."""
     import torch
 
     k = layout.k_hops
     gaps = obs[..., layout.gaps]
-    reach = obs[..., reach_index].clamp_min(1e-12)
+    reach = obs[..., reach_index]
+    if base.get("period_mix", 0.0) > 0.0:
+        reach = reach + base["period_mix"] * (obs[..., longest_index] - reach)
+    reach = reach.clamp_min(1e-12)
     ahead = gaps[..., k + 1 :]  # gaps (r_0, r_1), (r_1, r_2), ...
     behind = torch.flip(gaps[..., : k + 1], dims=(-1,))  # gaps (r_-1, r_0), (r_-2, r_-1), ...
+    if base["rule"] == "consensus":
+        return _consensus(obs, layout, base, reach, ahead, behind)
     if base["rule"] == "midpoint":
         offset = (ahead[..., 0] - behind[..., 0]) / 2.0
     else:
@@ -136,6 +173,39 @@ def base_command(obs: Any, layout: task.ObsLayout, base: Mapping[str, Any], reac
         mids = (torch.cumsum(ahead, -1)[..., :m] - torch.cumsum(behind, -1)[..., :m]) / 2.0
         offset = (mids * w).sum(-1) / w.sum()
     return float(base["gain"]) * offset / reach
+
+
+def _consensus(obs: Any, layout: task.ObsLayout, base: Mapping[str, Any], reach: Any, ahead: Any, behind: Any):
+    """The stateless part of the local consensus rule (``swarm_env.baselines.consensus``, without its gap filter,
+    measured period and fault alarm): the target is the mean position of the first ``window`` neighbours on each
+    side (live ones only with ``skip_stuck``), plus feed-forward of their mean broadcast speed and momentum on the
+    robot's own; 0 within ``deadband`` mean gaps of the target. Units: gaps / pi, speeds / tau, reach / pi."""
+    import torch
+
+    k = layout.k_hops
+    pos_a, pos_b = torch.cumsum(ahead, -1), -torch.cumsum(behind, -1)  # r_1 .. r_(k+1), r_-1 .. r_-(k+1)
+    sp = obs[..., layout.speeds]  # r_-k .. r_k
+    v_a = torch.cat([sp[..., k + 1 :], sp[..., -1:]], -1)  # r_(k+1) takes r_k's speed
+    v_b = torch.cat([torch.flip(sp[..., :k], (-1,)), sp[..., :1]], -1)
+    live = obs[..., layout.neighbour_live] > 0.5  # r_-k .. r_-1, r_1 .. r_k
+    one = torch.ones_like(live[..., :1])
+    l_a = torch.cat([live[..., k:], one], -1) if base["skip_stuck"] else torch.ones_like(pos_a, dtype=torch.bool)
+    l_b = torch.cat([torch.flip(live[..., :k], (-1,)), one], -1) if base["skip_stuck"] else torch.ones_like(l_a)
+    n = torch.minimum(torch.full_like(pos_a[..., 0], float(base["window"])),
+                      torch.minimum(l_a.sum(-1), l_b.sum(-1)).to(pos_a.dtype))  # pairs in the window
+    sel_a = l_a & (torch.cumsum(l_a.to(pos_a.dtype), -1) <= n[..., None])
+    sel_b = l_b & (torch.cumsum(l_b.to(pos_a.dtype), -1) <= n[..., None])
+    none = n < 0.5  # no live neighbour in view on one side: the two nearest robots
+    sel_a = torch.where(none[..., None], torch.arange(k + 1) == 0, sel_a)
+    sel_b = torch.where(none[..., None], torch.arange(k + 1) == 0, sel_b)
+    n = n.clamp_min(1.0)
+    x = ((pos_a * sel_a).sum(-1) + (pos_b * sel_b).sum(-1)) / (2.0 * n)
+    vbar = ((v_a * sel_a).sum(-1) + (v_b * sel_b).sum(-1)) / (2.0 * n)
+    u = base["gain"] * x / reach + base["feedforward"] * vbar + base["momentum"] * sp[..., k]
+    if base["deadband"] > 0.0:
+        mean_gap = (ahead.sum(-1) + behind.sum(-1)) / (2 * k + 2)
+        u = torch.where(x.abs() < base["deadband"] * mean_gap, torch.zeros_like(u), u)
+    return u
 
 
 class FeaturedPolicy:

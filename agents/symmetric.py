@@ -89,9 +89,10 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         scale[layout.gaps] = gap_scale
         # columns normalised and scaled like the gaps: the gaps and the reach feature
         gap_like = list(range(layout.gaps.start, layout.gaps.stop))
-        if "reach" in features:
-            gap_like.append(layout.local_dim + features.index("reach"))
-            scale[gap_like[-1]] = gap_scale
+        for name in ("reach", "reach_longest"):
+            if name in features:
+                gap_like.append(layout.local_dim + features.index(name))
+                scale[gap_like[-1]] = gap_scale
         self.gap_scale = float(gap_scale)
         self.gap_norm = bool(gap_norm)
         self.gap_slice = layout.gaps
@@ -99,6 +100,7 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         self.features = features
         self.base = base
         self.reach_index = layout.local_dim + features.index("reach") if "reach" in features else -1
+        self.longest_index = layout.local_dim + features.index("reach_longest") if "reach_longest" in features else -1
         self.register_buffer("gap_like", torch.as_tensor(gap_like), persistent=False)
         if base is not None:
             # the untrained policy is the base rule: the correction's last layer starts at zero
@@ -143,7 +145,8 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
             return correction
         from swarm_env.agents.residual import base_command
 
-        command = base_command(obs.float(), self.layout, self.base, self.reach_index).clamp(-1.0, 1.0)
+        command = base_command(obs.float(), self.layout, self.base, self.reach_index,
+                               self.longest_index).clamp(-1.0, 1.0)
         return correction + command.reshape(correction.shape)
 
     def _mean(self, obs: torch.Tensor) -> torch.Tensor:

@@ -141,3 +141,36 @@ def test_a_residual_checkpoint_round_trips_through_the_safe_loader(tmp_path):
     loaded = LearnedPolicy(EnvConfig(**SCALED), checkpoint=path)
     a, _ = loaded.predict(obs)
     np.testing.assert_allclose(a.ravel(), np.clip(mean_of(pol, x), -1, 1), atol=1e-6)
+
+
+@pytest.mark.parametrize("kw", [
+    {"n_robots": 12},
+    {"n_robots": 16, "n_spare": 4, "stuck_rate_hz": 0.3, "crash_rate_hz": 0.1, "min_live_robots": 6},
+    {"n_robots": 12, "period_ticks": 3, "period_max_ticks": 8},
+])
+def test_the_consensus_base_is_the_stateless_consensus_rule(kw):
+    """Without its filter, measured period and alarm the consensus rule is a function of one observation: the base
+    rule gives its commands on every planning tick, stuck neighbours, deadband and jittered periods included."""
+    from swarm_env.baselines.consensus import ConsensusPolicy
+
+    cfg = EnvConfig(**kw)
+    lay = task.layout_for(cfg)
+    feats = ["reach", "reach_longest"]
+    for params in ({"window": 3, "gain": 0.8, "momentum": 0.3, "feedforward": 0.8, "deadband": 0.05,
+                    "skip_stuck": True, "period_mix": 0.5},
+                   {"window": 2, "gain": 1.3, "momentum": 0.0, "feedforward": 0.0, "deadband": 0.0,
+                    "skip_stuck": False, "period_mix": 0.0}):
+        ref = ConsensusPolicy(cfg, **params)
+        pol = network({"rule": "consensus", **params}, features=feats)
+        core = Core(cfg, batch_size=3)
+        core.reset(seed=3)
+        planned = 0
+        for t in range(60):
+            obs = core.observe().reshape(-1, lay.dim)
+            want, _ = ref.predict(obs, episode_start=np.full(obs.shape[0], t == 0))
+            got = mean_of(pol, append_features(obs, feature_values(cfg, feats), lay))
+            plans = (obs[:, lay.plans] > 0.5) & ~task.idle_rows(obs, lay)  # the rule holds its command in between
+            np.testing.assert_allclose(got[plans], np.ravel(want)[plans], atol=1e-5)
+            planned += int(plans.sum())
+            core.step(np.ravel(want).reshape(3, -1))
+        assert planned > 100
