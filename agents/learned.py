@@ -6,7 +6,7 @@
 >>> policy.metadata["env_id"]
 'swarm_env/StructureForming-v0'
 
-``LearnedPolicy(config, checkpoint=None)`` loads ``checkpoint`` (default: ``agents/checkpoints/ppo_default.zip``,
+``LearnedPolicy(config, checkpoint=None)`` loads ``checkpoint`` (default: ``agents/checkpoints/ppo.zip``,
 the one shipped with the package) and its metadata sidecar (``swarm_env.agents.checkpoint``), checks that the policy
 fits the env of ``config`` (same ``k_hops``, ``privileged_obs``, ``action_type``, hence ``obs_dim``; n, the body and
 the faults may differ) and raises ``ValueError`` if not. ``predict`` returns what SB3's ``PPO.load(...).predict``
@@ -34,7 +34,9 @@ from swarm_env.agents.residual import append_features, feature_values
 from swarm_env.config import EnvConfig
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
-DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "ppo_default.zip"
+DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "ppo.zip"
+"""The shipped policy ``ppo``: residual PPO on a local consensus rule (docs/training.md). The earlier checkpoints
+``ppo_default.zip`` (trained on v0) and ``ppo_v1.zip`` stay beside it, loadable by path."""
 
 
 class LearnedPolicy:
@@ -45,7 +47,7 @@ class LearnedPolicy:
     config : EnvConfig
         The env the policy will act in; checked against the checkpoint's metadata.
     checkpoint : path, optional
-        ``NAME.zip`` (or ``NAME``) with ``NAME.json`` beside it; default: the shipped ``ppo_default``.
+        ``NAME.zip`` (or ``NAME``) with ``NAME.json`` beside it; default: the shipped ``ppo``.
     deterministic : bool
         Default of ``predict``'s ``deterministic``: the mean action (True) or a sample of the Gaussian.
     threads : int or None
@@ -122,14 +124,5 @@ class LearnedPolicy:
         return f"LearnedPolicy(checkpoint={str(self.checkpoint)!r}, steps={self.metadata.get('training_steps')})"
 
 
-V1_CHECKPOINT = CHECKPOINT_DIR / "ppo_v1.zip"
-
-
-def ppo_v1(config: EnvConfig, **kwargs: Any) -> LearnedPolicy:
-    """The PPO trained on the v1 train splits (``agents/checkpoints/ppo_v1.toml``; docs/training.md)."""
-    return LearnedPolicy(config, checkpoint=kwargs.pop("checkpoint", V1_CHECKPOINT), **kwargs)
-
-
-# The checkpoint each factory loads when given none (what a board's provenance hashes).
+# The checkpoint the factory loads when given none (what a board's provenance hashes).
 LearnedPolicy.default_checkpoint = DEFAULT_CHECKPOINT  # type: ignore[attr-defined]
-ppo_v1.default_checkpoint = V1_CHECKPOINT  # type: ignore[attr-defined]

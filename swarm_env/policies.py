@@ -301,8 +301,6 @@ register_policy(
     summary="the oracle with every leg ending on a planning tick: reaches G a little later and holds it",
 )
 register_policy(
-    "ppo", "swarm_env.agents.learned:LearnedPolicy", summary="shared-parameter PPO, the shipped checkpoint (agents/)"
-)
-register_policy(
-    "ppo_v1", "swarm_env.agents.learned:ppo_v1", summary="shared-parameter PPO trained on the v1 train splits only"
+    "ppo", "swarm_env.agents.learned:LearnedPolicy",
+    summary="shared-parameter PPO, a learned correction to a local consensus rule (agents/checkpoints/ppo.zip)",
 )

@@ -28,17 +28,31 @@ def scripted(name: str, cfg: EnvConfig):
 
 
 def test_shipped_checkpoint_is_small_and_described():
-    assert DEFAULT_CHECKPOINT.is_file()
+    from swarm_env.evaluation.scenarios import get_scenario
+
+    assert DEFAULT_CHECKPOINT.is_file() and DEFAULT_CHECKPOINT.name == "ppo.zip"
     assert DEFAULT_CHECKPOINT.stat().st_size < 5 * 2**20
     meta = read_metadata(DEFAULT_CHECKPOINT)
     assert meta["env_id"] == swarm_env.ENV_ID
     assert meta["env_version"] == swarm_env.__version__
     assert meta["observation"]["obs_dim"] == 16 and meta["observation"]["k_hops"] == 2
     assert meta["action"]["action_type"] == "continuous"
-    assert meta["training_steps"] > 0
-    # the run predates the move of train/ into the swarm_env namespace: either module name is the training script
-    assert meta["command"].split()[:3] in (["python", "-m", "swarm_env.train.ppo"], ["python", "-m", "train.ppo"])
-    assert all(g["n_robots"] <= 20 for g in meta["curriculum"]), "trained with n <= 20 only"
+    # the run's best checkpoint on the train split: the one at 0 steps (the base rule) scored highest in the
+    # shipped run, so training_steps may be 0 (docs/training.md); the sidecar says which it is
+    assert meta["training_steps"] >= 0 and "eval" in meta
+    assert meta["command"].split()[:5] == ["python", "-m", "swarm_env.train.ppo", "--config",
+                                           "agents/checkpoints/ppo.toml"]
+    # a residual policy: a learned correction to a scripted local rule, whose scale it reads from its own config
+    assert meta["policy"]["base"]["rule"] == "consensus" and "reach" in meta["policy"]["features"]
+    # trained and selected on train splits only: no curriculum group has a test-split configuration
+    from swarm_env.evaluation.scenarios import track_scenarios
+
+    test_cfgs = [c.to_dict() for v in (1, 2) for s in track_scenarios(v, "test") for _, c in s.configs()]
+    keys = ("n_robots", "delta_rad", "body", "body_aspect", "body_seed", "crash_rate_hz", "sensor_noise_rad")
+    for g in meta["curriculum"]:
+        c = EnvConfig.from_kwargs({**meta["config"], **{k: v for k, v in g.items() if k != "envs"}}).to_dict()
+        assert all(any(c[k] != t[k] for k in keys) for t in test_cfgs), g
+    assert meta["eval"] and all(get_scenario(f"{name}-train-v2").split == "train" for name in meta["eval"])
     json.loads(sidecar_path(DEFAULT_CHECKPOINT).read_text())
 
 
@@ -72,9 +86,12 @@ def test_predict_takes_rows_single_observations_and_core_batches():
     # the same shapes as SB3's own loader gives for the same input
     from stable_baselines3 import PPO
 
+    from swarm_env.agents.residual import append_features
+
     sb3 = PPO.load(DEFAULT_CHECKPOINT, device="cpu")
     for o in (obs.reshape(15, -1), obs[0, 0]):
-        assert sb3.predict(o, deterministic=True)[0].shape == pol.predict(o)[0].shape
+        with_features = append_features(o, pol.feature_values, pol.layout)  # SB3's network takes them as input
+        assert sb3.predict(with_features, deterministic=True)[0].shape == pol.predict(o)[0].shape
     with pytest.raises(ValueError, match="obs_dim|16"):
         pol.predict(np.zeros((4, 9), dtype=np.float32))
 
@@ -136,9 +153,12 @@ def test_the_symmetric_policy_is_odd_in_the_mirror_and_its_value_even():
     a, _ = pol.predict(obs)
     am, _ = pol.predict(mirrored)
     np.testing.assert_allclose(am, -a, atol=1e-6)
+    from swarm_env.agents.residual import append_features
+
     with torch.no_grad():
-        v = pol.policy.predict_values(torch.as_tensor(obs)).numpy()
-        vm = pol.policy.predict_values(torch.as_tensor(mirrored)).numpy()
+        v = pol.policy.predict_values(torch.as_tensor(append_features(obs, pol.feature_values, pol.layout))).numpy()
+        vm = pol.policy.predict_values(
+            torch.as_tensor(append_features(mirrored, pol.feature_values, pol.layout))).numpy()
     np.testing.assert_allclose(vm, v, atol=1e-5)
 
 

@@ -179,8 +179,12 @@ def test_the_sb3_zip_still_loads_in_sb3():
     model = PPO.load(DEFAULT_CHECKPOINT, device="cpu")
     net = load_policy_network(DEFAULT_CHECKPOINT)
     obs = np.random.default_rng(1).random((9, 16)).astype(np.float32) * 0.3
-    ours = swarm_env.make_policy("ppo", EnvConfig(n_robots=9)).predict(obs)[0]
+    pol = swarm_env.make_policy("ppo", EnvConfig(n_robots=9))
+    ours = pol.predict(obs)[0]
     assert ours.shape == (9, 1)
-    theirs = model.predict(obs, deterministic=True)[0]
+    from swarm_env.agents.residual import append_features
+
+    # the network's input is the observation and the policy's own features (its reach), for SB3 as for ours
+    theirs = model.predict(append_features(obs, pol.feature_values, pol.layout), deterministic=True)[0]
     np.testing.assert_allclose(ours, np.clip(theirs, -1, 1), atol=1e-6)
     assert type(net) is type(model.policy)

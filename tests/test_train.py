@@ -506,3 +506,18 @@ def test_the_v1_training_config_uses_train_splits_only():
     assert {100, 1000, 40} <= sizes  # the scale track's train sizes, the precision track's largest ring
     assert {e["scenario"] for e in args.eval} == {s.id for s in __import__(
         "swarm_env.evaluation.scenarios", fromlist=["v1_scenarios"]).v1_scenarios("train") if s.transport is None}
+
+
+def test_the_shipped_training_config_uses_v2_train_splits_only_and_a_base_rule():
+    from pathlib import Path
+
+    from swarm_env.evaluation.scenarios import get_scenario, track_scenarios
+    from swarm_env.train.ppo import parse_args, resolve_curriculum
+
+    path = Path(__file__).resolve().parents[1] / "agents" / "checkpoints" / "ppo.toml"
+    args = parse_args(["--config", str(path)])
+    named = [g["scenario"] for g in args.curriculum + args.eval if "scenario" in g]
+    assert named and all(get_scenario(s).split == "train" and s.endswith("-train-v2") for s in named)
+    assert {e["scenario"] for e in args.eval} == {s.id for s in track_scenarios(2, "train") if s.transport is None}
+    assert {100, 1000, 40} <= {g["n_robots"] for g in resolve_curriculum(args.curriculum)}
+    assert args.base["rule"] == "consensus" and "reach" in args.features

@@ -10,8 +10,8 @@ lines (unless ``--no-baselines``). Uses matplotlib's Agg backend: no display nee
 
 A run evaluated on benchmark-v1 train splits (``[[eval]]`` entries naming ``<track>-train-v1``) gets one PNG per
 track instead, ``--out`` with ``{track}`` in its name (default ``docs/learning_curve_{track}.png``): the track's IQM
-score against wall-clock time, with the best scripted local policy (alg1, alg2 or midpoint) and the oracle on the
-same episodes as lines.
+score against wall-clock time, with the best registered scripted local policy (``scripted-local`` tag) and the
+oracle on the same episodes as lines.
 """
 
 from __future__ import annotations
@@ -121,6 +121,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
+def scripted_local_policies() -> list[str]:
+    """The registered scripted rules on the local observation (the boards' reference for learned local policies)."""
+    from swarm_env.policies import registered_policies
+
+    return [spec.name for spec in registered_policies() if spec.scripted_local]
+
+
 def plot_tracks(
     run_dir: Path, run_args: dict, scalars: dict, wall_by_step: dict, out: str, baselines: bool = True
 ) -> int:
@@ -141,7 +148,7 @@ def plot_tracks(
         if baselines:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                scripted = {p: evaluate_scenario(p, sid)["score_iqm"] for p in ("alg1", "alg2", "midpoint")}
+                scripted = {p: evaluate_scenario(p, sid)["score_iqm"] for p in scripted_local_policies()}
                 oracle = evaluate_scenario("oracle", sid)["score_iqm"]
             best = max(scripted, key=lambda p: scripted[p])
             ax.axhline(scripted[best], color="C1", ls="--", label=f"best scripted local ({best}) {scripted[best]:.2f}")
