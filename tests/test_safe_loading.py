@@ -136,8 +136,11 @@ def _corrupt(tmp_path: Path, how: str) -> Path:
             meta["observation"]["obs_dim"] = 22
             meta["observation"]["k_hops"] = 3
             meta["config"]["k_hops"] = 3
-        elif how == "net_arch":
-            meta["train"]["net_arch"] = "32,32"
+        elif how == "net_arch":  # the architecture is read from "policy" (older sidecars: from "train")
+            if "policy" in meta:
+                meta["policy"]["net_arch"] = [32, 32]
+            else:
+                meta["train"]["net_arch"] = "32,32"
         elif how == "huge_net":
             meta["policy"] = {"class": "mlp", "net_arch": [10**9], "log_std_init": 0.0, "gap_scale": 1.0}
         elif how == "class":
