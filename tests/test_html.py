@@ -157,8 +157,8 @@ def test_the_page_is_self_contained(page):
 
 
 def test_the_animation_shows_the_best_learned_and_the_strongest_scripted_policy():
-    rows = [{"policy": p} for p in ("oracle", "ppo_v1", "alg2", "ppo", "runs/mine.zip")]
-    assert animation_pair(rows) == ["ppo_v1", "oracle"]
+    rows = [{"policy": p} for p in ("oracle", "agents/checkpoints/ppo_v1.zip", "alg2", "ppo", "runs/mine.zip")]
+    assert animation_pair(rows) == ["agents/checkpoints/ppo_v1.zip", "oracle"]  # a checkpoint by path is learned
     assert animation_pair(rows[2:]) == ["ppo", "alg2"]
     assert animation_pair([{"policy": "hold"}]) == ["hold"]
 

@@ -95,11 +95,11 @@ def test_code_provenance_has_the_distribution_version_and_hashes_of_source_and_c
 
 
 def test_a_learned_policys_provenance_hashes_the_checkpoint_it_loads():
-    from swarm_env.agents.learned import V1_CHECKPOINT
+    from swarm_env.agents.learned import DEFAULT_CHECKPOINT
     from swarm_env.evaluation.board import _policy_provenance
 
-    prov = _policy_provenance("ppo_v1")
-    assert prov["code"]["checkpoint_sha256"] == hashlib.sha256(V1_CHECKPOINT.read_bytes()).hexdigest()
+    prov = _policy_provenance("ppo")
+    assert prov["code"]["checkpoint_sha256"] == hashlib.sha256(DEFAULT_CHECKPOINT.read_bytes()).hexdigest()
     assert prov["code"]["module"] == "swarm_env.agents.learned"
 
 
