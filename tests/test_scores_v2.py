@@ -146,3 +146,37 @@ def test_form_then_freeze_falls_clearly_below_every_rule_that_recovers():
         p, lo, hi = probability_of_improvement(list(res["tasks"].values()), list(freeze["tasks"].values()))
         assert lo > 0.5, (rule, p, lo, hi)
     assert not math.isnan(freeze["iqm"])
+
+
+def test_detection_power_grows_with_episodes_and_stays_at_the_false_positive_rate_without_a_gain():
+    from swarm_env.evaluation.power import detection_power, episodes_for_power
+
+    rng = np.random.default_rng(3)
+    tasks = [rng.uniform(0.3, 0.7, 20), rng.uniform(0.4, 0.8, 20)]
+    few, many = detection_power(tasks, 2, gain=0.3, sims=60), detection_power(tasks, 24, gain=0.3, sims=60)
+    assert few < 0.5 < 0.9 < many
+    assert detection_power(tasks, 24, gain=0.0, sims=60) <= 0.1  # a one-sided 2.5 % test
+    assert detection_power([np.ones(10)], 24, sims=10) == 0.0  # at the ceiling nothing can be gained
+    n, powers = episodes_for_power(tasks, [2, 8, 24, 48], gain=0.3, sims=30)
+    assert n is not None and powers[n] >= 0.8 and all(p < 0.8 for m, p in powers.items() if m < n)
+    with pytest.raises(ValueError, match="episodes"):
+        detection_power(tasks, 0)
+
+
+def test_a_v2_board_runs_the_oracle_for_the_resilience_score_and_leaves_a_track_without_ceiling_uncounted(
+        tmp_path, suite_episodes, monkeypatch):
+    import dataclasses
+    import json
+
+    suite_episodes("v2-train", entries=[("resilience-train-v2", 2), ("precision-train-v2", 2)])
+    s = dataclasses.replace(suites.SUITES["v2-train"], no_ceiling={"precision": "a reason the board prints."})
+    monkeypatch.setitem(suites.SUITES, "v2-train", s)
+    res = suites.run_leaderboard("v2-train", tmp_path / "b", policies=["midpoint"], progress=False)
+    rows = {r["policy"]: r for r in res["tracks"]["resilience"]["rows"]}
+    assert set(rows) == {"midpoint", "oracle"} and rows["oracle"]["iqm"] == 1.0  # run beside, as the normaliser
+    assert res["tracks"]["precision"]["headroom"]["not_counted"] == "a reason the board prints."
+    assert res["tracks_counted"] == 1 and not res["tracks"]["precision"]["headroom"]["has_headroom"]
+    md = (tmp_path / "b" / "LEADERBOARD.md").read_text()
+    assert "left out of the headroom count: a reason the board prints." in md and "of 1 (precision left out" in md
+    assert "oracle's safe time" in md
+    assert json.loads((tmp_path / "b" / "leaderboard.json").read_text())["suite"] == "v2-train"

@@ -105,6 +105,8 @@ class Suite:
     """For a suite of a train split: the suite that ranks on the test split."""
     tracks: Mapping[str, str] = field(default_factory=dict)
     """Track name -> what makes it hard, for a suite of tracks."""
+    no_ceiling: Mapping[str, str] = field(default_factory=dict)
+    """Tracks left out of the headroom count (no measured ceiling), with the reason the board prints."""
     episodes_override: bool = False
     """Whether ``--episodes`` may replace the suite's episode counts (a smoke run of a suite that fixes nothing)."""
 

@@ -384,23 +384,23 @@ def _v2_carry(label: str, n: int, body: dict[str, Any], crash_s: tuple[float, ..
 V2: dict[str, dict[str, Any]] = {
     "precision": {
         "train": {"variants": [_v2_precision(n) for n in (10, 20, 40)], "episodes": 16, "seed": 21_000},
-        "test": {"variants": [_v2_precision(n) for n in (15, 60)], "episodes": 24, "seed": 21_500},
+        "test": {"variants": [_v2_precision(n) for n in (15, 60)], "episodes": 12, "seed": 21_500},
     },
     "scale": {
         "train": {"variants": [_v2_scale(100), _v2_scale(1000)], "episodes": 4, "seed": 22_000},
-        "test": {"variants": [_v2_scale(300), _v2_scale(3000)], "episodes": 4, "seed": 22_500},
+        "test": {"variants": [_v2_scale(300), _v2_scale(3000)], "episodes": 32, "seed": 22_500},
     },
     "resilience": {
         "train": {"variants": [_v2_resilience(16, 0.02, 0.01, 0.03, 20.0, 2),
                                _v2_resilience(24, 0.03, 0.01, 0.04, 30.0, 3)], "episodes": 16, "seed": 23_000},
         "test": {"variants": [_v2_resilience(18, 0.05, 0.02, 0.06, 25.0, 4),
-                              _v2_resilience(32, 0.04, 0.03, 0.05, 40.0, 2)], "episodes": 24, "seed": 23_500},
+                              _v2_resilience(32, 0.04, 0.03, 0.05, 40.0, 2)], "episodes": 96, "seed": 23_500},
     },
     "realism": {
         "train": {"variants": [_v2_realism(12, 0.005, 0.1, 0.2, 3, 8), _v2_realism(20, 0.01, 0.2, 0.3, 3, 8)],
                   "episodes": 16, "seed": 24_000},
         "test": {"variants": [_v2_realism(14, 0.02, 0.15, 0.1, 2, 10), _v2_realism(28, 0.015, 0.3, 0.15, 4, 9)],
-                 "episodes": 24, "seed": 24_500},
+                 "episodes": 32, "seed": 24_500},
     },
     "bodies": {
         "train": {"variants": [_v2_bodies("rectangle3", 12, body="rectangle", body_aspect=3.0),
@@ -412,16 +412,19 @@ V2: dict[str, dict[str, Any]] = {
                               _v2_bodies("pentagon", 14, body="ngon", body_sides=5),
                               _v2_bodies("random101", 14, body="random", body_seed=101),
                               _v2_bodies("random102-n18", 18, body="random", body_seed=102)],
-                 "episodes": 12, "seed": 25_500},
+                 "episodes": 8, "seed": 25_500},
     },
     "transport": {
         "train": {"carry": [_v2_carry("square8", 8, {"body": "square"}, (2.0,))], "episodes": 4, "seed": 26_000},
         "test": {"carry": [_v2_carry("rectangle11", 11, {"body": "rectangle", "body_aspect": 1.5}, (2.0, 4.0)),
                            _v2_carry("hexagon9", 9, {"body": "ngon", "body_sides": 6}, (3.0,))],
-                 "episodes": 4, "seed": 26_500},
+                 "episodes": 12, "seed": 26_500},
     },
 }
-"""Suite v2, per track and split: the variants (label, config overrides), episodes per variant and the base seed."""
+"""Suite v2, per track and split: the variants (label, config overrides), episodes per variant and the base seed.
+The test split's episodes per variant are the least count at which a policy 5 % better than the track's strongest
+scripted local policy on the train split is told apart with power >= 0.8, at least 8 (``python -m studies.power``,
+docs/benchmark.md)."""
 
 _register_tracks(V2, 2, TRACKS_V2)
 

@@ -148,10 +148,11 @@ def performance_profile(
 
 
 def probability_of_improvement(
-    x_tasks: Sequence[Sequence[float]], y_tasks: Sequence[Sequence[float]], seed: int = 0
+    x_tasks: Sequence[Sequence[float]], y_tasks: Sequence[Sequence[float]], seed: int = 0, resamples: int = RESAMPLES
 ) -> tuple[float, float, float]:
-    """(P(X > Y), CI low, CI high) over paired tasks (``x_tasks[k]`` and ``y_tasks[k]`` are the same task)."""
-    point, boot = _improvement_boot(x_tasks, y_tasks, np.random.default_rng(seed), RESAMPLES)
+    """(P(X > Y), CI low, CI high) over paired tasks (``x_tasks[k]`` and ``y_tasks[k]`` are the same task);
+    ``resamples`` bootstrap resamples (the boards use ``RESAMPLES``)."""
+    point, boot = _improvement_boot(x_tasks, y_tasks, np.random.default_rng(seed), resamples)
     lo, hi = _ci(boot)
     return point, lo, hi
 
@@ -324,6 +325,7 @@ class V2Scoring:
     """
 
     name = "v2"
+    ceiling = "the clock-aware bound; for resilience, the oracle's safe time on the same seed"
     references: tuple[str, ...] = (REFERENCE_POLICY,)
     reference_kinds = ("resilience",)
 

@@ -69,7 +69,12 @@ register_suite(Suite("v1-train", "every v1 track's train split (for training and
 V2_QUICK_EPISODES = {"precision": 5, "scale": 5, "resilience": 5, "realism": 5, "bodies": 5, "transport": 5}
 """Episodes per variant of each track in the quick v2 board (the test split; at least 5 a task, so that no pair is
 told apart on fewer)."""
-_V2 = dict(board=_TRACKS, scoring=V2_SCORING, tracks=TRACKS_V2)
+TRANSPORT_NO_CEILING = (
+    "no policy is known to carry these bodies as well as physics allows. The oracle plans for the kinematic core, "
+    "open loop: on the pymunk backend it forms slower than the closed-loop midpoint rule, and every policy's score "
+    "sits within a few hundredths of the others' (docs/benchmark.md)."
+)
+_V2 = dict(board=_TRACKS, scoring=V2_SCORING, tracks=TRACKS_V2, no_ceiling={"transport": TRANSPORT_NO_CEILING})
 register_suite(Suite("v2", "every v2 track's test split (what the v2 board ranks on)",
                      _own(track_scenarios(2, "test")), out="leaderboard/v2", readme_marker="leaderboard-v2",
                      split="test", **_V2))
