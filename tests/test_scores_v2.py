@@ -180,3 +180,14 @@ def test_a_v2_board_runs_the_oracle_for_the_resilience_score_and_leaves_a_track_
     assert "left out of the headroom count: a reason the board prints." in md and "of 1 (precision left out" in md
     assert "oracle's safe time" in md
     assert json.loads((tmp_path / "b" / "leaderboard.json").read_text())["suite"] == "v2-train"
+
+
+def test_training_measures_a_v2_train_scenario_with_the_v2_score():
+    from swarm_env.train.evaluate import evaluate_scenario as train_score
+
+    for sid in ("resilience-train-v2", "precision-train-v2"):
+        board = suites.evaluate_scenario("midpoint", sid, episodes=2)
+        mine = train_score("midpoint", sid, episodes=2)
+        assert mine["score_iqm"] == pytest.approx(board["iqm"]) and mine["fail_rate"] == board["fail_rate"]
+        for label, s in board["tasks"].items():
+            assert mine[f"score/{label}"] == pytest.approx(np.mean(s))

@@ -34,7 +34,7 @@ from scipy.stats import trim_mean
 from swarm_env.config import EnvConfig, as_config
 from swarm_env.evaluation.harness import plan_tasks, run_episodes
 from swarm_env.evaluation.scenarios import Scenario, get_scenario, matching_test_variant, scenario_config
-from swarm_env.evaluation.scores import episode_failed, episode_score
+from swarm_env.records import label_records
 
 
 def evaluate(
@@ -90,23 +90,33 @@ def refuse_test_config(cfg: EnvConfig, what: str) -> None:
 
 
 def evaluate_scenario(policy: Any, name: str, episodes: int | None = None, **overrides: Any) -> dict[str, float]:
-    """Score ``policy`` on every variant of the v1 train-split scenario ``name`` with the scenario's own seeds
-    (the episodes the v1-train board runs; ``episodes`` per variant, default the scenario's). Returns
-    ``score_iqm``, ``score_mean``, ``fail_rate``, ``score/<variant>`` (mean) and ``episodes``. ``policy`` is an
-    object with ``predict`` (run deterministically) or a registered policy's name (with its own config needs)."""
+    """Score ``policy`` on every variant of the train-split scenario ``name`` of a track with the scenario's own
+    seeds (the episodes its train board runs; ``episodes`` per variant, default the scenario's), under its suite's
+    scoring (``swarm_env.evaluation.suites.scoring_of``; the reference policies of that scoring, e.g. the oracle
+    for v2 resilience, run on the same seeds). Returns ``score_iqm``, ``score_mean``, ``fail_rate``,
+    ``score/<variant>`` (mean) and ``episodes``. ``policy`` is an object with ``predict`` (run deterministically)
+    or a registered policy's name (with its own config needs)."""
+    from swarm_env.evaluation.suites import scoring_of
+
     sc = training_scenario(name)
     if sc.track is None:
-        raise ValueError(f"scenario {sc.id!r} has no v1 score; name a v1 train-split scenario (`swarm-env scenarios`)")
+        raise ValueError(f"scenario {sc.id!r} has no track score; name a track's train-split scenario "
+                         "(`swarm-env scenarios`)")
+    scoring, kind = scoring_of(sc), sc.score_kind
+    refs = [p for p in scoring.references if kind in getattr(scoring, "reference_kinds", ())]
     scores: list[float] = []
     fails: list[bool] = []
     out: dict[str, float] = {}
     for task in plan_tasks("eval", sc, episodes=episodes, overrides=overrides):
         cfg = as_config(task.config)
         pol = policy if isinstance(policy, str) else _Deterministic(for_config(policy, cfg), True)
-        recs = run_episodes(pol, cfg, task.seeds)
-        s = [episode_score(r, sc.score_kind) for r in recs]
+        label = {"scenario": sc.id, "variant": task.variant, "first_episode": task.first_episode}
+        recs = label_records(run_episodes(pol, cfg, task.seeds), policy="eval", **label)
+        ref_recs = [r for p in refs for r in label_records(run_episodes(p, cfg, task.seeds), policy=p, **label)]
+        scorer = scoring.prepare(list(recs) + ref_recs)
+        s = [scorer.score(r, kind) for r in recs]
         scores += s
-        fails += [episode_failed(r, sc.score_kind) for r in recs]
+        fails += [scorer.failed(r, kind) for r in recs]
         out[f"score/{task.variant}"] = float(np.mean(s))
     return {"score_iqm": float(trim_mean(scores, 0.25)), "score_mean": float(np.mean(scores)),
             "fail_rate": float(np.mean(fails)), **out, "episodes": float(len(scores))}
