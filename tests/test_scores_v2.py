@@ -172,7 +172,8 @@ def test_a_v2_board_runs_the_oracle_for_the_resilience_score_and_leaves_a_track_
     s = dataclasses.replace(suites.SUITES["v2-train"], no_ceiling={"precision": "a reason the board prints."})
     monkeypatch.setitem(suites.SUITES, "v2-train", s)
     res = suites.run_leaderboard("v2-train", tmp_path / "b", policies=["midpoint"], progress=False)
-    rows = {r["policy"]: r for r in res["tracks"]["resilience"]["rows"]}
+    track = res["tracks"]["resilience"]
+    rows = {r["policy"]: r for r in track["rows"] + track["privileged_rows"]}
     assert set(rows) == {"midpoint", "oracle"} and rows["oracle"]["iqm"] == 1.0  # run beside, as the normaliser
     assert res["tracks"]["precision"]["headroom"]["not_counted"] == "a reason the board prints."
     assert res["tracks_counted"] == 1 and not res["tracks"]["precision"]["headroom"]["has_headroom"]
