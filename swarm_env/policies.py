@@ -302,5 +302,5 @@ register_policy(
 )
 register_policy(
     "ppo", "swarm_env.agents.learned:LearnedPolicy",
-    summary="shared-parameter PPO, a learned correction to a local consensus rule (agents/checkpoints/ppo.zip)",
+    summary="residual PPO on a local consensus rule (the shipped checkpoint: the rule, no correction learned)",
 )
