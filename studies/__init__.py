@@ -12,7 +12,7 @@ Markdown reports are filled from the templates in ``studies/templates/``.
 - ``transport``: form, grip and carry episodes on the pymunk backend, quoted in ``docs/physics.md``.
 - ``tune_baselines``: the consensus rules' parameters tuned per track on a train split (optuna), written to
   ``baselines/tuned/``.
-- ``power``: episodes per task for suite v2 (power for a 5 % gain) and the formation-score table, quoted in
+- ``power_table``: episodes per task for suite v2 (power for a 5 % gain) and the formation-score table, quoted in
   ``docs/benchmark.md``.
 - ``theta_probe``: the v2 resilience track's theta on the train split, quoted in ``docs/benchmark.md``.
 """

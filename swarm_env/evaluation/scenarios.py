@@ -423,7 +423,7 @@ V2: dict[str, dict[str, Any]] = {
 }
 """Suite v2, per track and split: the variants (label, config overrides), episodes per variant and the base seed.
 The test split's episodes per variant are the least count at which a policy 5 % better than the track's strongest
-scripted local policy on the train split is told apart with power >= 0.8, at least 8 (``python -m studies.power``,
+scripted local policy on the train split is told apart with power >= 0.8, at least 8 (``python -m studies.power_table``,
 docs/benchmark.md)."""
 
 _register_tracks(V2, 2, TRACKS_V2)

@@ -1,7 +1,7 @@
 """Episodes per task for suite v2, and the look at the formation score: the tables in docs/benchmark.md.
 
     swarm-env leaderboard --suite v2-train --workers 2 --out runs/v2-train
-    python -m studies.power --board runs/v2-train/leaderboard.json [--sims 200]
+    python -m studies.power_table --board runs/v2-train/leaderboard.json [--sims 200]
 
 1. Power: per v2 track, the strongest scripted local policy of the train board (by IQM; the policy a tuned or
    learned one must beat) among those with room for the gain (IQM x 1.05 <= 1), and the power with which a
@@ -97,7 +97,7 @@ def markdown(power: list[dict[str, Any]], formation: list[dict[str, Any]], gain:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m studies.power", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m studies.power_table", description=__doc__.split("\n\n")[0])
     p.add_argument("--board", required=True, help="leaderboard.json of `swarm-env leaderboard --suite v2-train`")
     p.add_argument("--sims", type=int, default=200, help="simulated boards per table cell")
     p.add_argument("--gain", type=float, default=0.05, help="the gain to detect (0.05: 5 %%)")
