@@ -24,6 +24,7 @@ local observation does not depend on them.
 from __future__ import annotations
 
 import datetime as _dt
+import io
 import json
 import math
 import os
@@ -292,7 +293,8 @@ def load_policy_network(checkpoint: str | os.PathLike, meta: Mapping[str, Any] |
     try:
         described = json.dumps([architecture_of(meta, source), meta.get("observation"), meta.get("action")],
                                sort_keys=True, default=str)
-        key: tuple | None = (_file_key(path), _file_key(sidecar_path(path)), described)
+        side = sidecar_path(path)
+        key: tuple | None = (_file_key(path), _file_key(side) if side.exists() else None, described)
     except (OSError, TypeError, ValueError):
         key = None
     if key is not None and key in _CACHE:
@@ -359,34 +361,77 @@ def _one_line(err: BaseException) -> str:
     return text if len(text) <= 200 else text[:197] + "..."
 
 
+EMBEDDED = "swarm_env_metadata.json"
+"""The zip entry that holds a copy of the sidecar, written in the same file as the weights (``save_checkpoint``)."""
+
+
+def save_checkpoint(model: Any, checkpoint: str | os.PathLike, meta: Mapping[str, Any]) -> Path:
+    """Write ``model`` (anything with SB3's ``save(file)``) and its sidecar ``meta`` as one set; returns the zip.
+
+    The zip is built in memory, with ``meta`` as its entry ``swarm_env_metadata.json``, and renamed into place
+    (``swarm_env.io.atomic_write_bytes``); the sidecar beside it is written after, the same way. A kill at any
+    moment leaves a complete zip, the old one or the new one, and the zip carries its own metadata:
+    ``read_metadata`` prefers that copy, so a sidecar left behind by a kill between the two renames cannot pair old
+    metadata with new weights."""
+    from swarm_env.io import atomic_write_bytes, atomic_write_text, json_text
+
+    path = zip_path(checkpoint)
+    text = json_text(meta, indent=2)
+    buf = io.BytesIO()
+    model.save(buf)
+    with zipfile.ZipFile(buf, "a", compression=zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr(EMBEDDED, text)
+    atomic_write_bytes(path, buf.getvalue())
+    atomic_write_text(sidecar_path(path), text)
+    return path
+
+
+def _embedded_metadata(checkpoint: str | os.PathLike) -> str | None:
+    """The metadata copy inside the zip (``save_checkpoint``), or None for a zip without one (or no zip)."""
+    path = zip_path(checkpoint)
+    try:
+        with zipfile.ZipFile(path) as zf:
+            if EMBEDDED not in zf.namelist():
+                return None
+    except (OSError, zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, ValueError):
+        return None
+    return _read_entry(path, EMBEDDED, MAX_SIDECAR_BYTES, f"checkpoint {path}").decode("utf-8", "replace")
+
+
 def read_metadata(checkpoint: str | os.PathLike) -> dict[str, Any]:
-    """The sidecar of ``checkpoint``; ValueError if it is missing or not one of ours."""
+    """The metadata of ``checkpoint``: the copy inside its zip when it has one (written with the weights, see
+    ``save_checkpoint``), else the sidecar; ValueError if it is missing or not one of ours."""
     side = sidecar_path(checkpoint)
-    if not side.is_file():
+    embedded = _embedded_metadata(checkpoint)
+    where = f"the metadata inside {zip_path(checkpoint)}" if embedded is not None else f"metadata sidecar {side}"
+    if embedded is None and not side.is_file():
         raise ValueError(
             f"checkpoint {checkpoint} has no metadata sidecar {side}; checkpoints written by "
             "`python -m swarm_env.train.ppo` have one: retrain, or write one with "
             "swarm_env.agents.checkpoint.make_metadata"
         )
     try:
-        if side.stat().st_size > MAX_SIDECAR_BYTES:
-            raise ValueError(f"metadata sidecar {side} is larger than 16 MB: it is not a checkpoint sidecar")
-        with open(side, "rb") as f:
-            text = f.read(MAX_SIDECAR_BYTES + 1).decode("utf-8")
+        if embedded is not None:
+            text = embedded
+        else:
+            if side.stat().st_size > MAX_SIDECAR_BYTES:
+                raise ValueError(f"metadata sidecar {side} is larger than 16 MB: it is not a checkpoint sidecar")
+            with open(side, "rb") as f:
+                text = f.read(MAX_SIDECAR_BYTES + 1).decode("utf-8")
         meta = json.loads(text)
     except (ValueError, UnicodeDecodeError, RecursionError) as err:  # json errors; ints of too many digits
-        raise ValueError(f"metadata sidecar {side} is not valid JSON ({_one_line(err)})") from None
+        raise ValueError(f"{where} is not valid JSON ({_one_line(err)})") from None
     except OSError as err:
-        raise ValueError(f"metadata sidecar {side} cannot be read ({_one_line(err)})") from None
+        raise ValueError(f"{where} cannot be read ({_one_line(err)})") from None
     if not isinstance(meta, dict) or meta.get("env_id") != ENV_ID:
         got = meta.get("env_id") if isinstance(meta, dict) else None
         raise ValueError(f"checkpoint {checkpoint} was trained for env {got!r}, not {ENV_ID!r}")
     for key in ("observation", "action", "config", "train", "policy"):
         if key in meta and not isinstance(meta[key], dict) and not (key == "policy" and meta[key] is None):
-            raise ValueError(f"metadata sidecar {side}: {key!r} must be an object, got {type(meta[key]).__name__}")
+            raise ValueError(f"{where}: {key!r} must be an object, got {type(meta[key]).__name__}")
     for key in ("observation", "action"):
         if key not in meta:
-            raise ValueError(f"metadata sidecar {side} has no {key!r} object: it does not describe a policy")
+            raise ValueError(f"{where} has no {key!r} object: it does not describe a policy")
     return meta
 
 

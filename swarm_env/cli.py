@@ -83,11 +83,19 @@ def parse_faults(text: str) -> dict[str, float]:
         kind = kind.strip()
         if not sep or kind not in kinds:
             raise ValueError(f"--faults takes KIND:RATE_HZ pairs like crash:0.05,join:0.02 (kinds: {', '.join(kinds)})")
+        if f"{kind}_rate_hz" in out:
+            raise ValueError(f"--faults names {kind!r} twice; give each kind once")
         try:
             out[f"{kind}_rate_hz"] = float(rate)
         except ValueError:
             raise ValueError(f"--faults: the rate of {kind!r} must be a number of events per second") from None
     return out
+
+
+def _seconds(flag: str, value: float | None) -> None:
+    """ValueError unless ``value`` (a CLI float) is None or a finite number of seconds > 0."""
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{flag} must be a finite number of seconds > 0, got {value!r}")
 
 
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -195,7 +203,11 @@ def _eval(args: argparse.Namespace) -> int:
 def _leaderboard(args: argparse.Namespace) -> int:
     from swarm_env.evaluation.suites import get_suite, run_leaderboard
 
-    policies = [p.strip() for p in args.policies.split(",")] if args.policies else None
+    policies = None
+    if args.policies is not None:
+        policies = [p.strip() for p in args.policies.split(",")]
+        if not all(policies):
+            raise ValueError(f"--policies takes a comma-separated list of policy names, got {args.policies!r}")
     suite = get_suite(args.suite)
     out = suite.out if args.out is None else args.out
     if args.html is not None:  # before the run: a bad page folder costs a second, not the run
@@ -232,6 +244,7 @@ def _render(args: argparse.Namespace) -> int:
             f"--out must end in .gif or .mp4 (an animation) or .png (one frame), got {args.out!r}"
         )
     check_writable_file(out, "--out file")
+    _seconds("--seconds", args.seconds)
     scenario = get_scenario(args.scenario)
     variants = scenario.configs(**_overrides(args))
     labels = [label for label, _ in variants]
@@ -248,13 +261,26 @@ def _render(args: argparse.Namespace) -> int:
     title = f"{args.policy} | {scenario.id} | variant {variant} | seed {base_seed}"
     every = max(1, round(1.0 / (args.fps * cfg.tick_s)))
     ticks = math.inf if args.seconds is None else round(args.seconds / cfg.tick_s)
+    still = out.suffix.lower() == ".png"  # one frame: only the last is kept
+    shown = min(ticks, cfg.max_ticks) // every + 1
+    if not still and shown > MAX_FRAMES:
+        raise ValueError(
+            f"{shown} frames ({min(ticks, cfg.max_ticks)} ticks at {args.fps} frames per simulated second) would be "
+            "kept for the "
+            f"animation, more than {MAX_FRAMES}; lower --fps or --seconds, or write a .png of the last frame"
+        )
     frames: list[np.ndarray] = []
     state: dict[str, Any] = {}
 
     def grab(core: Any) -> None:
         if "renderer" not in state:
             state["renderer"] = Renderer(core, mode="rgb_array", fps=args.fps)
+        state["core"] = core
+        if still:  # one frame, of the last state: drawn once the rollout ends
+            return
         if core.tick[0] % every == 0 and core.tick[0] <= ticks:
+            if len(frames) >= MAX_FRAMES:  # a plan of several phases may run past the episode length
+                raise ValueError(f"the animation would keep more than {MAX_FRAMES} frames; lower --fps or --seconds")
             frames.append(state["renderer"].draw(0))
             state["time_s"] = float(core.time_s[0])
 
@@ -264,6 +290,13 @@ def _render(args: argparse.Namespace) -> int:
     # The scenario's whole episode (for transport: form, grip and carry), up to --seconds.
     rollout(core, policy, episode_plan(scenario.transport).phases(), on_tick=grab, stop=lambda c: c.tick[0] >= ticks)
     renderer = state["renderer"]
+    if still:
+        last = state["core"]
+        if last is not core:  # a plan that moved to another core (transport): draw that one
+            renderer.close()
+            renderer = Renderer(last, mode="rgb_array", fps=args.fps)
+        frames = [renderer.draw(0)]
+        state["time_s"] = float(last.time_s[0])
     renderer.close()
     from PIL import Image
 
@@ -280,6 +313,10 @@ def _render(args: argparse.Namespace) -> int:
     shown = 1 if out.suffix.lower() == ".png" else len(frames)
     print(f"wrote {out} ({shown} frame(s), up to {state['time_s']:.1f} s simulated)")
     return 0
+
+
+MAX_FRAMES = 2000
+"""Most frames ``render`` keeps for an animation (a frame is about 1 MB in memory)."""
 
 
 def titled_frames(frames: list[np.ndarray], title: str) -> list[np.ndarray]:
@@ -371,6 +408,7 @@ def _demo(args: argparse.Namespace) -> int:
     from swarm_env.rollout import rollout
     from swarm_env.structure_forming import episode_metrics
 
+    _seconds("--print-every", args.print_every)
     cfg = EnvConfig(n_robots=args.n_robots, body=args.body, episode_s=args.episode_seconds)
     cfg = policy_config(args.policy, cfg)
     policy = swarm_env.make_policy(args.policy, cfg, **(args.policy_kwargs or {}))
@@ -496,8 +534,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         return args.func(args)
-    except ValueError as err:
+    except KeyboardInterrupt:
+        return _fail(130, "interrupted; the previous output files were left as they were")
+    except (ValueError, TypeError) as err:
         return _fail(2, str(err))
+    except (MemoryError, RecursionError) as err:
+        return _fail(1, f"{type(err).__name__}: the run needs more than this machine has; nothing was written")
     except OSError as err:  # a full disk, a folder that became read-only, ... during the run
         where = f" ({err.filename})" if err.filename else ""
         return _fail(1, f"{err.strerror or err}{where}; the previous output files were left as they were")

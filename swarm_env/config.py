@@ -43,6 +43,9 @@ MIN_PHYSICS_RADIUS_M = 1e-3
 """Smallest robot radius of the pymunk backend, metres (its discs need a positive moment of inertia)."""
 MAX_REWARD_WEIGHT = 1e6
 """Largest magnitude of a reward weight (rewards are float32)."""
+MAX_OBS_FLOATS = 1 << 27
+"""Most observation floats of one environment, slots x obs_dim (512 MiB of float32). obs_dim is 6 k_hops + 4, plus
+2 x slots with ``privileged_obs``: the privileged view grows as slots squared, so it caps the robots near 8000."""
 
 
 BACKENDS = ("kinematic", "pymunk")
@@ -168,13 +171,18 @@ class EnvConfig:
 
         def number(name: str, lo: float, hi: float, *, lo_open: bool = False, msg: str = "") -> None:
             v = getattr(self, name)
-            ok = is_real(v) and math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
+            try:  # a huge int or Fraction does not fit a float: OverflowError, refused like any other bad value
+                ok = is_real(v) and math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
+            except (OverflowError, ValueError, TypeError):
+                ok = False
             bound = f"{'>' if lo_open else '>='} {lo:g} and <= {hi:g}"
-            need(ok, msg or f"{name} must be a finite number {bound}, got {v!r}")
+            need(ok, msg or f"{name} must be a finite number {bound}, got {_shown(v)}")
+            if not isinstance(v, (int, float)):  # a Fraction or Decimal-like real: plain JSON in to_dict()
+                object.__setattr__(self, name, float(v))
 
         def integer(name: str, lo: int, hi: int, msg: str = "") -> None:
             v = getattr(self, name)
-            need(is_int(v) and lo <= v <= hi, msg or f"{name} must be an integer in [{lo}, {hi}], got {v!r}")
+            need(is_int(v) and lo <= v <= hi, msg or f"{name} must be an integer in [{lo}, {hi}], got {_shown(v)}")
 
         integer("n_robots", 1, MAX_SLOTS)
         integer("n_spare", 0, MAX_SLOTS)
@@ -195,8 +203,15 @@ class EnvConfig:
             )
         else:
             try:
-                body = tuple((float(x), float(y)) for x, y in self.body)  # type: ignore[union-attr]
-            except (TypeError, ValueError):
+                import itertools
+
+                raw = list(itertools.islice(iter(self.body), 10_001))  # type: ignore[arg-type]
+                if len(raw) > 10_000:
+                    raise ValueError("more than 10 000 vertices")
+                body = tuple((float(x), float(y)) for x, y in raw)
+                if any(isinstance(c, (str, bytes, bool, np.bool_)) for v in raw for c in v):
+                    raise TypeError("vertex coordinates must be numbers")
+            except (TypeError, ValueError, OverflowError):
                 raise ValueError("body must be a preset name or a sequence of (x, y) vertices in metres") from None
             object.__setattr__(self, "body", body)
         number("body_radius_m", MIN_LENGTH_M, MAX_LENGTH_M)
@@ -248,6 +263,14 @@ class EnvConfig:
             self.action_type in ("continuous", "discrete"),
             f"action_type must be 'continuous' or 'discrete', got {self.action_type!r}",
         )
+        obs = self.n_slots * (6 * self.k_hops + 4 + (2 * self.n_slots if self.privileged_obs else 0))
+        need(
+            obs <= MAX_OBS_FLOATS,
+            f"one environment's observations would take {obs * 4 / 2**20:,.0f} MiB ({self.n_slots} slots x "
+            f"{obs // self.n_slots} float32 features), more than {MAX_OBS_FLOATS * 4 / 2**20:.0f} MiB; lower "
+            "n_robots + n_spare or k_hops" + (", or turn privileged_obs off (it grows as slots squared)"
+                                              if self.privileged_obs else ""),
+        )
         for name in ("crash_rate_hz", "stuck_rate_hz", "join_rate_hz", "corrupt_rate_hz"):
             number(name, 0.0, MAX_RATE_HZ)
         need(
@@ -263,11 +286,9 @@ class EnvConfig:
         )
         object.__setattr__(self, "fault_events", _event_tuples(parse_events(self.fault_events, self.n_slots)))
         number("sensor_noise_rad", 0.0, TWO_PI)
-        v = self.message_loss_prob
-        need(
-            is_real(v) and 0 <= v < 1,
-            f"message_loss_prob must lie in [0, 1), got {v!r}",
-        )
+        number("message_loss_prob", 0.0, 1.0,
+               msg=f"message_loss_prob must lie in [0, 1), got {_shown(self.message_loss_prob)}")
+        need(self.message_loss_prob < 1, f"message_loss_prob must lie in [0, 1), got {self.message_loss_prob!r}")
         integer("min_live_robots", 0, MAX_SLOTS)
         for name in ("reward_var", "reward_unsafe", "reward_goal", "reward_local"):
             number(name, -MAX_REWARD_WEIGHT, MAX_REWARD_WEIGHT)
@@ -355,6 +376,15 @@ class EnvConfig:
     def period_range_ticks(self) -> tuple[int, int]:
         """(kappa_min, kappa_max) in ticks."""
         return self.period_ticks, self.period_max_ticks if self.period_max_ticks is not None else self.period_ticks
+
+
+def _shown(v: Any) -> str:
+    """A value for an error message, cut to one short line (a huge int or a long list stays readable)."""
+    try:
+        text = repr(v)
+    except Exception:  # noqa: BLE001 - a value whose repr fails is still shown by its type
+        text = f"<{type(v).__name__}>"
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def as_config(config: EnvConfig | Mapping[str, Any] | None = None, **overrides: Any) -> EnvConfig:

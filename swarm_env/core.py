@@ -48,7 +48,7 @@ from swarm_env import dynamics
 from swarm_env import faults as _faults
 from swarm_env import metrics as _metrics
 from swarm_env.bounds import Bounds
-from swarm_env.config import BACKENDS, EnvConfig, as_config
+from swarm_env.config import BACKENDS, MAX_OBS_FLOATS, EnvConfig, as_config
 from swarm_env.lower_bound import Clock
 from swarm_env.observations import observe_kernel
 from swarm_env.records import episode_records
@@ -57,6 +57,17 @@ from swarm_env.state import State
 from swarm_env.task import layout_for
 
 TWO_PI = 2.0 * math.pi
+MAX_BATCH = 1 << 24
+"""Most environments of one core."""
+MAX_BATCH_SLOTS = 1 << 26
+"""Most agent slots (environments x slots) of one core: its state arrays stay under a few GiB."""
+
+
+def obs_floats_of(config: EnvConfig) -> int:
+    """Observation floats of one env of ``config``: slots x obs_dim."""
+    return config.n_slots * layout_for(config).dim
+
+
 RESET_OPTIONS = ("angles", "phases", "periods")
 
 
@@ -174,8 +185,17 @@ class Core(State):
         backend_impl: Backend | None = None,
         **overrides: Any,
     ):
-        if not (isinstance(batch_size, (int, np.integer)) and batch_size >= 1):
-            raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+        if not (isinstance(batch_size, (int, np.integer)) and not isinstance(batch_size, (bool, np.bool_))
+                and 1 <= batch_size <= MAX_BATCH):
+            raise ValueError(f"batch_size must be an integer in 1..{MAX_BATCH}, got {batch_size!r}")
+        cfg0 = as_config(config, **overrides)
+        floats = int(batch_size) * obs_floats_of(cfg0)
+        if int(batch_size) * cfg0.n_slots > MAX_BATCH_SLOTS or floats > MAX_OBS_FLOATS:
+            raise ValueError(
+                f"a batch of {int(batch_size)} environments x {cfg0.n_slots} slots is too large "
+                f"({int(batch_size) * cfg0.n_slots} slots, {floats * 4 / 2**20:,.0f} MiB of observations); the limits "
+                f"are {MAX_BATCH_SLOTS} slots and {MAX_OBS_FLOATS * 4 / 2**20:.0f} MiB: use a smaller batch_size"
+            )
         # The core's own copy: a policy built from the same config object (and its cached body) cannot reach it.
         self.config = copy.deepcopy(as_config(config, **overrides))
         cfg = self.config

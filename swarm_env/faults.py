@@ -62,13 +62,26 @@ class FaultEvent:
 
 
 
+def _finite_real(x: Any) -> float | None:
+    """``x`` as a finite float, or None when it is not a real number or does not fit a float (a huge int)."""
+    if not is_real(x):
+        return None
+    try:
+        v = float(x)
+    except (OverflowError, ValueError, TypeError):
+        return None
+    return v if math.isfinite(v) else None
+
+
 def parse_events(events: Sequence[Sequence[Any]] | None, n_slots: int) -> tuple[FaultEvent, ...]:
     """Validate an explicit event list; raise ValueError saying what is wrong with which entry."""
     if events is None:
         return ()
     if isinstance(events, (str, bytes)) or not isinstance(events, Iterable):
         raise ValueError(f"fault_events must be a list of (time_s, kind, target) events, got {events!r}")
-    events = list(events)
+    import itertools
+
+    events = list(itertools.islice(events, MAX_EVENTS + 1))  # an endless iterable stops here
     if len(events) > MAX_EVENTS:
         raise ValueError(f"fault_events holds {len(events)} events; at most {MAX_EVENTS} are allowed")
     out = []
@@ -78,7 +91,8 @@ def parse_events(events: Sequence[Sequence[Any]] | None, n_slots: int) -> tuple[
         if not isinstance(e, (tuple, list)) or len(e) not in (3, 4):
             raise ValueError(f"fault_events[{k}] must be (time_s, kind, target) or (time_s, 'join', slot, angle_rad)")
         t, kind, target = e[0], e[1], e[2]
-        if not is_real(t) or not 0 <= float(t) <= MAX_EVENT_TIME_S:
+        t = _finite_real(t) if _finite_real(t) is not None else t
+        if not isinstance(t, float) or not 0 <= t <= MAX_EVENT_TIME_S:
             raise ValueError(
                 f"fault_events[{k}]: time_s must be a number of seconds in [0, {MAX_EVENT_TIME_S:g}], got {t!r}"
             )
@@ -98,9 +112,10 @@ def parse_events(events: Sequence[Sequence[Any]] | None, n_slots: int) -> tuple[
         if len(e) == 4:
             if kind != "join":
                 raise ValueError(f"fault_events[{k}]: only a join event takes an angle")
-            if not is_real(e[3]) or not math.isfinite(e[3]):
+            a = _finite_real(e[3])
+            if a is None:
                 raise ValueError(f"fault_events[{k}]: the join angle must be a finite number of radians")
-            angle = float(e[3]) % TWO_PI
+            angle = a % TWO_PI
         out.append(FaultEvent(float(t), str(kind), int(target), angle))
     return tuple(sorted(out, key=lambda ev: ev.time_s))
 

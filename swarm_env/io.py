@@ -183,7 +183,12 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
 def atomic_write_json(path: str | os.PathLike[str], obj: Any, *, indent: int = 1) -> Path:
     """Write ``obj`` as indented JSON to ``path`` atomically: the one JSON writer of the project (results,
     checkpoint sidecars, run arguments, benchmark output). JSON has no NaN or infinity: they are written as null."""
-    return atomic_write_text(path, json.dumps(_finite_or_none(obj), indent=indent, allow_nan=False) + "\n")
+    return atomic_write_text(path, json_text(obj, indent=indent))
+
+
+def json_text(obj: Any, *, indent: int = 1) -> str:
+    """The text ``atomic_write_json`` writes: indented JSON, NaN and infinity as null, a final newline."""
+    return json.dumps(_finite_or_none(obj), indent=indent, allow_nan=False) + "\n"
 
 
 def atomic_savefig(fig: Any, path: str | os.PathLike[str], **kwargs: Any) -> Path:

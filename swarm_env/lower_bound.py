@@ -188,6 +188,13 @@ class ConstantSpeed:
         return np.asarray(t_s, dtype=np.float64) * self.v_radps
 
 
+EULER_MAX_TICKS = 1024
+"""Most ticks of the exact Euler rollout of a polygon's reachable intervals (``Clock.speed_limit_radps``); beyond
+them the intervals grow at the top speed (a valid, looser bound). Keeps the bound's cost independent of the speed."""
+EULER_MAX_ELEMENTS = 1 << 21
+"""Most angles (ticks x robots) the Euler rollout keeps."""
+
+
 @dataclass(frozen=True)
 class Clock:
     """When each robot can first move, and how fast it can speed up: the robots' planning clock.
@@ -530,9 +537,15 @@ class _Problem:
         assert self.clock is not None and self.start is not None
         moving = np.maximum(k - self.start, 0)
         if self.clock.speed_limit_radps is not None:
-            lo, hi = self._euler_reach(k)
+            # The Euler rollout is exact but costs O(ticks * n): it runs for at most EULER_MAX_TICKS ticks (and
+            # EULER_MAX_ELEMENTS angles); after those a robot covers at most top_speed * tick_s per tick, so the
+            # interval grows by that (a looser, still valid bound; it matters only for goals that far away).
+            cap = max(1, min(EULER_MAX_TICKS, EULER_MAX_ELEMENTS // max(self.p.size, 1)))
+            lo, hi = self._euler_reach(min(k, cap))
             idx = np.arange(self.p.size)
-            return self._fenced(lo[moving, idx], hi[moving, idx])
+            done = np.minimum(moving, cap)
+            extra = (moving - done) * (self.clock.top_speed_radps * self.clock.tick_s)
+            return self._fenced(lo[done, idx] - extra, hi[done, idx] + extra)
         a, b = self.bounds(moving * self.clock.tick_s)
         reach = self.clock.reach_rad(moving)
         if reach is not None:

@@ -251,7 +251,7 @@ def make_policy(name: str, config: EnvConfig, **kwargs: Any) -> Policy:
                          f"called as factory(config, **kwargs)) nor an object with predict(); got {type(obj).__name__}")
     try:
         policy = obj(config, **{**spec.kwargs, **kwargs})
-    except TypeError as err:
+    except (TypeError, OverflowError) as err:  # an argument of the wrong type, or a number too large for a float
         raise ValueError(f"policy {name!r}: {spec.entry_point}(config, **kwargs) failed: {err}") from None
     if not hasattr(policy, "predict"):
         raise ValueError(

@@ -202,6 +202,11 @@ class StructureFormingEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         if seed is None and not self._seeded:
             seed = self._default_seed
+        if options is not None and not isinstance(options, Mapping):
+            raise TypeError(f"reset(options=...) takes a dict of reset options ({', '.join(RESET_OPTIONS)}) or None, "
+                            f"got {type(options).__name__}")
+        if seed is not None and not (isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_))):
+            raise TypeError(f"reset(seed=...) takes an integer or None, got {type(seed).__name__}")
         self._episode_seed = seed
         self._has_reset = True
         if seed is not None:
@@ -227,6 +232,8 @@ class StructureFormingEnv(ParallelEnv):
         return obs, infos
 
     def step(self, actions: Mapping[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        if not isinstance(actions, Mapping):
+            raise TypeError(f"step() takes a dict of agent name -> action, got {type(actions).__name__}")
         if not self.agents:
             if actions:
                 raise ValueError("step() got actions but every agent is done; call reset() first")
@@ -284,15 +291,25 @@ class StructureFormingEnv(ParallelEnv):
             v = float(act[0])
             if math.isfinite(v) and self.config.action_type == "continuous":
                 return v
+        if isinstance(act, (str, bytes, bool, np.bool_)):
+            raise TypeError(f"action of {agent!r} must be a number or a numeric array, got {type(act).__name__}")
+        try:
+            arr = np.asarray(act)
+        except (ValueError, TypeError, OverflowError):
+            raise TypeError(
+                f"action of {agent!r} must be a number or a numeric array, got {type(act).__name__}"
+            ) from None
+        if arr.dtype.kind not in "iuf":
+            raise TypeError(f"action of {agent!r} must be a number or a numeric array, got {type(act).__name__} "
+                            f"(dtype {arr.dtype})")
         if self.config.action_type == "continuous":
-            arr = np.asarray(act, dtype=np.float64)
+            arr = arr.astype(np.float64)
             if arr.size != 1 or arr.ndim > 1:
                 raise ValueError(f"action of {agent!r} must be a number or shape (1,), got shape {arr.shape}")
             v = float(arr.reshape(()))
             if not math.isfinite(v):
                 raise ValueError(f"action of {agent!r} is {v}; actions must be finite numbers in [-1, 1]")
             return v
-        arr = np.asarray(act)
         if arr.size != 1 or arr.ndim > 1:
             raise ValueError(f"action of {agent!r} must be one integer in {{0, 1, 2}}, got shape {arr.shape}")
         v = arr.reshape(()).item()

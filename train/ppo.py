@@ -292,7 +292,7 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.logger import configure
 
-    from swarm_env.agents.checkpoint import make_metadata
+    from swarm_env.agents.checkpoint import make_metadata, save_checkpoint
     from swarm_env.agents.residual import FeaturedPolicy, validate_features
     from swarm_env.io import atomic_write_json
     from swarm_env.task import ENV_NAME
@@ -323,7 +323,6 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
 
     def save(name: str, extra: dict[str, Any] | None = None) -> Path:
         path = run_dir / f"{name}.zip"
-        model.save(path)
         meta = make_metadata(
             base,
             training_steps=model.num_timesteps,
@@ -332,8 +331,7 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
             extra={"command": "python -m swarm_env.train.ppo " + " ".join(sys.argv[1:] if argv is None else argv),
                    **(extra or {})},
         )
-        atomic_write_json(path.with_suffix(".json"), meta, indent=2)
-        return path
+        return save_checkpoint(model, path, meta)  # the zip and its sidecar as one set
 
     # ------------------------------------------------------------------ evaluation callback
     class EvalCallback(BaseCallback):

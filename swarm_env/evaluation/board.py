@@ -116,8 +116,10 @@ class Suite:
             if not self.episodes_override:
                 raise ValueError(f"suite {self.name} fixes its own episodes; --episodes applies to the suites "
                                  "that do not (quick, full)")
-            if not (isinstance(episodes, int) and episodes >= 1):
-                raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+            from swarm_env.evaluation.harness import MAX_EPISODES
+
+            if not (isinstance(episodes, int) and not isinstance(episodes, bool) and 1 <= episodes <= MAX_EPISODES):
+                raise ValueError(f"episodes must be an integer in 1..{MAX_EPISODES}, got {episodes!r}")
         return [(get_scenario(s), episodes or eps) for s, eps in self.scenarios]
 
 

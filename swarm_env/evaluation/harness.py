@@ -28,6 +28,53 @@ from swarm_env.rollout import EpisodePlan, rollout
 from swarm_env.snapshot import is_privileged, wants_state
 
 MAX_ROBOTS_PER_BATCH = 1 << 16  # keeps one batch's arrays around 10 MB
+MAX_BATCH_OBS_FLOATS = 1 << 25
+"""Most observation floats (envs x slots x obs_dim) of one batch: 128 MiB of float32 (a privileged view is O(n^2))."""
+MAX_EPISODES = 10**6
+"""Most episodes per variant of one run."""
+MAX_RUN_ROBOT_TICKS = 10**10
+"""Most robot-ticks (episodes x slots x ticks, summed over variants) of one run: about 6 hours at the 500 000
+robot-ticks per second of Algorithm 2 on the kinematic core on one core of the shared machine. A run that costs more
+is refused before it starts, with its estimate."""
+ROBOT_TICKS_PER_S = 5e5
+"""The rate the estimate in a refusal uses."""
+MAX_WORKERS = 256
+"""Most worker processes; also at most 4 per CPU this process may use."""
+RAY_CONNECT_TIMEOUT_S = 10.0
+"""How long ``engine="ray"`` waits for the cluster named by ``RAY_ADDRESS`` to answer before giving up."""
+
+
+def obs_floats(config: EnvConfig) -> int:
+    """Observation floats of one env: slots x obs_dim."""
+    from swarm_env.task import layout_for
+
+    return config.n_slots * layout_for(config).dim
+
+
+def max_workers() -> int:
+    """The largest ``workers`` a run accepts: 4 per CPU this process may use, at most ``MAX_WORKERS``."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = os.cpu_count() or 1
+    return max(1, min(MAX_WORKERS, 4 * cpus))
+
+
+def check_run_cost(
+    configs: Sequence[EnvConfig], episodes: int, what: str = "this run", episodes_of: Sequence[int] | None = None
+) -> int:
+    """Raise ValueError, with the estimate, when ``episodes`` of every config (or ``episodes_of[i]`` of config i)
+    cost more than ``MAX_RUN_ROBOT_TICKS`` robot-ticks; returns the robot-ticks."""
+    counts = [int(episodes)] * len(configs) if episodes_of is None else [int(e) for e in episodes_of]
+    cost = sum(e * cfg.n_slots * cfg.max_ticks for e, cfg in zip(counts, configs, strict=True))
+    if cost > MAX_RUN_ROBOT_TICKS:
+        hours = cost / ROBOT_TICKS_PER_S / 3600
+        raise ValueError(
+            f"{what} would simulate {cost:.3g} robot-ticks (episodes x robots x ticks), about {hours:,.0f} hours at "
+            f"{ROBOT_TICKS_PER_S:.0e} robot-ticks/s; the limit is {MAX_RUN_ROBOT_TICKS:.0e}: fewer episodes, robots "
+            "or a shorter episode_s"
+        )
+    return cost
 
 
 def resolve_policy(policy: str, config: EnvConfig, **kwargs: Any) -> Policy:
@@ -155,7 +202,8 @@ def plan_tasks(
             index += eps
             continue
         seeds = [episode_seed(base, index + i) for i in range(eps)]
-        per = max(1, min(math.ceil(eps / max(workers, 1)), MAX_ROBOTS_PER_BATCH // cfg.n_slots))
+        per = max(1, min(math.ceil(eps / max(workers, 1)), MAX_ROBOTS_PER_BATCH // cfg.n_slots,
+                         MAX_BATCH_OBS_FLOATS // obs_floats(cfg)))
         for s in range(0, eps, per):
             chunk = tuple(seeds[s : s + per])
             tasks.append(_Task(policy, scenario.id, label, cfg.to_dict(), chunk, index + s, scenario.transport,
@@ -170,8 +218,10 @@ def run_tasks(
     """Run tasks with ``workers`` local processes or on Ray; records come back in task order."""
     if engine not in ("local", "ray"):
         raise ValueError(f"engine must be 'local' or 'ray', got {engine!r}")
-    if not (isinstance(workers, int) and workers >= 1):
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if not (isinstance(workers, int) and not isinstance(workers, bool) and 1 <= workers <= max_workers()):
+        raise ValueError(f"workers must be an integer in 1..{max_workers()} (4 per CPU this process may use), got "
+                         f"{workers!r}")
+    workers = min(workers, max(1, len(tasks)))
     from tqdm.auto import tqdm
 
     bar = tqdm(total=len(tasks), desc=desc, unit="batch", disable=not progress, leave=False)
@@ -185,12 +235,20 @@ def run_tasks(
                 bar.update()
         else:
             ctx = _worker_context()
-            with ProcessPoolExecutor(
+            pool = ProcessPoolExecutor(
                 max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
-            ) as pool:
+            )
+            try:
                 for r in pool.map(_run_task, tasks):
                     results.append(r)
                     bar.update()
+            except BaseException:
+                # Ctrl-C or a failure: do not wait for the running batches (the executor's exit would), end them.
+                for proc in list(getattr(pool, "_processes", {}).values()):
+                    proc.terminate()
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+            pool.shutdown(wait=True)
     finally:
         bar.close()
     return [r for batch in results for r in batch]
@@ -277,7 +335,11 @@ def _run_on_ray(tasks: Sequence[_Task], bar: Any) -> list[list[EpisodeRecord]]:
         raise ValueError('the ray engine needs the optional extra: pip install "swarm_env[ray]"') from None
     if not ray.is_initialized():
         # Picks up RAY_ADDRESS (a cluster) when it is set, else starts a local instance.
-        ray.init(ignore_reinit_error=True, include_dashboard=False, log_to_driver=False)
+        _check_ray_address(os.environ.get("RAY_ADDRESS"))
+        try:
+            ray.init(ignore_reinit_error=True, include_dashboard=False, log_to_driver=False)
+        except (ConnectionError, RuntimeError, TimeoutError) as err:
+            raise ValueError(f"cannot start or join Ray ({' '.join(str(err).split())[:200]})") from None
     remote = ray.remote(_run_task)
     refs = [remote.remote(t) for t in tasks]
     out = []
@@ -285,6 +347,27 @@ def _run_on_ray(tasks: Sequence[_Task], bar: Any) -> list[list[EpisodeRecord]]:
         out.append(ray.get(ref))
         bar.update()
     return out
+
+
+def _check_ray_address(address: str | None) -> None:
+    """ValueError (one line) when ``address`` (``RAY_ADDRESS``: ``host:port`` or ``ray://host:port``) does not
+    accept a connection within ``RAY_CONNECT_TIMEOUT_S``: ``ray.init`` would otherwise wait for minutes."""
+    import socket
+
+    if not address or address in ("auto", "local"):
+        return
+    hostport = address.split("://", 1)[-1].rstrip("/")
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        raise ValueError(f"RAY_ADDRESS {address!r} is not host:port, ray://host:port, auto or local")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=RAY_CONNECT_TIMEOUT_S):
+            pass
+    except (OSError, ValueError, OverflowError) as err:
+        raise ValueError(
+            f"the Ray cluster at RAY_ADDRESS={address} does not answer within {RAY_CONNECT_TIMEOUT_S:g} s "
+            f"({getattr(err, 'strerror', None) or err}); start it, or unset RAY_ADDRESS for a local instance"
+        ) from None
 
 
 def evaluate(
@@ -307,17 +390,32 @@ def evaluate(
     seeds it has in the whole scenario). Bad names, overrides, variants or keyword arguments raise ValueError before
     anything runs.
     """
+    if not isinstance(scenario, (str, Scenario)):
+        raise TypeError(f"scenario must be a scenario id or name, or a Scenario, got {type(scenario).__name__}")
+    if not isinstance(policy, str):
+        raise TypeError(f"policy must be a policy name or a checkpoint path, got {type(policy).__name__}")
     sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
-    if episodes is not None and (not isinstance(episodes, int) or episodes < 1):
-        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    if episodes is not None and (not isinstance(episodes, int) or isinstance(episodes, bool)
+                                 or not 1 <= episodes <= MAX_EPISODES):
+        raise ValueError(f"episodes must be an integer in 1..{MAX_EPISODES}, got {episodes!r}")
+    if engine not in ("local", "ray"):
+        raise ValueError(f"engine must be 'local' or 'ray', got {engine!r}")
+    if not (isinstance(workers, int) and not isinstance(workers, bool) and 1 <= workers <= max_workers()):
+        raise ValueError(f"workers must be an integer in 1..{max_workers()} (4 per CPU this process may use), got "
+                         f"{workers!r}")
+    if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**128):
+        raise ValueError(f"seed must be an integer in [0, 2**128) or None, got {seed!r}")
+    if overrides is not None and not isinstance(overrides, dict):
+        raise TypeError(f"overrides must be a dict of config fields, got {type(overrides).__name__}")
     labels = [label for label, _ in sc.configs(**(overrides or {}))]
     if variant is not None and variant not in labels:
         raise ValueError(f"--variant: {sc.id} has no variant {variant!r}; its variants: {', '.join(labels)}")
-    for label, cfg in sc.configs(**(overrides or {})):  # validate the policy against every variant before running
-        if variant is not None and label != variant:
-            continue
+    chosen = [(label, policy_config(policy, cfg)) for label, cfg in sc.configs(**(overrides or {}))
+              if variant is None or label == variant]
+    check_run_cost([cfg for _, cfg in chosen], sc.episodes if episodes is None else episodes, f"{policy} on {sc.id}")
+    for _, cfg in chosen:  # validate the policy against every variant before running
         # refuses bind(), an undeclared state hook, keyword arguments the factory does not take
-        wants_state(resolve_policy(policy, policy_config(policy, cfg), **(policy_kwargs or {})))
+        wants_state(resolve_policy(policy, cfg, **(policy_kwargs or {})))
     tasks = plan_tasks(policy, sc, episodes=episodes, seed=seed, overrides=overrides, workers=workers,
                        policy_kwargs=policy_kwargs, variants=None if variant is None else [variant])
     return run_tasks(tasks, workers=workers, engine=engine, progress=progress, desc=f"{policy} on {sc.id}")

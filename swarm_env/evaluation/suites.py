@@ -22,7 +22,7 @@ from swarm_env.evaluation.board import (
     is_output,
     plan,
 )
-from swarm_env.evaluation.harness import run_tasks
+from swarm_env.evaluation.harness import check_run_cost, run_tasks
 from swarm_env.evaluation.leaderboard import RankBoard
 from swarm_env.evaluation.leaderboard_v1 import TrackBoard
 from swarm_env.evaluation.scenarios import SCENARIOS, TRACKS, TRACKS_V2, Scenario, track_scenarios, v1_scenarios
@@ -145,6 +145,8 @@ def run_leaderboard(
         names += [p for p in s.scoring.references if p not in names]
     kwargs = check_policy_kwargs(policy_kwargs, names, entries)
     tasks, not_run = plan(names, entries, workers, policy_kwargs=kwargs)
+    check_run_cost([EnvConfig.from_kwargs(t.config) for t in tasks], 1, f"the {suite_name} board",
+                   episodes_of=[len(t.seeds) for t in tasks])
     records = run_tasks(tasks, workers=workers, engine=engine, progress=progress, desc=f"leaderboard {suite_name}")
     command = leaderboard_command(suite_name, out_arg, asked, workers=workers, engine=engine, readme=readme,
                                   episodes=episodes, policy_kwargs=kwargs)

@@ -1,0 +1,204 @@
+"""Cost bounds instead of hangs: what is accepted resets and steps within a documented time, what costs more is
+refused up front, with its estimate, in seconds.
+
+The cases are the ones that hung or ran out of memory: the lower bound at very low speeds on polygons, a privileged
+view of 100 000 robots, 10^20 episodes, an unreachable Ray cluster, every frame of a 600 s render kept, uncapped
+workers; and bad command-line values (``--seconds inf``, ``--print-every inf``, ``--faults`` naming a kind twice,
+``--policies ''``). Ctrl-C ends a run with one line and exit code 130, the previous output intact.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+from swarm_env.cli import main
+from swarm_env.config import EnvConfig
+from swarm_env.core import Core, make_core
+from swarm_env.evaluation import harness
+
+RESET_BUDGET_S = 5.0  # docs/guarantees.md: an accepted config resets within this (n <= 1000)
+
+
+@pytest.mark.parametrize("body", ["square", "random", "ngon", "triangle"])
+@pytest.mark.parametrize("speed", [1e-4, 1e-5, 1e-6])
+def test_the_bound_at_the_lowest_speeds_costs_no_more_than_at_normal_ones(body, speed):
+    warm = make_core(EnvConfig(body=body), batch_size=1)  # numba's compiled kernels loaded before the clock starts
+    warm.reset(seed=[0])
+    warm.step(warm.observe()[..., 0] * 0)
+    cfg = EnvConfig(body=body, max_speed_mps=speed, n_robots=12, period_max_ticks=50, episode_s=1e6, tick_s=1.0)
+    core = make_core(cfg, batch_size=2)
+    t = time.perf_counter()
+    core.reset(seed=[0, 1])
+    bound = core.lower_bound_s()
+    core.step(core.observe()[..., 0] * 0)
+    assert time.perf_counter() - t < RESET_BUDGET_S
+    # still a useful bound: within a factor 2 of the continuous-time one (which ignores the clock), not 0
+    free = core.lower_bound_clock_free_s()
+    assert (bound >= 0.5 * free).all() and (free > 0).all()
+
+
+def test_the_clipped_rollout_keeps_the_exact_bound_where_it_reaches():
+    from swarm_env import lower_bound
+
+    cfg = EnvConfig(body="square", n_robots=10)
+    a = make_core(cfg, batch_size=4)
+    a.reset(seed=[0, 1, 2, 3])
+    exact = a.lower_bound_s().copy()
+    old = lower_bound.EULER_MAX_TICKS
+    try:
+        lower_bound.EULER_MAX_TICKS = 3  # far below the goal's tick: the top-speed extension takes over
+        b = make_core(cfg, batch_size=4)
+        b.reset(seed=[0, 1, 2, 3])
+        loose = b.lower_bound_s()
+    finally:
+        lower_bound.EULER_MAX_TICKS = old
+    assert (loose <= exact).all() and (loose > 0.5 * exact).all() and (loose < exact).any()
+
+
+def test_observations_that_would_not_fit_are_refused_with_their_size():
+    t = time.perf_counter()
+    with pytest.raises(ValueError, match="MiB.*privileged_obs"):
+        EnvConfig(n_robots=100_000, privileged_obs=True)
+    with pytest.raises(ValueError, match="MiB"):
+        EnvConfig(n_robots=1_000_000, k_hops=256)
+    big = EnvConfig(n_robots=5000, privileged_obs=True, robot_radius_m=1e-4)  # 5000 x 10016 floats: accepted
+    with pytest.raises(ValueError, match="batch"):
+        Core(big, batch_size=8)
+    with pytest.raises(ValueError, match="batch_size"):
+        Core(EnvConfig(), batch_size=True)
+    assert time.perf_counter() - t < 5
+
+
+def test_privileged_batches_stay_small():
+    cfg = EnvConfig(n_robots=4000, privileged_obs=True, robot_radius_m=1e-4)
+    from swarm_env.evaluation.scenarios import get_scenario
+
+    sc = get_scenario("paper-n10")
+    tasks = harness.plan_tasks("alg1", sc, episodes=8, overrides={"n_robots": 4000, "robot_radius_m": 1e-4,
+                                                                 "privileged_obs": True})
+    per_batch = max(len(t.seeds) for t in tasks)
+    assert per_batch * harness.obs_floats(cfg) <= harness.MAX_BATCH_OBS_FLOATS
+
+
+def test_runs_that_cost_more_than_the_limit_are_refused_before_they_start():
+    t = time.perf_counter()
+    with pytest.raises(ValueError, match="episodes must be an integer in 1"):
+        harness.evaluate("alg2", "paper-n10", episodes=10**20, progress=False)
+    with pytest.raises(ValueError, match="robot-ticks.*hours"):
+        harness.evaluate("alg2", "paper-n10", episodes=10**6, overrides={"n_robots": 1000}, progress=False)
+    with pytest.raises(ValueError, match="workers"):
+        harness.evaluate("alg2", "paper-n10", workers=10**6, progress=False)
+    with pytest.raises(ValueError, match="workers"):
+        harness.run_tasks([], workers=harness.max_workers() + 1, progress=False)
+    assert time.perf_counter() - t < 10
+
+
+def _closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]  # closed again when the block ends: nothing listens there
+
+
+def test_an_unreachable_ray_cluster_is_one_line_within_the_timeout(monkeypatch):
+    pytest.importorskip("ray")
+    monkeypatch.setenv("RAY_ADDRESS", f"127.0.0.1:{_closed_port()}")
+    t = time.perf_counter()
+    code, err, _ = _cli(["eval", "--policy", "hold", "--scenario", "paper-n10", "--episodes", "1", "--quiet",
+                         "--engine", "ray"])
+    assert code == 2 and "RAY_ADDRESS" in err and len(err.strip().splitlines()) == 1, err
+    assert time.perf_counter() - t < harness.RAY_CONNECT_TIMEOUT_S + 20
+    monkeypatch.setenv("RAY_ADDRESS", "10.255.255.1:6379")  # unroutable: the connection times out
+    t = time.perf_counter()
+    with pytest.raises(ValueError, match="does not answer"):
+        harness._check_ray_address(os.environ["RAY_ADDRESS"])
+    assert time.perf_counter() - t < harness.RAY_CONNECT_TIMEOUT_S + 5
+
+
+def _cli(argv: list[str]) -> tuple[int, str, str]:
+    err, out = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+        code = main(argv)
+    return code, err.getvalue(), out.getvalue()
+
+
+BAD = [
+    ["render", "--policy", "hold", "--scenario", "paper-n10", "--out", "{tmp}/x.png", "--seconds", "inf"],
+    ["render", "--policy", "hold", "--scenario", "paper-n10", "--out", "{tmp}/x.png", "--seconds", "-1"],
+    ["render", "--policy", "hold", "--scenario", "paper-n10", "--out", "{tmp}/x.png", "--seconds", "nan"],
+    ["render", "--policy", "hold", "--scenario", "paper-n10", "--out", "{tmp}/x.gif", "--episode-seconds", "600"],
+    ["demo", "--print-every", "inf"],
+    ["demo", "--print-every", "0"],
+    ["demo", "--episode-seconds", "1e300"],
+    ["eval", "--policy", "hold", "--scenario", "paper-n10", "--faults", "crash:0.1,crash:0.2"],
+    ["eval", "--policy", "hold", "--scenario", "paper-n10", "--episodes", "99999999999999999999"],
+    ["eval", "--policy", "hold", "--scenario", "paper-n10", "--workers", "100000"],
+    ["eval", "--policy", "hold", "--scenario", "paper-n10", "--seed", "-1"],
+    ["eval", "--policy", "hold", "--scenario", "paper-n10", "--theta", "inf"],
+    ["eval", "--policy", "hold", "--scenario", "paper-n10", "--n-robots", "9" * 30],
+    ["eval", "--policy", "hold", "--scenario", "paper-n10", "--json", ""],
+    ["eval", "--policy", "alg1", "--scenario", "paper-n10", "--n-robots", "100000"],
+    ["leaderboard", "--policies", "", "--out", "{tmp}/lb"],
+    ["leaderboard", "--policies", ",", "--out", "{tmp}/lb"],
+    ["leaderboard", "--policies", "hold", "--episodes", "99999999999999999999", "--out", "{tmp}/lb"],
+]
+
+
+@pytest.mark.parametrize("argv", BAD, ids=[" ".join(a[:1] + a[-2:]) for a in BAD])
+def test_bad_command_line_values_are_one_line_and_exit_2_at_once(argv, tmp_path):
+    t = time.perf_counter()
+    code, err, out = _cli([a.format(tmp=tmp_path) for a in argv])
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("swarm-env: error:"), (code, err)
+    assert time.perf_counter() - t < 15 and list(tmp_path.iterdir()) == []
+
+
+def test_a_png_of_a_long_episode_keeps_one_frame(tmp_path, monkeypatch):
+    from swarm_env import render
+
+    drawn = []
+    real = render.Renderer.draw
+    monkeypatch.setattr(render.Renderer, "draw", lambda self, b=0: drawn.append(1) or real(self, b))
+    code, err, out = _cli(["render", "--policy", "hold", "--scenario", "paper-n10", "--episode-seconds", "600",
+                           "--out", str(tmp_path / "x.png")])
+    assert code == 0, err
+    assert len(drawn) == 1 and (tmp_path / "x.png").stat().st_size > 0 and "600.0 s" in out
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="signals")
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_ctrl_c_is_one_line_exit_130_and_the_old_output_intact(tmp_path, workers):
+    import threading
+
+    out = tmp_path / "out.json"
+    out.write_text('{"old": 1}')
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    proc = subprocess.Popen([sys.executable, "-m", "swarm_env", "eval", "--policy", "alg2", "--scenario", "large",
+                             "--episodes", "64", "--workers", workers, "--json", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    err: list[str] = []
+    reader = threading.Thread(target=lambda: err.extend(iter(lambda: proc.stderr.read(1), "")), daemon=True)
+    reader.start()
+    deadline = time.monotonic() + 180
+    while time.monotonic() < deadline and "batch" not in "".join(err):  # the progress bar: the run has begun
+        time.sleep(0.1)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        pytest.fail("Ctrl-C did not end the run within 60 s")
+    reader.join(timeout=10)
+    text = "".join(err).replace("\r", "\n")
+    lines = [ln for ln in text.splitlines() if ln.startswith("swarm-env:") or "Traceback" in ln]
+    assert proc.returncode == 130 and len(lines) == 1 and "interrupted" in lines[0], text[-2000:]
+    assert out.read_text() == '{"old": 1}' and sorted(p.name for p in tmp_path.iterdir()) == ["out.json"]
