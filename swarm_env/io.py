@@ -263,6 +263,45 @@ def replace_marked_block(path: str | os.PathLike[str], name: str, block: str) ->
     return True
 
 
+def staged_path(path: str | os.PathLike[str]) -> Path:
+    """Where ``stage_text`` keeps the next content of ``path``: a hidden file beside it."""
+    p = Path(path)
+    return p.with_name(f".{p.name}.staged.json")
+
+
+def stage_text(path: str | os.PathLike[str], text: str, stamp: str) -> Path:
+    """Write the next content of ``path`` beside it (atomically), tagged with ``stamp``, the identity of the set of
+    files it belongs with (a board's JSON hash). ``finish_staged`` writes it to ``path`` once that set is in place.
+
+    This is how a file outside a folder (the README) joins the folder's set: staged before the folder is swapped
+    in, completed after; a kill in between leaves the staged file, which the next run completes (the folder it
+    belongs with is in place) or drops (it is not)."""
+    return atomic_write_json(staged_path(path), {"stamp": stamp, "text": text})
+
+
+def finish_staged(path: str | os.PathLike[str], current_stamp: str | None) -> bool:
+    """Complete a ``stage_text`` whose set is in place (its stamp is ``current_stamp``): write its text to
+    ``path`` atomically; drop it otherwise. Returns whether ``path`` was written."""
+    staged = staged_path(path)
+    try:
+        st = os.lstat(staged)
+    except FileNotFoundError:
+        return False
+    if not _stat.S_ISREG(st.st_mode) or st.st_size > 4 * MAX_TEXT_BYTES:
+        raise ValueError(f"{str(staged)!r} is not a file this command staged; remove it")
+    try:
+        data = json.loads(staged.read_text(encoding="utf-8"))
+        stamp, text = data["stamp"], data["text"]
+    except (OSError, ValueError, KeyError, TypeError):
+        stamp, text = None, None
+    written = False
+    if isinstance(text, str) and stamp is not None and stamp == current_stamp:
+        atomic_write_text(path, text)
+        written = True
+    os.unlink(staged)
+    return written
+
+
 def check_writable_file(path: str | os.PathLike[str], what: str = "output") -> Path:
     """Raise ValueError (one line, saying why) unless a file can be written atomically at ``path``.
 

@@ -178,3 +178,54 @@ def test_json_to_stdout_is_written_through_and_an_empty_name_is_refused(tmp_path
     done = subprocess.run([sys.executable, "-m", "swarm_env", *EVAL, "--json", ""], capture_output=True, text=True,
                           timeout=300, env=env)
     assert done.returncode == 2 and done.stdout == "" and len(done.stderr.strip().splitlines()) == 1, done.stderr
+
+
+README_KILL = textwrap.dedent(
+    """
+    import os, signal, sys
+    from swarm_env import io as sio
+    from swarm_env.evaluation import suites
+    out, readme, policy, kill = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4] == "1"
+    real = sio.atomic_write_text
+    def write(path, text):
+        if kill and os.path.basename(str(path)) == os.path.basename(readme):  # the board is in place: die now
+            os.kill(os.getpid(), signal.SIGKILL)
+        return real(path, text)
+    sio.atomic_write_text = write
+    suites.run_leaderboard("quick", out, policies=[policy], readme=readme, progress=False, episodes=1)
+    """
+)
+
+
+def test_a_kill_between_the_board_and_the_readme_is_completed_by_the_next_run(tmp_path):
+    """The README's table belongs to the board's set: staged before the swap, renamed in after it; a SIGKILL in
+    between leaves the staged text, and the next run puts it in before anything else (so README and board agree
+    again without the killed run's results being lost)."""
+    out, readme = tmp_path / "lb", tmp_path / "README.md"
+    readme.write_text("intro\n<!-- leaderboard:start -->\nnothing yet\n<!-- leaderboard:end -->\nend\n")
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+
+    def run(policy: str, kill: bool) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-c", README_KILL, str(out), str(readme), policy, "1" if kill else "0"],
+                              capture_output=True, text=True, timeout=600, env=env)
+
+    assert run("hold", False).returncode == 0
+    assert "| hold" in readme.read_text() or "hold" in readme.read_text()
+    done = run("midpoint", True)
+    assert done.returncode == -9, done.stderr[-2000:]
+    board = json.loads((out / "leaderboard.json").read_text())
+    assert [r["policy"] for r in board["rows"]] == ["midpoint"]  # the new board is in place
+    staged = tmp_path / ".README.md.staged.json"
+    assert staged.is_file() and "midpoint" in json.loads(staged.read_text())["text"]
+    from swarm_env.evaluation.suites import board_stamp
+    from swarm_env.io import finish_staged
+
+    # what the next run does first (here without running anything else): the README gets the board's table
+    assert finish_staged(readme, board_stamp(out))
+    text = readme.read_text()
+    assert "midpoint" in text and text.startswith("intro\n") and text.endswith("end\n") and not staged.exists()
+    # a staged text whose board never made it in is dropped, not applied
+    from swarm_env.io import stage_text
+
+    stage_text(readme, "stale", "another board")
+    assert not finish_staged(readme, board_stamp(out)) and readme.read_text() == text and not staged.exists()

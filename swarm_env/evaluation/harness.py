@@ -10,10 +10,11 @@ The records follow the schema of ``swarm_env.records``.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -239,19 +240,43 @@ def run_tasks(
                 max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
             )
             try:
-                for r in pool.map(_run_task, tasks):
+                # Ctrl-C waits until the workers are started (map starts them as it submits): one stopped midway
+                # would outlive this process and print a traceback of its own.
+                with _sigint_held():
+                    results_iter = pool.map(_run_task, tasks)
+                for r in results_iter:
                     results.append(r)
                     bar.update()
             except BaseException:
                 # Ctrl-C or a failure: do not wait for the running batches (the executor's exit would), end them.
-                for proc in list(getattr(pool, "_processes", {}).values()):
+                procs = list((getattr(pool, "_processes", None) or {}).values())
+                for proc in procs:
                     proc.terminate()
+                for proc in procs:  # gone before this process exits: none of them prints into its last line
+                    proc.join(timeout=5)
                 pool.shutdown(wait=False, cancel_futures=True)
                 raise
             pool.shutdown(wait=True)
     finally:
         bar.close()
     return [r for batch in results for r in batch]
+
+
+@contextlib.contextmanager
+def _sigint_held() -> Iterator[None]:
+    """Hold SIGINT for the block (delivered when it ends); a no-op where signal masks do not exist."""
+    import signal
+    import threading
+
+    mask = getattr(signal, "pthread_sigmask", None)
+    if mask is None or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = mask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        mask(signal.SIG_SETMASK, old)
 
 
 def _worker_context() -> Any:

@@ -27,7 +27,16 @@ from swarm_env.evaluation.leaderboard import RankBoard
 from swarm_env.evaluation.leaderboard_v1 import TrackBoard
 from swarm_env.evaluation.scenarios import SCENARIOS, TRACKS, TRACKS_V2, Scenario, track_scenarios, v1_scenarios
 from swarm_env.evaluation.scores import V1_SCORING, V2_SCORING
-from swarm_env.io import atomic_folder, check_replaceable_folder, check_writable_file, replace_marked_block
+from swarm_env.io import (
+    atomic_folder,
+    check_replaceable_folder,
+    check_writable_file,
+    finish_staged,
+    marked_block_text,
+    read_text_file,
+    stage_text,
+    staged_path,
+)
 from swarm_env.policies import registered_policies
 from swarm_env.provenance import provenance
 
@@ -122,8 +131,11 @@ def run_leaderboard(
     entries = s.entries(episodes)
     out_arg = s.out if out is None else out  # as given: the recorded command names the folder the same way
     out = check_replaceable_folder(s.out if out is None else out, is_output, "leaderboard folder", keep=is_other_board)
+    with_readme = readme is not None and s.readme_marker is not None
     if readme is not None and Path(readme).exists():
         check_writable_file(readme, "README")
+    if with_readme:  # a set left by a kill between the board's swap and the README's rename: completed first
+        finish_staged(readme, board_stamp(out))
     prov = provenance(suite=suite_name)  # before anything is written: the commit's state as the run starts
     if policy_kwargs is not None and not (
         isinstance(policy_kwargs, Mapping) and all(isinstance(v, Mapping) for v in policy_kwargs.values())
@@ -151,11 +163,34 @@ def run_leaderboard(
     command = leaderboard_command(suite_name, out_arg, asked, workers=workers, engine=engine, readme=readme,
                                   episodes=episodes, policy_kwargs=kwargs)
     run = BoardRun(s, entries, names, skipped, not_run, records, prov, command, kwargs)
-    with atomic_folder(out, is_output, keep=is_other_board) as folder:  # the board's files as one set
-        result = s.board.write(run, folder)
-    if readme is not None and s.readme_marker is not None:
-        replace_marked_block(readme, s.readme_marker, s.board.readme_block(result, out))
+    staged = False
+    try:
+        with atomic_folder(out, is_output, keep=is_other_board) as folder:  # the board's files as one set
+            result = s.board.write(run, folder)
+            if with_readme:  # the README's next text joins the set: staged before the swap, completed after it
+                text = read_text_file(readme, "README")
+                new = None if text is None else marked_block_text(text, s.readme_marker,
+                                                                  s.board.readme_block(result, out))
+                if new is not None:
+                    stage_text(readme, new, board_stamp(folder))
+                    staged = True
+    except BaseException:
+        if staged:  # the board was not swapped in: its README text goes too
+            staged_path(readme).unlink(missing_ok=True)
+        raise
+    if staged:
+        finish_staged(readme, board_stamp(out))
     return result
+
+
+def board_stamp(folder: str | Path) -> str | None:
+    """The identity of a board folder's set: the hash of its ``leaderboard.json`` (None without one)."""
+    import hashlib
+
+    try:
+        return hashlib.sha256((Path(folder) / "leaderboard.json").read_bytes()).hexdigest()
+    except OSError:
+        return None
 
 
 def scoring_of(scenario: Scenario) -> Any:
