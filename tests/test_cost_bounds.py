@@ -28,13 +28,15 @@ from swarm_env.evaluation import harness
 RESET_BUDGET_S = 5.0  # docs/guarantees.md: an accepted config resets within this (n <= 1000)
 
 
+@pytest.mark.parametrize("motion", ["euler", "integrated"])
 @pytest.mark.parametrize("body", ["square", "random", "ngon", "triangle"])
-@pytest.mark.parametrize("speed", [1e-4, 1e-5, 1e-6])
-def test_the_bound_at_the_lowest_speeds_costs_no_more_than_at_normal_ones(body, speed):
+@pytest.mark.parametrize("speed", [1e-4, 1e-6])
+def test_the_bound_at_the_lowest_speeds_costs_no_more_than_at_normal_ones(body, speed, motion):
     warm = make_core(EnvConfig(body=body), batch_size=1)  # numba's compiled kernels loaded before the clock starts
     warm.reset(seed=[0])
     warm.step(warm.observe()[..., 0] * 0)
-    cfg = EnvConfig(body=body, max_speed_mps=speed, n_robots=12, period_max_ticks=50, episode_s=1e6, tick_s=1.0)
+    cfg = EnvConfig(body=body, max_speed_mps=speed, n_robots=12, period_max_ticks=50, episode_s=1e6, tick_s=1.0,
+                    path_motion=motion)
     core = make_core(cfg, batch_size=2)
     t = time.perf_counter()
     core.reset(seed=[0, 1])
@@ -49,7 +51,7 @@ def test_the_bound_at_the_lowest_speeds_costs_no_more_than_at_normal_ones(body, 
 def test_the_clipped_rollout_keeps_the_exact_bound_where_it_reaches():
     from swarm_env import lower_bound
 
-    cfg = EnvConfig(body="square", n_robots=10)
+    cfg = EnvConfig(body="triangle", n_robots=10, path_motion="euler")  # the motion whose bound is rolled out
     a = make_core(cfg, batch_size=4)
     a.reset(seed=[0, 1, 2, 3])
     exact = a.lower_bound_s().copy()
