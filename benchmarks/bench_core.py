@@ -426,7 +426,7 @@ def main(argv: list[str] | None = None) -> int:
         Row("lower_bound_s for n=1000 on the circle, ms", "ms", lower_bound_ms(), target=1000.0, at_most=True),
         Row("clock-aware lower_bound_s for n=10000 on the circle, ms", "ms", lower_bound_ms(10000), target=1000.0,
             at_most=True),
-        Row("clock-aware lower_bound_s for n=10000 on a square (Euler roll-out), ms", "ms",
+        Row("clock-aware lower_bound_s for n=10000 on a square, ms", "ms",
             lower_bound_ms(10000, body="square"), target=1000.0, at_most=True),
         Row(f"Core memory B={CORE_B} N={CORE_N}, MB: arrays + step/observe peak", "MB",
             mem["held_mb"] + mem["peak_mb"], target=MEMORY_TARGET_MB, at_most=True),

@@ -44,7 +44,8 @@ def test_rerunning_the_committed_v1_board_gives_its_records(policy):
             for old, new in zip(committed, label_records(got, policy=policy, scenario=scenario, variant=label,
                                                          first_episode=committed[0]["episode"])):
                 new["episode"] = old["episode"]
-                assert set(new) - NEW_FIELDS == set(old)
+                assert set(old) <= set(new) and set(new) - set(old) <= NEW_FIELDS  # a board from before or after
+                # the new fields
                 diff = [k for k in old if not _same(old[k], new[k])]
                 assert not diff, (policy, scenario, label, old["episode"], diff)
                 checked += 1
