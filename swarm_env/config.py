@@ -15,7 +15,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from swarm_env.checks import is_int, is_real
+from swarm_env import checks
 from swarm_env.faults import MAX_EVENTS, FaultEvent, parse_events
 from swarm_env.geometry import MAX_LENGTH_M, MIN_LENGTH_M, PRESETS, ConvexBody
 
@@ -171,18 +171,18 @@ class EnvConfig:
 
         def number(name: str, lo: float, hi: float, *, lo_open: bool = False, msg: str = "") -> None:
             v = getattr(self, name)
-            try:  # a huge int or Fraction does not fit a float: OverflowError, refused like any other bad value
-                ok = is_real(v) and math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
-            except (OverflowError, ValueError, TypeError):
-                ok = False
-            bound = f"{'>' if lo_open else '>='} {lo:g} and <= {hi:g}"
-            need(ok, msg or f"{name} must be a finite number {bound}, got {_shown(v)}")
-            if not isinstance(v, (int, float)):  # a Fraction or Decimal-like real: plain JSON in to_dict()
+            try:
+                checks.finite(v, name, lo=lo, hi=hi, lo_open=lo_open)
+            except ValueError as e:
+                raise ValueError(msg or str(e)) from None
+            if not checks.is_plain(v):  # a Fraction: a plain float, so that to_dict() stays plain JSON
                 object.__setattr__(self, name, float(v))
 
         def integer(name: str, lo: int, hi: int, msg: str = "") -> None:
-            v = getattr(self, name)
-            need(is_int(v) and lo <= v <= hi, msg or f"{name} must be an integer in [{lo}, {hi}], got {_shown(v)}")
+            try:
+                checks.integer(getattr(self, name), name, lo=lo, hi=hi)
+            except ValueError as e:
+                raise ValueError(msg or str(e)) from None
 
         integer("n_robots", 1, MAX_SLOTS)
         integer("n_spare", 0, MAX_SLOTS)
@@ -286,9 +286,9 @@ class EnvConfig:
         )
         object.__setattr__(self, "fault_events", _event_tuples(parse_events(self.fault_events, self.n_slots)))
         number("sensor_noise_rad", 0.0, TWO_PI)
-        number("message_loss_prob", 0.0, 1.0,
-               msg=f"message_loss_prob must lie in [0, 1), got {_shown(self.message_loss_prob)}")
-        need(self.message_loss_prob < 1, f"message_loss_prob must lie in [0, 1), got {self.message_loss_prob!r}")
+        loss_msg = f"message_loss_prob must lie in [0, 1), got {checks.shown(self.message_loss_prob)}"
+        number("message_loss_prob", 0.0, 1.0, msg=loss_msg)
+        need(self.message_loss_prob < 1, loss_msg)
         integer("min_live_robots", 0, MAX_SLOTS)
         for name in ("reward_var", "reward_unsafe", "reward_goal", "reward_local"):
             number(name, -MAX_REWARD_WEIGHT, MAX_REWARD_WEIGHT)
@@ -376,15 +376,6 @@ class EnvConfig:
     def period_range_ticks(self) -> tuple[int, int]:
         """(kappa_min, kappa_max) in ticks."""
         return self.period_ticks, self.period_max_ticks if self.period_max_ticks is not None else self.period_ticks
-
-
-def _shown(v: Any) -> str:
-    """A value for an error message, cut to one short line (a huge int or a long list stays readable)."""
-    try:
-        text = repr(v)
-    except Exception:  # noqa: BLE001 - a value whose repr fails is still shown by its type
-        text = f"<{type(v).__name__}>"
-    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def as_config(config: EnvConfig | Mapping[str, Any] | None = None, **overrides: Any) -> EnvConfig:

@@ -40,7 +40,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from swarm_env.checks import is_int, is_real
+from swarm_env import checks
 
 FAULT_KINDS = ("crash", "stuck", "join", "corrupt")
 TWO_PI = 2.0 * math.pi
@@ -58,19 +58,6 @@ class FaultEvent:
     kind: str
     target: int = -1
     angle_rad: float | None = None
-
-
-
-
-def _finite_real(x: Any) -> float | None:
-    """``x`` as a finite float, or None when it is not a real number or does not fit a float (a huge int)."""
-    if not is_real(x):
-        return None
-    try:
-        v = float(x)
-    except (OverflowError, ValueError, TypeError):
-        return None
-    return v if math.isfinite(v) else None
 
 
 def parse_events(events: Sequence[Sequence[Any]] | None, n_slots: int) -> tuple[FaultEvent, ...]:
@@ -91,15 +78,16 @@ def parse_events(events: Sequence[Sequence[Any]] | None, n_slots: int) -> tuple[
         if not isinstance(e, (tuple, list)) or len(e) not in (3, 4):
             raise ValueError(f"fault_events[{k}] must be (time_s, kind, target) or (time_s, 'join', slot, angle_rad)")
         t, kind, target = e[0], e[1], e[2]
-        t = _finite_real(t) if _finite_real(t) is not None else t
-        if not isinstance(t, float) or not 0 <= t <= MAX_EVENT_TIME_S:
+        t_s = checks.finite_or_none(t)
+        if t_s is None or not 0 <= t_s <= MAX_EVENT_TIME_S:
             raise ValueError(
-                f"fault_events[{k}]: time_s must be a number of seconds in [0, {MAX_EVENT_TIME_S:g}], got {t!r}"
+                f"fault_events[{k}]: time_s must be a number of seconds in [0, {MAX_EVENT_TIME_S:g}], "
+                f"got {checks.shown(t)}"
             )
         if not isinstance(kind, str) or kind not in FAULT_KINDS:
             raise ValueError(f"fault_events[{k}]: unknown kind {kind!r}; choose one of {', '.join(FAULT_KINDS)}")
-        if not is_int(target):
-            raise ValueError(f"fault_events[{k}]: target must be an integer, got {target!r}")
+        if not checks.is_int(target):
+            raise ValueError(f"fault_events[{k}]: target must be an integer, got {checks.shown(target)}")
         if kind == "corrupt" and not 1 <= target <= max(n_slots, 1):
             raise ValueError(
                 f"fault_events[{k}]: a corrupt event's target is the number of robots to kick, in 1..{n_slots}"
@@ -112,11 +100,11 @@ def parse_events(events: Sequence[Sequence[Any]] | None, n_slots: int) -> tuple[
         if len(e) == 4:
             if kind != "join":
                 raise ValueError(f"fault_events[{k}]: only a join event takes an angle")
-            a = _finite_real(e[3])
+            a = checks.finite_or_none(e[3])
             if a is None:
                 raise ValueError(f"fault_events[{k}]: the join angle must be a finite number of radians")
             angle = a % TWO_PI
-        out.append(FaultEvent(float(t), str(kind), int(target), angle))
+        out.append(FaultEvent(t_s, str(kind), int(target), angle))
     return tuple(sorted(out, key=lambda ev: ev.time_s))
 
 

@@ -17,7 +17,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarm_env.checks import is_real
+from swarm_env import checks
 from swarm_env.ring import sector_index
 
 TWO_PI = 2.0 * math.pi
@@ -93,20 +93,13 @@ class ConvexBody:
         standoff_m: float = 0.0,
         name: str = "polygon",
     ) -> None:
-        if not (is_real(standoff_m) and 0.0 <= standoff_m <= MAX_LENGTH_M):
-            raise ValueError(f"standoff_m must be a number in [0, {MAX_LENGTH_M:g}] metres, got {standoff_m!r}")
+        standoff = checks.finite(standoff_m, "standoff_m", lo=0.0, hi=MAX_LENGTH_M, unit="metres")
         self.name = name
-        self.standoff_m = float(standoff_m)
+        self.standoff_m = standoff
         if (vertices is None) == (circle_radius_m is None):
             raise ValueError("give exactly one of vertices=... (a polygon) or circle_radius_m=... (a circle)")
         if circle_radius_m is not None:
-            if not (
-                is_real(circle_radius_m) and MIN_LENGTH_M <= circle_radius_m <= MAX_LENGTH_M
-            ):
-                raise ValueError(
-                    f"circle_radius_m must be a number in [{MIN_LENGTH_M:g}, {MAX_LENGTH_M:g}] metres, "
-                    f"got {circle_radius_m!r}"
-                )
+            checks.finite(circle_radius_m, "circle_radius_m", lo=MIN_LENGTH_M, hi=MAX_LENGTH_M, unit="metres")
             self.is_circle = True
             self.name = "circle" if name == "polygon" else name
             self.vertices = np.zeros((0, 2))
@@ -210,15 +203,12 @@ class ConvexBody:
         """
         if name not in PRESETS:
             raise ValueError(f"unknown body preset {name!r}; choose one of {', '.join(PRESETS)} or give vertices")
-        if not (is_real(radius_m) and MIN_LENGTH_M <= radius_m <= MAX_LENGTH_M):
-            raise ValueError(
-                f"body radius must be a number in [{MIN_LENGTH_M:g}, {MAX_LENGTH_M:g}] metres, got {radius_m!r}"
-            )
+        radius_m = checks.finite(radius_m, "the body radius", lo=MIN_LENGTH_M, hi=MAX_LENGTH_M, unit="metres")
         if name == "circle":
             return cls(circle_radius_m=radius_m, standoff_m=standoff_m, name="circle")
         if name in ("triangle", "square", "ngon"):
             k = {"triangle": 3, "square": 4}.get(name, sides)
-            if not (isinstance(k, (int, np.integer)) and k >= 3):
+            if not (checks.is_int(k) and k >= 3):
                 raise ValueError(f"a regular polygon needs an integer number of sides >= 3, got {k!r}")
             t = math.pi / 2 + TWO_PI * np.arange(k) / k
             if k % 2 == 0:
@@ -227,8 +217,7 @@ class ConvexBody:
             label = name if name != "ngon" else f"ngon{k}"
             return cls(v, standoff_m=standoff_m, name=label)
         if name == "rectangle":
-            if not (is_real(aspect) and math.isfinite(aspect) and aspect > 0):
-                raise ValueError(f"rectangle aspect (width / height) must be a finite number > 0, got {aspect!r}")
+            aspect = checks.positive(aspect, "the rectangle's aspect", unit="width / height")
             half_diag = radius_m
             hh = half_diag / math.sqrt(1 + aspect**2)
             hw = aspect * hh

@@ -117,13 +117,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from numbers import Real
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarm_env.checks import finite_float
+from swarm_env import checks
 from swarm_env.goal import goal_bound_rad
 
 __all__ = ["Clock", "ConstantSpeed", "TravelTime", "goal_targets", "lower_bound_s"]
@@ -172,12 +171,8 @@ class ConstantSpeed:
 
     def __post_init__(self) -> None:
         v = self.v_radps
-        if isinstance(v, bool) or not isinstance(v, Real) or not math.isfinite(v) or v <= 0:
-            raise ValueError(
-                f"v_radps must be a finite angular speed > 0 in rad/s, got {v!r}; "
-                "pass e.g. omega / rad (0.2 m/s / 2 m = 0.1 rad/s)."
-            )
-        object.__setattr__(self, "v_radps", float(v))
+        v = checks.positive(v, "v_radps", unit="rad/s", hint="pass e.g. omega / rad (0.2 m/s / 2 m = 0.1 rad/s)")
+        object.__setattr__(self, "v_radps", v)
 
     def forward(self, phi_rad: ArrayLike) -> NDArray[np.float64]:
         """Time in seconds from angle 0 to ``phi_rad``; same shape as the input."""
@@ -236,9 +231,7 @@ class Clock:
     speed_limit_radps: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None
 
     def __post_init__(self) -> None:
-        dt = finite_float(self.tick_s, "tick_s")
-        if dt <= 0:
-            raise ValueError(f"tick_s must be > 0 seconds, got {dt}; the paper uses 0.1 s.")
+        dt = checks.positive(self.tick_s, "tick_s", unit="seconds", hint="the paper uses 0.1 s")
         c = np.asarray(self.start_ticks)
         if c.ndim != 1 or (c.size and (not np.issubdtype(c.dtype, np.integer) or c.min() < 0)):
             raise ValueError(
@@ -248,11 +241,9 @@ class Clock:
         object.__setattr__(self, "tick_s", dt)
         object.__setattr__(self, "start_ticks", c.astype(np.int64))
         if self.accel_radps2 is not None:
-            a = finite_float(self.accel_radps2, "accel_radps2")
-            v = finite_float(self.top_speed_radps if self.top_speed_radps is not None else math.nan,
-                              "top_speed_radps (required with accel_radps2)")
-            if a <= 0 or v <= 0:
-                raise ValueError(f"accel_radps2 and top_speed_radps must be > 0, got {a} and {v}")
+            a = checks.positive(self.accel_radps2, "accel_radps2", unit="rad/s^2")
+            v = checks.positive(self.top_speed_radps, "top_speed_radps", unit="rad/s",
+                                hint="give it with accel_radps2")
             object.__setattr__(self, "accel_radps2", a)
             object.__setattr__(self, "top_speed_radps", v)
         if self.speed_limit_radps is not None and not (
@@ -392,7 +383,7 @@ def goal_targets(
         a, b = prob.bounds(t_s)
     sep = prob.sep
     if target_sep_rad is not None:
-        wide = finite_float(target_sep_rad, "target_sep_rad")
+        wide = checks.finite(target_sep_rad, "target_sep_rad", unit="radians")
         if wide < prob.sep - 1e-15:
             raise ValueError(f"target_sep_rad must be >= min_sep_rad = {prob.sep}, got {wide}")
         sep = prob.widest_sep(a, b, min(wide, TWO_PI / prob.p.size))
@@ -454,21 +445,15 @@ class _Problem:
                 f"angles_rad must be finite radians; entries {bad.tolist()} are NaN or inf. "
                 "Drop failed robots before calling."
             )
-        delta = finite_float(delta_rad, "delta_rad")
-        if delta < 0:
-            raise ValueError(f"delta_rad must be >= 0 radians, got {delta}; use 0 for the exact goal.")
-        sep = finite_float(min_sep_rad, "min_sep_rad")
-        if sep < 0:
-            raise ValueError(f"min_sep_rad must be >= 0 radians, got {sep}; use 0 for point robots.")
+        delta = checks.finite(delta_rad, "delta_rad", lo=0.0, unit="radians", hint="use 0 for the exact goal")
+        sep = checks.finite(min_sep_rad, "min_sep_rad", lo=0.0, unit="radians", hint="use 0 for point robots")
         if n * sep > TWO_PI * (1.0 + _SEP_RTOL):
             raise ValueError(
                 f"infeasible: {n} robots cannot keep min_sep_rad={sep} around a full turn "
                 f"(n * min_sep_rad = {n * sep:.6g} > 2*pi); use min_sep_rad <= 2*pi/n = {TWO_PI / n:.6g}."
             )
         sep = min(sep, TWO_PI / n)
-        tol = finite_float(tol_s, "tol_s")
-        if tol <= 0:
-            raise ValueError(f"tol_s must be > 0 seconds, got {tol}; the default is 1e-9.")
+        tol = checks.positive(tol_s, "tol_s", unit="seconds", hint="the default is 1e-9")
         tmap = _as_travel(travel)
         if clock is not None and not isinstance(clock, Clock):
             raise TypeError(f"clock must be a swarm_env.lower_bound.Clock or None, got {type(clock).__name__}")
@@ -758,8 +743,8 @@ def _feasible_c_interval(
 
 
 def _as_travel(travel: TravelTime | float) -> TravelTime:
-    if isinstance(travel, Real) and not isinstance(travel, bool):
-        return ConstantSpeed(float(travel))
+    if checks.is_real(travel) or (isinstance(travel, np.ndarray) and travel.ndim == 0):
+        return ConstantSpeed(travel)
     if isinstance(travel, TravelTime):
         return travel
     raise TypeError(

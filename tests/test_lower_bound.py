@@ -452,14 +452,14 @@ def test_paper_scale_bound_is_below_algorithm_i_bound() -> None:
         ({"angles_rad": [0.0, math.nan]}, r"finite.*\[1\]"),
         ({"angles_rad": [0.0, math.inf]}, "finite"),
         ({"angles_rad": [[0.0, 1.0]]}, "1-D"),
-        ({"delta_rad": -0.1}, "delta_rad must be >= 0"),
+        ({"delta_rad": -0.1}, "delta_rad must be a finite number >= 0 \\(radians\\).*use 0 for the exact goal"),
         ({"delta_rad": math.nan}, "delta_rad must be a finite"),
-        ({"min_sep_rad": -0.1}, "min_sep_rad must be >= 0"),
+        ({"min_sep_rad": -0.1}, "min_sep_rad must be a finite number >= 0"),
         ({"min_sep_rad": 2.2}, r"infeasible.*min_sep_rad <= 2\*pi/n"),
-        ({"travel": 0.0}, "v_radps must be a finite angular speed > 0"),
+        ({"travel": 0.0}, "v_radps must be a finite number > 0 \\(rad/s\\)"),
         ({"travel": -1.0}, "> 0"),
         ({"travel": math.inf}, "finite"),
-        ({"tol_s": 0.0}, "tol_s must be > 0"),
+        ({"tol_s": 0.0}, "tol_s must be a finite number > 0"),
         ({"tol_s": math.nan}, "tol_s must be a finite"),
     ],
 )
@@ -699,7 +699,7 @@ def test_goal_targets_keep_the_wider_separation_where_it_costs_nothing() -> None
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"tick_s": 0.0}, "tick_s must be > 0"),
+        ({"tick_s": 0.0}, "tick_s must be a finite number > 0 \\(seconds\\)"),
         ({"start_ticks": np.array([-1, 0, 0])}, "start_ticks"),
         ({"start_ticks": np.array([0.5, 0, 0])}, "start_ticks"),
         ({"start_ticks": np.array([0, 0])}, "entries for 3 robots"),

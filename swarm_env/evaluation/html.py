@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from swarm_env import checks
 from swarm_env.io import atomic_folder, atomic_savefig, atomic_write_bytes, atomic_write_text, read_text_file
 
 ANIMATION_SECONDS = 12.0
@@ -251,7 +252,7 @@ def animation_gif(policies: Sequence[str], task: tuple[str, str], seed: int,
 def _fmt(x: Any, spec: str = ".3f") -> str:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return "-"
-    return format(x, spec) if isinstance(x, (int, float)) and not isinstance(x, bool) else str(x)
+    return format(x, spec) if checks.is_real(x) else str(x)
 
 
 def _table_html(rows: Sequence[Mapping[str, Any]]) -> str:

@@ -43,8 +43,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarm_env import dynamics
-from swarm_env.checks import is_real
+from swarm_env import checks, dynamics
 from swarm_env.config import MIN_PHYSICS_RADIUS_M
 from swarm_env.physics import kernels as K
 from swarm_env.physics.params import PhysicsError, PhysicsParams, as_params
@@ -526,14 +525,12 @@ class PymunkBackend:
         tgt = np.asarray(target_m, dtype=np.float64).reshape(-1)
         if tgt.shape != (2,) or not np.all(np.isfinite(tgt)):
             raise ValueError(f"target_m must be two finite numbers (x, y) in metres, got {target_m!r}")
-        for name, v in (("body_mass_kg", body_mass_kg), ("gravity_mps2", gravity_mps2), ("gain_per_s", gain_per_s)):
-            if not (is_real(v) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        if not (is_real(turn_gain_per_s) and math.isfinite(turn_gain_per_s) and turn_gain_per_s >= 0):
-            raise ValueError(f"turn_gain_per_s must be a finite number >= 0, got {turn_gain_per_s!r}")
-        speed = 0.5 * self.core.config.max_speed_mps if speed_mps is None else float(speed_mps)
-        if not (math.isfinite(speed) and speed > 0):
-            raise ValueError(f"speed_mps must be a finite number > 0 (m/s), got {speed_mps!r}")
+        body_mass_kg = checks.positive(body_mass_kg, "body_mass_kg", unit="kg")
+        gravity_mps2 = checks.positive(gravity_mps2, "gravity_mps2", unit="m/s^2")
+        gain_per_s = checks.positive(gain_per_s, "gain_per_s", unit="1/s")
+        turn_gain_per_s = checks.finite(turn_gain_per_s, "turn_gain_per_s", lo=0.0, unit="1/s")
+        speed = (0.5 * self.core.config.max_speed_mps if speed_mps is None
+                 else checks.positive(speed_mps, "speed_mps", unit="m/s"))
         if ids.size and (ids.min() < 0 or ids.max() >= self.core.B):
             raise ValueError(f"env_ids must lie in [0, {self.core.B}), got {ids.tolist()}")
         if self.transporting[ids].any():

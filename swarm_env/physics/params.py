@@ -7,12 +7,9 @@ Everything here is about *how* the physics is simulated; the task itself (body, 
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any
 
-import numpy as np
-
-from swarm_env.checks import is_int, is_real
+from swarm_env import checks
 
 
 class PhysicsError(FloatingPointError, ValueError):
@@ -72,40 +69,20 @@ class PhysicsParams:
     bookkeeping (``reversals``): contact solver noise of 1e-12 rad is not a reversal."""
 
     def __post_init__(self) -> None:
-        def need(ok: bool, msg: str) -> None:
-            if not ok:
-                raise ValueError(msg)
-
-        # numpy scalars (from a parameter sweep, say) are plain numbers here, as in EnvConfig.
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, np.generic) and is_real(v):
-                object.__setattr__(self, f.name, v.item())
-
-        def pos(name: str) -> None:
-            v = getattr(self, name)
-            need(
-                is_real(v) and math.isfinite(v) and v > 0,
-                f"PhysicsParams.{name} must be a finite number > 0, got {v!r}",
-            )
+        def plain(name: str, checked: float) -> None:
+            # a numpy scalar or Fraction is stored as a plain number: the params go to JSON and pymunk as they are
+            if not checks.is_plain(getattr(self, name)):
+                object.__setattr__(self, name, checked)
 
         for name in ("substeps", "solver_iterations"):
-            v = getattr(self, name)
-            need(
-                is_int(v) and v >= 1,
-                f"PhysicsParams.{name} must be an integer >= 1, got {v!r}",
-            )
+            plain(name, checks.integer(getattr(self, name), f"PhysicsParams.{name}", lo=1))
         for name in ("robot_mass_kg", "drive_force_n", "lateral_force_n", "heading_gain_per_s", "max_tilt_rad"):
-            pos(name)
+            plain(name, checks.positive(getattr(self, name), f"PhysicsParams.{name}"))
         for name in ("path_gain_per_m", "collision_slop_m"):
             if getattr(self, name) is not None:
-                pos(name)
+                plain(name, checks.positive(getattr(self, name), f"PhysicsParams.{name}"))
         for name in ("robot_friction", "body_friction", "still_rad"):
-            v = getattr(self, name)
-            need(
-                is_real(v) and math.isfinite(v) and v >= 0,
-                f"PhysicsParams.{name} must be a finite number >= 0, got {v!r}",
-            )
+            plain(name, checks.finite(getattr(self, name), f"PhysicsParams.{name}", lo=0.0))
 
     def replace(self, **changes: Any) -> PhysicsParams:
         """A copy with some fields changed (validated like a new one)."""

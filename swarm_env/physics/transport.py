@@ -21,13 +21,12 @@ scenario reads.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from swarm_env.checks import is_real
+from swarm_env import checks
 from swarm_env.config import EnvConfig, as_config
 from swarm_env.physics.params import PhysicsParams
 from swarm_env.records import TransportFields
@@ -70,11 +69,14 @@ class TransportPlan(EpisodePlan):
         transport_events: Sequence[Sequence[Any]] = (),
         stop_on_tip: bool = True,
     ) -> None:
-        for name, v in (("form_s", form_s), ("transport_s", transport_s), ("tolerance_m", tolerance_m)):
-            if not (is_real(v) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        if not (is_real(hold_s) and math.isfinite(hold_s) and hold_s >= 0):
-            raise ValueError(f"hold_s must be a finite number >= 0 (seconds), got {hold_s!r}")
+        form_s = checks.positive(form_s, "form_s", unit="seconds")
+        transport_s = checks.positive(transport_s, "transport_s", unit="seconds")
+        tolerance_m = checks.positive(tolerance_m, "tolerance_m", unit="metres")
+        hold_s = checks.finite(hold_s, "hold_s", lo=0.0, unit="seconds")
+        body_mass_kg = checks.positive(body_mass_kg, "body_mass_kg", unit="kg")
+        gravity_mps2 = checks.positive(gravity_mps2, "gravity_mps2", unit="m/s^2")
+        if speed_mps is not None:
+            speed_mps = checks.positive(speed_mps, "speed_mps", unit="m/s")
         target = np.asarray(target_m, dtype=np.float64).reshape(-1)
         if target.shape != (2,) or not np.all(np.isfinite(target)):
             raise ValueError(f"target_m must be two finite numbers (x, y) in metres, got {target_m!r}")
