@@ -193,9 +193,9 @@ RUNNER = textwrap.dedent(
     import numpy as np
     from swarm_env.agents.learned import LearnedPolicy
     from swarm_env.config import EnvConfig
-    cases = json.loads(sys.argv[1])
+    cases, reference = json.loads(sys.argv[1]), sys.argv[2]
     cfg = EnvConfig(n_robots=12)
-    shipped = LearnedPolicy(cfg)
+    shipped = LearnedPolicy(cfg, checkpoint=reference)  # the checkpoint the crafted files were made from
     obs = np.random.default_rng(0).random((12, 16)).astype(np.float32) * 0.3
     want = shipped.predict(obs)[0]
     base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -218,7 +218,8 @@ RUNNER = textwrap.dedent(
 
 def test_every_crafted_checkpoint_is_refused_with_one_line_fast_and_small(tmp_path):
     cases = craft_all(tmp_path)
-    done = subprocess.run([sys.executable, "-c", RUNNER, json.dumps({k: str(v) for k, v in cases.items()})],
+    named = json.dumps({k: str(v) for k, v in cases.items()})
+    done = subprocess.run([sys.executable, "-c", RUNNER, named, str(SHIPPED)],
                           capture_output=True, text=True, timeout=600)
     assert "@@" in done.stdout, done.stderr[-3000:]
     res = json.loads(done.stdout.rsplit("@@", 1)[1])
