@@ -202,7 +202,5 @@ def test_ctrl_c_is_one_line_exit_130_and_the_old_output_intact(tmp_path, workers
     reader.join(timeout=10)
     text = "".join(err).replace("\r", "\n")
     lines = [ln for ln in text.splitlines() if ln.startswith("swarm-env:") or "Traceback" in ln]
-    assert proc.returncode == 130 and lines and "interrupted" in lines[0], text[-2000:]
-    if workers == "1":  # with a pool, a worker stopped while it starts may print its own traceback after the line
-        assert len(lines) == 1, text[-2000:]
+    assert proc.returncode == 130 and len(lines) == 1 and "interrupted" in lines[0], text[-2000:]
     assert out.read_text() == '{"old": 1}' and sorted(p.name for p in tmp_path.iterdir()) == ["out.json"]

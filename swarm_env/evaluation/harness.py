@@ -249,17 +249,35 @@ def run_tasks(
                     bar.update()
             except BaseException:
                 # Ctrl-C or a failure: do not wait for the running batches (the executor's exit would), end them.
+                _quiet_cancelled_futures()
                 procs = list((getattr(pool, "_processes", None) or {}).values())
                 for proc in procs:
                     proc.terminate()
                 for proc in procs:  # gone before this process exits: none of them prints into its last line
                     proc.join(timeout=5)
-                pool.shutdown(wait=False, cancel_futures=True)
+                # not cancel_futures: the pool's own thread marks the pending ones broken, and a cancelled one would
+                # make it raise (InvalidStateError) into stderr
+                pool.shutdown(wait=False)
                 raise
             pool.shutdown(wait=True)
     finally:
         bar.close()
     return [r for batch in results for r in batch]
+
+
+def _quiet_cancelled_futures() -> None:
+    """Python 3.11's pool thread raises InvalidStateError when it marks a future broken that ``map`` cancelled as
+    it unwound (Ctrl-C): that thread's traceback would follow the command's one line. Drop exactly that one."""
+    import threading
+    from concurrent.futures import InvalidStateError
+
+    previous = threading.excepthook
+
+    def hook(args: Any) -> None:
+        if not isinstance(args.exc_value, InvalidStateError):
+            previous(args)
+
+    threading.excepthook = hook
 
 
 @contextlib.contextmanager
