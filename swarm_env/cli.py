@@ -190,8 +190,9 @@ def _eval(args: argparse.Namespace) -> int:
 
     block = scenario_provenance(scenario, records, **_overrides(args))
     # each variant's config as the policy ran it (a policy's env overrides, e.g. a privileged view, applied)
-    block["variants"] = {k: policy_config(args.policy, EnvConfig.from_kwargs(v)).to_dict()
-                         for k, v in block["variants"].items() if args.variant is None or k == args.variant}
+    block["variants"] = {label: policy_config(args.policy, cfg).to_dict()
+                         for label, cfg in scenario.configs(**_overrides(args))
+                         if args.variant is None or label == args.variant}
     prov = provenance(**block, policy=args.policy, base_seed=args.seed if args.seed is not None else scenario.seed,
                       policy_kwargs=args.policy_kwargs or {})
     result = {"provenance": prov, "records": records, "summary": summary}

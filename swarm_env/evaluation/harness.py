@@ -163,7 +163,8 @@ class _Task:
     policy: str
     scenario: str
     variant: str
-    config: dict[str, Any]
+    config: EnvConfig
+    """The variant's config itself (it pickles to worker processes and Ray as it is)."""
     seeds: tuple[int, ...]
     first_episode: int
     transport: dict[str, Any] | None = None
@@ -172,8 +173,7 @@ class _Task:
 
 
 def _run_task(task: _Task) -> list[EpisodeRecord]:
-    cfg = EnvConfig.from_kwargs(task.config)
-    recs = run_episodes(task.policy, cfg, task.seeds, plan=episode_plan(task.transport),
+    recs = run_episodes(task.policy, task.config, task.seeds, plan=episode_plan(task.transport),
                         policy_kwargs=task.policy_kwargs)
     return label_records(
         recs, policy=task.policy, scenario=task.scenario, variant=task.variant, first_episode=task.first_episode
@@ -207,7 +207,7 @@ def plan_tasks(
                          MAX_BATCH_OBS_FLOATS // obs_floats(cfg)))
         for s in range(0, eps, per):
             chunk = tuple(seeds[s : s + per])
-            tasks.append(_Task(policy, scenario.id, label, cfg.to_dict(), chunk, index + s, scenario.transport,
+            tasks.append(_Task(policy, scenario.id, label, cfg, chunk, index + s, scenario.transport,
                                dict(policy_kwargs or {})))
         index += eps
     return tasks

@@ -13,7 +13,6 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from swarm_env.config import EnvConfig
 from swarm_env.evaluation.board import (
     BoardRun,
     Suite,
@@ -157,7 +156,7 @@ def run_leaderboard(
         names += [p for p in s.scoring.references if p not in names]
     kwargs = check_policy_kwargs(policy_kwargs, names, entries)
     tasks, not_run = plan(names, entries, workers, policy_kwargs=kwargs)
-    check_run_cost([EnvConfig.from_kwargs(t.config) for t in tasks], 1, f"the {suite_name} board",
+    check_run_cost([t.config for t in tasks], 1, f"the {suite_name} board",
                    episodes_of=[len(t.seeds) for t in tasks])
     records = run_tasks(tasks, workers=workers, engine=engine, progress=progress, desc=f"leaderboard {suite_name}")
     command = leaderboard_command(suite_name, out_arg, asked, workers=workers, engine=engine, readme=readme,
@@ -229,7 +228,7 @@ def evaluate_scenario(
         name = "<object>"
         records = []
         for t in plan_tasks(name, sc, episodes=episodes, seed=seed):
-            recs = run_episodes(policy, EnvConfig.from_kwargs(t.config), t.seeds, plan=episode_plan(t.transport))
+            recs = run_episodes(policy, t.config, t.seeds, plan=episode_plan(t.transport))
             records += label_records(recs, policy=name, scenario=t.scenario, variant=t.variant,
                                      first_episode=t.first_episode)
     refs = [r for p in scoring.references if p != name and sc.score_kind in getattr(scoring, "reference_kinds", ())
