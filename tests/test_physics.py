@@ -461,3 +461,15 @@ def test_outside_the_envelope_robots_pass_and_the_count_reaches_infos_and_record
     for _ in range(100):
         core.step(rng.choice([-1.0, 1.0], size=(1, core.N)))
     assert core.order_violations[0] == 0
+
+
+def test_run_transport_hands_the_plan_its_keywords_and_the_config_the_rest():
+    from swarm_env.physics.transport import PLAN_KEYWORDS, TransportPlan
+
+    assert "form_s" in PLAN_KEYWORDS and "n_robots" not in PLAN_KEYWORDS
+    r = run_transport(n_robots=6, body="square", delta_rad=0.05, seed=0, form_s=0.1)  # no time to form
+    assert r["formed"] is False and r["record"]["n_robots"] == 6
+    with pytest.raises(ValueError, match="form_ss"):
+        run_transport(n_robots=3, form_ss=1.0)  # a misspelt plan keyword is no config field either
+    with pytest.raises(ValueError):
+        TransportPlan(form_s=-1.0)

@@ -21,6 +21,7 @@ scenario reads.
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -50,8 +51,28 @@ def _policy(policy: Any, cfg: EnvConfig) -> Any:
 class TransportPlan(EpisodePlan):
     """The transport episode as two phases of ``swarm_env.rollout``: forming (the policy acts until the goal state
     has held ``hold_s``, at most ``form_s``), then carrying (grip, then the drive controller carries the body until it
-    arrives, tips over or ``transport_s`` have passed). Keyword arguments as in ``run_transport``; one environment per
-    core (``single_env``), on the pymunk backend."""
+    arrives, tips over or ``transport_s`` have passed). One environment per core (``single_env``), on the pymunk
+    backend; ``run_transport`` runs one and takes the same keyword arguments.
+
+    Parameters
+    ----------
+    target_m : (2,) float
+        Where the body's centre of gravity should go, metres (world frame; the body starts with gc at
+        ``config.body_geometry.gc``).
+    form_s, hold_s, transport_s : float
+        Time limit for forming, how long the goal state must hold before gripping, time limit for carrying, seconds.
+    body_mass_kg, gravity_mps2 : float
+        The body's mass (kg) and gravity (m/s^2): the weight the robots carry.
+    speed_mps : float, optional
+        Cruise speed of the body, m/s (default omega / 2); it slows down linearly within 2 * speed / 1 s of the
+        target (``PymunkBackend.start_transport``, on ``core.backend``).
+    tolerance_m : float
+        Arrival: the body's gc within this distance of the target, metres.
+    transport_events : sequence of (seconds after gripping, kind, target)
+        Fault events timed from the grip (kinds as in ``swarm_env.faults``), e.g. ``[(2.0, "crash", 3)]``.
+    stop_on_tip : bool
+        End the episode (failed) on the first tick the body has no static equilibrium.
+    """
 
     single_env = True
 
@@ -224,52 +245,34 @@ class _Carrying(Phase):
             self.finished = True
 
 
+PLAN_KEYWORDS = frozenset(p for p in inspect.signature(TransportPlan.__init__).parameters if p != "self")
+"""The keyword arguments of ``TransportPlan`` (``run_transport`` hands these to the plan, the rest to the config)."""
+
+
 def run_transport(
     config: EnvConfig | Mapping[str, Any] | None = None,
     policy: Any = "alg2",
     seed: int | None = 0,
     *,
-    target_m: Sequence[float] = (1.0, 0.0),
-    form_s: float = 60.0,
-    hold_s: float = 0.0,
-    transport_s: float = 120.0,
-    body_mass_kg: float = 10.0,
-    gravity_mps2: float = 9.81,
-    speed_mps: float | None = None,
-    tolerance_m: float = 0.05,
-    transport_events: Sequence[Sequence[Any]] = (),
-    stop_on_tip: bool = True,
     options: Mapping[str, Any] | None = None,
     params: PhysicsParams | Mapping[str, Any] | None = None,
     on_tick: Callable[[Any], None] | None = None,
-    **overrides: Any,
+    **kwargs: Any,
 ) -> dict[str, Any]:
     """Form the structure with ``policy``, then grip the body and carry it to ``target_m``; one episode.
 
     Parameters
     ----------
     config : EnvConfig or mapping, optional
-        The task (``backend`` is ignored: transport needs the pymunk backend); keyword ``overrides`` change fields.
+        The task (``backend`` is ignored: transport needs the pymunk backend); other keywords change its fields.
     policy : Policy or str
         Forms the structure: an object with SB3's ``predict`` over (M, obs_dim) observations, or a registered name.
     seed : int, optional
         Seed of the reset (initial angles, periods, phases, random faults).
-    target_m : (2,) float
-        Where the body's centre of gravity should go, metres (world frame; the body starts with gc at
-        ``config.body_geometry.gc``).
-    form_s, hold_s, transport_s : float
-        Time limit for forming, how long the goal state must hold before gripping, time limit for carrying, seconds.
-    body_mass_kg, gravity_mps2 : float
-        The body's mass (kg) and gravity (m/s^2): the weight the robots carry.
-    speed_mps : float, optional
-        Cruise speed of the body, m/s (default omega / 2); it slows down linearly within 2 * speed / 1 s of the
-        target (``PymunkBackend.start_transport``, on ``core.backend``).
-    tolerance_m : float
-        Arrival: the body's gc within this distance of the target, metres.
-    transport_events : sequence of (seconds after gripping, kind, target)
-        Fault events timed from the grip (kinds as in ``swarm_env.faults``), e.g. ``[(2.0, "crash", 3)]``.
-    stop_on_tip : bool
-        End the episode (failed) on the first tick the body has no static equilibrium.
+    **kwargs
+        The transport plan's keyword arguments (``TransportPlan``: ``target_m``, ``form_s``, ``hold_s``,
+        ``transport_s``, ``body_mass_kg``, ``gravity_mps2``, ``speed_mps``, ``tolerance_m``, ``transport_events``,
+        ``stop_on_tip``, documented there, with their defaults); every other keyword overrides a config field.
     options : mapping, optional
         Reset options (``angles``, ``phases``, ``periods``).
     params : PhysicsParams or mapping, optional
@@ -291,12 +294,8 @@ def run_transport(
     """
     from swarm_env.core import make_core
 
-    cfg = as_config(config, **overrides)
-    plan = TransportPlan(
-        target_m=target_m, form_s=form_s, hold_s=hold_s, transport_s=transport_s, body_mass_kg=body_mass_kg,
-        gravity_mps2=gravity_mps2, speed_mps=speed_mps, tolerance_m=tolerance_m, transport_events=transport_events,
-        stop_on_tip=stop_on_tip,
-    )
+    plan = TransportPlan(**{k: v for k, v in kwargs.items() if k in PLAN_KEYWORDS})
+    cfg = as_config(config, **{k: v for k, v in kwargs.items() if k not in PLAN_KEYWORDS})
     pol = _policy(policy, cfg)
     core = make_core(cfg.replace(backend="pymunk"), batch_size=1, physics=params)
     core.reset(seed=seed, options=options)
