@@ -275,3 +275,20 @@ def test_oracle_tightens_the_ring_when_stuck_robots_wall_off_the_goal():
         at_event = tr["max_gap_rad"][round(1.0 / cfg.tick_s)]
         assert tr["record"]["final_max_gap_rad"] < at_event - 1e-3
     assert walled >= 2
+
+
+def test_every_suite_plans_every_registered_policy_and_leaves_privileged_giants_out():
+    """Planning a board never builds a config the board will not run: Algorithm 1's whole-ring view of a
+    3000-robot ring is refused by EnvConfig itself (its memory), so the board must leave that variant out before
+    anything builds it."""
+    import swarm_env
+    from swarm_env.evaluation import board
+    from swarm_env.evaluation.suites import SUITES
+
+    names = [s.name for s in swarm_env.registered_policies()]
+    for name, suite in SUITES.items():
+        tasks, not_run = board.plan(names, suite.entries(), 1)
+        assert tasks, name
+        assert all(p == "alg1" for p, _, _ in not_run), (name, not_run)
+    _, not_run = board.plan(["alg1", "midpoint"], SUITES["v1"].entries(), 1)
+    assert ("alg1", "scale-test-v1", "n10000") in not_run

@@ -143,9 +143,12 @@ def available_policies(
 
 
 def runs_on(policy: str, cfg: EnvConfig) -> bool:
-    """Whether a board runs ``policy`` on a variant (see PRIVILEGED_MAX_SLOTS)."""
-    c = policy_config(policy, cfg)
-    return not (c.privileged_obs and c.n_slots > PRIVILEGED_MAX_SLOTS)
+    """Whether a board runs ``policy`` on a variant (see PRIVILEGED_MAX_SLOTS). Decided from the policy's registered
+    env overrides without building its config: a privileged view of a very large ring is refused by ``EnvConfig``
+    itself (its memory), which is exactly the variant the board leaves out."""
+    spec = policy_spec(policy)
+    privileged = (spec.env_overrides if spec is not None else {}).get("privileged_obs", cfg.privileged_obs)
+    return not (privileged and cfg.n_slots > PRIVILEGED_MAX_SLOTS)
 
 
 def plan(
