@@ -131,3 +131,13 @@ def test_the_overall_tables_keep_a_fixed_task_set_and_scores_when_another_policy
     assert "Not ranked here, missing tasks: `alg1` (1 of 6: precision-test-v1/n30)" in md
     assert "too few episodes" in md.lower()
     assert "Holm" in md
+
+
+def test_a_table_whose_pairs_all_have_too_few_episodes_says_so_in_a_few_words():
+    from swarm_env.evaluation.leaderboard_v1 import _ties_md
+
+    few = [{"x": x, "y": y, "verdict": "too few episodes", "family": 0} for x, y in (("a", "b"), ("a", "c"), ("b", "c"))]
+    assert "every pair" in _ties_md(few) and "a vs b" not in _ties_md(few)
+    some = few[:1] + [{"x": "b", "y": "c", "verdict": "distinct", "family": 1, "p": 0.9, "ci95": (0.8, 1.0),
+                       "p_holm": 0.001}]
+    assert "a vs b" in _ties_md(some) and "every pair" not in _ties_md(some)

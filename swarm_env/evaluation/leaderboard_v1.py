@@ -235,8 +235,9 @@ def _ties_md(pairs: list[dict[str, Any]], group: str = "") -> str:
     elif n:
         out.append(f"{group}Every pair compared is told apart (Holm-corrected p < {ALPHA} over {compared}).\n")
     if few:
+        which = ("every pair" if len(few) == len(pairs) else "; ".join(f"{p['x']} vs {p['y']}" for p in few))
         out.append(f"{group}Too few episodes to compare (fewer than {MIN_EPISODES_PER_TASK} of a policy on some "
-                   "task): " + "; ".join(f"{p['x']} vs {p['y']}" for p in few) + ".\n")
+                   f"task): {which}.\n")
     return "".join(out)
 
 
@@ -468,7 +469,7 @@ def board_text(result: dict[str, Any]) -> str:
         for verdict, said in (("not distinct", "cannot be told apart"), ("too few episodes", "too few episodes")):
             named = [f"{p['x']}~{p['y']}" for p in pairs if p.get("verdict") == verdict]
             if named:
-                lines.append(f"  {said}: {', '.join(named)}")
+                lines.append(f"  {said}: {'every pair' if len(named) == len(pairs) else ', '.join(named)}")
     for kind, v in result["overall"].items():
         if len(v["tracks"]) == 1:
             continue  # its track's table
