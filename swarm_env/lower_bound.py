@@ -673,6 +673,10 @@ class _Problem:
         return np.asarray(q, dtype=np.float64)
 
 
+FEASIBLE_TOL_RAD = 1e-12
+"""Rounding allowance of the feasibility sweep, radians (far below any gap the goal or the core resolves)."""
+
+
 def _feasible_c_interval(
     a: NDArray[np.float64], b: NDArray[np.float64], s: float, g: float
 ) -> tuple[float, float, NDArray[np.float64], NDArray[np.float64]] | None:
@@ -725,7 +729,10 @@ def _feasible_c_interval(
     steps = np.arange(1, n, dtype=np.float64)  # i - 1 in 1-based terms, for i = 2..n
     big_a[1:] = np.maximum.accumulate(a[1:] - steps * s) + steps * s
     big_b[1:] = np.minimum.accumulate(b[1:] - steps * g) + steps * g
-    if np.any(big_a[1:] > big_b[1:]):
+    # Subtracting and adding back (i-1) g rounds: a robot that cannot move (a_i = b_i) can come out with
+    # B_i a few ulps below A_i. Comparisons allow FEASIBLE_TOL_RAD, which errs towards feasible: the bound may be
+    # that much low, never high.
+    if np.any(big_a[1:] > big_b[1:] + FEASIBLE_TOL_RAD):
         return None
     c_lo = max(
         float(a[0]),
@@ -737,8 +744,9 @@ def _feasible_c_interval(
         float(np.min(big_b[1:] - steps * s)),
         float(big_b[-1]) - TWO_PI + g,
     )
-    if c_lo > c_hi:
+    if c_lo > c_hi + FEASIBLE_TOL_RAD:
         return None
+    c_lo = min(c_lo, c_hi)
     return c_lo, c_hi, big_a, big_b
 
 

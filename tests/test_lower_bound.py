@@ -783,3 +783,18 @@ def test_stuck_robots_are_obstacles_never_passed(theta, n_obs, delta_frac, sep_f
         assert got > 399 * dt
     else:
         assert got == pytest.approx(want, abs=1e-12)
+
+
+def test_a_robot_that_cannot_move_yet_does_not_round_a_feasible_tick_away():
+    """Found by the obstacle property test: a robot whose reachable interval is a point (it plans only at tick 1)
+    made the sweep's subtract-and-add-back of (i-1) g round B_i an ulp below A_i, and the bound came out a tick
+    late (0.2 s, while an LP and the hand solution below reach G at 0.1 s)."""
+    theta = np.array([0.0, 1.0, 2.0, 3.85, 0.9])
+    delta = 0.875 * TWO_PI / 5
+    clock = Clock(0.1, np.array([0, 0, 0, 0, 1]))
+    got = lower_bound_s(theta, delta_rad=delta, travel=1.0, min_sep_rad=0.0, clock=clock)
+    # By hand: in tick 1 the robots at 0 and 3.85 close the wrap gap (2.43 rad) below 2 pi / 5 + delta = 2.356 rad.
+    q = np.array([-0.05, 1.0, 2.0, 3.88, 0.9])
+    gaps = np.diff(np.sort(np.mod(q, TWO_PI)), append=np.sort(np.mod(q, TWO_PI))[0] + TWO_PI)
+    assert gaps.max() <= TWO_PI / 5 + delta and np.all(np.abs(q - theta) <= 0.1 + 1e-12)
+    assert got == pytest.approx(0.1, abs=1e-12)
