@@ -10,6 +10,7 @@ Markdown reports are filled from the templates in ``studies/templates/``.
 - ``bound_report``: the oracle against the clock-aware bound, quoted in ``docs/benchmark.md``.
 - ``agreement``: kinematic against pymunk backend, quoted in ``docs/physics.md``.
 - ``transport``: form, grip and carry episodes on the pymunk backend, quoted in ``docs/physics.md``.
+- ``records_dump``: the records of policies x scenarios as JSON, to check that a refactor changes no record.
 - ``tune_baselines``: the consensus rules' parameters tuned per track on a train split (optuna), written to
   ``baselines/tuned/``.
 - ``power_table``: episodes per task for suite v2 (power for a 5 % gain) and the formation-score table, quoted in
