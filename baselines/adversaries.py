@@ -10,6 +10,7 @@ Both are privileged (they read the state snapshot) and continuous-action only.
 
 from __future__ import annotations
 
+import abc
 import math
 from typing import Any
 
@@ -17,17 +18,19 @@ import numpy as np
 
 from swarm_env.baselines.oracle import OraclePolicy
 from swarm_env.config import EnvConfig
+from swarm_env.goal import in_goal
 
 
 def _in_goal(angle_rad: np.ndarray, live: np.ndarray, delta_rad: float) -> bool:
+    """G(delta) for one env's live robots, by the goal test every view uses (``swarm_env.goal``)."""
     a = np.sort(np.mod(angle_rad[live], 2 * math.pi))
-    if len(a) < 2:
+    if len(a) == 0:
         return False
-    gaps = np.diff(np.concatenate([a, [a[0] + 2 * math.pi]]))
-    return bool(gaps.max() <= 2 * math.pi / len(a) + delta_rad + 1e-9)
+    max_gap = float(np.diff(np.concatenate([a, [a[0] + 2 * math.pi]])).max())
+    return bool(in_goal(max_gap, len(a), delta_rad))
 
 
-class _AfterGoal:
+class _AfterGoal(abc.ABC):
     privileged = True
 
     def __init__(self, config: EnvConfig) -> None:
@@ -43,8 +46,9 @@ class _AfterGoal:
         self.snapshot = state
         self.oracle.observe_state(state)
 
+    @abc.abstractmethod
     def after(self, n: int) -> np.ndarray:
-        raise NotImplementedError
+        """The actions (n,) of every robot once the state has been in G."""
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True) -> tuple[np.ndarray, Any]:
         snap = self.snapshot

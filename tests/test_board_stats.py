@@ -136,7 +136,8 @@ def test_the_overall_tables_keep_a_fixed_task_set_and_scores_when_another_policy
 def test_a_table_whose_pairs_all_have_too_few_episodes_says_so_in_a_few_words():
     from swarm_env.evaluation.leaderboard_v1 import _ties_md
 
-    few = [{"x": x, "y": y, "verdict": "too few episodes", "family": 0} for x, y in (("a", "b"), ("a", "c"), ("b", "c"))]
+    pairs = (("a", "b"), ("a", "c"), ("b", "c"))
+    few = [{"x": x, "y": y, "verdict": "too few episodes", "family": 0} for x, y in pairs]
     assert "every pair" in _ties_md(few) and "a vs b" not in _ties_md(few)
     some = few[:1] + [{"x": "b", "y": "c", "verdict": "distinct", "family": 1, "p": 0.9, "ci95": (0.8, 1.0),
                        "p_holm": 0.001}]

@@ -16,7 +16,6 @@ import socket
 import struct
 import subprocess
 import time
-from pathlib import Path
 
 import pytest
 
@@ -179,7 +178,8 @@ def test_the_page_loads_in_headless_chromium_with_no_error_and_every_image(brows
               or (e.get("method") == "Log.entryAdded" and e["params"]["entry"]["level"] == "error")
               or e.get("method") == "Network.loadingFailed"]
     assert not errors, errors
-    requested = [e["params"]["request"]["url"] for e in browser.events if e.get("method") == "Network.requestWillBeSent"]
+    requested = [e["params"]["request"]["url"] for e in browser.events
+                 if e.get("method") == "Network.requestWillBeSent"]
     assert requested and all(u.startswith("file://") for u in requested), requested
     images = json.loads(browser.call("Runtime.evaluate", expression=(
         "JSON.stringify(Array.from(document.images).map(i => [i.getAttribute('src'), i.complete, i.naturalWidth]))"
