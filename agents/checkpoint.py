@@ -131,7 +131,8 @@ def make_metadata(
         "training_steps": int(training_steps),
         **({"policy": architecture(train_args["policy"], train_args["net_arch"], train_args.get("log_std_init", 0.0),
                                    train_args.get("gap_scale", 1.0), train_args.get("gap_norm", False),
-                                   train_args.get("features"), train_args.get("base"))}
+                                   train_args.get("features"), train_args.get("base"),
+                                   train_args.get("experts"))}
            if train_args and "policy" in train_args else {}),
         "git_commit": git_commit(),
         "created": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
@@ -145,9 +146,11 @@ def make_metadata(
 def architecture(
     policy: str, net_arch: str | list[int], log_std_init: float, gap_scale: float, gap_norm: bool = False,
     features: str | list[str] | None = None, base: Mapping[str, Any] | None = None,
+    experts: list[Mapping[str, Any]] | None = None,
 ) -> dict[str, Any]:
-    """The ``"policy"`` entry of a sidecar: what ``load_policy_network`` needs to rebuild the network. ``features``
-    and ``base`` (``swarm_env.agents.residual``) appear only when used, so older sidecars read the same."""
+    """The ``"policy"`` entry of a sidecar: what ``load_policy_network`` needs to rebuild the network. ``features``,
+    ``base`` (``swarm_env.agents.residual``) and ``experts`` (``swarm_env.agents.experts``: each rule's name and
+    parameters) appear only when used, so older sidecars read the same."""
     from swarm_env.agents.residual import validate_features
 
     widths = net_arch.split(",") if isinstance(net_arch, str) else net_arch
@@ -159,6 +162,8 @@ def architecture(
         out["features"] = feats
     if base is not None:
         out["base"] = dict(base)
+    if experts:
+        out["experts"] = [{"name": e["name"], "params": dict(e["params"])} for e in experts]
     return out
 
 
@@ -198,10 +203,17 @@ def architecture_of(meta: Mapping[str, Any], source: str = "checkpoint") -> dict
     base = validate_base(desc.get("base"), None, feats, source)
     if (feats or base is not None) and cls != "symmetric":
         raise ValueError(f"{source}: features and a base rule need the 'symmetric' policy class, got {cls!r}")
+    from swarm_env.agents.experts import validate_experts
+
+    experts = validate_experts(desc.get("experts"), None, source)
+    if experts and (cls != "symmetric" or base is not None):
+        raise ValueError(f"{source}: experts need the 'symmetric' policy class and no base rule")
     if feats:
         out["features"] = feats
     if base is not None:
         out["base"] = base
+    if experts:
+        out["experts"] = experts
     return out
 
 
@@ -213,7 +225,8 @@ def param_count(desc: Mapping[str, Any], obs_dim: int, action_type: str) -> int:
     mlp = sum(a * b + b for a, b in zip(widths[:-1], widths[1:], strict=True))
     last = widths[-1]
     head = (last + 1 + 1) if action_type == "continuous" else (last * 3 + 3)
-    return 2 * mlp + head + last + 1
+    gate = (last + 1) * len(desc.get("experts", []))
+    return 2 * mlp + head + last + 1 + gate
 
 
 def _spaces_of(meta: Mapping[str, Any], source: str, n_features: int = 0) -> tuple[Any, Any]:
@@ -248,6 +261,8 @@ def sb3_policy(desc: Mapping[str, Any]) -> tuple[Any, dict[str, Any]]:
             kwargs["features"] = list(desc["features"])
         if desc.get("base") is not None:
             kwargs["base"] = dict(desc["base"])
+        if desc.get("experts"):
+            kwargs["experts"] = [dict(e) for e in desc["experts"]]
     return cls, kwargs
 
 
@@ -255,7 +270,7 @@ def build_policy_network(meta: Mapping[str, Any], source: str = "checkpoint") ->
     """An untrained SB3 actor-critic with the architecture and spaces ``meta`` describes (CPU). Its parameter
     count is computed first (``param_count``): a network of more than ``MAX_PARAMS`` is refused unbuilt."""
     desc = architecture_of(meta, source)
-    obs_space, act_space = _spaces_of(meta, source, len(desc.get("features", [])))
+    obs_space, act_space = _spaces_of(meta, source, len(desc.get("features", [])) + len(desc.get("experts", [])))
     n = param_count(desc, obs_space.shape[0], meta["action"]["action_type"])
     if n > MAX_PARAMS:
         raise ValueError(f"{source}: the sidecar describes a network of {n} parameters ({4 * n / 2**20:.0f} MiB), "

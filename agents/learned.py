@@ -30,6 +30,7 @@ import numpy as np
 
 from swarm_env import task
 from swarm_env.agents.checkpoint import check_metadata, load_policy_network, read_metadata, zip_path
+from swarm_env.agents.experts import ExpertBank, append_experts
 from swarm_env.agents.residual import append_features, feature_values
 from swarm_env.config import EnvConfig
 
@@ -89,6 +90,9 @@ class LearnedPolicy:
         # the policy's own input features after the observation (agents.residual: e.g. the robot's reach)
         self.features = list(getattr(self.policy, "features", []))
         self.feature_values = feature_values(config, self.features)
+        # the scripted rules whose commands the network mixes (agents.experts); they keep state per row
+        experts = list(getattr(self.policy, "experts", []) or [])
+        self.experts = ExpertBank(experts, config) if experts else None
         self.discrete = config.action_type == "discrete"
         self.deterministic = deterministic
         self._torch = torch
@@ -110,7 +114,8 @@ class LearnedPolicy:
         rows = obs.reshape(-1, self.obs_dim)
         det = self.deterministic if deterministic is None else deterministic
         absent = task.idle_rows(rows, self.layout)
-        net_in = append_features(rows, self.feature_values, self.layout)
+        net_in = append_experts(append_features(rows, self.feature_values, self.layout), self.experts,
+                                None if episode_start is None else np.asarray(episode_start).reshape(-1))
         with self._torch.no_grad():
             act = self.policy._predict(self._torch.as_tensor(net_in), deterministic=det).numpy()
         if self.discrete:

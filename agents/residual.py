@@ -50,6 +50,7 @@ from swarm_env.config import EnvConfig
 FEATURES: dict[str, str] = {
     "reach": "tau * period_ticks * tick_s / pi: how far the robot gets in one planning period, in gap units",
     "reach_longest": "the same over the longest planning period of the config (jittered periods)",
+    "tolerance": "delta_rad / pi: the goal's tolerance on a gap, in gap units (the task the robot is given)",
 }
 """Policy-side input features appended to the observation, by name."""
 
@@ -68,6 +69,8 @@ def feature_values(config: EnvConfig, features: Sequence[str]) -> np.ndarray:
         if name in ("reach", "reach_longest"):
             ticks = config.period_range_ticks[0 if name == "reach" else 1]
             out.append(config.tau_radps * ticks * config.tick_s / task.GAP_SCALE_RAD)
+        elif name == "tolerance":
+            out.append(config.delta_rad / task.GAP_SCALE_RAD)
         else:
             raise ValueError(f"unknown policy feature {name!r}; known: {', '.join(FEATURES)}")
     return np.asarray(out, dtype=np.float32)
@@ -209,14 +212,26 @@ def _consensus(obs: Any, layout: task.ObsLayout, base: Mapping[str, Any], reach:
 
 
 class FeaturedPolicy:
-    """An SB3 policy network whose input has policy features appended, behind ``predict`` for one ``config``
-    (training evaluates the network it trains this way; ``LearnedPolicy`` does the same for a checkpoint)."""
+    """An SB3 policy network whose input has policy features (and the commands of its expert rules,
+    ``agents.experts``) appended, behind ``predict`` for one ``config`` (training evaluates the network it trains
+    this way; ``LearnedPolicy`` does the same for a checkpoint)."""
 
     def __init__(self, policy: Any, features: Sequence[str], config: EnvConfig) -> None:
+        from swarm_env.agents.experts import ExpertBank
+
         self.policy, self.features = policy, list(features)
         self.layout = task.layout_for(config)
         self.values = feature_values(config, self.features)
+        experts = list(getattr(policy, "experts", []) or [])
+        self.experts = ExpertBank(experts, config) if experts else None
 
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
-        obs = append_features(observation, self.values, self.layout)
-        return self.policy.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+        from swarm_env.agents.experts import append_experts
+
+        obs = np.asarray(observation, dtype=np.float32)
+        lead = obs.shape[:-1]
+        rows = append_features(obs.reshape(-1, obs.shape[-1]), self.values, self.layout)
+        start = None if episode_start is None else np.asarray(episode_start).reshape(-1)
+        rows = append_experts(rows, self.experts, start)
+        return self.policy.predict(rows.reshape(*lead, rows.shape[-1]), state=state, episode_start=episode_start,
+                                   deterministic=deterministic)

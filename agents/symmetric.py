@@ -33,6 +33,12 @@ unchanged by the mirror; ``reach`` is treated as a gap (scaled with the gaps, an
 ``gap_norm``). ``base`` (a rule of ``swarm_env.agents.residual.BASE_RULES``) makes the policy residual: the mean
 is the rule's command, clipped to [-1, 1], plus the symmetric correction above, whose last layer starts at zero so
 that the untrained policy acts as the rule.
+
+``experts`` (``agents.experts``) makes the mean a gated mixture of K scripted rules' commands, which the caller
+appends to the input after the features: ``mean = sum_j w_j clip(c_j) + correction`` with the gate
+``w = softmax((g(o) + g(M o)) / 2)`` (g a linear head on the actor's last hidden layer; the commands change sign
+under the mirror, the gate does not, so the mixture stays odd). The gate starts uniform and the correction at
+zero; distillation (``swarm_env.train.ppo``, ``distill_*``) fits them before PPO.
 """
 
 from __future__ import annotations
@@ -66,30 +72,38 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         gap_norm: bool = False,
         features: list[str] | None = None,
         base: dict[str, Any] | None = None,
+        experts: list[dict[str, Any]] | None = None,
         **kwargs: Any,
     ):
+        from swarm_env.agents.experts import validate_experts
         from swarm_env.agents.residual import validate_base, validate_features
 
         if not isinstance(action_space, spaces.Box):
             raise ValueError("SymmetricActorCriticPolicy needs continuous actions (action_type='continuous')")
         features = validate_features(features)
         dim = int(np.prod(observation_space.shape))
+        experts = validate_experts(experts)
         try:
-            layout = task.ObsLayout.local(dim - len(features))
+            layout = task.ObsLayout.local(dim - len(features) - len(experts))
         except ValueError as err:
             raise ValueError(f"SymmetricActorCriticPolicy needs the local observation: {err}") from None
         super().__init__(observation_space, action_space, *args, **kwargs)
         if not self.share_features_extractor:
             raise ValueError("SymmetricActorCriticPolicy needs share_features_extractor=True (the default)")
         base = validate_base(base, layout.k_hops, features)
+        if base is not None and experts:
+            raise ValueError("give a base rule or experts, not both (experts mix several rules; see agents.experts)")
+        experts = validate_experts(experts, layout.k_hops) if experts else []
         perm, sign = layout.mirror()
         extra = np.arange(layout.local_dim, dim)
-        perm, sign = np.concatenate([perm, extra]), np.concatenate([sign, np.ones(len(extra), dtype=np.float32)])
+        # features are mirror-invariant; the experts' commands change sign with the mirror
+        extra_sign = np.concatenate([np.ones(len(features), np.float32), -np.ones(len(experts), np.float32)])
+        perm, sign = np.concatenate([perm, extra]), np.concatenate([sign, extra_sign])
         scale = np.ones(dim, dtype=np.float32)
         scale[layout.gaps] = gap_scale
         # columns normalised and scaled like the gaps: the gaps and the reach feature
         gap_like = list(range(layout.gaps.start, layout.gaps.stop))
-        for name in ("reach", "reach_longest"):
+        for name in ("reach", "reach_longest", "tolerance"):
             if name in features:
                 gap_like.append(layout.local_dim + features.index(name))
                 scale[gap_like[-1]] = gap_scale
@@ -99,11 +113,21 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         self.layout = layout
         self.features = features
         self.base = base
+        self.experts = experts
+        self.expert_slice = slice(layout.local_dim + len(features), dim)
         self.reach_index = layout.local_dim + features.index("reach") if "reach" in features else -1
         self.longest_index = layout.local_dim + features.index("reach_longest") if "reach_longest" in features else -1
         self.register_buffer("gap_like", torch.as_tensor(gap_like), persistent=False)
-        if base is not None:
-            # the untrained policy is the base rule: the correction's last layer starts at zero
+        if experts:
+            # the gate: logits from the actor's last hidden layer, starting at zero (a uniform mixture)
+            self.gate_net = torch.nn.Linear(self.mlp_extractor.latent_dim_pi, len(experts))
+            with torch.no_grad():
+                self.gate_net.weight.zero_()
+                self.gate_net.bias.zero_()
+            self.optimizer = self.optimizer_class(self.parameters(), lr=self.optimizer.param_groups[0]["lr"],
+                                                  **self.optimizer_kwargs)
+        if base is not None or experts:
+            # the untrained policy is the base rule (or the rules' mixture): the correction's last layer starts at 0
             with torch.no_grad():
                 self.action_net.weight.zero_()
                 self.action_net.bias.zero_()
@@ -114,7 +138,8 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return {**super()._get_constructor_parameters(), "gap_scale": self.gap_scale, "gap_norm": self.gap_norm,
-                "features": list(self.features), "base": None if self.base is None else dict(self.base)}
+                "features": list(self.features), "base": None if self.base is None else dict(self.base),
+                "experts": [dict(e) for e in self.experts] or None}
 
     def mirror(self, obs: torch.Tensor) -> torch.Tensor:
         return obs[..., self.mirror_perm] * self.mirror_sign
@@ -137,10 +162,21 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         latent_pi, latent_vf = self.mlp_extractor(features)
         mean = self.action_net(latent_pi)
         value = self.value_net(latent_vf)
-        return self._plus_base(obs, 0.5 * (mean[:m] - mean[m:])), 0.5 * (value[:m] + value[m:])
+        return self._plus_base(obs, 0.5 * (mean[:m] - mean[m:]), latent_pi), 0.5 * (value[:m] + value[m:])
 
-    def _plus_base(self, obs: torch.Tensor, correction: torch.Tensor) -> torch.Tensor:
-        """The correction plus the base rule's command (clipped to the action range), if there is a base rule."""
+    def gate(self, latent_pi: torch.Tensor) -> torch.Tensor:
+        """The experts' weights (M, K) from the actor's hidden layer of the rows and their mirror images (2M, h)."""
+        m = latent_pi.shape[0] // 2
+        logits = self.gate_net(latent_pi)
+        return torch.softmax(0.5 * (logits[:m] + logits[m:]), dim=-1)
+
+    def _plus_base(self, obs: torch.Tensor, correction: torch.Tensor, latent_pi: torch.Tensor) -> torch.Tensor:
+        """The correction plus the base rule's command (clipped to the action range), if there is a base rule, or
+        plus the gated mixture of the experts' commands, if there are experts."""
+        if self.experts:
+            commands = obs[..., self.expert_slice].float().clamp(-1.0, 1.0)
+            mix = (self.gate(latent_pi) * commands).sum(-1, keepdim=True)
+            return correction + mix.reshape(correction.shape)
         if self.base is None:
             return correction
         from swarm_env.agents.residual import base_command
@@ -155,7 +191,7 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         features = self.extract_features(both)
         latent_pi = self.mlp_extractor.forward_actor(features)
         mean = self.action_net(latent_pi)
-        return self._plus_base(obs, 0.5 * (mean[:m] - mean[m:]))
+        return self._plus_base(obs, 0.5 * (mean[:m] - mean[m:]), latent_pi)
 
     def forward(self, obs: torch.Tensor, deterministic: bool = False):
         mean, values = self._mean_and_value(obs)

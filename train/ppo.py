@@ -116,6 +116,17 @@ class Args:
     base: dict[str, Any] | None = None
     """symmetric policy only, from the TOML [base] table: a scripted rule the policy learns a correction to
     (agents.residual: {rule = "window", gain = 0.5, weights = [...]}); needs features = reach"""
+    experts: str = ""
+    """symmetric policy only: registered consensus rules whose commands the policy mixes through a learned gate,
+    comma-separated (agents.experts: e.g. 'tuned_realism,faultaware,midpoint'); not with a [base] rule"""
+    distill_rounds: int = 0
+    """with experts: DAgger rounds that fit the policy to each curriculum group's `teacher` before PPO (0: none)"""
+    distill_ticks: int = 300
+    """ticks of every training environment per distillation round"""
+    distill_epochs: int = 3
+    """passes over the labelled rows after each distillation round"""
+    distill_lr: float = 1e-3
+    """Adam step size of the distillation fit"""
     value_warmup_steps: int = 0
     """agent-steps at the start during which only the value net trains (the policy stays as initialised: with a
     base rule, PPO's first updates then use a critic that has seen the rule's returns)"""
@@ -134,6 +145,8 @@ class Args:
 
 
 TABLE_ONLY = ("env", "curriculum", "eval")
+GROUP_KEYS = ("envs", "teacher")
+"""Keys of a [[curriculum]] table that are not config fields: how many environments, and the distillation teacher."""
 NO_FLAG = (*TABLE_ONLY, "base")  # set from the TOML file only
 
 
@@ -220,7 +233,8 @@ def training_groups(env: dict[str, Any], groups: Sequence[dict[str, Any]]) -> tu
     base = EnvConfig.from_kwargs(env)
     curriculum = resolve_curriculum(groups)
     for g in curriculum:
-        refuse_test_config(as_config(base, **{k: v for k, v in g.items() if k != "envs"}), f"curriculum group {g}")
+        refuse_test_config(as_config(base, **{k: v for k, v in g.items() if k not in GROUP_KEYS}),
+                           f"curriculum group {g}")
     return base, curriculum
 
 
@@ -235,7 +249,17 @@ def linear_schedule(lr0: float) -> Any:
     return schedule
 
 
-def make_model(args: Args, venv: Any, layout: Any = None) -> Any:
+def expert_list(args: Args, config: Any) -> list[dict[str, Any]]:
+    """The experts of ``args.experts`` (registered consensus rule names) with their parameters for ``config``."""
+    from swarm_env.agents.experts import expert_from_registry
+
+    names = [n.strip() for n in args.experts.split(",") if n.strip()]
+    if len(set(names)) != len(names):
+        raise ValueError(f"--experts {args.experts!r}: name each rule once")
+    return [expert_from_registry(n, config) for n in names]
+
+
+def make_model(args: Args, venv: Any, layout: Any = None, experts: list[dict[str, Any]] | None = None) -> Any:
     """The PPO model of ``args`` over ``venv``: what training runs, and what benchmarks/bench_train.py times.
     ``layout`` (the observation's ``swarm_env.task.ObsLayout``) defaults to ``venv.layout`` of a SwarmVecEnv."""
     from stable_baselines3 import PPO
@@ -249,10 +273,10 @@ def make_model(args: Args, venv: Any, layout: Any = None) -> Any:
         raise ValueError(f"--policy must be 'symmetric' or 'mlp', got {args.policy!r}")
     if args.gap_norm and args.policy != "symmetric":
         raise ValueError("--gap-norm needs --policy symmetric")
-    if (args.features or args.base is not None) and args.policy != "symmetric":
-        raise ValueError("--features and a [base] rule need --policy symmetric")
+    if (args.features or args.base is not None or experts) and args.policy != "symmetric":
+        raise ValueError("--features, --experts and a [base] rule need --policy symmetric")
     arch = architecture(args.policy, args.net_arch, args.log_std_init, args.gap_scale, args.gap_norm,
-                        args.features, args.base)
+                        args.features, args.base, experts)
     policy_class, policy_kwargs = sb3_policy(arch)
     return PPO(
         policy_class,
@@ -310,7 +334,12 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
 
     # ------------------------------------------------------------------ envs
     features = validate_features(args.features, "--features")
-    venv = SwarmVecEnv.from_groups(base, curriculum, features=features)
+    experts = expert_list(args, base)
+    teachers = [g.get("teacher") for g in curriculum]
+    if args.distill_rounds and (not experts or None in teachers):
+        raise ValueError("distillation needs --experts and a `teacher` (one of them) in every [[curriculum]] table")
+    venv = SwarmVecEnv.from_groups(base, [{k: v for k, v in g.items() if k != "teacher"} for g in curriculum],
+                                   features=features, experts=experts)
     # v1 scenarios (a track's train split) are measured by their score on their own seeds, others by task metrics
     scored = [e for e in args.eval if "scenario" in e and training_scenario(e["scenario"]).track is not None]
     scenarios = eval_configs([e for e in args.eval if e not in scored])
@@ -318,8 +347,17 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
     print(f"{run_name}: {venv.num_envs} slots in {len(venv.cores)} cores, obs_dim {venv.layout.dim}", flush=True)
 
     # ------------------------------------------------------------------ model
-    model = make_model(args, venv)
+    model = make_model(args, venv, experts=experts)
     model.set_logger(configure(str(run_dir / "tb"), ["tensorboard", "csv"]))
+    distilled: list[dict[str, float]] = []
+    if args.distill_rounds:
+        from swarm_env.train.distill import distill
+
+        t = time.perf_counter()
+        distilled = distill(model.policy, venv, teachers, rounds=args.distill_rounds, ticks=args.distill_ticks,
+                            epochs=args.distill_epochs, lr=args.distill_lr, batch_size=args.batch_size,
+                            seed=args.seed, log=lambda msg: print(msg, flush=True))
+        print(f"distilled in {time.perf_counter() - t:.0f} s", flush=True)
 
     def save(name: str, extra: dict[str, Any] | None = None) -> Path:
         path = run_dir / f"{name}.zip"
@@ -327,9 +365,10 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
             base,
             training_steps=model.num_timesteps,
             curriculum=curriculum,
-            train_args={k: v for k, v in dataclasses.asdict(args).items() if k not in TABLE_ONLY},
+            train_args={**{k: v for k, v in dataclasses.asdict(args).items() if k not in TABLE_ONLY},
+                        "experts": experts},
             extra={"command": "python -m swarm_env.train.ppo " + " ".join(sys.argv[1:] if argv is None else argv),
-                   **(extra or {})},
+                   **({"distillation": distilled} if distilled else {}), **(extra or {})},
         )
         return save_checkpoint(model, path, meta)  # the zip and its sidecar as one set
 
@@ -345,14 +384,15 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
 
         def _on_training_start(self) -> None:
             # with a base rule the untrained policy is that rule: measure it, so `best` starts from its score
-            if args.base is not None and args.eval_every_steps:
+            if (args.base is not None or experts) and args.eval_every_steps:
                 self.run()
 
         def _on_rollout_end(self) -> None:
             # value warm-up: the policy's parameters take no gradient until value_warmup_steps (train() runs next)
             frozen = self.num_timesteps < args.value_warmup_steps
             pol = self.model.policy
-            for p in [*pol.mlp_extractor.policy_net.parameters(), *pol.action_net.parameters(), pol.log_std]:
+            gate = list(pol.gate_net.parameters()) if experts else []
+            for p in [*pol.mlp_extractor.policy_net.parameters(), *pol.action_net.parameters(), *gate, pol.log_std]:
                 p.requires_grad_(not frozen)
 
         def _on_step(self) -> bool:

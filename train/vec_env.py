@@ -69,6 +69,9 @@ class SwarmVecEnv(VecEnv):
     features : sequence of str
         The policy's own input features (``swarm_env.agents.residual.FEATURES``, e.g. ``["reach"]``), appended to
         every observation row with its group's values (zeros on idle rows).
+    experts : sequence of mappings
+        Scripted rules whose commands are appended after the features (``swarm_env.agents.experts``), one bank per
+        group with that group's config; each rule's state restarts with its environment's episode.
     """
 
     def __init__(
@@ -77,7 +80,9 @@ class SwarmVecEnv(VecEnv):
         batch_sizes: Sequence[int],
         stagger: bool = True,
         features: Sequence[str] = (),
+        experts: Sequence[Mapping[str, Any]] = (),
     ) -> None:
+        from swarm_env.agents.experts import ExpertBank
         from swarm_env.agents.residual import feature_values, validate_features
 
         cfgs = [as_config(c) for c in configs]
@@ -104,13 +109,17 @@ class SwarmVecEnv(VecEnv):
         self.render_mode = None
         self.features = validate_features(list(features), "SwarmVecEnv")
         self._feature_values = [feature_values(c, self.features) for c in cfgs]
+        self.banks = [ExpertBank(list(experts), c) for c in cfgs] if experts else None
+        n_extra = len(self.features) + len(experts)
         space = task.observation_space(first)
-        if self.features:
+        if n_extra:
             from gymnasium import spaces
 
-            space = spaces.Box(np.append(space.low, np.zeros(len(self.features), np.float32)),
-                               np.append(space.high, np.full(len(self.features), np.inf, np.float32)),
-                               dtype=np.float32)
+            low = np.concatenate([space.low, np.zeros(len(self.features), np.float32),
+                                  -np.ones(len(experts), np.float32)])
+            high = np.concatenate([space.high, np.full(len(self.features), np.inf, np.float32),
+                                   np.ones(len(experts), np.float32)])
+            space = spaces.Box(low, high, dtype=np.float32)
         super().__init__(int(self.offsets[-1]), space, task.action_space(first))
         self._pending_seed: int | None = None
         self._actions: np.ndarray | None = None
@@ -118,19 +127,25 @@ class SwarmVecEnv(VecEnv):
         self._ret = np.zeros(self.num_envs)
         self._len = np.zeros(self.num_envs, dtype=np.int64)
         self._t0 = time.perf_counter()
-        self._obs = np.zeros((self.num_envs, self.layout.dim + len(self.features)), dtype=np.float32)
+        self._obs = np.zeros((self.num_envs, self.layout.dim + n_extra), dtype=np.float32)
 
-    def _observe(self, g: int) -> np.ndarray:
-        """Group g's observation rows (B * N, dim), with the policy features appended."""
+    def _observe(self, g: int, start: np.ndarray | bool | None = None, select: np.ndarray | None = None) -> np.ndarray:
+        """Group g's observation rows (B * N, dim), with the policy features and the experts' commands appended.
+        Each call is one tick of the experts' rules (``start``: rows whose episode starts; ``select``: the only
+        rows whose rules take the tick)."""
         from swarm_env.agents.residual import append_features
 
         core = self.cores[g]
-        return append_features(core.observe().reshape(core.B * core.N, -1), self._feature_values[g], self.layout)
+        rows = append_features(core.observe().reshape(core.B * core.N, -1), self._feature_values[g], self.layout)
+        if self.banks is None:
+            return rows
+        cmds = self.banks[g].commands(rows, start, select)
+        return np.concatenate([rows, cmds], axis=-1)
 
     @classmethod
     def from_groups(
         cls, base: EnvConfig | Mapping[str, Any] | None, groups: Sequence[Mapping[str, Any]], stagger: bool = True,
-        features: Sequence[str] = (),
+        features: Sequence[str] = (), experts: Sequence[Mapping[str, Any]] = (),
     ) -> SwarmVecEnv:
         """Build from a base config and groups ``{"envs": B, **config overrides}`` (the training curriculum)."""
         configs, sizes = [], []
@@ -140,7 +155,7 @@ class SwarmVecEnv(VecEnv):
                 raise ValueError(f"curriculum group {g} needs 'envs' (how many environments of that config)")
             sizes.append(int(g.pop("envs")))
             configs.append(as_config(base, **g))
-        return cls(configs, sizes, stagger=stagger, features=features)
+        return cls(configs, sizes, stagger=stagger, features=features, experts=experts)
 
     # ------------------------------------------------------------------ SB3 VecEnv API
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
@@ -163,7 +178,7 @@ class SwarmVecEnv(VecEnv):
             else:
                 self._limits[g][:] = limit
             lo, hi = self.offsets[g], self.offsets[g + 1]
-            self._obs[lo:hi] = self._observe(g)
+            self._obs[lo:hi] = self._observe(g, start=True)
         self._ret[:] = 0.0
         self._len[:] = 0
         self._reset_seeds()
@@ -208,7 +223,9 @@ class SwarmVecEnv(VecEnv):
                 if ids.size:
                     core.reset(env_ids=ids)
                     self._limits[g][ids] = core.config.max_ticks
-                    obs = self._observe(g)
+                    # the new episodes' first rows; the other rows' experts took this tick's step already
+                    rows = np.repeat(ended, N)
+                    obs = np.where(rows[:, None], self._observe(g, start=rows, select=rows), obs)
             self._obs[lo:hi] = obs
         return self._obs.copy(), rewards, dones, infos
 

@@ -1,0 +1,104 @@
+"""Distillation of scripted teachers into a gated-mixture policy (DAgger), before PPO fine-tunes it.
+
+Each curriculum group names a ``teacher``: one of the policy's expert rules (``swarm_env.agents.experts``), the one
+with the best train-split score on that group's track. Its command is a column of the network's input already, so
+labelling a state costs nothing. Round 0 drives every environment with its group's teacher and records, on every
+planning tick of every live robot, the input row and the teacher's command; later rounds drive with the student
+(the policy's deterministic mean) and label the states the student visits with the teacher's command (DAgger: Ross,
+Gordon and Bagnell, 2011, "A reduction of imitation learning and structured prediction to no-regret online
+learning"). After each round the policy's mean action is fitted to the labels of all rounds so far by mean squared
+error (Adam, minibatches drawn with a seeded generator), so the same seed gives the same network.
+
+The student sees the robot's own observation, its features and the rules' commands; it cannot see which group it is
+in. Where two groups look alike locally but have different teachers, it learns a compromise, and PPO (or nothing)
+has to do better from there.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from swarm_env import task
+
+
+def teacher_columns(venv: Any, teachers: Sequence[str], experts: Sequence[str]) -> np.ndarray:
+    """The input column of each slot's teacher command (one teacher name per group of ``venv``)."""
+    if len(teachers) != len(venv.cores):
+        raise ValueError(f"{len(teachers)} teachers for {len(venv.cores)} curriculum groups: name one per group")
+    first = venv.layout.dim + len(venv.features)
+    cols = np.empty(venv.num_envs, dtype=np.int64)
+    for g, name in enumerate(teachers):
+        if name not in experts:
+            raise ValueError(f"curriculum group {g}: teacher {name!r} is not one of the experts {list(experts)}")
+        cols[venv.offsets[g] : venv.offsets[g + 1]] = first + list(experts).index(name)
+    return cols
+
+
+def distill(
+    policy: Any, venv: Any, teachers: Sequence[str], *, rounds: int, ticks: int, epochs: int, lr: float,
+    batch_size: int, seed: int, log: Callable[[str], None] = print,
+) -> list[dict[str, float]]:
+    """Fit ``policy`` (a ``SymmetricActorCriticPolicy`` with experts) to the groups' teachers on ``venv``; returns
+    one summary per round (rows, loss before and after the fit, agreement of the student with the teacher)."""
+    import torch
+
+    if rounds < 1 or ticks < 1 or epochs < 1:
+        raise ValueError(f"distillation needs rounds, ticks and epochs >= 1, got {rounds}, {ticks}, {epochs}")
+    names = [e["name"] for e in policy.experts]
+    cols = teacher_columns(venv, teachers, names)
+    layout: task.ObsLayout = venv.layout
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
+    opt = torch.optim.Adam(policy.parameters(), lr=lr)
+    xs: list[np.ndarray] = []
+    ys: list[np.ndarray] = []
+    summaries = []
+    slots = np.arange(venv.num_envs)
+    for r in range(rounds):
+        venv.seed(seed + 1000 * r)
+        obs = venv.reset()
+        err = 0.0
+        count = 0
+        for _ in range(ticks):
+            label = np.clip(obs[slots, cols], -1.0, 1.0)
+            keep = (obs[:, layout.plans] > 0.5) & ~task.idle_rows(obs[:, : layout.dim], layout)
+            if r == 0:
+                act = label
+            else:
+                with torch.no_grad():
+                    act = policy._mean(torch.as_tensor(obs)).numpy().reshape(-1)
+                err += float(np.square(np.clip(act, -1, 1) - label)[keep].sum())
+                count += int(keep.sum())
+            xs.append(obs[keep].copy())
+            ys.append(label[keep].astype(np.float32))
+            obs, _, _, _ = venv.step(np.clip(act, -1.0, 1.0).reshape(-1, 1).astype(np.float32))
+        x = torch.as_tensor(np.concatenate(xs))
+        y = torch.as_tensor(np.concatenate(ys))
+        before = _loss(policy, x, y)
+        for _ in range(epochs):
+            order = rng.permutation(len(x))
+            for i in range(0, len(x), batch_size):
+                idx = torch.as_tensor(order[i : i + batch_size])
+                loss = torch.mean(torch.square(policy._mean(x[idx]).reshape(-1) - y[idx]))
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+        after = _loss(policy, x, y)
+        summary = {"round": r, "rows": int(len(x)), "loss_before": before, "loss_after": after,
+                   "student_mse_on_its_states": err / count if count else float("nan")}
+        summaries.append(summary)
+        log(f"distill round {r}: {len(x):,d} rows, mse {before:.5f} -> {after:.5f}"
+            + (f", student vs teacher on its own states {summary['student_mse_on_its_states']:.5f}" if count else ""))
+    return summaries
+
+
+def _loss(policy: Any, x: Any, y: Any, chunk: int = 65536) -> float:
+    import torch
+
+    total = 0.0
+    with torch.no_grad():
+        for i in range(0, len(x), chunk):
+            total += float(torch.sum(torch.square(policy._mean(x[i : i + chunk]).reshape(-1) - y[i : i + chunk])))
+    return total / max(len(x), 1)
