@@ -7,7 +7,11 @@ planning tick of every live robot, the input row and the teacher's command; late
 (the policy's deterministic mean) and label the states the student visits with the teacher's command (DAgger: Ross,
 Gordon and Bagnell, 2011, "A reduction of imitation learning and structured prediction to no-regret online
 learning"). After each round the policy's mean action is fitted to the labels of all rounds so far by mean squared
-error (Adam, minibatches drawn with a seeded generator), so the same seed gives the same network.
+error (Adam, minibatches drawn with a seeded generator), so the same seed gives the same network. Only the gate
+and the actor's hidden layers it reads are fitted: the correction's last layer stays at zero, so the distilled
+policy's command is a convex combination of the rules' commands (a correction fitted to labels it cannot quite
+match leaves a small residual everywhere, which at tolerances of a few hundredths of a gap keeps the ring from
+settling); PPO may move it afterwards.
 
 The student sees the robot's own observation, its features and the rules' commands; it cannot see which group it is
 in. Where two groups look alike locally but have different teachers, it learns a compromise, and PPO (or nothing)
@@ -51,7 +55,8 @@ def distill(
     cols = teacher_columns(venv, teachers, names)
     layout: task.ObsLayout = venv.layout
     rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
-    opt = torch.optim.Adam(policy.parameters(), lr=lr)
+    fitted = [*policy.mlp_extractor.policy_net.parameters(), *policy.gate_net.parameters()]
+    opt = torch.optim.Adam(fitted, lr=lr)
     xs: list[np.ndarray] = []
     ys: list[np.ndarray] = []
     summaries = []
