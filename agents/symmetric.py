@@ -186,12 +186,16 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         return correction + command.reshape(correction.shape)
 
     def _mean(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.mean_and_latent(obs)[0]
+
+    def mean_and_latent(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The mean action (M, 1) and the actor's hidden layer of the rows and their mirror images (2M, h)."""
         m = obs.shape[0]
         both = self._both(obs)
         features = self.extract_features(both)
         latent_pi = self.mlp_extractor.forward_actor(features)
         mean = self.action_net(latent_pi)
-        return self._plus_base(obs, 0.5 * (mean[:m] - mean[m:]), latent_pi)
+        return self._plus_base(obs, 0.5 * (mean[:m] - mean[m:]), latent_pi), latent_pi
 
     def forward(self, obs: torch.Tensor, deterministic: bool = False):
         mean, values = self._mean_and_value(obs)

@@ -11,7 +11,8 @@ error (Adam, minibatches drawn with a seeded generator), so the same seed gives 
 and the actor's hidden layers it reads are fitted: the correction's last layer stays at zero, so the distilled
 policy's command is a convex combination of the rules' commands (a correction fitted to labels it cannot quite
 match leaves a small residual everywhere, which at tolerances of a few hundredths of a gap keeps the ring from
-settling); PPO may move it afterwards.
+settling); PPO may move it afterwards. A cross-entropy term (weight ``ce``) pulls the gate towards the teacher's
+rule itself, also where the rules' commands agree, so that it is sharp where the groups can be told apart.
 
 The student sees the robot's own observation, its features and the rules' commands; it cannot see which group it is
 in. Where two groups look alike locally but have different teachers, it learns a compromise, and PPO (or nothing)
@@ -43,7 +44,7 @@ def teacher_columns(venv: Any, teachers: Sequence[str], experts: Sequence[str]) 
 
 def distill(
     policy: Any, venv: Any, teachers: Sequence[str], *, rounds: int, ticks: int, epochs: int, lr: float,
-    batch_size: int, seed: int, log: Callable[[str], None] = print,
+    batch_size: int, seed: int, ce: float = 0.0, log: Callable[[str], None] = print,
 ) -> list[dict[str, float]]:
     """Fit ``policy`` (a ``SymmetricActorCriticPolicy`` with experts) to the groups' teachers on ``venv``; returns
     one summary per round (rows, loss before and after the fit, agreement of the student with the teacher)."""
@@ -57,8 +58,10 @@ def distill(
     rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
     fitted = [*policy.mlp_extractor.policy_net.parameters(), *policy.gate_net.parameters()]
     opt = torch.optim.Adam(fitted, lr=lr)
+    first = venv.layout.dim + len(venv.features)
     xs: list[np.ndarray] = []
     ys: list[np.ndarray] = []
+    ks: list[np.ndarray] = []
     summaries = []
     slots = np.arange(venv.num_envs)
     for r in range(rounds):
@@ -78,23 +81,34 @@ def distill(
                 count += int(keep.sum())
             xs.append(obs[keep].copy())
             ys.append(label[keep].astype(np.float32))
+            ks.append(cols[keep] - first)
             obs, _, _, _ = venv.step(np.clip(act, -1.0, 1.0).reshape(-1, 1).astype(np.float32))
         x = torch.as_tensor(np.concatenate(xs))
         y = torch.as_tensor(np.concatenate(ys))
+        k = torch.as_tensor(np.concatenate(ks))
         before = _loss(policy, x, y)
         for _ in range(epochs):
             order = rng.permutation(len(x))
             for i in range(0, len(x), batch_size):
                 idx = torch.as_tensor(order[i : i + batch_size])
-                loss = torch.mean(torch.square(policy._mean(x[idx]).reshape(-1) - y[idx]))
+                mean, latent = policy.mean_and_latent(x[idx])
+                loss = torch.mean(torch.square(mean.reshape(-1) - y[idx]))
+                if ce:
+                    w = policy.gate(latent)
+                    loss = loss - ce * torch.mean(torch.log(w[torch.arange(len(idx)), k[idx]].clamp_min(1e-12)))
                 opt.zero_grad()
                 loss.backward()
                 opt.step()
         after = _loss(policy, x, y)
+        with torch.no_grad():
+            pick = torch.cat([policy.gate(policy.mean_and_latent(x[i : i + 65536])[1]).argmax(-1)
+                              for i in range(0, len(x), 65536)])
         summary = {"round": r, "rows": int(len(x)), "loss_before": before, "loss_after": after,
+                   "gate_picks_teacher": float((pick == k).float().mean()),
                    "student_mse_on_its_states": err / count if count else float("nan")}
         summaries.append(summary)
-        log(f"distill round {r}: {len(x):,d} rows, mse {before:.5f} -> {after:.5f}"
+        log(f"distill round {r}: {len(x):,d} rows, mse {before:.5f} -> {after:.5f}, the gate's largest weight on "
+            f"the teacher in {summary['gate_picks_teacher']:.1%} of the rows"
             + (f", student vs teacher on its own states {summary['student_mse_on_its_states']:.5f}" if count else ""))
     return summaries
 

@@ -127,6 +127,8 @@ class Args:
     """passes over the labelled rows after each distillation round"""
     distill_lr: float = 1e-3
     """Adam step size of the distillation fit"""
+    distill_ce: float = 0.0
+    """weight of the distillation's cross-entropy term on the gate (towards the teacher's rule)"""
     value_warmup_steps: int = 0
     """agent-steps at the start during which only the value net trains (the policy stays as initialised: with a
     base rule, PPO's first updates then use a critic that has seen the rule's returns)"""
@@ -356,7 +358,7 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
         t = time.perf_counter()
         distilled = distill(model.policy, venv, teachers, rounds=args.distill_rounds, ticks=args.distill_ticks,
                             epochs=args.distill_epochs, lr=args.distill_lr, batch_size=args.batch_size,
-                            seed=args.seed, log=lambda msg: print(msg, flush=True))
+                            seed=args.seed, ce=args.distill_ce, log=lambda msg: print(msg, flush=True))
         print(f"distilled in {time.perf_counter() - t:.0f} s", flush=True)
 
     def save(name: str, extra: dict[str, Any] | None = None) -> Path:
