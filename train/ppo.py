@@ -405,9 +405,9 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
 
         def run(self) -> dict[str, dict[str, float]]:
             t = time.perf_counter()
-            # with policy features, a factory: the features' values depend on each scenario's config
+            # with features or experts, a factory: their values and the rules depend on each scenario's config
             net = self.model.policy
-            pol = (lambda cfg: FeaturedPolicy(net, features, cfg)) if features else net
+            pol = (lambda cfg: FeaturedPolicy(net, features, cfg)) if features or experts else net
             results = {name: evaluate(pol, cfg, eval_seeds) for name, cfg in scenarios.items()}
             for e in scored:
                 e = dict(e)
