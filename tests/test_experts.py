@@ -361,7 +361,7 @@ def test_the_training_env_appends_each_rules_commands_across_auto_resets():
         np.testing.assert_allclose(rows[:, dim], reach[g], rtol=1e-6)
 
     venv.seed(5)
-    obs = venv.reset()
+    obs = first = venv.reset()
     envs = [(g, b, slice(venv.offsets[g] + b * c.n_slots, venv.offsets[g] + (b + 1) * c.n_slots))
             for g, c in enumerate(cfgs) for b in range(sizes[g])]
     for g, b, s in envs:
@@ -381,6 +381,8 @@ def test_the_training_env_appends_each_rules_commands_across_auto_resets():
                 assert not dones[s].any()
                 check(obs[s], g, b, False, f"tick {t}, group {g} env {b}")
     assert partial >= 2, "some environments of a group restarted while the others went on"
+    venv.seed(5)  # a reset restarts every rule: the same seed, the same first rows
+    np.testing.assert_array_equal(venv.reset(), first)
 
 
 # ---------------------------------------------------------------------------------------------- distillation
