@@ -304,7 +304,8 @@ def test_a_mixture_checkpoint_with_features_round_trips_through_the_safe_loader(
 
 def test_a_checkpoint_trained_with_experts_round_trips(tmp_path):
     """Training with experts (and no features), distillation from a per-group teacher, then the checkpoint: the
-    safe loader acts as the network did in training, and the scenario evaluation runs on it."""
+    same seed gives the same network, the safe loader acts as the network did in training, and the scenario
+    evaluation runs on it."""
     from stable_baselines3 import PPO
 
     from swarm_env.agents.learned import LearnedPolicy
@@ -317,12 +318,19 @@ def test_a_checkpoint_trained_with_experts_round_trips(tmp_path):
         'policy = "symmetric"\ngap_norm = true\nexperts = "tuned_precision,faultaware,midpoint"\n'
         'distill_rounds = 1\ndistill_ticks = 20\nnet_arch = "8"\neval_every_steps = 0\neval_episodes = 1\n'
         "[env]\nepisode_s = 2.0\n"
-        '[[curriculum]]\nenvs = 2\nscenario = "precision-train-v2"\nvariant = "n10"\nteacher = "tuned_precision"\n'
+        '[[curriculum]]\nenvs = 2\nscenario = "precision-train-v2"\nvariant = "n10"\nepisode_s = 2.0\n'
+        'teacher = "tuned_precision"\n'
         '[[curriculum]]\nenvs = 1\nn_robots = 6\nteacher = "faultaware"\n'
         '[[eval]]\nname = "tiny"\nn_robots = 4\nepisode_s = 1.0\n'
     )
-    assert main(["--config", str(f), "--out", str(tmp_path / "runs")]) == 0
-    (run,) = (tmp_path / "runs").iterdir()
+    runs = []
+    for i in range(2):
+        assert main(["--config", str(f), "--out", str(tmp_path / f"runs{i}")]) == 0
+        (run,) = (tmp_path / f"runs{i}").iterdir()
+        runs.append(run)
+    a, b = (PPO.load(r / "final.zip", device="cpu").policy.state_dict() for r in runs)
+    assert all(torch.equal(a[k], b[k]) for k in a), "the same seed, the same network"
+    run = runs[0]
     best = run / "best.zip"
     meta = json.loads((run / "best.json").read_text())
     base = as_config(meta["config"])

@@ -360,6 +360,7 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
                             epochs=args.distill_epochs, lr=args.distill_lr, batch_size=args.batch_size,
                             seed=args.seed, ce=args.distill_ce, log=lambda msg: print(msg, flush=True))
         print(f"distilled in {time.perf_counter() - t:.0f} s", flush=True)
+        venv.seed(args.seed)  # distillation's resets took the seed PPO set: PPO starts from it again
 
     def save(name: str, extra: dict[str, Any] | None = None) -> Path:
         path = run_dir / f"{name}.zip"
