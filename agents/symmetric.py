@@ -170,12 +170,17 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         logits = self.gate_net(latent_pi)
         return torch.softmax(0.5 * (logits[:m] + logits[m:]), dim=-1)
 
-    def _plus_base(self, obs: torch.Tensor, correction: torch.Tensor, latent_pi: torch.Tensor) -> torch.Tensor:
+    def _plus_base(self, obs: torch.Tensor, correction: torch.Tensor, latent_pi: torch.Tensor,
+                   mode: bool = False) -> torch.Tensor:
         """The correction plus the base rule's command (clipped to the action range), if there is a base rule, or
-        plus the gated mixture of the experts' commands, if there are experts."""
+        plus the gated mixture of the experts' commands, if there are experts (``mode``: the command of the rule
+        with the largest weight alone)."""
         if self.experts:
             commands = obs[..., self.expert_slice].float().clamp(-1.0, 1.0)
-            mix = (self.gate(latent_pi) * commands).sum(-1, keepdim=True)
+            w = self.gate(latent_pi)
+            if mode:
+                w = torch.nn.functional.one_hot(w.argmax(-1), w.shape[-1]).to(w.dtype)
+            mix = (w * commands).sum(-1, keepdim=True)
             return correction + mix.reshape(correction.shape)
         if self.base is None:
             return correction
@@ -185,17 +190,18 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
                                self.longest_index).clamp(-1.0, 1.0)
         return correction + command.reshape(correction.shape)
 
-    def _mean(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.mean_and_latent(obs)[0]
+    def _mean(self, obs: torch.Tensor, mode: bool = False) -> torch.Tensor:
+        return self.mean_and_latent(obs, mode)[0]
 
-    def mean_and_latent(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The mean action (M, 1) and the actor's hidden layer of the rows and their mirror images (2M, h)."""
+    def mean_and_latent(self, obs: torch.Tensor, mode: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """The mean action (M, 1) and the actor's hidden layer of the rows and their mirror images (2M, h);
+        ``mode``: with the experts' mixture replaced by its largest-weight rule (``_predict``, deterministic)."""
         m = obs.shape[0]
         both = self._both(obs)
         features = self.extract_features(both)
         latent_pi = self.mlp_extractor.forward_actor(features)
         mean = self.action_net(latent_pi)
-        return self._plus_base(obs, 0.5 * (mean[:m] - mean[m:]), latent_pi), latent_pi
+        return self._plus_base(obs, 0.5 * (mean[:m] - mean[m:]), latent_pi, mode), latent_pi
 
     def forward(self, obs: torch.Tensor, deterministic: bool = False):
         mean, values = self._mean_and_value(obs)
@@ -213,6 +219,11 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         return self.action_dist.proba_distribution(self._mean(obs), self.log_std)
 
     def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        if deterministic and self.experts:
+            # The deterministic action takes the rule with the largest gate weight, not the weighted mean: the
+            # rules' exact zeros (a stop inside the dead band, after which the robot plans again on the next tick)
+            # survive, where a mean with weights of 1e-40 on the other rules would turn them into a slow crawl.
+            return self._mean(observation, mode=True)
         return self.get_distribution(observation).get_actions(deterministic=deterministic)
 
     def predict_values(self, obs: torch.Tensor) -> torch.Tensor:
