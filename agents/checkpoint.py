@@ -8,7 +8,7 @@ A checkpoint ``NAME.zip`` (stable-baselines3's ``PPO.save``) has a sidecar ``NAM
      "config": {... the base EnvConfig ...}, "curriculum": [...], "train": {...}, "training_steps": 40000000,
      "git_commit": "abc123...", "created": "2025-01-01T12:00:00Z", "versions": {"torch": ..., ...}}
 
-``"policy"`` describes the network's architecture (``{"class": "symmetric" | "mlp", "net_arch": [64, 64],
+``"policy"`` describes the network's architecture (``{"class": "symmetric" | "switching" | "mlp", "net_arch": [64, 64],
 "log_std_init": -1.0, "gap_scale": 8.0}``; sidecars written before it existed carry the same fields under
 ``"train"``). That is what makes loading safe: ``load_policy_network`` builds the network from this description and
 reads only the ``policy.pth`` tensors of the zip, with ``torch.load(weights_only=True)``. It never unpickles the
@@ -180,8 +180,9 @@ def architecture_of(meta: Mapping[str, Any], source: str = "checkpoint") -> dict
     if not isinstance(desc, Mapping):
         raise ValueError(f"{source}: the sidecar's 'policy' entry must be an object, got {type(desc).__name__}")
     cls, arch = desc.get("class"), desc.get("net_arch")
-    if cls not in ("symmetric", "mlp"):
-        raise ValueError(f"{source}: unknown policy class {cls!r} in the sidecar (known: 'symmetric', 'mlp')")
+    if cls not in ("symmetric", "switching", "mlp"):
+        raise ValueError(f"{source}: unknown policy class {cls!r} in the sidecar (known: 'symmetric', 'switching', "
+                         "'mlp')")
     if (not isinstance(arch, list) or not 1 <= len(arch) <= MAX_LAYERS
             or not all(isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= MAX_WIDTH for w in arch)):
         raise ValueError(f"{source}: net_arch must be 1-{MAX_LAYERS} layer widths in 1..{MAX_WIDTH}, got {arch!r}")
@@ -194,20 +195,22 @@ def architecture_of(meta: Mapping[str, Any], source: str = "checkpoint") -> dict
     norm = desc.get("gap_norm", False)
     if not isinstance(norm, bool):
         raise ValueError(f"{source}: gap_norm must be true or false, got {norm!r}")
-    if norm and cls != "symmetric":
+    if norm and cls == "mlp":
         raise ValueError(f"{source}: gap_norm needs the 'symmetric' policy class, got {cls!r}")
     out["gap_norm"] = norm
     from swarm_env.agents.residual import validate_base, validate_features
 
     feats = validate_features(desc.get("features"), source)
     base = validate_base(desc.get("base"), None, feats, source)
-    if (feats or base is not None) and cls != "symmetric":
+    if (feats or base is not None) and cls == "mlp":
         raise ValueError(f"{source}: features and a base rule need the 'symmetric' policy class, got {cls!r}")
     from swarm_env.agents.experts import validate_experts
 
     experts = validate_experts(desc.get("experts"), None, source)
-    if experts and (cls != "symmetric" or base is not None):
-        raise ValueError(f"{source}: experts need the 'symmetric' policy class and no base rule")
+    if experts and (cls == "mlp" or base is not None):
+        raise ValueError(f"{source}: experts need the 'symmetric' or 'switching' policy class and no base rule")
+    if cls == "switching" and (not experts or base is not None):
+        raise ValueError(f"{source}: the 'switching' policy class chooses among experts: give experts, no base rule")
     if feats:
         out["features"] = feats
     if base is not None:
@@ -224,8 +227,11 @@ def param_count(desc: Mapping[str, Any], obs_dim: int, action_type: str) -> int:
     widths = [int(obs_dim), *[int(w) for w in desc["net_arch"]]]
     mlp = sum(a * b + b for a, b in zip(widths[:-1], widths[1:], strict=True))
     last = widths[-1]
+    k = len(desc.get("experts", []))
+    if desc["class"] == "switching":  # K logits, no log-std and no gate
+        return 2 * mlp + (last * k + k) + last + 1
     head = (last + 1 + 1) if action_type == "continuous" else (last * 3 + 3)
-    gate = (last + 1) * len(desc.get("experts", []))
+    gate = (last + 1) * k
     return 2 * mlp + head + last + 1 + gate
 
 
@@ -251,10 +257,10 @@ def sb3_policy(desc: Mapping[str, Any]) -> tuple[Any, dict[str, Any]]:
     kwargs: dict[str, Any] = {"net_arch": {"pi": list(desc["net_arch"]), "vf": list(desc["net_arch"])},
                               "log_std_init": float(desc["log_std_init"])}
     cls: Any = ActorCriticPolicy
-    if desc["class"] == "symmetric":
-        from swarm_env.agents.symmetric import SymmetricActorCriticPolicy
+    if desc["class"] in ("symmetric", "switching"):
+        from swarm_env.agents.symmetric import RuleSwitchingPolicy, SymmetricActorCriticPolicy
 
-        cls = SymmetricActorCriticPolicy
+        cls = RuleSwitchingPolicy if desc["class"] == "switching" else SymmetricActorCriticPolicy
         kwargs["gap_scale"] = float(desc["gap_scale"])
         kwargs["gap_norm"] = bool(desc.get("gap_norm", False))
         if desc.get("features"):
@@ -271,6 +277,10 @@ def build_policy_network(meta: Mapping[str, Any], source: str = "checkpoint") ->
     count is computed first (``param_count``): a network of more than ``MAX_PARAMS`` is refused unbuilt."""
     desc = architecture_of(meta, source)
     obs_space, act_space = _spaces_of(meta, source, len(desc.get("features", [])) + len(desc.get("experts", [])))
+    if desc["class"] == "switching":
+        from gymnasium import spaces
+
+        act_space = spaces.Discrete(len(desc["experts"]))  # the network chooses a rule; the env gets its command
     n = param_count(desc, obs_space.shape[0], meta["action"]["action_type"])
     if n > MAX_PARAMS:
         raise ValueError(f"{source}: the sidecar describes a network of {n} parameters ({4 * n / 2**20:.0f} MiB), "

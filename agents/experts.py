@@ -126,3 +126,15 @@ def append_experts(rows: np.ndarray, bank: ExpertBank | None, episode_start: np.
     if bank is None or len(bank) == 0:
         return rows
     return np.concatenate([rows, bank.commands(rows, episode_start)], axis=-1)
+
+
+def chosen_commands(rows: np.ndarray, choice: np.ndarray, n_experts: int) -> np.ndarray:
+    """The command (M,) float32 of the rule each row chose (``choice`` (M,) in 0 .. K - 1): the expert columns are
+    the last ``n_experts`` of ``rows`` (M, dim + features + K)."""
+    rows = np.asarray(rows)
+    idx = np.asarray(choice, dtype=np.int64).reshape(-1)
+    if idx.shape[0] != rows.shape[0] or (idx.size and (idx.min() < 0 or idx.max() >= n_experts)):
+        raise ValueError(f"a rule choice per row in 0..{n_experts - 1} is needed, got {idx.shape[0]} for "
+                         f"{rows.shape[0]} rows")
+    first = rows.shape[-1] - n_experts
+    return rows[np.arange(rows.shape[0]), first + idx].astype(np.float32)

@@ -30,7 +30,7 @@ import numpy as np
 
 from swarm_env import task
 from swarm_env.agents.checkpoint import check_metadata, load_policy_network, read_metadata, zip_path
-from swarm_env.agents.experts import ExpertBank, append_experts
+from swarm_env.agents.experts import ExpertBank, append_experts, chosen_commands
 from swarm_env.agents.residual import append_features, feature_values
 from swarm_env.config import EnvConfig
 
@@ -118,6 +118,8 @@ class LearnedPolicy:
                                 None if episode_start is None else np.asarray(episode_start).reshape(-1))
         with self._torch.no_grad():
             act = self.policy._predict(self._torch.as_tensor(net_in), deterministic=det).numpy()
+        if getattr(self.policy, "SWITCHING", False):  # the network chose a rule: send that rule's command
+            act = chosen_commands(net_in, act, len(self.experts))
         if self.discrete:
             out = np.where(absent, 1, act.reshape(-1)).astype(np.int64)
         else:

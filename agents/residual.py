@@ -233,5 +233,9 @@ class FeaturedPolicy:
         rows = append_features(obs.reshape(-1, obs.shape[-1]), self.values, self.layout)
         start = None if episode_start is None else np.asarray(episode_start).reshape(-1)
         rows = append_experts(rows, self.experts, start)
-        return self.policy.predict(rows.reshape(*lead, rows.shape[-1]), state=state, episode_start=episode_start,
-                                   deterministic=deterministic)
+        act, state = self.policy.predict(rows, state=state, episode_start=episode_start, deterministic=deterministic)
+        if getattr(self.policy, "SWITCHING", False):  # the network chose a rule: send that rule's command
+            from swarm_env.agents.experts import chosen_commands
+
+            act = chosen_commands(rows, act, len(self.experts))[:, None]
+        return np.asarray(act).reshape(*lead, -1), state

@@ -63,6 +63,9 @@ def mirror_index(k_hops: int) -> tuple[np.ndarray, np.ndarray]:
 class SymmetricActorCriticPolicy(ActorCriticPolicy):
     """SB3's ``ActorCriticPolicy`` (MLP) made equivariant to the ring's reflection (see the module docstring)."""
 
+    SWITCHING = False
+    """Whether the action is the choice of an expert rule (``RuleSwitchingPolicy``) instead of a command."""
+
     def __init__(
         self,
         observation_space: spaces.Space,
@@ -78,7 +81,7 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         from swarm_env.agents.experts import validate_experts
         from swarm_env.agents.residual import validate_base, validate_features
 
-        if not isinstance(action_space, spaces.Box):
+        if not self.SWITCHING and not isinstance(action_space, spaces.Box):
             raise ValueError("SymmetricActorCriticPolicy needs continuous actions (action_type='continuous')")
         features = validate_features(features)
         dim = int(np.prod(observation_space.shape))
@@ -118,7 +121,7 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         self.reach_index = layout.local_dim + features.index("reach") if "reach" in features else -1
         self.longest_index = layout.local_dim + features.index("reach_longest") if "reach_longest" in features else -1
         self.register_buffer("gap_like", torch.as_tensor(gap_like), persistent=False)
-        if experts:
+        if experts and not self.SWITCHING:
             # the gate: logits from the actor's last hidden layer, starting at zero (a uniform mixture)
             self.gate_net = torch.nn.Linear(self.mlp_extractor.latent_dim_pi, len(experts))
             with torch.no_grad():
@@ -134,7 +137,7 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         self.register_buffer("mirror_perm", torch.as_tensor(perm), persistent=False)
         self.register_buffer("mirror_sign", torch.as_tensor(sign), persistent=False)
         self.register_buffer("input_scale", torch.as_tensor(scale), persistent=False)
-        assert isinstance(self.action_dist, DiagGaussianDistribution)
+        assert self.SWITCHING or isinstance(self.action_dist, DiagGaussianDistribution)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return {**super()._get_constructor_parameters(), "gap_scale": self.gap_scale, "gap_norm": self.gap_norm,
@@ -163,6 +166,10 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         mean = self.action_net(latent_pi)
         value = self.value_net(latent_vf)
         return self._plus_base(obs, 0.5 * (mean[:m] - mean[m:]), latent_pi), 0.5 * (value[:m] + value[m:])
+
+    def gate_weights(self, obs: torch.Tensor) -> torch.Tensor:
+        """The experts' weights (M, K) for observation rows ``obs``."""
+        return self.gate(self.mean_and_latent(obs)[1])
 
     def gate(self, latent_pi: torch.Tensor) -> torch.Tensor:
         """The experts' weights (M, K) from the actor's hidden layer of the rows and their mirror images (2M, h)."""
@@ -232,3 +239,55 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         latent_vf = self.mlp_extractor.forward_critic(self.extract_features(both))
         value = self.value_net(latent_vf)
         return 0.5 * (value[:m] + value[m:])
+
+
+class RuleSwitchingPolicy(SymmetricActorCriticPolicy):
+    """A categorical policy over K expert rules (``agents.experts``): at every tick each robot chooses which rule's
+    command it sends, ``j ~ softmax(l(o))`` with ``l(o) = (h(o) + h(M o)) / 2``, h SB3's MLP with K outputs, and
+    the env receives that rule's command exactly (``SwarmVecEnv(switch=True)``, ``LearnedPolicy``). The logits
+    are even under the mirror and the rules' commands odd, so the policy stays mirror-equivariant; every fixed rule
+    is one of its deterministic policies, and a rule's exact stop stays a stop. The action space is
+    ``Discrete(K)``; the deterministic action is the most likely rule. The logits start at zero (uniform);
+    distillation (``swarm_env.train.distill``) fits them to the teachers before PPO."""
+
+    SWITCHING = True
+
+    def __init__(self, observation_space: spaces.Space, action_space: spaces.Space, *args: Any, **kwargs: Any):
+        experts = kwargs.get("experts") or []
+        if not isinstance(action_space, spaces.Discrete) or int(action_space.n) != len(experts) or not experts:
+            raise ValueError(f"RuleSwitchingPolicy chooses among its experts: it needs experts and the action space "
+                             f"Discrete(len(experts)), got {len(experts)} experts and {action_space}")
+        super().__init__(observation_space, action_space, *args, **kwargs)
+
+    def logits(self, obs: torch.Tensor) -> torch.Tensor:
+        """The rules' logits (M, K), even under the mirror."""
+        m = obs.shape[0]
+        latent_pi = self.mlp_extractor.forward_actor(self.extract_features(self._both(obs)))
+        out = self.action_net(latent_pi)
+        return 0.5 * (out[:m] + out[m:])
+
+    def gate_weights(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.softmax(self.logits(obs), dim=-1)
+
+    def _logits_and_value(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        m = obs.shape[0]
+        latent_pi, latent_vf = self.mlp_extractor(self.extract_features(self._both(obs)))
+        out, value = self.action_net(latent_pi), self.value_net(latent_vf)
+        return 0.5 * (out[:m] + out[m:]), 0.5 * (value[:m] + value[m:])
+
+    def forward(self, obs: torch.Tensor, deterministic: bool = False):
+        logits, values = self._logits_and_value(obs)
+        dist = self.action_dist.proba_distribution(action_logits=logits)
+        actions = dist.get_actions(deterministic=deterministic)
+        return actions.reshape(-1), values, dist.log_prob(actions)
+
+    def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor):
+        logits, values = self._logits_and_value(obs)
+        dist = self.action_dist.proba_distribution(action_logits=logits)
+        return values, dist.log_prob(actions.reshape(-1).long()), dist.entropy()
+
+    def get_distribution(self, obs: torch.Tensor):
+        return self.action_dist.proba_distribution(action_logits=self.logits(obs))
+
+    def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        return self.get_distribution(observation).get_actions(deterministic=deterministic)

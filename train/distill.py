@@ -46,24 +46,31 @@ def distill(
     policy: Any, venv: Any, teachers: Sequence[str], *, rounds: int, ticks: int, epochs: int, lr: float,
     batch_size: int, seed: int, ce: float = 0.0, log: Callable[[str], None] = print,
 ) -> list[dict[str, float]]:
-    """Fit ``policy`` (a ``SymmetricActorCriticPolicy`` with experts) to the groups' teachers on ``venv``; returns
-    one summary per round (rows, loss before and after the fit, agreement of the student with the teacher)."""
+    """Fit ``policy`` (a ``SymmetricActorCriticPolicy`` with experts, or a ``RuleSwitchingPolicy``) to the groups'
+    teachers on ``venv``; returns one summary per round (rows, the squared error of the student's deterministic
+    command before and after the fit, how often its gate favours the teacher, its error on its own states)."""
     import torch
 
     if rounds < 1 or ticks < 1 or epochs < 1:
         raise ValueError(f"distillation needs rounds, ticks and epochs >= 1, got {rounds}, {ticks}, {epochs}")
+    from swarm_env.agents.experts import chosen_commands
+
     names = [e["name"] for e in policy.experts]
+    switching = bool(getattr(policy, "SWITCHING", False))
+    if switching != bool(getattr(venv, "switch", False)):
+        raise ValueError("a rule-switching policy needs SwarmVecEnv(switch=True), and only it does")
     cols = teacher_columns(venv, teachers, names)
     layout: task.ObsLayout = venv.layout
     rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
-    fitted = [*policy.mlp_extractor.policy_net.parameters(), *policy.gate_net.parameters()]
+    head = policy.action_net if switching else policy.gate_net  # the logits over the rules
+    fitted = [*policy.mlp_extractor.policy_net.parameters(), *head.parameters()]
     opt = torch.optim.Adam(fitted, lr=lr)
     first = venv.layout.dim + len(venv.features)
+    slots = np.arange(venv.num_envs)
     xs: list[np.ndarray] = []
     ys: list[np.ndarray] = []
     ks: list[np.ndarray] = []
     summaries = []
-    slots = np.arange(venv.num_envs)
     for r in range(rounds):
         venv.seed(seed + 1000 * r)
         obs = venv.reset()
@@ -73,16 +80,17 @@ def distill(
             label = np.clip(obs[slots, cols], -1.0, 1.0)
             keep = (obs[:, layout.plans] > 0.5) & ~task.idle_rows(obs[:, : layout.dim], layout)
             if r == 0:
-                act = label
+                act = (cols - first) if switching else label
             else:
-                with torch.no_grad():
-                    act = policy._mean(torch.as_tensor(obs)).numpy().reshape(-1)
-                err += float(np.square(np.clip(act, -1, 1) - label)[keep].sum())
+                with torch.no_grad():  # the student's deterministic action, as it is evaluated
+                    act = policy._predict(torch.as_tensor(obs), deterministic=True).numpy().reshape(-1)
+                sent = chosen_commands(obs, act, len(names)) if switching else np.clip(act, -1, 1)
+                err += float(np.square(sent - label)[keep].sum())
                 count += int(keep.sum())
             xs.append(obs[keep].copy())
             ys.append(label[keep].astype(np.float32))
             ks.append(cols[keep] - first)
-            obs, _, _, _ = venv.step(np.clip(act, -1.0, 1.0).reshape(-1, 1).astype(np.float32))
+            obs, _, _, _ = venv.step(act if switching else np.clip(act, -1.0, 1.0).reshape(-1, 1).astype(np.float32))
         x = torch.as_tensor(np.concatenate(xs))
         y = torch.as_tensor(np.concatenate(ys))
         k = torch.as_tensor(np.concatenate(ks))
@@ -91,18 +99,20 @@ def distill(
             order = rng.permutation(len(x))
             for i in range(0, len(x), batch_size):
                 idx = torch.as_tensor(order[i : i + batch_size])
-                mean, latent = policy.mean_and_latent(x[idx])
-                loss = torch.mean(torch.square(mean.reshape(-1) - y[idx]))
-                if ce:
-                    w = policy.gate(latent)
-                    loss = loss - ce * torch.mean(torch.log(w[torch.arange(len(idx)), k[idx]].clamp_min(1e-12)))
+                if switching:  # the choice itself is the action: cross-entropy towards the teacher's rule
+                    loss = torch.nn.functional.cross_entropy(policy.logits(x[idx]), k[idx])
+                else:
+                    mean, latent = policy.mean_and_latent(x[idx])
+                    loss = torch.mean(torch.square(mean.reshape(-1) - y[idx]))
+                    if ce:
+                        w = policy.gate(latent)
+                        loss = loss - ce * torch.mean(torch.log(w[torch.arange(len(idx)), k[idx]].clamp_min(1e-12)))
                 opt.zero_grad()
                 loss.backward()
                 opt.step()
         after = _loss(policy, x, y)
         with torch.no_grad():
-            pick = torch.cat([policy.gate(policy.mean_and_latent(x[i : i + 65536])[1]).argmax(-1)
-                              for i in range(0, len(x), 65536)])
+            pick = torch.cat([policy.gate_weights(x[i : i + 65536]).argmax(-1) for i in range(0, len(x), 65536)])
         summary = {"round": r, "rows": int(len(x)), "loss_before": before, "loss_after": after,
                    "gate_picks_teacher": float((pick == k).float().mean()),
                    "student_mse_on_its_states": err / count if count else float("nan")}
@@ -114,10 +124,16 @@ def distill(
 
 
 def _loss(policy: Any, x: Any, y: Any, chunk: int = 65536) -> float:
+    """Mean squared difference between the student's deterministic command and the labels."""
     import torch
+
+    from swarm_env.agents.experts import chosen_commands
 
     total = 0.0
     with torch.no_grad():
         for i in range(0, len(x), chunk):
-            total += float(torch.sum(torch.square(policy._mean(x[i : i + chunk]).reshape(-1) - y[i : i + chunk])))
+            act = policy._predict(x[i : i + chunk], deterministic=True).numpy().reshape(-1)
+            if getattr(policy, "SWITCHING", False):
+                act = chosen_commands(x[i : i + chunk].numpy(), act, len(policy.experts))
+            total += float(np.sum(np.square(np.clip(act, -1.0, 1.0) - y[i : i + chunk].numpy())))
     return total / max(len(x), 1)

@@ -103,7 +103,8 @@ class Args:
     log_std_init: float = -1.0
     """initial log standard deviation of the Gaussian actions"""
     policy: str = "symmetric"
-    """actor-critic: 'symmetric' (agents.symmetric: SB3's MLP made mirror-equivariant) or 'mlp' (SB3's MlpPolicy)"""
+    """actor-critic: 'symmetric' (agents.symmetric: SB3's MLP made mirror-equivariant), 'switching' (a choice among
+    the --experts rules per robot and tick, agents.symmetric.RuleSwitchingPolicy) or 'mlp' (SB3's MlpPolicy)"""
     gap_scale: float = 8.0
     """symmetric policy only: factor applied to the gap features before the MLPs (see agents.symmetric)"""
     gap_norm: bool = False
@@ -271,12 +272,14 @@ def make_model(args: Args, venv: Any, layout: Any = None, experts: list[dict[str
 
     layout = venv.layout if layout is None else layout
     lr = linear_schedule(args.learning_rate) if args.anneal_lr else args.learning_rate
-    if args.policy not in ("symmetric", "mlp"):
-        raise ValueError(f"--policy must be 'symmetric' or 'mlp', got {args.policy!r}")
-    if args.gap_norm and args.policy != "symmetric":
-        raise ValueError("--gap-norm needs --policy symmetric")
-    if (args.features or args.base is not None or experts) and args.policy != "symmetric":
-        raise ValueError("--features, --experts and a [base] rule need --policy symmetric")
+    if args.policy not in ("symmetric", "switching", "mlp"):
+        raise ValueError(f"--policy must be 'symmetric', 'switching' or 'mlp', got {args.policy!r}")
+    if args.gap_norm and args.policy == "mlp":
+        raise ValueError("--gap-norm needs --policy symmetric or switching")
+    if (args.features or args.base is not None or experts) and args.policy == "mlp":
+        raise ValueError("--features, --experts and a [base] rule need --policy symmetric or switching")
+    if args.policy == "switching" and not experts:
+        raise ValueError("--policy switching chooses among rules: give --experts")
     arch = architecture(args.policy, args.net_arch, args.log_std_init, args.gap_scale, args.gap_norm,
                         args.features, args.base, experts)
     policy_class, policy_kwargs = sb3_policy(arch)
@@ -341,7 +344,7 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
     if args.distill_rounds and (not experts or None in teachers):
         raise ValueError("distillation needs --experts and a `teacher` (one of them) in every [[curriculum]] table")
     venv = SwarmVecEnv.from_groups(base, [{k: v for k, v in g.items() if k != "teacher"} for g in curriculum],
-                                   features=features, experts=experts)
+                                   features=features, experts=experts, switch=args.policy == "switching")
     # v1 scenarios (a track's train split) are measured by their score on their own seeds, others by task metrics
     scored = [e for e in args.eval if "scenario" in e and training_scenario(e["scenario"]).track is not None]
     scenarios = eval_configs([e for e in args.eval if e not in scored])
@@ -394,8 +397,9 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
             # value warm-up: the policy's parameters take no gradient until value_warmup_steps (train() runs next)
             frozen = self.num_timesteps < args.value_warmup_steps
             pol = self.model.policy
-            gate = list(pol.gate_net.parameters()) if experts else []
-            for p in [*pol.mlp_extractor.policy_net.parameters(), *pol.action_net.parameters(), *gate, pol.log_std]:
+            gate = list(pol.gate_net.parameters()) if hasattr(pol, "gate_net") else []
+            std = [pol.log_std] if isinstance(getattr(pol, "log_std", None), torch.Tensor) else []
+            for p in [*pol.mlp_extractor.policy_net.parameters(), *pol.action_net.parameters(), *gate, *std]:
                 p.requires_grad_(not frozen)
 
         def _on_step(self) -> bool:

@@ -72,6 +72,10 @@ class SwarmVecEnv(VecEnv):
     experts : sequence of mappings
         Scripted rules whose commands are appended after the features (``swarm_env.agents.experts``), one bank per
         group with that group's config; each rule's state restarts with its environment's episode.
+    switch : bool
+        The action is the choice of an expert rule (``Discrete(len(experts))``,
+        ``agents.symmetric.RuleSwitchingPolicy``): each slot sends the command of the rule it chose on the current
+        observation.
     """
 
     def __init__(
@@ -81,6 +85,7 @@ class SwarmVecEnv(VecEnv):
         stagger: bool = True,
         features: Sequence[str] = (),
         experts: Sequence[Mapping[str, Any]] = (),
+        switch: bool = False,
     ) -> None:
         from swarm_env.agents.experts import ExpertBank
         from swarm_env.agents.residual import feature_values, validate_features
@@ -120,7 +125,16 @@ class SwarmVecEnv(VecEnv):
             high = np.concatenate([space.high, np.full(len(self.features), np.inf, np.float32),
                                    np.ones(len(experts), np.float32)])
             space = spaces.Box(low, high, dtype=np.float32)
-        super().__init__(int(self.offsets[-1]), space, task.action_space(first))
+        if switch and (not experts or first.action_type != "continuous"):
+            raise ValueError("switch=True chooses among experts: give experts and continuous actions")
+        self.switch = bool(switch)
+        if switch:
+            from gymnasium import spaces
+
+            action_space = spaces.Discrete(len(experts))
+        else:
+            action_space = task.action_space(first)
+        super().__init__(int(self.offsets[-1]), space, action_space)
         self._pending_seed: int | None = None
         self._actions: np.ndarray | None = None
         self._limits = [np.full(core.B, core.config.max_ticks, dtype=np.int64) for core in self.cores]
@@ -145,7 +159,7 @@ class SwarmVecEnv(VecEnv):
     @classmethod
     def from_groups(
         cls, base: EnvConfig | Mapping[str, Any] | None, groups: Sequence[Mapping[str, Any]], stagger: bool = True,
-        features: Sequence[str] = (), experts: Sequence[Mapping[str, Any]] = (),
+        features: Sequence[str] = (), experts: Sequence[Mapping[str, Any]] = (), switch: bool = False,
     ) -> SwarmVecEnv:
         """Build from a base config and groups ``{"envs": B, **config overrides}`` (the training curriculum)."""
         configs, sizes = [], []
@@ -155,7 +169,7 @@ class SwarmVecEnv(VecEnv):
                 raise ValueError(f"curriculum group {g} needs 'envs' (how many environments of that config)")
             sizes.append(int(g.pop("envs")))
             configs.append(as_config(base, **g))
-        return cls(configs, sizes, stagger=stagger, features=features, experts=experts)
+        return cls(configs, sizes, stagger=stagger, features=features, experts=experts, switch=switch)
 
     # ------------------------------------------------------------------ SB3 VecEnv API
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
@@ -191,6 +205,10 @@ class SwarmVecEnv(VecEnv):
         assert self._actions is not None, "step_wait() without step_async()"
         acts = self._actions
         self._actions = None
+        if self.switch:  # each slot's chosen rule's command on the observation it chose on
+            from swarm_env.agents.experts import chosen_commands
+
+            acts = chosen_commands(self._obs, acts, len(self.banks[0]))
         rewards = np.zeros(self.num_envs, dtype=np.float32)
         dones = np.zeros(self.num_envs, dtype=bool)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
