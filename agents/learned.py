@@ -36,7 +36,8 @@ from swarm_env.config import EnvConfig
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
 DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "ppo.zip"
-"""The shipped policy ``ppo``: residual PPO on a local consensus rule (docs/training.md). The earlier checkpoints
+"""The shipped policy ``ppo``: a learned choice among local consensus rules, distilled from a teacher rule per
+training group and fine-tuned by PPO (docs/training.md). The earlier checkpoints ``ppo_residual.zip``,
 ``ppo_default.zip`` (trained on v0) and ``ppo_v1.zip`` stay beside it, loadable by path."""
 
 

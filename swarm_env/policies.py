@@ -302,5 +302,5 @@ register_policy(
 )
 register_policy(
     "ppo", "swarm_env.agents.learned:LearnedPolicy",
-    summary="residual PPO on a local consensus rule (the shipped checkpoint: the rule, no correction learned)",
+    summary="learned choice among five local consensus rules per robot and tick (distilled, then PPO)",
 )

@@ -37,20 +37,23 @@ def test_shipped_checkpoint_is_small_and_described():
     assert meta["env_version"] == swarm_env.__version__
     assert meta["observation"]["obs_dim"] == 16 and meta["observation"]["k_hops"] == 2
     assert meta["action"]["action_type"] == "continuous"
-    # the run's best checkpoint on the train split: the one at 0 steps (the base rule) scored highest in the
-    # shipped run, so training_steps may be 0 (docs/training.md); the sidecar says which it is
+    # the run's best checkpoint on the train split (docs/training.md); the sidecar says after how many steps
     assert meta["training_steps"] >= 0 and "eval" in meta
     assert meta["command"].split()[:5] == ["python", "-m", "swarm_env.train.ppo", "--config",
                                            "agents/checkpoints/ppo.toml"]
-    # a residual policy: a learned correction to a scripted local rule, whose scale it reads from its own config
-    assert meta["policy"]["base"]["rule"] == "consensus" and "reach" in meta["policy"]["features"]
+    # a choice among scripted local rules, each stated with its parameters, distilled from teachers first
+    pol = meta["policy"]
+    assert pol["class"] == "switching" and len(pol["experts"]) >= 2 and "reach" in pol["features"]
+    assert meta["distillation"] and all(g["teacher"] in {e["name"] for e in pol["experts"]}
+                                        for g in meta["curriculum"])
     # trained and selected on train splits only: no curriculum group has a test-split configuration
     from swarm_env.evaluation.scenarios import track_scenarios
 
     test_cfgs = [c.to_dict() for v in (1, 2) for s in track_scenarios(v, "test") for _, c in s.configs()]
     keys = ("n_robots", "delta_rad", "body", "body_aspect", "body_seed", "crash_rate_hz", "sensor_noise_rad")
     for g in meta["curriculum"]:
-        c = EnvConfig.from_kwargs({**meta["config"], **{k: v for k, v in g.items() if k != "envs"}}).to_dict()
+        c = EnvConfig.from_kwargs({**meta["config"], **{k: v for k, v in g.items()
+                                                       if k not in ("envs", "teacher")}}).to_dict()
         assert all(any(c[k] != t[k] for k in keys) for t in test_cfgs), g
     assert meta["eval"] and all(get_scenario(f"{name}-train-v2").split == "train" for name in meta["eval"])
     json.loads(sidecar_path(DEFAULT_CHECKPOINT).read_text())
@@ -252,7 +255,8 @@ def test_the_v1_checkpoint_is_small_trained_on_train_splits_only_and_loads():
     test_cfgs = [c.to_dict() for s in v1_scenarios("test") for _, c in s.configs()]
     keys = ("n_robots", "delta_rad", "body", "body_aspect", "body_seed", "crash_rate_hz", "sensor_noise_rad")
     for g in meta["curriculum"]:
-        c = EnvConfig.from_kwargs({**meta["config"], **{k: v for k, v in g.items() if k != "envs"}}).to_dict()
+        c = EnvConfig.from_kwargs({**meta["config"], **{k: v for k, v in g.items()
+                                                       if k not in ("envs", "teacher")}}).to_dict()
         for t in test_cfgs:
             assert any(c[k] != t[k] for k in keys), (g, t)
     cfg = EnvConfig(n_robots=30, delta_rad=0.01)

@@ -37,3 +37,20 @@ def test_a_folder_without_evaluations_is_refused(tmp_path):
     with pytest.raises(ValueError, match="eval.jsonl"):
         ppo_candidates.rows_of(tmp_path)
     assert ppo_candidates.main([str(tmp_path)]) == 2
+
+
+def test_every_candidate_config_parses_and_trains_on_train_splits_only():
+    from pathlib import Path
+
+    from swarm_env.evaluation.scenarios import get_scenario
+    from swarm_env.train.ppo import parse_args, training_groups
+
+    folder = Path(__file__).resolve().parents[1] / "studies" / "ppo_candidates"
+    configs = sorted(folder.glob("*.toml"))
+    assert configs
+    for path in configs:
+        args = parse_args(["--config", str(path)])
+        assert args.exp_name == path.stem and args.experts and args.distill_rounds >= 1
+        named = [g["scenario"] for g in args.curriculum + args.eval if "scenario" in g]
+        assert named and all(get_scenario(s).split == "train" for s in named)
+        training_groups(args.env, args.curriculum)  # refuses a test-split configuration

@@ -508,7 +508,7 @@ def test_the_v1_training_config_uses_train_splits_only():
         "swarm_env.evaluation.scenarios", fromlist=["v1_scenarios"]).v1_scenarios("train") if s.transport is None}
 
 
-def test_the_shipped_training_config_uses_v2_train_splits_only_and_a_base_rule():
+def test_the_shipped_training_config_uses_v2_train_splits_only_and_teachers_among_its_rules():
     from pathlib import Path
 
     from swarm_env.evaluation.scenarios import get_scenario, track_scenarios
@@ -520,4 +520,6 @@ def test_the_shipped_training_config_uses_v2_train_splits_only_and_a_base_rule()
     assert named and all(get_scenario(s).split == "train" and s.endswith("-train-v2") for s in named)
     assert {e["scenario"] for e in args.eval} == {s.id for s in track_scenarios(2, "train") if s.transport is None}
     assert {100, 1000, 40} <= {g["n_robots"] for g in resolve_curriculum(args.curriculum)}
-    assert args.base["rule"] == "consensus" and "reach" in args.features
+    experts = {n.strip() for n in args.experts.split(",")}
+    assert args.policy == "switching" and args.base is None and "reach" in args.features
+    assert args.distill_rounds >= 1 and all(g["teacher"] in experts for g in args.curriculum)
