@@ -86,15 +86,23 @@ def test_predict_takes_rows_single_observations_and_core_batches():
     assert a3.dtype == np.float32 and np.all(np.abs(a2) <= 1.0)
     np.testing.assert_array_equal(a3.reshape(-1), a2.reshape(-1))
     assert float(a1[0]) == a2[0, 0]
-    # the same shapes as SB3's own loader gives for the same input
+    # SB3's own loader reads the same network: on the same input (features and the rules' commands appended) it
+    # chooses the rule whose command the policy sends
     from stable_baselines3 import PPO
 
+    from swarm_env.agents.experts import ExpertBank, append_experts, chosen_commands
     from swarm_env.agents.residual import append_features
 
     sb3 = PPO.load(DEFAULT_CHECKPOINT, device="cpu")
-    for o in (obs.reshape(15, -1), obs[0, 0]):
-        with_features = append_features(o, pol.feature_values, pol.layout)  # SB3's network takes them as input
-        assert sb3.predict(with_features, deterministic=True)[0].shape == pol.predict(o)[0].shape
+    rows = obs.reshape(15, -1)
+    start = np.ones(15, dtype=bool)
+    net_in = append_experts(append_features(rows, pol.feature_values, pol.layout),
+                            ExpertBank(pol.metadata["policy"]["experts"], cfg), start)
+    choice = sb3.predict(net_in, deterministic=True)[0]
+    assert choice.shape == (15,)
+    fresh = swarm_env.make_policy("ppo", cfg)
+    np.testing.assert_array_equal(chosen_commands(net_in, choice, len(pol.experts)),
+                                  fresh.predict(rows, episode_start=start)[0].reshape(-1))
     with pytest.raises(ValueError, match="obs_dim|16"):
         pol.predict(np.zeros((4, 9), dtype=np.float32))
 
@@ -153,15 +161,20 @@ def test_the_symmetric_policy_is_odd_in_the_mirror_and_its_value_even():
     obs = core.observe().reshape(18, -1)
     perm, sign = mirror_index(2)
     mirrored = obs[:, perm] * sign
-    a, _ = pol.predict(obs)
-    am, _ = pol.predict(mirrored)
+    start = np.ones(18, dtype=bool)  # each call a first tick: the rules' state starts from that observation
+    a, _ = pol.predict(obs, episode_start=start)
+    am, _ = pol.predict(mirrored, episode_start=start)
     np.testing.assert_allclose(am, -a, atol=1e-6)
+    from swarm_env.agents.experts import ExpertBank, append_experts
     from swarm_env.agents.residual import append_features
 
+    def net_in(o):
+        bank = ExpertBank(pol.metadata["policy"]["experts"], pol.config)
+        return torch.as_tensor(append_experts(append_features(o, pol.feature_values, pol.layout), bank, start))
+
     with torch.no_grad():
-        v = pol.policy.predict_values(torch.as_tensor(append_features(obs, pol.feature_values, pol.layout))).numpy()
-        vm = pol.policy.predict_values(
-            torch.as_tensor(append_features(mirrored, pol.feature_values, pol.layout))).numpy()
+        v = pol.policy.predict_values(net_in(obs)).numpy()
+        vm = pol.policy.predict_values(net_in(mirrored)).numpy()
     np.testing.assert_allclose(vm, v, atol=1e-5)
 
 

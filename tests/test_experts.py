@@ -429,7 +429,8 @@ def test_distillation_fits_the_groups_teacher():
     teacher = "midpoint"
     out = distill(pol, venv, [teacher], rounds=2, ticks=60, epochs=4, lr=1e-2, batch_size=64, seed=1,
                   log=lambda _: None)
-    assert out[-1]["loss_after"] < out[0]["loss_before"]
+    # the fit moves the gate to the teacher (its deterministic command: the largest-weight rule's, see _predict)
+    assert out[-1]["loss_after"] <= out[0]["loss_before"] and out[-1]["gate_picks_teacher"] > 0.9
     # fresh states, driven by the teacher: the student's mean on planning rows against each column
     lay = venv.layout
     dim = lay.dim + 1

@@ -23,7 +23,7 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
 
 import swarm_env  # noqa: E402
-from swarm_env.agents.checkpoint import load_policy_network  # noqa: E402
+from swarm_env.agents.checkpoint import EMBEDDED, load_policy_network  # noqa: E402
 from swarm_env.agents.learned import DEFAULT_CHECKPOINT, LearnedPolicy  # noqa: E402
 from swarm_env.config import EnvConfig  # noqa: E402
 
@@ -145,7 +145,12 @@ def _corrupt(tmp_path: Path, how: str) -> Path:
             meta["policy"] = {"class": "mlp", "net_arch": [10**9], "log_std_init": 0.0, "gap_scale": 1.0}
         elif how == "class":
             meta["policy"] = {"class": "os.system", "net_arch": [64, 64]}
-        side.write_text("{not json" if how == "bad_json" else json.dumps(meta))
+        text = "{not json" if how == "bad_json" else json.dumps(meta)
+        side.write_text(text)
+        with zipfile.ZipFile(path) as zf:
+            embedded = EMBEDDED in zf.namelist()
+        if embedded:  # the zip's own copy of the metadata is what the loader reads first: corrupt it alike
+            _rewrite(path, {EMBEDDED: text.encode()})
     return path
 
 
@@ -182,12 +187,18 @@ def test_the_sb3_zip_still_loads_in_sb3():
     model = PPO.load(DEFAULT_CHECKPOINT, device="cpu")
     net = load_policy_network(DEFAULT_CHECKPOINT)
     obs = np.random.default_rng(1).random((9, 16)).astype(np.float32) * 0.3
-    pol = swarm_env.make_policy("ppo", EnvConfig(n_robots=9))
-    ours = pol.predict(obs)[0]
+    cfg = EnvConfig(n_robots=9)
+    pol = swarm_env.make_policy("ppo", cfg)
+    start = np.ones(9, dtype=bool)
+    ours = pol.predict(obs, episode_start=start)[0]
     assert ours.shape == (9, 1)
+    from swarm_env.agents.experts import ExpertBank, append_experts, chosen_commands
     from swarm_env.agents.residual import append_features
 
-    # the network's input is the observation and the policy's own features (its reach), for SB3 as for ours
-    theirs = model.predict(append_features(obs, pol.feature_values, pol.layout), deterministic=True)[0]
-    np.testing.assert_allclose(ours, np.clip(theirs, -1, 1), atol=1e-6)
+    # the network's input is the observation, the policy's own features and its rules' commands, for SB3 as for
+    # ours; SB3's action is the chosen rule, ours that rule's command
+    net_in = append_experts(append_features(obs, pol.feature_values, pol.layout),
+                            ExpertBank(pol.metadata["policy"]["experts"], cfg), start)
+    theirs = model.predict(net_in, deterministic=True)[0]
+    np.testing.assert_allclose(ours.reshape(-1), chosen_commands(net_in, theirs, len(pol.experts)), atol=1e-6)
     assert type(net) is type(model.policy)
