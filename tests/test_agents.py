@@ -194,8 +194,6 @@ def test_target_random_starts(n):
 
 
 @pytest.mark.expensive
-@pytest.mark.xfail(reason="the shipped policy (the window consensus rule) is 0.7 s (n = 10) and 0.8 s (n = 20) slower "
-                   "than midpoint to G(0.2 rad): docs/training.md, 'The v0 targets'")
 @pytest.mark.parametrize("n", [10, 20])
 def test_target_time_to_goal(n):
     cfg = EnvConfig(n_robots=n)
