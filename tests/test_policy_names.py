@@ -36,6 +36,9 @@ def evil_cwd(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.delenv(TRUST_CWD_ENV, raising=False)
+    # another test may have imported the standard library's `this` (a name like "this:x" is a module:attr that
+    # may be imported): forget it, so that the tests below see whether *their* call imports it
+    sys.modules.pop("this", None)
     yield tmp_path, marker
     for m in ("evilmod", "evilpkg", "evilns", "evilns.m"):
         sys.modules.pop(m, None)
