@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import os
 import time
 from fractions import Fraction
 
@@ -212,11 +213,15 @@ def test_the_command_line_is_one_line_and_exit_0_1_or_2(command, data, tmp_path_
             value = "2"
         argv += [flag, value]
     err, out = io.StringIO(), io.StringIO()
+    here = os.getcwd()
+    os.chdir(tmp)  # relative output paths (a drawn --json value) land in the example's own folder
     try:
         with deadline(" ".join(argv)), contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
             code = main(argv)
     except SystemExit as exit_:  # argparse's own refusals exit 2 with one line
         code = exit_.code
+    finally:
+        os.chdir(here)
     lines = [ln for ln in err.getvalue().splitlines() if ln.strip() and "Warning" not in ln and "policy = " not in ln]
     assert code in (0, 1, 2), (argv, code, err.getvalue()[-1500:])
     if code:
