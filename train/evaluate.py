@@ -29,12 +29,10 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from scipy.stats import trim_mean
 
 from swarm_env.config import EnvConfig, as_config
-from swarm_env.evaluation.harness import plan_tasks, run_episodes
+from swarm_env.evaluation.harness import run_episodes
 from swarm_env.evaluation.scenarios import Scenario, get_scenario, matching_test_variant, scenario_config
-from swarm_env.records import label_records
 
 
 def evaluate(
@@ -92,34 +90,21 @@ def refuse_test_config(cfg: EnvConfig, what: str) -> None:
 def evaluate_scenario(policy: Any, name: str, episodes: int | None = None, **overrides: Any) -> dict[str, float]:
     """Score ``policy`` on every variant of the train-split scenario ``name`` of a track with the scenario's own
     seeds (the episodes its train board runs; ``episodes`` per variant, default the scenario's), under its suite's
-    scoring (``swarm_env.evaluation.suites.scoring_of``; the reference policies of that scoring, e.g. the oracle
-    for v2 resilience, run on the same seeds). Returns ``score_iqm``, ``score_mean``, ``fail_rate``,
-    ``score/<variant>`` (mean) and ``episodes``. ``policy`` is an object with ``predict`` (run deterministically)
-    or a registered policy's name (with its own config needs)."""
-    from swarm_env.evaluation.suites import scoring_of
+    scoring: ``swarm_env.evaluation.suites.evaluate_scenario``, the function the boards' tuners call, with a
+    test-split scenario refused and the result as flat metrics. Returns ``score_iqm``, ``score_mean``,
+    ``fail_rate``, ``score/<variant>`` (mean) and ``episodes``. ``policy`` is an object with ``predict`` or a
+    factory ``policy(config)`` (run deterministically), or a registered policy's name (with its own config needs)."""
+    from swarm_env.evaluation.suites import evaluate_scenario as score_scenario
 
     sc = training_scenario(name)
     if sc.track is None:
         raise ValueError(f"scenario {sc.id!r} has no track score; name a track's train-split scenario "
                          "(`swarm-env scenarios`)")
-    scoring, kind = scoring_of(sc), sc.score_kind
-    refs = [p for p in scoring.references if kind in getattr(scoring, "reference_kinds", ())]
-    scores: list[float] = []
-    fails: list[bool] = []
-    out: dict[str, float] = {}
-    for task in plan_tasks("eval", sc, episodes=episodes, overrides=overrides):
-        cfg = as_config(task.config)
-        pol = policy if isinstance(policy, str) else _Deterministic(for_config(policy, cfg), True)
-        label = {"scenario": sc.id, "variant": task.variant, "first_episode": task.first_episode}
-        recs = label_records(run_episodes(pol, cfg, task.seeds), policy="eval", **label)
-        ref_recs = [r for p in refs for r in label_records(run_episodes(p, cfg, task.seeds), policy=p, **label)]
-        scorer = scoring.prepare(list(recs) + ref_recs)
-        s = [scorer.score(r, kind) for r in recs]
-        scores += s
-        fails += [scorer.failed(r, kind) for r in recs]
-        out[f"score/{task.variant}"] = float(np.mean(s))
-    return {"score_iqm": float(trim_mean(scores, 0.25)), "score_mean": float(np.mean(scores)),
-            "fail_rate": float(np.mean(fails)), **out, "episodes": float(len(scores))}
+    pol = policy if isinstance(policy, str) else (lambda cfg: _Deterministic(for_config(policy, as_config(cfg)), True))
+    res = score_scenario(pol, sc.id, episodes, overrides=dict(overrides) or None)
+    scores = [s for per in res["tasks"].values() for s in per]
+    return {"score_iqm": float(res["iqm"]), "score_mean": float(np.mean(scores)), "fail_rate": float(res["fail_rate"]),
+            **{f"score/{v}": float(np.mean(per)) for v, per in res["tasks"].items()}, "episodes": float(len(scores))}
 
 
 def eval_configs(entries: Sequence[Mapping[str, Any]]) -> dict[str, EnvConfig]:

@@ -203,15 +203,16 @@ def scoring_of(scenario: Scenario) -> Any:
 
 def evaluate_scenario(
     policy: str | Any, scenario_id: str, episodes: int | None = None, seed: int | None = None, *,
-    workers: int = 1, progress: bool = False,
+    workers: int = 1, progress: bool = False, overrides: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Score ``policy`` on every variant of a track's scenario under its suite's scoring: what a tuner calls.
 
-    ``policy`` is a registered name (or ``package.module:Attr``, or a checkpoint) or a policy object with
-    ``predict`` (run in this process). ``episodes`` per variant and the base ``seed`` default to the scenario's
-    (its board's episodes). The reference policies of the scoring (the oracle, for v2 resilience) run on the same
-    seeds. Returns ``{"iqm", "fail_rate", "tasks": {variant: [score per episode]}, "records"}`` (the policy's
-    records)."""
+    ``policy`` is a registered name (or ``package.module:Attr``, or a checkpoint), a policy object with
+    ``predict``, or a factory ``policy(config)`` that builds one for each variant's config (both run in this
+    process). ``episodes`` per variant and the base ``seed`` default to the scenario's (its board's episodes);
+    ``overrides`` replace config fields of every variant. The reference policies of the scoring (the oracle, for v2
+    resilience) run on the same seeds. Returns ``{"iqm", "fail_rate", "tasks": {variant: [score per episode]},
+    "records"}`` (the policy's records)."""
     from swarm_env.evaluation.harness import episode_plan, evaluate, plan_tasks, run_episodes
     from swarm_env.evaluation.scenarios import get_scenario
     from swarm_env.evaluation.scores import iqm_with_ci
@@ -221,18 +222,22 @@ def evaluate_scenario(
     scoring = scoring_of(sc)
     if isinstance(policy, str):
         name = policy
-        records = evaluate(policy, sc, episodes=episodes, seed=seed, workers=workers, progress=progress)
+        records = evaluate(policy, sc, episodes=episodes, seed=seed, workers=workers, progress=progress,
+                           overrides=overrides)
     else:
-        if not callable(getattr(policy, "predict", None)):
-            raise ValueError(f"policy must be a registered name or an object with predict(), got {policy!r}")
+        if not callable(getattr(policy, "predict", None)) and not callable(policy):
+            raise ValueError("policy must be a registered name, an object with predict() or a factory "
+                             f"policy(config), got {policy!r}")
         name = "<object>"
         records = []
-        for t in plan_tasks(name, sc, episodes=episodes, seed=seed):
-            recs = run_episodes(policy, t.config, t.seeds, plan=episode_plan(t.transport))
+        for t in plan_tasks(name, sc, episodes=episodes, seed=seed, overrides=overrides):
+            pol = policy if callable(getattr(policy, "predict", None)) else policy(t.config)
+            recs = run_episodes(pol, t.config, t.seeds, plan=episode_plan(t.transport))
             records += label_records(recs, policy=name, scenario=t.scenario, variant=t.variant,
                                      first_episode=t.first_episode)
     refs = [r for p in scoring.references if p != name and sc.score_kind in getattr(scoring, "reference_kinds", ())
-            for r in evaluate(p, sc, episodes=episodes, seed=seed, workers=workers, progress=progress)]
+            for r in evaluate(p, sc, episodes=episodes, seed=seed, workers=workers, progress=progress,
+                              overrides=overrides)]
     scorer = scoring.prepare(records + refs)
     tasks: dict[str, list[float]] = {}
     for r in sorted(records, key=lambda r: r["episode"]):
