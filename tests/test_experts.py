@@ -302,7 +302,8 @@ def test_a_mixture_checkpoint_with_features_round_trips_through_the_safe_loader(
     assert np.ptp(got) > 0.1
 
 
-def test_a_checkpoint_trained_with_experts_round_trips(tmp_path):
+@pytest.mark.parametrize("policy", ["symmetric", "switching"])
+def test_a_checkpoint_trained_with_experts_round_trips(tmp_path, policy):
     """Training with experts (and no features), distillation from a per-group teacher, then the checkpoint: the
     same seed gives the same network, the safe loader acts as the network did in training, and the scenario
     evaluation runs on it."""
@@ -315,7 +316,7 @@ def test_a_checkpoint_trained_with_experts_round_trips(tmp_path):
     f = tmp_path / "tiny.toml"
     f.write_text(
         'total_steps = 600\nseed = 1\nthreads = 1\nn_steps = 16\nbatch_size = 256\nn_epochs = 1\n'
-        'policy = "symmetric"\ngap_norm = true\nexperts = "tuned_precision,faultaware,midpoint"\n'
+        f'policy = "{policy}"\ngap_norm = true\nexperts = "tuned_precision,faultaware,midpoint"\n'
         'distill_rounds = 1\ndistill_ticks = 20\nnet_arch = "8"\neval_every_steps = 0\neval_episodes = 1\n'
         "[env]\nepisode_s = 2.0\n"
         '[[curriculum]]\nenvs = 2\nscenario = "precision-train-v2"\nvariant = "n10"\nepisode_s = 2.0\n'
@@ -338,7 +339,9 @@ def test_a_checkpoint_trained_with_experts_round_trips(tmp_path):
     assert [g["teacher"] for g in meta["curriculum"]] == ["tuned_precision", "faultaware"]
     assert len(meta["distillation"]) == 1
     net = PPO.load(best, device="cpu").policy  # the network as training left it (SB3's own loader)
-    assert net.gate_net.weight.abs().sum() > 0, "distillation and PPO moved the gate"
+    head = net.action_net if policy == "switching" else net.gate_net  # the logits over the rules
+    assert head.weight.abs().sum() > 0, "distillation and PPO moved the gate"
+    assert type(net).__name__ == ("RuleSwitchingPolicy" if policy == "switching" else "SymmetricActorCriticPolicy")
     cfg = EnvConfig(**REALISM)
     got, want = drive([LearnedPolicy(cfg, checkpoint=best), FeaturedPolicy(net, [], cfg)], cfg)
     np.testing.assert_allclose(got, np.clip(want, -1, 1), atol=1e-6)
@@ -491,3 +494,27 @@ def test_the_sidecar_holds_numbers_not_names():
     ref = ConsensusPolicy(cfg, params=ConsensusParams.from_dict(changed["params"]))
     np.testing.assert_allclose(b.ravel(), ref.predict(x[:, : lay.dim], episode_start=True)[0].ravel(), atol=1e-6)
     assert not np.allclose(a, b)
+
+
+def test_a_switching_env_sends_the_chosen_rules_command():
+    """SwarmVecEnv(switch=True) takes a rule index per slot and sends that rule's command of the current
+    observation: the same trajectory as a continuous env given that column."""
+    from swarm_env.train.vec_env import SwarmVecEnv
+
+    cfg = EnvConfig(**PLAIN)
+    experts = experts_for(cfg)
+    envs = [SwarmVecEnv([cfg], [3], stagger=False, experts=experts, switch=s) for s in (True, False)]
+    obs = []
+    for env in envs:
+        env.seed(5)
+        obs.append(env.reset())
+    first = envs[0].layout.dim
+    rng = np.random.default_rng(0)
+    for _ in range(25):
+        np.testing.assert_array_equal(obs[0], obs[1])
+        choice = rng.integers(0, len(experts), envs[0].num_envs)
+        command = obs[1][np.arange(envs[1].num_envs), first + choice].reshape(-1, 1)
+        obs = [envs[0].step(choice)[0], envs[1].step(command)[0]]
+    assert envs[0].action_space.n == len(experts)
+    with pytest.raises(ValueError, match="chooses among experts"):
+        SwarmVecEnv([cfg], [1], switch=True)
