@@ -95,7 +95,8 @@ class ExpertBank:
 
     def commands(self, rows: np.ndarray, episode_start: np.ndarray | None = None,
                  select: np.ndarray | None = None) -> np.ndarray:
-        rows = np.asarray(rows, dtype=np.float32)
+        # the local observation once, contiguous: every rule's kernel reads it without a copy of its own
+        rows = np.ascontiguousarray(np.asarray(rows, dtype=np.float32)[:, : self.layout.local_dim])
         m = rows.shape[0]
         n_gaps = 2 * self.layout.k_hops + 2
         known = self.states is not None and self.states[0].gaps_rad.shape[0] == m

@@ -30,8 +30,7 @@ import numpy as np
 
 from swarm_env import task
 from swarm_env.agents.checkpoint import check_metadata, load_policy_network, read_metadata, zip_path
-from swarm_env.agents.experts import ExpertBank, append_experts, chosen_commands
-from swarm_env.agents.residual import append_features, feature_values
+from swarm_env.agents.residual import FeaturedPolicy
 from swarm_env.config import EnvConfig
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
@@ -88,12 +87,11 @@ class LearnedPolicy:
         self.checkpoint = path
         self.obs_dim = int(self.metadata["observation"]["obs_dim"])
         self.layout = task.layout_for(config)
-        # the policy's own input features after the observation (agents.residual: e.g. the robot's reach)
+        # the network's input: the observation, the policy's own features (agents.residual: e.g. the robot's reach)
+        # and the commands of the scripted rules it chooses among (agents.experts; they keep state per row)
         self.features = list(getattr(self.policy, "features", []))
-        self.feature_values = feature_values(config, self.features)
-        # the scripted rules whose commands the network mixes (agents.experts); they keep state per row
-        experts = list(getattr(self.policy, "experts", []) or [])
-        self.experts = ExpertBank(experts, config) if experts else None
+        self.inputs = FeaturedPolicy(self.policy, self.features, config)
+        self.feature_values, self.experts = self.inputs.values, self.inputs.experts
         self.discrete = config.action_type == "discrete"
         self.deterministic = deterministic
         self._torch = torch
@@ -115,12 +113,10 @@ class LearnedPolicy:
         rows = obs.reshape(-1, self.obs_dim)
         det = self.deterministic if deterministic is None else deterministic
         absent = task.idle_rows(rows, self.layout)
-        net_in = append_experts(append_features(rows, self.feature_values, self.layout), self.experts,
-                                None if episode_start is None else np.asarray(episode_start).reshape(-1))
+        net_in = self.inputs.net_input(rows, episode_start)
         with self._torch.no_grad():
-            act = self.policy._predict(self._torch.as_tensor(net_in), deterministic=det).numpy()
-        if getattr(self.policy, "SWITCHING", False):  # the network chose a rule: send that rule's command
-            act = chosen_commands(net_in, act, len(self.experts))
+            raw = self.policy._predict(self._torch.as_tensor(net_in), deterministic=det).numpy()
+        act = self.inputs.sent(net_in, raw)
         if self.discrete:
             out = np.where(absent, 1, act.reshape(-1)).astype(np.int64)
         else:

@@ -225,17 +225,26 @@ class FeaturedPolicy:
         experts = list(getattr(policy, "experts", []) or [])
         self.experts = ExpertBank(experts, config) if experts else None
 
-    def predict(self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
+    def net_input(self, rows: np.ndarray, episode_start: Any = None) -> np.ndarray:
+        """The network's input for observation rows (M, dim): the features, then the experts' commands (one tick of
+        their rules: call it once per tick)."""
         from swarm_env.agents.experts import append_experts
 
-        obs = np.asarray(observation, dtype=np.float32)
-        lead = obs.shape[:-1]
-        rows = append_features(obs.reshape(-1, obs.shape[-1]), self.values, self.layout)
         start = None if episode_start is None else np.asarray(episode_start).reshape(-1)
-        rows = append_experts(rows, self.experts, start)
-        act, state = self.policy.predict(rows, state=state, episode_start=episode_start, deterministic=deterministic)
-        if getattr(self.policy, "SWITCHING", False):  # the network chose a rule: send that rule's command
+        return append_experts(append_features(rows, self.values, self.layout), self.experts, start)
+
+    def sent(self, net_in: np.ndarray, act: np.ndarray) -> np.ndarray:
+        """The env action (M,) of the network's output ``act``: a rule-switching network chose a rule, and that
+        rule's command is sent; any other network's output is its action."""
+        if getattr(self.policy, "SWITCHING", False):
             from swarm_env.agents.experts import chosen_commands
 
-            act = chosen_commands(rows, act, len(self.experts))[:, None]
-        return np.asarray(act).reshape(*lead, -1), state
+            return chosen_commands(net_in, act, len(self.experts))
+        return np.asarray(act).reshape(-1)
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
+        obs = np.asarray(observation, dtype=np.float32)
+        lead = obs.shape[:-1]
+        rows = self.net_input(obs.reshape(-1, obs.shape[-1]), episode_start)
+        act, state = self.policy.predict(rows, state=state, episode_start=episode_start, deterministic=deterministic)
+        return self.sent(rows, act).reshape(*lead, -1), state

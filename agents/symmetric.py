@@ -85,9 +85,8 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
             raise ValueError("SymmetricActorCriticPolicy needs continuous actions (action_type='continuous')")
         features = validate_features(features)
         dim = int(np.prod(observation_space.shape))
-        experts = validate_experts(experts)
         try:
-            layout = task.ObsLayout.local(dim - len(features) - len(experts))
+            layout = task.ObsLayout.local(dim - len(features) - len(experts or []))
         except ValueError as err:
             raise ValueError(f"SymmetricActorCriticPolicy needs the local observation: {err}") from None
         super().__init__(observation_space, action_space, *args, **kwargs)
@@ -96,7 +95,7 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         base = validate_base(base, layout.k_hops, features)
         if base is not None and experts:
             raise ValueError("give a base rule or experts, not both (experts mix several rules; see agents.experts)")
-        experts = validate_experts(experts, layout.k_hops) if experts else []
+        experts = validate_experts(experts or None, layout.k_hops)
         perm, sign = layout.mirror()
         extra = np.arange(layout.local_dim, dim)
         # features are mirror-invariant; the experts' commands change sign with the mirror

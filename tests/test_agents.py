@@ -184,21 +184,13 @@ CRASH = {"n_robots": 12, "theta_rad": 2 * math.pi / 3, "crash_rate_hz": 0.05, "m
 
 @pytest.mark.expensive
 @pytest.mark.parametrize("n", [10, 20])
-def test_target_random_starts(n):
+def test_target_random_starts_success_and_time_to_goal(n):
     cfg = EnvConfig(n_robots=n)
     ours = evaluate(swarm_env.make_policy("ppo", cfg), cfg, TARGET_SEEDS)
     alg2 = evaluate(scripted("alg2", cfg), cfg, TARGET_SEEDS)
     mid = evaluate(scripted("midpoint", cfg), cfg, TARGET_SEEDS)
     assert ours["success_rate"] >= alg2["success_rate"]
     assert ours["success_rate"] >= mid["success_rate"]
-
-
-@pytest.mark.expensive
-@pytest.mark.parametrize("n", [10, 20])
-def test_target_time_to_goal(n):
-    cfg = EnvConfig(n_robots=n)
-    ours = evaluate(swarm_env.make_policy("ppo", cfg), cfg, TARGET_SEEDS)
-    mid = evaluate(scripted("midpoint", cfg), cfg, TARGET_SEEDS)
     assert ours["time_to_goal_median_all_s"] <= mid["time_to_goal_median_all_s"]
 
 
