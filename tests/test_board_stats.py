@@ -142,3 +142,74 @@ def test_a_table_whose_pairs_all_have_too_few_episodes_says_so_in_a_few_words():
     some = few[:1] + [{"x": "b", "y": "c", "verdict": "distinct", "family": 1, "p": 0.9, "ci95": (0.8, 1.0),
                        "p_holm": 0.001}]
     assert "a vs b" in _ties_md(some) and "every pair" not in _ties_md(some)
+
+
+def _bootstrap_p(x_tasks, y_tasks, seed):
+    """The two-sided bootstrap p-value the boards used before the permutation test (the wrong implementation the
+    tests below must tell from the right one)."""
+    _, boot = scores._improvement_boot(x_tasks, y_tasks, np.random.default_rng(seed), 2000)
+    side = min(int(np.sum(boot <= 0.5)), int(np.sum(boot >= 0.5)))
+    return min(1.0, 2.0 * (side + 1) / (len(boot) + 1))
+
+
+def test_the_pair_test_s_false_call_rate_at_two_tasks_of_five_episodes_is_at_most_five_percent():
+    """The exact size of the test under the null hypothesis, for untied scores at 2 tasks x 5 episodes: the
+    statistic depends on each task's ranks only, and each of the C(10, 5) = 252 rank arrangements of a task is
+    equally likely. Every possible total U (0..50) is run once through ``compare_pair`` and weighted by its exact
+    null probability: at most 5 % of null pairs are called. The bootstrap p-value it replaced calls about 9 %."""
+    import itertools
+    from collections import defaultdict
+
+    by_u: dict[int, tuple[int, ...]] = {}
+    count: dict[int, int] = defaultdict(int)
+    for chosen in itertools.combinations(range(10), 5):  # X's ranks 0..9 among the pooled ten episodes
+        u = sum(chosen) - 10  # Mann-Whitney U of X
+        by_u.setdefault(u, chosen)
+        count[u] += 1
+    total: dict[int, float] = defaultdict(float)
+    for u1, u2 in itertools.product(by_u, repeat=2):
+        total[u1 + u2] += count[u1] * count[u2] / 252**2
+
+    def task(u):
+        x = [float(r) for r in by_u[u]]
+        return x, [float(r) for r in range(10) if r not in by_u[u]]
+
+    size = boot_size = 0.0
+    for t, prob in total.items():
+        (x1, y1), (x2, y2) = task(min(t, 25)), task(t - min(t, 25))
+        size += prob * (scores.compare_pair("x", [x1, x2], "y", [y1, y2])["p_value"] < scores.ALPHA)
+        boot_size += prob * (_bootstrap_p([x1, x2], [y1, y2], t) < scores.ALPHA)
+    assert sum(total.values()) == pytest.approx(1.0)
+    assert 0.03 < size <= 0.05  # 0.0441: the discrete statistic's largest tail below 5 %
+    assert boot_size > 0.07
+
+
+def test_a_seeded_simulation_of_null_pairs_with_ties_calls_at_most_five_percent():
+    """300 null pairs at 2 tasks x 5 episodes, scores as on the boards (failures at 0, scores capped at 1, so many
+    ties; each task its own distribution, shared by both policies): at most 5 % are called distinct at p < 0.05,
+    with the relabellings a board uses (``stats.PERMUTATIONS``)."""
+    from swarm_env.evaluation.stats import improvement_permutation_p
+
+    rng = np.random.default_rng(0)
+    sims, calls = 300, 0
+    for k in range(sims):
+        centre, fails = rng.uniform(0.5, 1.0, 2), rng.uniform(0.0, 0.3, 2)
+
+        def draw(c, f):
+            return list(np.where(rng.random(5) < f, 0.0, np.clip(rng.normal(c, 0.2, 5), 0.0, 1.0)))
+
+        x, y = [draw(c, f) for c, f in zip(centre, fails)], [draw(c, f) for c, f in zip(centre, fails)]
+        calls += improvement_permutation_p(x, y, np.random.default_rng([k, 1])) < scores.ALPHA
+    assert calls / sims <= 0.05
+
+
+def test_the_permutation_p_value_is_exact_on_a_case_counted_by_hand():
+    """One task, 2 episodes each, X above Y: of the C(4, 2) = 6 relabellings, 2 are as extreme (P = 1 or 0): p =
+    2 / 6 up to the Monte Carlo error; and a real difference at 5 episodes is called."""
+    from swarm_env.evaluation.stats import improvement_permutation_p
+
+    p = improvement_permutation_p([[0.9, 0.8]], [[0.1, 0.2]], np.random.default_rng(0), 20_000)
+    assert p == pytest.approx(2 / 6, abs=0.01)
+    rng = np.random.default_rng(5)
+    c = scores.compare_pair("good", _tasks(rng, 0.8, 5, k=2), "bad", _tasks(rng, 0.4, 5, k=2))
+    assert c["p_value"] < 0.001 and c["p"] > 0.95

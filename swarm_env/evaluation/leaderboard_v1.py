@@ -344,9 +344,11 @@ class TrackBoard:
             "CIs; definitions in `docs/benchmark.md` and `swarm_env/evaluation/scores.py`. Local policies act on their "
             "own robot's observation; privileged "
             "policies (the full state, or the whole ring) are ranked apart from them, in their own tables. Two "
-            f"policies are told apart when the p-value of P(X > Y) = 1/2, Holm-corrected over the pairs of its "
-            f"table, is below {ALPHA}; a pair with fewer than {MIN_EPISODES_PER_TASK} episodes of a policy on some "
-            "task is not compared (too few episodes). Each pair's bootstrap is seeded by the two policies' names.\n"
+            f"policies are told apart when the p-value of P(X > Y) = 1/2 (a stratified permutation test, valid at "
+            f"any number of episodes), Holm-corrected over the pairs of its table, is below {ALPHA}: the chance "
+            f"that a table tells apart any pair of equally good policies is at most {ALPHA * 100:g} % (family-wise). A "
+            f"pair with fewer than {MIN_EPISODES_PER_TASK} episodes of a policy on some task is not compared (too "
+            "few episodes). Each pair's bootstrap and test are seeded by the two policies' names.\n"
         ]
         if refused:
             parts.append("\n**Refused, not ranked in any table:** " + "; ".join(

@@ -27,9 +27,9 @@ are the runs of that task):
   ``scipy.stats.mannwhitneyu``), averaged over tasks; its CI from a stratified bootstrap that resamples X's and Y's
   episodes of every task independently (``PAIR_RESAMPLES`` resamples, seeded by ``pair_seed``: from the two
   policies' names alone, so a verdict never depends on the run or on which other policies ran).
-- **Told apart** (``compare_pairs``): the two-sided bootstrap p-value of P(X > Y) = 1/2 (twice the smaller share of
-  resamples on either side of 1/2, ``(k + 1) / (R + 1)``), corrected with Holm's step-down method over the
-  comparisons of a table; a pair is told apart when its corrected p-value is below ``ALPHA``. A pair with fewer
+- **Told apart** (``compare_pairs``): the two-sided p-value of P(X > Y) = 1/2 by a stratified permutation test
+  (the episodes of every task relabelled at random, ``(k + 1) / (R + 1)``; valid at any number of episodes),
+  corrected with Holm's step-down method over the comparisons of a table; a pair is told apart when its corrected p-value is below ``ALPHA``. A pair with fewer
   than ``MIN_EPISODES_PER_TASK`` episodes of either policy on some task is not tested at all ("too few episodes")
   and is left out of the correction.
 - **Equal-weight IQM** (``equal_weight_iqm_with_ci``, the overall tables): every task weighs the same whatever its
@@ -203,17 +203,20 @@ def pair_seed(x: str, y: str) -> int:
 def compare_pair(
     x: str, x_tasks: Sequence[Sequence[float]], y: str, y_tasks: Sequence[Sequence[float]]
 ) -> dict[str, Any]:
-    """P(X > Y) with its 95 % CI, the two-sided bootstrap p-value of P(X > Y) = 1/2 and the fewest episodes of
-    either policy on a task. The bootstrap runs with the names in sorted order and ``pair_seed``: swapping X and Y
-    gives 1 - P, the mirrored CI and the same p-value."""
+    """P(X > Y) with its 95 % bootstrap CI, the two-sided p-value of P(X > Y) = 1/2 by a stratified permutation
+    test (``swarm_env.evaluation.stats.improvement_permutation_p``: valid at any number of episodes, where the
+    bootstrap's p-value rejected too often at 5 episodes a task) and the fewest episodes of either policy on a task.
+    Both run with the names in sorted order, seeded by ``pair_seed`` (the test on a stream of its own): swapping X
+    and Y gives 1 - P, the mirrored CI and the same p-value."""
+    from swarm_env.evaluation.stats import improvement_permutation_p
+
     flip = str(x) > str(y)
     a_tasks, b_tasks = (y_tasks, x_tasks) if flip else (x_tasks, y_tasks)
     point, boot = _improvement_boot(a_tasks, b_tasks, np.random.default_rng(pair_seed(x, y)), PAIR_RESAMPLES)
     lo, hi = _ci(boot)
     if flip:
         point, lo, hi = 1.0 - point, 1.0 - hi, 1.0 - lo
-    side = min(int(np.sum(boot <= 0.5)), int(np.sum(boot >= 0.5)))
-    p_value = min(1.0, 2.0 * (side + 1) / (len(boot) + 1))
+    p_value = improvement_permutation_p(a_tasks, b_tasks, np.random.default_rng([pair_seed(x, y), 1]))
     fewest = min(min(len(a), len(b)) for a, b in zip(x_tasks, y_tasks))
     return {"x": x, "y": y, "p": point, "ci95": [lo, hi], "p_value": p_value, "min_episodes": int(fewest)}
 

@@ -120,3 +120,56 @@ def summarize(records: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
             }
         )
     return out
+
+
+PERMUTATIONS = 10_000
+"""Random relabellings of a permutation test of P(X > Y) = 1/2: its p-value cannot go below 1 / (R + 1) = 1e-4,
+which leaves Holm room for a table of up to 500 pairs at 5 %."""
+
+
+def improvement_permutation_p(
+    x_tasks: Sequence[Sequence[float]], y_tasks: Sequence[Sequence[float]], rng: np.random.Generator,
+    reps: int = PERMUTATIONS,
+) -> float:
+    """Two-sided p-value of P(X > Y) = 1/2 by a stratified permutation test.
+
+    The statistic is the probability of improvement, the per-task Mann-Whitney U over n m averaged over the tasks
+    that have episodes of both policies (ties count one half). Under the null hypothesis that, on every task, X's
+    and Y's episodes come from one distribution, their labels are exchangeable within the task: each of ``reps``
+    relabellings shuffles the pooled episodes of every task, keeping each policy's count, and recomputes the
+    statistic. The p-value is ``(k + 1) / (reps + 1)``, k the relabellings whose statistic is at least as far from
+    1/2 as the observed one: a valid test at any number of episodes (it rejects a true null with probability at
+    most its level), ties and scores capped at 1 included.
+
+    Parameters
+    ----------
+    x_tasks, y_tasks : sequences of (n_k,) and (m_k,) scores
+        The two policies' episode scores, task by task (``x_tasks[k]`` and ``y_tasks[k]`` are the same task).
+    rng : numpy.random.Generator
+        The relabellings' generator.
+    reps : int
+        Relabellings (``PERMUTATIONS`` on the boards).
+    """
+    from scipy.stats import rankdata
+
+    if len(x_tasks) != len(y_tasks):
+        raise ValueError(f"x and y must cover the same tasks, got {len(x_tasks)} and {len(y_tasks)}")
+    pairs = [(np.asarray(x, float), np.asarray(y, float)) for x, y in zip(x_tasks, y_tasks) if len(x) and len(y)]
+    if not pairs:
+        raise ValueError("no task has episodes of both policies")
+    observed = 0.0
+    perm = np.zeros(reps)
+    for x, y in pairs:
+        n, m = len(x), len(y)
+        # U of X = (sum of X's midranks in the pooled sample) - n (n + 1) / 2: the midranks do not change when the
+        # labels are shuffled, so a relabelling is a choice of which n of the pooled midranks are X's
+        ranks = rankdata(np.concatenate([x, y]))
+        shift, pairs_nm = n * (n + 1) / 2, n * m
+        observed += (ranks[:n].sum() - shift) / pairs_nm
+        chosen = np.argsort(rng.random((reps, n + m)), axis=1)[:, :n]
+        perm += (ranks[chosen].sum(axis=1) - shift) / pairs_nm
+    observed /= len(pairs)
+    perm /= len(pairs)
+    # every statistic is a multiple of 1 / (2 * prod n m) over the tasks: compare with a little slack for rounding
+    extreme = int(np.sum(np.abs(perm - 0.5) >= abs(observed - 0.5) - 1e-12))
+    return (extreme + 1) / (reps + 1)
