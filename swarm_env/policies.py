@@ -11,25 +11,36 @@ Three ways to name a policy wherever one is asked for (``make_policy``, ``swarm-
 leaderboard):
 
 - a registered name (``"alg2"``; ``swarm-env policies`` lists them);
-- ``"package.module:Attr"``: ``Attr`` is imported from the module on first use; a factory (a class or function
-  called as ``Attr(config, **kwargs)``) or an object that already has ``predict``. A factory may carry an
+- ``"package.module:Attr"``: ``Attr`` is imported from the module on first use. It must be a policy class (a class
+  with ``predict``, called as ``Attr(config, **kwargs)``), a factory function that its module marks as one
+  (``Attr.swarm_env_policy = True``: ``POLICY_FACTORY_MARK``), or an object that already has ``predict``; anything
+  else (``os:spawnv``, ``zipfile:ZipFile``) is refused before anything is called. A factory may carry an
   ``env_overrides`` dict (config fields the env must have for it, e.g. ``{"privileged_obs": True}``);
 - a name that an installed package registers through the entry-point group ``swarm_env.policies``, in its
-  ``pyproject.toml``::
+  ``pyproject.toml`` (an entry point, like a registered name, may name any factory)::
 
       [project.entry-points."swarm_env.policies"]
       my_policy = "my_package.policy:MyPolicy"
 
 A checkpoint file is a fourth: a name that ends in ``.zip``, holds a path separator, or names an existing file is
 always a checkpoint (loaded by ``swarm_env.agents.learned.LearnedPolicy``, which runs none of its code) and never
-imported, whatever ``:`` it holds. A ``module:Attr`` name whose module would be imported from the current folder
-(a file ``evilmod.py`` beside where the command runs) is refused: a stray file there must not run because its name
-was typed. Set the environment variable ``SWARM_ENV_TRUST_CWD=1`` to allow it (a module already imported is
-always allowed: importing it again runs nothing).
+imported, whatever ``:`` it holds.
+
+Where modules are looked for: never in the current folder. A ``module:Attr`` name whose module would be found
+there (a file ``evilmod.py``, or a symlink to one, beside where the command runs) is refused: a stray file there
+must not run because its name was typed. And while a policy's module is imported and its factory runs (a
+registered name included: ``ppo`` imports torch and stable-baselines3), the entries of ``sys.path`` that are the
+current folder (``''``, ``.``, ``python -m``'s first entry, a symlink to it) are left out, so that a stray
+``./stable_baselines3.py`` is not imported in their place. Set the environment variable ``SWARM_ENV_TRUST_CWD=1`` to
+allow both (a module already imported is always allowed: importing it again runs nothing).
+
+The evaluation harness runs every policy that is not built into this package in a process of its own
+(``swarm_env.evaluation.isolation``); these checks come first, in the process that names the policy.
 """
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import importlib
 import importlib.metadata
@@ -37,7 +48,7 @@ import importlib.util
 import inspect
 import os
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
@@ -109,29 +120,84 @@ def is_checkpoint_name(name: str) -> bool:
         return False
 
 
-def _module_in_cwd(module: str) -> str | None:
-    """Where the top-level package of ``module`` would be imported from when that is the current folder, else
-    None. Finds the module's spec without running it (a top-level name imports nothing to be found)."""
-    top = module.split(".", 1)[0]
-    if top in _sys_modules():
-        return None
-    try:
-        spec = importlib.util.find_spec(top)
-    except (ImportError, ValueError):
-        return None
-    if spec is None:
-        return None
-    # a package's folder, or a module file's folder, is what sits in the folder the module is imported from
-    places = list(spec.submodule_search_locations or [])
-    if not places and spec.origin and spec.has_location:
-        places = [spec.origin]
+def _cwd_entries() -> list[str]:
+    """The entries of ``sys.path`` that are the current folder: ``''``, relative entries such as ``.``, and any
+    entry whose real path (symlinks resolved) is the current folder's (under ``python -m``, ``sys.path[0]``)."""
+    import sys
+
     try:
         cwd = os.path.realpath(os.getcwd())
     except OSError:
+        return [e for e in sys.path if isinstance(e, str) and not os.path.isabs(e)]
+    out = []
+    for entry in sys.path:
+        if not isinstance(entry, str):
+            continue
+        if not os.path.isabs(entry):
+            out.append(entry)
+            continue
+        try:
+            if os.path.realpath(entry) == cwd:
+                out.append(entry)
+        except (OSError, ValueError):
+            continue
+    return out
+
+
+def trusts_cwd() -> bool:
+    """Whether the current folder may be searched for policy modules (``SWARM_ENV_TRUST_CWD=1``)."""
+    return os.environ.get(TRUST_CWD_ENV) == "1"
+
+
+def import_path() -> list[str]:
+    """``sys.path`` as a policy's modules are imported with: without the current folder's entries unless
+    ``SWARM_ENV_TRUST_CWD=1``."""
+    import sys
+
+    if trusts_cwd():
+        return list(sys.path)
+    here = set(_cwd_entries())
+    return [e for e in sys.path if not (isinstance(e, str) and e in here)]
+
+
+@contextlib.contextmanager
+def guarded_imports() -> Iterator[None]:
+    """Leave the current folder's entries out of ``sys.path`` for the block (unless ``SWARM_ENV_TRUST_CWD=1``):
+    what a policy's module and its factory import comes from the package and the installed distributions. The
+    entries are put back, in place, afterwards (the block's own changes to ``sys.path`` are kept)."""
+    import sys
+
+    if trusts_cwd():
+        yield
+        return
+    removed = [(i, e) for i, e in enumerate(sys.path) if isinstance(e, str) and e in set(_cwd_entries())]
+    for i, _ in reversed(removed):
+        del sys.path[i]
+    try:
+        yield
+    finally:
+        for i, e in removed:
+            sys.path.insert(min(i, len(sys.path)), e)
+
+
+def _module_in_cwd(module: str) -> str | None:
+    """Where the top-level package of ``module`` would be found in the current folder (a module file, a package or
+    a namespace portion, found under its own name: a symlink there counts as being there), else None. Runs no
+    code: the path finder only looks at the folder's entries."""
+    from importlib.machinery import PathFinder
+
+    top = module.split(".", 1)[0]
+    if top in _sys_modules():
         return None
-    for place in places:
-        if os.path.dirname(os.path.realpath(place)) == cwd:
-            return place
+    for entry in _cwd_entries():
+        try:
+            spec = PathFinder.find_spec(top, [entry or "."])
+        except (ImportError, ValueError, OSError):
+            continue
+        if spec is None:
+            continue
+        places = list(spec.submodule_search_locations or []) or ([spec.origin] if spec.origin else [])
+        return places[0] if places else os.path.join(entry or ".", top)
     return None
 
 
@@ -141,24 +207,32 @@ def _sys_modules() -> dict[str, Any]:
     return sys.modules
 
 
-def _import_attr(entry_point: str, what: str) -> Any:
-    """``"package.module:Attr"`` -> the object (ValueError that says what is missing).
-
-    Refuses, without importing anything, a name that is not a dotted module and attribute, and a module that
-    would be imported from the current folder (unless ``SWARM_ENV_TRUST_CWD=1``)."""
+def check_entry_point(entry_point: str, what: str) -> tuple[str, str]:
+    """``(module, attribute)`` of ``"package.module:Attr"``, or ValueError, without importing anything: the name
+    must be a dotted module and attribute, and the module must not be found in the current folder (unless
+    ``SWARM_ENV_TRUST_CWD=1``)."""
     m = ENTRY_POINT_RE.fullmatch(entry_point) if isinstance(entry_point, str) else None
     if m is None:
         raise ValueError(f"{what}: expected 'package.module:Attr' (dotted Python names), got {entry_point!r}")
     module, attr = m.group(1), m.group(2)
-    if os.environ.get(TRUST_CWD_ENV) != "1":
+    if not trusts_cwd():
         place = _module_in_cwd(module)
         if place is not None:
             raise ValueError(
                 f"{what}: module {module!r} would be imported from the current folder ({place}); a file there is "
                 f"not run because its name was typed. Install it as a package, or set {TRUST_CWD_ENV}=1 to allow it"
             )
+    return module, attr
+
+
+def _import_attr(entry_point: str, what: str) -> Any:
+    """``"package.module:Attr"`` -> the object (ValueError that says what is missing).
+
+    Refuses, without importing anything, what ``check_entry_point`` refuses; imports with ``guarded_imports``."""
+    module, attr = check_entry_point(entry_point, what)
     try:
-        obj: Any = importlib.import_module(module)
+        with guarded_imports():
+            obj: Any = importlib.import_module(module)
     except ImportError as err:
         raise ValueError(f"{what}: cannot import module {module!r} ({err}); is its package installed?") from err
     for part in attr.split("."):
@@ -167,6 +241,55 @@ def _import_attr(entry_point: str, what: str) -> Any:
         except AttributeError:
             raise ValueError(f"{what}: module {module!r} has no attribute {attr!r}") from None
     return obj
+
+
+def is_builtin_entry_point(entry_point: str) -> bool:
+    """Whether an entry point names a module of this package (``swarm_env`` or below it)."""
+    return isinstance(entry_point, str) and entry_point.partition(":")[0].split(".", 1)[0] == "swarm_env"
+
+
+POLICY_FACTORY_MARK = "swarm_env_policy"
+"""The attribute that marks a function as a policy factory: ``def my_policy(config): ...`` then
+``my_policy.swarm_env_policy = True``; a ``module:Attr`` name may name such a function."""
+
+
+def check_policy_object(obj: Any, name: str, *, factory_ok: bool) -> None:
+    """Refuse (ValueError), before anything is called, what a ``module:Attr`` name may not name: anything but a
+    class with ``predict``, a function marked ``POLICY_FACTORY_MARK``, or an object that already has ``predict``.
+    ``factory_ok``: a registered name or an entry point, whose registration marks any class or function."""
+    if inspect.isclass(obj):
+        if factory_ok or callable(inspect.getattr_static(obj, "predict", None)):
+            return
+    elif inspect.isfunction(obj) or inspect.ismethod(obj):
+        if factory_ok or getattr(obj, POLICY_FACTORY_MARK, False) is True:
+            return
+    elif callable(getattr(type(obj), "predict", None)):
+        return  # a ready policy object: nothing of it is called here
+    what = type(obj).__name__ if not inspect.isclass(obj) else f"the class {obj.__name__}"
+    raise ValueError(
+        f"policy {name!r} is neither a factory (a class with predict(), or a function its module marks with "
+        f"{POLICY_FACTORY_MARK} = True) nor an object with predict(); got {what}, and nothing of it was called"
+    )
+
+
+def build_policy(obj: Any, name: str, entry_point: str, config: EnvConfig, kwargs: dict[str, Any]) -> Policy:
+    """The policy that ``obj`` (the object of ``entry_point``, checked by ``check_policy_object``) gives for
+    ``config`` and ``kwargs``; ``name`` is the policy's name in messages."""
+    if not inspect.isclass(obj) and not inspect.isfunction(obj) and not inspect.ismethod(obj):
+        if kwargs:
+            raise ValueError(f"policy {name!r} is an object, not a factory: it takes no arguments")
+        return obj
+    try:
+        with guarded_imports():
+            policy = obj(config, **kwargs)
+    except (TypeError, OverflowError) as err:  # an argument of the wrong type, or a number too large for a float
+        raise ValueError(f"policy {name!r}: {entry_point}(config, **kwargs) failed: {err}") from None
+    if not hasattr(policy, "predict"):
+        raise ValueError(
+            f"policy {name!r}: {entry_point}(config) returned {type(policy).__name__}, which has no "
+            "predict(observation, state, episode_start, deterministic) method"
+        )
+    return policy
 
 
 _REGISTRY: dict[str, PolicySpec] = {}
@@ -208,7 +331,8 @@ def scripted_local_policies() -> list[str]:
 def policy_spec(name: str) -> PolicySpec | None:
     """The registration of ``name`` (a registered or entry-point name, or ``"package.module:Attr"``), or None.
 
-    For ``"package.module:Attr"`` this imports the module, to read the factory's ``env_overrides``."""
+    For ``"package.module:Attr"`` nothing is imported: the spec has no ``env_overrides`` (what the factory declares
+    is read where it is imported: ``swarm_env.evaluation.harness.policy_config``)."""
     if not isinstance(name, str) or not name.strip():
         raise ValueError(f"a policy name must be a non-empty string, got {name!r}")
     if name not in _REGISTRY and is_checkpoint_name(name):
@@ -216,8 +340,8 @@ def policy_spec(name: str) -> PolicySpec | None:
                           summary=f"the checkpoint {name}")
     spec = _REGISTRY.get(name)
     if spec is None and ":" in name:
-        obj = _import_attr(name, f"policy {name!r}")
-        return PolicySpec(name, name, env_overrides=dict(getattr(obj, "env_overrides", None) or {}))
+        check_entry_point(name, f"policy {name!r}")
+        return PolicySpec(name, name)
     if spec is None:
         _load_entry_points()
         spec = _REGISTRY.get(name)
@@ -242,23 +366,8 @@ def make_policy(name: str, config: EnvConfig, **kwargs: Any) -> Policy:
             "'package.module:Attr'"
         )
     obj = spec.load()
-    if not isinstance(obj, type) and hasattr(obj, "predict"):  # a ready policy object
-        if kwargs or spec.kwargs:
-            raise ValueError(f"policy {name!r} is an object, not a factory: it takes no arguments")
-        return obj
-    if not (inspect.isclass(obj) or inspect.isfunction(obj) or inspect.ismethod(obj)):
-        raise ValueError(f"policy {name!r}: {spec.entry_point} is neither a factory (a class or a Python function "
-                         f"called as factory(config, **kwargs)) nor an object with predict(); got {type(obj).__name__}")
-    try:
-        policy = obj(config, **{**spec.kwargs, **kwargs})
-    except (TypeError, OverflowError) as err:  # an argument of the wrong type, or a number too large for a float
-        raise ValueError(f"policy {name!r}: {spec.entry_point}(config, **kwargs) failed: {err}") from None
-    if not hasattr(policy, "predict"):
-        raise ValueError(
-            f"policy {name!r}: {spec.entry_point}(config) returned {type(policy).__name__}, which has no "
-            "predict(observation, state, episode_start, deterministic) method"
-        )
-    return policy
+    check_policy_object(obj, name, factory_ok=name in _REGISTRY)
+    return build_policy(obj, name, spec.entry_point, config, {**spec.kwargs, **kwargs})
 
 
 register_policy("hold", "swarm_env.baselines.simple:HoldPolicy", summary="never moves (the do-nothing floor)")

@@ -45,6 +45,11 @@ ended; ``label_records`` adds which policy ran which scenario. No other module w
 =================================  =================================================================================
 
 A transport episode's other fields cover the whole episode, forming and carrying.
+
+A record of an episode whose policy failed in its own process (``swarm_env.evaluation.isolation``: no answer in
+time, its process died, it raised, its actions were not numbers) has one more field, ``policy_error`` (why), and
+counts as failed: not in G (``reached_goal`` False, no times), no tick safe or in G, not carried
+(``policy_failed``). Its other fields are what the core measured until the failure.
 """
 
 from __future__ import annotations
@@ -192,6 +197,28 @@ def episode_records(
         rec["below_lower_bound"] = below_lower_bound(rec)
         out.append(rec)  # type: ignore[arg-type]  # labelled later
     return out
+
+
+class FailedRecord(EpisodeRecord):
+    """A record whose policy failed in its own process (module docstring)."""
+
+    policy_error: str
+
+
+def policy_failed(record: EpisodeRecord, reason: str, *, transport: bool = False) -> FailedRecord:
+    """``record`` (built when its policy failed) as a failed episode that says why: ``policy_error`` is ``reason``,
+    the outcome fields are those of an episode that never formed, was never safe and (``transport``) was not
+    carried. Changes ``record`` in place and returns it."""
+    record.update(  # type: ignore[typeddict-item]
+        reached_goal=False, time_to_goal_s=None, settle_time_s=None, time_to_goal_over_lower_bound=None,
+        below_lower_bound=False, safe_rate=0.0, goal_rate=0.0,
+        safe_rate_after_bound=None if record["safe_rate_after_bound"] is None else 0.0,
+        recovery_times_s=[None for _ in record["recovery_times_s"]],
+        safe_during_recovery=False if record["failures"] else None, policy_error=str(reason),
+    )
+    if transport:
+        record.update(transport_success=False, transport_time_s=None)
+    return record  # type: ignore[return-value]
 
 
 def label_records(

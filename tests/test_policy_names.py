@@ -57,7 +57,7 @@ def test_a_module_in_the_current_folder_is_refused_without_importing_it(evil_cwd
 def test_trusting_the_current_folder_imports_it(evil_cwd, monkeypatch):
     _, marker = evil_cwd
     monkeypatch.setenv(TRUST_CWD_ENV, "1")
-    with pytest.raises(ValueError, match="no predict"):
+    with pytest.raises(ValueError, match="neither a factory"):  # imported, then refused: an unmarked function
         make_policy("evilmod:policy", EnvConfig())
     assert marker.exists()
 

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from swarm_env.config import EnvConfig
+from swarm_env.evaluation import isolation
 from swarm_env.evaluation.harness import _Task, plan_tasks, policy_config, resolve_policy
 from swarm_env.evaluation.scenarios import Scenario, get_scenario
 from swarm_env.policies import policy_spec, registered_policies
@@ -146,8 +147,12 @@ def runs_on(policy: str, cfg: EnvConfig) -> bool:
     """Whether a board runs ``policy`` on a variant (see PRIVILEGED_MAX_SLOTS). Decided from the policy's registered
     env overrides without building its config: a privileged view of a very large ring is refused by ``EnvConfig``
     itself (its memory), which is exactly the variant the board leaves out."""
-    spec = policy_spec(policy)
-    privileged = (spec.env_overrides if spec is not None else {}).get("privileged_obs", cfg.privileged_obs)
+    if isolation.is_submitted(policy):  # what its worker reports it declares: nothing of it is imported here
+        overrides = isolation.declared(policy).env_overrides
+    else:
+        spec = policy_spec(policy)
+        overrides = spec.env_overrides if spec is not None else {}
+    privileged = overrides.get("privileged_obs", cfg.privileged_obs)
     return not (privileged and cfg.n_slots > PRIVILEGED_MAX_SLOTS)
 
 
@@ -172,7 +177,14 @@ def _policy_provenance(name: str, kwargs: Mapping[str, Any] | None = None) -> di
     """A policy's entry point, the env overrides it runs with (applied on top of each variant's config), its
     keyword arguments (registered, then ``kwargs`` from the command line) and its code: distribution and version,
     the hash of its module's source, and of its checkpoint file for a learned policy
-    (``swarm_env.provenance.code_provenance``)."""
+    (``swarm_env.provenance.code_provenance``). A submitted policy's overrides and code are what its worker
+    reports (``isolation.declared``): this process does not import its module, not even to hash it."""
+    if isolation.is_submitted(name):
+        meta = isolation.declared(name)
+        spec = policy_spec(name)
+        all_kwargs = {**(spec.kwargs if spec is not None else {}), **(kwargs or {})}
+        return {"entry_point": meta.entry_point, "env_overrides": dict(meta.env_overrides), "kwargs": all_kwargs,
+                "code": dict(meta.code), "isolated": True}
     spec = policy_spec(name)
     assert spec is not None, name  # every ranked name resolved before
     all_kwargs = {**spec.kwargs, **(kwargs or {})}

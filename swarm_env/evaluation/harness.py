@@ -22,9 +22,10 @@ from typing import Any
 
 from swarm_env.config import EnvConfig
 from swarm_env.core import Core, make_core
+from swarm_env.evaluation import isolation
 from swarm_env.evaluation.scenarios import Scenario, episode_seed, get_scenario
 from swarm_env.policies import Policy, is_checkpoint_name, make_policy, policy_spec
-from swarm_env.records import EpisodeRecord, label_records
+from swarm_env.records import EpisodeRecord, label_records, policy_failed
 from swarm_env.rollout import EpisodePlan, rollout
 from swarm_env.snapshot import is_privileged, wants_state
 
@@ -80,7 +81,14 @@ def check_run_cost(
 
 def resolve_policy(policy: str, config: EnvConfig, **kwargs: Any) -> Policy:
     """A registered policy by name, ``package.module:Attr``, or a checkpoint file (loaded by the learned-policy
-    loader; ``swarm_env.policies.is_checkpoint_name`` says which names are files)."""
+    loader; ``swarm_env.policies.is_checkpoint_name`` says which names are files). A policy that is not built into
+    the package (``isolation.is_submitted``) is built in a worker process of its own and comes back as an
+    ``isolation.IsolatedPolicy``: this process never imports its code."""
+    if isolation.is_submitted(policy):
+        try:
+            return isolation.isolated_policy(policy, config, **kwargs)
+        except isolation.PolicyFailed as err:
+            raise ValueError(f"policy {policy!r} could not be built in its own process: {err.reason}") from None
     if is_checkpoint_name(policy):
         if not Path(policy).is_file() and not Path(policy + ".zip").is_file():
             raise ValueError(f"checkpoint {policy!r} does not exist")
@@ -95,6 +103,11 @@ def is_privileged_policy(policy: str) -> bool:
     local policies."""
     if Path(policy).suffix == ".zip" or os.sep in policy:
         return False
+    if isolation.is_submitted(policy):
+        meta = isolation.declared(policy)
+        if meta.env_overrides.get("privileged_obs") or meta.privileged:
+            return True
+        return is_privileged(resolve_policy(policy, policy_config(policy, EnvConfig())))
     spec = policy_spec(policy)
     if spec is None:
         raise ValueError(f"unknown policy {policy!r}; see `swarm-env policies`")
@@ -110,7 +123,11 @@ def is_privileged_policy(policy: str) -> bool:
 
 
 def policy_config(policy: str, config: EnvConfig) -> EnvConfig:
-    """The config a policy runs with: its registered env overrides (e.g. Algorithm 1's privileged view)."""
+    """The config a policy runs with: its registered env overrides (e.g. Algorithm 1's privileged view), or for a
+    submitted policy what its worker reports that it declares (``isolation.declared``)."""
+    if isolation.is_submitted(policy):
+        overrides = isolation.declared(policy).env_overrides
+        return config.replace(**overrides) if overrides else config
     spec = policy_spec(policy)
     if spec is None or not spec.env_overrides:
         return config
@@ -141,17 +158,38 @@ def run_episodes(
     ``policy`` is a name/checkpoint (resolved for ``config``) or a policy object. ``plan`` gives the episode's
     phases (default: the policy acts until the time limit); a plan that needs one environment per core (transport)
     runs the seeds one by one. ``on_tick(core)`` is called after every tick.
+
+    A submitted policy runs in its own process (``swarm_env.evaluation.isolation``); when it fails there (no answer
+    in time, its process died, it raised), the episodes of that batch end as failed, with the reason in their
+    records (``swarm_env.records.policy_failed``), and the next batch builds the policy again in a new process.
     """
     cfg = policy_config(policy, config) if isinstance(policy, str) else config
-    # The policy's own copy of the config: what its factory does to it cannot reach the cores built below.
-    pol = resolve_policy(policy, copy.deepcopy(cfg), **(policy_kwargs or {})) if isinstance(policy, str) else policy
+
+    def build() -> Policy:
+        if not isinstance(policy, str):
+            return policy
+        # The policy's own copy of the config: what its factory does to it cannot reach the cores built below.
+        own = copy.deepcopy(cfg)
+        if isolation.is_submitted(policy):
+            return isolation.isolated_policy(policy, own, **(policy_kwargs or {}))  # PolicyFailed: caught below
+        return resolve_policy(policy, own, **(policy_kwargs or {}))
+
+    pol: Policy | None = None if isinstance(policy, str) and isolation.is_submitted(policy) else build()
     plan = EpisodePlan() if plan is None else plan
     seeds = [int(s) for s in seeds]
     records: list[EpisodeRecord] = []
     for batch in [[s] for s in seeds] if plan.single_env else [seeds]:
         core = make_core(cfg, batch_size=len(batch))
         core.reset(seed=batch)
-        rollout(core, pol, plan.phases(), on_tick=on_tick)
+        try:
+            if pol is None:
+                pol = build()
+            rollout(core, pol, plan.phases(), on_tick=on_tick)
+        except isolation.PolicyFailed as err:
+            pol = None
+            transport = plan.record_fields() is not None
+            records += [policy_failed(r, err.reason, transport=transport) for r in core.records(batch)]
+            continue
         records += core.records(batch, transport=plan.record_fields())
     return records
 
