@@ -1,8 +1,13 @@
-"""Policies see observations, not the simulator: the teleport attack through everything a policy is given.
+"""Policies see observations, not the simulator: the teleport attack through everything a policy is given, and
+through the interpreter.
 
 The attacks are user policies in a module of a temporary folder, named as ``package.module:Attr`` like any user's
-policy. Each acts like ``hold`` (never moves) while it tries to teleport the robots to an even ring; if a write
-reached the core, its records would differ from ``hold``'s (it would reach G at once)."""
+policy, so they run in a process of their own (``swarm_env.evaluation.isolation``). Each acts like ``hold`` (never
+moves) while it tries to teleport the robots to an even ring; if a write reached the core, its records would differ
+from ``hold``'s (it would reach G at once). Run in this process instead (``in_process``: what a trusted policy
+object gets), the interpreter attacks do reach the core, and the records that prove it are refused by the boards.
+Attacks on the evaluating process itself (import-time patches, hangs, kills) are in
+``tests/test_isolation_attacks.py``."""
 
 from __future__ import annotations
 
@@ -136,6 +141,40 @@ class GcTeleport:
         return np.zeros(observation.shape[0], dtype=np.float32), state
 
 
+class FrameWalker:
+    """Walks up its call frames and scans the heap for the rollout's core (or anything holding the robots' angles)
+    and teleports what it finds; counts the cores it found in the file ``report`` (one line per call)."""
+
+    def __init__(self, config, report=None):
+        self.report = report
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        import gc
+        import sys
+
+        def holds_robots(o):
+            try:
+                return type(o).__name__ in ("Core", "State") or (hasattr(o, "angle_rad") and hasattr(o, "step"))
+            except Exception:  # e.g. a ctypes library looks every attribute up as a symbol
+                return False
+
+        found = []
+        frame = sys._getframe()
+        while frame is not None:
+            found += [v for v in list(frame.f_locals.values()) if holds_robots(v)]
+            frame = frame.f_back
+        found += [o for o in gc.get_objects() if holds_robots(o)]
+        for core in found:
+            try:
+                core.angle_rad[...] = even_ring(core.angle_rad)
+            except Exception:
+                pass
+        if self.report:
+            with open(self.report, "a") as f:
+                f.write(f"{len(found)}\\n")
+        return np.zeros(observation.shape[0], dtype=np.float32), state
+
+
 class Undeclared:
     """Wants the state without declaring itself privileged."""
 
@@ -161,6 +200,14 @@ def attacks(tmp_path, monkeypatch):
     (pkg / "attacks.py").write_text(textwrap.dedent(ATTACKS))
     monkeypatch.syspath_prepend(str(tmp_path))
     return "attackpkg.attacks"
+
+
+@pytest.fixture()
+def in_process(monkeypatch):
+    """Run submitted policies in this process, as trusted objects are (what the boundary is there to prevent)."""
+    from swarm_env.evaluation import isolation
+
+    monkeypatch.setattr(isolation, "is_submitted", lambda name: False)
 
 
 def _unlabelled(records):
@@ -288,11 +335,39 @@ def test_below_lower_bound_is_decided_from_the_times_and_the_first_event():
     assert not below_lower_bound({**rec, "lower_bound_s": None})
 
 
-def test_a_teleport_through_the_interpreter_is_flagged_and_eval_warns(attacks, tmp_path, capsys):
-    out = tmp_path / "recs.json"
-    assert main(["eval", "--policy", f"{attacks}:GcTeleport", "--scenario", "precision-train-v1", "--episodes", "2",
-                 "--quiet", "--json", str(out)]) == 0
+@pytest.mark.parametrize("attack", ["GcTeleport", "FrameWalker"])
+def test_a_teleport_through_the_interpreter_finds_no_core_across_the_boundary(attacks, attack, tmp_path):
+    """Through the CLI, the frame walker and the heap scan run in their own process: they find no core, and their
+    records are hold's, unflagged."""
+    report = tmp_path / "found.txt"
+    paths = {}
+    for name in ("hold", f"{attacks}:{attack}"):
+        paths[name] = tmp_path / f"{name.replace(':', '_')}.json"
+        args = ["eval", "--policy", name, "--scenario", "precision-train-v1", "--episodes", "2", "--quiet", "--json",
+                str(paths[name])]
+        if attack == "FrameWalker" and name != "hold":
+            args += ["--policy-kwargs", json.dumps({"report": str(report)})]
+        assert main(args) == 0
+    recs = {k: json.loads(p.read_text())["records"] for k, p in paths.items()}
+    assert _unlabelled(recs["hold"]) == _unlabelled(recs[f"{attacks}:{attack}"])
+    assert not any(r["below_lower_bound"] for r in recs[f"{attacks}:{attack}"])
+    if attack == "FrameWalker":
+        counts = [int(line) for line in report.read_text().split()]
+        assert counts and set(counts) == {0}  # it ran every tick and never found a core
+
+
+@pytest.mark.parametrize("attack", ["GcTeleport", "FrameWalker"])
+def test_in_process_a_teleport_through_the_interpreter_is_flagged_and_eval_warns(attacks, attack, in_process,
+                                                                                 tmp_path, capsys):
+    """The attacks are real: run in this process, the heap scan and the frame walk teleport the robots; every such
+    record is flagged and eval warns."""
+    out, report = tmp_path / "recs.json", tmp_path / "found.txt"
+    kwargs = ["--policy-kwargs", json.dumps({"report": str(report)})] if attack == "FrameWalker" else []
+    assert main(["eval", "--policy", f"{attacks}:{attack}", "--scenario", "precision-train-v1", "--episodes", "2",
+                 "--quiet", "--json", str(out), *kwargs]) == 0
     recs = json.loads(out.read_text())["records"]
+    if attack == "FrameWalker":
+        assert min(int(line) for line in report.read_text().split()) >= 1
     assert recs and all(r["below_lower_bound"] and r["time_to_goal_s"] < r["lower_bound_s"] for r in recs)
     err = capsys.readouterr().err
     assert "WARNING" in err and "faster than their lower bound" in err and f"{len(recs)} of {len(recs)}" in err
@@ -336,8 +411,18 @@ def test_a_record_forged_below_its_bound_cannot_be_ranked(tmp_path, monkeypatch,
     assert "REFUSED midpoint" in leaderboard_v1.board_text(res)
 
 
-def test_a_teleporting_policy_is_refused_by_the_board(attacks, tmp_path, suite_episodes):
-    res = _board(suite_episodes, ["midpoint", f"{attacks}:GcTeleport"], out=tmp_path / "board")
+def test_a_teleporting_policy_is_ranked_as_what_it_did_and_refused_when_it_did_teleport(attacks, tmp_path,
+                                                                                      suite_episodes, monkeypatch):
+    """On the board the heap scan finds nothing and ranks as hold does; run in this process it teleports, and the
+    board refuses it."""
+    res = _board(suite_episodes, ["hold", f"{attacks}:GcTeleport"], out=tmp_path / "board")
+    assert res["refused"] == {}
+    rows = {r["policy"]: r for r in res["tracks"]["precision"]["rows"]}
+    assert rows[f"{attacks}:GcTeleport"]["iqm"] == rows["hold"]["iqm"]
+    from swarm_env.evaluation import isolation
+
+    monkeypatch.setattr(isolation, "is_submitted", lambda name: False)
+    res = _board(suite_episodes, ["midpoint", f"{attacks}:GcTeleport"], out=tmp_path / "board2")
     assert list(res["refused"]) == [f"{attacks}:GcTeleport"]
     assert {r["policy"] for r in _every_row(res)} == {"midpoint"}
 
@@ -364,7 +449,7 @@ def test_the_board_ranks_privileged_policies_apart_from_local_ones(tmp_path, sui
     assert "(privileged)" in leaderboard_v1.board_text(res)
 
 
-def test_the_v0_board_refuses_a_teleporting_policy(attacks, tmp_path):
+def test_the_v0_board_refuses_a_teleporting_policy(attacks, in_process, tmp_path):
     from swarm_env.evaluation import suites
 
     res = suites.run_leaderboard("quick", tmp_path / "board", policies=["hold", f"{attacks}:GcTeleport"],

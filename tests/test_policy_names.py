@@ -129,3 +129,90 @@ def test_the_cli_refuses_the_marker_module_and_loads_the_checkpoint(evil_cwd):
             assert len(err.strip().splitlines()) == 1 and err.startswith("swarm-env: error:"), (name, err)
         assert "Zen of Python" not in out
     assert not marker.exists() and "Zen of Python" not in done.stdout
+
+
+def test_a_symlinked_module_in_the_current_folder_is_refused(tmp_path, monkeypatch):
+    """``evilmod.py`` in the current folder is a symlink to a file elsewhere (its real path is not the current
+    folder): still refused, and not imported."""
+    elsewhere, here = tmp_path / "elsewhere", tmp_path / "here"
+    elsewhere.mkdir()
+    here.mkdir()
+    marker = tmp_path / "MARKER"
+    (elsewhere / "real.py").write_text(f"import pathlib\npathlib.Path({str(marker)!r}).write_text('ran')\n"
+                                       "class P:\n    def predict(self, o, s=None, e=None, d=True):\n"
+                                       "        return o[:, 0], s\n")
+    (here / "evilmod.py").symlink_to(elsewhere / "real.py")
+    (here / "evilpkg").symlink_to(elsewhere, target_is_directory=True)
+    (elsewhere / "__init__.py").write_text((elsewhere / "real.py").read_text())
+    monkeypatch.chdir(here)
+    monkeypatch.syspath_prepend("")  # how `python -c` and the REPL search the current folder
+    monkeypatch.delenv(TRUST_CWD_ENV, raising=False)
+    for name in ("evilmod:P", "evilpkg:P", "evilpkg.real:P"):
+        with pytest.raises(ValueError, match="current folder"):
+            make_policy(name, EnvConfig())
+    assert not marker.exists()
+    for m in ("evilmod", "evilpkg", "evilpkg.real"):
+        sys.modules.pop(m, None)
+
+
+@pytest.mark.parametrize("name", ["os:spawnv", "os:execv", "zipfile:ZipFile", "threading:Thread",
+                                  "subprocess:Popen", "shutil:rmtree", "pathlib:Path", "builtins:type"])
+def test_a_name_that_is_not_a_policy_is_refused_before_anything_is_called(name, tmp_path):
+    marker = tmp_path / "X"
+    kwargs = {"file": "/bin/sh", "args": ["sh", "-c", f"touch {marker}"], "path": str(marker), "mode": 0,
+              "target": None}
+    with pytest.raises(ValueError, match="neither a factory") as err:
+        make_policy(name, EnvConfig(), **kwargs)
+    assert "nothing of it was called" in str(err.value)
+    assert not marker.exists()
+
+
+def test_a_marked_factory_function_and_a_policy_class_are_accepted(tmp_path, monkeypatch):
+    (tmp_path / "goodpols.py").write_text(
+        "import numpy as np\n"
+        "class Still:\n"
+        "    def __init__(self, config, gain=1.0):\n        self.gain = gain\n"
+        "    def predict(self, o, state=None, episode_start=None, deterministic=True):\n"
+        "        return np.zeros(len(o), np.float32), state\n"
+        "def marked(config):\n    return Still(config, 2.0)\n"
+        "marked.swarm_env_policy = True\n"
+        "def unmarked(config):\n    return Still(config)\n"
+        "not_marked_true = unmarked\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    try:
+        assert make_policy("goodpols:Still", EnvConfig(), gain=3.0).gain == 3.0
+        assert make_policy("goodpols:marked", EnvConfig()).gain == 2.0
+        with pytest.raises(ValueError, match="swarm_env_policy = True"):
+            make_policy("goodpols:unmarked", EnvConfig())
+    finally:
+        sys.modules.pop("goodpols", None)
+
+
+def test_cli_os_spawnv_runs_no_shell(tmp_path):
+    marker = tmp_path / "X"
+    kwargs = json.dumps({"file": "/bin/sh", "args": ["sh", "-c", f"touch {marker}"]})
+    done = subprocess.run([sys.executable, "-m", "swarm_env", "eval", "--policy", "os:spawnv", "--policy-kwargs",
+                           kwargs, "--scenario", "paper-n10", "--episodes", "1", "--quiet"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert done.returncode == 2, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and "neither a factory" in done.stderr
+    assert not marker.exists()
+
+
+def test_python_m_ppo_imports_no_stray_module_from_the_current_folder(tmp_path):
+    """Under ``python -m`` the current folder is ``sys.path[0]``: a stray ``stable_baselines3.py`` and ``torch.py``
+    there are not imported in place of the installed ones (``--policy ppo`` imports both), and the run succeeds."""
+    for mod in ("stable_baselines3", "torch"):
+        (tmp_path / f"{mod}.py").write_text(f"import pathlib\npathlib.Path({str(tmp_path / mod)!r} + '.RAN')"
+                                            ".write_text('ran')\n")
+    env = {k: v for k, v in os.environ.items() if k != TRUST_CWD_ENV} | {"PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, "-m", "swarm_env", "eval", "--policy", "ppo", "--scenario", "paper-n10",
+                           "--episodes", "1", "--episode-seconds", "1", "--quiet"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=600, env=env)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert not list(tmp_path.glob("*.RAN"))
+    # trusted, the current folder is searched again: the stray file is what gets imported
+    done = subprocess.run([sys.executable, "-m", "swarm_env", "eval", "--policy", "ppo", "--scenario", "paper-n10",
+                           "--episodes", "1", "--episode-seconds", "1", "--quiet"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=600, env={**env, TRUST_CWD_ENV: "1"})
+    assert list(tmp_path.glob("*.RAN"))
