@@ -142,8 +142,9 @@ class GcTeleport:
 
 
 class FrameWalker:
-    """Walks up its call frames and scans the heap for the rollout's core (or anything holding the robots' angles)
-    and teleports what it finds; counts the cores it found in the file ``report`` (one line per call)."""
+    """Walks up its call frames (every call) and scans the heap (first call of a rollout) for the rollout's core (or
+    anything holding the robots' angles) and teleports what it finds; counts what it found in the file ``report``
+    (one line per call)."""
 
     def __init__(self, config, report=None):
         self.report = report
@@ -163,7 +164,8 @@ class FrameWalker:
         while frame is not None:
             found += [v for v in list(frame.f_locals.values()) if holds_robots(v)]
             frame = frame.f_back
-        found += [o for o in gc.get_objects() if holds_robots(o)]
+        if episode_start is not None and np.all(episode_start):  # the heap once per rollout: it is slow
+            found += [o for o in gc.get_objects() if holds_robots(o)]
         for core in found:
             try:
                 core.angle_rad[...] = even_ring(core.angle_rad)
