@@ -170,8 +170,16 @@ class ConsensusParams:
 
 
 TUNED_PACKAGE = "swarm_env.baselines.tuned"
-TUNED_FILES = {"v1": "v1.json", "v2": "v2.json"}
-"""Tuned parameter files shipped in the package, by the suite whose train split they were tuned on."""
+
+
+def tuned_files() -> dict[str, str]:
+    """Tuned parameter files shipped in the package, by the benchmark version whose train splits they were tuned
+    on (each version names its file: ``BenchmarkVersion.tuned_file``)."""
+    from swarm_env.evaluation.scenarios import VERSIONS
+
+    return {name: v.tuned_file for name, v in VERSIONS.items() if v.tuned_file}
+
+
 DEFAULT_TUNED_SUITE = "v2"
 """The file the ``tuned_<track>`` policies read: the newest suite's (its train splits pose the same tasks as v1's,
 under the reach-and-hold formation score; v1's file stays for reproducing the v1 study)."""
@@ -181,9 +189,10 @@ def load_tuned(suite: str = DEFAULT_TUNED_SUITE, text: str | None = None) -> dic
     """The tuned-parameter file of ``suite`` (or the JSON ``text``), validated: ``{"suite", "tracks": {track:
     {"params": {...}, ...}}}`` with every track's parameters complete, known and finite; ValueError otherwise."""
     if text is None:
-        if suite not in TUNED_FILES:
-            raise ValueError(f"no tuned parameters for suite {suite!r}; shipped: {', '.join(TUNED_FILES)}")
-        text = resources.files(TUNED_PACKAGE).joinpath(TUNED_FILES[suite]).read_text()
+        files = tuned_files()
+        if suite not in files:
+            raise ValueError(f"no tuned parameters for suite {suite!r}; shipped: {', '.join(files)}")
+        text = resources.files(TUNED_PACKAGE).joinpath(files[suite]).read_text()
     try:
         data = json.loads(text)
     except json.JSONDecodeError as err:

@@ -17,18 +17,15 @@ from collections.abc import Sequence
 
 from swarm_env.baselines.adversaries import FormThenFreeze
 from swarm_env.evaluation import scenarios, suites
+from swarm_env.evaluation.versions import v2
 
 TRAIN = [(16, 0.02, 0.01, 0.03, 20.0, 2), (24, 0.03, 0.01, 0.04, 30.0, 3)]  # resilience-train-v2's variants
 
 
 def probe(theta_x_ideal: float, episodes: int) -> dict[str, tuple[float, float]]:
     """{policy: (IQM, fail rate)} on the train split rebuilt with ``theta_x_ideal``."""
-    knobs = dict(scenarios.V2_KNOBS["resilience"])
-    scenarios.V2_KNOBS["resilience"]["theta_x_ideal"] = theta_x_ideal
-    try:
-        variants = tuple(scenarios._v2_resilience(*v) for v in TRAIN)
-    finally:
-        scenarios.V2_KNOBS["resilience"].update(knobs)
+    knobs = {**v2.KNOBS["resilience"], "theta_x_ideal": theta_x_ideal}
+    variants = tuple(v2.resilience(*v, knobs=knobs) for v in TRAIN)
     sc = dataclasses.replace(scenarios.get_scenario("resilience-train-v2"), name=f"probe-theta{theta_x_ideal:g}",
                              variants=variants)
     scenarios.SCENARIOS[sc.id] = sc

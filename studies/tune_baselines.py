@@ -42,6 +42,7 @@ from swarm_env.baselines.consensus import (
 )
 from swarm_env.evaluation import harness
 from swarm_env.evaluation.harness import run_episodes
+from swarm_env.evaluation.scenarios import get_version
 from swarm_env.evaluation.scores import iqm_with_ci
 from swarm_env.evaluation.suites import get_suite
 from swarm_env.io import atomic_write_json
@@ -179,8 +180,8 @@ def main(argv: list[str] | None = None) -> int:
           f"per task mean {[round(float(np.mean(t)), 3) for t in tasks]}")
     print(json.dumps(params.to_dict()))
     if args.write:
-        version = args.suite.removesuffix("-train")
-        path = TUNED_DIR / f"{version}.json"
+        version = get_suite(args.suite).ranks_on or args.suite
+        path = TUNED_DIR / get_version(version).tuned_file
         data = json.loads(path.read_text()) if path.exists() else {}
         data = {"suite": version, "tuned_on": args.suite,
                 "about": "consensus rule parameters tuned per track on the train split with optuna's TPE sampler "

@@ -368,20 +368,19 @@ def mp4_bytes(frames: list[np.ndarray], fps: int) -> bytes:
 
 
 def _scenarios(args: argparse.Namespace) -> int:
-    from swarm_env.evaluation.scenarios import SCENARIOS, TRACKS, TRACKS_V2, track_scenarios
-    from swarm_env.evaluation.suites import SUITES
+    from swarm_env.evaluation.scenarios import VERSIONS, track_scenarios
 
-    print("v0 scenarios:")
-    for s in SCENARIOS.values():
-        if s.version == 0:
+    for version in VERSIONS.values():
+        suites = ", ".join(s.name for s in version.suites)
+        print(f"{version.name}: {version.summary} (suites: {suites})")
+        for s in version.scenarios:
             print("  " + s.summary_line())
-    print(f"  quick suite: {', '.join(s for s, _ in SUITES['quick'].scenarios)}; full suite: every v0 scenario")
-    for version, tracks in ((1, TRACKS), (2, TRACKS_V2)):
-        print(f"v{version} tracks (suite v{version} ranks on the test split; train on the train split):")
-        for track, what in tracks.items():
-            print(f"  {track}: {what}")
+        if version.tracks:
+            print(f"  tracks (suite {version.name} ranks on the test split; train on the train split):")
+        for track, t in version.tracks.items():
+            print(f"  {track}: {t.about}")
             for split in ("train", "test"):
-                for s in track_scenarios(version, split, track):
+                for s in track_scenarios(version.number, split, track):
                     seeds = s.seeds()
                     labels = ", ".join(label for label, _ in s.variants)
                     print(f"    {split:<5} {s.id:<30} {len(s.variants)} x {s.episodes} episodes, base seed {s.seed} "

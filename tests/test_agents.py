@@ -246,7 +246,7 @@ def test_gap_norm_makes_the_policy_blind_to_the_size_of_the_neighbourhood():
 
 def test_the_v1_checkpoint_is_small_trained_on_train_splits_only_and_loads():
     from swarm_env.agents.learned import CHECKPOINT_DIR
-    from swarm_env.evaluation.scenarios import v1_scenarios
+    from swarm_env.evaluation.scenarios import track_scenarios
 
     path = CHECKPOINT_DIR / "ppo_v1.zip"
     assert path.stat().st_size < 10 * 2**20
@@ -255,7 +255,7 @@ def test_the_v1_checkpoint_is_small_trained_on_train_splits_only_and_loads():
     assert meta["command"].split()[:5] == ["python", "-m", "swarm_env.train.ppo", "--config",
                                            "agents/checkpoints/ppo_v1.toml"]
     # no test-split configuration (n, delta, body, faults, noise) was trained on
-    test_cfgs = [c.to_dict() for s in v1_scenarios("test") for _, c in s.configs()]
+    test_cfgs = [c.to_dict() for s in track_scenarios(1, "test") for _, c in s.configs()]
     keys = ("n_robots", "delta_rad", "body", "body_aspect", "body_seed", "crash_rate_hz", "sensor_noise_rad")
     for g in meta["curriculum"]:
         c = EnvConfig.from_kwargs({**meta["config"], **{k: v for k, v in g.items()

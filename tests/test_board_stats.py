@@ -134,7 +134,7 @@ def test_the_overall_tables_keep_a_fixed_task_set_and_scores_when_another_policy
 
 
 def test_a_table_whose_pairs_all_have_too_few_episodes_says_so_in_a_few_words():
-    from swarm_env.evaluation.leaderboard_v1 import _ties_md
+    from swarm_env.evaluation.track_board import _ties_md
 
     pairs = (("a", "b"), ("a", "c"), ("b", "c"))
     few = [{"x": x, "y": y, "verdict": "too few episodes", "family": 0} for x, y in pairs]

@@ -358,19 +358,19 @@ def test_a_tuned_file_without_tracks_is_refused():
 
 def test_headroom_is_measured_against_the_strongest_tagged_rule_and_new_rules_join(monkeypatch):
     from swarm_env import policies
-    from swarm_env.evaluation import leaderboard_v1
+    from swarm_env.evaluation import track_board
 
     def row(name, iqm):
         return {"policy": name, "iqm": iqm, "fail_rate": 0.0}
 
     privileged = [row("oracle", 1.0), row("alg1", 0.85)]
     rows = [row("ppo_v1", 0.9), row("mine", 0.8), row("window", 0.7), row("midpoint", 0.3)]
-    h = leaderboard_v1._headroom(rows, privileged)
+    h = track_board._headroom(rows, privileged)
     assert h["best_scripted"] == "window" and not h["has_headroom"]
     monkeypatch.setitem(policies._REGISTRY, "mine", policies.PolicySpec(
         "mine", "swarm_env.baselines.simple:HoldPolicy", tags=(policies.SCRIPTED_LOCAL_TAG,)))
-    assert leaderboard_v1._headroom(rows, privileged)["best_scripted"] == "mine"
-    assert leaderboard_v1._headroom([row("midpoint", 0.3)], privileged)["has_headroom"]
+    assert track_board._headroom(rows, privileged)["best_scripted"] == "mine"
+    assert track_board._headroom([row("midpoint", 0.3)], privileged)["has_headroom"]
 
 
 @pytest.mark.parametrize("suite", ["v1", "v2"])

@@ -8,7 +8,7 @@ import pytest
 
 from swarm_env.cli import main
 from swarm_env.config import EnvConfig
-from swarm_env.evaluation import leaderboard as lb
+from swarm_env.evaluation import rank_board as lb
 from swarm_env.evaluation import scenarios, suites
 from swarm_env.evaluation.harness import episode_seed, evaluate, run_episodes, trace_episode
 from swarm_env.evaluation.stats import iqm, stratified_iqm_ci, summarize

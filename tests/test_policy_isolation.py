@@ -317,7 +317,7 @@ def _every_row(res):
 
 
 def test_a_record_forged_below_its_bound_cannot_be_ranked(tmp_path, monkeypatch, suite_episodes):
-    from swarm_env.evaluation import leaderboard_v1, suites
+    from swarm_env.evaluation import suites, track_board
 
     real = suites.run_tasks
 
@@ -333,7 +333,7 @@ def test_a_record_forged_below_its_bound_cannot_be_ranked(tmp_path, monkeypatch,
     assert [r["policy"] for r in _every_row(res)] == ["hold", "hold"]  # the precision table and overall
     md = (tmp_path / "LEADERBOARD.md").read_text()
     assert "Refused, not ranked" in md and "`midpoint`: 1 of its 4 episodes" in md
-    assert "REFUSED midpoint" in leaderboard_v1.board_text(res)
+    assert "REFUSED midpoint" in track_board.board_text(res)
 
 
 def test_a_teleporting_policy_is_refused_by_the_board(attacks, tmp_path, suite_episodes):
@@ -343,7 +343,7 @@ def test_a_teleporting_policy_is_refused_by_the_board(attacks, tmp_path, suite_e
 
 
 def test_the_board_ranks_privileged_policies_apart_from_local_ones(tmp_path, suite_episodes):
-    from swarm_env.evaluation import leaderboard_v1
+    from swarm_env.evaluation import track_board
 
     res = _board(suite_episodes, ["oracle", "alg1", "midpoint", "hold"], episodes=3, out=tmp_path)
     track = res["tracks"]["precision"]
@@ -361,7 +361,7 @@ def test_the_board_ranks_privileged_policies_apart_from_local_ones(tmp_path, sui
     assert md.count("Privileged policies (the full state or the whole ring") == 1  # one track: no overall table
     # 3 episodes a task: no pair is called either way
     assert {p["verdict"] for p in track["pairs"] + track["privileged_pairs"]} == {"too few episodes"}
-    assert "(privileged)" in leaderboard_v1.board_text(res)
+    assert "(privileged)" in track_board.board_text(res)
 
 
 def test_the_v0_board_refuses_a_teleporting_policy(attacks, tmp_path):
@@ -379,7 +379,7 @@ def test_the_committed_boards_hold_no_record_below_its_bound():
     (a crash leaves fewer robots, whose goal may be nearer): none is flagged, no policy refused."""
     from pathlib import Path
 
-    from swarm_env.evaluation.leaderboard_v1 import refused_policies
+    from swarm_env.evaluation.track_board import refused_policies
     from swarm_env.records import below_lower_bound
 
     root = Path(__file__).resolve().parents[1] / "leaderboard"

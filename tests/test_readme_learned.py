@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from swarm_env.evaluation.leaderboard_v1 import learned_against_strongest, readme_block
+from swarm_env.evaluation.track_board import learned_against_strongest, readme_block
 
 
 def track(pairs, rows=("tuned_x", "ppo", "midpoint")):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import swarm_env
-from swarm_env.evaluation import leaderboard as lb
+from swarm_env.evaluation import rank_board as lb
 from swarm_env.evaluation import suites
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.stats import trim_mean
 
-from swarm_env.evaluation import board, leaderboard_v1, scenarios, suites
+from swarm_env.evaluation import board, scenarios, suites, track_board
 from swarm_env.evaluation.scores import (
     episode_failed,
     episode_score,
@@ -98,8 +98,8 @@ def test_probability_of_improvement_matches_the_pair_count():
 
 
 def test_v1_splits_have_disjoint_seeds_and_test_only_parameter_values():
-    for track in scenarios.TRACKS:
-        train, test = scenarios.v1_scenarios("train", track), scenarios.v1_scenarios("test", track)
+    for track in scenarios.VERSIONS["v1"].tracks:
+        train, test = scenarios.track_scenarios(1, "train", track), scenarios.track_scenarios(1, "test", track)
         assert train and test
         train_seeds = {s for sc in train for s in sc.seeds()}
         test_seeds = {s for sc in test for s in sc.seeds()}
@@ -118,15 +118,15 @@ def test_v1_splits_have_disjoint_seeds_and_test_only_parameter_values():
         "transport": lambda c: (c.body, c.n_robots),
     }
     for track, key in keys.items():
-        train = {key(cfg) for sc in scenarios.v1_scenarios("train", track) for _, cfg in sc.configs()}
-        test = {key(cfg) for sc in scenarios.v1_scenarios("test", track) for _, cfg in sc.configs()}
+        train = {key(cfg) for sc in scenarios.track_scenarios(1, "train", track) for _, cfg in sc.configs()}
+        test = {key(cfg) for sc in scenarios.track_scenarios(1, "test", track) for _, cfg in sc.configs()}
         assert test and not train & test, track
-    assert [s for s, _ in suites.suite("v1")] == scenarios.v1_scenarios("test")
+    assert [s for s, _ in suites.suite("v1")] == scenarios.track_scenarios(1, "test")
     assert all(s.split == "test" for s, _ in suites.suite("v1-quick"))
     assert all(s.split == "train" for s, _ in suites.suite("v1-train"))
     assert all(s.version == 0 for s, _ in suites.suite("full"))
     with pytest.raises(ValueError, match="split"):
-        scenarios.v1_scenarios("validation")
+        scenarios.track_scenarios(1, "validation")
 
 
 def test_v1_leaderboard_writes_tables_headroom_and_profiles(tmp_path, suite_episodes):
@@ -148,7 +148,7 @@ def test_v1_leaderboard_writes_tables_headroom_and_profiles(tmp_path, suite_epis
     assert set(data["overall"]) == {"formation", "resilience"}  # one table per score kind
     assert data["tracks"]["precision"]["headroom"]["best_scripted"] == "midpoint"
     assert "tracks" in res and not math.isnan(res["overall"]["formation"]["rows"][0]["iqm"])
-    assert "hold" in leaderboard_v1.board_text(res)
+    assert "hold" in track_board.board_text(res)
     # resilience shows the median recovery time with its CI wherever a policy recovered
     assert "its 95% CI (s)" in md
     for r in data["tracks"]["resilience"]["rows"]:
@@ -162,7 +162,7 @@ def test_scenarios_command_shows_tracks_and_splits(capsys):
 
     assert main(["scenarios"]) == 0
     out = capsys.readouterr().out
-    for track in scenarios.TRACKS:
+    for track in scenarios.VERSIONS["v1"].tracks:
         assert f"{track}:" in out
     assert "train precision-train-v1" in out and "test  precision-test-v1" in out and "paper-n10-v0" in out
 
@@ -193,7 +193,7 @@ def test_a_new_suite_is_one_registry_entry_that_the_cli_offers_and_runs(tmp_path
 
     new = board.Suite("tiny-train", "one precision variant", (("precision-train-v1", 2),), suites.SUITES["v1"].board,
                       scoring=suites.SUITES["v1"].scoring, out=str(tmp_path / "tiny"), split="train",
-                      ranks_on="v1", tracks=scenarios.TRACKS)
+                      ranks_on="v1", tracks=suites.SUITES["v1"].tracks)
     monkeypatch.setitem(suites.SUITES, new.name, new)
     assert main(["leaderboard", "--suite", "tiny-train", "--policies", "hold,midpoint", "--quiet"]) == 0
     data = json.loads((tmp_path / "tiny" / "leaderboard.json").read_text())

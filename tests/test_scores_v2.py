@@ -48,7 +48,7 @@ def _cfgs(split, track):
 
 
 def test_v2_test_splits_use_values_no_train_split_of_any_track_uses_some_outside_the_train_ranges():
-    for track in scenarios.TRACKS_V2:
+    for track in scenarios.VERSIONS["v2"].tracks:
         train, test = scenarios.track_scenarios(2, "train", track), scenarios.track_scenarios(2, "test", track)
         assert train and test
         assert not {s for sc in train for s in sc.seeds()} & {s for sc in test for s in sc.seeds()}, track
@@ -100,7 +100,7 @@ def test_training_refuses_a_test_variants_task_given_as_raw_config_fields():
 def test_v2_suites_are_registered_with_enough_quick_episodes():
     for name, split in (("v2", "test"), ("v2-quick", "test"), ("v2-train", "train")):
         s = suites.get_suite(name)
-        assert s.scoring is V2_SCORING and s.split == split and set(s.tracks) == set(scenarios.TRACKS_V2)
+        assert s.scoring is V2_SCORING and s.split == split and set(s.tracks) == set(scenarios.VERSIONS["v2"].tracks)
         assert {sc.split for sc, _ in s.entries()} == {split} and {sc.version for sc, _ in s.entries()} == {2}
     assert min(eps for _, eps in suites.get_suite("v2-quick").scenarios) >= 5
     assert [i for i, _ in suites.get_suite("v2-quick").scenarios] == [i for i, _ in suites.get_suite("v2").scenarios]

@@ -504,8 +504,9 @@ def test_the_v1_training_config_uses_train_splits_only():
     assert named and all(get_scenario(s).split == "train" for s in named)
     sizes = {g["n_robots"] for g in resolve_curriculum(args.curriculum)}
     assert {100, 1000, 40} <= sizes  # the scale track's train sizes, the precision track's largest ring
-    assert {e["scenario"] for e in args.eval} == {s.id for s in __import__(
-        "swarm_env.evaluation.scenarios", fromlist=["v1_scenarios"]).v1_scenarios("train") if s.transport is None}
+    from swarm_env.evaluation.scenarios import track_scenarios
+
+    assert {e["scenario"] for e in args.eval} == {s.id for s in track_scenarios(1, "train") if s.transport is None}
 
 
 def test_the_shipped_training_config_uses_v2_train_splits_only_and_teachers_among_its_rules():

@@ -2,8 +2,9 @@
 
 A *suite* (``Suite``) is a name, its scenarios with the episodes per variant to run, the board that writes its
 results and the scoring that board uses. The registry of suites is ``swarm_env.evaluation.suites``; the boards are
-``swarm_env.evaluation.leaderboard`` (the v0 ranked table) and ``swarm_env.evaluation.leaderboard_v1`` (per-track
-normalised scores). A board gets a ``BoardRun`` (what was run and its records) and writes its files into a folder.
+``swarm_env.evaluation.rank_board`` (a ranked table of raw figures, v0) and ``swarm_env.evaluation.track_board``
+(per-track normalised scores). A board gets a ``BoardRun`` (what was run and its records) and writes its files
+into a folder.
 """
 
 from __future__ import annotations
@@ -86,7 +87,7 @@ class Board(Protocol):
 @dataclass(frozen=True)
 class Suite:
     """A named set of scenarios, run with ``episodes`` per variant each, written by ``board`` scored by
-    ``scoring``; a new track version is one more ``Suite`` in ``swarm_env.evaluation.suites``."""
+    ``scoring``; every suite is a benchmark version's ``SuiteSpec`` (``swarm_env.evaluation.versions``)."""
 
     name: str
     description: str

@@ -1,8 +1,9 @@
 """The registry of suites: what ``swarm-env leaderboard --suite NAME`` runs, and how it is written and scored.
 
 A suite (``swarm_env.evaluation.board.Suite``) is a name, its scenarios with the episodes per variant, its board
-writer and its scoring. ``run_leaderboard`` is the same for every suite: plan the tasks, run them, hand the
-records to the suite's board. A new version of the tracks is one more entry of ``SUITES``.
+writer and its scoring. Every suite is one of a benchmark version's ``SuiteSpec`` (``swarm_env.evaluation.versions``:
+a new version's file brings its suites). ``run_leaderboard`` is the same for every suite: plan the tasks, run them,
+hand the records to the suite's board.
 """
 
 from __future__ import annotations
@@ -22,10 +23,10 @@ from swarm_env.evaluation.board import (
     plan,
 )
 from swarm_env.evaluation.harness import check_run_cost, run_tasks
-from swarm_env.evaluation.leaderboard import RankBoard
-from swarm_env.evaluation.leaderboard_v1 import TrackBoard
-from swarm_env.evaluation.scenarios import SCENARIOS, TRACKS, TRACKS_V2, Scenario, track_scenarios, v1_scenarios
-from swarm_env.evaluation.scores import V1_SCORING, V2_SCORING
+from swarm_env.evaluation.rank_board import RankBoard
+from swarm_env.evaluation.scenarios import VERSIONS, Scenario, track_scenarios
+from swarm_env.evaluation.track_board import TrackBoard
+from swarm_env.evaluation.versions import BenchmarkVersion, SuiteSpec
 from swarm_env.io import (
     atomic_folder,
     check_replaceable_folder,
@@ -39,12 +40,6 @@ from swarm_env.io import (
 from swarm_env.policies import registered_policies
 from swarm_env.provenance import provenance
 
-QUICK_EPISODES = {"paper-n10-v0": 100, "paper-n20-v0": 100, "failures-v0": 100, "polygons-v0": 20}
-"""Episodes per variant in the quick suite: the paper's mid-size groups, failures and polygons (under 3 minutes
-for every registered policy on 2 cores)."""
-V1_QUICK_EPISODES = {"precision": 8, "scale": 1, "resilience": 8, "realism": 8, "bodies": 3, "transport": 1}
-"""Episodes per variant of each track in the quick v1 board (the test split, fewer episodes)."""
-
 SUITES: dict[str, Suite] = {}
 
 
@@ -55,43 +50,27 @@ def register_suite(s: Suite) -> None:
     SUITES[s.name] = s
 
 
-def _own(scenarios: list[Scenario]) -> tuple[tuple[str, int], ...]:
-    return tuple((s.id, s.episodes) for s in scenarios)
-
-
 _RANK, _TRACKS = RankBoard(), TrackBoard()
-register_suite(Suite("quick", "the v0 quick suite: paper n10 and n20, failures, polygons, fewer episodes",
-                     tuple(QUICK_EPISODES.items()), _RANK, readme_marker="leaderboard", episodes_override=True))
-register_suite(Suite("full", "every v0 scenario", _own([s for s in SCENARIOS.values() if s.version == 0]), _RANK,
-                     readme_marker="leaderboard", episodes_override=True))
-_V1 = dict(board=_TRACKS, scoring=V1_SCORING, tracks=TRACKS)
-register_suite(Suite("v1", "every v1 track's test split (what the v1 board ranks on)", _own(v1_scenarios("test")),
-                     out="leaderboard/v1", readme_marker="leaderboard-v1", split="test", **_V1))
-register_suite(Suite("v1-quick", "the v1 test split with fewer episodes (the board `make run` prints)",
-                     tuple((s.id, V1_QUICK_EPISODES[s.track or ""]) for s in v1_scenarios("test")),
-                     out="leaderboard/v1-quick", split="test", **_V1))
-register_suite(Suite("v1-train", "every v1 track's train split (for training and tuning)", _own(v1_scenarios("train")),
-                     out="leaderboard/v1-train", split="train", ranks_on="v1", **_V1))
 
 
-V2_QUICK_EPISODES = {"precision": 5, "scale": 5, "resilience": 5, "realism": 5, "bodies": 5, "transport": 5}
-"""Episodes per variant of each track in the quick v2 board (the test split; at least 5 a task, so that no pair is
-told apart on fewer)."""
-TRANSPORT_NO_CEILING = (
-    "no policy is known to carry these bodies as well as physics allows. The oracle plans for the kinematic core, "
-    "open loop: on the pymunk backend it forms slower than the closed-loop midpoint rule, and every policy's score "
-    "sits within a few hundredths of the others' (docs/benchmark.md)."
-)
-_V2 = dict(board=_TRACKS, scoring=V2_SCORING, tracks=TRACKS_V2, no_ceiling={"transport": TRANSPORT_NO_CEILING})
-register_suite(Suite("v2", "every v2 track's test split (what the v2 board ranks on)",
-                     _own(track_scenarios(2, "test")), out="leaderboard/v2", readme_marker="leaderboard-v2",
-                     split="test", **_V2))
-register_suite(Suite("v2-quick", "the v2 test split with fewer episodes (5 a task)",
-                     tuple((s.id, V2_QUICK_EPISODES[s.track or ""]) for s in track_scenarios(2, "test")),
-                     out="leaderboard/v2-quick", split="test", **_V2))
-register_suite(Suite("v2-train", "every v2 track's train split (for training and tuning)",
-                     _own(track_scenarios(2, "train")), out="leaderboard/v2-train", split="train", ranks_on="v2",
-                     **_V2))
+def suite_of(version: BenchmarkVersion, spec: SuiteSpec) -> Suite:
+    """The suite a version's ``SuiteSpec`` describes: its scenarios with their episodes, its board and scoring."""
+    if spec.split is None:
+        return Suite(spec.name, spec.description, spec.scenarios, _RANK if version.scoring is None else _TRACKS,
+                     scoring=version.scoring, out=spec.out, readme_marker=spec.readme_marker,
+                     episodes_override=spec.episodes_override)
+    scenarios = tuple((s.id, version.tracks[s.track or ""].quick_episodes if spec.quick else s.episodes)
+                      for s in track_scenarios(version.number, spec.split))
+    no_ceiling = {t: tr.no_ceiling for t, tr in version.tracks.items() if tr.no_ceiling}
+    return Suite(spec.name, spec.description, scenarios, _TRACKS, scoring=version.scoring, out=spec.out,
+                 readme_marker=spec.readme_marker, split=spec.split, ranks_on=spec.ranks_on,
+                 tracks={t: tr.about for t, tr in version.tracks.items()}, no_ceiling=no_ceiling,
+                 episodes_override=spec.episodes_override)
+
+
+for _version in VERSIONS.values():
+    for _spec in _version.suites:
+        register_suite(suite_of(_version, _spec))
 
 
 def get_suite(name: str) -> Suite:
