@@ -62,6 +62,34 @@ def angles_from_gaps(gaps: np.ndarray, start: float = 0.0) -> np.ndarray:
     return np.mod(start + np.concatenate([[0.0], np.cumsum(gaps)[:-1]]), TWO_PI)
 
 
+def ring_variance(angles: np.ndarray) -> np.ndarray:
+    """Lemma 2's var = sum_i (xi_i - 2 pi/n)^2 of robots at ``angles`` (B, n), counter-clockwise in column
+    order, radians; returns (B,) rad^2."""
+    n = angles.shape[-1]
+    gaps = np.mod(np.roll(angles, -1, axis=-1) - angles, TWO_PI)
+    return np.sum((gaps - TWO_PI / n) ** 2, axis=-1)
+
+
+def sequential_move_changes(before: np.ndarray, move: np.ndarray, order: Sequence[int]) -> np.ndarray:
+    """Lemma 2's proof as a computation: one tick's concurrent moves taken one robot at a time, in ``order``.
+
+    ``before`` (B, n): the angles at the start of the tick, counter-clockwise in column order, radians; ``move``
+    (B, n): each robot's displacement in the tick, radians. Returns (B, n): the change of :func:`ring_variance`
+    that each robot's own move makes when applied after the moves before it in ``order`` (0 for a robot that does
+    not move). The rows sum to the tick's change of var. The proof's claim is that every entry of a moving robot
+    is negative.
+    """
+    cur = np.array(before, dtype=np.float64, copy=True)
+    out = np.zeros_like(cur)
+    v = ring_variance(cur)
+    for j in order:
+        cur[:, j] += move[:, j]
+        w = ring_variance(cur)
+        out[:, j] = w - v
+        v = w
+    return out
+
+
 def theorem5_range(theta: float, td: float, printed: bool) -> tuple[float, float]:
     """Theorem 5's range of n with tau Delta_t = ``td``: as printed ((2 theta -+ root) / (2 td)) or as its own
     derivation theta >= 2 pi / n + n td gives it ((theta -+ root) / (2 td)), root = sqrt(theta^2 - 8 pi td)."""

@@ -21,7 +21,14 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from studies.claims_numbers import angles_from_gaps, theorem5_psi_range, theorem5_range, worst_stop_profile
+from studies.claims_numbers import (
+    angles_from_gaps,
+    ring_variance,
+    sequential_move_changes,
+    theorem5_psi_range,
+    theorem5_range,
+    worst_stop_profile,
+)
 from studies.reproduce import rollout
 from swarm_env.baselines.paper import Alg1CappedPolicy, Alg1Policy, Alg2Policy, MidpointPolicy, ThresholdWarning
 from swarm_env.config import EnvConfig
@@ -754,6 +761,44 @@ def test_lemma2_table1_from_any_state_and_phases(case):
     assert tr.min_drop_ratio >= 2.0 or tr.min_drop_ratio == np.inf
 
 
+@pytest.mark.parametrize("n,batch", [(2, 150), (3, 150), (5, 100), (10, 60), (39, 40)])
+def test_lemma2_every_move_lowers_the_variance_as_the_proof_argues(n, batch):
+    """The bound Lemma 2's own argument supports: var' - var < 0 for every move.
+
+    The proof takes a tick's concurrent moves one robot at a time; a move of eta into the larger gap changes var
+    by 2 eta (xi'_{mi+1} - xi_{mi}) (the printed algebra has -eta for +eta), and Lemma 1 makes that negative.
+    It does not give the printed "< -2 eta^2": that stronger bound is the ratio check of
+    ``test_lemma2_table1_terminates_and_variance_drops_every_move``. Here, at Table 1 from random starts and
+    phases: on every tick in which some robot moved, each robot's own move lowers var when the tick's moves are
+    applied one at a time (in index order and in reverse), and the core's metric ``gap_var`` falls."""
+    cfg = EnvConfig(n_robots=n, episode_s=60.0)  # Table 1, random phases
+    core = Core(cfg, batch_size=batch)
+    core.reset(seed=list(range(5000 + 1000 * n, 5000 + 1000 * n + batch)))
+    prev = {"angle": core.angle_rad[:, :n].copy(), "var": core.metrics.gap_var.copy()}
+    worst_move, worst_tick, moves = -np.inf, -np.inf, 0
+
+    def on_tick(c: Core, moved: np.ndarray) -> None:
+        nonlocal worst_move, worst_tick, moves
+        angle = c.angle_rad[:, :n].copy()
+        d = np.mod(angle - prev["angle"] + math.pi, TWO_PI) - math.pi
+        mover = np.abs(d) > FLOAT_EPS
+        for order in (range(n), range(n - 1, -1, -1)):
+            change = sequential_move_changes(prev["angle"], d, order)
+            np.testing.assert_allclose(change.sum(axis=1), ring_variance(angle) - ring_variance(prev["angle"]),
+                                       atol=1e-12)  # the decomposition is exact
+            if mover.any():
+                worst_move = max(worst_move, float(change[mover].max()))
+        moves += int(mover.sum())
+        if moved.any():
+            worst_tick = max(worst_tick, float((c.metrics.gap_var - prev["var"])[moved].max()))
+        prev["angle"], prev["var"] = angle, c.metrics.gap_var.copy()
+
+    r = rollout(core, alg2(cfg), cfg.max_ticks, on_tick=on_tick)
+    assert r.terminated.all() and moves > 0
+    assert worst_move < 0.0, f"a single move raised var by {worst_move:.3g} rad^2"
+    assert worst_tick < 0.0, f"a tick with moves raised the metric's var by {worst_tick:.3g} rad^2"
+
+
 @pytest.mark.parametrize("body", ["square", "ngon", "triangle"])
 @pytest.mark.parametrize("n,batch", [(2, 100), (5, 60), (10, 60), (39, 30)])
 def test_lemma1_lemma2_on_a_polygon(body, n, batch):
@@ -805,18 +850,23 @@ def test_lemma2_counterexample_asynchronous_phases():
 
 def test_lemma2_variance_drops_down_to_the_discrete_time_threshold():
     """In discrete time the decrease needs only psi >= 4 tau' (Delta_t - lambda) + 2 tau' lambda (tau' the
-    reachable speed): ~0.176 rad at Table 1. psi = 0.18 shows no rise where psi = 0.16 does."""
+    reachable speed): ~0.176 rad at Table 1. psi = 0.18 shows no rise where psi = 0.16 does. The drop of at least
+    2 sum d^2 needs 3 tau' lambda in place of 2 tau' lambda (~0.185 rad): at psi = 0.18 two robots show the two
+    bounds apart, every moving tick lowers var (the "< 0" of the proof's argument) but some by less than 2 sum d^2
+    (the printed "< -2 eta^2"). psi = 0.18 is below the paper's constraint: a finding about the bounds, not about
+    the lemma."""
     for n, batch, psis in ((2, 1000, (0.16, 0.18)), (3, 300, (0.18,)), (5, 200, (0.18,))):
         cfg = EnvConfig(n_robots=n, episode_s=40.0)
-        rises = {}
+        rises, ratio = {}, {}
         for psi in psis:
             core = Core(cfg, batch_size=batch)
             core.reset(seed=list(range(batch)))
             _, tr = run(cfg, alg2(cfg, psi_rad=psi), core, cfg.max_ticks)
-            rises[psi] = len(tr.var_rise)
+            rises[psi], ratio[psi] = len(tr.var_rise), tr.min_drop_ratio
         assert rises[0.18] == 0
         if 0.16 in rises:
             assert rises[0.16] > 0  # seeded: a few of the 1000 two-robot episodes overshoot
+            assert 0.0 < ratio[0.18] < 2.0  # strict decrease everywhere, the printed bound not everywhere
 
 
 def test_lemma2_counterexample_no_termination_far_below_the_constraint():
