@@ -274,7 +274,7 @@ def capped_excess() -> dict[str, float]:
 
 def theorem2_limit(n: int = 6, B: int = 8) -> list[dict[str, Any]]:
     """n = 2 pi / theta under Algorithm 1: the largest gap's excess over 2 pi / n at the end of 40 s (30 s at the
-    finest tick), by tick and equality tolerance (the test: test_theorem2_boundary_excess_vanishes_*)."""
+    finest tick), by tick and equality tolerance (the test: test_theorem2_boundary_excess_shrinks_*)."""
     rows = []
     for tick_s, tol, horizon_s in ((0.1, 1e-3, 40.0), (0.01, 1e-3, 40.0), (0.01, 1e-6, 40.0), (0.001, 1e-3, 30.0),
                                    (0.001, 1e-6, 30.0)):

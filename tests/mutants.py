@@ -163,7 +163,7 @@ class StoppedWaitsFullPeriodCore(_core.Core):
 
 class WaitLongestPeriodCore(_core.Core):
     """Algorithm 2's ``Wait(Delta_t)`` as the longest period whatever the config says: every robot that plans a
-    move holds it for kappa_max ticks (the paper's reading, ``moving_wait="longest_period"``) even under the
+    move holds it for kappa_max ticks (the literal reading, ``moving_wait="longest_period"``) even under the
     default ``moving_wait="own_period"``; the two agree when every period is equal."""
 
     def _step(self, command_radps):

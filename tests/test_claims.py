@@ -33,6 +33,7 @@ from studies.reproduce import rollout
 from swarm_env.baselines.paper import Alg1CappedPolicy, Alg1Policy, Alg2Policy, MidpointPolicy, ThresholdWarning
 from swarm_env.config import EnvConfig
 from swarm_env.core import Core
+from swarm_env.goal import EPS_RAD
 from swarm_env.lower_bound import goal_targets
 from swarm_env.observations import GAP_SCALE_RAD
 from swarm_env.task import layout_for
@@ -441,7 +442,13 @@ def test_theorem3_small_delta_needs_a_small_step():
 
 
 # ================================================================================================ Theorem 2
-# "The system can reach a safe state iff n >= 2 pi / theta."
+# "The system can reach a safe state if theta >= theta_i, 1 <= i <= n, that is n >= 2 pi / theta." The paper states
+# "if" only (theta_i is never defined; the theorem is read by its "that is" clause). The "only if" half tested
+# first is ours: it holds for any controller, by pigeonhole.
+# On the boundary n = 2 pi / theta only the exactly even state is safe, and the safe test allows 1e-9 rad
+# (swarm_env.goal.EPS_RAD) while the observations are float32 (a gap of 2 pi / 6 resolves to about 1e-7 rad): no
+# controller that acts on the observations can aim at that state, so the "never safe" assertions there say nothing
+# about Algorithm 1 itself. What the boundary tests show about it is the excess, and how it shrinks.
 
 
 @pytest.mark.parametrize("policy", ["alg1", "alg2"])
@@ -470,15 +477,21 @@ def test_theorem2_enough_robots_reach_safety(n):
 
 def test_theorem2_boundary_n_equal_2pi_over_theta():
     """At n = 2 pi / theta exactly only the exactly even state is safe: reachable (an oracle that knows the
-    optimal targets of swarm_env.lower_bound gets there), but Algorithm 1, which the theorem is about, never is:
-    not at the benchmark's tick, not with a 0.01 s tick, not capped (each stops short of exact evenness by its
-    step or its equality tolerance)."""
+    exact float64 angles and the optimal targets of swarm_env.lower_bound gets there), but Algorithm 1, which the
+    theorem is about, never is: not at the benchmark's tick, not with a 0.01 s tick, not capped (each stops short
+    of exact evenness by its step or its equality tolerance). The "never safe" half is uninformative about
+    Algorithm 1: the safe test's 1e-9 rad slack is below what float32 observations resolve (~1e-7 rad), so no
+    controller acting on observations could aim at the safe state either; the excess it keeps is what counts
+    (the next test)."""
     n = 6
     cfg = EnvConfig(n_robots=n, theta_rad=TWO_PI / n, episode_s=40.0, **ALG1)
     B = 8
     core = Core(cfg, batch_size=B)
     core.reset(seed=list(range(B)))
     start = core.angle_rad.copy()
+    # what the observations resolve of a gap of 2 pi / n is far coarser than the safe test's slack
+    resolution_rad = float(np.spacing(np.float32(TWO_PI / n / GAP_SCALE_RAD))) * GAP_SCALE_RAD
+    assert core.observe().dtype == np.float32 and resolution_rad > 10 * EPS_RAD
     # Algorithm 1: never safe
     r, tr = run(cfg, Alg1Policy(cfg), core, cfg.max_ticks, stop_early=False)
     assert not tr.ever_safe.any()
@@ -536,16 +549,19 @@ def boundary_excess(tick_s: float, tol_rad: float, n: int = 6, B: int = 8, horiz
     return core.metrics.max_gap_rad - TWO_PI / n, bool(ever_safe.any())
 
 
-def test_theorem2_boundary_excess_vanishes_as_the_tick_and_the_tolerance_shrink():
+def test_theorem2_boundary_excess_shrinks_as_the_tick_and_the_tolerance_shrink():
     """At n = 2 pi / theta the only safe state is the exactly even one, and Algorithm 1 misses it by what the
     discretisation leaves: the step tau * lambda (chatter) and the equality tolerance. Both shrinking, the excess
     shrinks with them (0.021 rad at tick 0.1 s and tolerance 1e-3 rad, 0.0016 at 0.01 s, 0.0002 at 0.001 s with
-    tolerance 1e-6, worst of 8 runs): the continuous, exact-equality limit the theorem is stated in reaches the
-    boundary. The tick alone is not enough: at 0.01 s a tolerance of 1e-6 rad (below the step 1e-3) chatters."""
+    tolerance 1e-6, worst of 8 runs). Three shrinking points show shrinkage, not a limit of zero: they are
+    consistent with the continuous, exact-equality limit the theorem is stated in reaching the boundary, and do
+    not prove it. The tick alone is not enough: at 0.01 s a tolerance of 1e-6 rad (below the step 1e-3)
+    chatters. (The "never safe" assertion is uninformative here too: float32 observations cannot resolve the
+    1e-9 rad slack of the safe test.)"""
     coarse, safe_coarse = boundary_excess(0.1, 1e-3)
     fine, safe_fine = boundary_excess(0.01, 1e-3)
     finest, safe_finest = boundary_excess(0.001, 1e-6, horizon_s=30.0)
-    assert not (safe_coarse or safe_fine or safe_finest)  # exactly even is never reached in finite precision
+    assert not (safe_coarse or safe_fine or safe_finest)  # exactly even (within 1e-9 rad) is never reached
     assert np.all(coarse > 0) and np.all(fine > 0) and np.all(finest > 0)
     assert fine.max() < coarse.max() / 5 and finest.max() < fine.max() / 5
     assert finest.max() < 3 * 0.1 * 0.001  # a few steps tau * lambda of the finest tick
@@ -645,17 +661,20 @@ def test_alg2_threshold_is_strict_at_d_equal_psi():
     np.testing.assert_array_equal(alg2(cfg, below).predict(rows)[0], [1.0, -1.0])
 
 
-# Algorithm 2's Wait(Delta_t) with unequal periods. The paper's Delta_t is the largest period of all the robots
-# (kappa_max); the core's default holds a move for the robot's own period, moving_wait="longest_period" for
-# kappa_max. The two agree when the periods are equal (Table 1); here the periods are 3 .. 7 ticks.
+# Algorithm 2's Wait(Delta_t) with unequal periods. The paper is ambiguous: read literally, Delta_t is the largest
+# period of all the robots (kappa_max: "the maximum time interval ...", "the largest period of all the robots is
+# Delta_t"); other passages point to each robot's own period ("Different robots may have different periods", "each
+# robot's period time is an integer of clock ticks, these robots will keep moving", kappa_min in Theorem 4's
+# bound). The core's default holds a move for the robot's own period, moving_wait="longest_period" (the literal
+# reading) for kappa_max. The two agree when the periods are equal (Table 1); here the periods are 3 .. 7 ticks.
 MIXED = {"period_ticks": 3, "period_max_ticks": 7}
 WAITS = ["own_period", "longest_period"]
 
 
 @pytest.mark.parametrize("wait", WAITS)
 def test_alg2_wait_delta_t_with_unequal_periods(wait):
-    """A robot that moves plans again after its own period (the default) or after kappa_max (the paper's
-    Delta_t); a stopped one on the next tick either way; and in every window of kappa_max ticks every robot plans
+    """A robot that moves plans again after its own period (the default) or after kappa_max (the literal reading
+    of Delta_t); a stopped one on the next tick either way; and in every window of kappa_max ticks every robot plans
     at least once (the paper's line before Theorem 4, which makes 2 Delta_t of stillness mean termination)."""
     cfg = EnvConfig(n_robots=3, episode_s=20.0, moving_wait=wait, **MIXED)
     kmax = cfg.period_range_ticks[1]
@@ -682,7 +701,7 @@ def test_alg2_wait_delta_t_with_unequal_periods(wait):
 def test_lemma2_theorem4_unequal_periods_inside_the_hypothesis(n, batch, wait):
     """Periods of 3 .. 7 ticks (kappa_min < kappa_max) and psi = 0.3 > 4 tau Delta_t = 0.28 (Delta_t = kappa_max
     = 0.7 s), random phases, both readings of Wait(Delta_t): no robot's D flips inside a moving round (Lemma 1),
-    every run terminates, the variance drops on every moving tick by more than the proof's 2 sum d^2 (Lemma 2),
+    every run terminates, the variance drops on every moving tick by more than the printed 2 sum d^2 (Lemma 2),
     and the slowest stop is far inside Theorem 4's bound, which now depends on kappa:
     2 (7 + 3) pi^2 / (3 tau^2 lambda) = 65797 s."""
     cfg = EnvConfig(n_robots=n, episode_s=60.0, moving_wait=wait, **MIXED)
@@ -712,9 +731,12 @@ def test_lemma2_unequal_periods_below_the_hypothesis(wait):
 
 
 # ================================================================================================ Lemma 2
-# "Algorithm 2 terminates", and its proof: the variance var = sum (xi_i - 2 pi / n)^2 drops with every move,
-# by at least 2 eta^2 (eta = the step of one robot in one tick). Checked per tick, per batch of environments,
-# as var(t+1) - var(t) <= -2 * sum_i d_i^2 over the robots' displacements d_i in the tick.
+# "Algorithm 2 terminates", and its proof: the variance var = sum (xi_i - epsilon)^2 (epsilon undefined; its
+# expansion holds only for epsilon = 2 pi / n) drops with every move. The proof prints "var' - var < -2 eta^2"
+# (eta = the step of one robot in one tick), but with its algebra corrected (+eta for -eta) its argument gives
+# only var' - var < 0. Both are checked: the stronger per tick, per batch of environments, as
+# var(t+1) - var(t) <= -2 * sum_i d_i^2 over the robots' displacements d_i in the tick; the argument's own bound
+# per move, in the sequential decomposition the proof uses (test_lemma2_every_move_lowers_the_variance_*).
 
 
 def theorem4_bound_s(cfg: EnvConfig) -> float:
@@ -732,7 +754,7 @@ def test_lemma2_table1_terminates_and_variance_drops_every_move(n, batch):
     assert r.terminated.all()
     assert r.stop_tick.max() * cfg.tick_s < min(theorem4_bound_s(cfg), cfg.episode_s)
     assert tr.var_rise == []
-    assert tr.min_drop_ratio >= 2.0  # the paper's "var' - var < -2 eta^2" per moving robot
+    assert tr.min_drop_ratio >= 2.0  # the printed "var' - var < -2 eta^2" per moving robot (more than the proof gives)
 
 
 @SOME
