@@ -26,8 +26,10 @@ from studies.templating import render
 from swarm_env.baselines.paper import Alg1CappedPolicy, Alg1Policy, Alg2Policy, MidpointPolicy, ThresholdWarning
 from swarm_env.config import EnvConfig
 from swarm_env.core import Core
+from swarm_env.goal import EPS_RAD
 from swarm_env.io import atomic_write_text
 from swarm_env.lower_bound import goal_targets
+from swarm_env.observations import GAP_SCALE_RAD
 
 COMMAND = "python -m studies.claims_numbers"
 TWO_PI = 2.0 * math.pi
@@ -167,13 +169,20 @@ def theorem2_boundary(n: int = 6, B: int = 8) -> dict[str, Any]:
         core.step_commands(np.clip((targets - start[:, :n] - travelled) / cfg.tick_s, -v, v))
         travelled += core.speed_radps[:, :n] * cfg.tick_s
         safe_at[(safe_at < 0) & core.metrics.safe] = t + 1
+    # the safe test's slack against what an observation (float32, in units of GAP_SCALE_RAD) resolves of the gap
+    resolution = float(np.spacing(np.float32(TWO_PI / n / GAP_SCALE_RAD))) * GAP_SCALE_RAD
     return {"n": n, "oracle_safe_min_s": float(safe_at.min() * cfg.tick_s),
-            "oracle_safe_max_s": float(safe_at.max() * cfg.tick_s), "alg1_least_excess_rad": alg1_excess}
+            "oracle_safe_max_s": float(safe_at.max() * cfg.tick_s), "alg1_least_excess_rad": alg1_excess,
+            "safe_slack_rad": EPS_RAD, "observation_resolution_rad": resolution,
+            "observation_dtype": str(core.observe().dtype)}
 
 
 def lemma2_table1(B: int = 100) -> dict[str, Any]:
-    """Algorithm 2 at Table 1: the smallest variance drop per unit of squared steps, and the slowest stop."""
+    """Algorithm 2 at Table 1: the smallest variance drop per unit of squared steps, per tick and per move of the
+    proof's sequential decomposition (robots taken in index order), and the slowest stop."""
     ratios = {}
+    move_ratios = {}
+    moves = 0
     slowest = 0.0
     for n in range(2, 40, 1):
         cfg = EnvConfig(n_robots=n, episode_s=60.0)
@@ -181,24 +190,30 @@ def lemma2_table1(B: int = 100) -> dict[str, Any]:
         core.reset(seed=list(range(B)))
         prev_var = core.metrics.gap_var.copy()
         prev = core.angle_rad.copy()
-        worst = [np.inf]
+        worst = [np.inf, np.inf, 0]  # per tick, per move, moves seen
 
-        def on_tick(c: Core, moved: np.ndarray, prev_var=prev_var, prev=prev, worst=worst) -> None:
+        def on_tick(c: Core, moved: np.ndarray, prev_var=prev_var, prev=prev, worst=worst, n=n) -> None:
             d = np.mod(c.angle_rad - prev + math.pi, TWO_PI) - math.pi
             sq = np.sum(np.where(c.live, d * d, 0.0), axis=1)
             dv = c.metrics.gap_var - prev_var
             if moved.any():
                 worst[0] = min(worst[0], float(np.min(-dv[moved] / sq[moved])))
+                change = sequential_move_changes(prev[:, :n], d[:, :n], range(n))
+                mover = np.abs(d[:, :n]) > 1e-12
+                worst[1] = min(worst[1], float(np.min(-change[mover] / d[:, :n][mover] ** 2)))
+                worst[2] += int(mover.sum())
             prev_var[:] = c.metrics.gap_var
             prev[:] = c.angle_rad
 
         r = rollout(core, _alg2(cfg, 0.2), cfg.max_ticks, on_tick=on_tick)
-        ratios[n] = worst[0]
+        ratios[n], move_ratios[n] = worst[0], worst[1]
+        moves += worst[2]
         slowest = max(slowest, float(r.stop_tick.max() * cfg.tick_s))
     kmin, kmax = EnvConfig().period_range_ticks
     cfg = EnvConfig()
     bound = 2 * (kmax + kmin) * math.pi**2 / (kmin * cfg.tau_radps**2 * cfg.tick_s)
     return {"min_drop_ratio_n2": ratios[2], "min_drop_ratio_n_ge_3": min(v for k, v in ratios.items() if k >= 3),
+            "min_move_drop_ratio": min(move_ratios.values()), "moves": moves,
             "slowest_stop_s": slowest, "theorem4_bound_s": bound, "seeds": B}
 
 
