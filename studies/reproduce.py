@@ -272,6 +272,33 @@ def _stats(t: np.ndarray) -> dict[str, float]:
     }
 
 
+def _sem(t: np.ndarray) -> float:
+    """Standard error of the mean of the finite times in ``t`` (sample std / sqrt(count)); NaN below 2 of them."""
+    tf = t[np.isfinite(t)]
+    return float(tf.std(ddof=1) / math.sqrt(tf.size)) if tf.size > 1 else math.nan
+
+
+def smallest_fraction(pct: float, tol_points: float = 0.001) -> tuple[int, int]:
+    """The fraction k / m with the smallest denominator m whose percentage is within ``tol_points`` percentage
+    points of ``pct`` (for 92.106 %: 35 / 38)."""
+    for m in range(1, 100_001):
+        k = round(pct * m / 100.0)
+        if abs(100.0 * k / m - pct) <= tol_points:
+            return k, m
+    raise ValueError(f"no fraction with a denominator up to 100000 is within {tol_points} points of {pct} %")
+
+
+def travel_bound_s(n: int, speed_radps: float, width_rad: float = math.pi) -> float:
+    """Least time for n robots that start inside an arc of ``width_rad`` to spread evenly, at ``speed_radps``.
+
+    Evenly spread, the robots span 2 pi - 2 pi / n from the first to the last; inside the arc they span at most
+    ``width_rad``. The two end robots together must cover the difference, so one of them travels at least half of
+    it: (pi - pi / n - width_rad / 2) / speed, (pi/2 - pi/n) / speed for a half circle. Seconds; 0 if the arc is
+    wide enough already.
+    """
+    return max(0.0, math.pi - math.pi / n - width_rad / 2.0) / speed_radps
+
+
 def _nan_agg(fn: Callable[[np.ndarray], Any], x: np.ndarray) -> float:
     """fn over the non-NaN entries of x; NaN if there are none."""
     return float(fn(x)) if np.any(~np.isnan(x)) else math.nan
@@ -296,6 +323,10 @@ def summarise(res: dict[str, np.ndarray]) -> dict[str, Any]:
         out[key]["n_gt5"]["max_mean_s"] = _nan_agg(np.nanmax, means)
         out[key]["n_gt5"]["min_mean_s"] = _nan_agg(np.nanmin, means)
         out[key]["n_gt5"]["max_std_s"] = _nan_agg(np.nanmax, stds)
+        sems = np.array([_sem(res[key][res["n"] == n]) for n in np.unique(res["n"]) if n > 5])
+        out[key]["n_gt5"]["max_sem_s"] = _nan_agg(np.nanmax, sems)
+        out[key]["sizes"] = len(per)
+        out[key]["sizes_mean_within_12_14"] = int(sum(1 for p in per if 12.0 <= p[1] <= 14.0))
     out["terminated_pct"] = 100.0 * float(res["terminated"].mean())
     out["goal_end_pct"] = 100.0 * float(res["goal_end"].mean())
     out["safe_end_pct"] = 100.0 * float(res["safe_end"].mean())
@@ -479,6 +510,7 @@ def _unsafe_text(summary: dict[str, Any]) -> str:
 
 
 def _claim_rows(summaries: dict[str, dict[str, Any]]) -> str:
+    k1214, m1214 = smallest_fraction(PAPER["within_12_14_pct"])
     def cells(fn: Callable[[dict[str, Any], dict[str, Any]], str]) -> str:
         out = []
         for summary in summaries.values():
@@ -500,11 +532,22 @@ def _claim_rows(summaries: dict[str, dict[str, Any]]) -> str:
             lambda d, _s: f"{_fmt(d['n_gt5']['min_mean_s'])}-{_fmt(d['n_gt5']['max_mean_s'], ' s')}",
         ),
         ("std per group size, n > 5 (largest)", "< 0.5 s", lambda d, _s: _fmt(d["n_gt5"]["max_std_s"], " s", 2)),
+        (
+            "standard error of the per-size mean, n > 5 (largest; Fig. 10's \"deviation of the average time\" read so)",
+            "< 0.5 s",
+            lambda d, _s: _fmt(d["n_gt5"]["max_sem_s"], " s", 2),
+        ),
         ("overall mean / std", "-", lambda d, _s: f"{_fmt(d['mean_s'], ' s', 2)} / {_fmt(d['std_s'], ' s', 2)}"),
         (
             "within 12-14 s (Fig. 10's \"[120, 140]\", read as ticks)",
             "92.106 %",
             lambda d, _s: f"{d['within_12_14_pct']:.1f} %",
+        ),
+        (
+            "group sizes whose mean is within 12-14 s (92.106 % read as a share of sizes)",
+            f"92.106 % (~ {k1214} / {m1214})",
+            lambda d, _s: f"{100.0 * d['sizes_mean_within_12_14'] / d['sizes']:.1f} % "
+                          f"({d['sizes_mean_within_12_14']} / {d['sizes']})",
         ),
         ("beyond pi/tau = 31.4 s (never counts as beyond)", "0 %", lambda d, _s: f"{d['over_bound_pct']:.1f} %"),
     ]
@@ -595,27 +638,30 @@ def markdown(
     per_a = {p[0]: p for p in arc["per_n"]["stop_s"]} if arc else {}
     per_ag = {p[0]: p for p in arc["per_n"]["goal_s"]} if arc else {}
     rows = []
+    cfg = table1_config(2)
+    path_m = float(np.max(cfg.body_geometry.path_h_m))
+    v_real = cfg.max_speed_mps / path_m
+    tau = cfg.tau_radps
     for n in sorted(per_u):
         u, g = per_u[n], per_g[n]
         line = f"| {n} | {_fmt(u[1], digits=2)} | {_fmt(u[2], digits=2)} | {_fmt(g[1], digits=2)} | {g[3]:.0f} % |"
         if arc:
             a, ag = per_a[n], per_ag[n]
-            line += f" {_fmt(a[1], digits=2)} | {_fmt(a[2], digits=2)} | {ag[3]:.0f} % |"
+            line += (f" {_fmt(a[1], digits=2)} | {_fmt(a[2], digits=2)} | {ag[3]:.0f} % | "
+                     f"{travel_bound_s(n, v_real):.1f} |")
         rows.append(line)
     rel = os.path.relpath(out, doc.parent).replace(os.sep, "/")
+    frac = smallest_fraction(PAPER["within_12_14_pct"])
     sizes = sorted(per_u)
     n_sizes = len(sizes)
     episodes = st["episodes"]
     s5 = st["n_gt5"]
     top = max(per_u.values(), key=lambda p: p[1])
     a_st = arc["stop_s"] if arc else None
-    cfg = table1_config(2)
-    path_m = float(np.max(cfg.body_geometry.path_h_m))
-    v_real = cfg.max_speed_mps / path_m
-    tau = cfg.tau_radps
     arc_text = ""
     if arc:
         a5 = a_st["n_gt5"]
+        shown = sorted({n for n in (2, 3, 4, sizes[-1]) if n in per_a})
         closest = _closest_start(sweep) if sweep else None
         if closest is None:
             closeness = "close to the paper's"
@@ -629,6 +675,12 @@ def markdown(
             half_max_mean=_fmt(a5["max_mean_s"], " s"), half_max_std=_fmt(a5["max_std_s"], " s", 2),
             half_std_largest_n=_fmt(per_a[max(per_a)][2], " s", 2), half_largest_n=max(per_a),
             quarter_turn_tau_s=(math.pi / 2) / tau, quarter_turn_real_s=(math.pi / 2) / v_real, v_real=v_real,
+            bound_examples=", ".join(f"{travel_bound_s(n, tau):.1f} s at n = {n}" for n in shown),
+            bound_examples_real=", ".join(f"{travel_bound_s(n, v_real):.1f}" for n in shown),
+            below_bound=sum(1 for n, p in per_a.items() if p[1] < travel_bound_s(n, v_real)), n_sizes=n_sizes,
+            half_max_sem=_fmt(a5["max_sem_s"], " s", 2), uni_max_sem=_fmt(st["n_gt5"]["max_sem_s"], " s", 2),
+            sem_verdict=("within the paper's < 0.5 s" if a5["max_sem_s"] < PAPER["std_below_s"]
+                         else "still above the paper's < 0.5 s"),
         )
     sweep_text = ""
     if sweep:
@@ -649,9 +701,11 @@ def markdown(
         slower_pct=100 * (1 - v_real / tau), standoff_cm=100 * cfg.body_geometry.standoff_m, path_m=path_m,
         v_real=v_real, tau=tau, slow_pct=100 * (tau / v_real - 1),
         arc_head=" half circle: stop | half circle: goal |" if arc else "", arc_sep=" --- | --- |" if arc else "",
-        arc_head2=" half circle: stop mean (s) | half circle: stop std (s) | half circle: reach G |" if arc else "",
-        arc_sep2=" --- | --- | --- |" if arc else "", arc_text=arc_text, sweep_text=sweep_text,
-        size_rows="\n".join(rows),
+        arc_head2=(" half circle: stop mean (s) | half circle: stop std (s) | half circle: reach G | half circle: "
+                   "(pi/2 - pi/n) / v (s) |") if arc else "",
+        arc_sep2=" --- | --- | --- | --- |" if arc else "", arc_text=arc_text, sweep_text=sweep_text,
+        size_rows="\n".join(rows), frac_k=frac[0], frac_m=frac[1], frac_pct=100.0 * frac[0] / frac[1],
+        frac_off=abs(100.0 * frac[0] / frac[1] - PAPER["within_12_14_pct"]), paper_sizes=len(SIZES),
     )
 
 

@@ -34,7 +34,7 @@ from swarm_env.baselines.paper import Alg1CappedPolicy, Alg1Policy, Alg2Policy, 
 from swarm_env.config import EnvConfig
 from swarm_env.core import Core
 from swarm_env.goal import EPS_RAD
-from swarm_env.lower_bound import goal_targets
+from swarm_env.lower_bound import goal_targets, lower_bound_s
 from swarm_env.observations import GAP_SCALE_RAD
 from swarm_env.task import layout_for
 
@@ -1151,6 +1151,36 @@ def test_reproduction_report_states_its_denominators_and_sensitivity(tmp_path):
     assert "delta = 0.2 rad is our choice" in text
     assert text.count("| 0.75 pi |") == len(reproduce.DEFINITIONS)
     assert "fig9_convergence.png" in text and "sensitivity.png" in text
+
+
+def test_half_circle_spreading_bound_is_pi_over_2_minus_pi_over_n_and_is_tight():
+    """The reproduction's bound for starts inside a half circle: spreading evenly takes at least
+    (pi/2 - pi/n) / v, not (pi/2) / v whatever n is. Checked against the exact least time to the even state
+    (``swarm_env.lower_bound``, delta = 0): never above it from random half-circle starts, and equal to it from n
+    robots evenly spaced over exactly pi, where only the two ends have that far to go."""
+    from studies.reproduce import arc_angles, travel_bound_s
+
+    v = 0.0976
+    rng = np.random.default_rng(0)
+    for n in (2, 3, 4, 6, 10, 39):
+        bound = travel_bound_s(n, v)
+        assert bound == pytest.approx((math.pi / 2 - math.pi / n) / v)
+        spread = np.arange(n) * math.pi / (n - 1)  # first and last robot exactly pi apart
+        assert lower_bound_s(spread, delta_rad=0.0, travel=v) == pytest.approx(bound, abs=1e-6)
+        for _ in range(5):
+            start = arc_angles(n, math.pi, 0.049, rng)
+            assert lower_bound_s(start, delta_rad=0.0, travel=v) >= bound - 1e-6
+    assert travel_bound_s(2, v) == 0.0 and travel_bound_s(3, v) < travel_bound_s(39, v) < math.pi / 2 / v
+
+
+def test_the_papers_12_14_share_is_closest_to_35_of_38():
+    """92.106 % is nearest, with the smallest denominator, to 35 / 38, and 38 is the number of the paper's group
+    sizes that have a structure to form (n = 2 .. 39): the reading the reproduction report names. 89.625 % is
+    exactly 717 / 800 (3585 / 4000 runs)."""
+    from studies.reproduce import SIZES, smallest_fraction
+
+    assert smallest_fraction(92.106) == (35, 38) == (35, len(SIZES))
+    assert smallest_fraction(89.625, tol_points=1e-9) == (717, 800)
 
 
 @pytest.mark.expensive
