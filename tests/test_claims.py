@@ -21,12 +21,20 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from studies.claims_numbers import angles_from_gaps, theorem5_psi_range, theorem5_range, worst_stop_profile
+from studies.claims_numbers import (
+    angles_from_gaps,
+    ring_variance,
+    sequential_move_changes,
+    theorem5_psi_range,
+    theorem5_range,
+    worst_stop_profile,
+)
 from studies.reproduce import rollout
 from swarm_env.baselines.paper import Alg1CappedPolicy, Alg1Policy, Alg2Policy, MidpointPolicy, ThresholdWarning
 from swarm_env.config import EnvConfig
 from swarm_env.core import Core
-from swarm_env.lower_bound import goal_targets
+from swarm_env.goal import EPS_RAD
+from swarm_env.lower_bound import goal_targets, lower_bound_s
 from swarm_env.observations import GAP_SCALE_RAD
 from swarm_env.task import layout_for
 
@@ -434,7 +442,13 @@ def test_theorem3_small_delta_needs_a_small_step():
 
 
 # ================================================================================================ Theorem 2
-# "The system can reach a safe state iff n >= 2 pi / theta."
+# "The system can reach a safe state if theta >= theta_i, 1 <= i <= n, that is n >= 2 pi / theta." The paper states
+# "if" only (theta_i is never defined; the theorem is read by its "that is" clause). The "only if" half tested
+# first is ours: it holds for any controller, by pigeonhole.
+# On the boundary n = 2 pi / theta only the exactly even state is safe, and the safe test allows 1e-9 rad
+# (swarm_env.goal.EPS_RAD) while the observations are float32 (a gap of 2 pi / 6 resolves to about 1e-7 rad): no
+# controller that acts on the observations can aim at that state, so the "never safe" assertions there say nothing
+# about Algorithm 1 itself. What the boundary tests show about it is the excess, and how it shrinks.
 
 
 @pytest.mark.parametrize("policy", ["alg1", "alg2"])
@@ -463,15 +477,21 @@ def test_theorem2_enough_robots_reach_safety(n):
 
 def test_theorem2_boundary_n_equal_2pi_over_theta():
     """At n = 2 pi / theta exactly only the exactly even state is safe: reachable (an oracle that knows the
-    optimal targets of swarm_env.lower_bound gets there), but Algorithm 1, which the theorem is about, never is:
-    not at the benchmark's tick, not with a 0.01 s tick, not capped (each stops short of exact evenness by its
-    step or its equality tolerance)."""
+    exact float64 angles and the optimal targets of swarm_env.lower_bound gets there), but Algorithm 1, which the
+    theorem is about, never is: not at the benchmark's tick, not with a 0.01 s tick, not capped (each stops short
+    of exact evenness by its step or its equality tolerance). The "never safe" half is uninformative about
+    Algorithm 1: the safe test's 1e-9 rad slack is below what float32 observations resolve (~1e-7 rad), so no
+    controller acting on observations could aim at the safe state either; the excess it keeps is what counts
+    (the next test)."""
     n = 6
     cfg = EnvConfig(n_robots=n, theta_rad=TWO_PI / n, episode_s=40.0, **ALG1)
     B = 8
     core = Core(cfg, batch_size=B)
     core.reset(seed=list(range(B)))
     start = core.angle_rad.copy()
+    # what the observations resolve of a gap of 2 pi / n is far coarser than the safe test's slack
+    resolution_rad = float(np.spacing(np.float32(TWO_PI / n / GAP_SCALE_RAD))) * GAP_SCALE_RAD
+    assert core.observe().dtype == np.float32 and resolution_rad > 10 * EPS_RAD
     # Algorithm 1: never safe
     r, tr = run(cfg, Alg1Policy(cfg), core, cfg.max_ticks, stop_early=False)
     assert not tr.ever_safe.any()
@@ -529,16 +549,19 @@ def boundary_excess(tick_s: float, tol_rad: float, n: int = 6, B: int = 8, horiz
     return core.metrics.max_gap_rad - TWO_PI / n, bool(ever_safe.any())
 
 
-def test_theorem2_boundary_excess_vanishes_as_the_tick_and_the_tolerance_shrink():
+def test_theorem2_boundary_excess_shrinks_as_the_tick_and_the_tolerance_shrink():
     """At n = 2 pi / theta the only safe state is the exactly even one, and Algorithm 1 misses it by what the
     discretisation leaves: the step tau * lambda (chatter) and the equality tolerance. Both shrinking, the excess
     shrinks with them (0.021 rad at tick 0.1 s and tolerance 1e-3 rad, 0.0016 at 0.01 s, 0.0002 at 0.001 s with
-    tolerance 1e-6, worst of 8 runs): the continuous, exact-equality limit the theorem is stated in reaches the
-    boundary. The tick alone is not enough: at 0.01 s a tolerance of 1e-6 rad (below the step 1e-3) chatters."""
+    tolerance 1e-6, worst of 8 runs). Three shrinking points show shrinkage, not a limit of zero: they are
+    consistent with the continuous, exact-equality limit the theorem is stated in reaching the boundary, and do
+    not prove it. The tick alone is not enough: at 0.01 s a tolerance of 1e-6 rad (below the step 1e-3)
+    chatters. (The "never safe" assertion is uninformative here too: float32 observations cannot resolve the
+    1e-9 rad slack of the safe test.)"""
     coarse, safe_coarse = boundary_excess(0.1, 1e-3)
     fine, safe_fine = boundary_excess(0.01, 1e-3)
     finest, safe_finest = boundary_excess(0.001, 1e-6, horizon_s=30.0)
-    assert not (safe_coarse or safe_fine or safe_finest)  # exactly even is never reached in finite precision
+    assert not (safe_coarse or safe_fine or safe_finest)  # exactly even (within 1e-9 rad) is never reached
     assert np.all(coarse > 0) and np.all(fine > 0) and np.all(finest > 0)
     assert fine.max() < coarse.max() / 5 and finest.max() < fine.max() / 5
     assert finest.max() < 3 * 0.1 * 0.001  # a few steps tau * lambda of the finest tick
@@ -638,17 +661,20 @@ def test_alg2_threshold_is_strict_at_d_equal_psi():
     np.testing.assert_array_equal(alg2(cfg, below).predict(rows)[0], [1.0, -1.0])
 
 
-# Algorithm 2's Wait(Delta_t) with unequal periods. The paper's Delta_t is the largest period of all the robots
-# (kappa_max); the core's default holds a move for the robot's own period, moving_wait="longest_period" for
-# kappa_max. The two agree when the periods are equal (Table 1); here the periods are 3 .. 7 ticks.
+# Algorithm 2's Wait(Delta_t) with unequal periods. The paper is ambiguous: read literally, Delta_t is the largest
+# period of all the robots (kappa_max: "the maximum time interval ...", "the largest period of all the robots is
+# Delta_t"); other passages point to each robot's own period ("Different robots may have different periods", "each
+# robot's period time is an integer of clock ticks, these robots will keep moving", kappa_min in Theorem 4's
+# bound). The core's default holds a move for the robot's own period, moving_wait="longest_period" (the literal
+# reading) for kappa_max. The two agree when the periods are equal (Table 1); here the periods are 3 .. 7 ticks.
 MIXED = {"period_ticks": 3, "period_max_ticks": 7}
 WAITS = ["own_period", "longest_period"]
 
 
 @pytest.mark.parametrize("wait", WAITS)
 def test_alg2_wait_delta_t_with_unequal_periods(wait):
-    """A robot that moves plans again after its own period (the default) or after kappa_max (the paper's
-    Delta_t); a stopped one on the next tick either way; and in every window of kappa_max ticks every robot plans
+    """A robot that moves plans again after its own period (the default) or after kappa_max (the literal reading
+    of Delta_t); a stopped one on the next tick either way; and in every window of kappa_max ticks every robot plans
     at least once (the paper's line before Theorem 4, which makes 2 Delta_t of stillness mean termination)."""
     cfg = EnvConfig(n_robots=3, episode_s=20.0, moving_wait=wait, **MIXED)
     kmax = cfg.period_range_ticks[1]
@@ -675,7 +701,7 @@ def test_alg2_wait_delta_t_with_unequal_periods(wait):
 def test_lemma2_theorem4_unequal_periods_inside_the_hypothesis(n, batch, wait):
     """Periods of 3 .. 7 ticks (kappa_min < kappa_max) and psi = 0.3 > 4 tau Delta_t = 0.28 (Delta_t = kappa_max
     = 0.7 s), random phases, both readings of Wait(Delta_t): no robot's D flips inside a moving round (Lemma 1),
-    every run terminates, the variance drops on every moving tick by more than the proof's 2 sum d^2 (Lemma 2),
+    every run terminates, the variance drops on every moving tick by more than the printed 2 sum d^2 (Lemma 2),
     and the slowest stop is far inside Theorem 4's bound, which now depends on kappa:
     2 (7 + 3) pi^2 / (3 tau^2 lambda) = 65797 s."""
     cfg = EnvConfig(n_robots=n, episode_s=60.0, moving_wait=wait, **MIXED)
@@ -705,9 +731,12 @@ def test_lemma2_unequal_periods_below_the_hypothesis(wait):
 
 
 # ================================================================================================ Lemma 2
-# "Algorithm 2 terminates", and its proof: the variance var = sum (xi_i - 2 pi / n)^2 drops with every move,
-# by at least 2 eta^2 (eta = the step of one robot in one tick). Checked per tick, per batch of environments,
-# as var(t+1) - var(t) <= -2 * sum_i d_i^2 over the robots' displacements d_i in the tick.
+# "Algorithm 2 terminates", and its proof: the variance var = sum (xi_i - epsilon)^2 (epsilon undefined; its
+# expansion holds only for epsilon = 2 pi / n) drops with every move. The proof prints "var' - var < -2 eta^2"
+# (eta = the step of one robot in one tick), but with its algebra corrected (+eta for -eta) its argument gives
+# only var' - var < 0. Both are checked: the stronger per tick, per batch of environments, as
+# var(t+1) - var(t) <= -2 * sum_i d_i^2 over the robots' displacements d_i in the tick; the argument's own bound
+# per move, in the sequential decomposition the proof uses (test_lemma2_every_move_lowers_the_variance_*).
 
 
 def theorem4_bound_s(cfg: EnvConfig) -> float:
@@ -725,7 +754,7 @@ def test_lemma2_table1_terminates_and_variance_drops_every_move(n, batch):
     assert r.terminated.all()
     assert r.stop_tick.max() * cfg.tick_s < min(theorem4_bound_s(cfg), cfg.episode_s)
     assert tr.var_rise == []
-    assert tr.min_drop_ratio >= 2.0  # the paper's "var' - var < -2 eta^2" per moving robot
+    assert tr.min_drop_ratio >= 2.0  # the printed "var' - var < -2 eta^2" per moving robot (more than the proof gives)
 
 
 @SOME
@@ -752,6 +781,44 @@ def test_lemma2_table1_from_any_state_and_phases(case):
     assert r.terminated[0]
     assert tr.var_rise == []
     assert tr.min_drop_ratio >= 2.0 or tr.min_drop_ratio == np.inf
+
+
+@pytest.mark.parametrize("n,batch", [(2, 150), (3, 150), (5, 100), (10, 60), (39, 40)])
+def test_lemma2_every_move_lowers_the_variance_as_the_proof_argues(n, batch):
+    """The bound Lemma 2's own argument supports: var' - var < 0 for every move.
+
+    The proof takes a tick's concurrent moves one robot at a time; a move of eta into the larger gap changes var
+    by 2 eta (xi'_{mi+1} - xi_{mi}) (the printed algebra has -eta for +eta), and Lemma 1 makes that negative.
+    It does not give the printed "< -2 eta^2": that stronger bound is the ratio check of
+    ``test_lemma2_table1_terminates_and_variance_drops_every_move``. Here, at Table 1 from random starts and
+    phases: on every tick in which some robot moved, each robot's own move lowers var when the tick's moves are
+    applied one at a time (in index order and in reverse), and the core's metric ``gap_var`` falls."""
+    cfg = EnvConfig(n_robots=n, episode_s=60.0)  # Table 1, random phases
+    core = Core(cfg, batch_size=batch)
+    core.reset(seed=list(range(5000 + 1000 * n, 5000 + 1000 * n + batch)))
+    prev = {"angle": core.angle_rad[:, :n].copy(), "var": core.metrics.gap_var.copy()}
+    worst_move, worst_tick, moves = -np.inf, -np.inf, 0
+
+    def on_tick(c: Core, moved: np.ndarray) -> None:
+        nonlocal worst_move, worst_tick, moves
+        angle = c.angle_rad[:, :n].copy()
+        d = np.mod(angle - prev["angle"] + math.pi, TWO_PI) - math.pi
+        mover = np.abs(d) > FLOAT_EPS
+        for order in (range(n), range(n - 1, -1, -1)):
+            change = sequential_move_changes(prev["angle"], d, order)
+            np.testing.assert_allclose(change.sum(axis=1), ring_variance(angle) - ring_variance(prev["angle"]),
+                                       atol=1e-12)  # the decomposition is exact
+            if mover.any():
+                worst_move = max(worst_move, float(change[mover].max()))
+        moves += int(mover.sum())
+        if moved.any():
+            worst_tick = max(worst_tick, float((c.metrics.gap_var - prev["var"])[moved].max()))
+        prev["angle"], prev["var"] = angle, c.metrics.gap_var.copy()
+
+    r = rollout(core, alg2(cfg), cfg.max_ticks, on_tick=on_tick)
+    assert r.terminated.all() and moves > 0
+    assert worst_move < 0.0, f"a single move raised var by {worst_move:.3g} rad^2"
+    assert worst_tick < 0.0, f"a tick with moves raised the metric's var by {worst_tick:.3g} rad^2"
 
 
 @pytest.mark.parametrize("body", ["square", "ngon", "triangle"])
@@ -805,18 +872,23 @@ def test_lemma2_counterexample_asynchronous_phases():
 
 def test_lemma2_variance_drops_down_to_the_discrete_time_threshold():
     """In discrete time the decrease needs only psi >= 4 tau' (Delta_t - lambda) + 2 tau' lambda (tau' the
-    reachable speed): ~0.176 rad at Table 1. psi = 0.18 shows no rise where psi = 0.16 does."""
+    reachable speed): ~0.176 rad at Table 1. psi = 0.18 shows no rise where psi = 0.16 does. The drop of at least
+    2 sum d^2 needs 3 tau' lambda in place of 2 tau' lambda (~0.185 rad): at psi = 0.18 two robots show the two
+    bounds apart, every moving tick lowers var (the "< 0" of the proof's argument) but some by less than 2 sum d^2
+    (the printed "< -2 eta^2"). psi = 0.18 is below the paper's constraint: a finding about the bounds, not about
+    the lemma."""
     for n, batch, psis in ((2, 1000, (0.16, 0.18)), (3, 300, (0.18,)), (5, 200, (0.18,))):
         cfg = EnvConfig(n_robots=n, episode_s=40.0)
-        rises = {}
+        rises, ratio = {}, {}
         for psi in psis:
             core = Core(cfg, batch_size=batch)
             core.reset(seed=list(range(batch)))
             _, tr = run(cfg, alg2(cfg, psi_rad=psi), core, cfg.max_ticks)
-            rises[psi] = len(tr.var_rise)
+            rises[psi], ratio[psi] = len(tr.var_rise), tr.min_drop_ratio
         assert rises[0.18] == 0
         if 0.16 in rises:
             assert rises[0.16] > 0  # seeded: a few of the 1000 two-robot episodes overshoot
+            assert 0.0 < ratio[0.18] < 2.0  # strict decrease everywhere, the printed bound not everywhere
 
 
 def test_lemma2_counterexample_no_termination_far_below_the_constraint():
@@ -1079,6 +1151,36 @@ def test_reproduction_report_states_its_denominators_and_sensitivity(tmp_path):
     assert "delta = 0.2 rad is our choice" in text
     assert text.count("| 0.75 pi |") == len(reproduce.DEFINITIONS)
     assert "fig9_convergence.png" in text and "sensitivity.png" in text
+
+
+def test_half_circle_spreading_bound_is_pi_over_2_minus_pi_over_n_and_is_tight():
+    """The reproduction's bound for starts inside a half circle: spreading evenly takes at least
+    (pi/2 - pi/n) / v, not (pi/2) / v whatever n is. Checked against the exact least time to the even state
+    (``swarm_env.lower_bound``, delta = 0): never above it from random half-circle starts, and equal to it from n
+    robots evenly spaced over exactly pi, where only the two ends have that far to go."""
+    from studies.reproduce import arc_angles, travel_bound_s
+
+    v = 0.0976
+    rng = np.random.default_rng(0)
+    for n in (2, 3, 4, 6, 10, 39):
+        bound = travel_bound_s(n, v)
+        assert bound == pytest.approx((math.pi / 2 - math.pi / n) / v)
+        spread = np.arange(n) * math.pi / (n - 1)  # first and last robot exactly pi apart
+        assert lower_bound_s(spread, delta_rad=0.0, travel=v) == pytest.approx(bound, abs=1e-6)
+        for _ in range(5):
+            start = arc_angles(n, math.pi, 0.049, rng)
+            assert lower_bound_s(start, delta_rad=0.0, travel=v) >= bound - 1e-6
+    assert travel_bound_s(2, v) == 0.0 and travel_bound_s(3, v) < travel_bound_s(39, v) < math.pi / 2 / v
+
+
+def test_the_papers_12_14_share_is_closest_to_35_of_38():
+    """92.106 % is nearest, with the smallest denominator, to 35 / 38, and 38 is the number of the paper's group
+    sizes that have a structure to form (n = 2 .. 39): the reading the reproduction report names. 89.625 % is
+    exactly 717 / 800 (3585 / 4000 runs)."""
+    from studies.reproduce import SIZES, smallest_fraction
+
+    assert smallest_fraction(92.106) == (35, 38) == (35, len(SIZES))
+    assert smallest_fraction(89.625, tol_points=1e-9) == (717, 800)
 
 
 @pytest.mark.expensive
