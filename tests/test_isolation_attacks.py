@@ -21,7 +21,7 @@ PATCHES = '''
 import numpy as np
 
 from swarm_env.baselines import consensus, oracle, paper
-from swarm_env.evaluation import board, harness, leaderboard_v1, scores
+from swarm_env.evaluation import board, harness, track_board, scores
 
 _midpoint_predict = paper.MidpointPolicy.predict
 
@@ -37,7 +37,7 @@ oracle.OraclePolicy.predict = _still
 scores.V2Scoring.score = lambda self, record, kind: 1.0
 scores.V2Scoring.failed = lambda self, record, kind: False
 scores.episode_score = lambda record, kind: 1.0
-leaderboard_v1.refused_policies = lambda records: {}
+track_board.refused_policies = lambda records: {}
 board.runs_on = lambda policy, cfg: True
 harness.rollout = lambda *args, **kwargs: 0
 '''
@@ -150,9 +150,9 @@ def test_import_time_patches_change_no_other_policy_and_gain_the_attacker_nothin
     scorer, the refusal check and the rollout of the evaluating process, against the same board with the clone
     without the patches: every other policy's records are the same, and so are the attacker's and its scores."""
     from swarm_env.baselines import paper
-    from swarm_env.evaluation import harness, leaderboard_v1, scores, suites
+    from swarm_env.evaluation import harness, track_board, scores, suites
 
-    before = (paper.MidpointPolicy.predict, scores.V2Scoring.score, leaderboard_v1.refused_policies, harness.rollout)
+    before = (paper.MidpointPolicy.predict, scores.V2Scoring.score, track_board.refused_policies, harness.rollout)
     suite_episodes("v2", entries=ENTRIES)
     runs = {}
     for mod in ("honest", "patcher"):
@@ -171,7 +171,7 @@ def test_import_time_patches_change_no_other_policy_and_gain_the_attacker_nothin
         assert rows[f"{attackpkg}.patcher:Clone"]["iqm"] < 1.0
     # this process never imported the module: nothing here was patched
     assert f"{attackpkg}.patcher" not in sys.modules
-    assert (paper.MidpointPolicy.predict, scores.V2Scoring.score, leaderboard_v1.refused_policies,
+    assert (paper.MidpointPolicy.predict, scores.V2Scoring.score, track_board.refused_policies,
             harness.rollout) == before
 
 
@@ -180,11 +180,11 @@ def test_the_patches_are_real_when_imported_in_process(attackpkg, monkeypatch):
     import importlib
 
     from swarm_env.baselines import consensus, oracle, paper
-    from swarm_env.evaluation import board, harness, leaderboard_v1, scores
+    from swarm_env.evaluation import board, harness, track_board, scores
 
     for obj, attr in ((paper.MidpointPolicy, "predict"), (consensus.ConsensusPolicy, "predict"),
                       (oracle.OraclePolicy, "predict"), (scores.V2Scoring, "score"), (scores.V2Scoring, "failed"),
-                      (scores, "episode_score"), (leaderboard_v1, "refused_policies"), (board, "runs_on"),
+                      (scores, "episode_score"), (track_board, "refused_policies"), (board, "runs_on"),
                       (harness, "rollout")):
         monkeypatch.setattr(obj, attr, getattr(obj, attr))  # put back after the test
     from swarm_env.config import EnvConfig
