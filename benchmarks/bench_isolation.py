@@ -15,9 +15,12 @@ the other, in an order that reverses every round; the ratio is the median over r
 
 Workloads, at the batch sizes the boards use (the episodes of one variant in one batch):
 
-- ``ppo``, precision-test-v2's n15 variant, 12 episodes (B = 12, N = 15): the target is <= 1.25x;
-- ``midpoint`` on the same batch, and on a large batch (B = 64, N = 60): a cheap rule, where the exchange's fixed cost
-  per tick is what the ratio shows.
+- ``ppo`` on precision-test-v2's two variants, 12 episodes each (B = 12, N = 15 and N = 60): the target is <= 1.25x;
+- ``midpoint`` on the small batch, and on a large batch (B = 64, N = 60): a cheap rule, where the exchange's fixed
+  cost per tick is what the ratio shows.
+
+The exchange costs two process wake-ups per tick. On an idle core that is tens of microseconds; on a shared machine
+it is the scheduler's latency, so the script prints the load average beside the ratios.
 """
 
 from __future__ import annotations
@@ -58,6 +61,7 @@ def workloads(quick: bool) -> list[tuple[str, str, str, int, float | None]]:
     secs = 10.0 if quick else 30.0
     return [
         ("ppo, B=12 x N=15", "ppo", "benchcopies:Ppo", 12, secs),
+        ("ppo, B=12 x N=60", "ppo", "benchcopies:Ppo", 12, secs),
         ("midpoint, B=12 x N=15", "midpoint", "benchcopies:Midpoint", 12, secs),
         ("midpoint, B=64 x N=60", "midpoint", "benchcopies:Midpoint", 64, secs),
     ]
@@ -118,14 +122,18 @@ def main(argv: list[str] | None = None) -> int:
         verdict = ""
         if builtin == "ppo":
             verdict = f"  target <= {TARGET_PPO}x: {'PASS' if med <= TARGET_PPO else 'FAIL'}"
+        inside, extra = statistics.median(t for t, _ in times), out[label]["exchange_overhead_us_per_tick"]
         print(f"{label:24s} submitted / in-process {med:.3f}x (range {min(ratios):.3f}-{max(ratios):.3f}; in-process "
-              f"{statistics.median(t for t, _ in times):.2f} s for {ticks} ticks, {out[label]['exchange_overhead_us_per_tick']:.0f} "
-              f"us of exchange per tick; worker start {start_s:.1f} s){verdict}", flush=True)
+              f"{inside:.2f} s for {ticks} ticks, {extra:.0f} us of exchange per tick; worker start {start_s:.1f} s)"
+              f"{verdict}", flush=True)
+    load = os.getloadavg()
+    print(f"load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f} on {os.cpu_count()} CPUs", flush=True)
     isolation.shutdown_workers()
     if args.json:
         from swarm_env.io import atomic_write_text
 
-        atomic_write_text(args.json, json.dumps({"rounds": rounds, "quick": args.quick, "results": out}, indent=1))
+        atomic_write_text(args.json, json.dumps({"rounds": rounds, "quick": args.quick, "load_average": load,
+                                                   "results": out}, indent=1))
     return 0
 
 
