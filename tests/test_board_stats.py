@@ -180,8 +180,8 @@ def test_the_pair_test_s_false_call_rate_at_two_tasks_of_five_episodes_is_at_mos
         size += prob * (scores.compare_pair("x", [x1, x2], "y", [y1, y2])["p_value"] < scores.ALPHA)
         boot_size += prob * (_bootstrap_p([x1, x2], [y1, y2], t) < scores.ALPHA)
     assert sum(total.values()) == pytest.approx(1.0)
-    assert 0.03 < size <= 0.05  # 0.0441: the discrete statistic's largest tail below 5 %
-    assert boot_size > 0.07
+    assert size <= 0.05 and size == pytest.approx(0.0441, abs=5e-4)  # the discrete statistic's largest tail < 5 %
+    assert 0.08 < boot_size < 0.10  # docs/benchmark.md: "about 9 %"
 
 
 def test_a_seeded_simulation_of_null_pairs_with_ties_calls_at_most_five_percent():

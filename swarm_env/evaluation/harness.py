@@ -155,7 +155,8 @@ def run_episodes(
 ) -> list[EpisodeRecord]:
     """Run one batch of episodes (one per seed) through ``swarm_env.rollout``; returns their records (unlabelled).
 
-    ``policy`` is a name/checkpoint (resolved for ``config``) or a policy object. ``plan`` gives the episode's
+    ``policy`` is a name/checkpoint (resolved for ``config``) or a policy object (trusted: it runs in this process,
+    beside the core; a submitted name runs in its own). ``plan`` gives the episode's
     phases (default: the policy acts until the time limit); a plan that needs one environment per core (transport)
     runs the seeds one by one. ``on_tick(core)`` is called after every tick.
 

@@ -187,8 +187,11 @@ def evaluate_scenario(
     """Score ``policy`` on every variant of a track's scenario under its suite's scoring: what a tuner calls.
 
     ``policy`` is a registered name (or ``package.module:Attr``, or a checkpoint), a policy object with
-    ``predict``, or a factory ``policy(config)`` that builds one for each variant's config (both run in this
-    process). ``episodes`` per variant and the base ``seed`` default to the scenario's (its board's episodes);
+    ``predict``, or a factory ``policy(config)`` that builds one for each variant's config. **A policy object or a
+    factory is trusted**: it runs in this process, beside the simulator, the scorer and the references, and
+    nothing stops it from reaching or patching them (a tuner's own candidate, not a submission). A name runs as the
+    boards run it: a submitted ``package.module:Attr`` in a process of its own
+    (``swarm_env.evaluation.isolation``). ``episodes`` per variant and the base ``seed`` default to the scenario's (its board's episodes);
     ``overrides`` replace config fields of every variant. The reference policies of the scoring (the oracle, for v2
     resilience) run on the same seeds. Returns ``{"iqm", "fail_rate", "tasks": {variant: [score per episode]},
     "records"}`` (the policy's records)."""
