@@ -10,8 +10,9 @@ process (``swarm_env.evaluation.isolation``), trading each tick's batch of obser
 shared memory, one exchange per tick for every environment of the batch. Both sides run the same episodes through
 ``swarm_env.evaluation.harness.run_episodes`` (the records are compared: they must be equal), the worker already
 started (its start, once per policy and evaluating process, is timed apart). Each round runs both sides one after
-the other, in an order that reverses every round; the ratio is the median over rounds of (submitted time) /
-(in-process time). The machine is shared and noisy: absolute times are printed only for orientation.
+the other, in an order that reverses every round; the ratios are medians over rounds of submitted / in-process:
+*wall*, the elapsed time, and *CPU*, the CPU seconds of the evaluating process plus those of the worker
+(``/proc/PID/stat``). The machine is shared and noisy: absolute times are printed only for orientation.
 
 Workloads, at the batch sizes the boards use (the episodes of one variant in one batch):
 
@@ -19,8 +20,9 @@ Workloads, at the batch sizes the boards use (the episodes of one variant in one
 - ``midpoint`` on the small batch, and on a large batch (B = 64, N = 60): a cheap rule, where the exchange's fixed
   cost per tick is what the ratio shows.
 
-The exchange costs two process wake-ups per tick. On an idle core that is tens of microseconds; on a shared machine
-it is the scheduler's latency, so the script prints the load average beside the ratios.
+The exchange costs two process wake-ups per tick. On an idle core that is tens of microseconds of CPU; on a loaded
+machine the wall time adds the scheduler's latency at each wake-up (the worker and the evaluating process each wait
+for a CPU again), which the CPU ratio does not count: the script prints the load average beside the ratios.
 """
 
 from __future__ import annotations
@@ -74,12 +76,31 @@ def config_of(label: str, episode_s: float | None):
     return cfg if episode_s is None else cfg.replace(episode_s=episode_s)
 
 
-def timed(policy: str, cfg, seeds: list[int]) -> tuple[float, list]:
+def cpu_s(pid: int | None = None) -> float:
+    """CPU seconds (user + system) used so far by this process (every thread), or by process ``pid``."""
+    if pid is None:
+        import resource
+
+        use = resource.getrusage(resource.RUSAGE_SELF)
+        return use.ru_utime + use.ru_stime
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def timed(policy: str, cfg, seeds: list[int]) -> tuple[float, float, list]:
+    """(wall seconds, CPU seconds of this process and of the policy's worker, records) of one batch."""
+    from swarm_env.evaluation import isolation
     from swarm_env.evaluation.harness import run_episodes
 
+    worker = isolation._WORKERS.get(policy)
+    pid = worker.proc.pid if worker is not None else None
+    c0, w0 = cpu_s(), (cpu_s(pid) if pid else 0.0)
     t = time.perf_counter()
     recs = run_episodes(policy, cfg, seeds)
-    return time.perf_counter() - t, recs
+    wall = time.perf_counter() - t
+    cpu = cpu_s() - c0 + ((cpu_s(pid) - w0) if pid else 0.0)
+    return wall, cpu, recs
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -103,29 +124,31 @@ def main(argv: list[str] | None = None) -> int:
         start_s = time.perf_counter() - t0
         timed(builtin, cfg, seeds[:1])  # warm up (numba, torch, the checkpoint)
         timed(copy, cfg, seeds[:1])
-        ratios, times = [], []
+        ratios, cpu_ratios, times = [], [], []
         for r in range(rounds):
             order = [(builtin, "in"), (copy, "out")]
             got = {}
             for name, side in order if r % 2 == 0 else order[::-1]:
                 got[side] = timed(name, cfg, seeds)
-            strip = [[{k: v for k, v in x.items() if k != "policy"} for x in got[s][1]] for s in ("in", "out")]
+            strip = [[{k: v for k, v in x.items() if k != "policy"} for x in got[s][2]] for s in ("in", "out")]
             if strip[0] != strip[1]:
                 raise SystemExit(f"{label}: the submitted copy's records differ from the built-in's")
             ratios.append(got["out"][0] / got["in"][0])
+            cpu_ratios.append(got["out"][1] / got["in"][1])
             times.append((got["in"][0], got["out"][0]))
         ticks = cfg.max_ticks
-        med = statistics.median(ratios)
-        out[label] = {"ratio_median": med, "ratios": ratios, "times_s": times, "ticks": ticks,
-                      "worker_start_s": start_s, "exchange_overhead_us_per_tick": 1e6 * statistics.median(
-                          [(b - a) / ticks for a, b in times])}
+        med, cpu_med = statistics.median(ratios), statistics.median(cpu_ratios)
+        out[label] = {"ratio_median": med, "ratios": ratios, "cpu_ratio_median": cpu_med, "cpu_ratios": cpu_ratios,
+                      "times_s": times, "ticks": ticks, "worker_start_s": start_s,
+                      "exchange_overhead_us_per_tick": 1e6 * statistics.median([(b - a) / ticks for a, b in times])}
         verdict = ""
         if builtin == "ppo":
-            verdict = f"  target <= {TARGET_PPO}x: {'PASS' if med <= TARGET_PPO else 'FAIL'}"
+            verdict = (f"  target <= {TARGET_PPO}x: wall {'PASS' if med <= TARGET_PPO else 'FAIL'}, CPU "
+                       f"{'PASS' if cpu_med <= TARGET_PPO else 'FAIL'}")
         inside, extra = statistics.median(t for t, _ in times), out[label]["exchange_overhead_us_per_tick"]
-        print(f"{label:24s} submitted / in-process {med:.3f}x (range {min(ratios):.3f}-{max(ratios):.3f}; in-process "
-              f"{inside:.2f} s for {ticks} ticks, {extra:.0f} us of exchange per tick; worker start {start_s:.1f} s)"
-              f"{verdict}", flush=True)
+        print(f"{label:24s} submitted / in-process: wall {med:.3f}x (range {min(ratios):.3f}-{max(ratios):.3f}), "
+              f"CPU {cpu_med:.3f}x (range {min(cpu_ratios):.3f}-{max(cpu_ratios):.3f}); in-process {inside:.2f} s "
+              f"for {ticks} ticks, {extra:.0f} us more per tick; worker start {start_s:.1f} s{verdict}", flush=True)
     load = os.getloadavg()
     print(f"load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f} on {os.cpu_count()} CPUs", flush=True)
     isolation.shutdown_workers()

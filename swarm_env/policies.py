@@ -272,6 +272,25 @@ def check_policy_object(obj: Any, name: str, *, factory_ok: bool) -> None:
     )
 
 
+def check_imported_object(entry_point: str, name: str) -> None:
+    """Refuse (ValueError) a ``module:Attr`` name whose module is already imported here and whose attribute is not a
+    policy (``check_policy_object``), without importing or calling anything: the attribute is read from the
+    module's namespace as it stands (``inspect.getattr_static``: no module ``__getattr__``, no descriptor runs).
+    Names it cannot decide that way (a module not imported yet, an attribute it does not find) pass."""
+    module, _, attr = entry_point.partition(":")
+    obj: Any = _sys_modules().get(module)
+    if obj is None:
+        return
+    for part in attr.split("."):
+        try:
+            obj = inspect.getattr_static(obj, part)
+        except AttributeError:
+            return
+    if isinstance(obj, (staticmethod, classmethod, property)):
+        return
+    check_policy_object(obj, name, factory_ok=False)
+
+
 def build_policy(obj: Any, name: str, entry_point: str, config: EnvConfig, kwargs: dict[str, Any]) -> Policy:
     """The policy that ``obj`` (the object of ``entry_point``, checked by ``check_policy_object``) gives for
     ``config`` and ``kwargs``; ``name`` is the policy's name in messages."""

@@ -149,6 +149,7 @@ def _spec_of(name: str) -> tuple[str, dict[str, Any], dict[str, Any], bool]:
         if ":" not in name:
             raise ValueError(f"unknown policy {name!r}; see `swarm-env policies`")
         _policies.check_entry_point(name, f"policy {name!r}")
+        _policies.check_imported_object(name, name)  # os:spawnv is refused here, without a worker
         return name, {}, {}, False
     _policies.check_entry_point(spec.entry_point, f"policy {name!r}")
     return spec.entry_point, dict(spec.kwargs), dict(spec.env_overrides), True
