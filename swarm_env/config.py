@@ -54,6 +54,30 @@ MOVING_WAITS = ("own_period", "longest_period")
 """The values of ``EnvConfig.backend`` (``swarm_env.core.make_core`` builds the core of each)."""
 PATH_MOTIONS = ("integrated", "euler")
 """The values of ``EnvConfig.path_motion`` (docs/physics.md, "Motion at vertices")."""
+ADVERSARY_BEHAVIOURS = ("lie_speed", "lie_gaps", "split")
+"""What an adversary does (``EnvConfig.adversary_behaviours``): ``lie_speed``, it broadcasts a false speed;
+``lie_gaps``, it relays false gaps; ``split``, it ignores the policy and drives towards its nearer neighbour at full
+speed, widening the larger gap beside it. Either lying kind moves as the policy says."""
+DRAWABLE: dict[str, type] = {
+    "n_robots": int, "period_ticks": int, "period_max_ticks": int, "max_speed_mps": float, "delta_rad": float,
+}
+"""The fields ``EnvConfig.draw`` may draw per episode, and their types (in the order they are drawn)."""
+DRAW_STREAM = 0x6472_6177
+"""Tag of the random streams ``EnvConfig.resolve`` draws from (``SeedSequence([seed, DRAW_STREAM, field])``): apart
+from the stream that resets the episode, so a drawn episode starts as the undrawn one with the same seed would."""
+LEVER_DEFAULTS: dict[str, Any] = {
+    "sensing_range_rad": None, "sensing_windows_s": (), "draw": (), "drawn": (), "sensor_bias_rad": 0.0,
+    "adversary_share": (0.0, 0.0), "adversary_behaviours": ADVERSARY_BEHAVIOURS, "adversary_lie": 1.0,
+    "speed_factor_range": (1.0, 1.0),
+}
+"""The fields of the levers (docs/benchmark.md, "Levers for v3 tracks") and their defaults, which turn them off.
+``EnvConfig.to_dict`` leaves out a lever field that holds its default, so the dict of a config without levers is
+what it was before they existed."""
+HIDDEN_FIELDS = (
+    "draw", "drawn", "sensor_bias_rad", "adversary_share", "adversary_behaviours", "adversary_lie",
+    "speed_factor_range",
+)
+"""The fields a policy may not read: ``EnvConfig.public`` hides them (reading one raises ``HiddenFieldError``)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -148,6 +172,45 @@ class EnvConfig:
     """Standard deviation of Gaussian noise on every measured gap, radians."""
     message_loss_prob: float = 0.0
     """Probability per tick that a robot's speed message to its neighbours is lost (they see a stale speed)."""
+
+    sensing_range_rad: float | None = None
+    """Sparse sensing: a robot perceives a neighbour (its position, hence the gaps out to it, its speed and whether
+    it is live) only while the arc from the robot to that neighbour, radians around gc, is at most this. None:
+    unlimited. Setting it adds the ``seen`` flags to the observation (``swarm_env.task``): a gap out of range reads
+    as the range itself with its flag 0, a speed or live flag out of range as 0 with the flag 0."""
+    sensing_windows_s: tuple[tuple[float, float], ...] = ()
+    """When ``sensing_range_rad`` applies: windows ``(start_s, end_s)`` of simulated time, seconds since reset,
+    start included and end excluded; outside them every neighbour of the view is seen. () means the whole
+    episode."""
+    draw: tuple[tuple[str, float, float], ...] = ()
+    """Hidden per-episode parameters: ``(field, low, high)`` entries (a ``{field: (low, high)}`` mapping is
+    accepted), each field drawn per episode uniformly in [low, high] (integers inclusive) from the episode's seed by
+    ``resolve``; fields among ``DRAWABLE``. The config's own value of a drawn field is its nominal value, what a
+    policy's public view shows. A core refuses a config with ``draw``: the harness builds each episode's core from
+    ``resolve(seed)``."""
+    drawn: tuple[tuple[str, float], ...] = ()
+    """``(field, value)`` of the values ``resolve`` drew for one episode (set by it, copied into the episode's
+    record): a config with ``drawn`` is one episode's, and has no public view."""
+    sensor_bias_rad: float = 0.0
+    """Sensor bias: the largest constant bias of a robot's gap measurements, radians. Each robot gets a bias b drawn
+    per episode uniformly in [-sensor_bias_rad, sensor_bias_rad]; every gap ahead of it that it measures or relays
+    reads b too large and every gap behind it b too small (it senses its own position b off)."""
+    adversary_share: tuple[float, float] = (0.0, 0.0)
+    """Adversarial neighbours: the share of the ``n_robots`` that are adversaries, drawn per episode uniformly in
+    [low, high] (the count rounded, at most n_robots - 1), the robots drawn at random among the slots. Adversaries
+    are present and look live to every observation, but the goal, the safe state, the rewards and the metrics are
+    the honest robots' (docs/benchmark.md)."""
+    adversary_behaviours: tuple[str, ...] = ADVERSARY_BEHAVIOURS
+    """The behaviours one is drawn from per episode, uniformly, for every adversary of the episode
+    (``ADVERSARY_BEHAVIOURS``)."""
+    adversary_lie: float = 1.0
+    """How large a lie is, in (0, 1]: a ``lie_speed`` adversary broadcasts +/- adversary_lie * tau (the sign drawn
+    per adversary and episode) whatever it does; a ``lie_gaps`` one relays each gap multiplied by
+    (1 + adversary_lie) or divided by it (drawn likewise)."""
+    speed_factor_range: tuple[float, float] = (1.0, 1.0)
+    """Heterogeneous robots: each robot's largest speed is ``max_speed_mps`` times a factor drawn per robot and
+    episode uniformly in [low, high], 0 < low <= high <= 1 (neighbours are not told; the commanded limit and the
+    path's limit scale alike). Planning periods differ per robot with ``period_max_ticks``."""
 
     reward_var: float = 1.0
     """Weight of the team term: minus the relative gap variance mean((gap / (2*pi/n) - 1)**2) (Lemma 2's sum)."""
@@ -263,7 +326,11 @@ class EnvConfig:
             self.action_type in ("continuous", "discrete"),
             f"action_type must be 'continuous' or 'discrete', got {self.action_type!r}",
         )
-        obs = self.n_slots * (6 * self.k_hops + 4 + (2 * self.n_slots if self.privileged_obs else 0))
+        from swarm_env.task import ObsLayout
+
+        obs = self.n_slots * ObsLayout(
+            self.k_hops, self.n_slots, self.privileged_obs, 1.0, self.sensing_range_rad is not None
+        ).dim
         need(
             obs <= MAX_OBS_FLOATS,
             f"one environment's observations would take {obs * 4 / 2**20:,.0f} MiB ({self.n_slots} slots x "
@@ -292,6 +359,7 @@ class EnvConfig:
         integer("min_live_robots", 0, MAX_SLOTS)
         for name in ("reward_var", "reward_unsafe", "reward_goal", "reward_local"):
             number(name, -MAX_REWARD_WEIGHT, MAX_REWARD_WEIGHT)
+        self._check_levers(need, number)
         try:
             min_sep = self.min_separation_rad
         except (ValueError, OverflowError, ZeroDivisionError) as err:
@@ -301,6 +369,115 @@ class EnvConfig:
             f"{self.n_slots} robots of radius {self.robot_radius_m} m do not fit around this body "
             f"(each needs {min_sep:.4g} rad); reduce robot_radius_m or n_robots",
         )
+
+        if self.draw:
+            self._check_draw_ends()
+
+    def _check_levers(self, need: Any, number: Any) -> None:
+        """Validate and normalise the lever fields (``LEVER_DEFAULTS``)."""
+        if self.sensing_range_rad is not None:
+            number(
+                "sensing_range_rad", 0.0, TWO_PI, lo_open=True,
+                msg=f"sensing_range_rad must be an arc in (0, 2*pi] radians (the ideal gap is 2*pi/n), or None for "
+                f"unlimited sensing; got {checks.shown(self.sensing_range_rad)}",
+            )
+        windows = _pairs(self.sensing_windows_s, "sensing_windows_s", "(start_s, end_s) windows in seconds")
+        for k, (a, b) in enumerate(windows):
+            need(0.0 <= a < b, f"sensing_windows_s[{k}] = ({a:g}, {b:g}): give 0 <= start_s < end_s seconds")
+        need(not windows or self.sensing_range_rad is not None,
+             "sensing_windows_s says when the sensing range applies: set sensing_range_rad too, or drop the windows")
+        object.__setattr__(self, "sensing_windows_s", windows)
+        object.__setattr__(self, "draw", _draw_entries(self.draw))
+        object.__setattr__(self, "drawn", _drawn_entries(self.drawn))
+        need(not (self.draw and self.drawn),
+             "a config has either draw (ranges, a scenario's config) or drawn (one episode's values), not both")
+        for name, value in self.drawn:
+            need(getattr(self, name) == value,
+                 f"drawn says {name} = {value!r} but the field holds {getattr(self, name)!r}: drawn records what "
+                 "resolve(seed) put in the fields; build episode configs with resolve")
+        names = [name for name, _, _ in self.draw]
+        need(not (self.privileged_obs and "n_robots" in names),
+             "the whole-ring observation's size follows the robot count: draw n_robots only with privileged_obs=False")
+        number("sensor_bias_rad", 0.0, math.pi,
+               msg=f"sensor_bias_rad must be a bias in [0, pi] radians (0: none), got {checks.shown(self.sensor_bias_rad)}")
+        share = _pairs((self.adversary_share,), "adversary_share", "a (low, high) share")[0]
+        need(0.0 <= share[0] <= share[1] < 1.0,
+             f"adversary_share must be (low, high) with 0 <= low <= high < 1 (the share of the robots that are "
+             f"adversaries, drawn per episode), got {checks.shown(self.adversary_share)}")
+        object.__setattr__(self, "adversary_share", share)
+        beh = self.adversary_behaviours
+        beh = (beh,) if isinstance(beh, str) else beh
+        try:
+            beh = tuple(beh)
+        except TypeError:
+            beh = ()
+        need(len(beh) > 0 and all(isinstance(b, str) and b in ADVERSARY_BEHAVIOURS for b in beh)
+             and len(set(beh)) == len(beh),
+             f"adversary_behaviours must be distinct names among {', '.join(ADVERSARY_BEHAVIOURS)}, got "
+             f"{checks.shown(self.adversary_behaviours)}")
+        object.__setattr__(self, "adversary_behaviours", beh)
+        number("adversary_lie", 0.0, 1.0, lo_open=True,
+               msg=f"adversary_lie must lie in (0, 1] (a lie of that fraction of tau, or a gap scaled by 1 + it), "
+               f"got {checks.shown(self.adversary_lie)}")
+        speed = _pairs((self.speed_factor_range,), "speed_factor_range", "a (low, high) pair of speed factors")[0]
+        need(0.0 < speed[0] <= speed[1] <= 1.0,
+             f"speed_factor_range must be (low, high) with 0 < low <= high <= 1 (each robot's share of "
+             f"max_speed_mps, so that max_speed_mps stays the bound), got {checks.shown(self.speed_factor_range)}")
+        object.__setattr__(self, "speed_factor_range", speed)
+
+    def _check_draw_ends(self) -> None:
+        """Every field at the low ends and at the high ends of its range gives a valid config."""
+        for end, k in (("low", 1), ("high", 2)):
+            values = {e[0]: e[k] for e in self.draw}
+            try:
+                self._with_draws(values)
+            except ValueError as err:
+                raise ValueError(f"draw: with every drawn field at the {end} end of its range, {err}") from None
+
+    def _with_draws(self, values: Mapping[str, Any]) -> EnvConfig:
+        values = dict(values)
+        kmin = values.get("period_ticks", self.period_ticks)
+        kmax = values.get("period_max_ticks", self.period_max_ticks)
+        if kmax is not None and kmax < kmin:  # a drawn shortest period above the longest one: the longest follows
+            values["period_max_ticks"] = kmin
+        return self.replace(**values, draw=(), drawn=tuple(values.items()))
+
+    # ------------------------------------------------------------------ levers
+    def resolve(self, seed: int) -> EnvConfig:
+        """The config of the episode seeded ``seed``: every ``draw`` field drawn in its range (field f from the
+        stream ``SeedSequence([seed, DRAW_STREAM, index of f in DRAWABLE])``, so one field's draw does not depend
+        on which others are drawn), ``draw`` cleared and ``drawn`` holding the values. A drawn ``period_ticks``
+        above the longest period raises ``period_max_ticks`` to it. Without ``draw``: the config itself."""
+        if not self.draw:
+            return self
+        if not checks.is_int(seed) or seed < 0:
+            raise ValueError(f"seed must be an integer >= 0 (the episode's seed), got {checks.shown(seed)}")
+        order = list(DRAWABLE)
+        values: dict[str, Any] = {}
+        for name, lo, hi in self.draw:
+            rng = np.random.default_rng(np.random.SeedSequence([int(seed), DRAW_STREAM, order.index(name)]))
+            values[name] = int(rng.integers(lo, hi + 1)) if DRAWABLE[name] is int else float(rng.uniform(lo, hi))
+        return self._with_draws(values)
+
+    def public(self) -> PublicConfig:
+        """The public part of this config: what a policy's factory gets (``swarm_env.policies.make_policy``).
+
+        The ``HIDDEN_FIELDS`` (the draws, the bias, the adversaries, the robots' speed factors) are hidden: reading
+        one raises ``HiddenFieldError`` (an ``AttributeError``, so ``getattr(config, name, None)`` gives None), and
+        the view does not hold their values. A drawn field shows its nominal value. ValueError for one episode's
+        config (``drawn``): its fields hold the drawn values."""
+        if self.drawn:
+            raise ValueError(
+                "this is one episode's config (drawn holds the values its fields were drawn to): build the policy "
+                "from the scenario's config, whose public view shows each drawn field's nominal value"
+            )
+        return PublicConfig._of(self)
+
+    @property
+    def lever_fields(self) -> dict[str, Any]:
+        """The lever fields that differ from their defaults (``LEVER_DEFAULTS``): empty for a config without
+        levers."""
+        return {k: getattr(self, k) for k, v in LEVER_DEFAULTS.items() if getattr(self, k) != v}
 
     # ------------------------------------------------------------------ derived
     @classmethod
@@ -316,16 +493,28 @@ class EnvConfig:
 
     def replace(self, **changes: Any) -> EnvConfig:
         """A copy with some fields changed (validated like a new config)."""
-        cfg = dataclasses.asdict(self)
+        cfg = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         cfg.update(changes)
         return EnvConfig.from_kwargs(cfg)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-JSON form (vertex bodies and events become lists)."""
-        d = dataclasses.asdict(self)
-        if not isinstance(self.body, str):
-            d["body"] = [list(v) for v in self.body]
-        d["fault_events"] = [list(e) for e in self.fault_events]
+        """Plain-JSON form (vertex bodies, events and the lever tuples become lists). A lever field at its default
+        is left out (``LEVER_DEFAULTS``)."""
+        return self._plain(f.name for f in dataclasses.fields(self))
+
+    def _plain(self, names: Any) -> dict[str, Any]:
+        d: dict[str, Any] = {}
+        for name in names:
+            v = getattr(self, name)
+            if name in LEVER_DEFAULTS and v == LEVER_DEFAULTS[name]:
+                continue
+            if name == "body" and not isinstance(v, str):
+                v = [list(p) for p in v]
+            elif name in ("fault_events", "sensing_windows_s", "draw", "drawn"):
+                v = [list(e) for e in v]
+            elif isinstance(v, tuple):
+                v = list(v)
+            d[name] = v
         return d
 
     @property
@@ -389,3 +578,117 @@ def as_config(config: EnvConfig | Mapping[str, Any] | None = None, **overrides: 
 
 def _event_tuples(events: tuple[FaultEvent, ...]) -> tuple[tuple, ...]:
     return tuple((e.time_s, e.kind, e.target) + (() if e.angle_rad is None else (e.angle_rad,)) for e in events)
+
+
+def _pairs(value: Any, name: str, what: str) -> tuple[tuple[float, float], ...]:
+    """``value`` as a tuple of (float, float) pairs (a lone number x as the pair (x, x)); ValueError naming
+    ``name`` otherwise."""
+    try:
+        out = []
+        for pair in value:
+            a, b = (pair, pair) if checks.is_real(pair) else pair
+            fa, fb = checks.finite_or_none(a), checks.finite_or_none(b)
+            if fa is None or fb is None:
+                raise TypeError
+            out.append((fa, fb))
+        return tuple(out)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {what} of finite numbers, got {checks.shown(value)}") from None
+
+
+def _draw_entries(draw: Any) -> tuple[tuple[str, Any, Any], ...]:
+    """``draw`` (entries (field, low, high) or a {field: (low, high)} mapping) as a tuple in ``DRAWABLE`` order."""
+    if isinstance(draw, Mapping):
+        draw = [(k, *v) if isinstance(v, (tuple, list)) else (k, v) for k, v in draw.items()]
+    if isinstance(draw, (str, bytes)):
+        draw = [draw]
+    entries: dict[str, tuple[str, Any, Any]] = {}
+    for e in draw:
+        if not (isinstance(e, (tuple, list)) and len(e) == 3 and isinstance(e[0], str)):
+            raise ValueError(f"draw entries must be (field, low, high), got {checks.shown(e)}")
+        name, lo, hi = e
+        kind = DRAWABLE.get(name)
+        if kind is None:
+            raise ValueError(f"draw: {name!r} cannot be drawn per episode; choose among {', '.join(DRAWABLE)}")
+        if name in entries:
+            raise ValueError(f"draw: {name!r} appears twice; give each field one (low, high) range")
+        ok = checks.is_int(lo) and checks.is_int(hi) if kind is int else (
+            checks.finite_or_none(lo) is not None and checks.finite_or_none(hi) is not None)
+        if not ok or not lo <= hi:
+            unit = "integers" if kind is int else "finite numbers"
+            raise ValueError(f"draw: {name} needs (low, high) {unit} with low <= high, got ({checks.shown(lo)}, "
+                             f"{checks.shown(hi)})")
+        entries[name] = (name, int(lo), int(hi)) if kind is int else (name, float(lo), float(hi))
+    return tuple(entries[k] for k in DRAWABLE if k in entries)
+
+
+def _drawn_entries(drawn: Any) -> tuple[tuple[str, Any], ...]:
+    """``drawn`` as a tuple of (field, value) in ``DRAWABLE`` order."""
+    if isinstance(drawn, Mapping):
+        drawn = list(drawn.items())
+    out: dict[str, Any] = {}
+    for e in drawn:
+        if not (isinstance(e, (tuple, list)) and len(e) == 2 and e[0] in DRAWABLE):
+            raise ValueError(f"drawn entries must be (field, value) with a field among {', '.join(DRAWABLE)}, got "
+                             f"{checks.shown(e)}")
+        out[e[0]] = e[1]
+    return tuple((k, out[k]) for k in DRAWABLE if k in out)
+
+
+class HiddenFieldError(AttributeError):
+    """A policy read a field that the public view of the config hides (``HIDDEN_FIELDS``)."""
+
+
+class PublicConfig(EnvConfig):
+    """The public view of an ``EnvConfig``: what a policy's factory gets (``EnvConfig.public``).
+
+    An ``EnvConfig`` in every other respect (its layout, tau, periods and tick are the config's), except that each
+    of ``HIDDEN_FIELDS`` raises ``HiddenFieldError`` when read and is not held either (the view stores the
+    defaults there); ``to_dict``, ``replace`` and ``repr`` cover the public fields only. A drawn field holds its
+    nominal value, never an episode's draw.
+    """
+
+    @classmethod
+    def _of(cls, config: EnvConfig) -> PublicConfig:
+        if isinstance(config, PublicConfig):
+            return config
+        view = object.__new__(cls)
+        for f in dataclasses.fields(EnvConfig):
+            value = LEVER_DEFAULTS[f.name] if f.name in HIDDEN_FIELDS else getattr(config, f.name)
+            object.__setattr__(view, f.name, value)
+        return view
+
+    def __getattribute__(self, name: str) -> Any:
+        if name in HIDDEN_FIELDS:
+            raise HiddenFieldError(
+                f"{name} is hidden from policies: a policy's factory gets the public view of the config "
+                f"(EnvConfig.public()), without {', '.join(HIDDEN_FIELDS)}"
+            )
+        return object.__getattribute__(self, name)
+
+    def public(self) -> PublicConfig:
+        return self
+
+    def _public_names(self) -> list[str]:
+        return [f.name for f in dataclasses.fields(EnvConfig) if f.name not in HIDDEN_FIELDS]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON form of the public fields."""
+        return self._plain(self._public_names())
+
+    def replace(self, **changes: Any) -> PublicConfig:
+        """The public view of this view's config with some public fields changed."""
+        hidden = sorted(set(changes) & set(HIDDEN_FIELDS))
+        if hidden:
+            raise ValueError(f"{', '.join(hidden)} cannot be set on the public view of a config")
+        cfg = {name: object.__getattribute__(self, name) for name in self._public_names()}
+        return EnvConfig.from_kwargs({**cfg, **changes}).public()
+
+    def __repr__(self) -> str:
+        return "PublicConfig(" + ", ".join(f"{n}={object.__getattribute__(self, n)!r}" for n in self._public_names()) + ")"
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, PublicConfig) and self.to_dict() == other.to_dict()
+
+    def __hash__(self) -> int:
+        return hash(repr(self))

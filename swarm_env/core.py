@@ -48,7 +48,7 @@ from swarm_env import dynamics
 from swarm_env import faults as _faults
 from swarm_env import metrics as _metrics
 from swarm_env.bounds import Bounds
-from swarm_env.config import BACKENDS, MAX_OBS_FLOATS, EnvConfig, as_config
+from swarm_env.config import ADVERSARY_BEHAVIOURS, BACKENDS, MAX_OBS_FLOATS, EnvConfig, as_config
 from swarm_env.lower_bound import Clock
 from swarm_env.observations import observe_kernel
 from swarm_env.records import episode_records
@@ -199,6 +199,11 @@ class Core(State):
         # The core's own copy: a policy built from the same config object (and its cached body) cannot reach it.
         self.config = copy.deepcopy(as_config(config, **overrides))
         cfg = self.config
+        if cfg.draw:
+            raise ValueError(
+                f"this config draws {', '.join(e[0] for e in cfg.draw)} per episode (draw): build the core of one "
+                "episode from config.resolve(seed), as the evaluation harness does for each episode's seed"
+            )
         if backend_impl is None:
             if cfg.backend != "kinematic":
                 raise ValueError(
@@ -218,6 +223,14 @@ class Core(State):
         self._next_event_tick = np.full(self.B, np.iinfo(np.int64).max, dtype=np.int64)
         self._explicit_events = _faults.parse_events(cfg.fault_events, self.N)
         self._has_random_events = any(r > 0 for r in cfg.fault_rates_hz.values())
+        # The levers (all off by default): per-episode draws at reset, applied in observe and step.
+        self._levers = bool(cfg.sensor_bias_rad > 0 or cfg.speed_factor_range[0] < 1 or self.has_adversaries)
+        self._hetero = cfg.speed_factor_range[0] < 1
+        self._top_radps = np.full((self.B, self.N), self.tau_radps)
+        self._speed_liars = np.zeros((self.B, self.N), dtype=bool)
+        self._no_lever = np.zeros((0, 0))
+        self._range = np.full(self.B, cfg.sensing_range_rad) if cfg.sensing_range_rad is not None else np.zeros(0)
+        self._scored: State = _HonestView(self) if self.has_adversaries else self
         # What the lower bound needs: the exact time to travel between two angles at the speed limits.
         self.bounds = Bounds(cfg)
         self.travel = self.bounds.travel
@@ -303,6 +316,8 @@ class Core(State):
             self.countdown_ticks[b] = 0
             self.countdown_ticks[b, :n] = ph
             self._keys[b] = rng.integers(0, 2**63, dtype=np.uint64)
+            if self._levers:
+                _faults.draw_levers(self, b, int(self._keys[b]))
             if self._explicit_events or self._has_random_events:
                 events = _faults.draw_schedule(rng, self._explicit_events, cfg.fault_rates_hz, cfg.episode_s)
             else:
@@ -311,6 +326,11 @@ class Core(State):
             self._next_event_tick[b] = self._events[b].next_tick()
         for arr in (self.cmd_radps, self.speed_radps, self.msg_speed_radps, self.distance_rad):
             arr[ids] = 0.0
+        if self._levers:
+            self._top_radps[ids] = self.speed_factor[ids] * self.tau_radps
+            liars = (self.adversary_kind[ids] == ADVERSARY_BEHAVIOURS.index("lie_speed"))[:, None] & ~self.honest[ids]
+            self._speed_liars[ids] = liars
+            self.msg_speed_radps[ids] = np.where(liars & self.live[ids], self.lie_speed_radps[ids], 0.0)
         self.reversals[ids] = 0
         self.last_dir[ids] = 0
         self.tick[ids] = 0
@@ -318,7 +338,7 @@ class Core(State):
         mask = np.zeros(self.B, dtype=bool)
         mask[ids] = True
         self.relink(mask)
-        self.monitor.reset(self, mask)
+        self.monitor.reset(self._scored, mask)
         self.backend.reset(ids)
 
     def _validated_options(self, options: Mapping[str, Any] | None, n_envs: int) -> dict[str, np.ndarray]:
@@ -392,6 +412,10 @@ class Core(State):
         dynamics.relink_kernel(
             self.angle_rad[s], self.present[s], self.live[s], self._all[:1], self.nxt[s], self.prv[s], self.lnxt[s]
         )
+        if self.has_adversaries:
+            mask = np.zeros(self.B, dtype=bool)
+            mask[b] = True
+            dynamics.honest_links(self, mask)
 
     # ------------------------------------------------------------------ step
     def commands_from_actions(self, actions: ArrayLike) -> NDArray[np.float64]:
@@ -449,17 +473,24 @@ class Core(State):
     def _step(self, command_radps: NDArray[np.float64]) -> None:
         """One tick with validated commands (B, N) rad/s within [-tau, tau]."""
         cfg = self.config
+        if self._hetero:  # each robot's own top speed
+            command_radps = np.clip(command_radps, -self._top_radps, self._top_radps)
+        if self.has_adversaries:
+            command_radps = np.array(command_radps, dtype=np.float64)
+            _faults.split_commands(self, command_radps)
         self.backend.move(np.ascontiguousarray(command_radps, dtype=np.float64))
         self.tick += 1
         if cfg.message_loss_prob > 0:
             _faults.message_kernel(self._keys, self.tick, cfg.message_loss_prob, self.speed_radps, self.msg_speed_radps)
         else:
             np.copyto(self.msg_speed_radps, self.speed_radps)
+        if self.has_adversaries:
+            np.copyto(self.msg_speed_radps, self.lie_speed_radps, where=self._speed_liars & self.live)
         hit = self._next_event_tick <= self.tick
         if hit.any():
             for b in np.flatnonzero(hit):
                 self._apply_events(int(b))
-        self.monitor.update(self)
+        self.monitor.update(self._scored)
 
     def plan(self, command_radps: NDArray[np.float64]) -> None:
         """Planning and actuation of one tick (``swarm_env.dynamics.plan``): afterwards ``speed_radps`` holds each
@@ -490,7 +521,7 @@ class Core(State):
             robots = self._apply_event(b, ev, rng)
             if robots:
                 self._relink_one(b)
-                self.monitor.record_event(self, b, ev.kind, robots)
+                self.monitor.record_event(self._scored, b, ev.kind, robots)
         self._next_event_tick[b] = queue.next_tick()
         self.backend.sync(b)
 
@@ -626,11 +657,26 @@ class Core(State):
             noise = self._noise
         else:
             noise = self._no_noise
+        cfg = self.config
         observe_kernel(
             self.angle_rad, self.present, self.live, self.speed_radps, self.msg_speed_radps, self.countdown_ticks,
-            self.nxt, self.prv, self.config.k_hops, 1.0 / self.tau_radps, noise, self.config.privileged_obs, out,
+            self.nxt, self.prv, cfg.k_hops, 1.0 / self.tau_radps, noise, cfg.privileged_obs, self.sensing_range_now(),
+            self.bias_rad if cfg.sensor_bias_rad > 0 else self._no_lever,
+            self.gap_factor if self.has_adversaries else self._no_lever, out,
         )
         return out
+
+    def sensing_range_now(self) -> NDArray[np.float64]:
+        """(B,) each env's sensing range this tick, radians (inf outside ``sensing_windows_s``); an empty array
+        without a sensing range."""
+        windows = self.config.sensing_windows_s
+        if not windows or self._range.size == 0:
+            return self._range
+        t = self.time_s
+        on = np.zeros(self.B, dtype=bool)
+        for start, end in windows:
+            on |= (t >= start) & (t < end)
+        return np.where(on, self._range, np.inf)
 
     def rewards(self) -> NDArray[np.float32]:
         """A fresh (B, N) float32 array of each robot's reward for the last tick (0 for robots not live).
@@ -642,8 +688,9 @@ class Core(State):
         cfg = self.config
         m = self.metrics
         out = np.zeros((self.B, self.N), dtype=np.float32)
+        scored = self._scored  # with adversaries: the honest robots' ring, and 0 for the adversaries
         reward_kernel(
-            self.angle_rad, self.live, self.lnxt, m.gap_var_rel, m.safe, m.goal, m.n_alive, cfg.reward_var,
+            self.angle_rad, scored.live, scored.lnxt, m.gap_var_rel, m.safe, m.goal, m.n_alive, cfg.reward_var,
             cfg.reward_unsafe, cfg.reward_goal, cfg.reward_local, out,
         )
         return out
@@ -660,6 +707,32 @@ class Core(State):
             axis=2,
         )
         return s.reshape(self.B, 4 * self.N).astype(np.float32)
+
+
+class _HonestView:
+    """The state as the metrics, the rewards and the lower bounds see it when the config has adversaries: only the
+    honest robots are live or present, linked by ``hnxt``. An adversary counts neither for the goal G(delta) nor
+    for the safe state S(theta) (n is the honest live robots, the gaps are between consecutive honest ones), gets
+    reward 0, and is no obstacle of an event's lower bound (a bound that leaves it out stays a lower bound). Every
+    other attribute is the core's."""
+
+    def __init__(self, core: Core) -> None:
+        self._core = core
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._core, name)
+
+    @property
+    def live(self) -> NDArray[np.bool_]:
+        return self._core.live & self._core.honest
+
+    @property
+    def present(self) -> NDArray[np.bool_]:
+        return self._core.present & self._core.honest
+
+    @property
+    def lnxt(self) -> NDArray[np.int64]:
+        return self._core.hnxt
 
 
 def make_core(

@@ -36,7 +36,7 @@ TWO_PI = 2.0 * math.pi
 @numba.njit(cache=True, error_model="numpy")
 def plan_kernel(
     angle, live, cmd, speed, period, countdown, command, replan_stopped, max_dv, circle, v_angle, v_normal, v_h,
-    omega, want, edge,
+    omega, want, edge, speed_factor,
 ):
     """Planning and actuation of one tick, for every backend: afterwards ``speed`` holds the angular speed each live
     robot drives at this tick (0 for the others), which the backend's motion then realises as far as it can.
@@ -45,7 +45,8 @@ def plan_kernel(
     (< 0: instantly): that speed goes to ``want`` (what the robot asks of its wheels all tick long, which the
     integrated motion caps wherever the robot is, ``path_advance``); ``speed`` is it clipped to the geometric limit
     omega * h / d**2 = omega * cos(phi - a)**2 / h on the path edge at the robot's start-of-tick angle
-    (``speed_cap``, written out), and ``edge`` gets that edge on a polygon."""
+    (``speed_cap``, written out), and ``edge`` gets that edge on a polygon. A robot's omega is ``omega`` times its
+    ``speed_factor`` (B, N) (1: exactly omega)."""
     B, N = angle.shape
     for b in range(B):
         for i in range(N):
@@ -53,6 +54,7 @@ def plan_kernel(
                 speed[b, i] = 0.0
                 want[b, i] = 0.0
                 continue
+            om = omega * speed_factor[b, i]
             if countdown[b, i] == 0:
                 c = command[b, i]
                 cmd[b, i] = c
@@ -68,12 +70,12 @@ def plan_kernel(
                 v = speed[b, i] + dv
             want[b, i] = v
             if circle:
-                lim = omega / v_h[0]
+                lim = om / v_h[0]
             else:  # speed_cap written out, to keep the edge for the motion
                 k = sector_of(angle[b, i], v_angle)
                 edge[b, i] = k
                 cs = math.cos(angle[b, i] - v_normal[k])
-                lim = omega * cs * cs / v_h[k]
+                lim = om * cs * cs / v_h[k]
             if v > lim:
                 v = lim
             elif v < -lim:
@@ -212,7 +214,7 @@ def account_motion(b, i, d, dt, still, max_speed, speed, distance, reversals, la
 @numba.njit(cache=True, error_model="numpy")
 def move_kernel(
     angle, live, speed, nxt, prv, dt, min_sep, distance, reversals, last_dir, integrated, want, edge, v_angle,
-    v_normal, v_h, omega,
+    v_normal, v_h, omega, speed_factor,
 ):
     """The kinematic motion of one tick, in place: every live robot moves by ``speed * dt`` (``plan_kernel``'s
     speeds; ``integrated``: as far as ``want`` takes it along the path within the speed limit, ``path_advance``),
@@ -227,6 +229,7 @@ def move_kernel(
                 continue
             d = speed[b, i] * dt
             if integrated:
+                om = omega * speed_factor[b, i]
                 # plan_kernel left the speed unclipped where the start-of-tick limit allows it: then the step is
                 # w * dt if it stays on the edge and the limit allows w at its end (the limit is unimodal on an
                 # edge), which spares most robots path_advance's closed form.
@@ -242,9 +245,9 @@ def move_kernel(
                         y += TWO_PI
                     if lo <= y <= hi:
                         cs = math.cos(y - v_normal[k])
-                        fast = omega * cs * cs >= abs(w) * v_h[k]
+                        fast = om * cs * cs >= abs(w) * v_h[k]
                 if not fast:
-                    d = path_advance_on(k, x, w, dt, v_angle, v_normal, v_h, omega)
+                    d = path_advance_on(k, x, w, dt, v_angle, v_normal, v_h, om)
             # Free space ahead and behind (half of it towards a live neighbour, which may move too); computed
             # both ways and clipped without branches, since random commands make branches unpredictable.
             j = nxt[b, i]
@@ -315,6 +318,7 @@ def plan(state: State, command_radps: NDArray[np.float64]) -> None:
         state.angle_rad, state.live, state.cmd_radps, state.speed_radps, hold, state.countdown_ticks,
         command_radps, cfg.replan_when_stopped, max_dv, body.is_circle, body.path_vertex_angle,
         body.path_normal_angle, body.path_h_m, cfg.max_speed_mps, state.want_radps, state.path_edge,
+        state.speed_factor,
     )
 
 
@@ -324,10 +328,20 @@ def move(state: State) -> None:
     move_kernel(
         s.angle_rad, s.live, s.speed_radps, s.nxt, s.prv, s.config.tick_s, s.min_sep_rad, s.distance_rad,
         s.reversals, s.last_dir, s.integrated_motion, s.want_radps, s.path_edge, body.path_vertex_angle,
-        body.path_normal_angle, body.path_h_m, s.config.max_speed_mps,
+        body.path_normal_angle, body.path_h_m, s.config.max_speed_mps, s.speed_factor,
     )
 
 
 def relink(state: State, env_mask: NDArray[np.bool_]) -> None:
-    """Rebuild the ring links of the envs in ``env_mask`` ((B,) bool)."""
+    """Rebuild the ring links of the envs in ``env_mask`` ((B,) bool), and the honest robots' links ``hnxt`` when the
+    config has adversaries."""
     relink_kernel(state.angle_rad, state.present, state.live, env_mask, state.nxt, state.prv, state.lnxt)
+    if state.has_adversaries:
+        honest_links(state, env_mask)
+
+
+def honest_links(state: State, env_mask: NDArray[np.bool_]) -> None:
+    """``hnxt``: the next honest live robot around the ring (-1 for the others), for the envs in ``env_mask``."""
+    mine = state.honest & state.present
+    scratch = np.empty_like(state.nxt)
+    relink_kernel(state.angle_rad, mine, mine & state.live, env_mask, scratch, scratch.copy(), state.hnxt)

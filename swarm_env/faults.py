@@ -27,6 +27,16 @@ generator calls per tick and do not depend on the batch either:
 - ``sensor_noise_rad``: Gaussian noise (std, radians) on every gap a robot measures;
 - ``message_loss_prob``: each tick, each robot's speed message to its neighbours is lost with this probability,
   and its neighbours keep seeing the last speed that got through (stale neighbour speeds).
+
+Per-episode draws of the levers (``draw_levers``, at reset, from streams of the env's key so that they leave the
+rest of the episode as it would be without them): each robot's sensor bias (``sensor_bias_rad``) and speed factor
+(``speed_factor_range``), and the episode's adversaries (``adversary_share``: how many, which slots, one behaviour
+of ``adversary_behaviours`` for all of them, and each one's lie). The core applies them every tick:
+
+- ``lie_speed``: the adversary's speed message is ``lie_speed_radps`` whatever it does (after message loss);
+- ``lie_gaps``: every gap it relays reaches the others multiplied by its ``gap_factor``
+  (``swarm_env.observations``);
+- ``split``: its command is replaced by full speed towards its nearer neighbour (``split_commands``).
 """
 
 from __future__ import annotations
@@ -210,3 +220,59 @@ def message_kernel(keys, tick, loss_prob, speed, msg_speed):
         for i in range(N):
             if _uniform(keys[b], tick[b], i, 1 << 20) >= loss_prob:
                 msg_speed[b, i] = speed[b, i]
+
+
+LEVER_STREAMS = {"bias": 1, "speed": 2, "adversaries": 3}
+"""Tags of the per-episode lever streams, ``np.random.default_rng([env key, tag])``: one lever's draws do not
+depend on which other levers are on."""
+
+
+def draw_levers(state: Any, b: int, key: int) -> None:
+    """Draw env b's per-episode lever values into ``state`` (a ``swarm_env.state.State`` just reset) from the env's
+    ``key``; levers that are off get their neutral values. Adversaries are drawn among the ``n_robots`` slots."""
+    cfg = state.config
+    n, N = cfg.n_robots, state.N
+    state.bias_rad[b] = 0.0
+    state.speed_factor[b] = 1.0
+    state.honest[b] = True
+    state.adversary_kind[b] = -1
+    state.lie_speed_radps[b] = 0.0
+    state.gap_factor[b] = 1.0
+    if cfg.sensor_bias_rad > 0:
+        rng = np.random.default_rng([key, LEVER_STREAMS["bias"]])
+        state.bias_rad[b] = rng.uniform(-cfg.sensor_bias_rad, cfg.sensor_bias_rad, N)
+    lo, hi = cfg.speed_factor_range
+    if lo < 1.0:
+        rng = np.random.default_rng([key, LEVER_STREAMS["speed"]])
+        state.speed_factor[b] = rng.uniform(lo, hi, N)
+    lo, hi = cfg.adversary_share
+    if hi > 0:
+        from swarm_env.config import ADVERSARY_BEHAVIOURS
+
+        rng = np.random.default_rng([key, LEVER_STREAMS["adversaries"]])
+        share = rng.uniform(lo, hi)
+        behaviour = cfg.adversary_behaviours[int(rng.integers(len(cfg.adversary_behaviours)))]
+        count = min(int(round(share * n)), n - 1)
+        slots = rng.choice(n, size=count, replace=False)
+        signs = rng.choice(np.array([-1.0, 1.0]), size=count)
+        state.adversary_kind[b] = ADVERSARY_BEHAVIOURS.index(behaviour) if count else -1
+        state.honest[b, slots] = False
+        if behaviour == "lie_speed":
+            state.lie_speed_radps[b, slots] = signs * cfg.adversary_lie * state.tau_radps
+        elif behaviour == "lie_gaps":
+            state.gap_factor[b, slots] = (1.0 + cfg.adversary_lie) ** signs
+
+
+def split_commands(state: Any, command_radps: np.ndarray) -> None:
+    """Replace, in place, the commands (B, N) rad/s of every live ``split`` adversary by full speed (tau) towards
+    its nearer neighbour (none when both gaps are equal): it widens the larger gap beside it."""
+    from swarm_env.config import ADVERSARY_BEHAVIOURS
+
+    kind = ADVERSARY_BEHAVIOURS.index("split")
+    mask = (state.adversary_kind == kind)[:, None] & ~state.honest & state.live
+    if not mask.any():
+        return
+    a = state.angle_rad
+    ahead = np.mod(np.take_along_axis(a, np.maximum(state.nxt, 0), axis=1) - a, TWO_PI)
+    behind = np.mod(a - np.take_along_axis(a, np.maximum(state.prv, 0), axis=1), TWO_PI)
+    command_radps[mask] = (-np.sign(ahead - behind) * state.tau_radps)[mask]

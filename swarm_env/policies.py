@@ -5,7 +5,8 @@ stable-baselines3's ``predict`` so that one evaluator serves scripted and learne
 registered by name with a lazy ``"module:attr"`` entry point (as Gymnasium's registry does), so ``swarm_env``
 never imports ``baselines``, ``agents`` or ``train`` until a policy is asked for by name.
 
-The factory behind an entry point is called as ``factory(config, **kwargs)`` with the env's ``EnvConfig``.
+The factory behind an entry point is called as ``factory(config, **kwargs)`` with the public view of the env's
+``EnvConfig`` (``EnvConfig.public()``: the hidden fields of the levers raise when read).
 
 Three ways to name a policy wherever one is asked for (``make_policy``, ``swarm-env eval --policy``, the
 leaderboard):
@@ -249,8 +250,9 @@ def make_policy(name: str, config: EnvConfig, **kwargs: Any) -> Policy:
     if not (inspect.isclass(obj) or inspect.isfunction(obj) or inspect.ismethod(obj)):
         raise ValueError(f"policy {name!r}: {spec.entry_point} is neither a factory (a class or a Python function "
                          f"called as factory(config, **kwargs)) nor an object with predict(); got {type(obj).__name__}")
+    public = getattr(config, "public", None)  # what a policy may read of the config (swarm_env.config.PublicConfig)
     try:
-        policy = obj(config, **{**spec.kwargs, **kwargs})
+        policy = obj(public() if callable(public) else config, **{**spec.kwargs, **kwargs})
     except (TypeError, OverflowError) as err:  # an argument of the wrong type, or a number too large for a float
         raise ValueError(f"policy {name!r}: {spec.entry_point}(config, **kwargs) failed: {err}") from None
     if not hasattr(policy, "predict"):

@@ -42,6 +42,9 @@ ended; ``label_records`` adds which policy ran which scenario. No other module w
 ``transport_time_s``               without tipping; seconds from gripping to arrival (None if it did not);
 ``tipped``, ``max_load_share``     the body lost static equilibrium; the largest single robot's share of the
                                    weight while carried (``swarm_env.physics.loads``)
+``drawn``                          only in episodes of a config with levers: what the episode drew, hidden from
+                                   the policy (``swarm_env.state.State.drawn_values``: the drawn config fields,
+                                   the robots' biases and speed factors, the adversaries)
 =================================  =================================================================================
 
 A transport episode's other fields cover the whole episode, forming and carrying.
@@ -51,7 +54,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING, Any, TypedDict
+from typing import TYPE_CHECKING, Any, NotRequired, TypedDict
 
 import numpy as np
 
@@ -110,10 +113,13 @@ class EpisodeRecord(TransportFields):
     scenario: str
     variant: str
     episode: int
+    drawn: NotRequired[dict[str, Any]]
 
 
-RECORD_FIELDS = tuple(EpisodeRecord.__annotations__)
-"""Every field of a labelled record."""
+OPTIONAL_RECORD_FIELDS = ("drawn",)
+"""Fields only some records have (``drawn``: episodes of a config with levers)."""
+RECORD_FIELDS = tuple(k for k in EpisodeRecord.__annotations__ if k not in OPTIONAL_RECORD_FIELDS)
+"""Every field of a labelled record (besides the ``OPTIONAL_RECORD_FIELDS``)."""
 
 
 BOUND_TOLERANCE_S = 1e-6
@@ -190,6 +196,9 @@ def episode_records(
             **(no_transport() if transport is None else transport[b]),
         }
         rec["below_lower_bound"] = below_lower_bound(rec)
+        drawn = core.drawn_values(b)
+        if drawn:  # a config with levers only: the records of every other config keep their fields
+            rec["drawn"] = drawn
         out.append(rec)  # type: ignore[arg-type]  # labelled later
     return out
 

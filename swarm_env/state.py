@@ -22,6 +22,14 @@ distance_rad : float64, angle travelled since reset. reversals : int64, directio
 last_dir : int64, the sign of each robot's last nonzero move (0 before it first moved): how reversals are counted.
 nxt, prv : int64, the next / previous present robot around the ring (-1: none); lnxt : the next live one.
 tick : (B,) int64, ticks since reset.
+
+The levers' per-episode draws (``swarm_env.faults.draw_levers``; neutral values without the levers):
+honest : bool, False for the adversaries (every slot is honest without ``adversary_share``). adversary_kind : (B,)
+int64, the index in ``ADVERSARY_BEHAVIOURS`` of the episode's adversary behaviour (-1: no adversary).
+lie_speed_radps : float64, what a ``lie_speed`` adversary broadcasts. gap_factor : float64, the factor a
+``lie_gaps`` adversary multiplies the gaps it relays by (1 for everyone else). bias_rad : float64, each robot's
+gap-measurement bias (``sensor_bias_rad``). speed_factor : float64, each robot's share of ``max_speed_mps``
+(``speed_factor_range``). hnxt : int64, the next honest live robot (what the metrics link).
 order_violations : (B,) int64, ticks since reset on which the robots' cyclic order changed by motion: 0 on the
 kinematic backend by construction; a physics backend counts what its contacts let through.
 """
@@ -73,6 +81,15 @@ class State:
         self.lnxt = np.full(shape, -1, dtype=np.int64)
         self.tick = np.zeros(self.B, dtype=np.int64)
         self.order_violations = np.zeros(self.B, dtype=np.int64)
+        self.honest = np.ones(shape, dtype=bool)
+        self.adversary_kind = np.full(self.B, -1, dtype=np.int64)
+        self.lie_speed_radps = np.zeros(shape)
+        self.gap_factor = np.ones(shape)
+        self.bias_rad = np.zeros(shape)
+        self.speed_factor = np.ones(shape)
+        self.hnxt = np.full(shape, -1, dtype=np.int64)
+        self.has_adversaries = config.adversary_share[1] > 0.0
+        """Some episode of this config may have adversaries (then the metrics follow ``hnxt``)."""
 
     @property
     def time_s(self) -> NDArray[np.float64]:
@@ -90,6 +107,26 @@ class State:
         if ids.size and (ids.min() < 0 or ids.max() >= self.B):
             raise ValueError(f"env_ids must lie in [0, {self.B}), got {ids.tolist()!r:.200}")
         return ids
+
+    def drawn_values(self, b: int) -> dict[str, Any]:
+        """What env b's episode drew (what its record's ``drawn`` holds): the config's ``drawn`` fields, and for
+        each lever that is on its per-episode values (``sensor_bias_rad`` and ``speed_factor`` per slot, the
+        ``adversaries`` count, their ``adversary_behaviour`` and ``adversary_slots``). Empty without levers."""
+        cfg = self.config
+        out: dict[str, Any] = dict(cfg.drawn)
+        if cfg.sensor_bias_rad > 0:
+            out["sensor_bias_rad"] = [float(x) for x in self.bias_rad[b]]
+        if cfg.speed_factor_range[0] < 1:
+            out["speed_factor"] = [float(x) for x in self.speed_factor[b]]
+        if self.has_adversaries:
+            from swarm_env.config import ADVERSARY_BEHAVIOURS
+
+            slots = np.flatnonzero(~self.honest[b])
+            kind = int(self.adversary_kind[b])
+            out["adversaries"] = len(slots)
+            out["adversary_behaviour"] = ADVERSARY_BEHAVIOURS[kind] if kind >= 0 else None
+            out["adversary_slots"] = [int(i) for i in slots]
+        return out
 
     def env_index(self, b: Any) -> int:
         """``b`` as a checked env index in [0, B) (ValueError otherwise)."""

@@ -23,11 +23,19 @@ slice                     size        meaning                                   
 ``speeds``                2k + 1      angular speeds of r_-k .. r_k, / tau             -1    1
 ``neighbour_live``        2k          1 if r_m (m != 0) is live, 0 if stuck            0     1
 ``plans``                 1           1 if robot i takes a new command this tick       0     1
+``seen``                  2k + 2      with a sensing range only: 1 if gap m is seen    0     1
 ========================  ==========  ===============================================  ====  ====
 
 so the robot's own gaps are ``gaps[k]`` (behind, clockwise) and ``gaps[k + 1]`` (ahead, counter-clockwise) and its
 own speed is ``speeds[k]``. Gaps are scaled by 1/pi so that they lie in [0, 2]; speeds by 1/tau (tau = omega/rad).
 With few robots the neighbourhood wraps around the ring (with one robot, every gap is the full turn).
+
+With a sensing range (``EnvConfig.sensing_range_rad``) a robot perceives a neighbour only while the arc from it to
+the neighbour is within range, and the local observation ends with ``seen``, aligned with ``gaps``: ``seen[m]`` is 1
+when gap m is measured, that is when its far end (r_m+1 ahead, r_m behind) is within range (then so is everything
+nearer). A gap that is not seen reads as the range itself (rad / pi: the value of a sensor with no return, never a
+zero), a speed or a ``neighbour_live`` entry of a neighbour not seen reads 0; the ``seen`` flag tells these from real
+values. Without a sensing range there is no ``seen`` slice and the observation is 6k + 4 long.
 
 With ``privileged_obs`` the observation continues with the whole ring starting at robot i: the gap ahead of each
 of the next N robots (rad / pi, -1 past the last robot) and their speeds (/ tau, 0 past the last robot), N being
@@ -66,6 +74,8 @@ class ObsLayout:
     n_slots: int
     privileged: bool
     tau_radps: float
+    sensing: bool = False
+    """The local observation ends with the ``seen`` flags (a sensing range is set)."""
 
     @property
     def gaps(self) -> slice:
@@ -98,8 +108,14 @@ class ObsLayout:
         return 6 * self.k_hops + 3
 
     @property
+    def seen(self) -> slice:
+        """The ``seen`` flags (empty without a sensing range)."""
+        s = 6 * self.k_hops + 4
+        return slice(s, s + (2 * self.k_hops + 2 if self.sensing else 0))
+
+    @property
     def local_dim(self) -> int:
-        return 6 * self.k_hops + 4
+        return 6 * self.k_hops + 4 + (2 * self.k_hops + 2 if self.sensing else 0)
 
     @property
     def ring_gaps(self) -> slice:
@@ -132,6 +148,8 @@ class ObsLayout:
             "neighbour_live": [self.neighbour_live.start, self.neighbour_live.stop],
             "plans": self.plans,
         }
+        if self.sensing:
+            out["seen"] = [self.seen.start, self.seen.stop]
         if self.privileged:
             out["ring_gaps"] = [self.ring_gaps.start, self.ring_gaps.stop]
             out["ring_speeds"] = [self.ring_speeds.start, self.ring_speeds.stop]
@@ -140,8 +158,8 @@ class ObsLayout:
     def mirror(self) -> tuple[NDArray[np.int64], NDArray[np.float32]]:
         """(perm, sign) with ``o[..., perm] * sign`` the local observation of the mirrored ring.
 
-        Reflecting the ring (clockwise <-> counter-clockwise) reverses the order of the gaps, of the speeds and of
-        the neighbour flags, negates every speed and keeps ``plans``. Local observation only: ValueError with
+        Reflecting the ring (clockwise <-> counter-clockwise) reverses the order of the gaps, of the speeds, of
+        the neighbour flags and of the ``seen`` flags, negates every speed and keeps ``plans``. Local observation only: ValueError with
         ``privileged`` (the ring part would have to be re-read backwards with a data-dependent length).
         """
         if self.privileged:
@@ -150,7 +168,8 @@ class ObsLayout:
         def rev(s: slice) -> NDArray[np.int64]:
             return np.arange(s.start, s.stop)[::-1]
 
-        perm = np.concatenate([rev(self.gaps), rev(self.speeds), rev(self.neighbour_live), [self.plans]])
+        perm = np.concatenate([rev(self.gaps), rev(self.speeds), rev(self.neighbour_live), [self.plans],
+                               rev(self.seen)])
         sign = np.ones(self.local_dim, dtype=np.float32)
         sign[self.speeds] = -1.0
         return perm.astype(np.int64), sign
@@ -168,7 +187,9 @@ class ObsLayout:
 
 def layout_for(config: EnvConfig) -> ObsLayout:
     """The observation layout of ``config``."""
-    return ObsLayout(config.k_hops, config.n_slots, config.privileged_obs, config.tau_radps)
+    return ObsLayout(
+        config.k_hops, config.n_slots, config.privileged_obs, config.tau_radps, config.sensing_range_rad is not None
+    )
 
 
 def observation_space(config: EnvConfig, *, active_flag: bool = False) -> spaces.Box:

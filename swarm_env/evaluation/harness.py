@@ -148,12 +148,30 @@ def run_episodes(
     plan = EpisodePlan() if plan is None else plan
     seeds = [int(s) for s in seeds]
     records: list[EpisodeRecord] = []
-    for batch in [[s] for s in seeds] if plan.single_env else [seeds]:
-        core = make_core(cfg, batch_size=len(batch))
+    for episode_cfg, batch in episode_batches(cfg, seeds, single_env=plan.single_env):
+        core = make_core(episode_cfg, batch_size=len(batch))
         core.reset(seed=batch)
         rollout(core, pol, plan.phases(), on_tick=on_tick)
         records += core.records(batch, transport=plan.record_fields())
     return records
+
+
+def episode_batches(
+    config: EnvConfig, seeds: Sequence[int], *, single_env: bool = False
+) -> list[tuple[EnvConfig, list[int]]]:
+    """The cores that run ``seeds``: (config, seeds) pairs, in seed order. One batch of every seed, or one per seed
+    for a plan of single-environment cores. A config that draws fields per episode (``EnvConfig.draw``) gives each
+    episode its own config, ``config.resolve(seed)``; consecutive seeds whose configs are equal share a core."""
+    if not config.draw:
+        return [(config, [s]) for s in seeds] if single_env else [(config, list(seeds))]
+    out: list[tuple[EnvConfig, list[int]]] = []
+    for s in seeds:
+        episode = config.resolve(s)
+        if out and not single_env and out[-1][0] == episode:
+            out[-1][1].append(s)
+        else:
+            out.append((episode, [s]))
+    return out
 
 
 @dataclass(frozen=True)
