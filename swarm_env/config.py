@@ -397,9 +397,11 @@ class EnvConfig:
                  "resolve(seed) put in the fields; build episode configs with resolve")
         names = [name for name, _, _ in self.draw]
         need(not (self.privileged_obs and "n_robots" in names),
-             "the whole-ring observation's size follows the robot count: draw n_robots only with privileged_obs=False")
+             "the whole-ring observation's size follows the robot count: draw n_robots only with "
+             "privileged_obs=False")
         number("sensor_bias_rad", 0.0, math.pi,
-               msg=f"sensor_bias_rad must be a bias in [0, pi] radians (0: none), got {checks.shown(self.sensor_bias_rad)}")
+               msg="sensor_bias_rad must be a bias in [0, pi] radians (0: none), got "
+               f"{checks.shown(self.sensor_bias_rad)}")
         share = _pairs((self.adversary_share,), "adversary_share", "a (low, high) share")[0]
         need(0.0 <= share[0] <= share[1] < 1.0,
              f"adversary_share must be (low, high) with 0 <= low <= high < 1 (the share of the robots that are "
@@ -685,7 +687,8 @@ class PublicConfig(EnvConfig):
         return EnvConfig.from_kwargs({**cfg, **changes}).public()
 
     def __repr__(self) -> str:
-        return "PublicConfig(" + ", ".join(f"{n}={object.__getattribute__(self, n)!r}" for n in self._public_names()) + ")"
+        shown = ", ".join(f"{n}={object.__getattribute__(self, n)!r}" for n in self._public_names())
+        return f"PublicConfig({shown})"
 
     def __eq__(self, other: object) -> bool:
         return isinstance(other, PublicConfig) and self.to_dict() == other.to_dict()

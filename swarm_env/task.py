@@ -159,8 +159,9 @@ class ObsLayout:
         """(perm, sign) with ``o[..., perm] * sign`` the local observation of the mirrored ring.
 
         Reflecting the ring (clockwise <-> counter-clockwise) reverses the order of the gaps, of the speeds, of
-        the neighbour flags and of the ``seen`` flags, negates every speed and keeps ``plans``. Local observation only: ValueError with
-        ``privileged`` (the ring part would have to be re-read backwards with a data-dependent length).
+        the neighbour flags and of the ``seen`` flags, negates every speed and keeps ``plans``. Local observation
+        only: ValueError with ``privileged`` (the ring part would have to be re-read backwards with a data-dependent
+        length).
         """
         if self.privileged:
             raise ValueError("the mirror image is defined for the local observation only (privileged_obs=False)")
