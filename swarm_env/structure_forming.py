@@ -9,7 +9,7 @@
 | Agents | `["robot_0", ..., "robot_{n-1}"]` + spare slots in `possible_agents`; `fixed_roster=True`: all of them |
 | Action shape | (1,) continuous, or Discrete(3) |
 | Action values | [-1, 1] x tau rad/s; or {0: -tau, 1: stop, 2: +tau} |
-| Observation shape | (6 k + 4,), k = `k_hops` (+ 2 N with `privileged_obs`, + 1 `active` with `fixed_roster`) |
+| Observation shape | (6 k + 4,), k = `k_hops` (+ 2 k + 2 `seen`, + 2 N `privileged_obs`, + 1 `active` `fixed_roster`) |
 | State shape | (4 N,) |
 
 This module is a thin view of the batched core (`swarm_env.core.Core` with one environment): it converts arrays
@@ -71,6 +71,10 @@ class StructureFormingEnv(ParallelEnv):
     | 2k+2 .. 4k+2 | angular speeds of r_-k .. r_k (own at 3k+2), / tau | -1 | 1 |
     | 4k+3 .. 6k+2 | 1 if neighbour r_m (m != 0) is live, 0 if it is a stuck obstacle | 0 | 1 |
     | 6k+3 | 1 if the robot takes a new command this tick | 0 | 1 |
+    | 6k+4 .. 8k+5 | with ``sensing_range_rad`` only: ``seen``, 1 if gap m (as above) is within range | 0 | 1 |
+
+    With a sensing range, a gap out of range reads as the range (rad / pi) and a speed or live flag of a neighbour
+    out of range reads 0, their ``seen`` flag 0.
 
     With ``privileged_obs=True`` 2N entries follow (N = slots): the gap ahead of each robot around the ring starting
     at this one (rad / pi, -1 past the last robot) and their speeds (/ tau), for the paper's Algorithm 1.
@@ -89,7 +93,8 @@ class StructureFormingEnv(ParallelEnv):
     ## Rewards
     Every live robot gets, each tick: ``- reward_var * gap_var_rel - reward_unsafe * (not safe) + reward_goal *
     goal - reward_local * ((gap_ahead - gap_behind) / (2*pi/n))**2``, where gap_var_rel = mean((gap / (2*pi/n) -
-    1)**2) is the paper's Lemma 2 variance relative to the ideal gap. Always finite.
+    1)**2) is the paper's Lemma 2 variance relative to the ideal gap. Always finite. With adversaries
+    (``adversary_share``) n, the gaps, S and G are the honest robots', and an adversary gets 0.
 
     ## Starting State
     n robots at angles drawn uniformly among configurations with every gap >= the least separation; robot index
@@ -114,6 +119,21 @@ class StructureFormingEnv(ParallelEnv):
     | ``max_cycles`` | episode length in steps (ticks), instead of ``episode_s`` (not both) |
     | ``fixed_roster`` | False (default: ``agents`` = live robots) or True (``agents`` = ``possible_agents``) |
     | ``infos`` | ``"full"`` (default: every metric, see Infos) or ``"lean"`` (``active`` only) |
+
+    The levers (fields of ``EnvConfig``, all off by default; docs/benchmark.md, "Levers for v3 tracks"). A policy
+    built by name gets ``config.public()``, in which the fields marked hidden raise when read.
+
+    | field | meaning | default |
+    |---|---|---|
+    | ``sensing_range_rad`` | a neighbour farther than this arc (radians around gc) is not seen (``seen``) | None |
+    | ``sensing_windows_s`` | ``(start_s, end_s)`` windows in which the range applies; () all episode | () |
+    | ``draw`` (hidden) | ``{field: (low, high)}`` drawn per episode by ``resolve(seed)``; an env refuses it | () |
+    | ``drawn`` (hidden) | the values ``resolve`` drew (one episode's config) | () |
+    | ``sensor_bias_rad`` (hidden) | largest per-robot bias: gaps ahead read b more, behind b less, radians | 0.0 |
+    | ``adversary_share`` (hidden) | (low, high) share of the robots that are adversaries, drawn per episode | (0, 0) |
+    | ``adversary_behaviours`` (hidden) | drawn per episode among ``lie_speed``, ``lie_gaps``, ``split`` | all three |
+    | ``adversary_lie`` (hidden) | size of a lie: +/- this x tau broadcast, or gaps x (1 + this)^(+/-1) | 1.0 |
+    | ``speed_factor_range`` (hidden) | (low, high) in (0, 1]: each robot's share of ``max_speed_mps`` | (1, 1) |
 
     ## Infos
     ``infos[agent]`` holds finite numbers and booleans only, the same keys at every step (so that TorchRL, RLlib and
