@@ -87,7 +87,7 @@ def test_draws_differ_across_episodes_and_repeat_with_one_seed():
     assert DRAW.resolve(7) == DRAW.resolve(7)
     assert dict(configs[0].drawn)["n_robots"] == configs[0].n_robots and not configs[0].draw
     # one field's stream does not depend on which others are drawn
-    assert EnvConfig(draw={"n_robots": (6, 14)}).resolve(7).n_robots == DRAW.resolve(7).n_robots
+    assert EnvConfig(draw={"delta_rad": (0.05, 0.3)}).resolve(7).delta_rad == DRAW.resolve(7).delta_rad
 
 
 def test_a_core_refuses_an_unresolved_draw_and_one_episode_has_no_public_view():
