@@ -32,7 +32,7 @@ LEVERS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "hidden draws": ({}, {"draw": {"n_robots": (8, 24), "period_ticks": (3, 8), "max_speed_mps": (0.1, 0.3),
                                    "delta_rad": (0.05, 0.2)}}),
     "adversaries": ({}, {"adversary_share": (0.1, 0.25)}),
-    "sensor bias": ({}, {"sensor_bias_rad": 0.03}),
+    "sensor bias": ({}, {"sensor_bias_rad": 0.05}),
     "heterogeneity": ({"period_max_ticks": 5}, {"speed_factor_range": (0.3, 1.0), "period_max_ticks": 12}),
 }
 POLICIES = ("midpoint", "heavyball", "tuned_precision")

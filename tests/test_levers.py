@@ -75,6 +75,14 @@ def test_sensing_mirror_reverses_the_seen_flags():
     np.testing.assert_allclose(o[:, perm] * sign, m, atol=1e-6)
 
 
+def test_the_privileged_ring_follows_the_seen_flags():
+    cfg = EnvConfig(n_robots=4, k_hops=1, sensing_range_rad=0.5, privileged_obs=True)
+    lay = layout_for(cfg)
+    o = _core(cfg, [0.0, 0.3, 0.7, 4.0]).observe()[0, 0]
+    assert lay.ring_gaps.start == lay.local_dim == 14 and o.shape == (lay.dim,)
+    np.testing.assert_allclose(o[lay.ring_gaps] * GAP_SCALE_RAD, [0.3, 0.4, 3.3, TWO_PI - 4.0], atol=1e-6)
+
+
 # --------------------------------------------------------------------------------------- hidden per-episode draws
 DRAW = EnvConfig(n_robots=10, draw={"n_robots": (6, 14), "period_ticks": (3, 8), "max_speed_mps": (0.1, 0.3),
                                     "delta_rad": (0.05, 0.3)})
@@ -127,6 +135,18 @@ def test_the_harness_runs_each_episode_with_its_draw_and_the_records_carry_it():
     assert seen == [10, 10]  # the factory saw the nominal n, never a draw
     assert [len(b) for _, b in episode_batches(cfg, [11, 12, 13])] == [1, 1, 1]
     assert episode_batches(EnvConfig(), [1, 2]) == [(EnvConfig(), [1, 2])]
+
+
+def test_a_scenario_variant_states_its_ranges_as_a_draw_mapping():
+    from swarm_env.evaluation.harness import evaluate
+    from swarm_env.evaluation.scenarios import Scenario
+
+    variant = {"episode_s": 1.0, "n_robots": 8, "draw": {"n_robots": (5, 11), "max_speed_mps": (0.1, 0.3)}}
+    sc = Scenario("levers-toy", 3, "drawn n and speed", (("drawn", variant),), episodes=4, seed=9)
+    recs = evaluate("midpoint", sc, progress=False)
+    assert [r["episode"] for r in recs] == [0, 1, 2, 3]
+    assert [r["drawn"]["n_robots"] for r in recs] == [sc.configs()[0][1].resolve(r["seed"]).n_robots for r in recs]
+    assert len({r["drawn"]["max_speed_mps"] for r in recs}) == 4
 
 
 def test_records_without_levers_have_no_drawn_field():
@@ -318,8 +338,9 @@ def test_bad_lever_fields_say_what_to_do(fields, match):
 
 # ------------------------------------------------------------------------------------------------ the env's views
 def test_the_pettingzoo_env_poses_every_per_robot_lever_within_its_spaces():
-    import swarm_env
     from pettingzoo.test import parallel_api_test
+
+    import swarm_env
 
     kw = {"n_robots": 8, "episode_s": 3.0, "k_hops": 1, "sensing_range_rad": 0.7, "message_loss_prob": 0.2,
           "sensor_bias_rad": 0.05, "adversary_share": (0.2, 0.3), "adversary_lie": 1.0,
