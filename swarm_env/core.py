@@ -31,6 +31,12 @@ Steps 1-2 are ``dynamics.plan`` whatever the backend; step 3 is the motion of th
 Robot states: a *live* robot is controlled, moves and supports the body. A *stuck* robot is present (an obstacle
 its neighbours see and cannot pass) but neither moves nor supports. An absent slot (crashed, or spare and not yet
 joined) is neither. Safe/goal metrics count live robots only; observations show every present neighbour.
+
+The levers (``EnvConfig``'s lever fields, off by default) act in the same tick: before planning, each robot's
+command is clipped to its own top speed (``speed_factor_range``) and a ``split`` adversary's command is replaced
+(``swarm_env.faults.split_commands``); the kernels scale each robot's path limit alike; after the messages a
+``lie_speed`` adversary's message is its lie; the observation kernel applies the sensing range, the bias and the
+relayed lies. With adversaries the monitor and the rewards see the honest robots only (``_HonestView``).
 """
 
 from __future__ import annotations
