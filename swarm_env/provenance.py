@@ -87,6 +87,20 @@ def scenario_provenance(scenario: Any, records: Iterable[Mapping[str, Any]], **o
     }
 
 
+def canonical_kwargs(kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """Keyword arguments in their one canonical form: every mapping's keys sorted, at every depth (lists keep their
+    order). The recorded command and the provenance both store this form, so kwargs typed in any order give the
+    same board, byte for byte."""
+    def canon(v: Any) -> Any:
+        if isinstance(v, Mapping):
+            return {str(k): canon(v[k]) for k in sorted(v, key=str)}
+        if isinstance(v, list | tuple):
+            return [canon(x) for x in v]
+        return v
+
+    return canon(dict(kwargs))
+
+
 def file_sha256(path: str | os.PathLike) -> str:
     """The SHA-256 of a file's bytes, hex."""
     h = hashlib.sha256()

@@ -52,6 +52,31 @@ def test_a_boards_recorded_command_run_again_gives_the_same_board(tmp_path, monk
     assert Path("README.md").read_text() == readme
 
 
+def test_a_recorded_command_rerun_with_kwargs_typed_in_another_order_gives_the_same_bytes(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    typed = '{"window": {"momentum": 0.1, "gain": 0.9}, "alg2": {"psi_rad": 0.25}}'
+    assert cli.main(["leaderboard", "--suite", "quick", "--episodes", "1", "--policies", "window,alg2", "--out",
+                     "board", "--policy-kwargs", typed, "--quiet"]) == 0
+    first = Path("board/leaderboard.json").read_bytes()
+    result = json.loads(first)
+    words = shlex.split(result["command"])
+    recorded = words[words.index("--policy-kwargs") + 1]
+    assert recorded == '{"alg2":{"psi_rad":0.25},"window":{"gain":0.9,"momentum":0.1}}'  # one canonical form
+    stored = result["provenance"]["policies"]["window"]["kwargs"]
+    assert list(stored) == sorted(stored) == ["gain", "momentum"]  # the same form in the provenance
+    # the recorded command with the kwargs typed out of order again, at both levels
+    words[words.index("--policy-kwargs") + 1] = '{"alg2": {"psi_rad": 0.25}, "window": {"gain": 0.9, "momentum": 0.1}}'
+    assert cli.main([*words[1:], "--quiet"]) == 0
+    assert Path("board/leaderboard.json").read_bytes() == first
+
+
+def test_canonical_kwargs_sort_keys_at_every_depth_and_keep_list_order():
+    from swarm_env.provenance import canonical_kwargs
+
+    out = canonical_kwargs({"b": {"z": 1, "a": [3, {"y": 0, "x": 1}]}, "a": 2})
+    assert json.dumps(out) == '{"a": 2, "b": {"a": [3, {"x": 1, "y": 0}], "z": 1}}'
+
+
 @pytest.mark.expensive
 def test_policy_kwargs_reach_the_boards_policy(tmp_path):
     # psi = 0.25 gives another board than the default psi = 0.2, and the command says which

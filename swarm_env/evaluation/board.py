@@ -17,7 +17,7 @@ from swarm_env.config import EnvConfig
 from swarm_env.evaluation.harness import _Task, plan_tasks, policy_config, resolve_policy
 from swarm_env.evaluation.scenarios import Scenario, get_scenario
 from swarm_env.policies import policy_spec, registered_policies
-from swarm_env.provenance import code_provenance, scenario_provenance
+from swarm_env.provenance import canonical_kwargs, code_provenance, scenario_provenance
 
 FILES = ("LEADERBOARD.md", "leaderboard.json")
 COMMAND = "swarm-env leaderboard --suite {suite}"
@@ -182,7 +182,8 @@ def _policy_provenance(name: str, kwargs: Mapping[str, Any] | None = None) -> di
             checkpoint = getattr(spec.load(), "default_checkpoint", None)
         except ValueError:
             checkpoint = None
-    return {"entry_point": spec.entry_point, "env_overrides": dict(spec.env_overrides), "kwargs": all_kwargs,
+    return {"entry_point": spec.entry_point, "env_overrides": dict(spec.env_overrides),
+            "kwargs": canonical_kwargs(all_kwargs),
             "code": code_provenance(spec.entry_point, checkpoint)}
 
 

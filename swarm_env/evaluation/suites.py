@@ -37,7 +37,7 @@ from swarm_env.io import (
     staged_path,
 )
 from swarm_env.policies import registered_policies
-from swarm_env.provenance import provenance
+from swarm_env.provenance import canonical_kwargs, provenance
 
 QUICK_EPISODES = {"paper-n10-v0": 100, "paper-n20-v0": 100, "failures-v0": 100, "polygons-v0": 20}
 """Episodes per variant in the quick suite: the paper's mid-size groups, failures and polygons (under 3 minutes
@@ -277,13 +277,14 @@ def leaderboard_command(
     policy_kwargs: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> str:
     """The ``swarm-env leaderboard`` command line that reruns a board: every argument, the policies run by name
-    (registered names, ``package.module:Attr`` or checkpoint files, as given), shell-quoted."""
+    (registered names, ``package.module:Attr`` or checkpoint files, as given), shell-quoted; ``policy_kwargs`` in
+    their canonical form (``swarm_env.provenance.canonical_kwargs``), the one the provenance stores."""
     args = ["swarm-env", "leaderboard", "--suite", suite_name, "--out", Path(out).as_posix(),
             "--policies", ",".join(policies), "--workers", str(workers), "--engine", engine]
     if episodes is not None:
         args += ["--episodes", str(episodes)]
     if policy_kwargs:
-        args += ["--policy-kwargs", json.dumps(dict(policy_kwargs), sort_keys=True, separators=(",", ":"))]
+        args += ["--policy-kwargs", json.dumps(canonical_kwargs(policy_kwargs), separators=(",", ":"))]
     if readme is not None:
         args += ["--readme", Path(readme).as_posix()]
     return shlex.join(args)
