@@ -105,7 +105,9 @@ def check_display() -> None:
             return  # an explicit headless SDL driver: the caller knows the window is not shown
         raise ValueError(
             'render_mode="human" needs a display (DISPLAY or WAYLAND_DISPLAY is not set): use render_mode="rgb_array" '
-            "and save the frames (swarm-env render writes GIF and mp4), or run under a display (e.g. xvfb-run)"
+            "and save the frames (swarm-env render writes GIF and mp4), run under a display (e.g. xvfb-run), or set "
+            "SDL_VIDEODRIVER=dummy to draw the window nowhere (what a headless test such as PettingZoo's "
+            "render_test needs: SDL_VIDEODRIVER=dummy python -m pytest ...)"
         )
 
 

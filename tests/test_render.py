@@ -248,6 +248,17 @@ def test_pettingzoo_render_test_on_the_aec_env(dummy_video, monkeypatch):
     render_test(lambda render_mode: swarm_env.env(n_robots=4, render_mode=render_mode, seed=0))
 
 
+@pytest.mark.filterwarnings("ignore:The old environment creation API:DeprecationWarning")
+def test_pettingzoo_render_test_without_a_display_names_the_dummy_video_driver(monkeypatch):
+    from pettingzoo.test import render_test
+
+    for var in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER"):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    with pytest.raises(ValueError, match="SDL_VIDEODRIVER=dummy"):
+        render_test(lambda render_mode: swarm_env.env(n_robots=4, render_mode=render_mode, seed=0))
+
+
 # ---------------------------------------------------------------------- without pygame
 def test_missing_pygame_raises_an_error_naming_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "pygame", None)  # makes `import pygame` fail
