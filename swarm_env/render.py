@@ -23,6 +23,11 @@ What a frame shows (world axes: +x right, +y up, so counter-clockwise on screen 
 - text: simulated time, robots alive (and stuck / crashed when there are any), the largest gap, safe / goal, and
   the fault margin when the metrics carry one (``-`` otherwise); a legend in the bottom corners.
 
+On a crowded ring (robots closer on C than a marker's width, e.g. a few hundred robots in a small frame) every
+marker would merge into one solid band: the frame then draws every gap band but the markers, rays and ticks of a
+sampled subset of the live robots only (every k-th around the ring, ``marker_stride``; every stuck, crashed and
+joined robot still), and says so in its text ("markers: every k-th robot"). ``every_marker=True`` draws them all.
+
 The body, circle and legend are drawn once into a background; a frame costs one blit plus O(N) shapes.
 ``python -m swarm_env.render docs/frame.png`` writes the example frame of the docs.
 """
@@ -123,9 +128,12 @@ class Renderer:
         Frames per second of the human window (``draw`` waits to keep it); unused for ``"rgb_array"``.
     width, height : int
         Frame size in pixels (default 480 x 480).
+    every_marker : bool
+        Draw every robot's marker even on a crowded ring (default: a sampled subset there, the module docstring).
     """
 
-    def __init__(self, core: Core, mode: str = "rgb_array", fps: float = 10, *, width: int = 480, height: int = 480):
+    def __init__(self, core: Core, mode: str = "rgb_array", fps: float = 10, *, width: int = 480, height: int = 480,
+                 every_marker: bool = False):
         if mode not in MODES:
             raise ValueError(f"render mode must be one of {MODES}, got {mode!r}")
         whole = isinstance(width, (int, np.integer)) and isinstance(height, (int, np.integer))
@@ -159,6 +167,7 @@ class Renderer:
         self._centre = np.array([self.size[0] / 2.0, self.size[1] / 2.0])
         self._robot_px = max(MIN_ROBOT_PX, round(cfg.robot_radius_m * self._scale))
         self._shadow_px = body.rad_m * self._scale
+        self.every_marker = bool(every_marker)
         pg.font.init()  # fonts only: initialises no display
         self._line_px = max(11, round(side / 32))
         self._font = pg.font.Font(None, max(12, round(side / 26)))
@@ -170,6 +179,14 @@ class Renderer:
         self._clock: Any = None
 
     # ------------------------------------------------------------------ public
+    def marker_stride(self, n_live: int) -> int:
+        """1 when ``n_live`` robots' markers fit apart on the shadow circle, else the k such that every k-th live
+        robot's marker is drawn (markers then at least a marker's width plus 2 pixels apart)."""
+        if self.every_marker or n_live <= 1:
+            return 1
+        spacing = TWO_PI * self._shadow_px / n_live  # pixels between neighbours on C at even spacing
+        return max(1, math.ceil((2 * self._robot_px + 2) / spacing))
+
     def to_pixels(self, xy_m: NDArray[np.float64]) -> NDArray[np.float64]:
         """Pixel coordinates (..., 2) (x right, y down) of world points (..., 2) in metres."""
         d = (np.asarray(xy_m, dtype=np.float64) - self._gc) * self._scale
@@ -187,6 +204,9 @@ class Renderer:
         if extra:
             left.append(", ".join(extra))
         left.append(f"max gap {float(m.max_gap_rad[b]):.2f} rad")
+        stride = self.marker_stride(int(np.count_nonzero(core.live[b])))
+        if stride > 1:
+            left.append(f"markers: every {stride}th robot")
         margin = getattr(m, "fault_margin", None)
         right = [
             "SAFE" if m.safe[b] else "UNSAFE",
@@ -362,7 +382,11 @@ class Renderer:
             rgb = GAP_UNSAFE_RGB if g > safe_bound else (GAP_GOAL_RGB if g <= goal_bound else GAP_SAFE_RGB)
             sl = slice(first[k], first[k] + m[k])
             draw.polygon(surf, rgb, outer[sl].tolist() + inner[sl][::-1].tolist())
-        # Shadow robots: a tick across the band at each live robot's angle, and a ray from the robot to it.
+        # Shadow robots: a tick across the band at each (sampled) live robot's angle, and a ray from the robot to it.
+        keep = np.zeros(n, dtype=bool)
+        keep[np.argsort(a0, kind="stable")[::self.marker_stride(n)]] = True  # the robots _draw_robots samples
+        live, a0 = live[keep], a0[keep]
+        n = live.size
         pos = self.to_pixels(self._positions_m(b)[live]).tolist()
         u = np.stack([np.cos(a0), -np.sin(a0)], axis=1)
         c = np.array([cx, cy])
@@ -376,6 +400,12 @@ class Renderer:
     def _draw_robots(self, surf: Any, b: int) -> None:
         core = self.core
         shown = core.present[b] | core.crashed[b]
+        live = np.flatnonzero(core.live[b])
+        stride = self.marker_stride(live.size)
+        if stride > 1:  # a crowded ring: every stride-th live robot around it, and every other kind of robot
+            shown = shown & ~core.live[b]
+            shown[live[np.argsort(core.angle_rad[b, live], kind="stable")][::stride]] = True
+            shown |= core.joined[b] & core.live[b]
         idx = np.flatnonzero(shown)
         if idx.size == 0:
             return

@@ -248,6 +248,22 @@ def test_pettingzoo_render_test_on_the_aec_env(dummy_video, monkeypatch):
     render_test(lambda render_mode: swarm_env.env(n_robots=4, render_mode=render_mode, seed=0))
 
 
+def test_a_crowded_ring_draws_its_gaps_and_a_sampled_subset_of_markers():
+    core = make_core(n_robots=300, angles=None, robot_radius_m=0.005)
+    sampled, every = (Renderer(core, "rgb_array", width=220, height=220, every_marker=e) for e in (False, True))
+    stride = sampled.marker_stride(300)
+    assert stride > 1 and every.marker_stride(300) == 1
+    assert Renderer(make_core(), "rgb_array", width=220, height=220).marker_stride(4) == 1  # a sparse ring: all
+    assert f"markers: every {stride}th robot" in sampled.overlay_lines(0)[0]
+
+    def band_pixels(frame: np.ndarray) -> int:
+        colours = np.array([render.GAP_GOAL_RGB, render.GAP_SAFE_RGB, render.GAP_UNSAFE_RGB])
+        return int((frame[:, :, None, :] == colours[None, None]).all(-1).any(-1).sum())
+
+    a, b = sampled.draw(0), every.draw(0)
+    assert band_pixels(a) > 2 * band_pixels(b)  # every marker covers the gap bands: sampled, they show
+
+
 @pytest.mark.filterwarnings("ignore:The old environment creation API:DeprecationWarning")
 def test_pettingzoo_render_test_without_a_display_names_the_dummy_video_driver(monkeypatch):
     from pettingzoo.test import render_test
