@@ -422,8 +422,8 @@ V0_COLUMNS = [("success_rate", "success", ".0%"), ("time_to_goal_median_s", "med
 
 def figure_columns(kind: str, rows: Sequence[Mapping[str, Any]]) -> list[tuple[str, str, str]]:
     """(row key, column title, format) of the figures a table shows beside the score: the board's own columns of
-    that score kind (``leaderboard_v1.FIGURE_COLUMNS``), else the v0 columns its rows carry."""
-    from swarm_env.evaluation.leaderboard_v1 import FIGURE_COLUMNS
+    that score kind (``track_board.FIGURE_COLUMNS``), else the v0 columns its rows carry."""
+    from swarm_env.evaluation.track_board import FIGURE_COLUMNS
 
     cols = FIGURE_COLUMNS.get(kind) or V0_COLUMNS
     return [c for c in cols if any(c[0] in r for r in rows)]
@@ -564,7 +564,7 @@ def summary_rows(result: Mapping[str, Any], sections: Mapping[str, Mapping[str, 
 
 def summary_html(result: Mapping[str, Any], rows: Sequence[Mapping[str, Any]],
                  styles: Mapping[str, tuple[str, str]]) -> str:
-    from swarm_env.evaluation.leaderboard_v1 import HEADROOM_ORACLE_IQM, HEADROOM_SCRIPTED_FAIL, HEADROOM_SCRIPTED_IQM
+    from swarm_env.evaluation.track_board import HEADROOM_ORACLE_IQM, HEADROOM_SCRIPTED_FAIL, HEADROOM_SCRIPTED_IQM
 
     out = ["<table class='summary'><thead><tr><th>track</th><th>headroom</th><th>strongest scripted local rule</th>"
            "<th>oracle</th><th>best local policy</th><th>best learned or submitted policy</th></tr></thead><tbody>"]
@@ -608,6 +608,17 @@ def track_about(result: Mapping[str, Any], track: str) -> str:
 
     suite = SUITES.get(str(result.get("suite", "")))
     return "" if suite is None else str(suite.tracks.get(track, ""))
+
+
+def track_knobs(result: Mapping[str, Any], track: str) -> dict[str, Any]:
+    """The numbers every variant of a track shares (its benchmark version's knobs; {} when it names none)."""
+    from swarm_env.evaluation.scenarios import VERSIONS
+
+    suite = str(result.get("suite", ""))
+    for version in VERSIONS.values():
+        if any(s.name == suite for s in version.suites):
+            return dict(version.knobs.get(track) or {})
+    return {}
 
 
 # ------------------------------------------------------------------ policy cards
@@ -953,6 +964,11 @@ def write_html(result: Mapping[str, Any], out: str | Path, *, animations: bool =
                          + (f" <span class='badge few'>too few episodes</span> to test pairs (fewer than "
                             f"{MIN_EPISODES_PER_TASK})" if n_eps and n_eps[0] < MIN_EPISODES_PER_TASK else "")
                          + ".</p>")
+            knobs = track_knobs(result, name)
+            if knobs:
+                parts.append("<p class='note'><b>Knobs every variant shares</b> (x_ideal: a multiple of the ideal "
+                             "gap 2&pi;/n; _s: seconds; _rad: radians): " + html.escape(", ".join(
+                                 f"{k} {_fmt(x, 'g')}" for k, x in knobs.items())) + "</p>")
             h = v.get("headroom")
             if h and "not_counted" in h:
                 parts.append(f"<p class='note'>Left out of the headroom count: {html.escape(h['not_counted'])}</p>")

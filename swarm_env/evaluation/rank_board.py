@@ -120,17 +120,14 @@ def per_scenario_markdown(summaries: list[dict[str, Any]]) -> str:
 
 
 THETA_COLOUR = "tab:red"
-"""The theta (safe bound) line's colour, which no policy gets."""
+"""The theta (safe bound) line's colour, which no policy gets (``colours.THETA_COLOUR``, the same red)."""
 
 
 def policy_colours(policies: list[str]) -> dict[str, Any]:
-    """One colour per policy, the same in every plot, never the theta line's."""
-    import matplotlib
+    """One colour per policy, the same in every plot, never the theta line's (``swarm_env.evaluation.colours``)."""
+    from swarm_env.evaluation.colours import policy_colours as colours
 
-    palette = [c for c in matplotlib.colormaps["tab10"].colors if matplotlib.colors.to_hex(c) !=
-               matplotlib.colors.to_hex(THETA_COLOUR)]
-    palette += [c for c in matplotlib.colormaps["Dark2"].colors]
-    return {p: palette[i % len(palette)] for i, p in enumerate(policies)}
+    return colours(policies)
 
 
 def safe_rate_ylim(rates: list[float]) -> tuple[float, float]:
