@@ -2,7 +2,7 @@
 apart, "too few episodes" where it could not test, per-variant tables, policy cards, one colour per policy), and the
 page in a real headless Chromium (Debian's ``chromium``, installed by ``make test``): no console error, no request
 off the machine, every image loaded, every navigation link resolved, the summary above the first track. Chromium is
-driven through its DevTools protocol, over a small websocket client written here with the standard library. The
+driven through its DevTools protocol (``studies/devtools.py``: a small websocket client on the standard library). The
 browser tests fail, not skip, when Chromium cannot start.
 
 Most pages here are drawn from the committed quick v1 board (``leaderboard/v1-quick/leaderboard.json``) cut down to
@@ -11,14 +11,9 @@ a few policies, without animations; one tiny board is run for the animation."""
 from __future__ import annotations
 
 import base64
-import http.client
 import io
 import json
-import os
 import re
-import shutil
-import socket
-import struct
 import subprocess
 import time
 from pathlib import Path
@@ -26,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from studies.devtools import CHROMIUM_FLAGS, chromium, open_chromium
 from swarm_env.evaluation import suites
 from swarm_env.evaluation.colours import PALETTE, cielab, policy_styles
 from swarm_env.evaluation.html import (
@@ -43,113 +39,12 @@ QUICK_V1 = ROOT / "leaderboard" / "v1-quick" / "leaderboard.json"
 KEEP = ["tuned_precision", "tuned_bodies", "faultaware", "ppo", "midpoint", "hold", "oracle", "alg1"]
 """The policies of the cut-down committed board (the strongest rules, the learned policy, floors, privileged)."""
 
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
-
-
-# ------------------------------------------------------------------ a minimal websocket client (RFC 6455)
-class WebSocket:
-    def __init__(self, url: str, timeout: float = 30.0) -> None:
-        m = re.fullmatch(r"ws://([^/:]+):(\d+)(/.*)", url)
-        assert m, url
-        self.sock = socket.create_connection((m.group(1), int(m.group(2))), timeout=timeout)
-        key = base64.b64encode(os.urandom(16)).decode()
-        self.sock.sendall((f"GET {m.group(3)} HTTP/1.1\r\nHost: {m.group(1)}:{m.group(2)}\r\nUpgrade: websocket\r\n"
-                           f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n")
-                          .encode())
-        head = b""
-        while b"\r\n\r\n" not in head:
-            chunk = self.sock.recv(4096)
-            assert chunk, "the DevTools socket closed during the handshake"
-            head += chunk
-        assert head.split(b"\r\n", 1)[0].split()[1] == b"101", head[:200]
-        self.buf = head.split(b"\r\n\r\n", 1)[1]
-
-    def _read(self, n: int) -> bytes:
-        while len(self.buf) < n:
-            chunk = self.sock.recv(1 << 16)
-            assert chunk, "the DevTools socket closed"
-            self.buf += chunk
-        out, self.buf = self.buf[:n], self.buf[n:]
-        return out
-
-    def send(self, text: str) -> None:
-        data = text.encode()
-        n = len(data)
-        head = bytes([0x81]) + (bytes([0x80 | n]) if n < 126 else
-                                bytes([0x80 | 126]) + struct.pack(">H", n) if n < 1 << 16 else
-                                bytes([0x80 | 127]) + struct.pack(">Q", n))
-        mask = os.urandom(4)
-        self.sock.sendall(head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(data)))
-
-    def recv(self) -> str:
-        parts = []
-        while True:
-            b0, b1 = self._read(2)
-            n = b1 & 0x7F
-            if n == 126:
-                n = struct.unpack(">H", self._read(2))[0]
-            elif n == 127:
-                n = struct.unpack(">Q", self._read(8))[0]
-            payload = self._read(n)  # the server's frames are not masked
-            if b0 & 0x0F in (0x9, 0xA):  # ping / pong: not data
-                continue
-            parts.append(payload)
-            if b0 & 0x80:
-                return b"".join(parts).decode()
-
-
-class DevTools:
-    """One page's DevTools session: ``call`` waits for its reply, the events on the way are kept."""
-
-    def __init__(self, ws_url: str) -> None:
-        self.ws, self.next_id, self.events = WebSocket(ws_url), 0, []
-
-    def call(self, method: str, **params):
-        self.next_id += 1
-        self.ws.send(json.dumps({"id": self.next_id, "method": method, "params": params}))
-        while True:
-            msg = json.loads(self.ws.recv())
-            if msg.get("id") == self.next_id:
-                assert "error" not in msg, msg
-                return msg["result"]
-            self.events.append(msg)
-
-    def wait_for(self, method: str, timeout: float = 60.0) -> None:
-        end = time.monotonic() + timeout
-        while not any(e.get("method") == method for e in self.events):
-            assert time.monotonic() < end, f"no {method} within {timeout} s"
-            self.events.append(json.loads(self.ws.recv()))
-
-
-def chromium() -> str:
-    exe = shutil.which("chromium") or shutil.which("chromium-browser")
-    assert exe, "chromium is not installed: `make test` installs it (apt-get install -y chromium)"
-    return exe
 
 
 @pytest.fixture(scope="module")
 def browser(tmp_path_factory):
-    profile = tmp_path_factory.mktemp("chromium-profile")
-    proc = subprocess.Popen([chromium(), *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--remote-debugging-port=0",
-                             "--window-size=1280,1800", "about:blank"], stderr=subprocess.PIPE, text=True)
-    try:
-        end, url = time.monotonic() + 60, None
-        while url is None:
-            line = proc.stderr.readline()
-            assert line or proc.poll() is None, f"chromium exited with {proc.returncode} before it listened"
-            m = re.search(r"DevTools listening on (ws://\S+)", line)
-            url = m.group(1) if m else None
-            assert time.monotonic() < end, "chromium did not start its DevTools server within 60 s"
-        host, port = re.match(r"ws://([^/:]+):(\d+)/", url).groups()
-        conn = http.client.HTTPConnection(host, int(port), timeout=30)
-        conn.request("GET", "/json/list")
-        pages = [t for t in json.loads(conn.getresponse().read()) if t["type"] == "page"]
-        assert pages, "chromium opened no page"
-        yield DevTools(pages[0]["webSocketDebuggerUrl"])
-    finally:
-        proc.kill()
-        proc.wait(timeout=30)
+    with open_chromium(tmp_path_factory.mktemp("chromium-profile"), 1280, 1800) as tools:
+        yield tools
 
 
 def cut_board(result: dict, keep: list[str]) -> dict:
@@ -355,24 +250,12 @@ def test_the_animation_shows_the_best_learned_or_submitted_policy_beside_the_str
     assert animation_pair([{"policy": "hold"}]) == ["hold"]
 
 
-def _open(browser, index):
-    browser.call("Runtime.enable")
-    browser.call("Log.enable")
-    browser.call("Network.enable")
-    browser.call("Page.enable")
-    browser.events.clear()
-    browser.call("Page.navigate", url=index.as_uri())
-    browser.wait_for("Page.loadEventFired")
-    time.sleep(0.5)
-    browser.call("Runtime.evaluate", expression="1")  # collect what arrived meanwhile
-
-
 def _js(browser, expression: str):
-    return json.loads(browser.call("Runtime.evaluate", expression=f"JSON.stringify({expression})")["result"]["value"])
+    return browser.evaluate(expression)
 
 
 def _check_page_in_browser(browser, index, tmp_path):
-    _open(browser, index)
+    browser.open(index.as_uri())
     errors = [e for e in browser.events if e.get("method") == "Runtime.exceptionThrown"
               or (e.get("method") == "Runtime.consoleAPICalled" and e["params"]["type"] in ("error", "assert"))
               or (e.get("method") == "Log.entryAdded" and e["params"]["entry"]["level"] == "error")

@@ -471,8 +471,8 @@ def ties_note_html(pairs: Sequence[Mapping[str, Any]]) -> str:
     apart = sum(p.get("verdict") == TOLD_APART for p in pairs)
     tested = len(pairs) - few
     text = (f"The board tested {tested} of the {len(pairs)} pairs of this table (Holm-corrected over those "
-            f"{tested}) and told {apart} apart. A shared rank: policies the board cannot tell from the group's "
-            "first.")
+            f"{tested}) and told {apart} apart. " if tested else f"The board tested none of the {len(pairs)} pairs "
+            "of this table. ") + "A shared rank: policies the board cannot tell from the first of their group."
     if few:
         text += (f" <b class='fewtext'>Too few episodes</b> for {few} pairs (fewer than {MIN_EPISODES_PER_TASK} "
                  "episodes of a policy on some task): those ranks are not backed by a test.")
@@ -960,7 +960,8 @@ def write_html(result: Mapping[str, Any], out: str | Path, *, animations: bool =
             parts.append(f"<section id='track-{slug}'><h2>{html.escape(name)}</h2>"
                          f"<p class='about'><b>What it measures:</b> {html.escape(about) or 'see the suite'}. "
                          f"<b>Score:</b> {html.escape(sec['kind'])}; {len(sec['tasks'])} tasks (scenario variants: "
-                         f"{html.escape(', '.join(t[1] for t in sec['tasks']))}), {eps} episodes per task"
+                         f"{html.escape(', '.join(t[1] for t in sec['tasks']))}), {eps} "
+                         f"episode{'' if eps == '1' else 's'} per task"
                          + (f" <span class='badge few'>too few episodes</span> to test pairs (fewer than "
                             f"{MIN_EPISODES_PER_TASK})" if n_eps and n_eps[0] < MIN_EPISODES_PER_TASK else "")
                          + ".</p>")
