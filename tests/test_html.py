@@ -127,18 +127,22 @@ def test_the_summary_comes_first_with_a_row_per_track_and_the_boards_verdicts(cu
     assert text.index("<h2 id='summary'>") < text.index("<section id='track-")
     summary = text[text.index("<table class='summary'>"):text.index("</table>", text.index("<table class='summary'>"))]
     assert re.findall(r"<a href='#track-([a-z0-9-]+)'>", summary) == list(board["tracks"])
+    assert any(q["x"] != "ppo" and "ppo" in (q["x"], q["y"]) and q["verdict"] != "too few episodes"
+               for v in board["tracks"].values() for q in v["pairs"])  # some verdict is read the other way round
     for track, v in board["tracks"].items():
         row = summary[summary.index(f"<a href='#track-{track}'>"):]
         row = row[:row.index("</tr>")]
         rule = v["headroom"]["best_scripted"]
         assert f"<a href='#policy-{rule.replace('_', '-')}'>{rule}</a>" in row
-        pair = pair_between(v["pairs"], "ppo", rule)
-        if pair is None or rule == "ppo":
+        raw = next((q for q in v["pairs"] if {q["x"], q["y"]} == {"ppo", rule}), None)
+        if raw is None:
             continue
-        if pair["verdict"] == "too few episodes":
+        if raw["verdict"] == "too few episodes":
             assert "too few episodes" in row
         else:  # the board's own verdict, oriented as P(ppo > rule), with its Holm-corrected p-value
-            said = "told apart" if pair["verdict"] == "distinct" else "tied: cannot be told apart"
+            said = "told apart" if raw["verdict"] == "distinct" else "tied: cannot be told apart"
+            pair = raw if raw["x"] == "ppo" else {**raw, "p": 1 - raw["p"], "ci95": [1 - raw["ci95"][1],
+                                                                                  1 - raw["ci95"][0]]}
             lo, hi = pair["ci95"]
             assert f"vs {rule}: <span class='badge" in row
             assert f"{said} (P = {pair['p']:.2f} [{lo:.2f}, {hi:.2f}], Holm p = {pair['p_holm']:.3g})" in row
