@@ -241,7 +241,8 @@ def rank_groups(rows: Sequence[Mapping[str, Any]], pairs: Sequence[Mapping[str, 
     verdict against this row; on the leader, the group's), ``size``. With no pairs (a board that tests none, or
     one row) every row is its own group."""
     if not pairs:
-        return [{"rank": str(r.get("rank") or k + 1), "group": k, "status": "", "size": 1} for k, r in enumerate(rows)]
+        return [{"rank": "-" if r.get("rank", k + 1) is None else str(r.get("rank", k + 1)), "group": k, "status": "",
+                 "size": 1} for k, r in enumerate(rows)]
     groups: list[list[int]] = []
     status: dict[int, str] = {}
     for i, r in enumerate(rows):
@@ -978,7 +979,12 @@ def write_html(result: Mapping[str, Any], out: str | Path, *, animations: bool =
                 parts.append("<h3>Privileged policies, ranked among themselves</h3>"
                              + ranked_table_html(priv, pairs[name][1], sec["kind"], styles))
             if v.get("not_run"):
-                parts.append(f"<p class='note'>Not run: {html.escape(', '.join(v['not_run']))}.</p>")
+                parts.append(f"<p class='note'>Not run: {html.escape(', '.join(v['not_run']))}, so not ranked "
+                             "here.</p>")
+                if v.get("partial_rows"):
+                    labels = ", ".join(t[1] for t in v.get("partial_tasks") or [])
+                    parts.append(f"<p class='note'>On the variants every policy ran ({html.escape(labels)}), not "
+                                 "ranked:</p>" + ranked_table_html(v["partial_rows"], [], sec["kind"], styles))
             parts.append("<details open><summary><b>Per variant</b>: IQM, fail rate, median time / bound</summary>"
                          + variant_table_html(records, kinds, scorer, sec["tasks"], sec["rows"], styles)
                          + "</details>")
@@ -999,8 +1005,12 @@ def write_html(result: Mapping[str, Any], out: str | Path, *, animations: bool =
             local = [r for r in overall[kind]["rows"] if "(privileged)" not in r.get("policy_label", "")]
             parts.append(f"<h2 id='overall-{_slug(kind)}'>Overall, {html.escape(kind)} score</h2>"
                          f"<p>{len(overall[kind]['tasks'])} tasks of the tracks {html.escape(', '.join(v['tracks']))}, "
-                         "each weighing the same.</p>" + ranked_table_html(local, v.get("pairs") or [], "", styles)
+                         "each weighing the same.</p>" + ranked_table_html(local, v.get("pairs") or [], kind, styles)
                          + ties_note_html(v.get("pairs") or []))
+            priv = [r for r in overall[kind]["rows"] if "(privileged)" in r.get("policy_label", "")]
+            if priv:
+                parts.append("<h3>Privileged policies, ranked among themselves</h3>"
+                             + ranked_table_html(priv, v.get("privileged_pairs") or [], kind, styles))
             if v.get("missing"):
                 parts.append("<p class='note'>Not ranked here, missing tasks: " + html.escape("; ".join(
                     f"{p} ({len(m)} of {len(v['tasks'])})" for p, m in v["missing"].items())) + ".</p>")
