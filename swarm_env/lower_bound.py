@@ -104,6 +104,33 @@ robot move from t = 0 along the continuous map: a relaxation, never above the
 clock-aware one up to rounding to tick ends (for the euler motion on a polygon the two
 differ by up to a tick either way).
 
+The formation event (``at_rest=True``)
+-------------------------------------
+*Formed* means: in G(delta) with every live robot at rest (its command 0 and its speed 0). The bound is the least
+tick ``K`` at which some goal configuration, with the separation, lies in every robot's *at-rest* reachable
+interval: the clock-aware interval above for ``m_i(K)`` moving ticks, where
+
+* with an acceleration limit, ``m_i(K) = (K - 1 - c_i)+`` (``c_i``: the robot's first planning tick, as above);
+* without one, ``m_i(K) = h_i * floor((K - 1 - c_i)+ / h_i)``, ``h_i`` the ticks it holds a nonzero command
+  (``Clock.hold_ticks``; 1 if not given).
+
+Proof. Take any run of the core whose robots are all at rest in a goal configuration ``q`` at the end of tick
+``K``. The core keeps the cyclic order and every gap >= the separation (each robot moves by at most half the free
+space towards a live neighbour, all of it towards a stuck one), so ``q`` satisfies the sweep's constraints. Robot
+``i`` has speed 0 in tick ``K``, so it did not move in tick ``K``, and it did not move before its first planning
+tick ``c_i + 1``: it moved in at most ``K - 1 - c_i`` ticks, and in those its displacement is at most what the
+clock-aware interval allows (the travel-time map bounds the motion whatever the command, and the ramp ``D(m)``
+bounds it from rest: the speed a tick plans from is the one actually driven, never above what the ramp allows).
+Without a ramp a robot with command 0 does not move, and its command changes only at its planning ticks; a nonzero
+command, once taken, lasts ``h_i`` ticks (the core's countdown). So a robot at rest at ``K`` took command 0 at a
+planning tick ``j <= K``, and the ticks ``c_i + 1 .. j - 1`` are whole holds of nonzero commands and ticks of
+command 0: its moving ticks are a multiple of ``h_i`` and at most ``K - 1 - c_i``. Hence ``q_i`` lies in robot
+``i``'s at-rest interval for every ``i``: ``K`` is feasible for the sweep, and the sweep's least feasible tick is
+at most ``K``. The intervals grow with ``K``, so the search on ``K`` is exact. The bound does not charge the ramp
+for braking: a robot that runs into a neighbour is stopped by the order rule at once, so a braking distance would
+not be a bound (``Clock.brake_reach_rad`` is what a controller that brakes on its own plans with,
+``goal_targets(brake=True)``).
+
 Obstacles
 ---------
 ``obstacles_rad`` are robots that cannot move (stuck): every robot's reachable interval
@@ -222,6 +249,11 @@ class Clock:
         tick_s``). Given, the reachable intervals come from rolling that step forward and backward at full speed
         instead of from the continuous travel-time map (the module docstring says where this falls short). None:
         the travel-time map (exact on the circle and for the core's default, integrated, motion on a polygon).
+    hold_ticks : (n,) array_like of int or None
+        Ticks each robot holds a nonzero command before it plans again (its planning period; the longest period
+        with ``moving_wait="longest_period"``), >= 1, input order. Only the formation event's bound
+        (``at_rest=True``) reads it: a robot comes to rest only at one of its planning ticks. None: 1 (a looser,
+        still valid bound).
     """
 
     tick_s: float
@@ -229,6 +261,7 @@ class Clock:
     accel_radps2: float | None = None
     top_speed_radps: float | None = None
     speed_limit_radps: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None
+    hold_ticks: NDArray[np.int64] | None = None
 
     def __post_init__(self) -> None:
         dt = checks.positive(self.tick_s, "tick_s", unit="seconds", hint="the paper uses 0.1 s")
@@ -250,6 +283,14 @@ class Clock:
             callable(self.speed_limit_radps) and self.top_speed_radps is not None and self.top_speed_radps > 0
         ):
             raise ValueError("speed_limit_radps must be a callable phi_rad -> rad/s, given with top_speed_radps > 0")
+        if self.hold_ticks is not None:
+            h = np.asarray(self.hold_ticks)
+            if h.shape != c.shape or (h.size and (not np.issubdtype(h.dtype, np.integer) or h.min() < 1)):
+                raise ValueError(
+                    "hold_ticks must be a 1-D sequence of integers >= 1 (each robot's planning period), one per "
+                    f"entry of start_ticks, got {self.hold_ticks!r}"
+                )
+            object.__setattr__(self, "hold_ticks", h.astype(np.int64))
 
     def reach_rad(self, moving_ticks: NDArray[np.int64]) -> NDArray[np.float64] | None:
         """Largest angle covered in ``moving_ticks`` ticks from rest under the acceleration limit, radians;
@@ -263,6 +304,27 @@ class Clock:
         ramp = min(math.floor(v / u), 2**40)  # ticks with j * u <= v
         k = np.minimum(m, ramp)
         return self.tick_s * (u * k * (k + 1) / 2 + (m - k) * v)
+
+    def brake_reach_rad(self, moving_ticks: NDArray[np.int64]) -> NDArray[np.float64] | None:
+        """Largest angle covered in ``moving_ticks`` ticks from rest by a robot that is at rest again on the tick
+        after them, when its speed may also fall by at most ``accel_radps2 * tick_s`` per tick (speeds
+        ``min(j, m + 1 - j) * u`` capped at the top speed). Not a bound of the core (a neighbour's order rule can
+        stop a robot at once): what a controller that brakes on its own can plan for. None without a ramp."""
+        if self.accel_radps2 is None:
+            return None
+        assert self.top_speed_radps is not None
+        u = self.accel_radps2 * self.tick_s
+        v = self.top_speed_radps
+        m = moving_ticks.astype(np.int64)
+        ramp = min(math.floor(v / u), 2**40)
+
+        def climb(k: NDArray[np.int64]) -> NDArray[np.float64]:  # sum_{j=1..k} min(j u, v)
+            kk = np.minimum(k, ramp).astype(np.float64)
+            return u * kk * (kk + 1) / 2 + (k - kk) * v
+
+        half = m // 2
+        mid = np.where(m % 2 == 1, np.minimum((half + 1) * u, v), 0.0)
+        return self.tick_s * (2.0 * climb(half) + mid)
 
 
 # --------------------------------------------------------------------------------------
@@ -279,6 +341,7 @@ def lower_bound_s(
     tol_s: float = 1e-9,
     clock: Clock | None = None,
     obstacles_rad: ArrayLike | None = None,
+    at_rest: bool = False,
 ) -> float:
     """Least time in which any controller could bring the robots into G(delta).
 
@@ -302,6 +365,10 @@ def lower_bound_s(
     obstacles_rad : (m,) array_like, optional
         Angles of robots that cannot move (stuck): the robots may not pass them and keep ``min_sep_rad`` from
         them, but they do not count for the goal (their gaps are not the robots' gaps).
+    at_rest : bool, default False
+        The formation event instead of the goal: the least tick at which every robot can be *at rest* (command 0,
+        speed 0) in a goal configuration (module docstring, "The formation event"). Needs a clock; the robots are
+        at rest at the start.
 
     Returns
     -------
@@ -320,7 +387,8 @@ def lower_bound_s(
     TypeError
         If ``travel`` is neither a number nor a :class:`TravelTime`.
     """
-    prob = _Problem.build(angles_rad, delta_rad, travel, min_sep_rad, tol_s, clock, obstacles_rad)
+    prob = _Problem.build(angles_rad, delta_rad, travel, min_sep_rad, tol_s, clock, obstacles_rad,
+                          _event(at_rest, False, clock))
     if prob.already_done():
         return 0.0
     if not prob.feasible_ever():
@@ -341,6 +409,8 @@ def goal_targets(
     clock: Clock | None = None,
     target_sep_rad: float | None = None,
     obstacles_rad: ArrayLike | None = None,
+    at_rest: bool = False,
+    brake: bool = False,
 ) -> tuple[float, NDArray[np.float64]]:
     """A goal configuration reachable in near-optimal time, for an oracle controller.
 
@@ -348,7 +418,9 @@ def goal_targets(
     (radians, >= ``min_sep_rad``) to keep between the targets where that costs no time. With a clock the
     returned time stays the least tick; the targets then keep the largest separation up to ``target_sep_rad``
     that is reachable by that tick (bisection, to 1e-9 rad), which leaves a controller room to arrive without
-    being held back by a neighbour.
+    being held back by a neighbour. ``brake`` (with ``at_rest`` and an acceleration limit): plan for a robot
+    that slows down under the limit too (``Clock.brake_reach_rad``), so that it can be at rest on its target;
+    the time is then that plan's least tick, at or above the bound.
 
     Returns
     -------
@@ -369,7 +441,8 @@ def goal_targets(
     ValueError, TypeError
         As :func:`lower_bound_s`, and for ``target_sep_rad < min_sep_rad``.
     """
-    prob = _Problem.build(angles_rad, delta_rad, travel, min_sep_rad, tol_s, clock, obstacles_rad)
+    prob = _Problem.build(angles_rad, delta_rad, travel, min_sep_rad, tol_s, clock, obstacles_rad,
+                          _event(at_rest, brake, clock))
     if prob.already_done():
         return 0.0, prob.theta.copy()
     if not prob.feasible_ever():
@@ -418,6 +491,8 @@ class _Problem:
     fence: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
     # Rolled-out Euler reach (clock.speed_limit_radps): row m = the farthest angles after m moving ticks.
     euler: dict[str, Any] = field(default_factory=dict)
+    event: str = "reach"  # "reach" (in G at the tick), "rest" (at rest in G at the tick), "brake" (rest, braking)
+    hold: NDArray[np.int64] | None = None  # (n,) sorted order: ticks a nonzero command lasts (event "rest")
 
     @classmethod
     def build(
@@ -429,6 +504,7 @@ class _Problem:
         tol_s: float,
         clock: Clock | None = None,
         obstacles_rad: ArrayLike | None = None,
+        event: str = "reach",
     ) -> _Problem:
         theta = np.array(angles_rad, dtype=np.float64, copy=True)
         if theta.ndim != 1:
@@ -483,8 +559,9 @@ class _Problem:
             return cls(theta, order, p, f_p, gap, sep, tmap, tol, fence=fence)
         # Counted in ticks, the bound is compared with times the core observes; its goal test lets a gap exceed
         # the goal by up to its tolerance, so this search does too (the bound stays below every observed time).
+        hold = None if clock.hold_ticks is None else clock.hold_ticks[order]
         return cls(theta, order, p, f_p, goal_bound_rad(n, delta), sep, tmap, tol, clock, clock.start_ticks[order],
-                   fence=fence)
+                   fence=fence, event=event, hold=hold)
 
     # ---- checks ---------------------------------------------------------------------
 
@@ -520,7 +597,14 @@ class _Problem:
     def bounds_at_tick(self, k: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Reachable interval of each robot by the end of tick ``k`` (it moves for (k - start)+ ticks)."""
         assert self.clock is not None and self.start is not None
-        moving = np.maximum(k - self.start, 0)
+        if self.event == "reach":
+            moving = np.maximum(k - self.start, 0)
+        else:
+            # At rest by the end of tick k: no motion in tick k itself, and without a ramp the robot stops at one of
+            # its planning ticks, after whole holds of its commands (module docstring, "The formation event").
+            moving = np.maximum(k - 1 - self.start, 0)
+            if self.clock.accel_radps2 is None and self.hold is not None:
+                moving = (moving // self.hold) * self.hold
         if self.clock.speed_limit_radps is not None:
             # The Euler rollout is exact but costs O(ticks * n): it runs for at most EULER_MAX_TICKS ticks (and
             # EULER_MAX_ELEMENTS angles); after those a robot covers at most top_speed * tick_s per tick, so the
@@ -532,7 +616,7 @@ class _Problem:
             extra = (moving - done) * (self.clock.top_speed_radps * self.clock.tick_s)
             return self._fenced(lo[done, idx] - extra, hi[done, idx] + extra)
         a, b = self.bounds(moving * self.clock.tick_s)
-        reach = self.clock.reach_rad(moving)
+        reach = self.clock.brake_reach_rad(moving) if self.event == "brake" else self.clock.reach_rad(moving)
         if reach is not None:
             a, b = np.maximum(a, self.p - reach), np.minimum(b, self.p + reach)
         return a, b
@@ -617,6 +701,8 @@ class _Problem:
         lo = 0  # infeasible: the caller checked already_done()
         # Every robot can make the even configuration's trip once it has moved for that long: a first guess.
         hi = max(1, math.ceil(self.even_time() / self.clock.tick_s) + int(self.start.max()) + 1)
+        if self.event != "reach":  # one more hold to come to rest on a planning tick
+            hi += 1 + (int(self.hold.max()) if self.hold is not None else 0)
         for _ in range(64):
             if self.feasible_at_tick(hi):
                 break
@@ -671,6 +757,18 @@ class _Problem:
             nxt_lo, nxt_hi = q[i] - g, q[i] - s
         q[0] = c
         return np.asarray(q, dtype=np.float64)
+
+
+def _event(at_rest: bool, brake: bool, clock: Clock | None) -> str:
+    """The event a problem is solved for, validated: "reach", "rest" or "brake"."""
+    if not isinstance(at_rest, (bool, np.bool_)) or not isinstance(brake, (bool, np.bool_)):
+        raise ValueError(f"at_rest and brake must be True or False, got {at_rest!r} and {brake!r}")
+    if (at_rest or brake) and clock is None:
+        raise ValueError("at_rest=True needs the robots' clock (clock=Clock(...)): a robot comes to rest only at "
+                         "its planning ticks")
+    if brake and not at_rest:
+        raise ValueError("brake=True plans a robot that is at rest on its target: give at_rest=True with it")
+    return "brake" if brake else "rest" if at_rest else "reach"
 
 
 FEASIBLE_TOL_RAD = 1e-12

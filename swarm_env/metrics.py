@@ -168,6 +168,25 @@ def episode_kernel(
     return any_done
 
 
+@numba.njit(cache=True)
+def formed_kernel(goal, live, cmd, speed, t, formed_since):
+    """Advance the formation event by one tick: ``formed_since`` is when the present stay in G(delta) with every
+    live robot at rest (command 0, speed 0) began, NaN while the state is not formed."""
+    B, N = live.shape
+    for b in range(B):
+        ok = goal[b]
+        if ok:
+            for i in range(N):
+                if live[b, i] and (cmd[b, i] != 0.0 or speed[b, i] != 0.0):
+                    ok = False
+                    break
+        if ok:
+            if math.isnan(formed_since[b]):
+                formed_since[b] = t[b]
+        else:
+            formed_since[b] = math.nan
+
+
 @dataclass
 class EpisodeStats:
     """(B,) statistics of the current episodes, updated every tick.
@@ -187,6 +206,11 @@ class EpisodeStats:
       ``recovery_time_s`` (from the event to the next entry into G, or 0 if the state stayed in G; None until
       then) and ``safe_during_recovery`` (no unsafe tick in between).
       Read them with ``event_records``, which computes each event's lower bound on first read.
+    - ``formed_since_s``: when the current stay in the formation event began (G(delta) with every live robot at
+      rest: command 0 and speed 0), NaN while not formed; at the end of an episode, the ``formed_at_s`` record.
+    - ``formed_bound_s``: the least time from the start at which every robot can be at rest in G(delta)
+      (``Monitor.formed_bound_s``, lazy; ``swarm_env.lower_bound``, the formation event).
+    - ``start_hold_ticks``: (B, N) how long each robot holds a nonzero command (the formation bound reads it).
     """
 
     ticks_safe: np.ndarray
@@ -202,6 +226,9 @@ class EpisodeStats:
     safe_history: np.ndarray
     recovering: np.ndarray
     events: list[list[dict]]
+    formed_since_s: np.ndarray | None = None
+    formed_bound_s: np.ndarray | None = None
+    start_hold_ticks: np.ndarray | None = None
     bounds: Any = None
     """What computes the events' lower bounds (the ``Monitor``'s)."""
 
@@ -222,6 +249,9 @@ class EpisodeStats:
             safe_history=np.zeros((batch_size, 0), dtype=bool),
             recovering=np.zeros(batch_size, dtype=bool),
             events=[[] for _ in range(batch_size)],
+            formed_since_s=nan.copy(),
+            formed_bound_s=nan.copy(),
+            start_hold_ticks=np.zeros((batch_size, 0), dtype=np.int64),
         )
 
     def safe_rate_after(self, b: int, tick: int, ticks: int) -> float | None:
@@ -246,6 +276,13 @@ class EpisodeStats:
         self.start_angles_rad[env_mask] = core.angle_rad[env_mask]
         self.start_live[env_mask] = core.live[env_mask]
         self.start_ticks[env_mask] = core.countdown_ticks[env_mask]
+        if self.start_hold_ticks.shape != core.angle_rad.shape:
+            self.start_hold_ticks = np.zeros(core.angle_rad.shape, dtype=np.int64)
+        self.start_hold_ticks[env_mask] = self.bounds.hold_ticks_of(core.period_ticks, core.longest_period_ticks)[
+            env_mask]
+        # Every robot is at rest at a reset: the start is formed when it is in G.
+        self.formed_since_s[env_mask] = np.where(m.goal[env_mask], 0.0, np.nan)
+        self.formed_bound_s[env_mask] = np.nan
         self.safe_history[env_mask] = False
         self.safe_history[env_mask, 0] = m.safe[env_mask]
         self.recovering[env_mask] = False
@@ -258,6 +295,7 @@ class EpisodeStats:
             m.safe, m.goal, m.fault_margin, t, core.tick, self.ticks_safe, self.ticks_goal, self.time_to_goal_s,
             self.goal_since_s, self.min_fault_margin, self.recovering, self.safe_history,
         )
+        formed_kernel(m.goal, core.live, core.cmd_radps, core.speed_radps, t, self.formed_since_s)
         if any_done:
             for b in np.flatnonzero(self.recovering & m.goal):
                 unsafe_now = int(core.tick[b] - self.ticks_safe[b])
@@ -284,6 +322,12 @@ class EpisodeStats:
                 "recovery_time_s": None,
                 "safe_during_recovery": None,
                 "_unsafe_ticks_at": int(core.tick[b] - 1 - self.ticks_safe[b]),
+                "_tick": int(core.tick[b]),
+                # The safe ceiling's clock: only a robot at rest (command and speed 0) waits for its planning tick;
+                # one that still coasts under the acceleration limit moves at once.
+                "_rest_start_ticks": np.where(
+                    (core.cmd_radps[b] == 0.0) & (core.speed_radps[b] == 0.0), core.countdown_ticks[b], 0
+                )[core.live[b]].copy(),
             }
         )
         self.recovering[b] = True
@@ -299,6 +343,33 @@ class EpisodeStats:
                 ev["lower_bound_s"] = None if math.isinf(lb) else lb  # inf: stuck robots wall off the goal
             out.append({k: v for k, v in ev.items() if not k.startswith("_")})
         return out
+
+
+    def safe_rate_ceiling(self, b: int, ticks: int) -> float:
+        """An upper bound on the fraction of ticks 1..``ticks`` that any controller could keep env b in S(theta),
+        given its episode's events (the start, then every crash, stuck robot, join and corruption that took
+        effect). From the state at each of them (the last of its tick), no tick before the clock-aware bound on
+        re-entering S(theta) can be safe unless that state was, up to the next event, which may change the state
+        at once (a join can close a gap). The ceiling counts every other tick as safe."""
+        if ticks < 1:
+            return 1.0
+        dt = self.bounds.config.tick_s
+        live = self.start_live[b]
+        segments: dict[int, tuple] = {0: (self.start_angles_rad[b][live], self.start_ticks[b][live], None,
+                                          bool(self.safe_history[b, 0]))}
+        for ev in self.events[b]:
+            segments[ev["_tick"]] = (ev["_angles"], ev["_rest_start_ticks"], ev["_obstacles"], None)
+        starts = sorted(segments)
+        forced = 0
+        for k, t0 in enumerate(starts):
+            t1 = starts[k + 1] if k + 1 < len(starts) else ticks + 1
+            angles, start, obstacles, safe = segments[t0]
+            if safe:
+                continue
+            lb = self.bounds.safe_bound_of(angles, start, obstacles)
+            end = t1 if math.isinf(lb) else min(t0 + round(lb / dt), t1)
+            forced += max(0, min(end, ticks + 1) - max(t0, 1))
+        return (ticks - forced) / ticks
 
 
 class Monitor:
@@ -338,6 +409,17 @@ class Monitor:
                 live = ep.start_live[b]
                 ep.lower_bound_s[b] = self.bounds.lower_bound_of(ep.start_angles_rad[b][live], ep.start_ticks[b][live])
         return ep.lower_bound_s
+
+    def formed_bound_s(self, state: State, env_ids: Sequence[int] | None = None) -> np.ndarray:
+        """(B,) the least time from each episode's start at which every robot can be at rest in G(delta) (the
+        formation event's bound; computed once per episode, for the envs in ``env_ids``, all by default)."""
+        ep = self.episode
+        for b in state.env_ids(env_ids):
+            if math.isnan(ep.formed_bound_s[b]):
+                live = ep.start_live[b]
+                ep.formed_bound_s[b] = self.bounds.formed_bound_of(
+                    ep.start_angles_rad[b][live], ep.start_ticks[b][live], ep.start_hold_ticks[b][live])
+        return ep.formed_bound_s
 
     def lower_bound_clock_free_s(self, state: State, env_ids: Sequence[int] | None = None) -> np.ndarray:
         """(B,) the clock-free bound of each episode's start (every robot may move at t = 0 at full speed)."""

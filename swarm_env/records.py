@@ -25,7 +25,15 @@ ended; ``label_records`` adds which policy ran which scenario. No other module w
                                    fault event before it): physically impossible, so the policy reached the state
                                    some other way (or the bound is wrong); ``below_lower_bound(record)`` decides
                                    it, and the leaderboard refuses to rank such records
+``formed_bound_s``                 least time from the start at which every robot can be at rest in G(delta)
+                                   (the formation event's clock-aware bound, ``swarm_env.lower_bound``; of the
+                                   fault-free task)
+``formed_at_s``                    the time from which the state was *formed* to the end: in G(delta) with every
+                                   live robot at rest (command 0, speed 0); None if not formed at the end
 ``safe_rate``, ``goal_rate``       fraction of ticks in S(theta) / in G(delta)
+``safe_rate_ceiling``              an upper bound on the safe_rate any controller could reach given the episode's
+                                   events: ticks before the clock-aware bound on re-entering S(theta) after the
+                                   start or an event cannot be safe (``EpisodeStats.safe_rate_ceiling``)
 ``safe_rate_after_bound``          fraction of the ticks from the bound's tick (lower_bound_s) to the end in
                                    S(theta): the part of the episode in which the structure could have been formed
 ``min_fault_margin``               the smallest fault margin of the episode (-1: it was unsafe at some tick)
@@ -106,6 +114,9 @@ class EpisodeRecord(TransportFields):
     final_max_gap_excess_rad: float
     n_alive_final: int
     order_violations: int
+    formed_bound_s: float | None
+    formed_at_s: float | None
+    safe_rate_ceiling: float
     policy: str
     scenario: str
     variant: str
@@ -150,6 +161,7 @@ def episode_records(
     cfg, ep, m = core.config, monitor.episode, monitor.tick
     lbs = monitor.lower_bound_s(core)
     free = monitor.lower_bound_clock_free_s(core)
+    formed_lbs = monitor.formed_bound_s(core)
     ticks = np.maximum(core.tick, 1)
     out: list[EpisodeRecord] = []
     for b in range(core.B):
@@ -187,6 +199,9 @@ def episode_records(
             "final_max_gap_excess_rad": float(m.max_gap_rad[b] - 2 * math.pi / max(n, 1)),
             "n_alive_final": n,
             "order_violations": int(core.order_violations[b]),
+            "formed_bound_s": None if math.isnan(formed_lbs[b]) else float(formed_lbs[b]),
+            "formed_at_s": None if math.isnan(ep.formed_since_s[b]) else float(ep.formed_since_s[b]),
+            "safe_rate_ceiling": float(ep.safe_rate_ceiling(b, int(core.tick[b]))),
             **(no_transport() if transport is None else transport[b]),
         }
         rec["below_lower_bound"] = below_lower_bound(rec)
