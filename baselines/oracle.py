@@ -49,15 +49,29 @@ class OraclePolicy:
     ``hold=True`` (registered as ``oracle_hold``) reaches G and stays: a robot's command lasts until its next
     planning tick, so a trip that ends at the bound's tick between two planning ticks runs on past the target and
     leaves G; with ``hold`` every leg ends on one of the robot's planning ticks, where it stops. It then reaches G
-    up to a planning period minus a tick after the bound's tick and holds it to the end."""
+    up to a planning period minus a tick after the bound's tick and holds it to the end.
+
+    ``rest=True`` meets the formation event's bound (G(delta) with every robot at rest, held to the end;
+    ``swarm_env.lower_bound``, ``at_rest=True``): it solves for the targets of that bound and brings every robot to
+    rest on its target by the bound's tick, with a command of exactly 0 from then on. Without an acceleration limit
+    each robot moves in whole holds of its command that end on its last planning tick before the bound's tick (the
+    bound's own schedule). With one, the targets are those of a robot that also brakes under the limit
+    (``goal_targets(brake=True)``), and each robot drives as fast as it can while it can still stop on its target
+    at the end of its next hold: that plan's tick is later than the bound by about the braking time, which the bound
+    does not charge (a neighbour's order rule can stop a robot at once)."""
 
     privileged = True
 
-    def __init__(self, config: EnvConfig, hold: bool = False) -> None:
+    def __init__(self, config: EnvConfig, hold: bool = False, rest: bool = False) -> None:
         if not isinstance(hold, (bool, np.bool_)):
             raise ValueError(f"hold must be True or False, got {hold!r}")
+        if not isinstance(rest, (bool, np.bool_)):
+            raise ValueError(f"rest must be True or False, got {rest!r}")
+        if hold and rest:
+            raise ValueError("hold and rest are two modes of the oracle: choose one")
         self.config = config
         self.hold = bool(hold)  # every leg ends on a planning tick (see the class docstring)
+        self.rest = bool(rest)  # at rest in G at the formation bound's tick (see the class docstring)
         self.snapshot: StateSnapshot | None = None  # this tick's snapshot of the full state
 
     def observe_state(self, state: StateSnapshot) -> None:
@@ -95,16 +109,32 @@ class OraclePolicy:
             delta = max(cfg.delta_rad - EPS_RAD, 0.0)
             if stuck.size:
                 delta = self._reachable_delta(state.angle_rad[b, live], delta, stuck)
+            if self.rest:
+                hold = self._hold_ticks(b)[live]
+                clock = state.bounds.clock_of(start, from_rest=at_rest, hold_ticks=hold)
+                # Aim further inside the goal: a robot stops on its target to within the braking plan's rounding.
+                delta = max(cfg.delta_rad - REST_AIM_RAD, 0.0) if not stuck.size else delta
+            else:
+                clock = state.clock_of(start, from_rest=at_rest)
             ticks, q = goal_targets(
                 state.angle_rad[b, live], delta_rad=delta, travel=state.travel, min_sep_rad=state.min_sep_rad,
-                clock=state.clock_of(start, from_rest=at_rest), target_sep_rad=min(room, TWO_PI / len(live)),
-                obstacles_rad=stuck,
+                clock=clock, target_sep_rad=min(room, TWO_PI / len(live)), obstacles_rad=stuck,
+                at_rest=self.rest, brake=self.rest and at_rest and cfg.max_accel_radps2 is not None,
             )
             if math.isfinite(ticks):
                 self.target[b, live] = q
                 self.arrival_tick[b] = state.tick[b] + round(ticks / cfg.tick_s)
         self.planned_events[b] = state.n_events[b]
         self.planned_tick[b] = state.tick[b]
+
+    def _hold_ticks(self, b: int) -> np.ndarray:
+        """(N,) how long each robot of env b holds a nonzero command (its period, or the longest of all)."""
+        state = self.snapshot
+        per = state.period_ticks[b]
+        if state.config.moving_wait == "own_period":
+            return per
+        # The core's longest period: of every robot's period (a spare slot's is the shortest) and kappa_max.
+        return np.full_like(per, max(state.config.period_range_ticks[1], int(per.max())))
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True) -> tuple[np.ndarray, Any]:
         snap = self.snapshot
@@ -126,6 +156,8 @@ class OraclePolicy:
         # budget; past it, leftover corrections are spread over one planning period.
         left = (self.arrival_tick - snap.tick)[:, None]
         per = snap.period_ticks
+        if self.rest:
+            return self._rest_actions(snap, remaining, left, state)
         if self.hold:
             # A moving robot keeps its command until its next planning tick: a trip that ends between two of them
             # carries on past its target. Each leg lasts whole planning periods, up to the first planning tick at
@@ -145,6 +177,43 @@ class OraclePolicy:
         # float64, not the action space's float32: a float32 speed misses a target by ~1e-7 rad, more than the
         # goal test's tolerance, and the targets sit on the goal's boundary.
         return np.clip(frac, -1.0, 1.0), state
+
+    def _rest_actions(self, snap: StateSnapshot, remaining: np.ndarray, left: np.ndarray, state: Any):
+        """The rest mode's commands (class docstring): exactly 0 for a robot on its target."""
+        cfg = snap.config
+        plans = snap.plans
+        hold = np.stack([self._hold_ticks(b) for b in range(snap.B)])
+        speed = np.zeros(snap.angle_rad.shape)
+        if plans.any():
+            if cfg.max_accel_radps2 is None:
+                # Whole holds that end on the last planning tick before the arrival tick, then rest.
+                blocks = np.maximum(left - 1, 0) // hold
+                m = np.where(blocks >= 1, blocks * hold, hold)
+                if snap.body.is_circle:
+                    speed[plans] = remaining[plans] / (m[plans] * cfg.tick_s)
+                else:
+                    speed[plans] = self._command(remaining[plans], m[plans], plans)
+                speed[plans & (np.abs(remaining) <= REST_TOL_RAD)] = 0.0
+            else:
+                speed[plans] = self._brake_command(remaining[plans], hold[plans], plans)
+        frac = (speed / snap.tau_radps).reshape(-1)
+        if self.config.action_type == "discrete":
+            return np.where(np.abs(frac) < 0.5, 1, np.where(frac > 0, 2, 0)).astype(np.int64), state
+        return np.clip(frac, -1.0, 1.0), state
+
+    def _brake_command(self, remaining: np.ndarray, hold: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """For the robots ``rows``: the command that, held for ``hold`` ticks and then 0, stops the robot on its
+        target; the full command while that cannot reach it; exactly 0 when stopping now does (``brake_kernel``)."""
+        state, cfg = self.snapshot, self.snapshot.config
+        body = state.body
+        out = np.empty(remaining.shape)
+        brake_kernel(
+            remaining, hold.astype(np.int64), state.speed_radps[rows], state.angle_rad[rows],
+            cfg.max_accel_radps2 * cfg.tick_s, state.tau_radps, cfg.tick_s, body.is_circle, body.path_vertex_angle,
+            body.path_normal_angle, body.path_h_m, cfg.max_speed_mps,
+            cfg.path_motion == "integrated" and not body.is_circle, REST_TOL_RAD, out,
+        )
+        return out
 
     def _reachable_delta(self, angles: np.ndarray, delta: float, stuck: np.ndarray) -> float:
         """``delta``, or, when stuck robots wall off G(delta), the least goal slack they leave reachable (to
@@ -177,6 +246,71 @@ class OraclePolicy:
             cfg.max_speed_mps, cfg.path_motion == "integrated" and not body.is_circle, out,
         )
         return out
+
+
+REST_TOL_RAD = 1e-9
+"""How close to its target (radians) the rest mode stops a robot with a command of exactly 0."""
+REST_AIM_RAD = 1e-7
+"""How far inside the goal's largest gap the rest mode aims (radians): room for the braking plan's rounding."""
+BRAKE_MAX_TICKS = 100_000
+"""Most ticks a braking robot is followed to rest (a guard of the loop; a ramp of 1e-6 rad/s per tick takes this)."""
+
+
+@numba.njit(cache=True, inline="always")
+def _tick_motion(s, w, x, du, tau, dt, circle, v_angle, v_normal, v_h, omega, integrated):
+    """One tick of the core's actuation and motion without neighbours for a robot at angle x with speed s that
+    holds command w: (new speed, distance moved)."""
+    s = s + min(max(w - s, -du), du)
+    if integrated:
+        d = path_advance(x % TWO_PI, s, dt, v_angle, v_normal, v_h, omega)
+        return d / dt, d
+    lim = speed_cap(x % TWO_PI, circle, v_angle, v_normal, v_h, omega)
+    s = min(max(s, -lim), lim)
+    return s, s * dt
+
+
+@numba.njit(cache=True)
+def _brake_distance(w, hold, s, x, du, tau, dt, circle, v_angle, v_normal, v_h, omega, integrated):
+    """Distance covered holding command w for ``hold`` ticks and then 0 until at rest (radians)."""
+    dist = 0.0
+    for _j in range(hold):
+        s, d = _tick_motion(s, w, x, du, tau, dt, circle, v_angle, v_normal, v_h, omega, integrated)
+        x += d
+        dist += d
+    for _j in range(BRAKE_MAX_TICKS):
+        if s == 0.0:
+            break
+        s, d = _tick_motion(s, 0.0, x, du, tau, dt, circle, v_angle, v_normal, v_h, omega, integrated)
+        x += d
+        dist += d
+    return dist
+
+
+@numba.njit(cache=True)
+def brake_kernel(remaining, hold, s0, x0, du, tau, dt, circle, v_angle, v_normal, v_h, omega, integrated, tol, out):
+    """For every robot k: 0 if stopping now ends within ``tol`` of ``remaining[k]``; else the command in
+    [-tau, tau] whose hold of ``hold[k]`` ticks followed by a stop covers ``remaining[k]`` (bisection on the
+    increasing map command -> distance), the full command where even that falls short."""
+    for r in range(remaining.shape[0]):
+        h, s, x = hold[r], s0[r], x0[r]
+        if abs(_brake_distance(0.0, 0, s, x, du, tau, dt, circle, v_angle, v_normal, v_h, omega, integrated)
+               - remaining[r]) <= tol:
+            out[r] = 0.0
+            continue
+        lo, hi = -tau, tau
+        if _brake_distance(hi, h, s, x, du, tau, dt, circle, v_angle, v_normal, v_h, omega, integrated) <= remaining[r]:
+            out[r] = hi
+            continue
+        if _brake_distance(lo, h, s, x, du, tau, dt, circle, v_angle, v_normal, v_h, omega, integrated) >= remaining[r]:
+            out[r] = lo
+            continue
+        for _ in range(50):
+            w = 0.5 * (lo + hi)
+            if _brake_distance(w, h, s, x, du, tau, dt, circle, v_angle, v_normal, v_h, omega, integrated) < remaining[r]:
+                lo = w
+            else:
+                hi = w
+        out[r] = 0.5 * (lo + hi)
 
 
 @numba.njit(cache=True)
