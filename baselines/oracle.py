@@ -306,7 +306,8 @@ def brake_kernel(remaining, hold, s0, x0, du, tau, dt, circle, v_angle, v_normal
             continue
         for _ in range(50):
             w = 0.5 * (lo + hi)
-            if _brake_distance(w, h, s, x, du, tau, dt, circle, v_angle, v_normal, v_h, omega, integrated) < remaining[r]:
+            d = _brake_distance(w, h, s, x, du, tau, dt, circle, v_angle, v_normal, v_h, omega, integrated)
+            if d < remaining[r]:
                 lo = w
             else:
                 hi = w

@@ -49,7 +49,7 @@ class Bounds:
         if self.body.is_circle:
             # The ramp climbs towards the commanded limit tau; the geometric limit is lower still (constant here).
             top = getattr(self.travel, "v_radps", self.tau_radps)
-            return Clock(cfg.tick_s, start, accel, top if accel is not None else None, hold_ticks=hold)
+            return Clock(cfg.tick_s, start, accel, top if accel is not None else None, hold_ticks=hold, steady_cap=True)
         if cfg.path_motion == "integrated":
             # The motion follows the path's limit within the tick: the travel-time map bounds it exactly, and the
             # ramp's reach bounds it apart (a robot's speed never exceeds what it asked for).

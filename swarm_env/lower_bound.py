@@ -254,6 +254,10 @@ class Clock:
         with ``moving_wait="longest_period"``), >= 1, input order. Only the formation event's bound
         (``at_rest=True``) reads it: a robot comes to rest only at one of its planning ticks. None: 1 (a looser,
         still valid bound).
+    steady_cap : bool
+        The path's speed limit is the same everywhere (the circle), so that a robot's speed falls faster than the
+        ramp allows only where the order rule holds it back: the formation bound then charges braking
+        (module docstring, "The formation event").
     """
 
     tick_s: float
@@ -262,6 +266,7 @@ class Clock:
     top_speed_radps: float | None = None
     speed_limit_radps: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None
     hold_ticks: NDArray[np.int64] | None = None
+    steady_cap: bool = False
 
     def __post_init__(self) -> None:
         dt = checks.positive(self.tick_s, "tick_s", unit="seconds", hint="the paper uses 0.1 s")
@@ -394,7 +399,10 @@ def lower_bound_s(
     if not prob.feasible_ever():
         return math.inf
     if prob.clock is not None:
-        return prob.least_tick() * prob.clock.tick_s
+        k = prob.least_tick()
+        if prob.event == "rest" and _brakes(prob):
+            k = _braking_least_tick(prob, k, angles_rad, delta_rad, travel, min_sep_rad, tol_s, clock)
+        return k * prob.clock.tick_s
     lo, _hi = prob.bisect()
     return lo
 
@@ -759,6 +767,40 @@ class _Problem:
         return np.asarray(q, dtype=np.float64)
 
 
+def _brakes(prob: _Problem) -> bool:
+    """Whether the formation bound charges braking: a ramp, a steady speed cap, the travel-time map (not the
+    Euler rollout) and no obstacles."""
+    c = prob.clock
+    return (c is not None and c.accel_radps2 is not None and c.steady_cap and c.speed_limit_radps is None
+            and prob.fence is None)
+
+
+def _braking_least_tick(prob: _Problem, k_free: int, *args: Any) -> int:
+    """The formation bound with braking charged (module docstring, "The formation event"): the least tick of the
+    braking intervals, unless a goal configuration with a gap of at most ``s + beta`` lies in the ramp-only
+    intervals sooner (a robot stopped by a neighbour's order rule). ``k_free`` is the ramp-only least tick."""
+    clock = prob.clock
+    assert clock is not None and clock.accel_radps2 is not None and clock.top_speed_radps is not None
+    braking = _Problem.build(*args, event="brake")
+    k_brake = braking.least_tick()
+    if k_brake <= k_free:
+        return k_free
+    v, du = clock.top_speed_radps, clock.accel_radps2 * clock.tick_s
+    g_small = prob.sep + (2 * math.ceil(v / du - 1e-12) + 2) * v * clock.tick_s + FEASIBLE_TOL_RAD
+
+    def small(k: int) -> bool:
+        a, b = prob.bounds_at_tick(k)
+        return _feasible_small_gap(a, b, prob.sep, prob.gap_max, min(g_small, prob.gap_max))
+
+    if not small(k_brake - 1):
+        return k_brake
+    lo, hi = k_free - 1, k_brake - 1  # lo: no small-gap configuration (k_free - 1 has none at all); hi: one
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if small(mid) else (mid, hi)
+    return hi
+
+
 def _event(at_rest: bool, brake: bool, clock: Clock | None) -> str:
     """The event a problem is solved for, validated: "reach", "rest" or "brake"."""
     if not isinstance(at_rest, (bool, np.bool_)) or not isinstance(brake, (bool, np.bool_)):
@@ -776,9 +818,13 @@ FEASIBLE_TOL_RAD = 1e-12
 
 
 def _feasible_c_interval(
-    a: NDArray[np.float64], b: NDArray[np.float64], s: float, g: float
+    a: NDArray[np.float64], b: NDArray[np.float64], s: float, g: float, g_close: float | None = None
 ) -> tuple[float, float, NDArray[np.float64], NDArray[np.float64]] | None:
     """Exact feasibility sweep for one time ``T``.
+
+    ``g_close`` (default ``g``): a tighter largest value of the closing gap ``q_1 + 2*pi - q_n`` only (the
+    formation bound's small-gap case, :func:`_feasible_small_gap`); with it the ring also needs
+    ``(n-1) g + g_close >= 2*pi``.
 
     Finds the set of ``q_1`` values that extend to a full solution of::
 
@@ -840,12 +886,28 @@ def _feasible_c_interval(
     c_hi = min(
         float(b[0]),
         float(np.min(big_b[1:] - steps * s)),
-        float(big_b[-1]) - TWO_PI + g,
+        float(big_b[-1]) - TWO_PI + (g if g_close is None else g_close),
     )
+    if g_close is not None and (n - 1) * g + g_close < TWO_PI - FEASIBLE_TOL_RAD:
+        return None
     if c_lo > c_hi + FEASIBLE_TOL_RAD:
         return None
     c_lo = min(c_lo, c_hi)
     return c_lo, c_hi, big_a, big_b
+
+
+def _feasible_small_gap(a: NDArray[np.float64], b: NDArray[np.float64], s: float, g: float, g_small: float) -> bool:
+    """Is there a goal configuration inside the sorted intervals ``[a, b]`` with some cyclic gap at most
+    ``g_small``? One sweep per gap: the robots relabelled so that it is the closing gap (O(n^2))."""
+    n = a.size
+    if n < 2 or (n - 1) * g + g_small < TWO_PI - FEASIBLE_TOL_RAD:
+        return False
+    for e in range(n):  # the gap from sorted robot e to robot e + 1 (e = n - 1: the wrap-around gap)
+        a_rot = np.concatenate([a[e + 1:], a[: e + 1] + TWO_PI])
+        b_rot = np.concatenate([b[e + 1:], b[: e + 1] + TWO_PI])
+        if _feasible_c_interval(a_rot, b_rot, s, g, g_close=g_small) is not None:
+            return True
+    return False
 
 
 def _as_travel(travel: TravelTime | float) -> TravelTime:
