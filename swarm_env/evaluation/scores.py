@@ -364,3 +364,88 @@ class V2Scoring:
 
 
 V2_SCORING = V2Scoring()
+
+
+V3_REFERENCE_POLICY = "oracle"
+"""The policy whose resilience ratio a v3 board reports beside the scores (it runs on the same seeds)."""
+V3_BOUND_TOLERANCE = 1e-9
+"""Slack of the v3 impossibility tests: seconds for the formation bound, a fraction for the safe ceiling."""
+
+
+class V3Scoring:
+    """The scores of suite v3, each normalised by a proved ceiling of its own event (``docs/benchmark.md``):
+
+    - **formation**: ``formed_bound_s / formed_at_s``, the formation event's bound (the least time at which every
+      robot can be at rest in G(delta)) over the time from which the state was formed (in G with every live robot
+      at rest) to the end; 0 if it was not formed at the end; 1 if it was formed from the start.
+    - **resilience**: ``safe_rate / safe_rate_ceiling``, the fraction of ticks in S(theta) over the most any
+      controller could keep given the episode's events; 1 where the ceiling is 0 (nothing could be kept safe).
+    - **transport**: as in v1.
+
+    Neither score is capped: a record above 1 beats a proved ceiling (``impossible`` says so). The oracle's
+    resilience ratio, ``safe_rate`` over the oracle's on the same seed, is a reported figure (``oracle_ratio``),
+    not the score; ``prepare(records)`` reads the oracle's records among ``records`` for it.
+    """
+
+    name = "v3"
+    ceiling = ("proved ceilings: the formation event's clock-aware bound; for resilience, the episode's "
+               "safe_rate_ceiling")
+    references: tuple[str, ...] = (V3_REFERENCE_POLICY,)
+    reference_kinds = ("resilience",)
+
+    def __init__(self, reference_safe: Mapping[tuple[str, str, int], float] | None = None) -> None:
+        self.reference_safe = dict(reference_safe or {})
+
+    def prepare(self, records: Sequence[Mapping[str, Any]]) -> V3Scoring:
+        """A scorer with the reference policy's safe rates of ``records`` (by scenario, variant and seed), for
+        ``oracle_ratio``; the scores themselves need nothing but the record."""
+        return V3Scoring({(r["scenario"], r["variant"], int(r["seed"])): float(r["safe_rate"]) for r in records
+                          if r.get("policy") == V3_REFERENCE_POLICY})
+
+    def score(self, record: Mapping[str, Any], kind: str) -> float:
+        if kind == "formation":
+            t, lb = _v3_field(record, "formed_at_s"), _v3_field(record, "formed_bound_s")
+            if t is None:
+                return 0.0
+            if t <= 0:
+                return 1.0  # formed from the start and held
+            return float((lb or 0.0) / t)
+        if kind == "resilience":
+            ceiling = _v3_field(record, "safe_rate_ceiling")
+            if ceiling is None or ceiling <= 0.0:
+                return 1.0  # no controller could keep a tick safe: none is held to more
+            return float(record["safe_rate"]) / float(ceiling)
+        return episode_score(record, kind)
+
+    def failed(self, record: Mapping[str, Any], kind: str) -> bool:
+        """Not formed at the end (formation); as in v1 otherwise."""
+        if kind == "formation":
+            return _v3_field(record, "formed_at_s") is None
+        return episode_failed(record, kind)
+
+    def oracle_ratio(self, record: Mapping[str, Any]) -> float | None:
+        """``safe_rate`` over the reference policy's on the same scenario, variant and seed (uncapped); None
+        without its record, or where it kept no tick safe."""
+        ref = self.reference_safe.get((record["scenario"], record["variant"], int(record["seed"])))
+        return None if not ref else float(record["safe_rate"]) / ref
+
+    def impossible(self, record: Mapping[str, Any]) -> bool:
+        """Whether a record beats a proved ceiling: formed sooner than the formation bound before any fault event
+        (the bound is the fault-free task's), or safe on more ticks than its ``safe_rate_ceiling``."""
+        t, lb = _v3_field(record, "formed_at_s"), _v3_field(record, "formed_bound_s")
+        first = record.get("first_event_s")
+        if t is not None and lb is not None and (first is None or first > t) and t < lb - V3_BOUND_TOLERANCE:
+            return True
+        ceiling = _v3_field(record, "safe_rate_ceiling")
+        return ceiling is not None and float(record["safe_rate"]) > ceiling + V3_BOUND_TOLERANCE
+
+
+def _v3_field(record: Mapping[str, Any], key: str) -> Any:
+    """A v3 field of a record; ValueError for a record written before the field existed."""
+    if key not in record:
+        raise ValueError(f"this record has no {key!r}: it was written before suite v3's fields existed; "
+                         "rerun the episodes to score them under v3")
+    return record[key]
+
+
+V3_SCORING = V3Scoring()
