@@ -211,7 +211,7 @@ def search_least_formed_tick(cfg: EnvConfig, angles, phases, periods, max_ticks:
             key = tuple(np.round(np.concatenate([st_[0], st_[1], st_[2]]), 12)) + tuple(st_[3])
             frontier[key] = st_
         if prune:
-            def hopeful(st_) -> bool:
+            def hopeful(st_, t: int = t) -> bool:
                 start = np.where((st_[1] == 0.0) & (st_[2] == 0.0), st_[3], 0)
                 lb = probe.bounds.lower_bound_of(st_[0], start, from_rest=False)
                 return t + round(lb / cfg.tick_s) <= max_ticks
