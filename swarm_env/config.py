@@ -16,8 +16,9 @@ from typing import Any, Literal
 import numpy as np
 
 from swarm_env import checks
-from swarm_env.faults import MAX_EVENTS, FaultEvent, parse_events
+from swarm_env.faults import ADVERSARY_BEHAVIOURS, MAX_EVENTS, FaultEvent, parse_events
 from swarm_env.geometry import MAX_LENGTH_M, MIN_LENGTH_M, PRESETS, ConvexBody
+from swarm_env.layout import ObsLayout
 
 ActionType = Literal["continuous", "discrete"]
 TWO_PI = 2.0 * math.pi
@@ -54,10 +55,6 @@ MOVING_WAITS = ("own_period", "longest_period")
 """The values of ``EnvConfig.backend`` (``swarm_env.core.make_core`` builds the core of each)."""
 PATH_MOTIONS = ("integrated", "euler")
 """The values of ``EnvConfig.path_motion`` (docs/physics.md, "Motion at vertices")."""
-ADVERSARY_BEHAVIOURS = ("lie_speed", "lie_gaps", "split")
-"""What an adversary does (``EnvConfig.adversary_behaviours``): ``lie_speed``, it broadcasts a false speed;
-``lie_gaps``, it relays false gaps; ``split``, it ignores the policy and drives towards its nearer neighbour at full
-speed, widening the larger gap beside it. Either lying kind moves as the policy says."""
 DRAWABLE: dict[str, type] = {
     "n_robots": int, "period_ticks": int, "period_max_ticks": int, "max_speed_mps": float, "delta_rad": float,
 }
@@ -326,7 +323,6 @@ class EnvConfig:
             self.action_type in ("continuous", "discrete"),
             f"action_type must be 'continuous' or 'discrete', got {self.action_type!r}",
         )
-        from swarm_env.task import ObsLayout
 
         obs = self.n_slots * ObsLayout(
             self.k_hops, self.n_slots, self.privileged_obs, 1.0, self.sensing_range_rad is not None

@@ -52,6 +52,11 @@ import numpy as np
 
 from swarm_env import checks
 
+ADVERSARY_BEHAVIOURS = ("lie_speed", "lie_gaps", "split")
+"""What an adversary does (``EnvConfig.adversary_behaviours``): ``lie_speed``, it broadcasts a false speed;
+``lie_gaps``, it relays false gaps; ``split``, it ignores the policy and drives towards its nearer neighbour at full
+speed, widening the larger gap beside it. Either lying kind moves as the policy says."""
+
 FAULT_KINDS = ("crash", "stuck", "join", "corrupt")
 TWO_PI = 2.0 * math.pi
 MAX_EVENT_TIME_S = 1e9
@@ -247,7 +252,6 @@ def draw_levers(state: Any, b: int, key: int) -> None:
         state.speed_factor[b] = rng.uniform(lo, hi, N)
     lo, hi = cfg.adversary_share
     if hi > 0:
-        from swarm_env.config import ADVERSARY_BEHAVIOURS
 
         rng = np.random.default_rng([key, LEVER_STREAMS["adversaries"]])
         share = rng.uniform(lo, hi)
@@ -266,7 +270,6 @@ def draw_levers(state: Any, b: int, key: int) -> None:
 def split_commands(state: Any, command_radps: np.ndarray) -> None:
     """Replace, in place, the commands (B, N) rad/s of every live ``split`` adversary by full speed (tau) towards
     its nearer neighbour (none when both gaps are equal): it widens the larger gap beside it."""
-    from swarm_env.config import ADVERSARY_BEHAVIOURS
 
     kind = ADVERSARY_BEHAVIOURS.index("split")
     mask = (state.adversary_kind == kind)[:, None] & ~state.honest & state.live
