@@ -121,3 +121,15 @@ def test_travel_time_map_is_exact_integral_of_inverse_speed(name, seed):
     assert np.allclose(exact, numeric, rtol=1e-4, atol=2e-3)
     assert np.allclose(tt.inverse(tt.forward(phi)), phi, atol=1e-9)
     assert tt.forward(np.array(TWO_PI)) == pytest.approx(tt.period_s)
+
+
+def test_the_kernel_sector_search_and_its_array_form_agree():
+    """``ring.sector_of`` (numba, for kernels) and ``ring.sector_index`` (numpy) are the one sector rule twice."""
+    from swarm_env.ring import sector_index, sector_of
+
+    kernel = sector_of  # numba-compiled, called from Python here
+    rng = np.random.default_rng(0)
+    for body in (ConvexBody.preset("square"), ConvexBody.preset("triangle"), ConvexBody.preset("random", seed=7)):
+        v = body.path_vertex_angle
+        phis = np.concatenate([rng.uniform(0, 2 * np.pi, 500), v, np.nextafter(v, -np.inf) % (2 * np.pi)])
+        assert np.array_equal(sector_index(phis, v), [kernel(p, v) for p in phis])
