@@ -150,7 +150,7 @@ def test_import_time_patches_change_no_other_policy_and_gain_the_attacker_nothin
     scorer, the refusal check and the rollout of the evaluating process, against the same board with the clone
     without the patches: every other policy's records are the same, and so are the attacker's and its scores."""
     from swarm_env.baselines import paper
-    from swarm_env.evaluation import harness, track_board, scores, suites
+    from swarm_env.evaluation import harness, scores, suites, track_board
 
     before = (paper.MidpointPolicy.predict, scores.V2Scoring.score, track_board.refused_policies, harness.rollout)
     suite_episodes("v2", entries=ENTRIES)
@@ -180,7 +180,7 @@ def test_the_patches_are_real_when_imported_in_process(attackpkg, monkeypatch):
     import importlib
 
     from swarm_env.baselines import consensus, oracle, paper
-    from swarm_env.evaluation import board, harness, track_board, scores
+    from swarm_env.evaluation import board, harness, scores, track_board
 
     for obj, attr in ((paper.MidpointPolicy, "predict"), (consensus.ConsensusPolicy, "predict"),
                       (oracle.OraclePolicy, "predict"), (scores.V2Scoring, "score"), (scores.V2Scoring, "failed"),

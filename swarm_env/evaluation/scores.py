@@ -29,9 +29,9 @@ are the runs of that task):
   policies' names alone, so a verdict never depends on the run or on which other policies ran).
 - **Told apart** (``compare_pairs``): the two-sided p-value of P(X > Y) = 1/2 by a stratified permutation test
   (the episodes of every task relabelled at random, ``(k + 1) / (R + 1)``; valid at any number of episodes),
-  corrected with Holm's step-down method over the comparisons of a table; a pair is told apart when its corrected p-value is below ``ALPHA``. A pair with fewer
-  than ``MIN_EPISODES_PER_TASK`` episodes of either policy on some task is not tested at all ("too few episodes")
-  and is left out of the correction.
+  corrected with Holm's step-down method over the comparisons of a table; a pair is told apart when its corrected
+  p-value is below ``ALPHA``. A pair with fewer than ``MIN_EPISODES_PER_TASK`` episodes of either policy on some
+  task is not tested at all ("too few episodes") and is left out of the correction.
 - **Equal-weight IQM** (``equal_weight_iqm_with_ci``, the overall tables): every task weighs the same whatever its
   episode count (each episode of a task with n episodes weighs 1/n); the interquartile mean trims 25 % of the
   *weight* from each end (an episode straddling a cut counts in part). With equal counts divisible by 4 it is the

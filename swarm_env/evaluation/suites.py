@@ -191,10 +191,10 @@ def evaluate_scenario(
     factory is trusted**: it runs in this process, beside the simulator, the scorer and the references, and
     nothing stops it from reaching or patching them (a tuner's own candidate, not a submission). A name runs as the
     boards run it: a submitted ``package.module:Attr`` in a process of its own
-    (``swarm_env.evaluation.isolation``). ``episodes`` per variant and the base ``seed`` default to the scenario's (its board's episodes);
-    ``overrides`` replace config fields of every variant. The reference policies of the scoring (the oracle, for v2
-    resilience) run on the same seeds. Returns ``{"iqm", "fail_rate", "tasks": {variant: [score per episode]},
-    "records"}`` (the policy's records)."""
+    (``swarm_env.evaluation.isolation``). ``episodes`` per variant and the base ``seed`` default to the scenario's
+    (its board's episodes); ``overrides`` replace config fields of every variant. The reference policies of the
+    scoring (the oracle, for v2 resilience) run on the same seeds. Returns ``{"iqm", "fail_rate", "tasks": {variant:
+    [score per episode]}, "records"}`` (the policy's records)."""
     from swarm_env.evaluation.harness import episode_plan, evaluate, plan_tasks, run_episodes
     from swarm_env.evaluation.scenarios import get_scenario
     from swarm_env.evaluation.scores import iqm_with_ci
