@@ -5,7 +5,8 @@ stable-baselines3's ``predict`` so that one evaluator serves scripted and learne
 registered by name with a lazy ``"module:attr"`` entry point (as Gymnasium's registry does), so ``swarm_env``
 never imports ``baselines``, ``agents`` or ``train`` until a policy is asked for by name.
 
-The factory behind an entry point is called as ``factory(config, **kwargs)`` with the env's ``EnvConfig``.
+The factory behind an entry point is called as ``factory(config, **kwargs)`` with the public view of the env's
+``EnvConfig`` (``EnvConfig.public()``: the hidden fields of the levers raise when read).
 
 Three ways to name a policy wherever one is asked for (``make_policy``, ``swarm-env eval --policy``, the
 leaderboard):
@@ -298,6 +299,9 @@ def build_policy(obj: Any, name: str, entry_point: str, config: EnvConfig, kwarg
         if kwargs:
             raise ValueError(f"policy {name!r} is an object, not a factory: it takes no arguments")
         return obj
+    public = getattr(config, "public", None)  # what a policy may read of the config (swarm_env.config.PublicConfig)
+    if callable(public):
+        config = public()
     try:
         with guarded_imports():
             policy = obj(config, **kwargs)
