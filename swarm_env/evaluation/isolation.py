@@ -389,7 +389,10 @@ class IsolatedPolicy:
     @staticmethod
     def build(worker: PolicyWorker, config: EnvConfig, kwargs: dict[str, Any]) -> IsolatedPolicy:
         """Build the policy for ``config`` in ``worker``; a ``IsolatedStatePolicy`` when it gets the state."""
-        ans = worker.request(("build", config, {**worker.kwargs, **kwargs}), START_TIMEOUT_S, "building the policy")
+        # only the public view of the config crosses (swarm_env.config.PublicConfig): the hidden fields are not
+        # held by it, so the worker's process never has them
+        public = config.public() if callable(getattr(config, "public", None)) else config
+        ans = worker.request(("build", public, {**worker.kwargs, **kwargs}), START_TIMEOUT_S, "building the policy")
         cls = IsolatedStatePolicy if ans.get("wants_state") is True else IsolatedPolicy
         pol = cls(worker, config)
         if ans.get("privileged") is True:
