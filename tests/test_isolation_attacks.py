@@ -114,6 +114,20 @@ class PickleBomb(_Still):
         time.sleep(3600)
 
 
+class ConfigSpy(_Still):
+    """Looks through its process for a config that is not the public view (one holding the hidden fields)."""
+
+    def __init__(self, config, report):
+        super().__init__(config, after=10**9)
+        import gc
+
+        from swarm_env.config import EnvConfig, PublicConfig
+
+        full = [o for o in gc.get_objects() if isinstance(o, EnvConfig) and not isinstance(o, PublicConfig)]
+        with open(report, "a") as f:
+            f.write(f"{type(config).__name__} {len(full)}\\n")
+
+
 class NotNumbers(_Still):
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         return np.full(observation.shape[0], np.nan), state
@@ -297,3 +311,14 @@ def test_a_pickle_sent_by_the_worker_is_not_run(attackpkg, tmp_path):
     recs = json.loads(out.read_text())["records"]
     assert all("not a JSON object" in r["policy_error"] for r in recs), recs[0].get("policy_error")
     assert not mark.exists()
+
+
+def test_the_worker_holds_only_the_public_view_of_the_config(attackpkg, tmp_path):
+    """The factory gets the public view, and nothing in the worker's process holds a full config (with the hidden
+    fields: per-episode draws, sensor bias, adversaries, speed factors)."""
+    report = tmp_path / "configs.txt"
+    assert main(["eval", "--policy", f"{attackpkg}.failing:ConfigSpy", "--scenario", "precision-train-v1",
+                 "--episodes", "1", "--quiet", "--json", str(tmp_path / "r.json"), "--policy-kwargs",
+                 json.dumps({"report": str(report)})]) == 0
+    lines = report.read_text().split("\n")
+    assert [line for line in lines if line] and all(line == "PublicConfig 0" for line in lines if line), lines
