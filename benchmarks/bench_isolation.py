@@ -53,6 +53,18 @@ class Ppo(LearnedPolicy):
 
 class Midpoint(MidpointPolicy):
     """midpoint, as a submitted policy."""
+
+
+class Zeros:
+    """Returns zeros: what the exchange alone costs."""
+
+    def __init__(self, config):
+        pass
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        import numpy as np
+
+        return np.zeros(len(observation), dtype=np.float32), state
 '''
 
 TARGET_PPO = 1.25
@@ -103,6 +115,27 @@ def timed(policy: str, cfg, seeds: list[int]) -> tuple[float, float, list]:
     return wall, cpu, recs
 
 
+def exchange_alone(isolation, calls: int) -> dict[str, float]:
+    """Per call of a policy that returns zeros on a (180, obs_dim) batch: wall time, and the CPU time of the
+    evaluating process and of the worker, microseconds."""
+    import numpy as np
+
+    cfg = config_of("B=12 x N=15", None)
+    pol = isolation.isolated_policy("benchcopies:Zeros", cfg)
+    pid = pol.worker.proc.pid
+    obs = np.zeros((12 * cfg.n_slots, 16), dtype=np.float32)
+    for _ in range(50):
+        pol.predict(obs)
+    c0, w0, t = cpu_s(), cpu_s(pid), time.perf_counter()
+    for _ in range(calls):
+        pol.predict(obs)
+    res = {"wall_us": 1e6 * (time.perf_counter() - t) / calls, "evaluator_cpu_us": 1e6 * (cpu_s() - c0) / calls,
+           "worker_cpu_us": 1e6 * (cpu_s(pid) - w0) / calls}
+    print(f"{'exchange alone':24s} {res['wall_us']:.0f} us of wall time a call, {res['evaluator_cpu_us']:.0f} us of "
+          f"the evaluating process's CPU, {res['worker_cpu_us']:.0f} us of the worker's ({calls} calls)", flush=True)
+    return res
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rounds", type=int, default=None, help="alternating rounds (default 5; 3 with --quick)")
@@ -151,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
               f"for {ticks} ticks, {extra:.0f} us more per tick; worker start {start_s:.1f} s{verdict}", flush=True)
     load = os.getloadavg()
     print(f"load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f} on {os.cpu_count()} CPUs", flush=True)
+    out["exchange alone"] = exchange_alone(isolation, 500 if args.quick else 2000)
     isolation.shutdown_workers()
     if args.json:
         from swarm_env.io import atomic_write_text
