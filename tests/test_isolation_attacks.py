@@ -322,3 +322,21 @@ def test_the_worker_holds_only_the_public_view_of_the_config(attackpkg, tmp_path
                  json.dumps({"report": str(report)})]) == 0
     lines = report.read_text().split("\n")
     assert [line for line in lines if line] and all(line == "PublicConfig 0" for line in lines if line), lines
+
+
+def test_two_local_workers_leave_no_shared_memory_behind(attackpkg, tmp_path):
+    """Pool workers end without running atexit: each block's name is removed once its worker has mapped it, so no
+    block is left for the resource tracker to warn about (it did, one per pool worker)."""
+    import os
+    import subprocess
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    run = tmp_path / "run"
+    run.mkdir()
+    done = subprocess.run([sys.executable, "-m", "swarm_env", "eval", "--policy", f"{attackpkg}.honest:Clone",
+                           "--scenario", "paper-n10", "--episodes", "4", "--workers", "2", "--quiet"], cwd=run,
+                          capture_output=True, text=True, timeout=600,
+                          env={**os.environ, "PYTHONPATH": f"{root}{os.pathsep}{tmp_path}"})
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "leaked" not in done.stderr and "Clone on paper-n10" in done.stdout, done.stderr[-2000:]

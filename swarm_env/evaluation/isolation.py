@@ -233,6 +233,7 @@ class PolicyWorker:
         self.name, self.entry_point = name, entry_point
         self.kwargs = dict(kwargs or {})
         self._shm: Any = None
+        self._linked = False
         self._closed = False
         mine, theirs = socket.socketpair()
         from multiprocessing.connection import Connection
@@ -328,15 +329,26 @@ class PolicyWorker:
         if self._shm is None or self._shm.size < nbytes:
             self._release_shm()
             self._shm = shared_memory.SharedMemory(create=True, size=max(nbytes, 1 << 16))
+            self._linked = True
         return self._shm
+
+    def mapped(self) -> None:
+        """The worker has mapped the block: remove its name (both mappings stay), so that nothing is left behind
+        however this process ends (a pool worker ends without running ``atexit``)."""
+        if self._shm is not None and self._linked:
+            self._linked = False
+            try:
+                self._shm.unlink()
+            except (FileNotFoundError, OSError):
+                pass
 
     def _release_shm(self) -> None:
         if self._shm is not None:
             try:
                 self._shm.close()
-                self._shm.unlink()
-            except (FileNotFoundError, BufferError, OSError):
+            except (BufferError, OSError):
                 pass
+            self.mapped()
             self._shm = None
 
     def close(self) -> None:
@@ -424,6 +436,7 @@ class IsolatedPolicy:
         timeout = call_timeout_s()
         ans = self.worker.request(("predict", shm.name, shm.size, m, d, start, bool(deterministic), snap), timeout,
                                   "computing actions")
+        self.worker.mapped()
         dtype = ans.get("dtype")
         if dtype not in _ACTION_DTYPES or ans.get("size") != m:
             self.worker.close()
