@@ -20,7 +20,8 @@ SCHEMA = {
     "time_to_goal_over_lower_bound", "first_event_s", "below_lower_bound", "safe_rate", "safe_rate_after_bound",
     "goal_rate", "min_fault_margin", "failures", "recovery_times_s", "safe_during_recovery", "distance_rad",
     "reversals", "final_max_gap_rad", "final_max_gap_excess_rad", "n_alive_final", "order_violations",
-    "transport_success", "transport_time_s", "tipped", "max_load_share",
+    "transport_success", "transport_time_s", "tipped", "max_load_share", "formed_bound_s", "formed_at_s",
+    "safe_rate_ceiling",
 }
 
 # Algorithm 2 warns at the paper's Table 1 values (docs/paper.md, slip 4); every other warning shows.

@@ -33,7 +33,7 @@ def beyond_ceiling(records: list[dict]) -> list[dict]:
     return [r for r in records if r["safe_rate"] > r["safe_rate_ceiling"] + SLACK]
 
 
-@pytest.mark.parametrize("k", [0, 1])
+@pytest.mark.parametrize("k", [pytest.param(0, marks=pytest.mark.expensive), 1])
 def test_no_registered_policy_is_safe_beyond_the_ceiling(k):
     cfg = resilience_configs()[k]
     seeds = [3, 4]

@@ -206,10 +206,15 @@ def beaten(recs: list[dict]) -> list[dict]:
     return [r for r in recs if r["reached_goal"] and r["time_to_goal_s"] < r["lower_bound_s"] - 1e-9]
 
 
+def formed_beaten(recs: list[dict]) -> list[dict]:
+    """Records formed (at rest in G, held to the end) sooner than the formation bound."""
+    return [r for r in recs if r["formed_at_s"] is not None and r["formed_at_s"] < r["formed_bound_s"] - 1e-9]
+
+
 @pytest.mark.expensive
 def test_the_corner_adversary_never_beats_the_bound_of_the_integrated_motion():
     recs = run_adversary("integrated")
-    assert len(recs) == 192 and not beaten(recs)
+    assert len(recs) == 192 and not beaten(recs) and not formed_beaten(recs)
     # A serious adversary: it reaches the goal everywhere, mostly at the bound itself.
     ratio = np.array([r["time_to_goal_over_lower_bound"] for r in recs if r["lower_bound_s"]])
     assert all(r["reached_goal"] for r in recs) and np.median(ratio) <= 1.02
@@ -227,3 +232,14 @@ def test_the_corner_adversary_small():
     ns, seeds = (4, 6), range(100, 106)
     assert not beaten(run_adversary("integrated", ns, seeds))
     assert beaten(run_adversary("euler", ns, seeds))
+
+
+def test_the_corner_adversary_never_forms_before_the_formation_bound_of_the_integrated_motion():
+    """The adversary stops on its targets (a command of 0, every robot planning every tick), so its runs end formed:
+    never before the formation bound on the integrated motion, mostly at it; on the euler motion its corner waits
+    beat that bound as they beat the goal's."""
+    ns, seeds = (4, 6), range(100, 106)
+    recs = run_adversary("integrated", ns, seeds)
+    assert all(r["formed_at_s"] is not None for r in recs) and not formed_beaten(recs)
+    assert np.median([r["formed_at_s"] - r["formed_bound_s"] for r in recs]) <= 1e-9
+    assert formed_beaten(run_adversary("euler", ns, seeds))
