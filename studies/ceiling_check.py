@@ -6,7 +6,8 @@
 Formation (precision, scale, realism, bodies): the oracle's rest mode (``OraclePolicy(config, rest=True)``: at rest in
 G(delta) on the formation bound's targets) on each variant's own seeds, scored by ``V3_SCORING`` (the formation
 bound over the time from which the state stayed formed); per variant the IQM, the lowest episode score, the
-episodes not formed at the end and the episodes above 1 (a record that beats the proved bound: there must be none).
+episodes not formed at the end, the episodes above 1 (a record that beats the proved bound: there must be none) and
+the median number of ticks from the bound to the oracle's formed time.
 Resilience: the plain oracle (which re-solves its targets after every event) with its ``safe_rate`` over the
 episode's ``safe_rate_ceiling``, which no record may exceed. ``--json`` writes every row.
 """
@@ -42,25 +43,31 @@ def check(tracks: Sequence[str], splits: Sequence[str], episodes: int | None, ve
             kind = sc.score_kind
             scores: dict[str, list[float]] = {}
             failed: dict[str, int] = {}
+            late: dict[str, list[int]] = {}  # formation: ticks from the bound to the oracle's formed time
             for task in plan_tasks("oracle", sc, episodes=episodes):
                 policy = OraclePolicy(task.config, rest=kind == "formation")
                 for r in run_episodes(policy, task.config, list(task.seeds)):
                     scores.setdefault(task.variant, []).append(V3_SCORING.score(r, kind))
                     failed[task.variant] = failed.get(task.variant, 0) + V3_SCORING.failed(r, kind)
+                    if kind == "formation" and r["formed_at_s"] is not None:
+                        late.setdefault(task.variant, []).append(
+                            round((r["formed_at_s"] - r["formed_bound_s"]) / task.config.tick_s))
             for variant, s in scores.items():
                 rows.append({"track": track, "split": split, "variant": variant, "episodes": len(s),
                              "iqm": iqm_with_ci([s])[0], "min": float(np.min(s)), "failed": failed[variant],
-                             "above_1": int(np.sum(np.asarray(s) > 1.0 + 1e-9))})
+                             "above_1": int(np.sum(np.asarray(s) > 1.0 + 1e-9)),
+                             "ticks_late": float(np.median(late[variant])) if late.get(variant) else None})
     return rows
 
 
 def table(rows: Sequence[dict[str, Any]]) -> str:
     """The rows as a Markdown table."""
-    out = ["| track | split | variant | episodes | oracle IQM | lowest episode | not formed / failed | above 1 |",
-           "|---|---|---|---:|---:|---:|---:|---:|"]
+    out = ["| track | split | variant | episodes | oracle IQM | lowest episode | not formed / failed | above 1 "
+           "| median ticks after the bound |", "|---|---|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
+        late = "" if r["ticks_late"] is None else f"{r['ticks_late']:g}"
         out.append(f"| {r['track']} | {r['split']} | {r['variant']} | {r['episodes']} | {r['iqm']:.3f} | "
-                   f"{r['min']:.3f} | {r['failed']} | {r['above_1']} |")
+                   f"{r['min']:.3f} | {r['failed']} | {r['above_1']} | {late} |")
     return "\n".join(out)
 
 
