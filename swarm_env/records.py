@@ -50,16 +50,24 @@ ended; ``label_records`` adds which policy ran which scenario. No other module w
 ``transport_time_s``               without tipping; seconds from gripping to arrival (None if it did not);
 ``tipped``, ``max_load_share``     the body lost static equilibrium; the largest single robot's share of the
                                    weight while carried (``swarm_env.physics.loads``)
+``drawn``                          only in episodes of a config with levers: what the episode drew, hidden from
+                                   the policy (``swarm_env.state.State.drawn_values``: the drawn config fields,
+                                   the robots' biases and speed factors, the adversaries)
 =================================  =================================================================================
 
 A transport episode's other fields cover the whole episode, forming and carrying.
+
+A record of an episode whose policy failed in its own process (``swarm_env.evaluation.isolation``: no answer in
+time, its process died, it raised, its actions were not numbers) has one more field, ``policy_error`` (why), and
+counts as failed: not in G (``reached_goal`` False, no times), no tick safe or in G, not carried
+(``policy_failed``). Its other fields are what the core measured until the failure.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING, Any, TypedDict
+from typing import TYPE_CHECKING, Any, NotRequired, TypedDict
 
 import numpy as np
 
@@ -121,10 +129,13 @@ class EpisodeRecord(TransportFields):
     scenario: str
     variant: str
     episode: int
+    drawn: NotRequired[dict[str, Any]]
 
 
-RECORD_FIELDS = tuple(EpisodeRecord.__annotations__)
-"""Every field of a labelled record."""
+OPTIONAL_RECORD_FIELDS = ("drawn",)
+"""Fields only some records have (``drawn``: episodes of a config with levers)."""
+RECORD_FIELDS = tuple(k for k in EpisodeRecord.__annotations__ if k not in OPTIONAL_RECORD_FIELDS)
+"""Every field of a labelled record (besides the ``OPTIONAL_RECORD_FIELDS``)."""
 
 
 BOUND_TOLERANCE_S = 1e-6
@@ -205,8 +216,33 @@ def episode_records(
             **(no_transport() if transport is None else transport[b]),
         }
         rec["below_lower_bound"] = below_lower_bound(rec)
+        drawn = core.drawn_values(b)
+        if drawn:  # a config with levers only: the records of every other config keep their fields
+            rec["drawn"] = drawn
         out.append(rec)  # type: ignore[arg-type]  # labelled later
     return out
+
+
+class FailedRecord(EpisodeRecord):
+    """A record whose policy failed in its own process (module docstring)."""
+
+    policy_error: str
+
+
+def policy_failed(record: EpisodeRecord, reason: str, *, transport: bool = False) -> FailedRecord:
+    """``record`` (built when its policy failed) as a failed episode that says why: ``policy_error`` is ``reason``,
+    the outcome fields are those of an episode that never formed, was never safe and (``transport``) was not
+    carried. Changes ``record`` in place and returns it."""
+    record.update(  # type: ignore[typeddict-item]
+        reached_goal=False, time_to_goal_s=None, settle_time_s=None, time_to_goal_over_lower_bound=None,
+        below_lower_bound=False, safe_rate=0.0, goal_rate=0.0,
+        safe_rate_after_bound=None if record["safe_rate_after_bound"] is None else 0.0,
+        recovery_times_s=[None for _ in record["recovery_times_s"]],
+        safe_during_recovery=False if record["failures"] else None, policy_error=str(reason),
+    )
+    if transport:
+        record.update(transport_success=False, transport_time_s=None)
+    return record  # type: ignore[return-value]
 
 
 def label_records(
