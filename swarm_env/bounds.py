@@ -49,7 +49,11 @@ class Bounds:
         if self.body.is_circle:
             # The ramp climbs towards the commanded limit tau; the geometric limit is lower still (constant here).
             top = getattr(self.travel, "v_radps", self.tau_radps)
-            return Clock(cfg.tick_s, start, accel, top if accel is not None else None, hold_ticks=hold, steady_cap=True)
+            # Braking is charged only where the order rule alone can stop a robot at once: not beside adversaries,
+            # which the goal leaves out (lower_bound's "The formation event").
+            steady = cfg.adversary_share[1] <= 0.0
+            return Clock(cfg.tick_s, start, accel, top if accel is not None else None, hold_ticks=hold,
+                         steady_cap=steady)
         if cfg.path_motion == "integrated":
             # The motion follows the path's limit within the tick: the travel-time map bounds it exactly, and the
             # ramp's reach bounds it apart (a robot's speed never exceeds what it asked for).

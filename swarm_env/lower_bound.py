@@ -126,10 +126,18 @@ command, once taken, lasts ``h_i`` ticks (the core's countdown). So a robot at r
 planning tick ``j <= K``, and the ticks ``c_i + 1 .. j - 1`` are whole holds of nonzero commands and ticks of
 command 0: its moving ticks are a multiple of ``h_i`` and at most ``K - 1 - c_i``. Hence ``q_i`` lies in robot
 ``i``'s at-rest interval for every ``i``: ``K`` is feasible for the sweep, and the sweep's least feasible tick is
-at most ``K``. The intervals grow with ``K``, so the search on ``K`` is exact. The bound does not charge the ramp
-for braking: a robot that runs into a neighbour is stopped by the order rule at once, so a braking distance would
-not be a bound (``Clock.brake_reach_rad`` is what a controller that brakes on its own plans with,
-``goal_targets(brake=True)``).
+at most ``K``. The intervals grow with ``K``, so the search on ``K`` is exact.
+
+Braking (``Clock.steady_cap``: the circle, no stuck robots, no adversaries). A robot's speed falls by more than the
+ramp allows only where the order rule holds it back, which needs a neighbour within ``s + 2 v dt`` at the start of
+that tick (``v`` the top speed, ``dt`` the tick). If that happens in none of the last ``R = ceil(v / (a dt))``
+ticks before ``K``, the robot's speeds obey ``|v_t| <= (K - t) a dt`` and its displacement is at most the braking
+reach ``dt sum_j min(j a dt, (m + 1 - j) a dt, v)`` (``Clock.brake_reach_rad``); if it happens, that neighbour was
+that close at most ``R`` ticks before ``K``, and their final gap is at most ``s + (2R + 2) v dt``. So ``K`` is at
+least the smaller of the braking intervals' least tick and the least tick at which a goal configuration with a gap
+that small lies in the ramp-only intervals (one sweep per gap as the closing one, ``_feasible_small_gap``). Elsewhere
+(a polygon, whose speed limit drops at the vertices; obstacles; adversaries, which can stop a robot and move away)
+the ramp-only intervals are the bound.
 
 Obstacles
 ---------
@@ -255,9 +263,10 @@ class Clock:
         (``at_rest=True``) reads it: a robot comes to rest only at one of its planning ticks. None: 1 (a looser,
         still valid bound).
     steady_cap : bool
-        The path's speed limit is the same everywhere (the circle), so that a robot's speed falls faster than the
-        ramp allows only where the order rule holds it back: the formation bound then charges braking
-        (module docstring, "The formation event").
+        The path's speed limit is the same everywhere (the circle) and every neighbour counts for the goal (no
+        adversaries), so that a robot's speed falls faster than the ramp allows only where the order rule holds it
+        back beside a robot that stays near it: the formation bound then charges braking (module docstring, "The
+        formation event").
     """
 
     tick_s: float
