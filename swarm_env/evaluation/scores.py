@@ -1,4 +1,5 @@
-"""Normalised episode scores and the aggregate statistics of the v1 leaderboard.
+"""Normalised episode scores and the aggregate statistics of the v1 leaderboard; the v2 and v3 scorings
+(``V2Scoring``, ``V3Scoring``: v3 normalises each score by a proved ceiling of its own event) are at the end.
 
 Every episode gets a score in [0, 1] (1: as good as the physical limit allows):
 
