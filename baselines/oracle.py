@@ -109,13 +109,14 @@ class OraclePolicy:
             delta = max(cfg.delta_rad - EPS_RAD, 0.0)
             if stuck.size:
                 delta = self._reachable_delta(state.angle_rad[b, live], delta, stuck)
+            factor = None if state.speed_factor is None else state.speed_factor[b, live]
             if self.rest:
                 hold = self._hold_ticks(b)[live]
-                clock = state.bounds.clock_of(start, from_rest=at_rest, hold_ticks=hold)
+                clock = state.bounds.clock_of(start, from_rest=at_rest, hold_ticks=hold, speed_factor=factor)
                 # Aim further inside the goal: a robot stops on its target to within the braking plan's rounding.
                 delta = max(cfg.delta_rad - REST_AIM_RAD, 0.0) if not stuck.size else delta
             else:
-                clock = state.clock_of(start, from_rest=at_rest)
+                clock = state.bounds.clock_of(start, from_rest=at_rest, speed_factor=factor)
             ticks, q = goal_targets(
                 state.angle_rad[b, live], delta_rad=delta, travel=state.travel, min_sep_rad=state.min_sep_rad,
                 clock=clock, target_sep_rad=min(room, TWO_PI / len(live)), obstacles_rad=stuck,
@@ -207,13 +208,19 @@ class OraclePolicy:
         state, cfg = self.snapshot, self.snapshot.config
         body = state.body
         out = np.empty(remaining.shape)
+        f = self._factor(rows)
         brake_kernel(
             remaining, hold.astype(np.int64), state.speed_radps[rows], state.angle_rad[rows],
-            cfg.max_accel_radps2 * cfg.tick_s, state.tau_radps, cfg.tick_s, body.is_circle, body.path_vertex_angle,
-            body.path_normal_angle, body.path_h_m, cfg.max_speed_mps,
+            cfg.max_accel_radps2 * cfg.tick_s, state.tau_radps * f, cfg.tick_s, body.is_circle,
+            body.path_vertex_angle, body.path_normal_angle, body.path_h_m, cfg.max_speed_mps * f,
             cfg.path_motion == "integrated" and not body.is_circle, REST_TOL_RAD, out,
         )
         return out
+
+    def _factor(self, rows: np.ndarray) -> np.ndarray:
+        """Each robot's share of the speed limits, for the robots ``rows`` (a (B, N) mask)."""
+        f = self.snapshot.speed_factor
+        return np.ones(int(rows.sum())) if f is None else np.asarray(f[rows], dtype=np.float64)
 
     def _reachable_delta(self, angles: np.ndarray, delta: float, stuck: np.ndarray) -> float:
         """``delta``, or, when stuck robots wall off G(delta), the least goal slack they leave reachable (to
@@ -240,10 +247,11 @@ class OraclePolicy:
         body = state.body
         du = -1.0 if cfg.max_accel_radps2 is None else cfg.max_accel_radps2 * cfg.tick_s
         out = np.empty(remaining.shape)
+        f = self._factor(rows)
         command_kernel(
-            remaining, m.astype(np.int64), state.speed_radps[rows], state.angle_rad[rows], du, state.tau_radps,
+            remaining, m.astype(np.int64), state.speed_radps[rows], state.angle_rad[rows], du, state.tau_radps * f,
             cfg.tick_s, body.is_circle, body.path_vertex_angle, body.path_normal_angle, body.path_h_m,
-            cfg.max_speed_mps, cfg.path_motion == "integrated" and not body.is_circle, out,
+            cfg.max_speed_mps * f, cfg.path_motion == "integrated" and not body.is_circle, out,
         )
         return out
 
@@ -290,23 +298,24 @@ def _brake_distance(w, hold, s, x, du, tau, dt, circle, v_angle, v_normal, v_h, 
 def brake_kernel(remaining, hold, s0, x0, du, tau, dt, circle, v_angle, v_normal, v_h, omega, integrated, tol, out):
     """For every robot k: 0 if stopping now ends within ``tol`` of ``remaining[k]``; else the command in
     [-tau, tau] whose hold of ``hold[k]`` ticks followed by a stop covers ``remaining[k]`` (bisection on the
-    increasing map command -> distance), the full command where even that falls short."""
+    increasing map command -> distance), the full command where even that falls short. ``tau`` and ``omega``: each
+    robot's own limits (its share of the speed limits)."""
     for r in range(remaining.shape[0]):
-        h, s, x = hold[r], s0[r], x0[r]
-        if abs(_brake_distance(0.0, 0, s, x, du, tau, dt, circle, v_angle, v_normal, v_h, omega, integrated)
+        h, s, x, top, om = hold[r], s0[r], x0[r], tau[r], omega[r]
+        if abs(_brake_distance(0.0, 0, s, x, du, top, dt, circle, v_angle, v_normal, v_h, om, integrated)
                - remaining[r]) <= tol:
             out[r] = 0.0
             continue
-        lo, hi = -tau, tau
-        if _brake_distance(hi, h, s, x, du, tau, dt, circle, v_angle, v_normal, v_h, omega, integrated) <= remaining[r]:
+        lo, hi = -top, top
+        if _brake_distance(hi, h, s, x, du, top, dt, circle, v_angle, v_normal, v_h, om, integrated) <= remaining[r]:
             out[r] = hi
             continue
-        if _brake_distance(lo, h, s, x, du, tau, dt, circle, v_angle, v_normal, v_h, omega, integrated) >= remaining[r]:
+        if _brake_distance(lo, h, s, x, du, top, dt, circle, v_angle, v_normal, v_h, om, integrated) >= remaining[r]:
             out[r] = lo
             continue
         for _ in range(50):
             w = 0.5 * (lo + hi)
-            d = _brake_distance(w, h, s, x, du, tau, dt, circle, v_angle, v_normal, v_h, omega, integrated)
+            d = _brake_distance(w, h, s, x, du, top, dt, circle, v_angle, v_normal, v_h, om, integrated)
             if d < remaining[r]:
                 lo = w
             else:
@@ -321,10 +330,11 @@ def command_kernel(remaining, m, s0, x0, du, tau, dt, circle, v_angle, v_normal,
     neighbours (the speed moves towards the command by at most ``du`` rad/s per tick, ``du < 0``: at once, and
     is capped by the path's speed limit omega * cos(phi - a)**2 / h, as in the step kernel: along the path within
     the tick when ``integrated`` (``path_advance``; the speed the next tick ramps from is the tick's mean), at the
-    start-of-tick angle otherwise).
+    start-of-tick angle otherwise). ``tau`` and ``omega``: each robot's own limits (its share of the speed limits).
     """
     for r in range(remaining.shape[0]):
-        lo, hi = -tau, tau
+        top, om = tau[r], omega[r]
+        lo, hi = -top, top
         for _ in range(40):
             w = 0.5 * (lo + hi)
             s = s0[r]
@@ -336,10 +346,10 @@ def command_kernel(remaining, m, s0, x0, du, tau, dt, circle, v_angle, v_normal,
                 else:
                     s = s + min(max(w - s, -du), du)
                 if integrated:
-                    d = path_advance(x % TWO_PI, s, dt, v_angle, v_normal, v_h, omega)
+                    d = path_advance(x % TWO_PI, s, dt, v_angle, v_normal, v_h, om)
                     s = d / dt
                 else:
-                    lim = speed_cap(x % TWO_PI, circle, v_angle, v_normal, v_h, omega)
+                    lim = speed_cap(x % TWO_PI, circle, v_angle, v_normal, v_h, om)
                     s = min(max(s, -lim), lim)
                     d = s * dt
                 x += d

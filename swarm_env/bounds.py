@@ -37,15 +37,18 @@ class Bounds:
             self.travel = self.body.travel_time(config.max_speed_mps, self.tau_radps)
 
     def clock_of(
-        self, start_ticks: NDArray[np.int64], *, from_rest: bool = True, hold_ticks: NDArray[np.int64] | None = None
+        self, start_ticks: NDArray[np.int64], *, from_rest: bool = True, hold_ticks: NDArray[np.int64] | None = None,
+        speed_factor: NDArray[np.float64] | None = None,
     ) -> Clock:
         """The planning clock of robots that first plan in ``start_ticks`` ticks (the acceleration ramp applies
         from rest only: a moving robot's speed is not known to the bound, which then leaves the ramp out);
-        ``hold_ticks``: how long each robot holds a nonzero command (the formation event's bound reads it)."""
+        ``hold_ticks``: how long each robot holds a nonzero command (the formation event's bound reads it);
+        ``speed_factor``: each robot's share of the speed limits (``speed_factor_range``; None: all nominal)."""
         cfg = self.config
         accel = cfg.max_accel_radps2 if from_rest else None
         start = np.asarray(start_ticks, dtype=np.int64)
         hold = None if hold_ticks is None else np.asarray(hold_ticks, dtype=np.int64)
+        factor = None if speed_factor is None or np.all(np.asarray(speed_factor) == 1.0) else speed_factor
         if self.body.is_circle:
             # The ramp climbs towards the commanded limit tau; the geometric limit is lower still (constant here).
             top = getattr(self.travel, "v_radps", self.tau_radps)
@@ -53,15 +56,16 @@ class Bounds:
             # which the goal leaves out (lower_bound's "The formation event").
             steady = cfg.adversary_share[1] <= 0.0
             return Clock(cfg.tick_s, start, accel, top if accel is not None else None, hold_ticks=hold,
-                         steady_cap=steady)
+                         steady_cap=steady, speed_factor=factor)
         if cfg.path_motion == "integrated":
             # The motion follows the path's limit within the tick: the travel-time map bounds it exactly, and the
             # ramp's reach bounds it apart (a robot's speed never exceeds what it asked for).
-            return Clock(cfg.tick_s, start, accel, self.tau_radps if accel is not None else None, hold_ticks=hold)
+            return Clock(cfg.tick_s, start, accel, self.tau_radps if accel is not None else None, hold_ticks=hold,
+                         speed_factor=factor)
         # path_motion "euler": the kernel applies the cap at the start-of-tick angle, rolled out by the bound.
         body, omega = self.body, cfg.max_speed_mps
         return Clock(cfg.tick_s, start, accel, self.tau_radps, lambda phi: body.speed_limit_radps(phi, omega),
-                     hold_ticks=hold)
+                     hold_ticks=hold, speed_factor=factor)
 
     def hold_ticks_of(self, period_ticks: NDArray[np.int64], longest_period_ticks: NDArray[np.int64]) -> NDArray:
         """How long each robot holds a nonzero command, ticks: its own period, or the longest period of all
@@ -70,21 +74,24 @@ class Bounds:
                           dtype=np.int64)
 
     def formed_bound_of(
-        self, angles_rad: NDArray[np.float64], start_ticks: NDArray[np.int64], hold_ticks: NDArray[np.int64]
+        self, angles_rad: NDArray[np.float64], start_ticks: NDArray[np.int64], hold_ticks: NDArray[np.int64],
+        speed_factor: NDArray[np.float64] | None = None,
     ) -> float:
         """The least time at which robots at rest at ``angles_rad`` (radians), first planning in ``start_ticks``
         ticks and holding a nonzero command for ``hold_ticks``, can all be at rest in G(delta) (seconds; the
-        formation event's bound, ``swarm_env.lower_bound``)."""
+        formation event's bound, ``swarm_env.lower_bound``); ``speed_factor``: each robot's share of the speed
+        limits."""
         angles_rad = _angles(angles_rad)
         if angles_rad.size == 0:
             return math.nan
         return lower_bound_s(
             angles_rad, delta_rad=self.config.delta_rad, travel=self.travel, min_sep_rad=self.min_sep_rad,
-            clock=self.clock_of(start_ticks, hold_ticks=hold_ticks), at_rest=True,
+            clock=self.clock_of(start_ticks, hold_ticks=hold_ticks, speed_factor=speed_factor), at_rest=True,
         )
 
     def safe_bound_of(
-        self, angles_rad: NDArray[np.float64], start_ticks: NDArray[np.int64], obstacles: NDArray[np.float64]
+        self, angles_rad: NDArray[np.float64], start_ticks: NDArray[np.int64], obstacles: NDArray[np.float64],
+        speed_factor: NDArray[np.float64] | None = None,
     ) -> float:
         """The least time in which live robots at ``angles_rad`` can be in S(theta) (seconds): the clock-aware
         goal bound with the goal's largest gap set to theta, from a state in which robots with ``start_ticks`` > 0
@@ -98,7 +105,7 @@ class Bounds:
             return math.inf
         return lower_bound_s(
             angles_rad, delta_rad=max(theta - TWO_PI / n, 0.0), travel=self.travel, min_sep_rad=self.min_sep_rad,
-            clock=self.clock_of(start_ticks, from_rest=False), obstacles_rad=obstacles,
+            clock=self.clock_of(start_ticks, from_rest=False, speed_factor=speed_factor), obstacles_rad=obstacles,
         )
 
     def lower_bound_of(

@@ -267,6 +267,11 @@ class Clock:
         adversaries), so that a robot's speed falls faster than the ramp allows only where the order rule holds it
         back beside a robot that stays near it: the formation bound then charges braking (module docstring, "The
         formation event").
+    speed_factor : (n,) array_like of float or None
+        Each robot's share of the speed limits, in (0, 1], input order (robots slower than the nominal speed: both
+        the commanded limit and the path's limit scaled). A robot's time along the travel-time map then counts
+        ``speed_factor`` seconds per second; the ramp and the Euler rollout keep the nominal top speed (looser,
+        still valid). None: every robot at the nominal speed.
     """
 
     tick_s: float
@@ -276,6 +281,7 @@ class Clock:
     speed_limit_radps: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None
     hold_ticks: NDArray[np.int64] | None = None
     steady_cap: bool = False
+    speed_factor: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         dt = checks.positive(self.tick_s, "tick_s", unit="seconds", hint="the paper uses 0.1 s")
@@ -297,6 +303,12 @@ class Clock:
             callable(self.speed_limit_radps) and self.top_speed_radps is not None and self.top_speed_radps > 0
         ):
             raise ValueError("speed_limit_radps must be a callable phi_rad -> rad/s, given with top_speed_radps > 0")
+        if self.speed_factor is not None:
+            f = np.asarray(self.speed_factor, dtype=np.float64)
+            if f.shape != c.shape or not np.all((f > 0) & (f <= 1)):
+                raise ValueError("speed_factor must be a 1-D sequence of numbers in (0, 1] (each robot's share of the "
+                                 f"speed limits), one per entry of start_ticks, got {self.speed_factor!r}")
+            object.__setattr__(self, "speed_factor", f)
         if self.hold_ticks is not None:
             h = np.asarray(self.hold_ticks)
             if h.shape != c.shape or (h.size and (not np.issubdtype(h.dtype, np.integer) or h.min() < 1)):
@@ -510,6 +522,7 @@ class _Problem:
     euler: dict[str, Any] = field(default_factory=dict)
     event: str = "reach"  # "reach" (in G at the tick), "rest" (at rest in G at the tick), "brake" (rest, braking)
     hold: NDArray[np.int64] | None = None  # (n,) sorted order: ticks a nonzero command lasts (event "rest")
+    factor: NDArray[np.float64] | None = None  # (n,) sorted order: each robot's share of the speed limits
 
     @classmethod
     def build(
@@ -577,8 +590,9 @@ class _Problem:
         # Counted in ticks, the bound is compared with times the core observes; its goal test lets a gap exceed
         # the goal by up to its tolerance, so this search does too (the bound stays below every observed time).
         hold = None if clock.hold_ticks is None else clock.hold_ticks[order]
+        factor = None if clock.speed_factor is None else clock.speed_factor[order]
         return cls(theta, order, p, f_p, goal_bound_rad(n, delta), sep, tmap, tol, clock, clock.start_ticks[order],
-                   fence=fence, event=event, hold=hold)
+                   fence=fence, event=event, hold=hold, factor=factor)
 
     # ---- checks ---------------------------------------------------------------------
 
@@ -632,7 +646,8 @@ class _Problem:
             done = np.minimum(moving, cap)
             extra = (moving - done) * (self.clock.top_speed_radps * self.clock.tick_s)
             return self._fenced(lo[done, idx] - extra, hi[done, idx] + extra)
-        a, b = self.bounds(moving * self.clock.tick_s)
+        seconds = moving * self.clock.tick_s
+        a, b = self.bounds(seconds if self.factor is None else seconds * self.factor)
         reach = self.clock.brake_reach_rad(moving) if self.event == "brake" else self.clock.reach_rad(moving)
         if reach is not None:
             a, b = np.maximum(a, self.p - reach), np.minimum(b, self.p + reach)

@@ -229,6 +229,7 @@ class EpisodeStats:
     formed_since_s: np.ndarray | None = None
     formed_bound_s: np.ndarray | None = None
     start_hold_ticks: np.ndarray | None = None
+    start_speed_factor: np.ndarray | None = None
     bounds: Any = None
     """What computes the events' lower bounds (the ``Monitor``'s)."""
 
@@ -252,6 +253,7 @@ class EpisodeStats:
             formed_since_s=nan.copy(),
             formed_bound_s=nan.copy(),
             start_hold_ticks=np.zeros((batch_size, 0), dtype=np.int64),
+            start_speed_factor=np.ones((batch_size, 0)),
         )
 
     def safe_rate_after(self, b: int, tick: int, ticks: int) -> float | None:
@@ -278,6 +280,8 @@ class EpisodeStats:
         self.start_ticks[env_mask] = core.countdown_ticks[env_mask]
         if self.start_hold_ticks.shape != core.angle_rad.shape:
             self.start_hold_ticks = np.zeros(core.angle_rad.shape, dtype=np.int64)
+            self.start_speed_factor = np.ones(core.angle_rad.shape)
+        self.start_speed_factor[env_mask] = core.speed_factor[env_mask]
         self.start_hold_ticks[env_mask] = self.bounds.hold_ticks_of(core.period_ticks, core.longest_period_ticks)[
             env_mask]
         # Every robot is at rest at a reset: the start is formed when it is in G.
@@ -323,6 +327,7 @@ class EpisodeStats:
                 "safe_during_recovery": None,
                 "_unsafe_ticks_at": int(core.tick[b] - 1 - self.ticks_safe[b]),
                 "_tick": int(core.tick[b]),
+                "_speed_factor": core.speed_factor[b][core.live[b]].copy(),
                 # The safe ceiling's clock: only a robot at rest (command and speed 0) waits for its planning tick;
                 # one that still coasts under the acceleration limit moves at once.
                 "_rest_start_ticks": np.where(
@@ -356,17 +361,18 @@ class EpisodeStats:
         dt = self.bounds.config.tick_s
         live = self.start_live[b]
         segments: dict[int, tuple] = {0: (self.start_angles_rad[b][live], self.start_ticks[b][live], None,
-                                          bool(self.safe_history[b, 0]))}
+                                          bool(self.safe_history[b, 0]), self.start_speed_factor[b][live])}
         for ev in self.events[b]:
-            segments[ev["_tick"]] = (ev["_angles"], ev["_rest_start_ticks"], ev["_obstacles"], None)
+            segments[ev["_tick"]] = (ev["_angles"], ev["_rest_start_ticks"], ev["_obstacles"], None,
+                                     ev["_speed_factor"])
         starts = sorted(segments)
         forced = 0
         for k, t0 in enumerate(starts):
             t1 = starts[k + 1] if k + 1 < len(starts) else ticks + 1
-            angles, start, obstacles, safe = segments[t0]
+            angles, start, obstacles, safe, factor = segments[t0]
             if safe:
                 continue
-            lb = self.bounds.safe_bound_of(angles, start, obstacles)
+            lb = self.bounds.safe_bound_of(angles, start, obstacles, factor)
             end = t1 if math.isinf(lb) else min(t0 + round(lb / dt), t1)
             forced += max(0, min(end, ticks + 1) - max(t0, 1))
         return (ticks - forced) / ticks
@@ -418,7 +424,8 @@ class Monitor:
             if math.isnan(ep.formed_bound_s[b]):
                 live = ep.start_live[b]
                 ep.formed_bound_s[b] = self.bounds.formed_bound_of(
-                    ep.start_angles_rad[b][live], ep.start_ticks[b][live], ep.start_hold_ticks[b][live])
+                    ep.start_angles_rad[b][live], ep.start_ticks[b][live], ep.start_hold_ticks[b][live],
+                    ep.start_speed_factor[b][live])
         return ep.formed_bound_s
 
     def lower_bound_clock_free_s(self, state: State, env_ids: Sequence[int] | None = None) -> np.ndarray:

@@ -74,6 +74,8 @@ class StateSnapshot:
         Fault events that took effect since reset (a new one means the task changed: re-plan).
     first : bool
         True on the first snapshot of a rollout (a new batch of episodes begins).
+    speed_factor : (B, N) float64
+        Each robot's share of the speed limits (``speed_factor_range``; 1 at the nominal speed).
     """
 
     config: EnvConfig
@@ -92,6 +94,7 @@ class StateSnapshot:
     period_ticks: NDArray[np.int64]
     n_events: NDArray[np.int64]
     first: bool
+    speed_factor: NDArray[np.float64] | None = None
 
     @property
     def B(self) -> int:  # noqa: N802  (the core's name)
@@ -135,6 +138,7 @@ class StateSource:
             cmd_radps=_frozen(core.cmd_radps), speed_radps=_frozen(core.speed_radps),
             countdown_ticks=_frozen(core.countdown_ticks), period_ticks=_frozen(core.period_ticks),
             n_events=_frozen(np.fromiter((len(e) for e in core.episode.events), np.int64, core.B)), first=first,
+            speed_factor=_frozen(core.speed_factor),
         )
 
 

@@ -261,3 +261,18 @@ def test_with_a_ramp_no_sequence_of_commands_forms_before_the_bound(over, angles
                     max_accel_radps2=10.0, **over)
     assert formed_bound_ticks(cfg, angles, phases, periods) == ticks
     assert search_least_formed_tick(cfg, angles, phases, periods, ticks, (-1.0, 0.0, 1.0), prune=True) == ticks
+
+
+def test_slow_robots_count_in_the_bound_and_the_rest_oracle_meets_it():
+    """With per-robot speed factors the bound uses each robot's own speed: above the nominal-speed bound, and met
+    by the rest oracle (which knows the factors) in every episode."""
+    from swarm_env.baselines.oracle import OraclePolicy
+    from swarm_env.evaluation.harness import run_episodes
+
+    n = 16
+    cfg = EnvConfig(n_robots=n, speed_factor_range=(0.4, 1.0), period_ticks=2, period_max_ticks=6,
+                    delta_rad=0.05 * TWO_PI / n, episode_s=30.0)
+    recs = run_episodes(OraclePolicy(cfg, rest=True), cfg, [0, 1, 2, 3])
+    assert all(r["formed_at_s"] == pytest.approx(r["formed_bound_s"]) for r in recs)
+    nominal = run_episodes(OraclePolicy(cfg, rest=True), cfg.replace(speed_factor_range=(1.0, 1.0)), [0, 1, 2, 3])
+    assert sum(r["formed_bound_s"] for r in recs) > sum(r["formed_bound_s"] for r in nominal)
