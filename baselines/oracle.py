@@ -95,7 +95,11 @@ class OraclePolicy:
     def _plan(self, b: int) -> None:
         state = self.snapshot
         cfg = state.config
-        live = np.flatnonzero(state.live[b])
+        # With adversaries the goal is the honest robots' (the monitor's view): plan for them, and keep every other
+        # live robot out of their way, spread between its honest neighbours' targets.
+        honest = state.live[b] if state.honest is None else state.live[b] & state.honest[b]
+        live = np.flatnonzero(honest)
+        others = np.flatnonzero(state.live[b] & ~honest)
         self.position[b] = state.angle_rad[b]
         self.target[b] = state.angle_rad[b]
         self.arrival_tick[b] = state.tick[b]
@@ -125,8 +129,31 @@ class OraclePolicy:
             if math.isfinite(ticks):
                 self.target[b, live] = q
                 self.arrival_tick[b] = state.tick[b] + round(ticks / cfg.tick_s)
+                if others.size:
+                    self.target[b, others] = self._between(state.angle_rad[b], live, q, others)
         self.planned_events[b] = state.n_events[b]
         self.planned_tick[b] = state.tick[b]
+
+    @staticmethod
+    def _between(angle: np.ndarray, live: np.ndarray, q: np.ndarray, others: np.ndarray) -> np.ndarray:
+        """Targets (unwrapped, relative to each robot's own angle) of the robots ``others``: the k robots between two
+        consecutive robots of ``live`` (whose targets are ``q``) spread evenly between those two targets, in their
+        present order, so that they keep the cyclic order and stay out of the way."""
+        a = np.mod(angle[live], TWO_PI)
+        order = np.argsort(a)
+        a, shift = a[order], (q - angle[live])[order]
+        out = np.empty(others.size)
+        x = np.mod(angle[others], TWO_PI)
+        prev = (np.searchsorted(a, x, side="right") - 1) % a.size  # the live robot behind each other robot
+        offset = np.mod(x - a[prev], TWO_PI)  # how far ahead of it, radians
+        for h in np.unique(prev):
+            sel = np.flatnonzero(prev == h)
+            sel = sel[np.argsort(offset[sel])]
+            nxt = (h + 1) % a.size
+            gap = TWO_PI if a.size == 1 else np.mod(a[nxt] - a[h], TWO_PI) + shift[nxt] - shift[h]
+            for r, k in enumerate(sel):
+                out[k] = angle[others[k]] + shift[h] + (r + 1) / (sel.size + 1) * gap - offset[k]
+        return out
 
     def _hold_ticks(self, b: int) -> np.ndarray:
         """(N,) how long each robot of env b holds a nonzero command (its period, or the longest of all)."""

@@ -2,12 +2,13 @@
 
     python -m studies.ceiling_check                                  # the v2 tracks, train and test splits
     python -m studies.ceiling_check --tracks precision,realism --split train --episodes 4
+    python -m studies.ceiling_check --version 3 --split train        # the v3 tracks
 
-Formation (precision, scale, realism, bodies): the oracle's rest mode (``OraclePolicy(config, rest=True)``: at rest in
-G(delta) on the formation bound's targets) on each variant's own seeds, scored by ``V3_SCORING`` (the formation
-bound over the time from which the state stayed formed); per variant the IQM, the lowest episode score, the
-episodes not formed at the end, the episodes above 1 (a record that beats the proved bound: there must be none) and
-the median number of ticks from the bound to the oracle's formed time.
+Formation tracks (v2: precision, scale, realism, bodies; v3: all but resilience): the oracle's rest mode
+(``OraclePolicy(config, rest=True)``: at rest in G(delta) on the formation bound's targets) on each variant's own
+seeds, scored by ``V3_SCORING`` (the formation bound over the time from which the state stayed formed); per variant
+the IQM, the lowest episode score, the episodes not formed at the end, the episodes above 1 (a record that beats the
+proved bound: there must be none) and the median number of ticks from the bound to the oracle's formed time.
 Resilience: the plain oracle (which re-solves its targets after every event) with its ``safe_rate`` over the
 episode's ``safe_rate_ceiling``, which no record may exceed. ``--json`` writes every row.
 """
@@ -25,8 +26,9 @@ import numpy as np
 
 from swarm_env.io import atomic_write_text
 
-FORMATION_TRACKS = ("precision", "scale", "realism", "bodies")
-TRACKS = (*FORMATION_TRACKS, "resilience")
+TRACKS = {2: ("precision", "scale", "realism", "bodies", "resilience"),
+          3: ("sparse", "hidden", "adversarial", "bias", "heterogeneous", "resilience")}
+"""Per suite version, the tracks it checks (every track scored by formation or resilience)."""
 
 
 def check(tracks: Sequence[str], splits: Sequence[str], episodes: int | None, version: int = 2) -> list[dict]:
@@ -73,19 +75,21 @@ def table(rows: Sequence[dict[str, Any]]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m studies.ceiling_check", description=(__doc__ or "").split("\n")[0])
-    p.add_argument("--tracks", default=",".join(TRACKS), help=f"comma-separated, among {', '.join(TRACKS)}")
+    p.add_argument("--version", type=int, choices=sorted(TRACKS), default=2, help="the suite version's tracks")
+    p.add_argument("--tracks", default=None, help="comma-separated (default: every track of the version)")
     p.add_argument("--split", choices=("train", "test", "both"), default="both")
     p.add_argument("--episodes", type=int, default=None, help="episodes per variant (default: the split's own)")
     p.add_argument("--json", type=Path, default=None, help="also write the rows to this JSON file")
     args = p.parse_args(argv)
-    tracks = [t for t in args.tracks.split(",") if t]
-    unknown = [t for t in tracks if t not in TRACKS]
+    known = TRACKS[args.version]
+    tracks = list(known) if args.tracks is None else [t for t in args.tracks.split(",") if t]
+    unknown = [t for t in tracks if t not in known]
     if unknown:
-        p.error(f"unknown track {unknown[0]!r}; choose among {', '.join(TRACKS)}")
+        p.error(f"unknown track {unknown[0]!r} of version {args.version}; choose among {', '.join(known)}")
     if args.episodes is not None and args.episodes < 1:
         p.error("--episodes must be >= 1")
     splits = ("train", "test") if args.split == "both" else (args.split,)
-    rows = check(tracks, splits, args.episodes)
+    rows = check(tracks, splits, args.episodes, args.version)
     print(table(rows))
     if args.json is not None:
         atomic_write_text(args.json, json.dumps(rows, indent=1) + "\n")

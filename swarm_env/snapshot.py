@@ -76,6 +76,8 @@ class StateSnapshot:
         True on the first snapshot of a rollout (a new batch of episodes begins).
     speed_factor : (B, N) float64
         Each robot's share of the speed limits (``speed_factor_range``; 1 at the nominal speed).
+    honest : (B, N) bool
+        False for the adversaries (``adversary_share``), which the goal and the safe state leave out.
     """
 
     config: EnvConfig
@@ -95,6 +97,7 @@ class StateSnapshot:
     n_events: NDArray[np.int64]
     first: bool
     speed_factor: NDArray[np.float64] | None = None
+    honest: NDArray[np.bool_] | None = None
 
     @property
     def B(self) -> int:  # noqa: N802  (the core's name)
@@ -138,7 +141,7 @@ class StateSource:
             cmd_radps=_frozen(core.cmd_radps), speed_radps=_frozen(core.speed_radps),
             countdown_ticks=_frozen(core.countdown_ticks), period_ticks=_frozen(core.period_ticks),
             n_events=_frozen(np.fromiter((len(e) for e in core.episode.events), np.int64, core.B)), first=first,
-            speed_factor=_frozen(core.speed_factor),
+            speed_factor=_frozen(core.speed_factor), honest=_frozen(core.honest),
         )
 
 

@@ -276,3 +276,16 @@ def test_slow_robots_count_in_the_bound_and_the_rest_oracle_meets_it():
     assert all(r["formed_at_s"] == pytest.approx(r["formed_bound_s"]) for r in recs)
     nominal = run_episodes(OraclePolicy(cfg, rest=True), cfg.replace(speed_factor_range=(1.0, 1.0)), [0, 1, 2, 3])
     assert sum(r["formed_bound_s"] for r in recs) > sum(r["formed_bound_s"] for r in nominal)
+
+
+def test_beside_adversaries_the_rest_oracle_forms_the_honest_ring_at_the_bound():
+    """The goal is the honest robots'; the rest oracle plans for them and spreads the adversaries between their
+    targets: formed at the bound's tick in every episode."""
+    from swarm_env.baselines.oracle import OraclePolicy
+    from swarm_env.evaluation.harness import run_episodes
+
+    n = 16
+    cfg = EnvConfig(n_robots=n, k_hops=1, adversary_share=(0.1, 0.2), adversary_behaviours=("lie_speed", "lie_gaps"),
+                    delta_rad=0.1 * TWO_PI / n, episode_s=30.0)
+    recs = run_episodes(OraclePolicy(cfg, rest=True), cfg, [0, 1, 2, 3])
+    assert all(r["formed_at_s"] == pytest.approx(r["formed_bound_s"]) for r in recs)
