@@ -49,7 +49,12 @@ def _findable(module: str) -> bool:
 
 
 def resolves(name: str) -> bool:
-    """Whether a dotted ``swarm_env`` name names a module, or an attribute or dataclass field of one."""
+    """Whether a dotted ``swarm_env`` name names a module, an attribute or dataclass field of one, or an entry-point
+    group the package reads."""
+    from swarm_env.evaluation.versions import ENTRY_POINT_GROUP
+
+    if name == ENTRY_POINT_GROUP:
+        return True
     parts = name.split(".")
     for i in range(len(parts), 0, -1):
         module = ".".join(parts[:i])

@@ -51,6 +51,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from swarm_env import checks
 from swarm_env import policies as _policies
 
 if TYPE_CHECKING:
@@ -369,7 +370,7 @@ def _checked_overrides(name: str, value: Any) -> dict[str, Any]:
         return {}
     fields = set(EnvConfig.__dataclass_fields__)
     if not isinstance(value, dict) or not all(isinstance(k, str) and k in fields for k in value) or not all(
-            v is None or isinstance(v, (bool, int, float, str)) for v in value.values()):
+            v is None or isinstance(v, bool | str) or checks.is_plain(v) for v in value.values()):
         raise ValueError(f"policy {name!r}: env_overrides must be a dict of EnvConfig fields to numbers, strings or "
                          f"booleans, got {value!r:.200}")
     return dict(value)
