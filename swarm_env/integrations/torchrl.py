@@ -1,16 +1,25 @@
-"""The environment as a TorchRL env whose absent robots carry a mask that TorchRL's losses take.
+"""The environment in TorchRL: ``SwarmTorchEnv``, a batched env over the core, and ``torchrl_env``, TorchRL's
+``PettingZooWrapper`` over the fixed-roster env. Both put every robot slot in one group, ``"robot"``, with the
+boolean mask ``MASK_KEY`` of live robots that TorchRL's losses take.
 
-    from swarm_env.integrations.torchrl import MASK_KEY, torchrl_env
+    from swarm_env.integrations.torchrl import MASK_KEY, SwarmTorchEnv
 
-    env = torchrl_env(n_robots=8, n_spare=2, join_rate_hz=0.05, max_cycles=300)
+    env = SwarmTorchEnv(batch_size=256, n_robots=8, n_spare=2, join_rate_hz=0.05, max_cycles=300)
     ...                                   # a collector, GAE, ClipPPOLoss (docs/frameworks.md has the whole recipe)
     loss.loss_mask_key = MASK_KEY         # ("robot", "mask"): absent robots' rows leave the loss
 
-The env is TorchRL's ``PettingZooWrapper`` over the fixed-roster env (every slot in the group ``"robot"`` for the
-whole episode; a spare slot not joined yet, a crashed or a stuck robot observes zeros, gets reward 0 and has its
-action ignored), with lean infos (``active`` only) and TorchRL's ``DTypeCastTransform`` turning the ``active``
-info, which TorchRL stores as a float, into the boolean ``("robot", "mask")``. At the root of a collected step the
-mask says which robots were live when they took that step's action, which is what a loss must average over.
+``SwarmTorchEnv(batch_size=B, **config)`` steps B environments of one config as tensors, (B, N, ...) with N robot
+slots, through one ``Core.step`` and one ``Core.observe`` per step: the way to train at the core's speed (its class
+docstring is its documentation; ``terminate_departures`` marks the steps where a robot left as terminal for GAE).
+It is imported on first use (it needs torch and torchrl).
+
+``torchrl_env`` is TorchRL's ``PettingZooWrapper`` over one fixed-roster env (every slot in the group ``"robot"`` for
+the whole episode; a spare slot not joined yet, a crashed or a stuck robot observes zeros, gets reward 0 and has its
+action ignored), with lean infos (``active`` only) and TorchRL's ``DTypeCastTransform`` turning the ``active`` info,
+which TorchRL stores as a float, into the boolean ``("robot", "mask")``. At the root of a collected step the mask
+says which robots were live when they took that step's action, which is what a loss must average over. It steps one
+environment at a time through per-agent dicts, so it costs far more per robot-step than ``SwarmTorchEnv``
+(``benchmarks/bench_frameworks.py``).
 
 Why not ``PettingZooWrapper(..., use_mask=True)`` on the dynamic roster: TorchRL's wrapper reads every possible
 agent's observation and info at reset, so a spare slot (an agent that appears later) fails with a ``KeyError``; and
@@ -30,6 +39,16 @@ MASK_KEY = ("robot", "mask")
 ``loss.loss_mask_key``."""
 GROUP = "robot"
 """TorchRL's group of every robot (PettingZooWrapper groups agents ``robot_<i>`` by their prefix)."""
+_BATCHED = ("SwarmTorchEnv", "terminate_departures", "INFO_KEYS")
+
+
+def __getattr__(name: str) -> Any:
+    """``SwarmTorchEnv`` and its helpers, imported on first use (they need torch and torchrl)."""
+    if name in _BATCHED:
+        from swarm_env.integrations import torchrl_batched
+
+        return getattr(torchrl_batched, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def torchrl_env(*, return_state: bool = True, infos: str = "lean", device: Any = None, **config: Any):

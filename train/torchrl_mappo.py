@@ -1,0 +1,326 @@
+"""MAPPO with TorchRL on ``SwarmTorchEnv``: one shared actor for every robot, a centralised critic, a track's train split.
+
+    python -m swarm_env.train.torchrl_mappo [--scenario precision-train-v2] [--envs 64] [--iterations 20] [--out DIR]
+
+Reads top to bottom: the arguments, the envs (one ``SwarmTorchEnv`` of ``--envs`` environments per variant of the
+scenario, since a variant fixes the number of robot slots), the actor and the critic, the loss, the loop. Every
+piece is TorchRL's: a ``Collector`` per env, ``ClipPPOLoss`` with ``loss_mask_key`` (slots without a live robot
+leave every loss term), GAE (``ValueEstimators.GAE``) after ``terminate_departures`` (a robot that crashes ends its
+own trajectory there).
+
+- **Actor**: an MLP applied to each robot's own observation (decentralised, parameters shared by all robots and
+  all variants), a ``TanhNormal`` over [-1, 1] (continuous actions) or a categorical over {0, 1, 2} (discrete).
+- **Critic** (the "centralised" of MAPPO): an MLP of the robot's observation and the mean observation of the live
+  robots of its environment. The mean does not depend on the number of slots, so one critic serves every variant.
+- **Rows whose action has no effect.** A robot only takes a new command on ticks where it plans (observation
+  ``plans`` = 1); elsewhere the core ignores its action, so its true advantage is 0: those advantages are set to 0
+  and the others normalised over the batch, as ``swarm_env.train.vec_env.MaskedRolloutBuffer`` does for SB3.
+- **Throughput**: each iteration collects ``--steps`` steps of every env, then trains ``--epochs`` epochs over
+  minibatches of ``--minibatch`` agent-steps. Agent-steps are robot slots x steps (one slot for one tick, live or
+  not, the unit of ``benchmarks/bench_train.py``); the script prints agent-steps/s of collection, of the update
+  and of both, and ``--out`` writes them to ``summary.json`` with the actor's weights (``actor.pt``).
+
+The reward weights and episode length are the SB3 route's (``swarm_env.train.ppo.DEFAULT_ENV``); episodes of all
+environments of a variant start together (no staggering). See docs/frameworks.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import statistics
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+
+@dataclass
+class Args:
+    scenario: str = "precision-train-v2"
+    """a track's train split (scenario id, ``swarm-env scenarios``): one env per variant"""
+    envs: int = 64
+    """environments per variant (the batch size of each SwarmTorchEnv)"""
+    steps: int = 32
+    """steps of every env per iteration (the rollout length)"""
+    iterations: int = 20
+    """collection + update rounds"""
+    epochs: int = 4
+    """passes over each iteration's data"""
+    minibatch: int = 4096
+    """robot-steps (training rows) per minibatch"""
+    keep_idle: float = 0.25
+    """fraction of the rows where a live robot does not plan (its action is ignored) kept for the value loss"""
+    lr: float = 1.5e-3
+    """Adam step size"""
+    gamma: float = 0.98
+    """discount per 0.1 s tick"""
+    lmbda: float = 0.95
+    """GAE lambda"""
+    clip: float = 0.2
+    """PPO clip range"""
+    entropy: float = 0.0
+    """entropy bonus coefficient"""
+    hidden: int = 64
+    """width of the two hidden layers of the actor and of the critic"""
+    seed: int = 0
+    """seed of the envs (environment b of variant g: seed + 1000 g + b) and of torch"""
+    threads: int = 1
+    """torch threads (the envs' core is single-threaded; on a shared, busy machine more threads wait on each other)"""
+    episode_s: float | None = None
+    """episode length in seconds (default: the SB3 route's training length)"""
+    out: str | None = None
+    """folder for summary.json and actor.pt (written atomically); none: print only"""
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    for f in dataclasses.fields(Args):
+        kind = {"int": int, "float": float, "str": str}[str(f.type).split(" ")[0]]
+        p.add_argument("--" + f.name.replace("_", "-"), type=kind, default=f.default, help=f"{_field_doc(f.name)} "
+                       f"(default {f.default})")
+    args = Args(**vars(p.parse_args(argv)))
+    for name in ("envs", "steps", "iterations", "epochs", "minibatch", "hidden", "threads"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name} must be >= 1, got {getattr(args, name)}")
+    if not 0.0 < args.keep_idle <= 1.0:
+        raise ValueError(f"--keep-idle must lie in (0, 1], got {args.keep_idle}")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    return args
+
+
+def _field_doc(name: str) -> str:
+    import inspect
+
+    src = inspect.getsource(Args)
+    after = src.split(f"    {name}:", 1)[1]
+    return after.split('"""')[1]
+
+
+# ---------------------------------------------------------------------------------------------------------- envs
+def make_envs(args: Args) -> list[tuple[str, Any]]:
+    """(variant label, SwarmTorchEnv) for every variant of the train split ``args.scenario``."""
+    from swarm_env.integrations.torchrl import SwarmTorchEnv
+    from swarm_env.train.evaluate import training_scenario
+    from swarm_env.train.ppo import DEFAULT_ENV
+
+    sc = training_scenario(args.scenario)
+    overrides = dict(DEFAULT_ENV)
+    if args.episode_s is not None:
+        overrides["episode_s"] = args.episode_s
+    configs = sc.configs(**overrides)
+    if len({(c.k_hops, c.action_type, c.privileged_obs) for _, c in configs}) != 1:
+        raise ValueError(f"the variants of {sc.id!r} differ in k_hops, action_type or privileged_obs: one actor "
+                         "cannot drive them all")
+    if configs[0][1].privileged_obs:
+        raise ValueError("privileged_obs grows with the number of slots: the shared actor needs local observations")
+    return [(label, SwarmTorchEnv(batch_size=args.envs, config=cfg, seed=args.seed + 1000 * g))
+            for g, (label, cfg) in enumerate(configs)]
+
+
+# ---------------------------------------------------------------------------------------------------------- model
+def mlp(n_in: int, n_out: int, hidden: int) -> Any:
+    from torch import nn
+
+    return nn.Sequential(nn.Linear(n_in, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh(),
+                         nn.Linear(hidden, n_out))
+
+
+def team_mean(obs: Any) -> Any:
+    """(..., N, D) observations (last entry ``active``) -> (..., N, D): the mean observation of the live robots of
+    each environment, repeated for every slot (0 where none is live). The critic's view of the whole team."""
+    active = obs[..., -1:]
+    team = (obs * active).sum(-2, keepdim=True) / active.sum(-2, keepdim=True).clamp(min=1.0)
+    return team.expand_as(obs)
+
+
+def critic_class() -> type:
+    """The critic network: V(own observation, ``team_mean``), one value per robot."""
+    import torch
+    from torch import nn
+
+    class TeamCritic(nn.Module):
+        def __init__(self, obs_dim: int, hidden: int) -> None:
+            super().__init__()
+            self.net = mlp(2 * obs_dim, 1, hidden)
+
+        def forward(self, obs: torch.Tensor, team: torch.Tensor) -> torch.Tensor:
+            return self.net(torch.cat([obs, team], dim=-1))
+
+    return TeamCritic
+
+
+def make_modules(env: Any, hidden: int) -> tuple[Any, Any]:
+    """The actor (a ``ProbabilisticActor`` writing ``("robot", "action")`` and its log-probability) and the critic
+    (writing ``("robot", "state_value")``) for the observation and action specs of ``env``."""
+    import torch
+    from tensordict.nn import NormalParamExtractor, TensorDictModule
+    from torch import nn
+    from torchrl.modules import ProbabilisticActor, TanhNormal
+
+    obs_dim = env.observation_spec["robot", "observation"].shape[-1]
+    spec = env.full_action_spec["robot", "action"]
+    if env.config.action_type == "continuous":
+        net = nn.Sequential(mlp(obs_dim, 2, hidden), NormalParamExtractor())
+        module = TensorDictModule(net, in_keys=[("robot", "observation")], out_keys=[("robot", "loc"), ("robot", "scale")])
+        actor = ProbabilisticActor(module, spec=spec, in_keys=[("robot", "loc"), ("robot", "scale")],
+                                   out_keys=[("robot", "action")], distribution_class=TanhNormal,
+                                   distribution_kwargs={"low": -1.0, "high": 1.0}, return_log_prob=True,
+                                   log_prob_key=("robot", "action_log_prob"))
+    else:
+        module = TensorDictModule(mlp(obs_dim, 3, hidden), in_keys=[("robot", "observation")],
+                                  out_keys=[("robot", "logits")])
+        actor = ProbabilisticActor(module, spec=spec, in_keys={"logits": ("robot", "logits")},
+                                   out_keys=[("robot", "action")], distribution_class=torch.distributions.Categorical,
+                                   return_log_prob=True, log_prob_key=("robot", "action_log_prob"))
+    critic = TensorDictModule(critic_class()(obs_dim, hidden), in_keys=[("robot", "observation"), ("robot", "team")],
+                              out_keys=[("robot", "state_value")])
+    return actor, critic
+
+
+def make_loss(actor: Any, critic: Any, args: Args) -> Any:
+    """``ClipPPOLoss`` over the robot group, with the live-robot mask and GAE."""
+    from torchrl.objectives import ClipPPOLoss, ValueEstimators
+
+    from swarm_env.integrations.torchrl import MASK_KEY
+
+    loss = ClipPPOLoss(actor_network=actor, critic_network=critic, clip_epsilon=args.clip,
+                       entropy_bonus=args.entropy > 0, entropy_coeff=args.entropy, normalize_advantage=False)
+    loss.set_keys(reward=("robot", "reward"), action=("robot", "action"), value=("robot", "state_value"),
+                  done=("robot", "done"), terminated=("robot", "terminated"),
+                  sample_log_prob=("robot", "action_log_prob"), advantage=("robot", "advantage"),
+                  value_target=("robot", "value_target"))
+    loss.make_value_estimator(ValueEstimators.GAE, gamma=args.gamma, lmbda=args.lmbda)
+    loss.loss_mask_key = MASK_KEY
+    return loss
+
+
+def prepare_batch(batch: Any, loss: Any, plans_index: int, keep_idle: float, gen: Any) -> Any:
+    """The training rows of a collected batch (B, T): GAE (departures terminal), then one row per robot-step, flat.
+
+    Rows of slots that were not live are dropped; a live robot that did not plan keeps its value target but gets
+    advantage 0 (its action was ignored), and only a ``keep_idle`` fraction of those rows is kept, drawn with
+    ``gen``; the advantages of the planning rows are normalised. Returns a TensorDict of (M,) rows under "robot"."""
+    import torch
+    from tensordict import TensorDict
+
+    from swarm_env.integrations.torchrl import MASK_KEY, terminate_departures
+
+    for prefix in ((), ("next",)):
+        batch.set((*prefix, "robot", "team"), team_mean(batch.get((*prefix, "robot", "observation"))))
+    terminate_departures(batch)
+    with torch.no_grad():
+        loss.value_estimator(batch, params=loss.critic_network_params, target_params=loss.target_critic_network_params)
+    rows = batch.get("robot").reshape(-1)
+    live = batch.get(MASK_KEY).reshape(-1)
+    acting = live & (rows.get("observation")[:, plans_index] > 0.5)
+    adv = rows.get("advantage").squeeze(-1)
+    norm = torch.zeros_like(adv)
+    a = adv[acting]
+    if a.numel() > 1:
+        norm[acting] = (a - a.mean()) / (a.std() + 1e-8)
+    rows.set("advantage", norm.unsqueeze(-1))
+    idle = live & ~acting
+    if keep_idle < 1.0:
+        idle &= torch.rand(idle.shape, generator=gen) < keep_idle
+    kept = rows[acting | idle]
+    return TensorDict({"robot": kept}, batch_size=kept.batch_size)
+
+
+def collector_class() -> type:
+    """TorchRL's single-process collector (``Collector``; ``SyncDataCollector`` in the TorchRL of older pins)."""
+    import torchrl.collectors as c
+
+    return getattr(c, "Collector", None) or c.SyncDataCollector
+
+
+def train(args: Args, log: Any = print) -> dict[str, Any]:
+    """Run ``args``; returns the summary (throughput medians over iterations after the first, per-iteration rows)."""
+    import torch
+
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(args.threads)
+    envs = make_envs(args)
+    actor, critic = make_modules(envs[0][1], args.hidden)
+    loss = make_loss(actor, critic, args)
+    optim = torch.optim.Adam(loss.parameters(), lr=args.lr)
+    Collector = collector_class()
+    collectors = [Collector(env, actor, frames_per_batch=args.envs * args.steps, total_frames=-1) for _, env in envs]
+    iterators = [iter(c) for c in collectors]
+    plans = envs[0][1].core.layout.plans
+    gen = torch.Generator().manual_seed(args.seed)
+    rows = []
+    for it in range(args.iterations):
+        t_collect = t_update = c_collect = c_update = 0.0
+        agent_steps = 0
+        stats: dict[str, float] = {}
+        for (label, env), batches in zip(envs, iterators):
+            t0, c0 = time.perf_counter(), time.process_time()
+            batch = next(batches)
+            t1, c1 = time.perf_counter(), time.process_time()
+            flat = prepare_batch(batch, loss, plans, args.keep_idle, gen)
+            for _ in range(args.epochs):
+                for idx in torch.randperm(flat.shape[0], generator=gen).split(args.minibatch):
+                    out = loss(flat[idx])
+                    total = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)
+                    optim.zero_grad()
+                    total.backward()
+                    torch.nn.utils.clip_grad_norm_(loss.parameters(), 0.5)
+                    optim.step()
+            t2, c2 = time.perf_counter(), time.process_time()
+            t_collect += t1 - t0
+            t_update += t2 - t1
+            c_collect += c1 - c0
+            c_update += c2 - c1
+            agent_steps += batch.numel() * env.n_slots
+            mask = batch.get(("robot", "mask"))
+            stats[f"reward/{label}"] = float(batch.get(("next", "robot", "reward")).squeeze(-1)[mask].mean())
+            recs = env.pop_records()
+            if recs:
+                stats[f"goal_rate/{label}"] = statistics.fmean(r["goal_rate"] for r in recs)
+        row = {"iteration": it, "agent_steps": agent_steps, "collect_s": t_collect, "update_s": t_update,
+               "collect_cpu_s": c_collect, "update_cpu_s": c_update,
+               "collect_per_s": agent_steps / t_collect, "update_per_s": agent_steps / t_update,
+               "total_per_s": agent_steps / (t_collect + t_update),
+               "total_per_cpu_s": agent_steps / max(c_collect + c_update, 1e-9), **stats}
+        rows.append(row)
+        log(f"iter {it:3d}  collect {row['collect_per_s'] / 1e3:8.1f} k agent-steps/s  update "
+            f"{row['update_per_s'] / 1e3:8.1f} k/s  both {row['total_per_s'] / 1e3:8.1f} k/s "
+            f"({row['total_per_cpu_s'] / 1e3:.1f} k per CPU-s)  "
+            + "  ".join(f"{k} {v:.3f}" for k, v in stats.items()))
+    for c in collectors:
+        c.shutdown()
+    timed = rows[1:] or rows  # the first iteration pays numba's and torch's warm-up
+    summary = {
+        "args": dataclasses.asdict(args),
+        "variants": [label for label, _ in envs],
+        "slots": {label: env.n_slots for label, env in envs},
+        "collect_per_s": statistics.median(r["collect_per_s"] for r in timed),
+        "update_per_s": statistics.median(r["update_per_s"] for r in timed),
+        "total_per_s": statistics.median(r["total_per_s"] for r in timed),
+        "total_per_cpu_s": statistics.median(r["total_per_cpu_s"] for r in timed),
+        "iterations": rows,
+    }
+    if args.out is not None:
+        import io as _io
+
+        from swarm_env.io import atomic_write_bytes, atomic_write_json
+
+        buf = _io.BytesIO()
+        torch.save(actor.state_dict(), buf)
+        atomic_write_bytes(Path(args.out) / "actor.pt", buf.getvalue())
+        atomic_write_json(Path(args.out) / "summary.json", summary)
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    s = train(args)
+    print(json.dumps({k: s[k] for k in ("collect_per_s", "update_per_s", "total_per_s", "total_per_cpu_s")}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
