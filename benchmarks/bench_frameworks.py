@@ -1,18 +1,36 @@
-"""What the framework wrappers cost per step, next to the raw PettingZoo env, with full and lean infos.
+"""What each framework route costs per robot-step, next to the raw batched core, and what training on it runs at.
 
-    python benchmarks/bench_frameworks.py              # 5 alternating rounds
-    python benchmarks/bench_frameworks.py --quick      # smoke run: 3 short rounds
-    .venv-benchmarl/bin/python benchmarks/bench_frameworks.py   # adds BenchMARL's env (its own venv)
+    python benchmarks/bench_frameworks.py              # the env table: 7 alternating rounds
+    python benchmarks/bench_frameworks.py --train      # and the training table (TorchRL MAPPO against SB3)
+    python benchmarks/bench_frameworks.py --quick      # smoke run: 3 short rounds (with --train: 2 rounds)
+    .venv-benchmarl/bin/python benchmarks/bench_frameworks.py   # adds BenchMARL's envs (its own venv)
 
-Every workload steps the same fixed-roster env (8 robots and 2 spare slots, a crash and a join early on) with
-zero actions; the wrappers are driven by ``rollout(steps, break_when_any_done=False)`` with TorchRL's random
-policy replaced by a fixed action. Rows, each a ratio of seconds per step to the raw env's with full infos,
-measured within each round (median over rounds, with the range):
+**The env table.** Every workload steps the same config, 14 robots and 2 spare slots (16 slots; robot 1 crashes at
+0.5 s, spare slot 14 joins at 1 s, no time limit within the run), with fixed actions, on one thread. Batched routes
+run B = 256 environments; the per-agent routes one environment. The unit is the robot-step (one slot for one tick),
+and each row is its seconds per robot-step as a multiple of the raw core's, taken within each round (median over
+rounds, with the range):
 
-- ``raw, lean infos``: ``swarm_env.make(..., fixed_roster=True, infos="lean")`` stepped with a dict of actions;
-- ``TorchRL PettingZooWrapper, full infos``: TorchRL's wrapper over the env with every metric as an info;
-- ``TorchRL torchrl_env (lean infos, mask)``: ``swarm_env.integrations.torchrl.torchrl_env``;
-- ``BenchMARL task env (lean infos)``: the env ``SwarmTask.STRUCTURE_FORMING`` builds, when benchmarl is installed.
+- ``Core.step + observe``: ``swarm_env.core.make_core(config, 256)``, ``step(actions)`` then ``observe()``;
+- ``SwarmTorchEnv``: ``swarm_env.integrations.torchrl.SwarmTorchEnv(batch_size=256)``, stepped by
+  ``step_and_maybe_reset`` (what TorchRL's collectors call each step);
+- ``SwarmVecEnv (SB3's route)``: ``swarm_env.train.vec_env.SwarmVecEnv``, ``step(actions)``;
+- ``PettingZoo env``: ``swarm_env.make(..., fixed_roster=True)`` stepped with a dict of actions (full and lean infos);
+- ``TorchRL PettingZooWrapper, full infos`` and ``torchrl_env (PettingZooWrapper route)``: TorchRL's wrapper over
+  the PettingZoo env, driven by ``rollout(steps, break_when_any_done=False)``;
+- ``BenchMARL ...``: the envs ``SwarmTask.STRUCTURE_FORMING`` (PettingZooWrapper) and
+  ``SwarmTorchTask.STRUCTURE_FORMING`` (``SwarmTorchEnv``, 256 environments) build, when benchmarl is installed.
+
+Two checks follow the table: SwarmTorchEnv costs at most 2x the raw core, and the PettingZooWrapper route at least
+20x SwarmTorchEnv, per robot-step (medians of the per-round ratios).
+
+**The training table** (``--train``). On the train split ``precision-train-v2`` (3 variants, 70 slots per
+environment-step, 64 environments each), rounds alternate one iteration of the TorchRL MAPPO recipe
+(``swarm_env.train.torchrl_mappo``: 32 steps of every env collected, then 4 epochs) and one rollout + update of SB3's
+PPO (``swarm_env.train.ppo.make_model``, policy ``mlp``, 32 steps, 4 epochs, same envs as a ``SwarmVecEnv``): the
+same number of agent-steps each. It prints agent-steps per second (wall clock) of MAPPO's collection, its update,
+both, and SB3's whole iteration, with per-CPU-second rates beside them (on a shared machine the wall clock also
+counts the time other processes hold the cores) and the median ratio MAPPO / SB3 of the rounds.
 """
 
 from __future__ import annotations
@@ -23,29 +41,104 @@ os.environ.update({v: "1" for v in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENB
 
 import argparse
 import statistics
+import sys
 import time
+import warnings
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
-CONFIG = {"n_robots": 8, "n_spare": 2, "fault_events": ((0.5, "crash", 1), (1.0, "join", 8)), "max_cycles": 100_000}
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+B = 256
+CONFIG = {"n_robots": 14, "n_spare": 2, "fault_events": ((0.5, "crash", 1), (1.0, "join", 14)), "max_cycles": 10**6}
+"""16 slots; a crash and a join early in every environment."""
+RAW = "Core.step + observe"
+OURS = f"SwarmTorchEnv B={B}"
+PZ_ROUTE = "torchrl_env (PettingZooWrapper route)"
+SLOWDOWN_LIMIT = 2.0  # SwarmTorchEnv / raw core, per robot-step
+SPEEDUP_TARGET = 20.0  # PettingZooWrapper route / SwarmTorchEnv, per robot-step
+
+Workload = Callable[[int], int]
+"""``run(steps)`` advances ``steps`` steps and returns the robot-steps done."""
 
 
-def raw_stepper(infos: str) -> Callable[[int], None]:
+def raw_core() -> Workload:
+    from swarm_env.core import make_core
+    from swarm_env.structure_forming import parallel_env
+
+    cfg = parallel_env(fixed_roster=True, **CONFIG).config  # max_cycles -> episode_s, as every route reads it
+    core = make_core(cfg, batch_size=B)
+    core.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-1.0, 1.0, (core.B, core.N))
+
+    def run(steps: int) -> int:
+        for _ in range(steps):
+            core.step(actions)
+            core.observe()
+        return steps * core.B * core.N
+
+    return run
+
+
+def swarm_torch_env(env=None) -> Workload:
+    import torch
+
+    from swarm_env.integrations.torchrl import SwarmTorchEnv
+
+    env = SwarmTorchEnv(batch_size=B, seed=0, **CONFIG) if env is None else env
+    n = env.batch_size.numel() * env.n_slots
+    act = torch.as_tensor(np.random.default_rng(0).uniform(-1.0, 1.0, (n, 1)), dtype=torch.float32)
+    action = act.reshape(env.full_action_spec["robot", "action"].shape)
+    state = {"td": env.reset()}
+
+    def run(steps: int) -> int:
+        td = state["td"]
+        for _ in range(steps):
+            td.set(("robot", "action"), action)
+            _, td = env.step_and_maybe_reset(td)
+        state["td"] = td
+        return steps * n
+
+    return run
+
+
+def sb3_vec_env() -> Workload:
+    from swarm_env.structure_forming import parallel_env
+    from swarm_env.train.vec_env import SwarmVecEnv
+
+    cfg = parallel_env(fixed_roster=True, **CONFIG).config
+    venv = SwarmVecEnv([cfg], [B], stagger=False)
+    venv.seed(0)
+    venv.reset()
+    actions = np.random.default_rng(0).uniform(-1.0, 1.0, (venv.num_envs, 1)).astype(np.float32)
+
+    def run(steps: int) -> int:
+        for _ in range(steps):
+            venv.step(actions)
+        return steps * venv.num_envs
+
+    return run
+
+
+def pettingzoo_env(infos: str) -> Workload:
     import swarm_env
 
     env = swarm_env.make(swarm_env.ENV_ID, fixed_roster=True, infos=infos, seed=0, **CONFIG)
     env.reset(seed=0)
     acts = {a: np.zeros(1, np.float32) for a in env.possible_agents}
 
-    def run(steps: int) -> None:
+    def run(steps: int) -> int:
         for _ in range(steps):
             env.step(acts)
+        return steps * len(acts)
 
     return run
 
 
-def torchrl_stepper(env) -> Callable[[int], None]:
+def torchrl_rollout(env) -> Workload:
+    """A TorchRL env over one environment, driven by ``rollout`` with a fixed action."""
     import torch
 
     zero = env.full_action_spec.zero()
@@ -54,66 +147,162 @@ def torchrl_stepper(env) -> Callable[[int], None]:
         return td.update(zero)
 
     env.set_seed(0)
+    slots = env.full_action_spec["robot", "action"].shape[-2 if zero["robot", "action"].ndim > 1 else -1]
     torch.set_num_threads(1)
 
-    def run(steps: int) -> None:
+    def run(steps: int) -> int:
         env.rollout(steps, policy=policy, break_when_any_done=False)
+        return steps * slots
 
     return run
 
 
-def workloads() -> dict[str, Callable[[int], None]]:
+def workloads() -> dict[str, Workload]:
     import swarm_env
 
-    out = {"raw, full infos": raw_stepper("full"), "raw, lean infos": raw_stepper("lean")}
+    out = {RAW: raw_core()}
     try:
         from torchrl.envs.libs.pettingzoo import PettingZooWrapper
     except ImportError:
         return out
     from swarm_env.integrations.torchrl import torchrl_env
 
+    out[OURS] = swarm_torch_env()
+    try:
+        out[f"SwarmVecEnv B={B} (SB3's route)"] = sb3_vec_env()
+    except ImportError:
+        pass
+    out["PettingZoo env, full infos"] = pettingzoo_env("full")
+    out["PettingZoo env, lean infos"] = pettingzoo_env("lean")
     full = PettingZooWrapper(env=swarm_env.make(swarm_env.ENV_ID, fixed_roster=True, seed=0, **CONFIG),
                              return_state=True)
-    out["TorchRL PettingZooWrapper, full infos"] = torchrl_stepper(full)
-    out["TorchRL torchrl_env (lean infos, mask)"] = torchrl_stepper(torchrl_env(seed=0, **CONFIG))
+    out["TorchRL PettingZooWrapper, full infos"] = torchrl_rollout(full)
+    out[PZ_ROUTE] = torchrl_rollout(torchrl_env(seed=0, **CONFIG))
     try:
-        from swarm_env.integrations.benchmarl import SwarmTask
+        from swarm_env.integrations.benchmarl import SwarmTask, SwarmTorchTask
     except ImportError:
         return out
     task = SwarmTask.STRUCTURE_FORMING.get_task(dict(CONFIG))
-    out["BenchMARL task env (lean infos)"] = torchrl_stepper(task.get_env_fun(1, True, 0, "cpu")())
+    out["BenchMARL SwarmTask env"] = torchrl_rollout(task.get_env_fun(1, True, 0, "cpu")())
+    batched = SwarmTorchTask.STRUCTURE_FORMING.get_task(dict(CONFIG))
+    out[f"BenchMARL SwarmTorchTask env B={B}"] = swarm_torch_env(batched.get_env_fun(B, True, 0, "cpu")())
     return out
+
+
+def env_table(rounds: int, chunk_s: float) -> None:
+    loads = workloads()
+    steps, names = {}, list(loads)
+    for name, run in loads.items():  # warm up (numba, first resets) and size each chunk
+        run(10)
+        t = time.perf_counter()
+        run(20)
+        steps[name] = max(5, round(chunk_s * 20 / (time.perf_counter() - t)))
+    per_robot_step: dict[str, list[float]] = {name: [] for name in loads}
+    for r in range(rounds):
+        for name in names if r % 2 == 0 else names[::-1]:
+            t = time.perf_counter()
+            done = loads[name](steps[name])
+            per_robot_step[name].append((time.perf_counter() - t) / done)
+    base = per_robot_step[RAW]
+    print(f"{'workload (16 slots)':42s} {'ns/robot-step':>14s} {'x raw core (median)':>20s} {'range':>15s}")
+    for name in names:
+        ratios = [a / b for a, b in zip(per_robot_step[name], base)]
+        ns = statistics.median(per_robot_step[name]) * 1e9
+        print(f"{name:42s} {ns:14.1f} {statistics.median(ratios):20.2f} {min(ratios):7.2f} - {max(ratios):6.2f}")
+    print(f"({rounds} rounds; load average {os.getloadavg()[0]:.1f})")
+    if OURS in per_robot_step:
+        ours = [a / b for a, b in zip(per_robot_step[OURS], base)]
+        route = [a / b for a, b in zip(per_robot_step[PZ_ROUTE], per_robot_step[OURS])]
+        m_ours, m_route = statistics.median(ours), statistics.median(route)
+        print(f"{'PASS' if m_ours <= SLOWDOWN_LIMIT else 'FAIL'}  SwarmTorchEnv / raw core = {m_ours:.2f} "
+              f"(<= {SLOWDOWN_LIMIT:g}; rounds {min(ours):.2f} - {max(ours):.2f})")
+        print(f"{'PASS' if m_route >= SPEEDUP_TARGET else 'FAIL'}  PettingZooWrapper route / SwarmTorchEnv = "
+              f"{m_route:.1f} (>= {SPEEDUP_TARGET:g}; rounds {min(route):.1f} - {max(route):.1f})")
+
+
+# ------------------------------------------------------------------------------------------------ training
+TRAIN_SCENARIO = "precision-train-v2"
+TRAIN_ENVS = 64
+TRAIN_STEPS = 32
+MAPPO_TARGET = 100_000.0  # agent-steps/s of collection plus training
+
+
+def train_table(rounds: int, threads: int) -> None:
+    import dataclasses
+
+    import torch
+
+    from swarm_env.train.ppo import Args as PPOArgs
+    from swarm_env.train.ppo import make_model
+    from swarm_env.train.vec_env import SwarmVecEnv
+
+    try:
+        from swarm_env.train.torchrl_mappo import Args, Trainer
+    except ImportError:  # a source checkout whose installed swarm_env.train is an older one: the checkout's train/
+        from train.torchrl_mappo import Args, Trainer
+
+    warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
+    warnings.filterwarnings("ignore", category=FutureWarning)
+    torch.set_num_threads(threads)
+    args = Args(scenario=TRAIN_SCENARIO, envs=TRAIN_ENVS, steps=TRAIN_STEPS, threads=threads)
+    mappo = Trainer(args)
+    configs = [env.config for _, env in mappo.envs]
+    venv = SwarmVecEnv(configs, [TRAIN_ENVS] * len(configs))
+    ppo_args = dataclasses.replace(PPOArgs(), policy="mlp", n_steps=TRAIN_STEPS, target_kl=0.0, seed=0,
+                                   gamma=args.gamma, threads=threads)
+    sb3 = make_model(ppo_args, venv)
+    per_iter = TRAIN_STEPS * venv.num_envs
+
+    def sb3_round() -> dict[str, float]:
+        t, c = time.perf_counter(), time.process_time()
+        sb3.learn(total_timesteps=per_iter, reset_num_timesteps=False)
+        return {"total_per_s": per_iter / (time.perf_counter() - t), "total_per_cpu_s": per_iter /
+                max(time.process_time() - c, 1e-9)}
+
+    mappo.iteration()  # warm up (numba, torch, first resets)
+    sb3_round()
+    rows: dict[str, list[dict[str, float]]] = {"mappo": [], "sb3": []}
+    for r in range(rounds):
+        order = [("mappo", mappo.iteration), ("sb3", sb3_round)]
+        for name, run in order if r % 2 == 0 else order[::-1]:
+            rows[name].append(run())
+    mappo.close()
+
+    def med(name: str, key: str) -> float:
+        return statistics.median(row[key] for row in rows[name])
+
+    ratio = [a["total_per_s"] / b["total_per_s"] for a, b in zip(rows["mappo"], rows["sb3"])]
+    print(f"\ntraining on {TRAIN_SCENARIO} ({len(configs)} variants x {TRAIN_ENVS} envs, {venv.num_envs} slots, "
+          f"{per_iter:,} agent-steps per iteration, torch threads {threads}, {rounds} rounds)")
+    print(f"{'route':38s} {'agent-steps/s':>14s} {'per CPU-s':>12s}")
+    for label, name, key in (("TorchRL MAPPO: collection", "mappo", "collect"),
+                             ("TorchRL MAPPO: update", "mappo", "update"),
+                             ("TorchRL MAPPO: collection + update", "mappo", "total"),
+                             ("SB3 PPO on SwarmVecEnv: rollout + update", "sb3", "total")):
+        cpu = f"{med(name, 'total_per_cpu_s'):12,.0f}" if key == "total" else f"{'':12s}"
+        print(f"{label:38s} {med(name, key + '_per_s'):14,.0f} {cpu}")
+    print(f"MAPPO / SB3 (median of rounds) {statistics.median(ratio):.2f}  (rounds {min(ratio):.2f} - "
+          f"{max(ratio):.2f}); load average {os.getloadavg()[0]:.1f}")
+    m = med("mappo", "total_per_s")
+    print(f"{'PASS' if m >= MAPPO_TARGET else 'FAIL'}  TorchRL MAPPO collection + update = {m:,.0f} agent-steps/s "
+          f"(>= {MAPPO_TARGET:,.0f}, wall clock); per CPU-second {med('mappo', 'total_per_cpu_s'):,.0f}")
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--rounds", type=int, default=None, help="alternating rounds (default 5; 3 with --quick)")
+    p.add_argument("--rounds", type=int, default=None, help="alternating rounds (default 7; 3 with --quick)")
     p.add_argument("--chunk-s", type=float, default=None, help="seconds per workload and round (default 0.5)")
-    p.add_argument("--quick", action="store_true", help="smoke run: 3 rounds of 0.1 s")
+    p.add_argument("--quick", action="store_true", help="smoke run: 3 rounds of 0.1 s (training: 2 rounds)")
+    p.add_argument("--train", action="store_true", help="also the training table (a few minutes)")
+    p.add_argument("--train-rounds", type=int, default=None, help="training rounds (default 5; 2 with --quick)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads of the training table (default 1)")
     args = p.parse_args(argv)
-    rounds = args.rounds or (3 if args.quick else 5)
-    chunk_s = args.chunk_s or (0.1 if args.quick else 0.5)
-    loads = workloads()
-    steps = {}
-    for name, run in loads.items():  # warm up (numba, first resets) and size each chunk
-        run(20)
-        t = time.perf_counter()
-        run(50)
-        steps[name] = max(20, round(chunk_s * 50 / (time.perf_counter() - t)))
-    per_step: dict[str, list[float]] = {name: [] for name in loads}
-    names = list(loads)
-    for r in range(rounds):
-        for name in names if r % 2 == 0 else names[::-1]:
-            t = time.perf_counter()
-            loads[name](steps[name])
-            per_step[name].append((time.perf_counter() - t) / steps[name])
-    base = per_step["raw, full infos"]
-    print(f"{'workload':40s} {'us/step':>9s} {'x raw (median)':>15s} {'range':>14s}")
-    for name in names:
-        ratios = [a / b for a, b in zip(per_step[name], base)]
-        us = statistics.median(per_step[name]) * 1e6
-        print(f"{name:40s} {us:9.0f} {statistics.median(ratios):15.2f} {min(ratios):6.2f} - {max(ratios):5.2f}")
-    print(f"({rounds} rounds; 8 robots + 2 spare slots, fixed roster; load average {os.getloadavg()[0]:.1f})")
+    if args.threads < 1:
+        raise ValueError(f"--threads must be >= 1, got {args.threads}")
+    rounds = args.rounds or (3 if args.quick else 7)
+    env_table(rounds, args.chunk_s or (0.1 if args.quick else 0.5))
+    if args.train:
+        train_table(args.train_rounds or (2 if args.quick else 5), args.threads)
     return 0
 
 

@@ -1,4 +1,4 @@
-"""MAPPO with TorchRL on ``SwarmTorchEnv``: one shared actor for every robot, a centralised critic, a track's train split.
+"""MAPPO with TorchRL on ``SwarmTorchEnv``: a shared actor for every robot, a centralised critic, a train split.
 
     python -m swarm_env.train.torchrl_mappo [--scenario precision-train-v2] [--envs 64] [--iterations 20] [--out DIR]
 
@@ -164,7 +164,8 @@ def make_modules(env: Any, hidden: int) -> tuple[Any, Any]:
     spec = env.full_action_spec["robot", "action"]
     if env.config.action_type == "continuous":
         net = nn.Sequential(mlp(obs_dim, 2, hidden), NormalParamExtractor())
-        module = TensorDictModule(net, in_keys=[("robot", "observation")], out_keys=[("robot", "loc"), ("robot", "scale")])
+        module = TensorDictModule(net, in_keys=[("robot", "observation")],
+                                  out_keys=[("robot", "loc"), ("robot", "scale")])
         actor = ProbabilisticActor(module, spec=spec, in_keys=[("robot", "loc"), ("robot", "scale")],
                                    out_keys=[("robot", "action")], distribution_class=TanhNormal,
                                    distribution_kwargs={"low": -1.0, "high": 1.0}, return_log_prob=True,
@@ -236,39 +237,54 @@ def collector_class() -> type:
     return getattr(c, "Collector", None) or c.SyncDataCollector
 
 
-def train(args: Args, log: Any = print) -> dict[str, Any]:
-    """Run ``args``; returns the summary (throughput medians over iterations after the first, per-iteration rows)."""
-    import torch
+class Trainer:
+    """The envs, the modules, the loss, the optimiser and one collector per env: ``iteration()`` runs one round of
+    collection and update over every env (what ``train`` loops over and ``benchmarks/bench_frameworks.py`` times)."""
 
-    torch.manual_seed(args.seed)
-    torch.set_num_threads(args.threads)
-    envs = make_envs(args)
-    actor, critic = make_modules(envs[0][1], args.hidden)
-    loss = make_loss(actor, critic, args)
-    optim = torch.optim.Adam(loss.parameters(), lr=args.lr)
-    Collector = collector_class()
-    collectors = [Collector(env, actor, frames_per_batch=args.envs * args.steps, total_frames=-1) for _, env in envs]
-    iterators = [iter(c) for c in collectors]
-    plans = envs[0][1].core.layout.plans
-    gen = torch.Generator().manual_seed(args.seed)
-    rows = []
-    for it in range(args.iterations):
+    def __init__(self, args: Args) -> None:
+        import torch
+
+        self.args = args
+        torch.manual_seed(args.seed)
+        torch.set_num_threads(args.threads)
+        self.envs = make_envs(args)
+        self.actor, self.critic = make_modules(self.envs[0][1], args.hidden)
+        self.loss = make_loss(self.actor, self.critic, args)
+        self.optim = torch.optim.Adam(self.loss.parameters(), lr=args.lr)
+        Collector = collector_class()
+        self.collectors = [Collector(env, self.actor, frames_per_batch=args.envs * args.steps, total_frames=-1)
+                           for _, env in self.envs]
+        self._batches = [iter(c) for c in self.collectors]
+        self.plans = self.envs[0][1].core.layout.plans
+        self.gen = torch.Generator().manual_seed(args.seed)
+        self.n_iterations = 0
+
+    def update(self, flat: Any) -> None:
+        """``epochs`` passes of minibatch PPO steps over the training rows ``flat``."""
+        import torch
+
+        args, loss = self.args, self.loss
+        for _ in range(args.epochs):
+            for idx in torch.randperm(flat.shape[0], generator=self.gen).split(args.minibatch):
+                out = loss(flat[idx])
+                total = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)
+                self.optim.zero_grad()
+                total.backward()
+                torch.nn.utils.clip_grad_norm_(loss.parameters(), 0.5)
+                self.optim.step()
+
+    def iteration(self) -> dict[str, Any]:
+        """Collect ``steps`` steps of every env and train on them; returns the iteration's row: agent-steps, seconds
+        (wall and CPU) of collection and update, rates, each variant's mean reward per live robot-step and the mean
+        goal rate of the episodes that ended."""
         t_collect = t_update = c_collect = c_update = 0.0
         agent_steps = 0
         stats: dict[str, float] = {}
-        for (label, env), batches in zip(envs, iterators):
+        for (label, env), batches in zip(self.envs, self._batches):
             t0, c0 = time.perf_counter(), time.process_time()
             batch = next(batches)
             t1, c1 = time.perf_counter(), time.process_time()
-            flat = prepare_batch(batch, loss, plans, args.keep_idle, gen)
-            for _ in range(args.epochs):
-                for idx in torch.randperm(flat.shape[0], generator=gen).split(args.minibatch):
-                    out = loss(flat[idx])
-                    total = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)
-                    optim.zero_grad()
-                    total.backward()
-                    torch.nn.utils.clip_grad_norm_(loss.parameters(), 0.5)
-                    optim.step()
+            self.update(prepare_batch(batch, self.loss, self.plans, self.args.keep_idle, self.gen))
             t2, c2 = time.perf_counter(), time.process_time()
             t_collect += t1 - t0
             t_update += t2 - t1
@@ -280,27 +296,44 @@ def train(args: Args, log: Any = print) -> dict[str, Any]:
             recs = env.pop_records()
             if recs:
                 stats[f"goal_rate/{label}"] = statistics.fmean(r["goal_rate"] for r in recs)
-        row = {"iteration": it, "agent_steps": agent_steps, "collect_s": t_collect, "update_s": t_update,
-               "collect_cpu_s": c_collect, "update_cpu_s": c_update,
+        row = {"iteration": self.n_iterations, "agent_steps": agent_steps, "collect_s": t_collect,
+               "update_s": t_update, "collect_cpu_s": c_collect, "update_cpu_s": c_update,
                "collect_per_s": agent_steps / t_collect, "update_per_s": agent_steps / t_update,
                "total_per_s": agent_steps / (t_collect + t_update),
                "total_per_cpu_s": agent_steps / max(c_collect + c_update, 1e-9), **stats}
-        rows.append(row)
-        log(f"iter {it:3d}  collect {row['collect_per_s'] / 1e3:8.1f} k agent-steps/s  update "
-            f"{row['update_per_s'] / 1e3:8.1f} k/s  both {row['total_per_s'] / 1e3:8.1f} k/s "
-            f"({row['total_per_cpu_s'] / 1e3:.1f} k per CPU-s)  "
-            + "  ".join(f"{k} {v:.3f}" for k, v in stats.items()))
-    for c in collectors:
-        c.shutdown()
+        self.n_iterations += 1
+        return row
+
+    def close(self) -> None:
+        for c in self.collectors:
+            c.shutdown()
+
+
+def train(args: Args, log: Any = print) -> dict[str, Any]:
+    """Run ``args``; returns the summary (throughput medians over the iterations after the first, and every
+    iteration's row). With ``args.out``, writes ``summary.json`` and the actor's weights ``actor.pt`` there."""
+    import torch
+
+    trainer = Trainer(args)
+    rows = []
+    try:
+        for _ in range(args.iterations):
+            row = trainer.iteration()
+            rows.append(row)
+            stats = {k: v for k, v in row.items() if "/" in k}
+            log(f"iter {row['iteration']:3d}  collect {row['collect_per_s'] / 1e3:7.1f} k agent-steps/s  update "
+                f"{row['update_per_s'] / 1e3:7.1f} k/s  both {row['total_per_s'] / 1e3:7.1f} k/s "
+                f"({row['total_per_cpu_s'] / 1e3:.1f} k per CPU-s)  "
+                + "  ".join(f"{k} {v:.3f}" for k, v in stats.items()))
+    finally:
+        trainer.close()
     timed = rows[1:] or rows  # the first iteration pays numba's and torch's warm-up
     summary = {
         "args": dataclasses.asdict(args),
-        "variants": [label for label, _ in envs],
-        "slots": {label: env.n_slots for label, env in envs},
-        "collect_per_s": statistics.median(r["collect_per_s"] for r in timed),
-        "update_per_s": statistics.median(r["update_per_s"] for r in timed),
-        "total_per_s": statistics.median(r["total_per_s"] for r in timed),
-        "total_per_cpu_s": statistics.median(r["total_per_cpu_s"] for r in timed),
+        "variants": [label for label, _ in trainer.envs],
+        "slots": {label: env.n_slots for label, env in trainer.envs},
+        **{k: statistics.median(r[k] for r in timed)
+           for k in ("collect_per_s", "update_per_s", "total_per_s", "total_per_cpu_s")},
         "iterations": rows,
     }
     if args.out is not None:
@@ -309,7 +342,7 @@ def train(args: Args, log: Any = print) -> dict[str, Any]:
         from swarm_env.io import atomic_write_bytes, atomic_write_json
 
         buf = _io.BytesIO()
-        torch.save(actor.state_dict(), buf)
+        torch.save(trainer.actor.state_dict(), buf)
         atomic_write_bytes(Path(args.out) / "actor.pt", buf.getvalue())
         atomic_write_json(Path(args.out) / "summary.json", summary)
     return summary

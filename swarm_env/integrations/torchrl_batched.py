@@ -76,7 +76,7 @@ class SwarmTorchEnv(EnvBase):
     | argument | meaning |
     |---|---|
     | ``batch_size`` | B, the number of environments (an int >= 1) |
-    | ``config`` | an ``EnvConfig`` (or dict; a scenario's config) to start from; keyword arguments override its fields |
+    | ``config`` | an ``EnvConfig`` (or dict, e.g. a scenario's config) to start from; keywords override its fields |
     | ``seed`` | seed of the first reset (see Seeding) |
     | ``max_cycles`` | episode length in steps, instead of ``episode_s`` (not both) |
     | ``return_state`` | add the global ``"state"`` for a centralised critic (default True) |
@@ -114,6 +114,7 @@ class SwarmTorchEnv(EnvBase):
         self.config = self.core.config
         self.return_state = return_state
         self.n_slots = N = self.core.N
+        self.group_map = {GROUP: [f"robot_{i}" for i in range(N)]}
         self._dim = self.core.layout.dim
         self._pending: list[int | None] = [None] * B
         self._episode_seeds: list[int | None] = [None] * B
@@ -232,8 +233,9 @@ class SwarmTorchEnv(EnvBase):
         flags[: 2 * B] = np.tile(trunc, 2)
         flags[2 * B : 2 * B + 2 * B * N] = np.repeat(np.tile(trunc, 2), N)
         f = torch.from_numpy(flags)
-        root, slots = f[: 2 * B].view(2, B, 1), f[2 * B : 2 * B + 2 * B * N].view(2, B, N, 1)
-        zero_root, zero_slots = f[2 * B + 2 * B * N : 3 * B + 2 * B * N].view(B, 1), f[3 * B + 2 * B * N :].view(B, N, 1)
+        k = 2 * B + 2 * B * N
+        root, slots = f[: 2 * B].view(2, B, 1), f[2 * B : k].view(2, B, N, 1)
+        zero_root, zero_slots = f[k : k + B].view(B, 1), f[k + B :].view(B, N, 1)
         robot = {
             "observation": torch.from_numpy(obs),
             "mask": torch.from_numpy(live.copy()),
