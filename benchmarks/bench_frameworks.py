@@ -8,8 +8,9 @@
 **The env table.** Every workload steps the same config, 14 robots and 2 spare slots (16 slots; robot 1 crashes at
 0.5 s, spare slot 14 joins at 1 s, no time limit within the run), with fixed actions, on one thread. Batched routes
 run B = 256 environments; the per-agent routes one environment. The unit is the robot-step (one slot for one tick),
-and each row is its seconds per robot-step as a multiple of the raw core's, taken within each round (median over
-rounds, with the range):
+and each row is its CPU seconds per robot-step as a multiple of the raw core's, taken within each round (median over
+rounds, with the range; the wall-clock ratio beside it also counts the time other processes of a shared machine
+hold the core):
 
 - ``Core.step + observe``: ``swarm_env.core.make_core(config, 256)``, ``step(actions)`` then ``observe()``;
 - ``SwarmTorchEnv``: ``swarm_env.integrations.torchrl.SwarmTorchEnv(batch_size=256)``, stepped by
@@ -197,27 +198,32 @@ def env_table(rounds: int, chunk_s: float) -> None:
         t = time.perf_counter()
         run(20)
         steps[name] = max(5, round(chunk_s * 20 / (time.perf_counter() - t)))
-    per_robot_step: dict[str, list[float]] = {name: [] for name in loads}
+    cpu: dict[str, list[float]] = {name: [] for name in loads}  # CPU seconds per robot-step, per round
+    wall: dict[str, list[float]] = {name: [] for name in loads}
     for r in range(rounds):
         for name in names if r % 2 == 0 else names[::-1]:
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             done = loads[name](steps[name])
-            per_robot_step[name].append((time.perf_counter() - t) / done)
-    base = per_robot_step[RAW]
-    print(f"{'workload (16 slots)':42s} {'ns/robot-step':>14s} {'x raw core (median)':>20s} {'range':>15s}")
+            cpu[name].append((time.process_time() - c) / done)
+            wall[name].append((time.perf_counter() - t) / done)
+
+    def ratios(name: str, base: str, times: dict[str, list[float]]) -> list[float]:
+        return [a / b for a, b in zip(times[name], times[base])]
+
+    print(f"{'workload (16 slots)':42s} {'CPU ns/robot-step':>18s} {'x raw core':>11s} {'range':>15s} "
+          f"{'x raw, wall clock':>18s}")
     for name in names:
-        ratios = [a / b for a, b in zip(per_robot_step[name], base)]
-        ns = statistics.median(per_robot_step[name]) * 1e9
-        print(f"{name:42s} {ns:14.1f} {statistics.median(ratios):20.2f} {min(ratios):7.2f} - {max(ratios):6.2f}")
-    print(f"({rounds} rounds; load average {os.getloadavg()[0]:.1f})")
-    if OURS in per_robot_step:
-        ours = [a / b for a, b in zip(per_robot_step[OURS], base)]
-        route = [a / b for a, b in zip(per_robot_step[PZ_ROUTE], per_robot_step[OURS])]
+        rc, rw = ratios(name, RAW, cpu), ratios(name, RAW, wall)
+        print(f"{name:42s} {statistics.median(cpu[name]) * 1e9:18.1f} {statistics.median(rc):11.2f} "
+              f"{min(rc):7.2f} - {max(rc):6.2f} {statistics.median(rw):18.2f}")
+    print(f"({rounds} rounds, one thread; medians of per-round ratios; load average {os.getloadavg()[0]:.1f})")
+    if OURS in cpu:
+        ours, route = ratios(OURS, RAW, cpu), ratios(PZ_ROUTE, OURS, cpu)
         m_ours, m_route = statistics.median(ours), statistics.median(route)
         print(f"{'PASS' if m_ours <= SLOWDOWN_LIMIT else 'FAIL'}  SwarmTorchEnv / raw core = {m_ours:.2f} "
               f"(<= {SLOWDOWN_LIMIT:g}; rounds {min(ours):.2f} - {max(ours):.2f})")
         print(f"{'PASS' if m_route >= SPEEDUP_TARGET else 'FAIL'}  PettingZooWrapper route / SwarmTorchEnv = "
-              f"{m_route:.1f} (>= {SPEEDUP_TARGET:g}; rounds {min(route):.1f} - {max(route):.1f})")
+              f"{m_route:.0f} (>= {SPEEDUP_TARGET:g}; rounds {min(route):.0f} - {max(route):.0f})")
 
 
 # ------------------------------------------------------------------------------------------------ training

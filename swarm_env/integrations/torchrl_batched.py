@@ -79,7 +79,7 @@ class SwarmTorchEnv(EnvBase):
     | ``config`` | an ``EnvConfig`` (or dict, e.g. a scenario's config) to start from; keywords override its fields |
     | ``seed`` | seed of the first reset (see Seeding) |
     | ``max_cycles`` | episode length in steps, instead of ``episode_s`` (not both) |
-    | ``return_state`` | add the global ``"state"`` for a centralised critic (default True) |
+    | ``return_state`` | add the global ``"state"`` for a centralised critic (default False: it costs an observe) |
     | ``device`` | where the tensors go (the core runs on the CPU) |
 
     >>> env = SwarmTorchEnv(batch_size=4, n_robots=6, n_spare=2, max_cycles=50, seed=0)
@@ -97,7 +97,7 @@ class SwarmTorchEnv(EnvBase):
         config: EnvConfig | Mapping[str, Any] | None = None,
         seed: int | None = None,
         max_cycles: int | None = None,
-        return_state: bool = True,
+        return_state: bool = False,
         device: Any = "cpu",
         **overrides: Any,
     ) -> None:
@@ -201,6 +201,13 @@ class SwarmTorchEnv(EnvBase):
             self._keep_records(np.flatnonzero(ended))
         return self._output(reward=True)
 
+    def _step_proc_data(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        """TorchRL's post-step checks, skipped unless ``run_type_checks``: ``_output`` already gives every reward and
+        done entry of the specs, in their shapes and dtypes (what those checks reshape or fill in)."""
+        if self.run_type_checks:
+            return super()._step_proc_data(next_tensordict)
+        return next_tensordict
+
     # ------------------------------------------------------------------ helpers
     def _ids_to_reset(self, tensordict: TensorDictBase | None) -> np.ndarray:
         """The environments a reset applies to: those flagged by a ``"_reset"`` entry (root or group), else all."""
@@ -227,43 +234,43 @@ class SwarmTorchEnv(EnvBase):
         obs = np.empty((B, N, D + 1), dtype=np.float32)
         obs[..., :D] = core.observe()  # zeros in the rows of slots that are not live
         obs[..., D] = live
-        trunc = core.truncated
-        # every done flag in one block: [root done, root truncated, slots' done, slots' truncated], then zeros
-        flags = np.zeros(3 * B + 3 * B * N, dtype=bool)
-        flags[: 2 * B] = np.tile(trunc, 2)
-        flags[2 * B : 2 * B + 2 * B * N] = np.repeat(np.tile(trunc, 2), N)
-        f = torch.from_numpy(flags)
+        # every done flag in one block: [root done, root truncated, slots' done, slots' truncated], then the
+        # always-False terminated entries; only an episode's last step has any True
         k = 2 * B + 2 * B * N
-        root, slots = f[: 2 * B].view(2, B, 1), f[2 * B : k].view(2, B, N, 1)
-        zero_root, zero_slots = f[k : k + B].view(B, 1), f[k + B :].view(B, N, 1)
+        flags = np.zeros(k + B + B * N, dtype=bool)
+        trunc = core.truncated
+        if trunc.any():
+            flags[:B] = flags[B : 2 * B] = trunc
+            flags[2 * B : k] = np.tile(np.repeat(trunc, N), 2)
+        t = torch.from_numpy
         robot = {
-            "observation": torch.from_numpy(obs),
-            "mask": torch.from_numpy(live.copy()),
-            "done": slots[0],
-            "terminated": zero_slots,
-            "truncated": slots[1],
+            "observation": t(obs),
+            "mask": t(live.copy()),
+            "done": t(flags[2 * B : 2 * B + B * N].reshape(B, N, 1)),
+            "terminated": t(flags[k + B :].reshape(B, N, 1)),
+            "truncated": t(flags[2 * B + B * N : k].reshape(B, N, 1)),
         }
         if reward:
-            robot["reward"] = torch.from_numpy(core.rewards().reshape(B, N, 1))
+            robot["reward"] = t(core.rewards().reshape(B, N, 1))
         m = core.metrics
         ttg = core.episode.time_to_goal_s
         info = {
-            "n_alive": torch.from_numpy(m.n_alive.astype(np.int64)),
-            "safe": torch.from_numpy(m.safe.copy()),
-            "goal": torch.from_numpy(m.goal.copy()),
-            "max_gap_rad": torch.from_numpy(m.max_gap_rad.astype(np.float32)),
-            "time_to_goal_s": torch.from_numpy(np.where(np.isnan(ttg), NOT_YET, ttg).astype(np.float32)),
+            "n_alive": t(m.n_alive.astype(np.int64)),
+            "safe": t(m.safe.copy()),
+            "goal": t(m.goal.copy()),
+            "max_gap_rad": t(m.max_gap_rad.astype(np.float32)),
+            "time_to_goal_s": t(np.where(np.isnan(ttg), NOT_YET, ttg).astype(np.float32)),
         }
         dev = self._out_device
         out = {
             GROUP: TensorDict._new_unsafe(robot, batch_size=self._size_slots, device=dev),
             "info": TensorDict._new_unsafe(info, batch_size=self.batch_size, device=dev),
-            "done": root[0],
-            "terminated": zero_root,
-            "truncated": root[1],
+            "done": t(flags[:B].reshape(B, 1)),
+            "terminated": t(flags[k : k + B].reshape(B, 1)),
+            "truncated": t(flags[B : 2 * B].reshape(B, 1)),
         }
         if self.return_state:
-            out["state"] = torch.from_numpy(core.state())
+            out["state"] = t(core.state())
         td = TensorDict._new_unsafe(out, batch_size=self.batch_size, device=dev)
         return td if dev == self.device else td.to(self.device)
 
