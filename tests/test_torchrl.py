@@ -4,6 +4,7 @@ and a PPO loss step in which the absent robots' rows do not count (TorchRL's MAP
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 torch = pytest.importorskip("torch")
@@ -123,3 +124,166 @@ def test_full_infos_are_still_available_and_the_dynamic_roster_is_refused():
     assert td[MASK_KEY].all(dim=0).tolist() == [True, True, True, True, False]
     with pytest.raises(ValueError, match="fixed_roster"):
         torchrl_env(n_robots=4, fixed_roster=False)
+
+
+# ------------------------------------------------------------------------------------ SwarmTorchEnv (batched)
+from swarm_env.integrations.torchrl import SwarmTorchEnv, terminate_departures  # noqa: E402
+
+# crashes, stuck robots and joins at rates that hit every short episode of a small batch
+FAULTY = {"n_robots": 5, "n_spare": 3, "crash_rate_hz": 0.4, "stuck_rate_hz": 0.2, "join_rate_hz": 0.6,
+          "min_live_robots": 2, "max_cycles": 40}
+
+
+def drive(env, actions):
+    """Step ``env`` with ``actions[t]`` (B, N, 1) through TorchRL's step_and_maybe_reset, as a collector does;
+    returns the stacked steps."""
+    td = env.reset()
+    out = []
+    for a in actions:
+        td.set(("robot", "action"), torch.as_tensor(a))
+        step, td = env.step_and_maybe_reset(td)
+        out.append(step.clone())
+    return torch.stack(out, dim=1)
+
+
+def test_batched_env_specs_check_and_reject_bad_arguments():
+    check_env_specs(SwarmTorchEnv(batch_size=3, seed=0, **FAULTY))
+    check_env_specs(SwarmTorchEnv(batch_size=2, seed=0, return_state=True, action_type="discrete", **FAULTY))
+    with pytest.raises(ValueError, match="batch_size"):
+        SwarmTorchEnv(batch_size=0)
+    with pytest.raises(ValueError, match="n_robot"):
+        SwarmTorchEnv(batch_size=2, n_robot=4)
+    with pytest.raises(ValueError, match="seed"):
+        SwarmTorchEnv(batch_size=2, seed=-1)
+
+
+def test_batched_env_matches_the_pettingzoo_env_step_for_step_with_its_records():
+    """Environment b of SwarmTorchEnv(seed=s) runs the episodes of the fixed-roster PettingZoo env seeded s + b:
+    the same observations, rewards and episode records, through two episodes (the second one unseeded), with
+    crashes, stuck robots, joins, sensor noise and message loss."""
+    import swarm_env
+
+    cfg = {**FAULTY, "sensor_noise_rad": 0.01, "message_loss_prob": 0.2}
+    B, T, seed = 3, 2 * cfg["max_cycles"], 10
+    env = SwarmTorchEnv(batch_size=B, seed=seed, **cfg)
+    N = env.n_slots
+    actions = np.random.default_rng(0).uniform(-1.2, 1.2, (T, B, N, 1)).astype(np.float32)
+    td = drive(env, actions)
+    records = env.pop_records()
+    assert len(records) == 2 * B
+    for b in range(B):
+        pz = swarm_env.make(swarm_env.ENV_ID, fixed_roster=True, **cfg)
+        obs, _ = pz.reset(seed=seed + b)
+        agents = pz.possible_agents
+        assert np.array_equal(td["robot", "observation"][b, 0].numpy(), np.stack([obs[a] for a in agents]))
+        pz_records = []
+        for t in range(T):
+            obs, rew, term, trunc, _ = pz.step({a: actions[t, b, i] for i, a in enumerate(agents)})
+            assert np.array_equal(td["next", "robot", "observation"][b, t].numpy(), np.stack([obs[a] for a in agents]))
+            assert np.array_equal(td["next", "robot", "reward"][b, t, :, 0].numpy(), np.array([rew[a] for a in agents]))
+            assert td["next", "done"][b, t].item() == trunc[agents[0]]
+            assert td["next", "robot", "mask"][b, t].tolist() == [bool(obs[a][-1]) for a in agents]
+            if not pz.agents:
+                pz_records.append(pz.episode_record())
+                obs, _ = pz.reset()
+                if t + 1 < T:  # the next step starts from the new episode's first observation
+                    assert np.array_equal(td["robot", "observation"][b, t + 1].numpy(),
+                                          np.stack([obs[a] for a in agents]))
+        assert [records[b], records[B + b]] == pz_records
+    assert {records[b]["seed"] for b in range(B)} == {seed, seed + 1, seed + 2}
+    assert all(r["seed"] is None for r in records[B:])
+
+
+def test_batched_env_mask_follows_crashes_stuck_robots_and_joins():
+    B = 6
+    env = SwarmTorchEnv(batch_size=B, seed=3, **FAULTY)
+    T = env.config.max_ticks
+    td = drive(env, np.zeros((T, B, env.n_slots, 1), np.float32))
+    mask, after = td["robot", "mask"], td["next", "robot", "mask"]
+    obs = td["next", "robot", "observation"]
+    # the mask is each slot's `active` entry; the next step starts from the mask after this one
+    assert torch.equal(after, obs[..., -1].bool())
+    assert torch.equal(mask[:, 1:], after[:, :-1])
+    left, joined = mask & ~after, ~mask & after
+    assert left.any() and joined.any()
+    assert joined[..., : FAULTY["n_robots"]].sum() == 0  # only spare slots join
+    assert (mask[:, 0, : FAULTY["n_robots"]]).all() and not mask[:, 0, FAULTY["n_robots"]:].any()
+    # a slot without a live robot observes zeros and gets reward 0; the per-env count matches
+    dead = ~after
+    assert (obs[dead] == 0).all() and (td["next", "robot", "reward"][dead] == 0).all()
+    assert torch.equal(td["next", "info", "n_alive"], after.sum(-1))
+    # terminate_departures makes exactly the departures terminal for GAE
+    terminate_departures(td)
+    assert torch.equal(td["next", "robot", "terminated"][..., 0], left)
+    assert torch.equal(td["next", "robot", "done"][..., 0], left | td["next", "done"].expand_as(left))
+
+
+def test_batched_env_resets_only_the_environments_it_is_told_to():
+    from tensordict import TensorDict
+
+    env = SwarmTorchEnv(batch_size=3, seed=0, n_robots=4, max_cycles=50)
+    td = env.reset()
+    for _ in range(5):
+        td.set(("robot", "action"), torch.zeros(3, 4, 1))
+        td = env.step(td)["next"]
+    before = env.core.angle_rad.copy()
+    flags = TensorDict({"_reset": torch.tensor([[False], [True], [False]])}, batch_size=[3])
+    out = env.reset(flags)
+    assert env.core.tick.tolist() == [5, 0, 5]
+    assert np.array_equal(env.core.angle_rad[[0, 2]], before[[0, 2]])
+    assert not np.array_equal(env.core.angle_rad[1], before[1])
+    assert out["robot", "observation"].shape == (3, 4, 17)
+
+
+def test_batched_env_runs_a_collector_and_a_masked_ppo_step():
+    from torchrl.collectors import Collector
+
+    env = SwarmTorchEnv(batch_size=4, seed=0, n_robots=N, n_spare=1, fault_events=FAULTS, max_cycles=40)
+    policy, loss = mappo(env)
+    batch = next(iter(Collector(env, policy, frames_per_batch=4 * 30, total_frames=4 * 30)))
+    assert batch.batch_size == (4, 30) and batch[MASK_KEY].shape == (4, 30, SLOTS)
+    terminate_departures(batch)
+    with torch.no_grad():
+        loss.value_estimator(batch, params=loss.critic_network_params, target_params=loss.target_critic_network_params)
+    absent = ~batch[MASK_KEY]
+    assert absent.any() and (~absent).any()
+    loss.loss_mask_key = MASK_KEY
+    torch.manual_seed(1)
+    base = loss(batch)
+    scrambled = batch.clone()
+    for key in (("robot", "action_log_prob"), "advantage", "value_target"):
+        x = scrambled[key]
+        m = absent.reshape(absent.shape + (1,) * (x.ndim - absent.ndim)).expand_as(x)
+        scrambled[key] = torch.where(m, torch.full_like(x, 1e3), x)
+    torch.manual_seed(1)
+    again = loss(scrambled)
+    for k in ("loss_objective", "loss_critic"):
+        assert again[k].item() == pytest.approx(base[k].item(), rel=1e-6)
+    params = [p for p in loss.parameters() if p.requires_grad]
+    before = [p.detach().clone() for p in params]
+    opt = torch.optim.Adam(params, lr=1e-2)
+    (base["loss_objective"] + base["loss_critic"] + base["loss_entropy"]).backward()
+    opt.step()
+    assert any(not torch.equal(a, p) for a, p in zip(before, params))
+
+
+def test_the_mappo_recipe_trains_on_a_train_split(tmp_path):
+    import json
+
+    from swarm_env.train.torchrl_mappo import Args, Trainer, train
+
+    args = Args(scenario="precision-train-v2", envs=2, steps=4, iterations=2, epochs=1, minibatch=64,
+                out=str(tmp_path))
+    trainer = Trainer(args)
+    actor = [p.detach().clone() for p in trainer.actor.parameters()]
+    row = trainer.iteration()
+    trainer.close()
+    assert row["agent_steps"] == 2 * 4 * (10 + 20 + 40)
+    assert row["collect_per_s"] > 0 and row["update_per_s"] > 0
+    assert any(not torch.equal(a, p) for a, p in zip(actor, trainer.actor.parameters()))
+    summary = train(args, log=lambda line: None)
+    assert json.loads((tmp_path / "summary.json").read_text())["variants"] == summary["variants"] == ["n10", "n20",
+                                                                                                      "n40"]
+    assert (tmp_path / "actor.pt").stat().st_size > 0
+    with pytest.raises(ValueError, match="test split"):
+        Trainer(Args(scenario="precision-test-v2", envs=1, steps=1))
