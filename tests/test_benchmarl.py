@@ -1,4 +1,5 @@
-"""BenchMARL: MAPPO and IPPO on ``SwarmTask.STRUCTURE_FORMING`` for a few iterations, through crashes and joins.
+"""BenchMARL: MAPPO and IPPO on ``SwarmTask.STRUCTURE_FORMING`` (PettingZooWrapper) and
+``SwarmTorchTask.STRUCTURE_FORMING`` (SwarmTorchEnv, batched) for a few iterations, through crashes and joins.
 
 BenchMARL pins torchrl < 0.12, so it lives in its own venv (constraints-benchmarl.txt): ``make test-benchmarl``
 installs it and runs this file; CI runs that target. In the main venv (no benchmarl) the module is skipped.
@@ -14,7 +15,7 @@ from benchmarl.algorithms import IppoConfig, MappoConfig  # noqa: E402
 from benchmarl.experiment import Experiment, ExperimentConfig  # noqa: E402
 from benchmarl.models.mlp import MlpConfig  # noqa: E402
 
-from swarm_env.integrations.benchmarl import SwarmTask  # noqa: E402
+from swarm_env.integrations.benchmarl import SwarmTask, SwarmTorchTask  # noqa: E402
 
 TASK_CONFIG = {
     "n_robots": 4,
@@ -60,14 +61,37 @@ def test_task_builds_a_torchrl_env_with_one_robot_group_and_state():
     assert SwarmTask.STRUCTURE_FORMING.get_from_yaml().config["n_robots"] == 8  # the packaged default
 
 
+def test_batched_task_builds_a_swarm_torch_env_with_its_specs():
+    from torchrl.envs.utils import check_env_specs
+
+    from swarm_env.integrations.torchrl import SwarmTorchEnv
+
+    task = SwarmTorchTask.STRUCTURE_FORMING.get_task(dict(TASK_CONFIG))
+    env = task.get_env_fun(num_envs=3, continuous_actions=True, seed=0, device="cpu")()
+    assert isinstance(env, SwarmTorchEnv) and env.batch_size == (3,)
+    check_env_specs(env)
+    assert task.group_map(env) == {"robot": [f"robot_{i}" for i in range(5)]}
+    assert task.max_steps(env) == 40
+    assert task.state_spec(env)["state"].shape == (4 * 5,)
+    assert set(task.observation_spec(env)["robot"].keys()) == {"observation"}  # the mask is not a model input
+    assert task.action_spec(env)["robot", "action"].shape == (5, 1)
+    td = env.rollout(30, break_when_any_done=False)
+    live = td["next", "robot", "mask"]
+    assert live[:, 5, 1].all() and not live[:, 15, 1].any() and live[:, 25, 4].all()
+    discrete = task.get_env_fun(num_envs=2, continuous_actions=False, seed=0, device="cpu")()
+    assert discrete.config.action_type == "discrete" and task.action_spec(discrete)["robot", "action"].shape == (5,)
+    assert SwarmTorchTask.STRUCTURE_FORMING.get_from_yaml().config["n_robots"] == 8
+
+
 @pytest.mark.expensive
+@pytest.mark.parametrize("task", [SwarmTask, SwarmTorchTask], ids=["pettingzoo", "batched"])
 @pytest.mark.parametrize("algorithm", [MappoConfig, IppoConfig], ids=["mappo", "ippo"])
 @pytest.mark.parametrize("continuous", [True, False], ids=["continuous", "discrete"])
-def test_benchmarl_trains_for_a_few_iterations(algorithm, continuous, tmp_path):
+def test_benchmarl_trains_for_a_few_iterations(task, algorithm, continuous, tmp_path):
     cfg = experiment_config(tmp_path)
     cfg.prefer_continuous_actions = continuous
     experiment = Experiment(
-        task=SwarmTask.STRUCTURE_FORMING.get_task(dict(TASK_CONFIG)),
+        task=task.STRUCTURE_FORMING.get_task(dict(TASK_CONFIG)),
         algorithm_config=algorithm.get_from_yaml(),
         model_config=MlpConfig.get_from_yaml(),
         critic_model_config=MlpConfig.get_from_yaml(),

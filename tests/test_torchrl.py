@@ -157,6 +157,14 @@ def test_batched_env_specs_check_and_reject_bad_arguments():
         SwarmTorchEnv(batch_size=2, seed=-1)
 
 
+def same(step, obs, agents):
+    """One step of SwarmTorchEnv's environment equals the PettingZoo env's observations; the fixed roster's last
+    entry, `active`, is the mask."""
+    pz_obs = np.stack([obs[a] for a in agents])
+    assert np.array_equal(step["robot", "observation"].numpy(), pz_obs[:, :-1])
+    assert step["robot", "mask"].tolist() == (pz_obs[:, -1] == 1).tolist()
+
+
 def test_batched_env_matches_the_pettingzoo_env_step_for_step_with_its_records():
     """Environment b of SwarmTorchEnv(seed=s) runs the episodes of the fixed-roster PettingZoo env seeded s + b:
     the same observations, rewards and episode records, through two episodes (the second one unseeded), with
@@ -175,20 +183,18 @@ def test_batched_env_matches_the_pettingzoo_env_step_for_step_with_its_records()
         pz = swarm_env.make(swarm_env.ENV_ID, fixed_roster=True, **cfg)
         obs, _ = pz.reset(seed=seed + b)
         agents = pz.possible_agents
-        assert np.array_equal(td["robot", "observation"][b, 0].numpy(), np.stack([obs[a] for a in agents]))
+        same(td[b, 0], obs, agents)
         pz_records = []
         for t in range(T):
             obs, rew, term, trunc, _ = pz.step({a: actions[t, b, i] for i, a in enumerate(agents)})
-            assert np.array_equal(td["next", "robot", "observation"][b, t].numpy(), np.stack([obs[a] for a in agents]))
+            same(td["next"][b, t], obs, agents)
             assert np.array_equal(td["next", "robot", "reward"][b, t, :, 0].numpy(), np.array([rew[a] for a in agents]))
             assert td["next", "done"][b, t].item() == trunc[agents[0]]
-            assert td["next", "robot", "mask"][b, t].tolist() == [bool(obs[a][-1]) for a in agents]
             if not pz.agents:
                 pz_records.append(pz.episode_record())
                 obs, _ = pz.reset()
                 if t + 1 < T:  # the next step starts from the new episode's first observation
-                    assert np.array_equal(td["robot", "observation"][b, t + 1].numpy(),
-                                          np.stack([obs[a] for a in agents]))
+                    same(td[b, t + 1], obs, agents)
         assert [records[b], records[B + b]] == pz_records
     assert {records[b]["seed"] for b in range(B)} == {seed, seed + 1, seed + 2}
     assert all(r["seed"] is None for r in records[B:])
@@ -197,12 +203,12 @@ def test_batched_env_matches_the_pettingzoo_env_step_for_step_with_its_records()
 def test_batched_env_mask_follows_crashes_stuck_robots_and_joins():
     B = 6
     env = SwarmTorchEnv(batch_size=B, seed=3, **FAULTY)
-    T = env.config.max_ticks
+    T = env.config.max_ticks - 1  # the last episode step would reset the core
     td = drive(env, np.zeros((T, B, env.n_slots, 1), np.float32))
     mask, after = td["robot", "mask"], td["next", "robot", "mask"]
     obs = td["next", "robot", "observation"]
-    # the mask is each slot's `active` entry; the next step starts from the mask after this one
-    assert torch.equal(after, obs[..., -1].bool())
+    # the mask is the core's live flag after each step; the next step starts from it
+    assert torch.equal(after[:, -1], torch.from_numpy(env.core.live))
     assert torch.equal(mask[:, 1:], after[:, :-1])
     left, joined = mask & ~after, ~mask & after
     assert left.any() and joined.any()
@@ -232,7 +238,7 @@ def test_batched_env_resets_only_the_environments_it_is_told_to():
     assert env.core.tick.tolist() == [5, 0, 5]
     assert np.array_equal(env.core.angle_rad[[0, 2]], before[[0, 2]])
     assert not np.array_equal(env.core.angle_rad[1], before[1])
-    assert out["robot", "observation"].shape == (3, 4, 17)
+    assert out["robot", "observation"].shape == (3, 4, 16)
 
 
 def test_batched_env_runs_a_collector_and_a_masked_ppo_step():

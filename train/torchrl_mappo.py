@@ -128,11 +128,11 @@ def mlp(n_in: int, n_out: int, hidden: int) -> Any:
                          nn.Linear(hidden, n_out))
 
 
-def team_mean(obs: Any) -> Any:
-    """(..., N, D) observations (last entry ``active``) -> (..., N, D): the mean observation of the live robots of
-    each environment, repeated for every slot (0 where none is live). The critic's view of the whole team."""
-    active = obs[..., -1:]
-    team = (obs * active).sum(-2, keepdim=True) / active.sum(-2, keepdim=True).clamp(min=1.0)
+def team_mean(obs: Any, mask: Any) -> Any:
+    """(..., N, D) observations and the (..., N) live mask -> (..., N, D): the mean observation of the live robots
+    of each environment, repeated for every slot (0 where none is live). The critic's view of the whole team."""
+    live = mask.unsqueeze(-1).to(obs.dtype)
+    team = (obs * live).sum(-2, keepdim=True) / live.sum(-2, keepdim=True).clamp(min=1.0)
     return team.expand_as(obs)
 
 
@@ -210,7 +210,8 @@ def prepare_batch(batch: Any, loss: Any, plans_index: int, keep_idle: float, gen
     from swarm_env.integrations.torchrl import MASK_KEY, terminate_departures
 
     for prefix in ((), ("next",)):
-        batch.set((*prefix, "robot", "team"), team_mean(batch.get((*prefix, "robot", "observation"))))
+        batch.set((*prefix, "robot", "team"), team_mean(batch.get((*prefix, "robot", "observation")),
+                                                        batch.get((*prefix, "robot", "mask"))))
     terminate_departures(batch)
     with torch.no_grad():
         loss.value_estimator(batch, params=loss.critic_network_params, target_params=loss.target_critic_network_params)

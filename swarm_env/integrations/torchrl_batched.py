@@ -31,19 +31,21 @@ class SwarmTorchEnv(EnvBase):
 
     ## Description
     The same env as ``swarm_env.make(ENV_ID, fixed_roster=True)`` (observations, rewards and episode records are
-    equal on the same seeds), as one batched TorchRL env: every tensor has the batch dimension B first, and all robot
-    slots of an environment sit in one group, ``"robot"``, for the whole episode (TorchRL's multi-agent layout, as
-    ``torchrl.envs.libs.vmas.VmasEnv`` has it). A step is one ``Core.step`` of all B environments and one
-    ``Core.observe``; no Python code runs per robot or per environment.
+    equal on the same seeds; that env's last observation entry, ``active``, is the mask here), as one batched TorchRL
+    env: every tensor has the batch dimension B first, and all robot slots of an environment sit in one group,
+    ``"robot"``, for the whole episode (TorchRL's multi-agent layout, as ``torchrl.envs.libs.vmas.VmasEnv`` has it).
+    A step is one ``Core.step`` of all B environments and one ``Core.observe``; no Python code runs per robot or per
+    environment. The observation is the task's own (``swarm_env.task``), what the SB3 route and the shipped policies
+    see.
 
     ## Layout
-    With N = ``config.n_slots`` (robots + spare slots) and D the observation size of the fixed roster:
+    With N = ``config.n_slots`` (robots + spare slots) and D = ``swarm_env.task.layout_for(config).dim``:
 
     | key | shape | dtype | meaning |
     |---|---|---|---|
     | ``("robot", "action")`` | (B, N, 1) / (B, N) | float32 / int64 | continuous in [-1, 1] x tau, or {0, 1, 2} |
-    | ``("robot", "observation")`` | (B, N, D) | float32 | ``swarm_env.task`` layout, last entry ``active`` |
-    | ``("robot", "mask")`` | (B, N) | bool | the slot holds a live robot (``MASK_KEY``) |
+    | ``("robot", "observation")`` | (B, N, D) | float32 | the ``swarm_env.task`` layout |
+    | ``("robot", "mask")`` | (B, N) | bool | the slot holds a live robot (``MASK_KEY``; the ``active`` entry) |
     | ``("robot", "reward")`` | (B, N, 1) | float32 | each robot's reward, 0 for a slot that is not live |
     | ``("robot", "done" / "terminated" / "truncated")`` | (B, N, 1) | bool | the environment's, per slot |
     | ``"done"``, ``"terminated"``, ``"truncated"`` | (B, 1) | bool | per environment |
@@ -51,7 +53,7 @@ class SwarmTorchEnv(EnvBase):
     | ``("info", key)`` | (B,) | see ``INFO_KEYS`` | episode metrics of this tick |
 
     A slot that is not live (a spare slot nobody has joined yet, a crashed or a stuck robot) observes zeros (its
-    ``active`` entry too), gets reward 0, and its action is ignored. At the root of a collected step, ``("robot",
+    mask False), gets reward 0, and its action is ignored. At the root of a collected step, ``("robot",
     "mask")`` says which robots were live when they took that step's action: what a loss averages over
     (``loss.loss_mask_key = MASK_KEY``). A robot that leaves (crash, stuck) does not end anything: its mask turns
     False; ``terminate_departures`` marks those steps terminal for a value estimator.
@@ -85,7 +87,7 @@ class SwarmTorchEnv(EnvBase):
     >>> env = SwarmTorchEnv(batch_size=4, n_robots=6, n_spare=2, max_cycles=50, seed=0)
     >>> td = env.rollout(3)
     >>> td["robot", "observation"].shape, td["robot", "mask"][0, 0].tolist()
-    (torch.Size([4, 3, 8, 17]), [True, True, True, True, True, True, False, False])
+    (torch.Size([4, 3, 8, 16]), [True, True, True, True, True, True, False, False])
     """
 
     batch_locked = True
@@ -115,7 +117,6 @@ class SwarmTorchEnv(EnvBase):
         self.return_state = return_state
         self.n_slots = N = self.core.N
         self.group_map = {GROUP: [f"robot_{i}" for i in range(N)]}
-        self._dim = self.core.layout.dim
         self._pending: list[int | None] = [None] * B
         self._episode_seeds: list[int | None] = [None] * B
         self._records: list[dict[str, Any]] = []
@@ -130,7 +131,7 @@ class SwarmTorchEnv(EnvBase):
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
         B, N, dev = self.batch_size[0], self.n_slots, self.device
-        obs_space = task.observation_space(self.config, active_flag=True)
+        obs_space = task.observation_space(self.config)
         low = torch.as_tensor(obs_space.low).expand(B, N, -1).clone()
         high = torch.as_tensor(obs_space.high).expand(B, N, -1).clone()
         flag = {"shape": (B, N, 1), "dtype": torch.bool, "device": dev}
@@ -208,6 +209,18 @@ class SwarmTorchEnv(EnvBase):
             return super()._step_proc_data(next_tensordict)
         return next_tensordict
 
+    @property
+    def _step_mdp(self) -> Any:
+        """The move from a step's ``"next"`` to the next root, specialised to this env's fixed layout (what
+        collectors and ``rollout`` call each step; TorchRL's generic one walks every key spec by spec)."""
+        fast = self.__dict__.get("_fast_step_mdp")
+        if fast is None:
+            from torchrl.envs.utils import _StepMDP
+
+            fast = self.__dict__["_fast_step_mdp"] = _FastStepMDP(_StepMDP(self, exclude_action=False),
+                                                                   self.return_state)
+        return fast
+
     # ------------------------------------------------------------------ helpers
     def _ids_to_reset(self, tensordict: TensorDictBase | None) -> np.ndarray:
         """The environments a reset applies to: those flagged by a ``"_reset"`` entry (root or group), else all."""
@@ -229,11 +242,9 @@ class SwarmTorchEnv(EnvBase):
     def _output(self, reward: bool) -> TensorDictBase:
         """The tensordict of the current state of every environment (fresh arrays, shared with nothing)."""
         core = self.core
-        B, N, D = core.B, core.N, self._dim
+        B, N = core.B, core.N
         live = core.live
-        obs = np.empty((B, N, D + 1), dtype=np.float32)
-        obs[..., :D] = core.observe()  # zeros in the rows of slots that are not live
-        obs[..., D] = live
+        obs = core.observe()  # a fresh array, zeros in the rows of slots that are not live
         # every done flag in one block: [root done, root truncated, slots' done, slots' truncated], then the
         # always-False terminated entries; only an episode's last step has any True
         k = 2 * B + 2 * B * N
@@ -293,6 +304,44 @@ class SwarmTorchEnv(EnvBase):
     def __repr__(self) -> str:
         return (f"{type(self).__name__}(batch_size={self.batch_size[0]}, n_slots={self.n_slots}, "
                 f"action_type={self.config.action_type!r}, device={self.device})")
+
+
+_DONE = ("done", "terminated", "truncated")
+_FROM_NEXT = (GROUP, "info", *_DONE)
+
+
+class _FastStepMDP:
+    """TorchRL's ``step_mdp`` (keep every other entry, drop rewards and ``_reset`` flags, take observations and done
+    flags from ``"next"``: ``_StepMDP(env, exclude_action=False)``) for ``SwarmTorchEnv``'s layout, with the same
+    result (tests/test_torchrl.py compares them); any other structure goes to the generic one."""
+
+    def __init__(self, generic: Any, state: bool) -> None:
+        self.generic = generic
+        self.from_next = _FROM_NEXT + (("state",) if state else ())
+
+    def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
+        nxt = tensordict._get_str("next", None)
+        if type(tensordict) is not TensorDict or type(nxt) is not TensorDict:
+            return self.generic(tensordict)
+        robot_next = nxt._get_str(GROUP, None)
+        robot_root = tensordict._get_str(GROUP, None)
+        if type(robot_next) is not TensorDict or type(robot_root) is not TensorDict:
+            return self.generic(tensordict)
+        out = {}
+        for key, value in tensordict.items():
+            if key == "next" or key == "_reset" or key in self.from_next:
+                continue
+            out[key] = value.copy() if isinstance(value, TensorDictBase) else value
+        robot = {k: v for k, v in robot_root.items() if k not in ("reward", "_reset") and k not in _DONE}
+        for k, v in robot_next.items():
+            if k != "reward":
+                robot[k] = v
+        out[GROUP] = TensorDict._new_unsafe(robot, batch_size=robot_next.batch_size, device=robot_next.device)
+        for key in self.from_next[1:]:
+            value = nxt._get_str(key, None)
+            if value is not None:
+                out[key] = value.copy() if isinstance(value, TensorDictBase) else value
+        return TensorDict._new_unsafe(out, batch_size=tensordict.batch_size, device=tensordict.device)
 
 
 def terminate_departures(batch: TensorDictBase) -> TensorDictBase:
