@@ -1,7 +1,11 @@
 """Adapters for third-party training frameworks, each imported only when used (its framework is an extra).
 
-- ``swarm_env.integrations.benchmarl``: a BenchMARL task (``SwarmTask.STRUCTURE_FORMING``), extra ``benchmarl``.
+- ``swarm_env.integrations.torchrl``: ``SwarmTorchEnv``, a batched TorchRL env over the core, and ``torchrl_env``,
+  TorchRL's ``PettingZooWrapper`` over the fixed-roster env; extra ``torchrl``.
+- ``swarm_env.integrations.benchmarl``: BenchMARL tasks (``SwarmTorchTask.STRUCTURE_FORMING`` over ``SwarmTorchEnv``,
+  ``SwarmTask.STRUCTURE_FORMING`` over the PettingZoo env), extra ``benchmarl``.
 
-TorchRL, SuperSuit and RLlib need no adapter: they wrap ``swarm_env.make(ENV_ID, fixed_roster=True)`` directly
-(docs/frameworks.md); the RLlib training script is ``swarm_env.train.rllib``.
+SuperSuit and RLlib need no adapter: they wrap ``swarm_env.make(ENV_ID, fixed_roster=True)`` directly
+(docs/frameworks.md); the training scripts are ``swarm_env.train.torchrl_mappo`` (TorchRL MAPPO) and
+``swarm_env.train.rllib``.
 """
