@@ -293,3 +293,25 @@ def test_the_mappo_recipe_trains_on_a_train_split(tmp_path):
     assert (tmp_path / "actor.pt").stat().st_size > 0
     with pytest.raises(ValueError, match="test split"):
         Trainer(Args(scenario="precision-test-v2", envs=1, steps=1))
+
+
+@pytest.mark.parametrize("state", [False, True], ids=["no-state", "state"])
+def test_batched_env_step_mdp_gives_torchrls_result(state):
+    """SwarmTorchEnv's own step_mdp (what collectors call between steps) gives what TorchRL's generic one gives:
+    the same keys and tensors, through episode ends and resets, with a policy's extra entries and a collector's."""
+    from torchrl.envs.utils import _StepMDP
+
+    env = SwarmTorchEnv(batch_size=3, seed=0, n_robots=4, n_spare=1, max_cycles=5, return_state=state)
+    generic = _StepMDP(env, exclude_action=False)
+    td = env.reset()
+    for _ in range(12):
+        td.set(("robot", "action"), torch.rand(3, 5, 1))
+        td.set(("robot", "loc"), torch.rand(3, 5, 1))
+        td.set("collector", {"traj_ids": torch.arange(3)})
+        stepped = env.step(td)
+        ours, theirs = env._step_mdp(stepped), generic(stepped)
+        keys = set(theirs.keys(True, True))
+        assert set(ours.keys(True, True)) == keys and ("robot", "reward") not in keys and ("robot", "loc") in keys
+        assert all(torch.equal(ours[k], theirs[k]) for k in keys)
+        assert ours["info"] is not stepped["next", "info"] and ours["robot"] is not stepped["next", "robot"]
+        td = env.maybe_reset(ours)

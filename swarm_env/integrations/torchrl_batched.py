@@ -202,6 +202,16 @@ class SwarmTorchEnv(EnvBase):
             self._keep_records(np.flatnonzero(ended))
         return self._output(reward=True)
 
+    def step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """TorchRL's ``EnvBase.step`` (the step's output under ``"next"`` of ``tensordict``, in place), without its
+        generic checks for the common case; partial steps (``"_step"``), a preset ``"next"`` and type checks take
+        TorchRL's own path."""
+        if (self.run_type_checks or type(tensordict) is not TensorDict or tensordict.batch_size != self.batch_size
+                or "_step" in tensordict.keys() or "next" in tensordict.keys()):
+            return super().step(tensordict)
+        tensordict._set_str("next", self._step(tensordict), validated=True, inplace=False)
+        return tensordict
+
     def _step_proc_data(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         """TorchRL's post-step checks, skipped unless ``run_type_checks``: ``_output`` already gives every reward and
         done entry of the specs, in their shapes and dtypes (what those checks reshape or fill in)."""
@@ -337,10 +347,15 @@ class _FastStepMDP:
             if k != "reward":
                 robot[k] = v
         out[GROUP] = TensorDict._new_unsafe(robot, batch_size=robot_next.batch_size, device=robot_next.device)
-        for key in self.from_next[1:]:
+        info = nxt._get_str("info", None)
+        if type(info) is TensorDict:  # flat: a new TensorDict of the same tensors (what ``copy()`` makes)
+            out["info"] = TensorDict._new_unsafe(dict(info.items()), batch_size=info.batch_size, device=info.device)
+        elif info is not None:
+            out["info"] = info.copy()
+        for key in self.from_next[2:]:
             value = nxt._get_str(key, None)
             if value is not None:
-                out[key] = value.copy() if isinstance(value, TensorDictBase) else value
+                out[key] = value
         return TensorDict._new_unsafe(out, batch_size=tensordict.batch_size, device=tensordict.device)
 
 
