@@ -14,7 +14,9 @@ own trajectory there).
   robots of its environment. The mean does not depend on the number of slots, so one critic serves every variant.
 - **Rows whose action has no effect.** A robot only takes a new command on ticks where it plans (observation
   ``plans`` = 1); elsewhere the core ignores its action, so its true advantage is 0: those advantages are set to 0
-  and the others normalised over the batch, as ``swarm_env.train.vec_env.MaskedRolloutBuffer`` does for SB3.
+  and the others normalised over the batch, and a ``--keep-idle`` fraction of those rows is kept for the value
+  loss, as ``swarm_env.train.vec_env.MaskedRolloutBuffer`` does for SB3. The policy term (``ClipPPOLoss`` without
+  a critic) runs on the planning rows of each minibatch, the critic term (``ClipPPOLoss.loss_critic``) on all.
 - **Throughput**: each iteration collects ``--steps`` steps of every env, then trains ``--epochs`` epochs over
   minibatches of ``--minibatch`` agent-steps. Agent-steps are robot slots x steps (one slot for one tick, live or
   not, the unit of ``benchmarks/bench_train.py``); the script prints agent-steps/s of collection, of the update
@@ -181,21 +183,27 @@ def make_modules(env: Any, hidden: int) -> tuple[Any, Any]:
     return actor, critic
 
 
-def make_loss(actor: Any, critic: Any, args: Args) -> Any:
-    """``ClipPPOLoss`` over the robot group, with the live-robot mask and GAE."""
+def make_loss(actor: Any, critic: Any, args: Args) -> tuple[Any, Any]:
+    """``ClipPPOLoss`` over the robot group, with the live-robot mask and GAE (its critic term and the advantages
+    come from it), and the same loss without a critic: the policy term, computed on the planning rows only (the
+    others have advantage 0 and add nothing to it)."""
     from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
     from swarm_env.integrations.torchrl import MASK_KEY
 
+    keys = {"action": ("robot", "action"), "sample_log_prob": ("robot", "action_log_prob"),
+            "advantage": ("robot", "advantage")}
     loss = ClipPPOLoss(actor_network=actor, critic_network=critic, clip_epsilon=args.clip,
                        entropy_bonus=args.entropy > 0, entropy_coeff=args.entropy, normalize_advantage=False)
-    loss.set_keys(reward=("robot", "reward"), action=("robot", "action"), value=("robot", "state_value"),
-                  done=("robot", "done"), terminated=("robot", "terminated"),
-                  sample_log_prob=("robot", "action_log_prob"), advantage=("robot", "advantage"),
-                  value_target=("robot", "value_target"))
+    loss.set_keys(reward=("robot", "reward"), value=("robot", "state_value"), done=("robot", "done"),
+                  terminated=("robot", "terminated"), value_target=("robot", "value_target"), **keys)
     loss.make_value_estimator(ValueEstimators.GAE, gamma=args.gamma, lmbda=args.lmbda)
     loss.loss_mask_key = MASK_KEY
-    return loss
+    policy_loss = ClipPPOLoss(actor_network=actor, critic_network=None, clip_epsilon=args.clip,
+                              entropy_bonus=args.entropy > 0, entropy_coeff=args.entropy, normalize_advantage=False)
+    policy_loss.set_keys(**keys)
+    policy_loss.loss_mask_key = MASK_KEY
+    return loss, policy_loss
 
 
 def prepare_batch(batch: Any, loss: Any, plans_index: int, keep_idle: float, gen: Any) -> Any:
@@ -224,6 +232,7 @@ def prepare_batch(batch: Any, loss: Any, plans_index: int, keep_idle: float, gen
     if a.numel() > 1:
         norm[acting] = (a - a.mean()) / (a.std() + 1e-8)
     rows.set("advantage", norm.unsqueeze(-1))
+    rows.set("acting", acting)
     idle = live & ~acting
     if keep_idle < 1.0:
         idle &= torch.rand(idle.shape, generator=gen) < keep_idle
@@ -250,7 +259,7 @@ class Trainer:
         torch.set_num_threads(args.threads)
         self.envs = make_envs(args)
         self.actor, self.critic = make_modules(self.envs[0][1], args.hidden)
-        self.loss = make_loss(self.actor, self.critic, args)
+        self.loss, self.policy_loss = make_loss(self.actor, self.critic, args)
         self.optim = torch.optim.Adam(self.loss.parameters(), lr=args.lr)
         Collector = collector_class()
         self.collectors = [Collector(env, self.actor, frames_per_batch=args.envs * args.steps, total_frames=-1)
@@ -267,8 +276,12 @@ class Trainer:
         args, loss = self.args, self.loss
         for _ in range(args.epochs):
             for idx in torch.randperm(flat.shape[0], generator=self.gen).split(args.minibatch):
-                out = loss(flat[idx])
-                total = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)
+                rows = flat[idx]
+                total = loss.loss_critic(rows)[0].mean()
+                acting = rows.get(("robot", "acting"))
+                if acting.any():
+                    out = self.policy_loss(rows[acting])
+                    total = total + out["loss_objective"] + out.get("loss_entropy", 0.0)
                 self.optim.zero_grad()
                 total.backward()
                 torch.nn.utils.clip_grad_norm_(loss.parameters(), 0.5)
