@@ -18,10 +18,9 @@ from torchrl.envs import EnvBase
 from swarm_env import task
 from swarm_env.config import EnvConfig, as_config
 from swarm_env.core import make_core
+from swarm_env.integrations.torchrl import GROUP, MASK_KEY
 from swarm_env.structure_forming import NOT_YET, _with_max_cycles
 
-GROUP = "robot"
-MASK_KEY = (GROUP, "mask")
 INFO_KEYS = ("n_alive", "safe", "goal", "max_gap_rad", "time_to_goal_s")
 """The entries of the root ``"info"``: per environment, this tick (definitions in ``swarm_env.metrics``)."""
 
@@ -126,7 +125,6 @@ class SwarmTorchEnv(EnvBase):
         self._make_specs()
         if seed is not None:
             self._set_seed(seed)
-        assert self.core.N == N
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
