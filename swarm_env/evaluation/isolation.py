@@ -453,11 +453,14 @@ def _aligned(n: int) -> int:
 _SNAP_STATIC = ("config", "body", "travel", "bounds", "tau_radps", "min_sep_rad")
 _SNAP_ARRAYS = ("tick", "angle_rad", "live", "present", "cmd_radps", "speed_radps", "countdown_ticks",
                 "period_ticks", "n_events")
+_SNAP_OPTIONAL = ("speed_factor", "honest")
+"""Snapshot arrays that a config's levers may leave out (None): sent only when present."""
 
 
 def _snapshot_message(s: StateSnapshot) -> dict[str, Any]:
     """A snapshot as the worker rebuilds it: its arrays every tick, its config, body and bounds on the first."""
     out: dict[str, Any] = {k: np.asarray(getattr(s, k)) for k in _SNAP_ARRAYS}
+    out.update({k: np.asarray(getattr(s, k)) for k in _SNAP_OPTIONAL if getattr(s, k) is not None})
     out["first"] = bool(s.first)
     if s.first:
         out["static"] = {k: getattr(s, k) for k in _SNAP_STATIC}
@@ -575,7 +578,7 @@ def _rebuild_snapshot(static: dict[str, Any] | None, arrays: dict[str, Any]) -> 
     from swarm_env.snapshot import StateSnapshot
 
     assert static is not None, "the first snapshot carries the config"
-    parts = {k: v for k, v in arrays.items() if k in _SNAP_ARRAYS}
+    parts = {k: v for k, v in arrays.items() if k in _SNAP_ARRAYS or k in _SNAP_OPTIONAL}
     for v in parts.values():
         v.flags.writeable = False
     return StateSnapshot(**static, **parts, first=bool(arrays["first"]))
