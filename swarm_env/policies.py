@@ -414,6 +414,10 @@ register_policy(
     summary="the oracle with every leg ending on a planning tick: reaches G a little later and holds it",
 )
 register_policy(
+    "oracle_rest", "swarm_env.baselines.oracle:OraclePolicy", rest=True,
+    summary="the oracle that comes to rest in G on the formation bound's targets (meets the proved v3 ceilings)",
+)
+register_policy(
     "ppo", "swarm_env.agents.learned:LearnedPolicy",
     summary="learned choice among five local consensus rules per robot and tick (distilled, then PPO)",
 )

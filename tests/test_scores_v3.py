@@ -37,7 +37,7 @@ def test_the_oracle_ratio_is_a_reported_figure_from_the_reference_records():
     scorer = V3_SCORING.prepare([ref, BASE])
     assert scorer.oracle_ratio(BASE) == pytest.approx(1.25)
     assert scorer.score(BASE, "resilience") == V3_SCORING.score(BASE, "resilience")  # the score needs no reference
-    assert V3_SCORING.references == ("oracle",) and V3_SCORING.oracle_ratio(BASE) is None
+    assert V3_SCORING.references == ("oracle_rest", "oracle") and V3_SCORING.oracle_ratio(BASE) is None
 
 
 def test_a_record_from_before_the_v3_fields_is_refused():
@@ -71,3 +71,21 @@ def test_rest_and_hold_are_two_modes():
         OraclePolicy(EnvConfig(), hold=True, rest=True)
     with pytest.raises(ValueError, match="rest"):
         OraclePolicy(EnvConfig(), rest="yes")
+
+
+def test_v3_headroom_is_measured_against_its_own_target_and_ceiling_policy():
+    from swarm_env.evaluation import track_board
+
+    def row(p, iqm, fail=0.0):
+        return {"policy": p, "iqm": iqm, "fail_rate": fail}
+
+    rules = [row("tuned_precision", 0.74, 0.6)]
+    # v3: 0.74 <= 0.75 and the rest oracle at 0.96 -> headroom; the plain oracle is not the ceiling policy
+    h = track_board._headroom(rules, [row("oracle_rest", 0.96), row("oracle", 0.2)], V3_SCORING)
+    assert h["has_headroom"] and h["oracle"] == "oracle_rest" and h["oracle_iqm"] == 0.96
+    assert not track_board._headroom(rules, [row("oracle_rest", 0.94)], V3_SCORING)["has_headroom"]
+    assert not track_board._headroom([row("tuned_precision", 0.76, 0.9)], [row("oracle_rest", 1.0)],
+                                     V3_SCORING)["has_headroom"]  # a failure rate does not count in v3
+    # without a target of its own, a scoring keeps v1's (0.6 or fails >= 30 %, the oracle)
+    assert track_board._headroom([row("tuned_precision", 0.7, 0.4)], [row("oracle", 0.96)])["has_headroom"]
+    assert "scripted IQM <= 0.75, oracle_rest IQM >= 0.95" in track_board._headroom_md(h)

@@ -557,7 +557,8 @@ def summary_rows(result: Mapping[str, Any], sections: Mapping[str, Mapping[str, 
         headroom = v.get("headroom")
         rule = strongest_rule(local, headroom)
         learned = best_learned_or_submitted(local, prov) or best_learned_or_submitted(sec["rows"], prov)
-        out.append({"track": name, "rule": by.get(rule) if rule else None, "oracle": by.get("oracle"),
+        oracle = (headroom or {}).get("oracle", "oracle")  # the policy that stands for the track's ceiling
+        out.append({"track": name, "rule": by.get(rule) if rule else None, "oracle": by.get(oracle),
                     "best": local[0] if local else None, "learned": by.get(learned) if learned else None,
                     "pairs": list(pairs_of.get(name) or []), "headroom": headroom})
     return out
@@ -565,7 +566,7 @@ def summary_rows(result: Mapping[str, Any], sections: Mapping[str, Mapping[str, 
 
 def summary_html(result: Mapping[str, Any], rows: Sequence[Mapping[str, Any]],
                  styles: Mapping[str, tuple[str, str]]) -> str:
-    from swarm_env.evaluation.track_board import HEADROOM_ORACLE_IQM, HEADROOM_SCRIPTED_FAIL, HEADROOM_SCRIPTED_IQM
+    from swarm_env.evaluation.track_board import headroom_target, target_text
 
     out = ["<table class='summary'><thead><tr><th>track</th><th>headroom</th><th>strongest scripted local rule</th>"
            "<th>oracle</th><th>best local policy</th><th>best learned or submitted policy</th></tr></thead><tbody>"]
@@ -595,10 +596,11 @@ def summary_html(result: Mapping[str, Any], rows: Sequence[Mapping[str, Any]],
                    + _cell(learned, styles, _versus(s["pairs"], learned["policy"] if learned else None, rule))
                    + "</tr>")
     out.append("</tbody></table>")
-    if any(s["headroom"] is not None for s in rows):
-        out.append(f"<p class='note'>Headroom: yes when the strongest rule's IQM is &lt;= {HEADROOM_SCRIPTED_IQM} "
-                   f"or it fails &gt;= {HEADROOM_SCRIPTED_FAIL:.0%} of its episodes, while the oracle's IQM is "
-                   f"&gt;= {HEADROOM_ORACLE_IQM} (the board's headroom line).</p>")
+    targets = [s["headroom"].get("target") for s in rows if s["headroom"] is not None]
+    if targets:
+        target = next((t for t in targets if t), None) or headroom_target(None)
+        out.append(f"<p class='note'>Headroom: yes when {html.escape(target_text(target))} (the board's headroom "
+                   "line).</p>")
     return "".join(out)
 
 

@@ -371,6 +371,8 @@ V2_SCORING = V2Scoring()
 
 
 V3_REFERENCE_POLICY = "oracle"
+V3_CEILING_POLICY = "oracle_rest"
+"""The oracle that comes to rest in G on the formation bound's targets: the policy that meets v3's ceilings."""
 """The policy whose resilience ratio a v3 board reports beside the scores (it runs on the same seeds)."""
 V3_BOUND_TOLERANCE = 1e-9
 """Slack of the v3 impossibility tests: seconds for the formation bound, a fraction for the safe ceiling."""
@@ -394,8 +396,11 @@ class V3Scoring:
     name = "v3"
     ceiling = ("proved ceilings: the formation event's clock-aware bound; for resilience, the episode's "
                "safe_rate_ceiling")
-    references: tuple[str, ...] = (V3_REFERENCE_POLICY,)
+    references: tuple[str, ...] = (V3_CEILING_POLICY, V3_REFERENCE_POLICY)
     reference_kinds = ("resilience",)
+    headroom_target = {"oracle": V3_CEILING_POLICY, "scripted_iqm": 0.75, "scripted_fail": None, "oracle_iqm": 0.95}
+    """A track has headroom when its strongest scripted local rule's IQM is at most 0.75 while the policy that
+    meets the proved ceilings (the oracle at rest, ``oracle_rest``) scores at least 0.95."""
 
     def __init__(self, reference_safe: Mapping[tuple[str, str, int], float] | None = None) -> None:
         self.reference_safe = dict(reference_safe or {})

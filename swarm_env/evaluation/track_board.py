@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import platform
 from collections import Counter, defaultdict
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -176,19 +177,37 @@ def _overall(track_tasks: dict[str, list[tuple[str, str]]], kinds: dict[str, str
     return out
 
 
-def _headroom(rows: list[dict[str, Any]], privileged_rows: list[dict[str, Any]] | None = None) -> dict[str, Any]:
-    """The headroom line: the strongest scripted local policy among ``rows``, the oracle among either group."""
+def headroom_target(scoring: Scoring | None) -> dict[str, Any]:
+    """A scoring's headroom target: the oracle policy that stands for the ceiling, the strongest rule's IQM at or
+    below which (or failure rate at or above which; None: not used) a track has headroom, and the oracle's least
+    IQM. A scoring states it as ``headroom_target``; the default is v1's."""
+    default = {"oracle": "oracle", "scripted_iqm": HEADROOM_SCRIPTED_IQM, "scripted_fail": HEADROOM_SCRIPTED_FAIL,
+               "oracle_iqm": HEADROOM_ORACLE_IQM}
+    return {**default, **dict(getattr(scoring, "headroom_target", {}))}
+
+
+def _headroom(rows: list[dict[str, Any]], privileged_rows: list[dict[str, Any]] | None = None,
+              scoring: Scoring | None = None) -> dict[str, Any]:
+    """The headroom line: the strongest scripted local policy among ``rows``, the scoring's oracle among either
+    group, against the scoring's target (``headroom_target``)."""
     privileged_rows = privileged_rows or []
+    target = headroom_target(scoring)
     local = scripted_local()
     scripted = [r for r in rows if r["policy"] in local]  # the local group's rows only
     best = scripted[0] if scripted else None  # rows are ranked
-    oracle = next((r for r in privileged_rows + rows if r["policy"] == "oracle"), None)
-    ok = (best is not None and oracle is not None
-          and (best["iqm"] <= HEADROOM_SCRIPTED_IQM or best["fail_rate"] >= HEADROOM_SCRIPTED_FAIL)
-          and oracle["iqm"] >= HEADROOM_ORACLE_IQM)
+    oracle = next((r for r in privileged_rows + rows if r["policy"] == target["oracle"]), None)
+    fails = target["scripted_fail"] is not None and best is not None and best["fail_rate"] >= target["scripted_fail"]
+    ok = (best is not None and oracle is not None and (best["iqm"] <= target["scripted_iqm"] or fails)
+          and oracle["iqm"] >= target["oracle_iqm"])
     return {"best_scripted": best and best["policy"], "best_scripted_iqm": best and best["iqm"],
             "best_scripted_fail_rate": best and best["fail_rate"], "oracle_iqm": oracle and oracle["iqm"],
-            "bound_score": 1.0, "has_headroom": bool(ok)}
+            "oracle": target["oracle"], "target": target, "bound_score": 1.0, "has_headroom": bool(ok)}
+
+
+def target_text(target: Mapping[str, Any]) -> str:
+    """The headroom target in words: ``scripted IQM <= 0.6 or fails >= 30 %, oracle IQM >= 0.95``."""
+    fail = "" if target["scripted_fail"] is None else f" or fails >= {target['scripted_fail']:.0%}"
+    return f"scripted IQM <= {target['scripted_iqm']}{fail}, {target['oracle']} IQM >= {target['oracle_iqm']}"
 
 
 def _fmt(x: Any, spec: str) -> str:
@@ -245,10 +264,10 @@ def _headroom_md(h: dict[str, Any]) -> str:
     if h["best_scripted"] is None or h["oracle_iqm"] is None:
         return "Headroom: needs a scripted policy and the oracle on the board.\n"
     verdict = "has headroom" if h["has_headroom"] else "has **no headroom** by the target"
+    target = h.get("target") or headroom_target(None)
     return (f"Headroom: strongest scripted local policy {h['best_scripted']} IQM {h['best_scripted_iqm']:.3f} "
-            f"(fails {h['best_scripted_fail_rate']:.0%}); oracle IQM {h['oracle_iqm']:.3f}; bound 1. "
-            f"The track {verdict} (scripted IQM <= {HEADROOM_SCRIPTED_IQM} or fails >= "
-            f"{HEADROOM_SCRIPTED_FAIL:.0%}, oracle IQM >= {HEADROOM_ORACLE_IQM}).\n")
+            f"(fails {h['best_scripted_fail_rate']:.0%}); {target['oracle']} IQM {h['oracle_iqm']:.3f}; bound 1. "
+            f"The track {verdict} ({target_text(target)}).\n")
 
 
 def _pairs_md(pairs: list[dict[str, Any]]) -> str:
@@ -328,7 +347,7 @@ class TrackBoard:
             partial = _table([r for r in recs if r["policy"] not in shown], kinds, ran, scoring) if ran else []
             for r in partial:
                 r["rank"], r["privileged"] = None, privileged.get(r["policy"], False)
-            headroom = _headroom(rows, prows)
+            headroom = _headroom(rows, prows, scoring)
             if track in suite.no_ceiling:  # measured and shown, but not counted
                 headroom = {**headroom, "has_headroom": False, "not_counted": suite.no_ceiling[track]}
             tracks[track] = {"kind": kind, "tasks": [list(t) for t in tlist], "rows": rows, "pairs": _pairs(rows),
