@@ -295,6 +295,14 @@ for _track in ("precision", "scale", "resilience", "realism", "bodies"):
     register_policy(f"tuned_{_track}", f"{_C}:ConsensusPolicy", tags=_LOCAL, tuned=_track,
                     summary=f"every consensus idea, parameters tuned on the {_track} train split (optuna TPE)")
 
+_A = "swarm_env.baselines.adaptive"
+register_policy("adaptive_heavyball", f"{_A}:AdaptiveHeavyBall", tags=_LOCAL,
+                summary="heavy-ball consensus whose momentum follows the ring size and period it estimates online")
+register_policy("wmsr", f"{_A}:WMSR", tags=_LOCAL,
+                summary="W-MSR trimmed-mean consensus: drops the largest and smallest neighbour values (liars)")
+register_policy("bias_filter", f"{_A}:BiasFilter", tags=_LOCAL,
+                summary="consensus that estimates its sensor bias from the drift it causes and cancels it")
+
 register_policy(
     "oracle", "swarm_env.baselines.oracle:OraclePolicy", summary="centralised full-information minimax-time plan"
 )

@@ -1,0 +1,604 @@
+"""Adaptive classical rules: consensus that adapts to the ring it observes, trims liars, and cancels a sensor bias.
+
+Three local rules, batched over the (M, obs_dim) rows like :mod:`swarm_env.baselines.consensus`, each reading only
+the robot's own observation (``swarm_env.task.ObsLayout``) and the public view of the config (its k_hops, tick,
+nominal planning periods, nominal robot count and tau). They run on any layout, k_hops = 1 included, with or
+without a sensing range and with or without lost messages:
+
+- :class:`AdaptiveHeavyBall` (``adaptive_heavyball``): heavy-ball momentum whose coefficient follows the ring's
+  spectrum, estimated online from the gaps the robot sees;
+- :class:`WMSR` (``wmsr``): the weighted-mean-subsequence-reduced update, which discards the F largest and the F
+  smallest of the neighbours' values relative to the robot's own before averaging, for positions and for the
+  broadcast speeds;
+- :class:`BiasFilter` (``bias_filter``): an estimate of a constant sensor bias from the persistent motion it causes,
+  subtracted from what the robot perceives.
+
+What every rule shares (one kernel, ``_kernel``), per robot and tick:
+
+1. **Gaps, seen or not.** With a sensing range a gap whose far end is out of range reads as the range itself with
+   its ``seen`` flag 0: it is not a measurement but a lower bound, so the rule replaces it by
+   max(reading, g-hat), g-hat being the robot's estimate of the ideal gap (below). A speed of a neighbour not seen
+   is left out of every mean.
+2. **Ideal gap g-hat.** An exponential average (``estimate_rate`` per tick) of the mean of the 2k + 2 gaps in view
+   (W-MSR: their mean with the F largest and F smallest left out), started from the first observation; n-hat =
+   2 pi / g-hat estimates the ring's size. A drawn, hidden robot count is estimated like any other.
+3. **Target.** The positions of the neighbours r_-w .. r_w (w = ``window`` hops, up to k + 1: the outermost gap on
+   each side is relayed by the neighbour) from the gaps, and the offset x of the target from the robot: the mean
+   of the w midpoints (``AdaptiveHeavyBall``, ``BiasFilter``), or W-MSR's trimmed mean.
+4. **Period.** The robot measures its own planning period between its planning ticks while it moves (as
+   ``ConsensusPolicy(learn_period=True)``), starting from kappa_min + period_mix (kappa_max - kappa_min); a drawn,
+   hidden period is measured like a jittered one.
+5. **Command** at a planning tick, with T the measured period, v-bar the mean broadcast speed of the seen
+   neighbours within min(w, k) hops and v the robot's own speed::
+
+       u = gain * x / T + feedforward * v-bar + beta * v      (0 if |x| < deadband * g-hat)
+
+   clipped to [-tau, tau] and encoded as a fraction of tau; beta is the rule's momentum.
+
+State per row slot (reset where ``episode_start`` is True and where a slot was idle on the previous call): the
+measured period, the ticks since the last planning tick, the last command, g-hat, the bias estimate and the
+momentum last used. A row's state depends on its own observations only, so results do not depend on how episodes
+are batched.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, fields
+from importlib import resources
+from typing import Any, ClassVar
+
+import numba
+import numpy as np
+
+from swarm_env import task
+from swarm_env.config import EnvConfig
+from swarm_env.task import GAP_SCALE_RAD
+
+__all__ = [
+    "WMSR",
+    "AdaptiveHeavyBall",
+    "AdaptiveState",
+    "BiasFilter",
+    "BiasFilterParams",
+    "HeavyBallParams",
+    "WMSRParams",
+    "critical_momentum",
+    "load_tuned_adaptive",
+]
+
+TUNED_PACKAGE = "swarm_env.baselines.tuned"
+TUNED_FILE = "v3.json"
+"""The tuned-parameter file of the adaptive rules: ``{"rules": {rule: {"tracks": {track: {"params": ...}}}}}``."""
+
+
+@dataclass(frozen=True)
+class _Params:
+    """Parameters of an adaptive rule: every field a finite number in its range (``RANGES``), whole numbers for
+    ``INTS``; ``validate`` raises ValueError naming the one that is not."""
+
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {}
+    INTS: ClassVar[tuple[str, ...]] = ("window",)
+    RULE: ClassVar[str] = ""
+
+    def validate(self, k_hops: int | None = None) -> _Params:
+        """This, checked: every field finite and in its range, whole numbers whole, ``window`` <= k_hops + 1."""
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise ValueError(f"{self.RULE} parameter {f.name} must be a number, got {v!r}")
+            lo, hi = self.RANGES[f.name]
+            if not math.isfinite(v) or not lo <= v <= hi:
+                raise ValueError(f"{self.RULE} parameter {f.name} must be a finite number in [{lo:g}, {hi:g}], "
+                                 f"got {v!r}")
+            if f.name in self.INTS and int(v) != v:
+                raise ValueError(f"{self.RULE} parameter {f.name} must be a whole number, got {v!r}")
+        if k_hops is not None and self.window > k_hops + 1:
+            raise ValueError(f"{self.RULE}: window = {self.window} hops, but the observation holds k_hops + 1 = "
+                             f"{k_hops + 1} on each side; lower window or raise the config's k_hops")
+        return self
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], where: str = "parameters") -> _Params:
+        """Parameters from a mapping that names every field exactly once; ValueError otherwise, naming ``where``."""
+        if not isinstance(d, dict):
+            raise ValueError(f"{where}: expected a mapping of {cls.RULE} parameters, got {type(d).__name__}")
+        names = {f.name for f in fields(cls)}
+        missing, extra = sorted(names - set(d)), sorted(set(d) - names)
+        if missing or extra:
+            raise ValueError(f"{where}: missing {missing or 'nothing'}, unknown {extra or 'nothing'}; a {cls.RULE} "
+                             f"parameter set names exactly {sorted(names)}")
+        try:
+            return cls(**d).validate()
+        except ValueError as err:
+            raise ValueError(f"{where}: {err}") from None
+
+    def to_dict(self) -> dict[str, Any]:
+        """As plain JSON data."""
+        return asdict(self)
+
+    def kernel_args(self) -> dict[str, float]:
+        """The shared kernel's switches for this rule (every idea the rule does not have: off)."""
+        raise NotImplementedError
+
+
+_COMMON_RANGES = {
+    "window": (1, 257), "gain": (1e-6, 100.0), "feedforward": (0.0, 2.0), "estimate_rate": (1e-6, 1.0),
+    "period_mix": (0.0, 1.0), "deadband": (0.0, 10.0),
+}
+
+
+@dataclass(frozen=True)
+class HeavyBallParams(_Params):
+    """Parameters of :class:`AdaptiveHeavyBall`."""
+
+    RULE: ClassVar[str] = "adaptive_heavyball"
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {**_COMMON_RANGES, "momentum_scale": (0.0, 2.0),
+                                                        "momentum_max": (0.0, 0.99)}
+
+    window: int = 2
+    """Hops on each side averaged over, 1 .. k_hops + 1."""
+    gain: float = 1.0
+    """Fraction of the offset to the target covered per planning period, > 0."""
+    momentum_scale: float = 1.0
+    """Share of the critically damped momentum (``critical_momentum``) used, in [0, 2]."""
+    momentum_max: float = 0.9
+    """Largest momentum used, in [0, 0.99]."""
+    feedforward: float = 0.0
+    """Weight of the neighbours' mean broadcast speed, in [0, 2]."""
+    estimate_rate: float = 0.05
+    """Weight per tick of a new local mean gap in the ideal-gap estimate g-hat, in (0, 1]."""
+    period_mix: float = 0.0
+    """The period assumed before one is measured: kappa_min + period_mix (kappa_max - kappa_min) ticks."""
+    deadband: float = 0.0
+    """Stop when the target is nearer than this many g-hat, >= 0."""
+
+    def kernel_args(self) -> dict[str, float]:
+        return {"beta_scale": self.momentum_scale, "beta_fixed": self.momentum_max, "trim": 0, "bias_rate": 0.0,
+                "bias_gate": 0.0}
+
+
+@dataclass(frozen=True)
+class WMSRParams(_Params):
+    """Parameters of :class:`WMSR`."""
+
+    RULE: ClassVar[str] = "wmsr"
+    INTS: ClassVar[tuple[str, ...]] = ("window", "trim")
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {**_COMMON_RANGES, "trim": (0, 257),
+                                                        "momentum": (0.0, 0.99)}
+
+    window: int = 2
+    """Hops on each side whose values are trimmed and averaged, 1 .. k_hops + 1."""
+    trim: int = 1
+    """F: how many of the largest values above the robot's own, and of the smallest below it, are discarded,
+    0 .. window."""
+    gain: float = 1.0
+    """Fraction of the offset to the trimmed target covered per planning period, > 0."""
+    momentum: float = 0.0
+    """Heavy-ball coefficient on the robot's own speed, in [0, 0.99]."""
+    feedforward: float = 0.0
+    """Weight of the neighbours' trimmed mean broadcast speed, in [0, 2]."""
+    estimate_rate: float = 0.05
+    """Weight per tick of a new trimmed local mean gap in the ideal-gap estimate g-hat, in (0, 1]."""
+    period_mix: float = 0.0
+    """The period assumed before one is measured: kappa_min + period_mix (kappa_max - kappa_min) ticks."""
+    deadband: float = 0.0
+    """Stop when the target is nearer than this many g-hat, >= 0."""
+
+    def validate(self, k_hops: int | None = None) -> WMSRParams:
+        super().validate(k_hops)
+        if self.trim > self.window:
+            raise ValueError(f"wmsr: trim = {self.trim} discards more values on a side than the window of "
+                             f"{self.window} hops holds; lower trim or widen the window")
+        return self
+
+    def kernel_args(self) -> dict[str, float]:
+        return {"beta_scale": -1.0, "beta_fixed": self.momentum, "trim": int(self.trim), "bias_rate": 0.0,
+                "bias_gate": 0.0}
+
+
+@dataclass(frozen=True)
+class BiasFilterParams(_Params):
+    """Parameters of :class:`BiasFilter`."""
+
+    RULE: ClassVar[str] = "bias_filter"
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {**_COMMON_RANGES, "momentum": (0.0, 0.99),
+                                                        "bias_rate": (0.0, 10.0), "bias_gate": (0.0, 10.0)}
+
+    window: int = 2
+    """Hops on each side averaged over, 1 .. k_hops + 1."""
+    gain: float = 1.0
+    """Fraction of the offset to the target covered per planning period, > 0."""
+    momentum: float = 0.0
+    """Heavy-ball coefficient on the robot's own speed, in [0, 0.99]."""
+    feedforward: float = 0.0
+    """Weight of the neighbours' mean broadcast speed, in [0, 2]."""
+    bias_rate: float = 0.1
+    """Gain of the bias estimate per planning period: the estimate moves by bias_rate x (the neighbourhood's common
+    speed x T / gain), >= 0 (0: no filter). The common speed is the one of the robot's and its seen neighbours'
+    speeds nearest 0 when they all have one sign, else 0."""
+    bias_gate: float = 1.0
+    """The estimate moves only while the corrected target is within this many g-hat, >= 0."""
+    estimate_rate: float = 0.05
+    """Weight per tick of a new local mean gap in the ideal-gap estimate g-hat, in (0, 1]."""
+    period_mix: float = 0.0
+    """The period assumed before one is measured: kappa_min + period_mix (kappa_max - kappa_min) ticks."""
+    deadband: float = 0.0
+    """Stop when the target is nearer than this many g-hat, >= 0."""
+
+    def kernel_args(self) -> dict[str, float]:
+        return {"beta_scale": -1.0, "beta_fixed": self.momentum, "trim": 0, "bias_rate": self.bias_rate,
+                "bias_gate": self.bias_gate}
+
+
+def critical_momentum(n: float | np.ndarray, window: int, gain: float = 1.0) -> float | np.ndarray:
+    """The heavy-ball coefficient that damps the slowest mode of a ring of n robots critically.
+
+    Averaging the w nearest neighbours on each side, mode j of the ring decays by ``gain * mu_j`` per period with
+    mu_j = 1 - (1/w) sum_{m=1..w} cos(2 pi j m / n); with momentum beta the slowest mode (j = 1) contracts fastest,
+    by 1 - sqrt(gain * mu_1) per period, at beta = (1 - sqrt(gain * mu_1))^2 (Polyak 1964; for consensus:
+    Ghadimi, Shames and Johansson 2013, "Multi-step gradient methods for networked optimization"). It grows
+    towards 1 as the ring grows.
+    """
+    n = np.asarray(n, dtype=float)
+    m = np.arange(1, window + 1)
+    mu = 1.0 - np.mean(np.cos(2.0 * np.pi * m[None, :] / np.maximum(n.reshape(-1, 1), 1.0)), axis=1)
+    lam = np.clip(gain * mu, 0.0, 1.0)
+    out = (1.0 - np.sqrt(lam)) ** 2
+    return float(out[0]) if n.ndim == 0 else out.reshape(n.shape)
+
+
+class AdaptiveState:
+    """The per-row state of the adaptive rules for M rows (module docstring)."""
+
+    def __init__(self, m: int) -> None:
+        self.last_cmd_radps = np.zeros(m)
+        self.since_plan = np.zeros(m, dtype=np.int64)
+        self.period_ticks = np.zeros(m)
+        self.ideal_gap_rad = np.zeros(m)
+        """g-hat: the estimate of the ideal gap 2 pi / n, radians."""
+        self.bias_rad = np.zeros(m)
+        """The estimate of the robot's sensor bias, radians (``BiasFilter``; 0 for the others)."""
+        self.momentum = np.zeros(m)
+        """The momentum beta of the last planning tick."""
+        self.fresh = np.ones(m, dtype=np.bool_)
+
+    @property
+    def n_estimate(self) -> np.ndarray:
+        """(M,) n-hat = 2 pi / g-hat (0 where g-hat is 0: a row that has not been seen)."""
+        g = self.ideal_gap_rad
+        return np.where(g > 0, 2.0 * np.pi / np.where(g > 0, g, 1.0), 0.0)
+
+
+@numba.njit(cache=True)
+def _wmsr_mean(vals, cnt, own, trim):
+    """W-MSR's reduced mean of ``vals[:cnt]`` around ``own``: the ``trim`` largest values above own and the
+    ``trim`` smallest below it are discarded (all of them where fewer), the rest averaged with own."""
+    s = np.sort(vals[:cnt])
+    above = 0
+    below = 0
+    for i in range(cnt):
+        if s[i] > own:
+            above += 1
+        elif s[i] < own:
+            below += 1
+    lo = min(trim, below)
+    hi = cnt - min(trim, above)
+    tot = own
+    c = 1
+    for i in range(lo, hi):
+        tot += s[i]
+        c += 1
+    return tot / c
+
+
+@numba.njit(cache=True)
+def _kernel(rows, idle, start, k, sensing, gscale, tau, dt, period0, n_nominal, window, gain, ff, beta_fixed,
+            beta_scale, trim, est_rate, bias_rate, bias_gate, deadband, last_cmd, since, period, ghat, bhat,
+            beta_used, fresh, out):
+    ng = 2 * k + 2
+    sp0 = 2 * k + 2
+    plan_ix = 6 * k + 3
+    seen0 = 6 * k + 4
+    g = np.empty(ng)
+    seen = np.empty(ng, dtype=np.bool_)
+    gi = np.empty(ng)
+    tmp = np.empty(ng)
+    pa = np.empty(k + 1)
+    pb = np.empty(k + 1)
+    vals = np.empty(2 * k + 2)
+    spd = np.empty(2 * k + 1)
+    two_pi = 2.0 * np.pi
+    for r in range(rows.shape[0]):
+        if idle[r]:
+            out[r] = 0.0
+            fresh[r] = True
+            continue
+        for m in range(ng):
+            g[m] = rows[r, m] * gscale
+            seen[m] = rows[r, seen0 + m] > 0.5 if sensing else True
+        reset = start[r] or fresh[r]
+        fresh[r] = False
+        if reset:
+            last_cmd[r] = 0.0
+            since[r] = 0
+            period[r] = period0
+            bhat[r] = 0.0
+            ghat[r] = 0.0
+        # the local mean gap: unseen gaps at least their reading and at least g-hat (W-MSR: trimmed)
+        cnt = 0
+        for m in range(ng):
+            if seen[m]:
+                tmp[cnt] = g[m]
+                cnt += 1
+            elif ghat[r] > 0.0:
+                tmp[cnt] = max(g[m], ghat[r])
+                cnt += 1
+        if cnt > 0:
+            srt = np.sort(tmp[:cnt])
+            t = trim if cnt > 2 * trim else 0
+            loc = 0.0
+            for i in range(t, cnt - t):
+                loc += srt[i]
+            loc /= cnt - 2 * t
+            if ghat[r] <= 0.0:
+                ghat[r] = loc
+            else:
+                ghat[r] += est_rate * (loc - ghat[r])
+        elif ghat[r] <= 0.0:
+            ghat[r] = two_pi / n_nominal
+        gh = ghat[r]
+        for m in range(ng):
+            gi[m] = g[m] if seen[m] else max(g[m], gh)
+        # positions of r_1 .. r_(k+1) and r_-1 .. r_-(k+1), corrected by the bias estimate: r_j is seen through
+        # the robot's own sensor and the j - 1 neighbours that relay the gaps out to it, j biases that the
+        # estimate takes to be alike
+        acc = 0.0
+        for j in range(1, k + 2):
+            acc += gi[k + j]
+            pa[j - 1] = acc - j * bhat[r]
+        acc = 0.0
+        for j in range(1, k + 2):
+            acc += gi[k + 1 - j]
+            pb[j - 1] = -acc - j * bhat[r]
+        if trim > 0:
+            c = 0
+            for j in range(window):
+                vals[c] = pa[j] - (j + 1) * gh
+                vals[c + 1] = pb[j] + (j + 1) * gh
+                c += 2
+            x = _wmsr_mean(vals, c, 0.0, trim)
+        else:
+            x = 0.0
+            for j in range(window):
+                x += 0.5 * (pa[j] + pb[j])
+            x /= window
+        # the seen neighbours' broadcast speeds within min(window, k) hops
+        own_v = rows[r, sp0 + k] * tau
+        c = 0
+        for j in range(1, min(window, k) + 1):
+            if seen[k + j]:
+                spd[c] = rows[r, sp0 + k + j] * tau
+                c += 1
+            if seen[k + 1 - j]:
+                spd[c] = rows[r, sp0 + k - j] * tau
+                c += 1
+        if c == 0:
+            vbar = own_v
+        elif trim > 0:
+            vbar = _wmsr_mean(spd, c, own_v, trim)
+        else:
+            vbar = 0.0
+            for i in range(c):
+                vbar += spd[i]
+            vbar /= c
+        since[r] += 1
+        if rows[r, plan_ix] > 0.5:
+            if last_cmd[r] != 0.0 and not reset:
+                period[r] = since[r]
+            since[r] = 0
+            t_s = period[r] * dt
+            if beta_scale >= 0.0:
+                n_hat = two_pi / gh
+                mu = 0.0
+                for m in range(1, window + 1):
+                    mu += np.cos(two_pi * m / max(n_hat, 1.0))
+                lam = min(max(gain * (1.0 - mu / window), 0.0), 1.0)
+                beta = min(beta_scale * (1.0 - np.sqrt(lam)) ** 2, beta_fixed)
+            else:
+                beta = beta_fixed
+            beta_used[r] = beta
+            if bias_rate > 0.0 and not reset and abs(x) < bias_gate * gh:
+                # a motion the whole neighbourhood shares is the bias the robots have not cancelled yet: the
+                # common part of the speeds (the one nearest 0 when all have one sign, else none)
+                lo_v = own_v
+                hi_v = own_v
+                for i in range(c):
+                    lo_v = min(lo_v, spd[i])
+                    hi_v = max(hi_v, spd[i])
+                drift = lo_v if lo_v > 0.0 else (hi_v if hi_v < 0.0 else 0.0)
+                bhat[r] += bias_rate * drift * t_s / gain
+                bhat[r] = min(max(bhat[r], -0.5 * gh), 0.5 * gh)
+            if abs(x) < deadband * gh:
+                u = 0.0
+            else:
+                u = gain * x / t_s + ff * vbar + beta * own_v
+            last_cmd[r] = min(max(u, -tau), tau)
+        out[r] = last_cmd[r]
+
+
+class _AdaptivePolicy:
+    """SB3's ``predict`` over (M, obs_dim) rows for one of the adaptive rules (module docstring)."""
+
+    PARAMS: ClassVar[type[_Params]] = _Params
+
+    def __init__(self, config: EnvConfig, params: _Params | dict[str, Any] | None = None,
+                 tuned: str | None = None, **overrides: Any) -> None:
+        name = type(self).__name__
+        if not isinstance(config, EnvConfig):
+            raise ValueError(f"{name} needs an EnvConfig, got {type(config).__name__}")
+        if tuned is not None and params is not None:
+            raise ValueError("give either params or tuned (a track name), not both")
+        cls = self.PARAMS
+        base = tuned_params_adaptive(cls.RULE, tuned) if tuned is not None else params
+        if isinstance(base, dict):
+            base = cls(**base)
+        if base is not None and not isinstance(base, cls):
+            raise ValueError(f"{name} takes {cls.__name__}, got {type(base).__name__}")
+        known = [f.name for f in fields(cls)]
+        unknown = sorted(set(overrides) - set(known))
+        if unknown:
+            raise ValueError(f"unknown {cls.RULE} parameter(s) {unknown}; known: {known}")
+        start = asdict(base) if base is not None else {"window": config.k_hops + 1}
+        self.params = cls(**{**start, **overrides}).validate(config.k_hops)
+        self.config = config
+        self.layout = task.layout_for(config)
+        self.discrete = config.action_type == "discrete"
+        self.state: AdaptiveState | None = None
+        kmin, kmax = config.period_range_ticks
+        p = self.params
+        self._fixed = dict(
+            k=config.k_hops, sensing=self.layout.sensing, gscale=GAP_SCALE_RAD, tau=config.tau_radps,
+            dt=config.tick_s, period0=kmin + p.period_mix * (kmax - kmin), n_nominal=float(config.n_robots),
+            window=int(p.window), gain=p.gain, ff=p.feedforward, est_rate=p.estimate_rate, deadband=p.deadband,
+        )
+        self._switches = p.kernel_args()
+
+    def step(self, rows: np.ndarray, episode_start: np.ndarray | None = None) -> np.ndarray:
+        """One tick for every row of ``rows`` (M, >= local_dim): commands (M,) rad/s within [-tau, tau]."""
+        m = rows.shape[0]
+        if self.state is None or self.state.fresh.shape[0] != m:
+            self.state = AdaptiveState(m)
+        idle = task.idle_rows(rows, self.layout)
+        if episode_start is None:
+            start = np.zeros(m, dtype=np.bool_)
+        else:
+            start = np.asarray(episode_start, dtype=np.bool_).reshape(-1)
+            if start.size == 1:
+                start = np.full(m, bool(start[0]))
+            if start.shape != (m,):
+                raise ValueError(f"episode_start must have one flag per row ({m}), got {np.shape(episode_start)}")
+        s, f, w = self.state, self._fixed, self._switches
+        out = np.zeros(m)
+        _kernel(
+            np.ascontiguousarray(rows, dtype=np.float32), idle, np.ascontiguousarray(start), f["k"], f["sensing"],
+            f["gscale"], f["tau"], f["dt"], f["period0"], f["n_nominal"], f["window"], f["gain"], f["ff"],
+            float(w["beta_fixed"]), float(w["beta_scale"]), int(w["trim"]), f["est_rate"], float(w["bias_rate"]),
+            float(w["bias_gate"]), f["deadband"], s.last_cmd_radps, s.since_plan, s.period_ticks, s.ideal_gap_rad,
+            s.bias_rad, s.momentum, s.fresh, out,
+        )
+        return out
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation)
+        if obs.ndim == 0 or obs.shape[-1] < self.layout.local_dim:
+            raise ValueError(f"{type(self).__name__}.predict: observations must be (M, >= {self.layout.local_dim}) "
+                             f"(k_hops={self.config.k_hops}), got shape {obs.shape}")
+        lead = obs.shape[:-1]
+        cmd = self.step(obs.reshape(-1, obs.shape[-1]), episode_start)
+        frac = np.clip(cmd / self.config.tau_radps, -1.0, 1.0)
+        if self.discrete:
+            return (np.rint(frac).astype(np.int64) + 1).reshape(lead), state
+        return frac.astype(np.float32).reshape(lead), state
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.params})"
+
+
+class AdaptiveHeavyBall(_AdaptivePolicy):
+    """Heavy-ball consensus whose momentum follows the ring's spectrum, estimated online.
+
+    Sources: Polyak (1964), "Some methods of speeding up the convergence of iteration methods" (heavy-ball);
+    for consensus, Ghadimi, Shames and Johansson (2013), "Multi-step gradient methods for networked optimization",
+    whose optimal coefficients depend on the extreme eigenvalues of the network; the ring's are known in closed
+    form given its size, so the rule estimates the size: n-hat = 2 pi / g-hat from the gaps it sees (module
+    docstring), and at each planning tick uses beta = min(momentum_scale * critical_momentum(n-hat, window, gain),
+    momentum_max) on its own speed. A rule tuned for one ring size keeps one beta; this one's beta grows with the
+    ring (about 0.07 at n = 12 and 0.6 at n = 48 for a 3-hop window and gain 1). The planning period it divides by
+    is the one it measures.
+    """
+
+    PARAMS = HeavyBallParams
+
+
+class WMSR(_AdaptivePolicy):
+    """Trimmed-mean consensus (W-MSR) against neighbours that lie in the speeds they broadcast or the gaps they
+    relay.
+
+    Source: LeBlanc, Zhang, Koutsoukos and Sundaram (2013), "Resilient asymptotic consensus in robust networks":
+    each robot discards the F largest neighbour values above its own and the F smallest below it (all of them where
+    fewer) and averages the rest with its own. The values here are the neighbours' offsets from their places as
+    the robot sees them, p_j - j g-hat for r_j at hops 1 .. window on both sides (0 for every neighbour on an
+    evenly spaced ring; a gap relayed by a liar moves every value beyond it), and, for the feed-forward, the
+    neighbours' broadcast speeds around the robot's own; g-hat itself is the trimmed mean of the gaps in view.
+    On a ring at k = 1 the guarantee (a (2F + 1)-robust graph) does not hold, and with window 1 and F = 1 the rule
+    would discard both neighbours whenever they disagree: keep the window at k + 1.
+    """
+
+    PARAMS = WMSRParams
+
+
+class BiasFilter(_AdaptivePolicy):
+    """Consensus that estimates a constant sensor bias from the motion it causes and cancels it.
+
+    A robot whose sensor reads every gap ahead b too large and every gap behind b too small perceives all its
+    neighbours shifted by b, so the midpoint it heads for is b off its place. Where the ring's mean bias is not 0
+    no configuration is at rest: the robots chase targets that move with them and the ring drifts (Mou, Belabbas,
+    Morse, Sun and Anderson 2016, "Undirected rigid formations are problematic"). The remedy follows Garcia de
+    Marina, Cao and Jayawardhana (2015), "Controlling rigid formations of mobile agents under inconsistent
+    measurements": an estimator driven by the motion the mismatch causes, here an integrator of the
+    neighbourhood's common speed (``BiasFilterParams.bias_rate``), bias-hat += bias_rate * drift * T / gain at each
+    planning tick while the corrected target is within ``bias_gate`` g-hat. The estimate is the common bias of
+    the robot and its neighbours: r_j, seen through the robot's own sensor and the j - 1 neighbours that relay the
+    gaps out to it, is corrected by j times the estimate. At rest the drift is 0; the estimate then holds what the
+    drift revealed.
+
+    What it cannot estimate: the part of one robot's bias that differs from its neighbours'. A robot's own
+    measurements do not change when it moves by d and its bias changes by d, and the gaps its neighbours relay do
+    not involve its position, so no function of its own observations at rest tells its bias from the ring's shape.
+    The filter cancels the common part (and with it the drift), the rest stays.
+    """
+
+    PARAMS = BiasFilterParams
+
+
+RULES: dict[str, type[_AdaptivePolicy]] = {"adaptive_heavyball": AdaptiveHeavyBall, "wmsr": WMSR,
+                                           "bias_filter": BiasFilter}
+"""The adaptive rules by registered name."""
+
+
+def load_tuned_adaptive(text: str | None = None) -> dict[str, Any]:
+    """The adaptive rules' tuned-parameter file (or the JSON ``text``), validated: ``{"rules": {rule: {"tracks":
+    {track: {"params": {...}}}}}}`` with every entry's parameters complete, known and in range; ValueError
+    otherwise."""
+    if text is None:
+        text = resources.files(TUNED_PACKAGE).joinpath(TUNED_FILE).read_text()
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"the adaptive rules' tuned file {TUNED_FILE} is not valid JSON: {err}") from None
+    rules = data.get("rules") if isinstance(data, dict) else None
+    if not isinstance(rules, dict):
+        raise ValueError(f"{TUNED_FILE}: expected {{'rules': {{rule: {{'tracks': {{track: {{'params': ...}}}}}}}}}}")
+    for rule, entry in rules.items():
+        if rule not in RULES:
+            raise ValueError(f"{TUNED_FILE}: unknown rule {rule!r}; the adaptive rules are {', '.join(RULES)}")
+        tracks = entry.get("tracks") if isinstance(entry, dict) else None
+        if not isinstance(tracks, dict):
+            raise ValueError(f"{TUNED_FILE}, rule {rule!r}: no 'tracks' mapping")
+        for track, t in tracks.items():
+            if not isinstance(t, dict) or "params" not in t:
+                raise ValueError(f"{TUNED_FILE}, rule {rule!r}, track {track!r}: no 'params' mapping")
+            RULES[rule].PARAMS.from_dict(t["params"], f"{TUNED_FILE}, rule {rule!r}, track {track!r}")
+    return data
+
+
+def tuned_params_adaptive(rule: str, track: str) -> _Params:
+    """The parameters of ``rule`` tuned on ``track`` (ValueError for a rule or track without an entry)."""
+    if rule not in RULES:
+        raise ValueError(f"unknown adaptive rule {rule!r}; the adaptive rules are {', '.join(RULES)}")
+    tracks = load_tuned_adaptive()["rules"].get(rule, {}).get("tracks", {})
+    if track not in tracks:
+        raise ValueError(f"no tuned parameters of {rule} for track {track!r}; tuned: {', '.join(tracks) or 'none'}")
+    return RULES[rule].PARAMS.from_dict(tracks[track]["params"], f"{rule}, track {track!r}")
