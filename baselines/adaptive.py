@@ -9,7 +9,7 @@ without a sensing range and with or without lost messages:
   spectrum, estimated online from the gaps the robot sees;
 - :class:`WMSR` (``wmsr``): the weighted-mean-subsequence-reduced update, which discards the F largest and the F
   smallest of the neighbours' values relative to the robot's own before averaging, for positions and for the
-  broadcast speeds;
+  broadcast speeds, and leaves out nearest neighbours caught lying about their speed or pressed against a robot;
 - :class:`BiasFilter` (``bias_filter``): an estimate of a constant sensor bias from the persistent motion it causes,
   subtracted from what the robot perceives.
 
@@ -156,7 +156,7 @@ class HeavyBallParams(_Params):
 
     def kernel_args(self) -> dict[str, float]:
         return {"beta_scale": self.momentum_scale, "beta_fixed": self.momentum_max, "trim": 0, "bias_rate": 0.0,
-                "bias_gate": 0.0}
+                "bias_gate": 0.0, "distrust": 0.0, "glue": 0.0}
 
 
 @dataclass(frozen=True)
@@ -166,7 +166,8 @@ class WMSRParams(_Params):
     RULE: ClassVar[str] = "wmsr"
     INTS: ClassVar[tuple[str, ...]] = ("window", "trim")
     RANGES: ClassVar[dict[str, tuple[float, float]]] = {**_COMMON_RANGES, "trim": (0, 257),
-                                                        "momentum": (0.0, 0.99)}
+                                                        "momentum": (0.0, 0.99), "distrust": (0.0, 2.0),
+                                                        "glue": (0.0, 1.0)}
 
     window: int = 2
     """Hops on each side whose values are trimmed and averaged, 1 .. k_hops + 1."""
@@ -179,6 +180,12 @@ class WMSRParams(_Params):
     """Heavy-ball coefficient on the robot's own speed, in [0, 0.99]."""
     feedforward: float = 0.0
     """Weight of the neighbours' trimmed mean broadcast speed, in [0, 2]."""
+    distrust: float = 0.0
+    """Leave out a nearest neighbour whose gap to the robot changes, on average, more than this many tau away
+    from what the two broadcast speeds say, in [0, 2] (0: trust every neighbour)."""
+    glue: float = 0.0
+    """Count once a nearest neighbour that stays within this many g-hat of the robot or of its own next
+    neighbour, in [0, 1] (0: off)."""
     estimate_rate: float = 0.05
     """Weight per tick of a new trimmed local mean gap in the ideal-gap estimate g-hat, in (0, 1]."""
     period_mix: float = 0.0
@@ -195,7 +202,7 @@ class WMSRParams(_Params):
 
     def kernel_args(self) -> dict[str, float]:
         return {"beta_scale": -1.0, "beta_fixed": self.momentum, "trim": int(self.trim), "bias_rate": 0.0,
-                "bias_gate": 0.0}
+                "bias_gate": 0.0, "distrust": self.distrust, "glue": self.glue}
 
 
 @dataclass(frozen=True)
@@ -229,7 +236,7 @@ class BiasFilterParams(_Params):
 
     def kernel_args(self) -> dict[str, float]:
         return {"beta_scale": -1.0, "beta_fixed": self.momentum, "trim": 0, "bias_rate": self.bias_rate,
-                "bias_gate": self.bias_gate}
+                "bias_gate": self.bias_gate, "distrust": 0.0, "glue": 0.0}
 
 
 def critical_momentum(n: float | np.ndarray, window: int, gain: float = 1.0) -> float | np.ndarray:
@@ -262,6 +269,14 @@ class AdaptiveState:
         """The estimate of the robot's sensor bias, radians (``BiasFilter``; 0 for the others)."""
         self.momentum = np.zeros(m)
         """The momentum beta of the last planning tick."""
+        self.prev_gaps_rad = np.zeros((m, 2))
+        """The robot's own gaps ahead and behind on the previous tick, radians."""
+        self.mismatch_radps = np.zeros((m, 2))
+        """Averaged mismatch between the change of the robot's own gap ahead (behind) and the speeds that
+        neighbour and the robot broadcast, rad/s (``WMSR``'s ``distrust``)."""
+        self.closeness = np.zeros((m, 2))
+        """Averaged share of ticks on which the nearest neighbour ahead (behind) was pressed against the robot or
+        its own next neighbour (``WMSR``'s ``glue``)."""
         self.fresh = np.ones(m, dtype=np.bool_)
 
     @property
@@ -295,8 +310,8 @@ def _wmsr_mean(vals, cnt, own, trim):
 
 @numba.njit(cache=True)
 def _kernel(rows, idle, start, k, sensing, gscale, tau, dt, period0, n_nominal, window, gain, ff, beta_fixed,
-            beta_scale, trim, est_rate, bias_rate, bias_gate, deadband, last_cmd, since, period, ghat, bhat,
-            beta_used, fresh, out):
+            beta_scale, trim, est_rate, bias_rate, bias_gate, distrust, glue, deadband, last_cmd, since,
+            period, ghat, bhat, beta_used, prev_gaps, mismatch, closeness, fresh, out):
     ng = 2 * k + 2
     sp0 = 2 * k + 2
     plan_ix = 6 * k + 3
@@ -326,14 +341,51 @@ def _kernel(rows, idle, start, k, sensing, gscale, tau, dt, period0, n_nominal, 
             period[r] = period0
             bhat[r] = 0.0
             ghat[r] = 0.0
+            for side in range(2):
+                mismatch[r, side] = 0.0
+                closeness[r, side] = 0.0
+        # a neighbour whose own gap to the robot does not change as the two broadcast speeds say lies about its
+        # speed: with ``distrust`` it is left out (an obstacle, as if absent), its two gaps one gap
+        skip_b = False
+        skip_a = False
+        if distrust > 0.0:
+            own_v0 = rows[r, sp0 + k] * tau
+            for side in range(2):
+                m = k + 1 - side  # ahead, then behind
+                nb_v = rows[r, sp0 + k + 1 - 2 * side] * tau
+                rate = (nb_v - own_v0) if side == 0 else (own_v0 - nb_v)
+                jump = abs(g[m] - prev_gaps[r, side]) > 0.5 * max(ghat[r], 1e-9)
+                if reset or not seen[m] or jump:
+                    mismatch[r, side] = 0.0
+                else:
+                    e = (g[m] - prev_gaps[r, side]) / dt - rate
+                    mismatch[r, side] += 0.05 * (e - mismatch[r, side])
+                prev_gaps[r, side] = g[m]
+            skip_a = abs(mismatch[r, 0]) > distrust * tau
+            skip_b = abs(mismatch[r, 1]) > distrust * tau
+        # a nearest neighbour that stays pressed against the robot or against its own next neighbour is one
+        # robot of a pair: with ``glue`` the pair counts once (whichever of the two is left out, the place is
+        # the same)
+        if glue > 0.0 and ghat[r] > 0.0:
+            near = glue * ghat[r]
+            for side in range(2):
+                m_own = k + 1 - side
+                m_next = k + 2 - 3 * side  # the gap beyond that neighbour: k + 2 ahead, k - 1 behind
+                hit = (seen[m_own] and g[m_own] < near) or (seen[m_next] and g[m_next] < near)
+                closeness[r, side] += 0.05 * ((1.0 if hit else 0.0) - closeness[r, side])
+            skip_a = skip_a or closeness[r, 0] > 0.5
+            skip_b = skip_b or closeness[r, 1] > 0.5
         # the local mean gap: unseen gaps at least their reading and at least g-hat (W-MSR: trimmed)
         cnt = 0
         for m in range(ng):
+            if (skip_a and m == k + 2) or (skip_b and m == k - 1):
+                continue  # merged into the robot's own gap on that side
+            gm = g[m] + (g[m + 1] if skip_a and m == k + 1 else 0.0) + (g[m - 1] if skip_b and m == k else 0.0)
             if seen[m]:
-                tmp[cnt] = g[m]
+                tmp[cnt] = gm
                 cnt += 1
             elif ghat[r] > 0.0:
-                tmp[cnt] = max(g[m], ghat[r])
+                tmp[cnt] = max(gm, ghat[r])
                 cnt += 1
         if cnt > 0:
             srt = np.sort(tmp[:cnt])
@@ -362,26 +414,37 @@ def _kernel(rows, idle, start, k, sensing, gscale, tau, dt, period0, n_nominal, 
         for j in range(1, k + 2):
             acc += gi[k + 1 - j]
             pb[j - 1] = -acc - j * bhat[r]
+        na = k + 1
+        nb = k + 1
+        if skip_a:
+            for j in range(k):
+                pa[j] = pa[j + 1]
+            na = k
+        if skip_b:
+            for j in range(k):
+                pb[j] = pb[j + 1]
+            nb = k
+        w = min(window, na, nb)
         if trim > 0:
             c = 0
-            for j in range(window):
+            for j in range(w):
                 vals[c] = pa[j] - (j + 1) * gh
                 vals[c + 1] = pb[j] + (j + 1) * gh
                 c += 2
             x = _wmsr_mean(vals, c, 0.0, trim)
         else:
             x = 0.0
-            for j in range(window):
+            for j in range(w):
                 x += 0.5 * (pa[j] + pb[j])
-            x /= window
+            x /= w
         # the seen neighbours' broadcast speeds within min(window, k) hops
         own_v = rows[r, sp0 + k] * tau
         c = 0
         for j in range(1, min(window, k) + 1):
-            if seen[k + j]:
+            if seen[k + j] and not (skip_a and j == 1):
                 spd[c] = rows[r, sp0 + k + j] * tau
                 c += 1
-            if seen[k + 1 - j]:
+            if seen[k + 1 - j] and not (skip_b and j == 1):
                 spd[c] = rows[r, sp0 + k - j] * tau
                 c += 1
         if c == 0:
@@ -485,8 +548,10 @@ class _AdaptivePolicy:
             np.ascontiguousarray(rows, dtype=np.float32), idle, np.ascontiguousarray(start), f["k"], f["sensing"],
             f["gscale"], f["tau"], f["dt"], f["period0"], f["n_nominal"], f["window"], f["gain"], f["ff"],
             float(w["beta_fixed"]), float(w["beta_scale"]), int(w["trim"]), f["est_rate"], float(w["bias_rate"]),
-            float(w["bias_gate"]), f["deadband"], s.last_cmd_radps, s.since_plan, s.period_ticks, s.ideal_gap_rad,
-            s.bias_rad, s.momentum, s.fresh, out,
+            float(w["bias_gate"]), float(w["distrust"]), float(w["glue"]),
+            f["deadband"], s.last_cmd_radps,
+            s.since_plan, s.period_ticks, s.ideal_gap_rad, s.bias_rad, s.momentum, s.prev_gaps_rad,
+            s.mismatch_radps, s.closeness, s.fresh, out,
         )
         return out
 
@@ -534,6 +599,21 @@ class WMSR(_AdaptivePolicy):
     neighbours' broadcast speeds around the robot's own; g-hat itself is the trimmed mean of the gaps in view.
     On a ring at k = 1 the guarantee (a (2F + 1)-robust graph) does not hold, and with window 1 and F = 1 the rule
     would discard both neighbours whenever they disagree: keep the window at k + 1.
+
+    Trimming keeps a liar's values out of the average, but not the liar out of the ring, and the goal is the
+    honest robots' (an adversary counts for no gap): an honest ring must space as if the adversaries were absent.
+    Two detectors, on the robot's own two gaps (what its own sensor measures), do that for its nearest neighbours,
+    in the manner of the consistency checks of misbehaviour detection (Pasqualetti, Bicchi and Bullo 2012,
+    "Consensus computation in unreliable networks: a system theoretic approach"), and leave a flagged neighbour
+    out of positions, speeds and g-hat, its two gaps counted as one:
+
+    - ``distrust``: the change of the gap to a neighbour per tick, against what its broadcast speed and the
+      robot's own say, averaged (weight 0.05 per tick); a neighbour that lies about its speed is off by up to
+      tau whenever its lie and its motion differ;
+    - ``glue``: a neighbour that stays (on average half the ticks) within ``glue`` g-hat of the robot or of its own
+      next neighbour: a robot that drives into its neighbour to split the ring is one robot of a pair.
+
+    A neighbour that relays false gaps is not detected: the robot has no second measurement of them.
     """
 
     PARAMS = WMSRParams
@@ -563,9 +643,17 @@ class BiasFilter(_AdaptivePolicy):
     PARAMS = BiasFilterParams
 
 
+def wmsr(config: EnvConfig, **kw: Any) -> WMSR:
+    """W-MSR as registered: window k_hops + 1, F = 1, with both detectors on (distrust 0.5 tau, glue 0.35
+    g-hat)."""
+    return WMSR(config, **{"window": config.k_hops + 1, "trim": 1, "distrust": 0.5, "glue": 0.35, **kw})
+
+
 RULES: dict[str, type[_AdaptivePolicy]] = {"adaptive_heavyball": AdaptiveHeavyBall, "wmsr": WMSR,
                                            "bias_filter": BiasFilter}
 """The adaptive rules by registered name."""
+FACTORIES = {"adaptive_heavyball": AdaptiveHeavyBall, "wmsr": wmsr, "bias_filter": BiasFilter}
+"""The registered factory of each rule (``factory(config, **params)``)."""
 
 
 def load_tuned_adaptive(text: str | None = None) -> dict[str, Any]:

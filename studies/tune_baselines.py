@@ -92,8 +92,8 @@ ADAPTIVE_SPACES: dict[str, dict[str, tuple]] = {
     },
     "wmsr": {
         "window": ("int", 1, "k+1"), "trim": ("int", 0, "window"), "gain": ("float", 0.3, 2.0, True),
-        "momentum": ("float", 0.0, 0.8), "feedforward": ("float", 0.0, 1.2),
-        "estimate_rate": ("float", 0.005, 0.5, True), "period_mix": ("float", 0.0, 1.0),
+        "momentum": ("float", 0.0, 0.8), "feedforward": ("float", 0.0, 1.2), "distrust": ("float", 0.0, 1.5),
+        "glue": ("float", 0.0, 0.6), "estimate_rate": ("float", 0.005, 0.5, True), "period_mix": ("float", 0.0, 1.0),
         "deadband": ("float", 0.0, 0.1),
     },
     "bias_filter": {
@@ -343,7 +343,7 @@ def main(argv: list[str] | None = None) -> int:
             except ValueError:
                 pass  # that suite's file has no entry for this track
     else:
-        defaults = adaptive.RULES[rule](cfg0.public().replace(k_hops=k_hops)).params
+        defaults = adaptive.FACTORIES[rule](cfg0.public().replace(k_hops=k_hops)).params
         study.enqueue_trial(adaptive_as_trial(defaults, rule))
     start = time.perf_counter()
     refs = references(args.suite, args.track)

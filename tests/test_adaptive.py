@@ -85,6 +85,19 @@ def test_a_gap_not_seen_is_no_real_gap(rule):
     assert _command(make_policy(rule, cfg), row) >= 0.0
 
 
+@pytest.mark.parametrize("behaviour", ["lie_speed", "split"])
+def test_wmsr_detectors_leave_a_liar_or_a_splitter_out_and_the_honest_ring_forms(behaviour):
+    """One adversary in 12 robots at k = 1: the honest goal asks the honest robots to space as if it were absent.
+    With the detectors every episode reaches it; trimming alone never does."""
+    cfg = EnvConfig(n_robots=12, k_hops=1, delta_rad=0.1 * 2 * math.pi / 12, episode_s=40.0,
+                    adversary_share=(0.1, 0.1), adversary_behaviours=(behaviour,))
+    seeds = [0, 1, 2, 3]
+    found = run_episodes(WMSR(cfg.public(), window=1, trim=0, distrust=0.5, glue=0.35), cfg, seeds)
+    assert all(r["reached_goal"] for r in found)
+    trimming = run_episodes(WMSR(cfg.public(), window=2, trim=1), cfg, seeds)
+    assert not any(r["reached_goal"] for r in trimming)
+
+
 def _pinned_bias_run(policy, bias_rad: float, k: int, seeds=(0, 1, 2)):
     cfg = EnvConfig(n_robots=12, k_hops=k, delta_rad=0.1, episode_s=60.0, sensor_bias_rad=0.05)
     core = make_core(cfg, batch_size=len(seeds))
@@ -177,6 +190,7 @@ def test_batched_equals_row_by_row(rule):
         (WMSR, {"window": 1, "trim": 2}, "lower trim"),
         (BiasFilter, {"gain": math.nan}, "gain must be a finite number"),
         (WMSR, {"trim": 0.5}, "whole number"),
+        (WMSR, {"glue": 2.0}, "glue must be a finite number in"),
         (BiasFilter, {"bias_rat": 0.1}, "unknown bias_filter parameter"),
     ],
 )
