@@ -644,9 +644,10 @@ class BiasFilter(_AdaptivePolicy):
 
 
 def wmsr(config: EnvConfig, **kw: Any) -> WMSR:
-    """W-MSR as registered: window k_hops + 1, F = 1, with both detectors on (distrust 0.5 tau, glue 0.35
-    g-hat)."""
-    return WMSR(config, **{"window": config.k_hops + 1, "trim": 1, "distrust": 0.5, "glue": 0.35, **kw})
+    """W-MSR as registered: window k_hops + 1, F = 1, with the speed detector on (distrust 0.5 tau). The splitter
+    detector stays off (``glue=0.35`` finds one splitter in 12, but it also takes crowded honest robots for pairs,
+    and costs the rule on honest tracks)."""
+    return WMSR(config, **{"window": config.k_hops + 1, "trim": 1, "distrust": 0.5, **kw})
 
 
 RULES: dict[str, type[_AdaptivePolicy]] = {"adaptive_heavyball": AdaptiveHeavyBall, "wmsr": WMSR,

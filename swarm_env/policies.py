@@ -299,7 +299,7 @@ _A = "swarm_env.baselines.adaptive"
 register_policy("adaptive_heavyball", f"{_A}:AdaptiveHeavyBall", tags=_LOCAL,
                 summary="heavy-ball consensus whose momentum follows the ring size and period it estimates online")
 register_policy("wmsr", f"{_A}:wmsr", tags=_LOCAL,
-                summary="W-MSR trimmed-mean consensus that also leaves out neighbours caught lying or splitting")
+                summary="W-MSR trimmed-mean consensus that also leaves out neighbours caught lying about their speed")
 register_policy("bias_filter", f"{_A}:BiasFilter", tags=_LOCAL,
                 summary="consensus that estimates its sensor bias from the drift it causes and cancels it")
 
