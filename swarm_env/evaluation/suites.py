@@ -38,7 +38,7 @@ from swarm_env.io import (
     staged_path,
 )
 from swarm_env.policies import registered_policies
-from swarm_env.provenance import provenance
+from swarm_env.provenance import canonical_kwargs, provenance
 
 SUITES: dict[str, Suite] = {}
 
@@ -187,11 +187,14 @@ def evaluate_scenario(
     """Score ``policy`` on every variant of a track's scenario under its suite's scoring: what a tuner calls.
 
     ``policy`` is a registered name (or ``package.module:Attr``, or a checkpoint), a policy object with
-    ``predict``, or a factory ``policy(config)`` that builds one for each variant's config (both run in this
-    process). ``episodes`` per variant and the base ``seed`` default to the scenario's (its board's episodes);
-    ``overrides`` replace config fields of every variant. The reference policies of the scoring (the oracle, for v2
-    resilience) run on the same seeds. Returns ``{"iqm", "fail_rate", "tasks": {variant: [score per episode]},
-    "records"}`` (the policy's records)."""
+    ``predict``, or a factory ``policy(config)`` that builds one for each variant's config. **A policy object or a
+    factory is trusted**: it runs in this process, beside the simulator, the scorer and the references, and
+    nothing stops it from reaching or patching them (a tuner's own candidate, not a submission). A name runs as the
+    boards run it: a submitted ``package.module:Attr`` in a process of its own
+    (``swarm_env.evaluation.isolation``). ``episodes`` per variant and the base ``seed`` default to the scenario's
+    (its board's episodes); ``overrides`` replace config fields of every variant. The reference policies of the
+    scoring (the oracle, for v2 resilience) run on the same seeds. Returns ``{"iqm", "fail_rate", "tasks": {variant:
+    [score per episode]}, "records"}`` (the policy's records)."""
     from swarm_env.evaluation.harness import episode_plan, evaluate, plan_tasks, run_episodes
     from swarm_env.evaluation.scenarios import get_scenario
     from swarm_env.evaluation.scores import iqm_with_ci
@@ -256,13 +259,14 @@ def leaderboard_command(
     policy_kwargs: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> str:
     """The ``swarm-env leaderboard`` command line that reruns a board: every argument, the policies run by name
-    (registered names, ``package.module:Attr`` or checkpoint files, as given), shell-quoted."""
+    (registered names, ``package.module:Attr`` or checkpoint files, as given), shell-quoted; ``policy_kwargs`` in
+    their canonical form (``swarm_env.provenance.canonical_kwargs``), the one the provenance stores."""
     args = ["swarm-env", "leaderboard", "--suite", suite_name, "--out", Path(out).as_posix(),
             "--policies", ",".join(policies), "--workers", str(workers), "--engine", engine]
     if episodes is not None:
         args += ["--episodes", str(episodes)]
     if policy_kwargs:
-        args += ["--policy-kwargs", json.dumps(dict(policy_kwargs), sort_keys=True, separators=(",", ":"))]
+        args += ["--policy-kwargs", json.dumps(canonical_kwargs(policy_kwargs), separators=(",", ":"))]
     if readme is not None:
         args += ["--readme", Path(readme).as_posix()]
     return shlex.join(args)
