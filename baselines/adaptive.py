@@ -151,8 +151,8 @@ class HeavyBallParams(_Params):
     """Weight per tick of a new local mean gap in the ideal-gap estimate g-hat, in (0, 1]."""
     period_mix: float = 0.0
     """The period assumed before one is measured: kappa_min + period_mix (kappa_max - kappa_min) ticks."""
-    deadband: float = 0.0
-    """Stop when the target is nearer than this many g-hat, >= 0."""
+    deadband: float = 0.01
+    """Stop when the target is nearer than this many g-hat, >= 0 (a robot at rest replans every tick)."""
 
     def kernel_args(self) -> dict[str, float]:
         return {"beta_scale": self.momentum_scale, "beta_fixed": self.momentum_max, "trim": 0, "bias_rate": 0.0,
@@ -190,8 +190,8 @@ class WMSRParams(_Params):
     """Weight per tick of a new trimmed local mean gap in the ideal-gap estimate g-hat, in (0, 1]."""
     period_mix: float = 0.0
     """The period assumed before one is measured: kappa_min + period_mix (kappa_max - kappa_min) ticks."""
-    deadband: float = 0.0
-    """Stop when the target is nearer than this many g-hat, >= 0."""
+    deadband: float = 0.01
+    """Stop when the target is nearer than this many g-hat, >= 0 (a robot at rest replans every tick)."""
 
     def validate(self, k_hops: int | None = None) -> WMSRParams:
         super().validate(k_hops)
@@ -231,8 +231,8 @@ class BiasFilterParams(_Params):
     """Weight per tick of a new local mean gap in the ideal-gap estimate g-hat, in (0, 1]."""
     period_mix: float = 0.0
     """The period assumed before one is measured: kappa_min + period_mix (kappa_max - kappa_min) ticks."""
-    deadband: float = 0.0
-    """Stop when the target is nearer than this many g-hat, >= 0."""
+    deadband: float = 0.01
+    """Stop when the target is nearer than this many g-hat, >= 0 (a robot at rest replans every tick)."""
 
     def kernel_args(self) -> dict[str, float]:
         return {"beta_scale": -1.0, "beta_fixed": self.momentum, "trim": 0, "bias_rate": self.bias_rate,

@@ -8,7 +8,8 @@
 ``tuned_<track>`` policies) or one of the adaptive rules of ``swarm_env.baselines.adaptive`` (``adaptive_heavyball``,
 ``wmsr``, ``bias_filter``), each with its own search space (``ADAPTIVE_SPACES``); an adaptive rule's study starts
 from its registered defaults. Its best set goes to ``baselines/tuned/v3.json`` under ``rules.<rule>.tracks.<track>``
-(read by ``tuned=<track>`` of the rule), the consensus rule's to its version's file as before.
+(read by ``tuned=<track>`` of the rule; ``tuned=<track>-provisional`` for the provisional suite), the consensus
+rule's to its version's file under ``tracks``, as before.
 
 ``--suite v3-provisional`` is a train suite of this module (``PROVISIONAL``): one track per lever of the v3 tracks
 (sparse sensing at k = 1, hidden per-episode draws, adversaries at k = 1 and 2, sensor bias, heterogeneous speeds
@@ -273,7 +274,7 @@ def table(suite_name: str, policies: tuple[str, ...] = TABLE_POLICIES) -> str:
             what: Any = name
             if label != name:  # the rule's parameters tuned on this track, where the tuned file has them
                 try:
-                    what = adaptive.tuned_params_adaptive(name, track)
+                    what = adaptive.tuned_params_adaptive(name, tuned_key(suite_name, track))
                 except ValueError:
                     cells.append("-")
                     continue
@@ -372,6 +373,12 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def tuned_key(suite_name: str, track: str) -> str:
+    """The key of an adaptive rule's entry in the tuned file: the track's name, ``<track>-provisional`` for the
+    provisional suite (what ``tuned=`` takes)."""
+    return f"{track}-provisional" if suite_name == PROVISIONAL_SUITE else track
+
+
 def write_entry(suite_name: str, track: str, rule: str, entry: dict[str, Any]) -> Path:
     """Store ``entry`` (a tuned set and how it was found) atomically, keeping every other entry of the file: the
     consensus rule's in its version's file under ``tracks``, an adaptive rule's in ``adaptive.TUNED_FILE`` under
@@ -396,7 +403,7 @@ def write_entry(suite_name: str, track: str, rule: str, entry: dict[str, Any]) -
         rules = data.setdefault("rules", {})
         slot = rules.setdefault(rule, {})
         slot["search_space"] = {k: list(v) for k, v in ADAPTIVE_SPACES[rule].items()}
-        slot["tracks"] = dict(sorted({**slot.get("tracks", {}), track: entry}.items()))
+        slot["tracks"] = dict(sorted({**slot.get("tracks", {}), tuned_key(suite_name, track): entry}.items()))
         data["rules"] = dict(sorted(rules.items()))
     atomic_write_json(path, data)
     return path

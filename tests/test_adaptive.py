@@ -92,7 +92,7 @@ def test_wmsr_detectors_leave_a_liar_or_a_splitter_out_and_the_honest_ring_forms
     cfg = EnvConfig(n_robots=12, k_hops=1, delta_rad=0.1 * 2 * math.pi / 12, episode_s=40.0,
                     adversary_share=(0.1, 0.1), adversary_behaviours=(behaviour,))
     seeds = [0, 1, 2, 3]
-    found = run_episodes(WMSR(cfg.public(), window=1, trim=0, distrust=0.5, glue=0.35), cfg, seeds)
+    found = run_episodes(WMSR(cfg.public(), window=1, trim=0, distrust=0.5, glue=0.35, deadband=0.0), cfg, seeds)
     assert all(r["reached_goal"] for r in found)
     trimming = run_episodes(WMSR(cfg.public(), window=2, trim=1), cfg, seeds)
     assert not any(r["reached_goal"] for r in trimming)
@@ -111,13 +111,13 @@ def _pinned_bias_run(policy, bias_rad: float, k: int, seeds=(0, 1, 2)):
 @pytest.mark.parametrize("k", [1, 2])
 def test_bias_filter_estimate_converges_to_the_true_bias_and_the_ring_comes_to_rest(k):
     b = 0.04
-    core, pol = _pinned_bias_run(("bias_filter", {}), b, k)
+    core, pol = _pinned_bias_run(("bias_filter", {"deadband": 0.0}), b, k)
     est = pol.state.bias_rad
     assert np.mean(est) == pytest.approx(b, abs=0.004)
     assert np.median(np.abs(est - b)) < 0.4 * b  # each robot's own estimate: near it, not on it
     assert np.max(np.abs(core.speed_radps)) < 0.05 * core.tau_radps
     # the same rule without the filter never rests: every robot heads for a target b off its place, which moves on
-    core0, pol0 = _pinned_bias_run(("bias_filter", {"bias_rate": 0.0}), b, k)
+    core0, pol0 = _pinned_bias_run(("bias_filter", {"bias_rate": 0.0, "deadband": 0.0}), b, k)
     assert np.all(pol0.state.bias_rad == 0.0)
     assert np.mean(np.abs(core0.speed_radps)) > 0.5 * core.tau_radps
 
@@ -235,6 +235,8 @@ def test_the_tuning_study_tunes_each_adaptive_rule_on_provisional_train_tracks(t
     tb.write_entry(tb.PROVISIONAL_SUITE, "sparse", "wmsr", {"params": WMSR(EnvConfig(k_hops=1)).params.to_dict()})
     tb.write_entry(tb.PROVISIONAL_SUITE, "bias", "bias_filter", {"params": BiasFilter(EnvConfig()).params.to_dict()})
     text = (tmp_path / adaptive.TUNED_FILE).read_text()
-    assert set(adaptive.load_tuned_adaptive(text)["rules"]) == {"wmsr", "bias_filter"}
+    data = adaptive.load_tuned_adaptive(text)
+    assert set(data["rules"]) == {"wmsr", "bias_filter"}
+    assert set(data["rules"]["wmsr"]["tracks"]) == {"sparse-provisional"}  # never a v3 track's own entry
     with pytest.raises(SystemExit, match="version's train suite"):
         tb.write_entry(tb.PROVISIONAL_SUITE, "sparse", "consensus", {"params": {}})
