@@ -13,8 +13,8 @@ rule's to its version's file under ``tracks``, as before.
 
 ``--suite v3-provisional`` is a train suite of this module (``PROVISIONAL``): one track per lever of the v3 tracks
 (sparse sensing at k = 1, hidden per-episode draws, adversaries at k = 1 and 2, sensor bias, heterogeneous speeds
-and periods), built from the config's lever fields and scored under the v2 formation score, for tuning and
-comparing the adaptive rules before a v3 train suite exists. ``--table`` runs ``TABLE_POLICIES`` (registered
+and periods), built from the config's lever fields and scored under the v2 formation score: the levers apart
+from any benchmark version's choices of knobs. ``--table`` runs ``TABLE_POLICIES`` (registered
 parameters), and each adaptive rule with the parameters tuned on each track where the tuned file has them, on every
 track of the suite and prints the IQM of each rule per track (``refuses``: the rule's factory rejects the track's
 layout, e.g. a tuned window wider than k_hops + 1; ``-``: no tuned entry).
@@ -373,6 +373,12 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+ABOUT = ("parameters tuned per track on a train split with optuna's TPE sampler (studies/tune_baselines.py): "
+         "'tracks', the consensus rule's (the tuned_<track> policies of this version); 'rules', the adaptive "
+         "rules' (their tuned=<track>)")
+"""What a tuned file says of itself."""
+
+
 def tuned_key(suite_name: str, track: str) -> str:
     """The key of an adaptive rule's entry in the tuned file: the track's name, ``<track>-provisional`` for the
     provisional suite (what ``tuned=`` takes)."""
@@ -391,8 +397,9 @@ def write_entry(suite_name: str, track: str, rule: str, entry: dict[str, Any]) -
         path = TUNED_DIR / get_version(version).tuned_file
         data = json.loads(path.read_text()) if path.exists() else {}
         data.update({"suite": version, "tuned_on": suite_name,
-                     "about": "consensus rule parameters tuned per track on the train split with optuna's TPE "
-                              "sampler (studies/tune_baselines.py); the tuned_<track> policies read them",
+                     "about": ABOUT if "rules" in data else "consensus rule parameters tuned per track on the "
+                     "train split with optuna's TPE sampler (studies/tune_baselines.py); the tuned_<track> "
+                     "policies read them",
                      "search_space": SPACE, "tracks": {**data.get("tracks", {})}})
         entry = {k: v for k, v in entry.items() if k != "tuned_on"}
         data["tracks"][track] = entry
@@ -400,6 +407,7 @@ def write_entry(suite_name: str, track: str, rule: str, entry: dict[str, Any]) -
     else:
         path = TUNED_DIR / adaptive.TUNED_FILE
         data = json.loads(path.read_text()) if path.exists() else {}
+        data["about"] = ABOUT
         rules = data.setdefault("rules", {})
         slot = rules.setdefault(rule, {})
         slot["search_space"] = {k: list(v) for k, v in ADAPTIVE_SPACES[rule].items()}
