@@ -126,10 +126,18 @@ command, once taken, lasts ``h_i`` ticks (the core's countdown). So a robot at r
 planning tick ``j <= K``, and the ticks ``c_i + 1 .. j - 1`` are whole holds of nonzero commands and ticks of
 command 0: its moving ticks are a multiple of ``h_i`` and at most ``K - 1 - c_i``. Hence ``q_i`` lies in robot
 ``i``'s at-rest interval for every ``i``: ``K`` is feasible for the sweep, and the sweep's least feasible tick is
-at most ``K``. The intervals grow with ``K``, so the search on ``K`` is exact. The bound does not charge the ramp
-for braking: a robot that runs into a neighbour is stopped by the order rule at once, so a braking distance would
-not be a bound (``Clock.brake_reach_rad`` is what a controller that brakes on its own plans with,
-``goal_targets(brake=True)``).
+at most ``K``. The intervals grow with ``K``, so the search on ``K`` is exact.
+
+Braking (``Clock.steady_cap``: the circle, no stuck robots, no adversaries). A robot's speed falls by more than the
+ramp allows only where the order rule holds it back, which needs a neighbour within ``s + 2 v dt`` at the start of
+that tick (``v`` the top speed, ``dt`` the tick). If that happens in none of the last ``R = ceil(v / (a dt))``
+ticks before ``K``, the robot's speeds obey ``|v_t| <= (K - t) a dt`` and its displacement is at most the braking
+reach ``dt sum_j min(j a dt, (m + 1 - j) a dt, v)`` (``Clock.brake_reach_rad``); if it happens, that neighbour was
+that close at most ``R`` ticks before ``K``, and their final gap is at most ``s + (2R + 2) v dt``. So ``K`` is at
+least the smaller of the braking intervals' least tick and the least tick at which a goal configuration with a gap
+that small lies in the ramp-only intervals (one sweep per gap as the closing one, ``_feasible_small_gap``). Elsewhere
+(a polygon, whose speed limit drops at the vertices; obstacles; adversaries, which can stop a robot and move away)
+the ramp-only intervals are the bound.
 
 Obstacles
 ---------
@@ -255,9 +263,15 @@ class Clock:
         (``at_rest=True``) reads it: a robot comes to rest only at one of its planning ticks. None: 1 (a looser,
         still valid bound).
     steady_cap : bool
-        The path's speed limit is the same everywhere (the circle), so that a robot's speed falls faster than the
-        ramp allows only where the order rule holds it back: the formation bound then charges braking
-        (module docstring, "The formation event").
+        The path's speed limit is the same everywhere (the circle) and every neighbour counts for the goal (no
+        adversaries), so that a robot's speed falls faster than the ramp allows only where the order rule holds it
+        back beside a robot that stays near it: the formation bound then charges braking (module docstring, "The
+        formation event").
+    speed_factor : (n,) array_like of float or None
+        Each robot's share of the speed limits, in (0, 1], input order (robots slower than the nominal speed: both
+        the commanded limit and the path's limit scaled). A robot's time along the travel-time map then counts
+        ``speed_factor`` seconds per second; the ramp and the Euler rollout keep the nominal top speed (looser,
+        still valid). None: every robot at the nominal speed.
     """
 
     tick_s: float
@@ -267,6 +281,7 @@ class Clock:
     speed_limit_radps: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None
     hold_ticks: NDArray[np.int64] | None = None
     steady_cap: bool = False
+    speed_factor: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         dt = checks.positive(self.tick_s, "tick_s", unit="seconds", hint="the paper uses 0.1 s")
@@ -288,6 +303,12 @@ class Clock:
             callable(self.speed_limit_radps) and self.top_speed_radps is not None and self.top_speed_radps > 0
         ):
             raise ValueError("speed_limit_radps must be a callable phi_rad -> rad/s, given with top_speed_radps > 0")
+        if self.speed_factor is not None:
+            f = np.asarray(self.speed_factor, dtype=np.float64)
+            if f.shape != c.shape or not np.all((f > 0) & (f <= 1)):
+                raise ValueError("speed_factor must be a 1-D sequence of numbers in (0, 1] (each robot's share of the "
+                                 f"speed limits), one per entry of start_ticks, got {self.speed_factor!r}")
+            object.__setattr__(self, "speed_factor", f)
         if self.hold_ticks is not None:
             h = np.asarray(self.hold_ticks)
             if h.shape != c.shape or (h.size and (not np.issubdtype(h.dtype, np.integer) or h.min() < 1)):
@@ -501,6 +522,7 @@ class _Problem:
     euler: dict[str, Any] = field(default_factory=dict)
     event: str = "reach"  # "reach" (in G at the tick), "rest" (at rest in G at the tick), "brake" (rest, braking)
     hold: NDArray[np.int64] | None = None  # (n,) sorted order: ticks a nonzero command lasts (event "rest")
+    factor: NDArray[np.float64] | None = None  # (n,) sorted order: each robot's share of the speed limits
 
     @classmethod
     def build(
@@ -568,8 +590,9 @@ class _Problem:
         # Counted in ticks, the bound is compared with times the core observes; its goal test lets a gap exceed
         # the goal by up to its tolerance, so this search does too (the bound stays below every observed time).
         hold = None if clock.hold_ticks is None else clock.hold_ticks[order]
+        factor = None if clock.speed_factor is None else clock.speed_factor[order]
         return cls(theta, order, p, f_p, goal_bound_rad(n, delta), sep, tmap, tol, clock, clock.start_ticks[order],
-                   fence=fence, event=event, hold=hold)
+                   fence=fence, event=event, hold=hold, factor=factor)
 
     # ---- checks ---------------------------------------------------------------------
 
@@ -623,7 +646,8 @@ class _Problem:
             done = np.minimum(moving, cap)
             extra = (moving - done) * (self.clock.top_speed_radps * self.clock.tick_s)
             return self._fenced(lo[done, idx] - extra, hi[done, idx] + extra)
-        a, b = self.bounds(moving * self.clock.tick_s)
+        seconds = moving * self.clock.tick_s
+        a, b = self.bounds(seconds if self.factor is None else seconds * self.factor)
         reach = self.clock.brake_reach_rad(moving) if self.event == "brake" else self.clock.reach_rad(moving)
         if reach is not None:
             a, b = np.maximum(a, self.p - reach), np.minimum(b, self.p + reach)

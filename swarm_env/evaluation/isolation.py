@@ -51,6 +51,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from swarm_env import checks
 from swarm_env import policies as _policies
 
 if TYPE_CHECKING:
@@ -382,7 +383,7 @@ def _checked_overrides(name: str, value: Any) -> dict[str, Any]:
         return {}
     fields = set(EnvConfig.__dataclass_fields__)
     if not isinstance(value, dict) or not all(isinstance(k, str) and k in fields for k in value) or not all(
-            v is None or isinstance(v, (bool, int, float, str)) for v in value.values()):
+            v is None or isinstance(v, bool | str) or checks.is_plain(v) for v in value.values()):
         raise ValueError(f"policy {name!r}: env_overrides must be a dict of EnvConfig fields to numbers, strings or "
                          f"booleans, got {value!r:.200}")
     return dict(value)
@@ -469,11 +470,14 @@ def _aligned(n: int) -> int:
 _SNAP_STATIC = ("config", "body", "travel", "bounds", "tau_radps", "min_sep_rad")
 _SNAP_ARRAYS = ("tick", "angle_rad", "live", "present", "cmd_radps", "speed_radps", "countdown_ticks",
                 "period_ticks", "n_events")
+_SNAP_OPTIONAL = ("speed_factor", "honest")
+"""Snapshot arrays that a config's levers may leave out (None): sent only when present."""
 
 
 def _snapshot_message(s: StateSnapshot) -> dict[str, Any]:
     """A snapshot as the worker rebuilds it: its arrays every tick, its config, body and bounds on the first."""
     out: dict[str, Any] = {k: np.asarray(getattr(s, k)) for k in _SNAP_ARRAYS}
+    out.update({k: np.asarray(getattr(s, k)) for k in _SNAP_OPTIONAL if getattr(s, k) is not None})
     out["first"] = bool(s.first)
     if s.first:
         out["static"] = {k: getattr(s, k) for k in _SNAP_STATIC}
@@ -591,7 +595,7 @@ def _rebuild_snapshot(static: dict[str, Any] | None, arrays: dict[str, Any]) -> 
     from swarm_env.snapshot import StateSnapshot
 
     assert static is not None, "the first snapshot carries the config"
-    parts = {k: v for k, v in arrays.items() if k in _SNAP_ARRAYS}
+    parts = {k: v for k, v in arrays.items() if k in _SNAP_ARRAYS or k in _SNAP_OPTIONAL}
     for v in parts.values():
         v.flags.writeable = False
     return StateSnapshot(**static, **parts, first=bool(arrays["first"]))
