@@ -276,6 +276,7 @@ def test_a_privileged_submitted_policy_gets_its_snapshot_across_the_boundary(tmp
 
             def observe_state(self, state):
                 assert not state.angle_rad.flags.writeable
+                assert state.honest is not None and state.speed_factor is not None  # every field crosses
                 self.tick = int(state.tick[0])
                 self.n = state.N
 
