@@ -1,5 +1,5 @@
 # Two commands do all the set-up on a fresh machine (see README.md):
-#   make run    installs into .venv and runs the main job (the quick v1 board)
+#   make run    installs into .venv and runs the main job (the quick v3 board)
 #   make test   installs into .venv and runs the tests
 PYTHON ?= python3
 VENV   := .venv
@@ -18,9 +18,9 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/pip install --quiet -c constraints.txt -e ".[dev]"
 	touch $(STAMP)
 
-# The quick v1 board, and its web page (site/v1-quick/index.html, viewed with no network; the path is printed).
+# The quick v3 board, and its web page (site/v3-quick/index.html, viewed with no network; the path is printed).
 run: $(STAMP)
-	$(BIN)/swarm-env leaderboard --suite v1-quick --out leaderboard/v1-quick --workers 2 --html site/v1-quick
+	$(BIN)/swarm-env leaderboard --suite v3-quick --out leaderboard/v3-quick --workers 2 --html site/v3-quick
 
 # CI (CI=true) also runs the tests marked `expensive`, and the BenchMARL tests in their own venv.
 # tests/test_html.py opens the web leaderboard in Debian's headless Chromium: installed here when missing.
