@@ -35,27 +35,108 @@ MAX_TEXT_BYTES = 16 << 20
 """Largest text file ``replace_marked_block`` reads (a README, not a device)."""
 
 
-def output_kind(path: str | os.PathLike[str], what: str = "output") -> str:
-    """What writing ``path`` would do: ``"new"`` (no such entry yet), ``"file"`` (a regular file, replaced
-    atomically), ``"stream"`` (standard output or error, written through) or ``"discard"`` (``/dev/null``).
-
-    Anything else is refused with a one-line ValueError: a folder, a symbolic link (replacing it would destroy the
-    link; give the file it points to), a device, a FIFO or a socket (replacing one would destroy it, writing into
-    one may block or harm the machine), an empty name, a path under something that is not a folder."""
-    text = os.fspath(path)
+def _target(path: str | os.PathLike[str], what: str) -> tuple[str, str]:
+    """``path`` as text, and its kind by name alone: ``"stream"``, ``"discard"`` or ``"path"`` (ValueError, one
+    line, for an empty name, a NUL or a name that ends in a slash, ``.`` or ``..``: a folder, not a file)."""
+    try:
+        text = os.fspath(path)
+    except TypeError:
+        raise ValueError(f"{what}: give a file name, got {path!r}") from None
     if not isinstance(text, str) or not text.strip():
         raise ValueError(f"{what}: give a file name, got {text!r}")
     if "\x00" in text:
         raise ValueError(f"{what}: a file name cannot hold a NUL character")
-    norm = os.path.normpath(os.path.abspath(text))
-    if norm in STREAMS or text in STREAMS:
-        return "stream"
-    if norm == DISCARD:
-        return "discard"
+    if text in STREAMS:
+        return text, "stream"
+    if text == DISCARD:
+        return text, "discard"
+    seps = os.sep + (os.altsep or "")
+    if text.endswith(tuple(seps)) or os.path.basename(text) in (".", ".."):
+        raise ValueError(f"{what} {text!r} names a folder; give a file name")
+    return text, "path"
+
+
+class _Folder:
+    """An open folder (a descriptor from ``os.open(..., O_DIRECTORY)``), reached by the kernel's own resolution of
+    a path: symbolic links in the folders of the path are followed where the kernel follows them (``lnk/..`` is the
+    folder above the link's target, not the folder that holds the link). ``missing`` lists the trailing folders of
+    the path that do not exist yet; ``created`` the ones ``_open_folder(create=True)`` made."""
+
+    def __init__(self, fd: int, shown: str) -> None:
+        self.fd, self.shown = fd, shown
+        self.missing: list[str] = []
+        self.created: list[tuple[int, str]] = []  # (descriptor of the folder above, name), shallowest first
+
+    def close(self, remove_created: bool = False) -> None:
+        if remove_created:
+            for above, name in reversed(self.created):
+                try:
+                    os.rmdir(name, dir_fd=above)
+                except OSError:
+                    break
+        for above, _ in self.created:
+            with contextlib.suppress(OSError):
+                os.close(above)
+        self.created = []
+        with contextlib.suppress(OSError):
+            os.close(self.fd)
+
+
+_DIR_FLAGS = os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_NONBLOCK", 0)
+
+
+def _open_folder(folder: str, what: str, text: str, *, create: bool) -> _Folder:
+    """Open ``folder`` component by component (``openat``), as the kernel resolves it. With ``create``, missing
+    folders are made (and listed in ``created``); without, the walk stops at the first missing one and lists it
+    and the rest in ``missing``. ValueError (one line) when a component is not a folder or cannot be opened."""
+    start = os.sep if os.path.isabs(folder) else "."
+    parts = [c for c in folder.replace(os.altsep or os.sep, os.sep).split(os.sep) if c not in ("", ".")]
     try:
-        st = os.lstat(norm)
+        fd = os.open(start, _DIR_FLAGS)
+    except OSError as err:
+        raise ValueError(f"cannot write {what} {text!r}: {err.strerror or err}") from None
+    out = _Folder(fd, start)
+    try:
+        for i, part in enumerate(parts):
+            try:
+                nxt = os.open(part, _DIR_FLAGS, dir_fd=out.fd)
+            except FileNotFoundError:
+                if part == ".." or not create:
+                    if part == "..":
+                        raise ValueError(f"cannot write {what} {text!r}: no folder of its path exists") from None
+                    out.missing = parts[i:]
+                    return out
+                try:
+                    os.mkdir(part, dir_fd=out.fd)
+                except FileExistsError:
+                    pass
+                nxt = os.open(part, _DIR_FLAGS, dir_fd=out.fd)
+                out.created.append((os.dup(out.fd), part))
+            except NotADirectoryError:
+                raise ValueError(f"cannot write {what} {text!r}: {os.path.join(*parts[: i + 1])!r} is not a "
+                                 "folder") from None
+            os.close(out.fd)
+            out.fd = nxt
+        return out
+    except ValueError:
+        out.close(remove_created=True)
+        raise
+    except OSError as err:
+        out.close(remove_created=True)
+        raise ValueError(f"cannot write {what} {text!r}: {err.strerror or err}") from None
+    except BaseException:
+        out.close(remove_created=True)
+        raise
+
+
+def _node_kind(folder: _Folder, name: str, what: str, text: str) -> str:
+    """``"new"`` or ``"file"`` for the entry ``name`` of an open folder, looked at with ``lstat`` through its
+    descriptor (the link itself, never what it points to); ValueError for anything else."""
+    if folder.missing:
+        return "new"
+    try:
+        st = os.stat(name, dir_fd=folder.fd, follow_symlinks=False)
     except FileNotFoundError:
-        _existing_ancestor(Path(norm).parent, what, text)
         return "new"
     except OSError as err:
         raise ValueError(f"cannot write {what} {text!r}: {err.strerror or err}") from None
@@ -65,17 +146,41 @@ def output_kind(path: str | os.PathLike[str], what: str = "output") -> str:
     if _stat.S_ISDIR(mode):
         raise ValueError(f"{what} {text!r} is a folder; give a file name")
     if _stat.S_ISLNK(mode):
-        raise ValueError(f"{what} {text!r} is a symbolic link (to {os.readlink(norm)!r}); it would be replaced by a "
-                         "file: give the path it points to")
+        try:
+            to = os.readlink(name, dir_fd=folder.fd)
+        except OSError:
+            to = "?"
+        raise ValueError(f"{what} {text!r} is a symbolic link (to {to!r}); it would be replaced by a file: give the "
+                         "path it points to")
     kind = ("a character device" if _stat.S_ISCHR(mode) else "a block device" if _stat.S_ISBLK(mode)
             else "a FIFO" if _stat.S_ISFIFO(mode) else "a socket" if _stat.S_ISSOCK(mode) else "not a regular file")
     raise ValueError(f"{what} {text!r} is {kind}, not a regular file; give a file name (/dev/stdout and /dev/null "
                      "are the devices written to)")
 
 
+def output_kind(path: str | os.PathLike[str], what: str = "output") -> str:
+    """What writing ``path`` would do: ``"new"`` (no such entry yet), ``"file"`` (a regular file, replaced
+    atomically), ``"stream"`` (standard output or error, written through) or ``"discard"`` (``/dev/null``).
+
+    The path is resolved by the kernel, folder by folder through open descriptors (``lnk/../x``, with ``lnk`` a
+    link to ``d/sub``, is ``d/x``), and its last entry is looked at itself, not followed. Anything but a regular
+    file or a new name is refused with a one-line ValueError: a folder, a symbolic link (replacing it would destroy
+    the link; give the file it points to), a device, a FIFO or a socket (replacing one would destroy it, writing
+    into one may block or harm the machine), an empty name, a name ending in a slash, a path under something that
+    is not a folder."""
+    text, kind = _target(path, what)
+    if kind != "path":
+        return kind
+    folder = _open_folder(os.path.dirname(text), what, text, create=False)
+    try:
+        return _node_kind(folder, os.path.basename(text), what, text)
+    finally:
+        folder.close()
+
+
 def _existing_ancestor(folder: Path, what: str, text: str) -> Path:
-    """The nearest folder above a new path that exists (it must be a folder, not a file)."""
-    d = folder
+    """The nearest folder above a new path that exists, resolved by the kernel (it must be a folder)."""
+    d = Path(os.path.realpath(folder))
     while True:
         try:
             st = os.stat(d)
@@ -92,9 +197,9 @@ def _existing_ancestor(folder: Path, what: str, text: str) -> Path:
 
 
 def _make_folders(folder: Path) -> list[Path]:
-    """Create ``folder`` and its missing parents; returns the ones created, deepest last."""
+    """Create ``folder`` (resolved by the kernel) and its missing parents; returns the ones created, deepest last."""
     missing = []
-    d = folder
+    d = Path(os.path.realpath(folder))
     while not d.exists():
         missing.append(d)
         if d.parent == d:
@@ -137,36 +242,49 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
 
     ``path`` must be a regular file or a new path (``output_kind``); standard output and error are written
     through, ``/dev/null`` takes nothing, anything else (a folder, a symbolic link, a device, a FIFO) raises
-    ValueError and is left untouched. Folders created for the file are removed again when the write fails."""
+    ValueError and is left untouched. The folder is opened once, as the kernel resolves it; the temporary file is
+    created in it, checked and renamed over the destination through that one descriptor, so a link swapped into the
+    path meanwhile changes nothing. Folders created for the file are removed again when the write fails."""
     dest = Path(path)
-    kind = output_kind(dest)
+    text, kind = _target(path, "output")
     if kind == "stream":
-        _write_stream(STREAMS.get(os.path.normpath(os.path.abspath(dest)), STREAMS.get(str(dest), 1)), data)
+        _write_stream(STREAMS[text], data)
         return dest
     if kind == "discard":
         return dest
-    created = _make_folders(dest.parent)
+    name = os.path.basename(text)
+    folder = _open_folder(os.path.dirname(text), "output", text, create=True)
+    done = False
+    tmp = None
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent)
-    except BaseException:
-        _remove_folders(created)
-        raise
-    try:
+        _node_kind(folder, name, "output", text)
+        fd, tmp = _temp_file(folder.fd, name)
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes the file private; results are meant to be shared
-        output_kind(dest)  # still a regular file or absent (not swapped for a device or a link meanwhile)
-        os.replace(tmp, dest)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        _remove_folders(created)
-        raise
+            os.fchmod(f.fileno(), 0o666 & ~_umask())  # the temporary file is private; results are meant to be shared
+        _node_kind(folder, name, "output", text)  # still a regular file or absent (not swapped for a device or link)
+        os.replace(tmp, name, src_dir_fd=folder.fd, dst_dir_fd=folder.fd)
+        done = True
+    finally:
+        if not done and tmp is not None:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp, dir_fd=folder.fd)
+        folder.close(remove_created=not done)
     return dest
+
+
+def _temp_file(dir_fd: int, name: str) -> tuple[int, str]:
+    """A new private file ``.NAME.XXXXXXXX.tmp`` in the open folder ``dir_fd``: (descriptor, name)."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    for _ in range(100):
+        tmp = f".{name[:200]}.{os.urandom(4).hex()}.tmp"
+        try:
+            return os.open(tmp, flags, 0o600, dir_fd=dir_fd), tmp
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary name beside {name!r}")
 
 
 def _umask() -> int:
@@ -210,29 +328,68 @@ def _finite_or_none(obj: Any) -> Any:
 
 def read_text_file(path: str | os.PathLike[str], what: str = "file") -> str | None:
     """The UTF-8 text of a regular file, or None when it does not exist; ValueError (one line) for anything that is
-    not a regular file (a FIFO would block, a device would never end) or is larger than ``MAX_TEXT_BYTES``."""
-    p = Path(path)
-    kind = output_kind(p, what)
-    if kind == "new":
-        return None
-    if kind != "file":
-        raise ValueError(f"{what} {str(p)!r} is not a regular file")
+    not a regular file (a FIFO would block, a device would never end) or is larger than ``MAX_TEXT_BYTES``.
+
+    The file is opened as ``output_kind`` resolves it, with ``O_NOFOLLOW | O_NONBLOCK``, and checked with ``fstat``
+    on that descriptor before a byte is read."""
+    text, kind = _target(path, what)
+    if kind != "path":
+        raise ValueError(f"{what} {text!r} is not a regular file")
+    folder = _open_folder(os.path.dirname(text), what, text, create=False)
     try:
-        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOFOLLOW", 0))
-    except OSError as err:
-        raise ValueError(f"cannot read {what} {str(p)!r}: {err.strerror or err}") from None
-    with os.fdopen(fd, "rb") as f:
-        st = os.fstat(f.fileno())
-        if not _stat.S_ISREG(st.st_mode):
-            raise ValueError(f"{what} {str(p)!r} is not a regular file")
-        if st.st_size > MAX_TEXT_BYTES:
-            raise ValueError(f"{what} {str(p)!r} is {st.st_size} bytes, more than {MAX_TEXT_BYTES}: not a text file "
-                             "this command edits")
-        raw = f.read(MAX_TEXT_BYTES + 1)
+        if _node_kind(folder, os.path.basename(text), what, text) == "new":
+            return None
+        raw = read_regular_file(os.path.basename(text), MAX_TEXT_BYTES, f"{what} {text!r}", dir_fd=folder.fd)
+    finally:
+        folder.close()
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError:
-        raise ValueError(f"{what} {str(p)!r} is not UTF-8 text") from None
+        raise ValueError(f"{what} {text!r} is not UTF-8 text") from None
+
+
+def open_regular_file(path: str | os.PathLike[str], max_bytes: int, source: str, *, dir_fd: int | None = None) -> int:
+    """A read-only descriptor of ``path``, checked before anything is read: opened with ``O_NOFOLLOW |
+    O_NONBLOCK`` (a symbolic link is refused, a FIFO does not block the open), then ``fstat`` on that descriptor
+    must show a regular file of at most ``max_bytes``. ValueError (one line, starting with ``source``) otherwise;
+    the caller closes the descriptor."""
+    flags = (os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
+             | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_NOCTTY", 0))
+    try:
+        fd = os.open(path, flags, dir_fd=dir_fd)
+    except FileNotFoundError:
+        raise ValueError(f"{source} does not exist") from None
+    except OSError as err:
+        if err.errno == getattr(__import__("errno"), "ELOOP", -1):
+            raise ValueError(f"{source} is a symbolic link; give the file it points to") from None
+        raise ValueError(f"{source} cannot be read ({err.strerror or err})") from None
+    try:
+        st = os.fstat(fd)
+        mode = st.st_mode
+        if not _stat.S_ISREG(mode):
+            kind = ("a folder" if _stat.S_ISDIR(mode) else "a character device" if _stat.S_ISCHR(mode)
+                    else "a block device" if _stat.S_ISBLK(mode) else "a FIFO" if _stat.S_ISFIFO(mode)
+                    else "a socket" if _stat.S_ISSOCK(mode) else "not a regular file")
+            raise ValueError(f"{source} is {kind}, not a regular file")
+        if st.st_size > max_bytes:
+            raise ValueError(f"{source} is {st.st_size} bytes, more than the {max_bytes} accepted")
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd
+
+
+def read_regular_file(path: str | os.PathLike[str], max_bytes: int, source: str, *, dir_fd: int | None = None
+                      ) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes`` (``open_regular_file``: checked before reading)."""
+    fd = open_regular_file(path, max_bytes, source, dir_fd=dir_fd)
+    with os.fdopen(fd, "rb") as f:
+        raw = f.read(max_bytes + 1)
+    if len(raw) > max_bytes:
+        raise ValueError(f"{source} grew past {max_bytes} bytes while it was read")
+    return raw
 
 
 def marked_block_text(text: str, name: str, block: str) -> str | None:
@@ -305,21 +462,25 @@ def finish_staged(path: str | os.PathLike[str], current_stamp: str | None) -> bo
 def check_writable_file(path: str | os.PathLike[str], what: str = "output") -> Path:
     """Raise ValueError (one line, saying why) unless a file can be written atomically at ``path``.
 
-    The path must be a regular file or new (``output_kind``: folders, symbolic links, devices and FIFOs are
-    refused; standard output and ``/dev/null`` pass). Tries a temporary file in the destination's folder, or in
-    the nearest existing folder above it (removed again; no folder is created), which catches read-only folders,
-    missing permissions and a full disk before a run starts."""
+    The path must be a regular file or new (``output_kind``, resolved by the kernel: folders, symbolic links,
+    devices and FIFOs are refused, and so is a name that ends in a slash; standard output and ``/dev/null`` pass).
+    Tries a temporary file in the destination's folder, or in the nearest existing folder above it (removed again;
+    no folder is created), which catches read-only folders and missing permissions before a run starts."""
     dest = Path(path)
-    kind = output_kind(dest, what)
-    if kind in ("stream", "discard"):
+    text, kind = _target(path, what)
+    if kind != "path":
         return dest
-    probe = _existing_ancestor(dest.parent, what, str(dest))
+    folder = _open_folder(os.path.dirname(text), what, text, create=False)
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=probe)
-        os.close(fd)
-        os.unlink(tmp)
-    except OSError as err:
-        raise ValueError(f"cannot write {what} {str(dest)!r}: {err.strerror or err}") from None
+        _node_kind(folder, os.path.basename(text), what, text)
+        try:
+            fd, tmp = _temp_file(folder.fd, os.path.basename(text))
+            os.close(fd)
+            os.unlink(tmp, dir_fd=folder.fd)
+        except OSError as err:
+            raise ValueError(f"cannot write {what} {text!r}: {err.strerror or err}") from None
+    finally:
+        folder.close()
     return dest
 
 
@@ -332,10 +493,12 @@ def check_replaceable_folder(
     """Raise ValueError unless ``atomic_folder(path, owned, keep)`` may replace ``path``: it is missing or a folder
     (not a symbolic link) that holds only regular files ``owned`` claims (names the writer produces) and entries
     ``keep`` claims (carried over), and the folder above it is writable (no folder is created here)."""
-    dest = Path(path)
     text = os.fspath(path)
     if not isinstance(text, str) or not text.strip():
         raise ValueError(f"{what}: give a folder name, got {text!r}")
+    if "\x00" in text:
+        raise ValueError(f"{what}: a folder name cannot hold a NUL character")
+    dest = resolved_folder_target(text, what)
     if dest.is_symlink():
         raise ValueError(f"{what} {text!r} is a symbolic link; it would be replaced by a folder: give the folder "
                          "it points to")
@@ -350,12 +513,25 @@ def check_replaceable_folder(
                 f"{what} {text!r} holds files this command does not write ({shown}); it replaces the whole "
                 "folder, so give an empty or new folder"
             )
-    probe = _existing_ancestor(Path(os.path.abspath(dest)).parent, what, text)
+    probe = _existing_ancestor(dest.parent, what, text)
     try:
         tempfile.TemporaryDirectory(prefix=f".{dest.name}.", dir=probe).cleanup()
     except OSError as err:
         raise ValueError(f"cannot write {what} {text!r}: {err.strerror or err}") from None
     return dest
+
+
+def resolved_folder_target(path: str | os.PathLike[str], what: str = "output folder") -> Path:
+    """The folder ``path`` names, with the folder that holds it resolved by the kernel (``os.path.realpath``:
+    ``lnk/../board`` is beside the link's target, as the kernel would have it) and its own last name kept (a link
+    there stays a link, to be refused). ValueError for a last name of ``.`` or ``..``."""
+    text = os.fspath(path).rstrip(os.sep + (os.altsep or ""))
+    if not text:
+        raise ValueError(f"{what} {os.fspath(path)!r} is the root folder; give a folder of its own")
+    name = os.path.basename(text)
+    if name in (".", ".."):
+        raise ValueError(f"{what} {os.fspath(path)!r}: give the folder by its own name, not {name!r}")
+    return Path(os.path.realpath(os.path.dirname(text) or ".")) / name
 
 
 @contextlib.contextmanager
@@ -371,7 +547,7 @@ def atomic_folder(
     ``keep`` claims (another writer's folder inside this one) are moved into the new folder, each by one rename,
     just before the swap."""
     dest = check_replaceable_folder(path, owned, keep=keep)
-    created = _make_folders(Path(os.path.abspath(dest)).parent)
+    created = _make_folders(dest.parent)
     try:
         tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent))
     except BaseException:

@@ -53,6 +53,64 @@ def test_every_kind_of_path_is_classified_and_only_files_and_new_paths_are_writt
         "dir", "f", "fifo", "link"]  # no temporary file left
 
 
+def test_paths_are_resolved_as_the_kernel_resolves_them_symlinks_before_dotdot(tmp_path, monkeypatch):
+    """``w/lnk -> ../d/sub``: the kernel reads ``lnk/../x`` as ``d/x``. A check that normalises the text first
+    (``lnk/..`` -> ``.``) looks at ``w/x``, finds nothing, and the write then replaces whatever ``d/x`` is."""
+    d, w = tmp_path / "d", tmp_path / "w"
+    (d / "sub").mkdir(parents=True)
+    w.mkdir()
+    (w / "lnk").symlink_to("../d/sub")
+    os.mkfifo(d / "fifo")
+    (d / "link").symlink_to("/etc/hostname")
+    (d / "folder").mkdir()
+    (d / "f").write_text("old")
+    monkeypatch.chdir(w)
+    for name, why in (("fifo", "FIFO"), ("link", "symbolic link"), ("folder", "folder")):
+        for call in (output_kind, check_writable_file, lambda p: atomic_write_text(p, "new")):
+            with pytest.raises(ValueError, match=why):
+                call(f"lnk/../{name}")
+    for name in ("lnk/..", "lnk/../", "new/", "."):
+        with pytest.raises(ValueError, match="folder"):
+            check_writable_file(name)
+    assert output_kind("lnk/../f") == "file" and output_kind("lnk/../g") == "new"
+    atomic_write_text("lnk/../f", "new")  # the kernel's d/f, not w/f
+    atomic_write_text("lnk/../made/deeper/g", "g")
+    assert (d / "f").read_text() == "new" and (d / "made" / "deeper" / "g").read_text() == "g"
+    assert sorted(os.listdir(w)) == ["lnk"] and stat.S_ISFIFO(os.lstat(d / "fifo").st_mode)
+    assert (d / "link").is_symlink() and sorted(os.listdir(d)) == ["f", "fifo", "folder", "link", "made", "sub"]
+    if os.geteuid() == 0:
+        os.mknod(d / "node", 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+        with pytest.raises(ValueError, match="character device"):
+            atomic_write_text("lnk/../node", "new")
+        assert stat.S_ISCHR(os.lstat(d / "node").st_mode)
+    # a board folder through the link lands where the kernel puts it, too
+    with atomic_folder("lnk/../board") as tmp:
+        (tmp / "x.md").write_text("x")
+    assert (d / "board" / "x.md").read_text() == "x" and sorted(os.listdir(w)) == ["lnk"]
+
+
+def test_the_file_is_renamed_through_the_folder_it_was_checked_in(tmp_path, monkeypatch):
+    """The destination's folder is opened once; a link swapped in for the path's folder after that changes
+    nothing (the write goes to the folder that was checked, never through the new link)."""
+    from swarm_env import io as sio
+
+    (tmp_path / "a").mkdir()
+    (tmp_path / "elsewhere").mkdir()
+    real = sio._node_kind
+    swapped = []
+
+    def swap_then_check(folder, name, what, text):
+        if not swapped:
+            os.rename(tmp_path / "a", tmp_path / "a_moved")
+            (tmp_path / "a").symlink_to(tmp_path / "elsewhere")
+            swapped.append(1)
+        return real(folder, name, what, text)
+
+    monkeypatch.setattr(sio, "_node_kind", swap_then_check)
+    atomic_write_text(tmp_path / "a" / "out.json", "x")
+    assert (tmp_path / "a_moved" / "out.json").read_text() == "x" and os.listdir(tmp_path / "elsewhere") == []
+
+
 def test_checking_a_new_path_creates_no_folder_and_a_failed_write_removes_the_ones_it_made(tmp_path, monkeypatch):
     check_writable_file(tmp_path / "a" / "b" / "out.json")
     check_replaceable_folder(tmp_path / "c" / "board", lambda name: True)
@@ -122,6 +180,15 @@ CASES = textwrap.dedent(
                    "--readme", readme])
     run("lb_link", ["leaderboard", "--policies", "hold", "--episodes", "1", "--quiet", "--out", f"{T}/lblink"])
     run("lb_device", ["leaderboard", "--policies", "hold", "--episodes", "1", "--quiet", "--out", "/dev/null"])
+    # lnk -> sub: the kernel reads lnk/../x as T/x (the folder above the link's target), text normalisation as x
+    # beside the link (in T/w, where nothing exists)
+    os.chdir(f"{T}/w")
+    for name in ("fifo", "link", "null_node", "real"):
+        run(f"dotdot_{name}", [*EVAL, "--json", f"lnk/../{name}"])
+    run("dotdot_render", ["render", "--policy", "hold", "--scenario", "paper-n10", "--out", "lnk/../fifo.png",
+                          "--seconds", "1"])
+    run("dotdot_out", [*EVAL, "--out", "lnk/../fifo"])
+    run("trailing_slash", [*EVAL, "--json", f"{T}/new/"])
     sys.stdout.flush()
     print("@@" + json.dumps(out))
     """
@@ -143,6 +210,10 @@ def test_as_root_the_cli_never_replaces_a_device_fifo_or_link(tmp_path):
     (tmp_path / "link").symlink_to(tmp_path / "target.json")
     (tmp_path / "real").mkdir()
     (tmp_path / "lblink").symlink_to(tmp_path / "real")
+    os.mknod(tmp_path / "null_node", 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "w").mkdir()
+    (tmp_path / "w" / "lnk").symlink_to("../sub")
     script = tmp_path / "cases.py"
     script.write_text(CASES)
     done = subprocess.run(
@@ -164,6 +235,8 @@ def test_as_root_the_cli_never_replaces_a_device_fifo_or_link(tmp_path):
     assert stat.S_ISFIFO(os.lstat(tmp_path / "fifo").st_mode) and stat.S_ISFIFO(os.lstat(tmp_path / "fifo.png").st_mode)
     assert (tmp_path / "link").is_symlink() and (tmp_path / "target.json").read_text() == "old"
     assert (tmp_path / "lblink").is_symlink() and list((tmp_path / "real").iterdir()) == []
+    assert stat.S_ISCHR(os.lstat(tmp_path / "null_node").st_mode) and not (tmp_path / "new").exists()
+    assert sorted(os.listdir(tmp_path / "w")) == ["lnk"] and os.listdir(tmp_path / "sub") == []
     assert not (tmp_path / "lb").exists()  # refused before the run: no folder made for it
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
 
