@@ -23,13 +23,15 @@ local observation does not depend on them.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import io
 import json
 import math
 import os
+import struct
 import zipfile
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -48,8 +50,11 @@ MAX_ZIP_BYTES = 64 << 20
 """Largest checkpoint zip read (the shipped one is about 300 kB)."""
 MAX_ZIP_ENTRIES = 64
 """Most entries of a checkpoint zip (SB3 writes six)."""
-MAX_SIDECAR_BYTES = 16 << 20
-"""Largest sidecar JSON read."""
+MAX_SIDECAR_BYTES = 1 << 20
+"""Largest metadata read, as a sidecar file or as the zip's embedded copy (the shipped ones are about 16 kB): checked
+from the file's ``fstat`` or the zip entry's header before a byte is read, and again while it inflates."""
+MAX_METADATA_DEPTH = 64
+"""Deepest nesting of the metadata JSON (the shipped sidecars nest 5 deep): checked before it is parsed."""
 
 
 def sidecar_path(checkpoint: str | os.PathLike) -> Path:
@@ -168,7 +173,15 @@ def architecture(
 
 
 def architecture_of(meta: Mapping[str, Any], source: str = "checkpoint") -> dict[str, Any]:
-    """The validated architecture a sidecar describes (its ``"policy"`` entry, or the older ``"train"`` fields)."""
+    """The validated architecture a sidecar describes (its ``"policy"`` entry, or the older ``"train"`` fields);
+    ValueError, one line, for anything it cannot be (a value of the wrong type or too large for a number too)."""
+    try:
+        return _architecture_of(meta, source)
+    except (TypeError, OverflowError, AttributeError, KeyError) as err:
+        raise ValueError(f"{source}: the sidecar's policy description is malformed ({_one_line(err)})") from None
+
+
+def _architecture_of(meta: Mapping[str, Any], source: str) -> dict[str, Any]:
     desc = meta.get("policy")
     if desc is None:
         train = meta.get("train") if isinstance(meta.get("train"), Mapping) else {}
@@ -329,7 +342,7 @@ def load_policy_network(checkpoint: str | os.PathLike, meta: Mapping[str, Any] |
 
     shapes = {k: tuple(v.shape) for k, v in net.state_dict().items()}
     budget = sum(4 * int(np.prod(s, dtype=np.int64)) for s in shapes.values()) + (1 << 20)
-    raw = _read_entry(path, "policy.pth", budget, source)
+    raw = _required_entry(path, "policy.pth", budget, source)
     from swarm_env.agents.state_file import read_state
 
     arrays = read_state(raw, shapes, source)
@@ -345,40 +358,62 @@ def load_policy_network(checkpoint: str | os.PathLike, meta: Mapping[str, Any] |
     return net
 
 
-def _read_entry(path: Path, name: str, budget: int, source: str) -> bytes:
-    """One entry of the checkpoint zip, read within ``budget`` bytes (ValueError, one line, for anything else)."""
-    try:
-        size = path.stat().st_size
-        if not path.is_file():
-            raise ValueError(f"{source} is not a regular file")
-        if size > MAX_ZIP_BYTES:
-            raise ValueError(f"{source} is {size} bytes, more than {MAX_ZIP_BYTES}: not a policy checkpoint")
-        with zipfile.ZipFile(path) as zf:
-            infos = zf.infolist()
-            if len(infos) > MAX_ZIP_ENTRIES:
-                raise ValueError(f"{source} has {len(infos)} entries, more than {MAX_ZIP_ENTRIES}")
-            try:
-                info = zf.getinfo(name)
-            except KeyError:
-                raise ValueError(f"{source} has no {name} entry: it is not a stable-baselines3 checkpoint") from None
-            if info.flag_bits & 0x1:
-                raise ValueError(f"{source}: {name} is encrypted")
-            if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
-                raise ValueError(f"{source}: {name} is compressed with method {info.compress_type}; "
-                                 "stable-baselines3 writes stored or deflated entries")
-            if info.file_size > budget:
-                raise ValueError(f"{source}: {name} is {info.file_size} bytes, more than the {budget} its network "
-                                 "needs")
+@contextlib.contextmanager
+def _checked_zip(path: Path, source: str) -> Iterator[zipfile.ZipFile]:
+    """The checkpoint zip, opened only after it passed every check that needs no parsing: opened with
+    ``O_NOFOLLOW | O_NONBLOCK`` (a symbolic link is refused, a FIFO cannot block), ``fstat`` on that descriptor
+    (a regular file of at most ``MAX_ZIP_BYTES``), then the end records (at most ``MAX_ZIP_ENTRIES`` entries and a
+    bounded central directory, ``state_file.check_zip_directory``) before ``zipfile`` reads the directory.
+    ValueError, one line, for anything else."""
+    from swarm_env.agents.state_file import check_zip_directory
+    from swarm_env.io import open_regular_file
+
+    fd = open_regular_file(path, MAX_ZIP_BYTES, source)
+    with os.fdopen(fd, "rb") as f:
+        try:
+            check_zip_directory(f, os.fstat(fd).st_size, MAX_ZIP_ENTRIES, source)
+            zf = zipfile.ZipFile(f)
+        except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, NotImplementedError, RuntimeError,
+                UnicodeDecodeError, struct.error) as err:
+            raise ValueError(f"{source} is not a readable zip file ({_one_line(err)})") from None
+        with zf:
+            if len(zf.infolist()) > MAX_ZIP_ENTRIES:
+                raise ValueError(f"{source} has {len(zf.infolist())} entries, more than {MAX_ZIP_ENTRIES}")
+            yield zf
+
+
+def _read_entry(path: Path, name: str, budget: int, source: str) -> bytes | None:
+    """One entry of the checkpoint zip, read within ``budget`` bytes (``_checked_zip`` first; the entry's header
+    sizes before it is read, and its inflated size while it is); None when the zip has no such entry. ValueError,
+    one line, for anything else."""
+    with _checked_zip(path, source) as zf:
+        try:
+            info = zf.getinfo(name)
+        except KeyError:
+            return None
+        if info.flag_bits & 0x1:
+            raise ValueError(f"{source}: {name} is encrypted")
+        if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
+            raise ValueError(f"{source}: {name} is compressed with method {info.compress_type}; "
+                             "stable-baselines3 writes stored or deflated entries")
+        if info.file_size > budget or info.compress_size > max(budget, 1 << 16):
+            raise ValueError(f"{source}: {name} is {info.file_size} bytes, more than the {budget} accepted")
+        try:
             with zf.open(info) as f:
                 raw = f.read(budget + 1)
-            if len(raw) > budget:
-                raise ValueError(f"{source}: {name} inflates past the {budget} bytes its network needs")
-            return raw
-    except FileNotFoundError:
-        raise ValueError(f"{source} does not exist") from None
-    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, NotImplementedError, RuntimeError,
-            UnicodeDecodeError) as err:
-        raise ValueError(f"{source} is not a readable zip file ({_one_line(err)})") from None
+        except (zipfile.BadZipFile, OSError, EOFError, NotImplementedError, RuntimeError, UnicodeDecodeError,
+                struct.error) as err:
+            raise ValueError(f"{source} is not a readable zip file ({_one_line(err)})") from None
+        if len(raw) > budget:
+            raise ValueError(f"{source}: {name} inflates past the {budget} bytes accepted")
+        return raw
+
+
+def _required_entry(path: Path, name: str, budget: int, source: str) -> bytes:
+    raw = _read_entry(path, name, budget, source)
+    if raw is None:
+        raise ValueError(f"{source} has no {name} entry: it is not a stable-baselines3 checkpoint")
+    return raw
 
 
 def _one_line(err: BaseException) -> str:
@@ -412,42 +447,51 @@ def save_checkpoint(model: Any, checkpoint: str | os.PathLike, meta: Mapping[str
 
 
 def _embedded_metadata(checkpoint: str | os.PathLike) -> str | None:
-    """The metadata copy inside the zip (``save_checkpoint``), or None for a zip without one (or no zip)."""
+    """The metadata copy inside the zip (``save_checkpoint``), or None when there is no zip or it has no copy. A zip
+    that is not a regular file, too large or a malformed zip is refused here (ValueError), before any parsing."""
     path = zip_path(checkpoint)
+    source = f"checkpoint {path}"
     try:
-        with zipfile.ZipFile(path) as zf:
-            if EMBEDDED not in zf.namelist():
-                return None
-    except (OSError, zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, ValueError):
+        os.lstat(path)
+    except FileNotFoundError:
         return None
-    return _read_entry(path, EMBEDDED, MAX_SIDECAR_BYTES, f"checkpoint {path}").decode("utf-8", "replace")
+    except OSError as err:
+        raise ValueError(f"{source} cannot be read ({_one_line(err)})") from None
+    raw = _read_entry(path, EMBEDDED, MAX_SIDECAR_BYTES, source)
+    return None if raw is None else raw.decode("utf-8", "replace")
 
 
 def read_metadata(checkpoint: str | os.PathLike) -> dict[str, Any]:
     """The metadata of ``checkpoint``: the copy inside its zip when it has one (written with the weights, see
-    ``save_checkpoint``), else the sidecar; ValueError if it is missing or not one of ours."""
+    ``save_checkpoint``), else the sidecar; ValueError if it is missing or not one of ours.
+
+    Both are checked before they are parsed: the zip as ``_checked_zip`` does, the sidecar opened with
+    ``O_NOFOLLOW | O_NONBLOCK`` and ``fstat`` (a regular file), each at most ``MAX_SIDECAR_BYTES`` and nested at
+    most ``MAX_METADATA_DEPTH`` deep."""
+    from swarm_env.io import parse_json, read_regular_file
+
     side = sidecar_path(checkpoint)
     embedded = _embedded_metadata(checkpoint)
     where = f"the metadata inside {zip_path(checkpoint)}" if embedded is not None else f"metadata sidecar {side}"
-    if embedded is None and not side.is_file():
-        raise ValueError(
-            f"checkpoint {checkpoint} has no metadata sidecar {side}; checkpoints written by "
-            "`python -m swarm_env.train.ppo` have one: retrain, or write one with "
-            "swarm_env.agents.checkpoint.make_metadata"
-        )
-    try:
-        if embedded is not None:
-            text = embedded
-        else:
-            if side.stat().st_size > MAX_SIDECAR_BYTES:
-                raise ValueError(f"metadata sidecar {side} is larger than 16 MB: it is not a checkpoint sidecar")
-            with open(side, "rb") as f:
-                text = f.read(MAX_SIDECAR_BYTES + 1).decode("utf-8")
-        meta = json.loads(text)
-    except (ValueError, UnicodeDecodeError, RecursionError) as err:  # json errors; ints of too many digits
-        raise ValueError(f"{where} is not valid JSON ({_one_line(err)})") from None
-    except OSError as err:
-        raise ValueError(f"{where} cannot be read ({_one_line(err)})") from None
+    if embedded is not None:
+        text = embedded
+    else:
+        try:
+            os.lstat(side)
+        except FileNotFoundError:
+            raise ValueError(
+                f"checkpoint {checkpoint} has no metadata sidecar {side}; checkpoints written by "
+                "`python -m swarm_env.train.ppo` have one: retrain, or write one with "
+                "swarm_env.agents.checkpoint.make_metadata"
+            ) from None
+        except OSError as err:
+            raise ValueError(f"{where} cannot be read ({_one_line(err)})") from None
+        raw = read_regular_file(side, MAX_SIDECAR_BYTES, where)
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise ValueError(f"{where} is not UTF-8 text ({_one_line(err)})") from None
+    meta = parse_json(text, where, max_depth=MAX_METADATA_DEPTH)
     if not isinstance(meta, dict) or meta.get("env_id") != ENV_ID:
         got = meta.get("env_id") if isinstance(meta, dict) else None
         raise ValueError(f"checkpoint {checkpoint} was trained for env {got!r}, not {ENV_ID!r}")

@@ -40,6 +40,35 @@ training group and fine-tuned by PPO (docs/training.md). The earlier checkpoints
 ``ppo_default.zip`` (trained on v0) and ``ppo_v1.zip`` stay beside it, loadable by path."""
 
 
+MAX_THREADS = 256
+"""Most torch threads a learned policy may ask for."""
+PARAMETERS = {
+    "checkpoint": "a path to NAME.zip (or NAME) with NAME.json beside it, or null for the shipped policy",
+    "deterministic": "true (the mean action) or false (a sample)",
+    "threads": f"a whole number of torch threads in 1..{MAX_THREADS}, or null (torch's own setting)",
+}
+"""The keyword arguments of ``LearnedPolicy`` (and the ``ppo`` policy), with what each accepts."""
+
+
+def check_parameters(**kwargs: Any) -> None:
+    """ValueError, one line, unless every keyword argument is one of ``PARAMETERS`` and of the kind it accepts; the
+    same check for values given on the command line, in Python or read from a file."""
+    unknown = sorted(set(kwargs) - set(PARAMETERS))
+    if unknown:
+        raise ValueError(f"LearnedPolicy has no parameter {unknown[0]!r}; its parameters: {', '.join(PARAMETERS)}")
+    ckpt = kwargs.get("checkpoint")
+    if ckpt is not None and (not isinstance(ckpt, str | os.PathLike) or not os.fspath(ckpt).strip()
+                             or "\x00" in os.fspath(ckpt)):
+        raise ValueError(f"LearnedPolicy: checkpoint must be {PARAMETERS['checkpoint']}, got {ckpt!r}")
+    det = kwargs.get("deterministic", True)
+    if not isinstance(det, bool | np.bool_):
+        raise ValueError(f"LearnedPolicy: deterministic must be {PARAMETERS['deterministic']}, got {det!r}")
+    threads = kwargs.get("threads")
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int | np.integer)
+                                or not 1 <= threads <= MAX_THREADS):
+        raise ValueError(f"LearnedPolicy: threads must be {PARAMETERS['threads']}, got {threads!r}")
+
+
 class LearnedPolicy:
     """A PPO checkpoint (``PPO.save`` zip + sidecar JSON) as a batched policy for ``config``.
 
@@ -52,7 +81,9 @@ class LearnedPolicy:
     deterministic : bool
         Default of ``predict``'s ``deterministic``: the mean action (True) or a sample of the Gaussian.
     threads : int or None
-        torch threads to use; None leaves torch's setting alone.
+        torch threads to use, 1 .. ``MAX_THREADS``; None leaves torch's setting alone.
+
+    Every argument is checked (``check_parameters``) before the checkpoint is opened.
     """
 
     def __init__(
@@ -64,6 +95,7 @@ class LearnedPolicy:
     ) -> None:
         if not isinstance(config, EnvConfig):
             raise ValueError(f"LearnedPolicy needs an EnvConfig, got {type(config).__name__}")
+        check_parameters(checkpoint=checkpoint, deterministic=deterministic, threads=threads)
         path = zip_path(DEFAULT_CHECKPOINT if checkpoint is None else checkpoint)
         self.metadata = read_metadata(path)
         check_metadata(self.metadata, config, source=f"checkpoint {path}")
@@ -79,7 +111,7 @@ class LearnedPolicy:
                 f"LearnedPolicy needs torch and stable-baselines3: pip install 'swarm_env[train]' ({err})"
             ) from err
         if threads is not None:
-            torch.set_num_threads(threads)
+            torch.set_num_threads(int(threads))
         # Safe loading: the network is rebuilt from the sidecar and only its tensors are read from the zip. SB3's
         # PPO.load would unpickle the zip's `data` entry, which can run arbitrary code.
         self.policy = load_policy_network(path, self.metadata)
@@ -93,7 +125,7 @@ class LearnedPolicy:
         self.inputs = FeaturedPolicy(self.policy, self.features, config)
         self.feature_values, self.experts = self.inputs.values, self.inputs.experts
         self.discrete = config.action_type == "discrete"
-        self.deterministic = deterministic
+        self.deterministic = bool(deterministic)
         self._torch = torch
 
     def predict(

@@ -6,8 +6,10 @@ storage each). ``torch.load(weights_only=True)`` runs no code, but its cost is n
 can back a huge stride-0 tensor. This reader is a small pickle machine that knows only what a state dict needs and
 refuses the rest with a one-line ``ValueError``:
 
-- the zip: at most ``MAX_ENTRIES`` entries, each stored uncompressed (``torch.save`` never compresses) and not
-  encrypted, ``data.pkl`` at most ``MAX_PICKLE_BYTES``, the storages at most ``max_bytes`` together;
+- the zip: at most ``MAX_ENTRIES`` entries and a central directory of at most ``MAX_DIRECTORY_BYTES``, both read
+  from the end records before the directory is (``check_zip_directory``), each entry stored uncompressed
+  (``torch.save`` never compresses) and not encrypted, ``data.pkl`` at most ``MAX_PICKLE_BYTES``, the storages at
+  most ``max_bytes`` together;
 - the pickle: at most ``MAX_OPCODES`` opcodes, ``MAX_MEMO`` memo entries and ``MAX_STACK`` stack items; only
   ``collections.OrderedDict``, ``torch._utils._rebuild_tensor_v2`` and ``torch.FloatStorage`` as globals (another
   storage type, float64 or bfloat16, is named in the refusal);
@@ -22,12 +24,15 @@ The tensors come back as numpy arrays (copies); nothing of the file stays refere
 from __future__ import annotations
 
 import pickletools
+import struct
 import zipfile
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
 MAX_ENTRIES = 4096
+MAX_DIRECTORY_BYTES = 1 << 20
+"""Largest zip central directory read (the end record says how large it is; checked before it is read)."""
 MAX_PICKLE_BYTES = 1 << 20
 MAX_OPCODES = 200_000
 MAX_MEMO = 20_000
@@ -186,6 +191,53 @@ def _pop_mark(stack: list[Any], source: str) -> list[Any]:
     raise _fail(source, "no MARK on the stack")
 
 
+_EOCD = b"PK\x05\x06"
+_EOCD64 = b"PK\x06\x06"
+_LOCATOR64 = b"PK\x06\x07"
+
+
+def check_zip_directory(f: IO[bytes], size: int, max_entries: int, source: str,
+                        max_bytes: int = MAX_DIRECTORY_BYTES) -> tuple[int, int]:
+    """(entries, central directory bytes) of the zip in the seekable ``f`` of ``size`` bytes, read from its end
+    records alone (the 22-byte end of central directory, at most 64 KiB of comment before it, and the zip64 record
+    it points to) before ``zipfile`` reads the directory itself; ValueError (one line, starting with ``source``)
+    when there are more than ``max_entries`` entries or the directory is larger than ``max_bytes``. ``zipfile``
+    reads exactly the directory the end record describes, so this bounds its time and memory."""
+    tail_len = min(size, 22 + 0xFFFF)
+    f.seek(size - tail_len)
+    tail = f.read(tail_len)
+    at = tail.rfind(_EOCD)
+    while at >= 0 and at + 22 + struct.unpack_from("<H", tail, at + 20)[0] != len(tail):
+        at = tail.rfind(_EOCD, 0, at)
+    if at < 0:
+        raise ValueError(f"{source} is not a zip file (no end of central directory record)")
+    _, disk, _, _, entries, cd_size, cd_offset, _ = struct.unpack_from("<IHHHHIIH", tail, at)
+    if disk != 0:
+        raise ValueError(f"{source} is a multi-disk zip, which no checkpoint is")
+    if entries == 0xFFFF or cd_size == 0xFFFFFFFF or cd_offset == 0xFFFFFFFF:  # zip64: the real numbers elsewhere
+        loc = size - tail_len + at - 20
+        if loc < 0:
+            raise ValueError(f"{source}: its zip64 end record is missing")
+        f.seek(loc)
+        locator = f.read(20)
+        if len(locator) != 20 or locator[:4] != _LOCATOR64:
+            raise ValueError(f"{source}: its zip64 end record is missing")
+        rec_at = struct.unpack_from("<Q", locator, 8)[0]
+        if rec_at > size - 56:
+            raise ValueError(f"{source}: its zip64 end record points past the end of the file")
+        f.seek(rec_at)
+        rec = f.read(56)
+        if len(rec) != 56 or rec[:4] != _EOCD64:
+            raise ValueError(f"{source}: its zip64 end record is malformed")
+        entries, cd_size = struct.unpack_from("<QQ", rec, 32)
+    if entries > max_entries:
+        raise ValueError(f"{source} has {entries} entries, more than the {max_entries} a checkpoint may have")
+    if cd_size > max_bytes:
+        raise ValueError(f"{source} has a central directory of {cd_size} bytes, more than {max_bytes}")
+    f.seek(0)
+    return int(entries), int(cd_size)
+
+
 def read_state(raw: bytes, shapes: dict[str, tuple[int, ...]], source: str) -> dict[str, np.ndarray]:
     """The float32 arrays of a ``torch.save`` state dict ``raw``, which must hold exactly the names and shapes of
     ``shapes`` (the network it is for); ValueError (one line) for anything else. Reads at most the bytes of the
@@ -193,8 +245,13 @@ def read_state(raw: bytes, shapes: dict[str, tuple[int, ...]], source: str) -> d
     import io
 
     want_bytes = sum(4 * int(np.prod(s, dtype=np.int64)) for s in shapes.values())
+    buf = io.BytesIO(raw)
     try:
-        zf = zipfile.ZipFile(io.BytesIO(raw))
+        check_zip_directory(buf, len(raw), MAX_ENTRIES, f"{source}: policy.pth")
+    except (ValueError, struct.error) as err:
+        raise _fail(source, f"not a torch zip: {err}") from None
+    try:
+        zf = zipfile.ZipFile(buf)
     except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, ValueError) as err:
         raise _fail(source, f"not a torch zip: {err}") from None
     with zf:

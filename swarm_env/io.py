@@ -326,6 +326,47 @@ def _finite_or_none(obj: Any) -> Any:
     return obj
 
 
+MAX_JSON_DEPTH = 64
+"""Deepest nesting ``parse_json`` accepts by default (a deeper text is refused before it is parsed)."""
+_JSON_STRING = None
+
+
+def json_depth(text: str) -> int:
+    """How deep the arrays and objects of a JSON text nest (brackets inside strings do not count), found without
+    parsing it: linear time and no recursion, whatever the text."""
+    global _JSON_STRING
+    import re
+
+    import numpy as np
+
+    if _JSON_STRING is None:
+        _JSON_STRING = re.compile(r'"(?:[^"\\]|\\.)*"?', re.DOTALL)
+    bare = _JSON_STRING.sub("", text)
+    codes = np.frombuffer(bare.encode("utf-8", "surrogatepass"), dtype=np.uint8)
+    step = (np.isin(codes, (0x5B, 0x7B)).astype(np.int64) - np.isin(codes, (0x5D, 0x7D)).astype(np.int64))
+    return int(np.cumsum(step).max(initial=0))
+
+
+def parse_json(text: str | bytes, what: str, *, max_depth: int = MAX_JSON_DEPTH) -> Any:
+    """``json.loads(text)`` with every failure as one ValueError naming ``what``: nesting deeper than ``max_depth``
+    (checked first, so a deep text costs no recursion), invalid JSON, an integer of too many digits."""
+    if isinstance(text, bytes):
+        try:
+            text = text.decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise ValueError(f"{what} is not UTF-8 text ({err.reason})") from None
+    depth = json_depth(text)
+    if depth > max_depth:
+        raise ValueError(f"{what} nests {depth} levels deep, more than the {max_depth} accepted")
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{what} is not valid JSON ({err.msg} at line {err.lineno} column {err.colno})") from None
+    except (ValueError, RecursionError, MemoryError) as err:  # an integer of more than 4300 digits, ...
+        text_err = " ".join(str(err).split())[:160]
+        raise ValueError(f"{what} is not valid JSON ({text_err})") from None
+
+
 def read_text_file(path: str | os.PathLike[str], what: str = "file") -> str | None:
     """The UTF-8 text of a regular file, or None when it does not exist; ValueError (one line) for anything that is
     not a regular file (a FIFO would block, a device would never end) or is larger than ``MAX_TEXT_BYTES``.
