@@ -64,7 +64,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from importlib import resources
 from typing import Any
 
@@ -125,26 +125,52 @@ class ConsensusParams:
     }
 
     def validate(self, k_hops: int | None = None) -> ConsensusParams:
-        """This, checked: every number finite (``jump`` may be inf) and in its range; ``window`` <= k_hops + 1."""
+        """This, checked and as plain numbers (``window`` an int, the rest floats, the switches bools): every number
+        finite (``jump`` may be inf) and in its range, ``window`` a whole number <= k_hops + 1. A value of another
+        type (a string, a number too large for a float) raises ValueError naming the field, so nothing reaches the
+        compiled kernel that it cannot take."""
+        plain: dict[str, Any] = {}
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name in ("learn_period", "skip_stuck"):
                 if not isinstance(v, (bool, np.bool_)):
                     raise ValueError(f"consensus parameter {f.name} must be true or false, got {v!r}")
+                plain[f.name] = bool(v)
                 continue
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-                raise ValueError(f"consensus parameter {f.name} must be a number, got {v!r}")
             lo, hi = self.RANGES[f.name]
-            if math.isnan(v) or (math.isinf(v) and f.name != "jump") or not lo <= v <= hi:
-                raise ValueError(f"consensus parameter {f.name} must be a finite number in [{lo:g}, {hi:g}], got {v!r}")
-        if int(self.window) != self.window:
+            shown = repr(v) if len(repr(v)) <= 40 else repr(v)[:37] + "..."
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise ValueError(f"consensus parameter {f.name} must be a number in [{lo:g}, {hi:g}], got {shown}")
+            try:
+                x = float(v)
+            except OverflowError:
+                x = math.inf if v > 0 else -math.inf
+            if math.isnan(x) or (math.isinf(x) and f.name != "jump") or not lo <= x <= hi:
+                raise ValueError(f"consensus parameter {f.name} must be a finite number in [{lo:g}, {hi:g}], got "
+                                 f"{shown}")
+            plain[f.name] = x
+        if plain["window"] != int(plain["window"]):
             raise ValueError(f"consensus parameter window must be a whole number of hops, got {self.window!r}")
-        if k_hops is not None and self.window > k_hops + 1:
+        plain["window"] = int(plain["window"])
+        if k_hops is not None and plain["window"] > k_hops + 1:
             raise ValueError(
-                f"window = {self.window} hops, but the observation holds k_hops + 1 = {k_hops + 1} on each side; "
+                f"window = {plain['window']} hops, but the observation holds k_hops + 1 = {k_hops + 1} on each side; "
                 "lower window or raise the config's k_hops"
             )
-        return self
+        return replace(self, **plain)
+
+    @staticmethod
+    def schema() -> dict[str, str]:
+        """What each parameter accepts, by name (the declared parameters of every consensus rule)."""
+        out = {}
+        for f in fields(ConsensusParams):
+            if f.name in ("learn_period", "skip_stuck"):
+                out[f.name] = "true or false"
+            else:
+                lo, hi = ConsensusParams.RANGES[f.name]
+                kind = "a whole number" if f.name == "window" else "a number"
+                out[f.name] = f"{kind} in [{lo:g}, {hi:g}]" + (" (inf: never)" if f.name == "jump" else "")
+        return out
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], where: str = "parameters") -> ConsensusParams:
@@ -384,11 +410,21 @@ class ConsensusPolicy:
             raise ValueError(f"ConsensusPolicy needs an EnvConfig, got {type(config).__name__}")
         if tuned is not None and params is not None:
             raise ValueError("give either params or tuned (a track name), not both")
+        if tuned is not None and not isinstance(tuned, str):
+            raise ValueError(f"tuned must be a track name (a string), got {tuned!r}")
+        if not isinstance(tuned_suite, str) or tuned_suite not in TUNED_FILES:
+            raise ValueError(f"tuned_suite must be one of {', '.join(TUNED_FILES)}, got {tuned_suite!r}")
         base = tuned_params(tuned, tuned_suite) if tuned is not None else params
+        names = {f.name for f in fields(ConsensusParams)}
         if isinstance(base, dict):
+            bad = sorted(str(k) for k in set(base) - names)
+            if bad:
+                raise ValueError(f"unknown consensus parameter(s) {bad} in params; known: {sorted(names)}")
             base = ConsensusParams(**base)
+        elif base is not None and not isinstance(base, ConsensusParams):
+            raise ValueError(f"params must be a ConsensusParams or a dict of its fields, got {type(base).__name__}")
         base = base or ConsensusParams()
-        unknown = sorted(set(overrides) - {f.name for f in fields(ConsensusParams)})
+        unknown = sorted(set(overrides) - names)
         if unknown:
             raise ValueError(f"unknown consensus parameter(s) {unknown}; known: "
                              f"{[f.name for f in fields(ConsensusParams)]}")

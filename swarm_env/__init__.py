@@ -9,12 +9,32 @@ env in PettingZoo's registry only stores a ``"module:attr"`` entry point.
 
 from __future__ import annotations
 
-from typing import Any
+import sys as _sys
 
-from swarm_env.config import EnvConfig
-from swarm_env.geometry import ConvexBody
-from swarm_env.policies import Policy, make_policy, register_policy, registered_policies
-from swarm_env.task import ENV_ID
+
+def _is_command(argv: list[str]) -> bool:
+    """Whether this interpreter was started as the ``swarm-env`` command (the console script, or ``python -m
+    swarm_env``), from its original command line."""
+    if len(argv) > 1 and argv[1].replace("\\", "/").rsplit("/", 1)[-1] in ("swarm-env", "swarm-env.exe"):
+        return True
+    return any(a == "-mswarm_env" or (a == "-m" and b == "swarm_env") for a, b in zip(argv, [*argv[1:], ""]))
+
+
+if _is_command(list(getattr(_sys, "orig_argv", []))):
+    # Ctrl-C while the command is still importing (numpy, numba, the suites) ends it as Ctrl-C during a run does:
+    # one line and exit code 130, no traceback. ``swarm_env.cli.main`` hands SIGINT back to Python once its own
+    # handler is in place, and takes this one again when it returns.
+    from swarm_env._interrupt import install_quiet_interrupt, release_held_interrupt
+
+    install_quiet_interrupt()
+    release_held_interrupt()
+
+from typing import Any  # noqa: E402
+
+from swarm_env.config import EnvConfig  # noqa: E402
+from swarm_env.geometry import ConvexBody  # noqa: E402
+from swarm_env.policies import Policy, make_policy, register_policy, registered_policies  # noqa: E402
+from swarm_env.task import ENV_ID  # noqa: E402
 
 __version__ = "0.1.0"
 

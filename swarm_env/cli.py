@@ -47,17 +47,29 @@ def _positive_int(text: str) -> int:
     return v
 
 
-def _json_object(text: str) -> dict[str, Any]:
-    """``--policy-kwargs``: a JSON object, e.g. ``{"psi_rad": 0.05}``."""
-    import json
+MAX_KWARGS_CHARS = 1 << 16
+"""Longest ``--policy-kwargs`` text."""
+MAX_KWARGS_DEPTH = 8
+"""Deepest nesting of ``--policy-kwargs`` (a policy's parameters are numbers, strings and short lists)."""
 
+
+def _json_object(text: str) -> dict[str, Any]:
+    """``--policy-kwargs``: a JSON object, e.g. ``{"psi_rad": 0.05}``, at most ``MAX_KWARGS_CHARS`` long and
+    ``MAX_KWARGS_DEPTH`` deep (checked before it is parsed, so no text can make the parser recurse)."""
+    from swarm_env.io import parse_json
+
+    if len(text) > MAX_KWARGS_CHARS:
+        raise argparse.ArgumentTypeError(f"expected a JSON object of at most {MAX_KWARGS_CHARS} characters, got "
+                                         f"{len(text)}")
     try:
-        v = json.loads(text)
-    except json.JSONDecodeError as err:
-        raise argparse.ArgumentTypeError(f"expected a JSON object such as '{{\"psi_rad\": 0.05}}', got {text!r} "
-                                         f"({err.msg})") from None
+        v = parse_json(text, "the text", max_depth=MAX_KWARGS_DEPTH)
+    except ValueError as err:
+        shown = text if len(text) <= 60 else text[:57] + "..."
+        raise argparse.ArgumentTypeError(f"expected a JSON object such as '{{\"psi_rad\": 0.05}}', got {shown!r} "
+                                         f"({err})") from None
     if not isinstance(v, dict):
-        raise argparse.ArgumentTypeError(f"expected a JSON object of keyword arguments, got {text!r}")
+        shown = text if len(text) <= 60 else text[:57] + "..."
+        raise argparse.ArgumentTypeError(f"expected a JSON object of keyword arguments, got {shown!r}")
     return v
 
 
@@ -524,20 +536,41 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
-    if argv and argv[0] == "train":
-        # Everything after it goes to the training script (argparse's REMAINDER drops leading --options).
-        args = argparse.Namespace(func=_train, train_args=argv[1:])
-    else:
-        args = parser.parse_args(argv)
+    """Run the command ``argv`` (default: the process's arguments); returns the exit code (0, 1, 2 or 130).
+
+    Everything, from building the parser on, runs inside the one error handler: Ctrl-C at any moment is one line
+    and code 130, a bad value one line and code 2, a failure during the run one line and code 1."""
+    import signal
+
+    from swarm_env import _interrupt
+
+    quiet = signal.getsignal(signal.SIGINT) is _interrupt._quit  # the command's own process (swarm_env/__init__)
+    try:
+        if quiet:
+            _interrupt.restore_python_interrupt()
+        return _run(argv)
+    except KeyboardInterrupt:
+        return _fail(130, "interrupted; the previous output files were left as they were")
+    finally:
+        if quiet:  # Ctrl-C while the interpreter shuts down (it joins threads) stays one line too
+            _interrupt.install_quiet_interrupt()
+
+
+def _run(argv: Sequence[str] | None) -> int:
     from concurrent.futures import BrokenExecutor
 
     try:
+        argv = list(sys.argv[1:] if argv is None else argv)
+        parser = build_parser()
+        if argv and argv[0] == "train":
+            # Everything after it goes to the training script (argparse's REMAINDER drops leading --options).
+            args = argparse.Namespace(func=_train, train_args=argv[1:])
+        else:
+            args = parser.parse_args(argv)
         return args.func(args)
     except KeyboardInterrupt:
         return _fail(130, "interrupted; the previous output files were left as they were")
-    except (ValueError, TypeError) as err:
+    except (ValueError, TypeError, OverflowError) as err:
         return _fail(2, str(err))
     except (MemoryError, RecursionError) as err:
         return _fail(1, f"{type(err).__name__}: the run needs more than this machine has; nothing was written")

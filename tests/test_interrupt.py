@@ -1,0 +1,75 @@
+"""Ctrl-C at any moment of the command, from its first instruction on: one line on stderr, exit code 130, no
+traceback, for both ``swarm-env`` and ``python -m swarm_env``.
+
+The command's first instruction comes after the interpreter's own start-up (``site`` and its ``.pth`` files, a tenth
+of a second or more), where no code of the command can run. Each trial starts the command with SIGINT held by the
+signal mask (as a shell's job control may hold it), so a SIGINT sent during that start-up waits for the command,
+which releases it as soon as its handler is in place: every moment from the first instruction on is covered.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="signal masks")
+
+TRIALS = 20
+AT_ONCE = 4
+LONG_RUN = ["eval", "--policy", "alg2", "--scenario", "large", "--episodes", "64", "--episode-seconds", "3000",
+            "--quiet"]
+
+
+def _hold_sigint() -> None:  # in the child, before exec: SIGINT stays pending until the command releases it
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+
+
+def _commands() -> list[list[str]]:
+    script = shutil.which("swarm-env", path=str(Path(sys.executable).parent))
+    cmds = [[sys.executable, "-m", "swarm_env"]]
+    if script is not None:
+        cmds.append([script])
+    return cmds
+
+
+def _trial(cmd: list[str], delay_s: float, out: Path) -> subprocess.Popen:
+    proc = subprocess.Popen([*cmd, *LONG_RUN, "--json", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env={**os.environ, "PYTHONWARNINGS": "ignore"}, preexec_fn=_hold_sigint)
+    proc.delay_s = delay_s  # type: ignore[attr-defined]
+    return proc
+
+
+def test_ctrl_c_at_random_moments_of_the_first_two_seconds_is_one_line_and_exit_130(tmp_path):
+    rng = random.Random(0)
+    cmds = _commands()
+    plan = [(cmds[i % len(cmds)], rng.uniform(0.0, 2.0)) for i in range(TRIALS)]
+    results = []
+    for start in range(0, TRIALS, AT_ONCE):
+        batch = plan[start : start + AT_ONCE]
+        t0 = time.monotonic()
+        procs = [_trial(cmd, delay, tmp_path / f"out{start + i}.json") for i, (cmd, delay) in enumerate(batch)]
+        for proc in sorted(procs, key=lambda p: p.delay_s):
+            time.sleep(max(0.0, t0 + proc.delay_s - time.monotonic()))
+            proc.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + 60  # a generous bound: the command ends within a second of the signal
+        for proc in procs:
+            try:
+                _, err = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:  # the signal was never acted on
+                proc.kill()
+                _, err = proc.communicate()
+                err += "\n(still running 60 s after SIGINT)"
+            results.append((proc.args[0], proc.delay_s, proc.returncode, err))
+    bad = [(cmd, f"{d:.2f} s", code, err[-600:]) for cmd, d, code, err in results
+           if code != 130 or "Traceback" in err or err.strip().splitlines() != [
+               "swarm-env: error: interrupted; the previous output files were left as they were"]]
+    assert not bad, bad
+    assert not list(tmp_path.iterdir())  # nothing written, no temporary file left
