@@ -301,6 +301,7 @@ class EnvConfig:
             f"{self.n_slots} robots of radius {self.robot_radius_m} m do not fit around this body "
             f"(each needs {min_sep:.4g} rad); reduce robot_radius_m or n_robots",
         )
+        check_env_memory(self)
 
     # ------------------------------------------------------------------ derived
     @classmethod
@@ -376,6 +377,45 @@ class EnvConfig:
     def period_range_ticks(self) -> tuple[int, int]:
         """(kappa_min, kappa_max) in ticks."""
         return self.period_ticks, self.period_max_ticks if self.period_max_ticks is not None else self.period_ticks
+
+
+MAX_ENV_BYTES = 256 << 20
+"""Most memory one environment of a config may need (its estimate, ``env_memory_bytes``): a config above it is
+refused when it is made, before anything is allocated."""
+SLOT_STATE_BYTES = 200
+"""Bytes of state per robot slot of one environment (positions, commands, clocks, faults, metrics): measured at
+reset, about 170 bytes a slot at a million slots."""
+
+
+def env_memory_bytes(config: EnvConfig) -> dict[str, int]:
+    """The memory one environment of ``config`` needs, by part, in bytes: ``history`` (one byte per tick of the
+    episode: whether the state was safe, ``max_ticks + 1``), ``observations`` (the float32 observations of every
+    slot, twice: the current and the next tick's), ``state`` (``SLOT_STATE_BYTES`` a slot) and ``total``."""
+    history = config.max_ticks + 1
+    obs_dim = 6 * config.k_hops + 4 + (2 * config.n_slots if config.privileged_obs else 0)
+    observations = 2 * 4 * config.n_slots * obs_dim
+    state = SLOT_STATE_BYTES * config.n_slots
+    return {"history": history, "observations": observations, "state": state,
+            "total": history + observations + state}
+
+
+def check_env_memory(config: EnvConfig) -> None:
+    """ValueError, with the estimate, when one environment of ``config`` would need more than ``MAX_ENV_BYTES``
+    (``env_memory_bytes``): checked from the fields alone, before any array exists."""
+    need = env_memory_bytes(config)
+    if need["total"] <= MAX_ENV_BYTES:
+        return
+    mib = {k: v / 2**20 for k, v in need.items()}
+    worst = max(("history", "observations", "state"), key=lambda k: need[k])
+    fix = {"history": "shorten episode_s or lengthen tick_s (the episode has one history byte per tick)",
+           "observations": "lower n_robots + n_spare or k_hops" + (", or turn privileged_obs off"
+                                                                  if config.privileged_obs else ""),
+           "state": "lower n_robots + n_spare"}[worst]
+    raise ValueError(
+        f"one environment would need about {mib['total']:,.0f} MiB ({config.max_ticks:,} ticks of history "
+        f"{mib['history']:,.0f} MiB, observations {mib['observations']:,.0f} MiB, state of {config.n_slots:,} slots "
+        f"{mib['state']:,.0f} MiB), more than {MAX_ENV_BYTES / 2**20:.0f} MiB; {fix}"
+    )
 
 
 def as_config(config: EnvConfig | Mapping[str, Any] | None = None, **overrides: Any) -> EnvConfig:

@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -72,7 +74,7 @@ def test_observations_that_would_not_fit_are_refused_with_their_size():
         EnvConfig(n_robots=100_000, privileged_obs=True)
     with pytest.raises(ValueError, match="MiB"):
         EnvConfig(n_robots=1_000_000, k_hops=256)
-    big = EnvConfig(n_robots=5000, privileged_obs=True, robot_radius_m=1e-4)  # 5000 x 10016 floats: accepted
+    big = EnvConfig(n_robots=3000, privileged_obs=True, robot_radius_m=1e-4)  # 3000 x 6016 floats: accepted
     with pytest.raises(ValueError, match="batch"):
         Core(big, batch_size=8)
     with pytest.raises(ValueError, match="batch_size"):
@@ -89,6 +91,75 @@ def test_privileged_batches_stay_small():
                                                                  "privileged_obs": True})
     per_batch = max(len(t.seeds) for t in tasks)
     assert per_batch * harness.obs_floats(cfg) <= harness.MAX_BATCH_OBS_FLOATS
+
+
+MEMORY_CHILD = """
+import json, os, resource, sys
+import numpy as np
+from swarm_env.config import EnvConfig
+from swarm_env.core import make_core
+warm = make_core(EnvConfig(n_robots=4), batch_size=1)
+warm.reset(seed=[0])
+warm.observe()
+del warm
+cfg = EnvConfig(**json.loads(sys.argv[1]))
+before = int(open("/proc/self/statm").read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+core = make_core(cfg, batch_size=1)
+core.reset(seed=[0])
+obs = core.observe()
+core.step(np.zeros((1, cfg.n_slots), dtype=np.float32))
+obs = core.observe()
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+print("@@" + json.dumps({"grown": peak - before}))
+"""
+
+
+def _edge(budget: int, **fixed) -> dict:
+    """The config of ``fixed`` fields whose free field (episode_s for the history, n_robots otherwise) brings
+    the memory estimate closest to ``budget`` from below."""
+    from swarm_env.config import env_memory_bytes
+
+    free = "episode_s" if "n_robots" in fixed else "n_robots"
+    lo, hi = 1, 10**9
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        kw = {**fixed, free: mid * (1e-6 if free == "episode_s" else 1)}
+        try:
+            ok = env_memory_bytes(EnvConfig(**kw))["total"] <= budget
+        except ValueError:
+            ok = False
+        lo, hi = (mid, hi) if ok else (lo, mid)
+    return {**fixed, free: lo * (1e-6 if free == "episode_s" else 1)}
+
+
+@pytest.mark.parametrize("heavy", ["history", "observations", "privileged"])
+def test_an_accepted_config_costs_less_than_300_mb_per_environment(heavy):
+    """The largest configs the memory bound accepts, each heavy in one part (a long history of ticks, wide
+    observations, a privileged view), reset and step within 300 MB of one environment; one step further is
+    refused with its estimate, at once."""
+    from swarm_env.config import MAX_ENV_BYTES
+
+    fixed = {"history": {"n_robots": 12, "tick_s": 1e-6},
+             "observations": {"k_hops": 256, "robot_radius_m": 1e-6},
+             "privileged": {"privileged_obs": True, "robot_radius_m": 1e-6}}[heavy]
+    kw = _edge(MAX_ENV_BYTES, **fixed)
+    done = subprocess.run([sys.executable, "-c", MEMORY_CHILD, json.dumps(kw)], capture_output=True, text=True,
+                          timeout=600)
+    assert "@@" in done.stdout, done.stderr[-2000:]
+    grown_mb = json.loads(done.stdout.rsplit("@@", 1)[1])["grown"] / 1e6
+    assert grown_mb < 300, (kw, grown_mb)
+    free = "episode_s" if heavy == "history" else "n_robots"
+    t = time.perf_counter()
+    with pytest.raises(ValueError, match="one environment would need about .* MiB"):
+        EnvConfig(**{**kw, free: kw[free] * 1.1 if heavy == "history" else int(kw[free] * 1.1) + 1})
+    assert time.perf_counter() - t < 1
+
+
+def test_a_config_of_a_billion_ticks_is_refused_before_anything_is_allocated():
+    t = time.perf_counter()
+    with pytest.raises(ValueError, match=r"1,000,000,000 ticks of history 954 MiB.*shorten episode_s"):
+        EnvConfig(n_robots=12, tick_s=1e-6, episode_s=1000)
+    assert time.perf_counter() - t < 1
 
 
 def test_runs_that_cost_more_than_the_limit_are_refused_before_they_start():
@@ -127,7 +198,10 @@ def test_an_unreachable_ray_cluster_is_one_line_within_the_timeout(monkeypatch):
 def _cli(argv: list[str]) -> tuple[int, str, str]:
     err, out = io.StringIO(), io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
-        code = main(argv)
+        try:
+            code = main(argv)
+        except SystemExit as done:  # argparse's refusals: one line and exit 2 as well
+            code = done.code
     return code, err.getvalue(), out.getvalue()
 
 
@@ -147,18 +221,28 @@ BAD = [
     ["eval", "--policy", "hold", "--scenario", "paper-n10", "--n-robots", "9" * 30],
     ["eval", "--policy", "hold", "--scenario", "paper-n10", "--json", ""],
     ["eval", "--policy", "alg1", "--scenario", "paper-n10", "--n-robots", "100000"],
+    ["eval", "--policy", "hold", "--scenario", "paper-n3", "--episodes", "1", "--episode-seconds", "1e8"],
+    ["eval", "--policy", "hold", "--scenario", "paper-n3", "--policy-kwargs", "{\"a\": " + "[" * 30000 + "]" * 30000
+     + "}"],
+    ["eval", "--policy", "window", "--scenario", "paper-n3", "--policy-kwargs", '{"gain": "1"}'],
+    ["eval", "--policy", "window", "--scenario", "paper-n3", "--policy-kwargs", '{"window": 1e400}'],
+    ["eval", "--policy", "ppo", "--scenario", "paper-n3", "--policy-kwargs", '{"threads": 0}'],
+    ["eval", "--policy", "ppo", "--scenario", "paper-n3", "--policy-kwargs", '{"threads": "2"}'],
+    ["eval", "--policy", "ppo", "--scenario", "paper-n3", "--policy-kwargs", '{"deterministic": "no"}'],
+    ["render", "--policy", "tuned_precision", "--scenario", "paper-n3", "--out", "{tmp}/x.png", "--policy-kwargs",
+     '{"tuned_suite": ["v2"]}'],
     ["leaderboard", "--policies", "", "--out", "{tmp}/lb"],
     ["leaderboard", "--policies", ",", "--out", "{tmp}/lb"],
     ["leaderboard", "--policies", "hold", "--episodes", "99999999999999999999", "--out", "{tmp}/lb"],
 ]
 
 
-@pytest.mark.parametrize("argv", BAD, ids=[" ".join(a[:1] + a[-2:]) for a in BAD])
+@pytest.mark.parametrize("argv", BAD, ids=[" ".join(a[:1] + a[-2:])[:60] for a in BAD])
 def test_bad_command_line_values_are_one_line_and_exit_2_at_once(argv, tmp_path):
     t = time.perf_counter()
-    code, err, out = _cli([a.format(tmp=tmp_path) for a in argv])
+    code, err, out = _cli([a.replace("{tmp}", str(tmp_path)) for a in argv])
     lines = err.strip().splitlines()
-    assert code == 2 and len(lines) == 1 and lines[0].startswith("swarm-env: error:"), (code, err)
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("swarm-env") and "error:" in lines[0], (code, err)
     assert time.perf_counter() - t < 15 and list(tmp_path.iterdir()) == []
 
 
@@ -183,16 +267,18 @@ def test_ctrl_c_is_one_line_exit_130_and_the_old_output_intact(tmp_path, workers
     out.write_text('{"old": 1}')
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
     proc = subprocess.Popen([sys.executable, "-m", "swarm_env", "eval", "--policy", "alg2", "--scenario", "large",
-                             "--episodes", "64", "--episode-seconds", "3000", "--workers", workers, "--json",
+                             "--episodes", "64", "--episode-seconds", "600", "--workers", workers, "--json",
                              str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     err: list[str] = []
     reader = threading.Thread(target=lambda: err.extend(iter(lambda: proc.stderr.read(1), "")), daemon=True)
     reader.start()
-    deadline = time.monotonic() + 180
-    while time.monotonic() < deadline and "batch" not in "".join(err):  # the progress bar: the run has begun
-        time.sleep(0.1)
-    time.sleep(1.0)
+    # An event, not a time: the first batch is done, so every worker has started and runs a batch
+    # (moments before that, at random, are tests/test_interrupt.py's). A generous deadline for a loaded machine.
+    deadline = time.monotonic() + 600
+    while time.monotonic() < deadline and not re.search(r" 1/\d", "".join(err)) and proc.poll() is None:
+        time.sleep(0.05)
+    assert proc.poll() is None, "".join(err)[-2000:]
     proc.send_signal(signal.SIGINT)
     try:
         proc.wait(timeout=60)

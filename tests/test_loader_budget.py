@@ -1,16 +1,19 @@
 """The checkpoint loader has a budget: a crafted file is refused with one line (ValueError) in under 5 s and
-500 MB, whatever it declares; and a process loads a checkpoint once.
+200 MB, whatever it declares; and a process loads a checkpoint once.
 
 The files are crafted from the shipped checkpoint: pickles of millions of opcodes, deflate bombs inside the torch
 zip, storages of a gigabyte, architectures of 8 x 4096, stride-0 and overlapping tensors, float64 and bfloat16
 storages, int keys, forged ``_metadata``, odd compression methods, encrypted entries, sidecar fields that are not
-objects. All run in one child process, which times each refusal and reports its peak memory.
+objects; a FIFO, a link to /dev/zero (as the zip or the sidecar), a zip of 1.42 M entries in 64 MiB, embedded
+metadata that inflates to 16 MiB or nests 100 000 deep, a described rule with an infinite window. All run in one
+child process, which times each refusal and reports its peak memory.
 """
 
 from __future__ import annotations
 
 import io
 import json
+import os
 import shutil
 import struct
 import subprocess
@@ -182,6 +185,46 @@ def craft_all(tmp: Path) -> dict[str, Path]:
     p.with_suffix(".json").write_text('{"env_id": "swarm_env/StructureForming-v0", "x": 1' + "0" * 5000 + "}")
     out["sidecar_deep"] = p = _copy(tmp, "sidecar_deep")
     p.with_suffix(".json").write_text("[" * 100_000 + "]" * 100_000)
+    # files that are not regular files: opened O_NOFOLLOW | O_NONBLOCK and refused on fstat, never read
+    os.mkfifo(tmp / "fifo.zip")
+    out["fifo_zip"] = tmp / "fifo.zip"
+    (tmp / "devzero.zip").symlink_to("/dev/zero")
+    out["devzero_link"] = tmp / "devzero.zip"
+    out["link_to_a_good_zip"] = tmp / "linked.zip"
+    (tmp / "linked.zip").symlink_to(_copy(tmp, "link_target"))
+    out["sidecar_fifo"] = p = _copy(tmp, "sidecar_fifo")
+    p.with_suffix(".json").unlink()
+    os.mkfifo(p.with_suffix(".json"))
+    out["sidecar_devzero"] = p = _copy(tmp, "sidecar_devzero")
+    p.with_suffix(".json").unlink()
+    p.with_suffix(".json").symlink_to("/dev/zero")
+    # 1.42 M central-directory records in 64 MiB, all naming one local file (zip64 end records): refused from the
+    # end record before zipfile builds a ZipInfo for each
+    n = 1_420_000
+    local = struct.pack("<IHHHHHIIIHH", 0x04034B50, 20, 0, 0, 0, 0, 0, 0, 0, 1, 0) + b"a"
+    rec = struct.pack("<IHHHHHHIIIHHHHHII", 0x02014B50, 20, 20, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0) + b"a"
+    cd_size = len(rec) * n
+    z64 = struct.pack("<IQHHIIQQQQ", 0x06064B50, 44, 45, 45, 0, 0, n, n, cd_size, len(local))
+    loc = struct.pack("<IIQI", 0x07064B50, 0, len(local) + cd_size, 1)
+    eocd = struct.pack("<IHHHHIIH", 0x06054B50, 0, 0, 0xFFFF, 0xFFFF, 0xFFFFFFFF, 0xFFFFFFFF, 0)
+    out["zip_1_42m_entries"] = p = _copy(tmp, "zip_1_42m_entries")
+    with open(p, "wb") as f:
+        f.write(local)
+        for _ in range(n // 10_000):
+            f.write(rec * 10_000)
+        f.write(z64 + loc + eocd)
+    assert p.stat().st_size < 64 << 20
+    # embedded metadata (read before the sidecar) that inflates to 16 MiB of small numbers, or nests 100 000 deep
+    big = '{"env_id": "swarm_env/StructureForming-v0", "x": [' + ",".join(["0"] * (8 << 20)) + "]}"
+    for name, text in (("metadata_16mib", big), ("metadata_deep", '{"a": ' + "[" * 100_000 + "]" * 100_000 + "}")):
+        out[name] = p = _copy(tmp, name)
+        _replace(p, "swarm_env_metadata.json", text.encode())
+    # a described base rule whose window is infinite, or whose gain has 400 digits (no OverflowError escapes)
+    base = {"rule": "consensus", "gain": 1.0, "window": float("inf"), "momentum": 0.0, "feedforward": 0.0,
+            "deadband": 0.0, "skip_stuck": False, "period_mix": 0.0}
+    for name, change in (("base_window_inf", {}), ("base_gain_400_digits", {"window": 2, "gain": 10**400})):
+        desc = {"class": "symmetric", "net_arch": [64, 64], "features": ["reach"], "base": {**base, **change}}
+        out[name] = _copy(tmp, name, lambda m, d=desc: m.__setitem__("policy", d))
     return out
 
 
@@ -231,13 +274,17 @@ def test_every_crafted_checkpoint_is_refused_with_one_line_fast_and_small(tmp_pa
             assert "\n" not in detail and len(detail) < 600, (name, detail)
         assert seconds < 5, (name, seconds)
     grown_mb = (res["peak_kb"] - res["base_kb"]) / 1024
-    assert grown_mb < 500, f"the crafted files raised the peak memory by {grown_mb:.0f} MB"
+    assert grown_mb < 200, f"the crafted files raised the peak memory by {grown_mb:.0f} MB"
     reasons = {k: v[1] for k, v in res["cases"].items()}
     print("\n".join(f"{k}: {v[0]} {v[1]} ({v[2]:.2f} s)" for k, v in res["cases"].items()), f"{grown_mb:.0f} MB")
     assert "opcodes" in reasons["proto_400k"] and "float32" in reasons["float64"]
     assert "parameters" in reasons["arch_8x4096"] and "strides" in reasons["stride_0"]
     assert "bfloat16" in reasons["bfloat16"].lower() and "encrypted" in reasons["encrypted"]
     assert "storage" in reasons["overlapping"] and "key" in reasons["int_keys"]
+    assert "FIFO" in reasons["fifo_zip"] and "FIFO" in reasons["sidecar_fifo"]
+    assert "symbolic link" in reasons["devzero_link"] and "symbolic link" in reasons["sidecar_devzero"]
+    assert "symbolic link" in reasons["link_to_a_good_zip"] and "1420000 entries" in reasons["zip_1_42m_entries"]
+    assert "bytes" in reasons["metadata_16mib"] and "deep" in reasons["metadata_deep"]
 
 
 def test_a_process_loads_a_checkpoint_once(tmp_path, monkeypatch):
