@@ -44,6 +44,14 @@ NaN, so that infos compare equal with ``==`` (PettingZoo's seed tests) and stack
 keeps None for the same cases."""
 
 
+
+class UnknownAgentError(KeyError, ValueError):
+    """An agent name the env does not have: a ValueError that says which names it has (and a KeyError, as a dict
+    lookup of the name would raise)."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
 class StructureFormingEnv(ParallelEnv):
     """Robots spread around a convex body so that it can be lifted safely, each seeing only its neighbours.
 
@@ -193,10 +201,16 @@ class StructureFormingEnv(ParallelEnv):
         self._episode_seed: int | None = None
 
     def observation_space(self, agent: str) -> Any:
-        return self.observation_spaces[agent]
+        return self.observation_spaces[self._known(agent)]
 
     def action_space(self, agent: str) -> Any:
-        return self.action_spaces[agent]
+        return self.action_spaces[self._known(agent)]
+
+    def _known(self, agent: Any) -> str:
+        if isinstance(agent, str) and agent in self.observation_spaces:
+            return agent
+        raise UnknownAgentError(f"unknown agent {agent!r}: this env's agents are {self.possible_agents[0]!r} .. "
+                                f"{self.possible_agents[-1]!r} (possible_agents)")
 
     # ------------------------------------------------------------------ API
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:

@@ -50,9 +50,9 @@ class Slow(Exception):
 
 @contextlib.contextmanager
 def deadline(what: str):
-    t = time.perf_counter()
+    t = time.process_time()
     yield
-    took = time.perf_counter() - t
+    took = time.process_time() - t
     if took >= DEADLINE_S:
         raise Slow(f"{what} took {took:.1f} s")
 

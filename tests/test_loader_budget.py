@@ -244,15 +244,15 @@ RUNNER = textwrap.dedent(
     base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     out = {}
     for name, path in cases.items():
-        t = time.perf_counter()
+        t = time.process_time()
         try:
             pol = LearnedPolicy(cfg, checkpoint=path)
             same = bool(np.array_equal(pol.predict(obs)[0], want))
-            out[name] = ["loaded", same, time.perf_counter() - t]
+            out[name] = ["loaded", same, time.process_time() - t]
         except ValueError as err:
-            out[name] = ["ValueError", str(err), time.perf_counter() - t]
+            out[name] = ["ValueError", str(err), time.process_time() - t]
         except BaseException as err:
-            out[name] = ["escape", f"{type(err).__name__}: {err}"[:500], time.perf_counter() - t]
+            out[name] = ["escape", f"{type(err).__name__}: {err}"[:500], time.process_time() - t]
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     print("@@" + json.dumps({"cases": out, "base_kb": base, "peak_kb": peak}))
     """

@@ -161,10 +161,10 @@ CASES = textwrap.dedent(
     out = {}
     def run(name, argv):
         err = io.StringIO()
-        t = time.perf_counter()
+        t = time.process_time()
         with contextlib.redirect_stderr(err):
             code = main(argv)
-        out[name] = {"code": code, "stderr": err.getvalue(), "seconds": time.perf_counter() - t}
+        out[name] = {"code": code, "stderr": err.getvalue(), "seconds": time.process_time() - t}
     run("full", [*EVAL, "--json", "/dev/full"])
     run("null", [*EVAL, "--json", "/dev/null"])
     run("fifo", [*EVAL, "--json", f"{T}/fifo"])

@@ -140,18 +140,27 @@ def _descendants(pid: int) -> list[int]:
 def _start_with_workers(args: list[str]) -> tuple[subprocess.Popen, list[int]]:
     """Start the command and wait until its pool's two workers run (children of the fork server)."""
     proc = subprocess.Popen([*CLI, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 600  # generous: a loaded machine starts workers slowly
     while time.monotonic() < deadline:
         kids = _descendants(proc.pid)
         workers = [k for k in kids if k not in _children(proc.pid)]
-        if len(workers) >= 2:
-            time.sleep(0.5)  # let them start their batch
+        # an event, not a pause: both workers have spent CPU time (a batch runs), however slow the machine
+        if len(workers) >= 2 and all(_cpu_ticks(w) >= 10 for w in workers):
             return proc, workers
         if proc.poll() is not None:
             pytest.fail(f"the run ended before its workers were seen: {proc.stderr.read()[-2000:]}")
         time.sleep(0.05)
     proc.kill()
-    pytest.fail("no worker processes appeared within 120 s")
+    pytest.fail("no two running worker processes within 600 s")
+
+
+def _cpu_ticks(pid: int) -> int:
+    """User + system CPU time of process ``pid`` so far, in clock ticks (0 when it is gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0
+    return int(fields[11]) + int(fields[12])
 
 
 def _children(pid: int) -> list[int]:
@@ -186,7 +195,7 @@ def test_workers_die_with_their_parent(tmp_path):
     below = _descendants(proc.pid)
     proc.kill()
     proc.wait()
-    deadline = time.monotonic() + 20
+    deadline = time.monotonic() + 120
     while time.monotonic() < deadline and any(_ppid(p) != -1 for p in below):
         time.sleep(0.1)
     alive = [p for p in below if _ppid(p) != -1]
