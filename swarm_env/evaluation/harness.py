@@ -82,7 +82,7 @@ def resolve_policy(policy: str, config: EnvConfig, **kwargs: Any) -> Policy:
     """A registered policy by name, ``package.module:Attr``, or a checkpoint file (loaded by the learned-policy
     loader; ``swarm_env.policies.is_checkpoint_name`` says which names are files)."""
     if is_checkpoint_name(policy):
-        if not Path(policy).is_file() and not Path(policy + ".zip").is_file():
+        if not os.path.lexists(policy) and not os.path.lexists(policy + ".zip"):  # the loader says what it is
             raise ValueError(f"checkpoint {policy!r} does not exist")
         return make_policy("ppo", config, checkpoint=policy, **kwargs)
     return make_policy(policy, config, **kwargs)
