@@ -323,3 +323,39 @@ def test_every_public_core_method_checks_its_arguments(backend):
         assert np.array_equal(core.angle_rad, before), k
     core.step(np.zeros((2, 4)))  # still usable
     assert np.all(np.isfinite(core.observe()))
+
+
+def _depth(value) -> int:
+    if isinstance(value, dict):
+        return 1 + max((_depth(v) for v in value.values()), default=0)
+    if isinstance(value, list):
+        return 1 + max((_depth(v) for v in value), default=0)
+    return 0
+
+
+_JSON = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False, allow_infinity=False)
+    | st.text(alphabet=st.sampled_from('[]{}"\\,: ab\n\u00e9'), max_size=8),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(alphabet='[]{}"\\a', max_size=4), inner,
+                                                                max_size=4),
+    max_leaves=30,
+)
+
+
+@settings(max_examples=300, suppress_health_check=[HealthCheck.too_slow])
+@given(_JSON, st.sampled_from([None, 1, 2]))
+def test_json_depth_is_the_nesting_of_the_value_whatever_its_strings_hold(value, indent):
+    """The depth check that runs before metadata and --policy-kwargs are parsed counts only the brackets of arrays
+    and objects: brackets, quotes and backslashes inside strings do not count (a count of every bracket in the text
+    refuses good sidecars; one that ends a string at an escaped quote is fooled by a crafted one)."""
+    import json
+
+    from swarm_env.io import json_depth, parse_json
+
+    text = json.dumps(value, indent=indent)
+    assert json_depth(text) == _depth(value)
+    if _depth(value) <= 3:
+        assert parse_json(text, "x", max_depth=3) == value
+    else:
+        with pytest.raises(ValueError, match="levels deep"):
+            parse_json(text, "x", max_depth=3)
