@@ -40,22 +40,23 @@ def _commands() -> list[list[str]]:
     return cmds
 
 
-def _trial(cmd: list[str], delay_s: float, out: Path) -> subprocess.Popen:
-    proc = subprocess.Popen([*cmd, *LONG_RUN, "--json", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env={**os.environ, "PYTHONWARNINGS": "ignore"}, preexec_fn=_hold_sigint)
+def _trial(cmd: list[str], delay_s: float, out: Path, extra: tuple[str, ...] = ()) -> subprocess.Popen:
+    proc = subprocess.Popen([*cmd, *LONG_RUN, *extra, "--json", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONWARNINGS": "ignore"},
+                            preexec_fn=_hold_sigint)
     proc.delay_s = delay_s  # type: ignore[attr-defined]
     return proc
 
 
-def test_ctrl_c_at_random_moments_of_the_first_two_seconds_is_one_line_and_exit_130(tmp_path):
+def _run_trials(tmp_path: Path, trials: int, window_s: float, at_once: int, extra: tuple[str, ...] = ()) -> None:
     rng = random.Random(0)
     cmds = _commands()
-    plan = [(cmds[i % len(cmds)], rng.uniform(0.0, 2.0)) for i in range(TRIALS)]
+    plan = [(cmds[i % len(cmds)], rng.uniform(0.0, window_s)) for i in range(trials)]
     results = []
-    for start in range(0, TRIALS, AT_ONCE):
-        batch = plan[start : start + AT_ONCE]
+    for start in range(0, trials, at_once):
+        batch = plan[start : start + at_once]
         t0 = time.monotonic()
-        procs = [_trial(cmd, delay, tmp_path / f"out{start + i}.json") for i, (cmd, delay) in enumerate(batch)]
+        procs = [_trial(cmd, delay, tmp_path / f"out{start + i}.json", extra) for i, (cmd, delay) in enumerate(batch)]
         for proc in sorted(procs, key=lambda p: p.delay_s):
             time.sleep(max(0.0, t0 + proc.delay_s - time.monotonic()))
             proc.send_signal(signal.SIGINT)
@@ -73,3 +74,14 @@ def test_ctrl_c_at_random_moments_of_the_first_two_seconds_is_one_line_and_exit_
                "swarm-env: error: interrupted; the previous output files were left as they were"]]
     assert not bad, bad
     assert not list(tmp_path.iterdir())  # nothing written, no temporary file left
+
+
+def test_ctrl_c_at_random_moments_of_the_first_two_seconds_is_one_line_and_exit_130(tmp_path):
+    _run_trials(tmp_path, TRIALS, 2.0, AT_ONCE)
+
+
+def test_ctrl_c_while_two_workers_start_is_one_line_and_exit_130(tmp_path):
+    """The pool's workers start a few seconds in; a SIGINT that another thread of the command takes while they
+    start (the signal mask that holds it is per thread) must still wait until every worker is known, or a
+    half-started one outlives the command and prints a traceback (3 of 8 trials did)."""
+    _run_trials(tmp_path, 6, 5.0, 2, ("--workers", "2", "--episode-seconds", "600"))

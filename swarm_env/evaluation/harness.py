@@ -282,7 +282,8 @@ def _quiet_cancelled_futures() -> None:
 
 @contextlib.contextmanager
 def _sigint_held() -> Iterator[None]:
-    """Hold SIGINT for the block (delivered when it ends); a no-op where signal masks do not exist."""
+    """Hold SIGINT for the block (delivered when it ends, to the handler in place before it); a no-op where signal
+    masks do not exist."""
     import signal
     import threading
 
@@ -290,11 +291,19 @@ def _sigint_held() -> Iterator[None]:
     if mask is None or threading.current_thread() is not threading.main_thread():
         yield
         return
+    # The mask holds SIGINT for this thread only; another thread of the process may still take it, and Python then
+    # raises in this thread all the same: so the handler only notes it, and it is delivered again, to the handler
+    # that was in place, when the block ends.
+    noted: list[int] = []
+    handler = signal.signal(signal.SIGINT, lambda signum, frame: noted.append(signum))
     old = mask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
         mask(signal.SIG_SETMASK, old)
+        signal.signal(signal.SIGINT, handler)
+    if noted:
+        signal.raise_signal(signal.SIGINT)
 
 
 def _worker_context() -> Any:
