@@ -1,8 +1,9 @@
 """The registry of suites: what ``swarm-env leaderboard --suite NAME`` runs, and how it is written and scored.
 
 A suite (``swarm_env.evaluation.board.Suite``) is a name, its scenarios with the episodes per variant, its board
-writer and its scoring. ``run_leaderboard`` is the same for every suite: plan the tasks, run them, hand the
-records to the suite's board. A new version of the tracks is one more entry of ``SUITES``.
+writer and its scoring. Every suite is one of a benchmark version's ``SuiteSpec`` (``swarm_env.evaluation.versions``:
+a new version's file brings its suites). ``run_leaderboard`` is the same for every suite: plan the tasks, run them,
+hand the records to the suite's board.
 """
 
 from __future__ import annotations
@@ -22,10 +23,10 @@ from swarm_env.evaluation.board import (
     plan,
 )
 from swarm_env.evaluation.harness import check_run_cost, run_tasks
-from swarm_env.evaluation.leaderboard import RankBoard
-from swarm_env.evaluation.leaderboard_v1 import TrackBoard
-from swarm_env.evaluation.scenarios import SCENARIOS, TRACKS, TRACKS_V2, Scenario, track_scenarios, v1_scenarios
-from swarm_env.evaluation.scores import V1_SCORING, V2_SCORING
+from swarm_env.evaluation.rank_board import RankBoard
+from swarm_env.evaluation.scenarios import VERSIONS, Scenario, track_scenarios
+from swarm_env.evaluation.track_board import TrackBoard
+from swarm_env.evaluation.versions import BenchmarkVersion, SuiteSpec
 from swarm_env.io import (
     atomic_folder,
     check_replaceable_folder,
@@ -37,13 +38,7 @@ from swarm_env.io import (
     staged_path,
 )
 from swarm_env.policies import registered_policies
-from swarm_env.provenance import provenance
-
-QUICK_EPISODES = {"paper-n10-v0": 100, "paper-n20-v0": 100, "failures-v0": 100, "polygons-v0": 20}
-"""Episodes per variant in the quick suite: the paper's mid-size groups, failures and polygons (under 3 minutes
-for every registered policy on 2 cores)."""
-V1_QUICK_EPISODES = {"precision": 8, "scale": 1, "resilience": 8, "realism": 8, "bodies": 3, "transport": 1}
-"""Episodes per variant of each track in the quick v1 board (the test split, fewer episodes)."""
+from swarm_env.provenance import canonical_kwargs, provenance
 
 SUITES: dict[str, Suite] = {}
 
@@ -55,43 +50,27 @@ def register_suite(s: Suite) -> None:
     SUITES[s.name] = s
 
 
-def _own(scenarios: list[Scenario]) -> tuple[tuple[str, int], ...]:
-    return tuple((s.id, s.episodes) for s in scenarios)
-
-
 _RANK, _TRACKS = RankBoard(), TrackBoard()
-register_suite(Suite("quick", "the v0 quick suite: paper n10 and n20, failures, polygons, fewer episodes",
-                     tuple(QUICK_EPISODES.items()), _RANK, readme_marker="leaderboard", episodes_override=True))
-register_suite(Suite("full", "every v0 scenario", _own([s for s in SCENARIOS.values() if s.version == 0]), _RANK,
-                     readme_marker="leaderboard", episodes_override=True))
-_V1 = dict(board=_TRACKS, scoring=V1_SCORING, tracks=TRACKS)
-register_suite(Suite("v1", "every v1 track's test split (what the v1 board ranks on)", _own(v1_scenarios("test")),
-                     out="leaderboard/v1", readme_marker="leaderboard-v1", split="test", **_V1))
-register_suite(Suite("v1-quick", "the v1 test split with fewer episodes (the board `make run` prints)",
-                     tuple((s.id, V1_QUICK_EPISODES[s.track or ""]) for s in v1_scenarios("test")),
-                     out="leaderboard/v1-quick", split="test", **_V1))
-register_suite(Suite("v1-train", "every v1 track's train split (for training and tuning)", _own(v1_scenarios("train")),
-                     out="leaderboard/v1-train", split="train", ranks_on="v1", **_V1))
 
 
-V2_QUICK_EPISODES = {"precision": 5, "scale": 5, "resilience": 5, "realism": 5, "bodies": 5, "transport": 5}
-"""Episodes per variant of each track in the quick v2 board (the test split; at least 5 a task, so that no pair is
-told apart on fewer)."""
-TRANSPORT_NO_CEILING = (
-    "no policy is known to carry these bodies as well as physics allows. The oracle plans for the kinematic core, "
-    "open loop: on the pymunk backend it forms slower than the closed-loop midpoint rule, and every policy's score "
-    "sits within a few hundredths of the others' (docs/benchmark.md)."
-)
-_V2 = dict(board=_TRACKS, scoring=V2_SCORING, tracks=TRACKS_V2, no_ceiling={"transport": TRANSPORT_NO_CEILING})
-register_suite(Suite("v2", "every v2 track's test split (what the v2 board ranks on)",
-                     _own(track_scenarios(2, "test")), out="leaderboard/v2", readme_marker="leaderboard-v2",
-                     split="test", **_V2))
-register_suite(Suite("v2-quick", "the v2 test split with fewer episodes (5 a task)",
-                     tuple((s.id, V2_QUICK_EPISODES[s.track or ""]) for s in track_scenarios(2, "test")),
-                     out="leaderboard/v2-quick", split="test", **_V2))
-register_suite(Suite("v2-train", "every v2 track's train split (for training and tuning)",
-                     _own(track_scenarios(2, "train")), out="leaderboard/v2-train", split="train", ranks_on="v2",
-                     **_V2))
+def suite_of(version: BenchmarkVersion, spec: SuiteSpec) -> Suite:
+    """The suite a version's ``SuiteSpec`` describes: its scenarios with their episodes, its board and scoring."""
+    if spec.split is None:
+        return Suite(spec.name, spec.description, spec.scenarios, _RANK if version.scoring is None else _TRACKS,
+                     scoring=version.scoring, out=spec.out, readme_marker=spec.readme_marker,
+                     episodes_override=spec.episodes_override)
+    scenarios = tuple((s.id, version.tracks[s.track or ""].quick_episodes if spec.quick else s.episodes)
+                      for s in track_scenarios(version.number, spec.split))
+    no_ceiling = {t: tr.no_ceiling for t, tr in version.tracks.items() if tr.no_ceiling}
+    return Suite(spec.name, spec.description, scenarios, _TRACKS, scoring=version.scoring, out=spec.out,
+                 readme_marker=spec.readme_marker, split=spec.split, ranks_on=spec.ranks_on,
+                 tracks={t: tr.about for t, tr in version.tracks.items()}, no_ceiling=no_ceiling,
+                 episodes_override=spec.episodes_override)
+
+
+for _version in VERSIONS.values():
+    for _spec in _version.suites:
+        register_suite(suite_of(_version, _spec))
 
 
 def get_suite(name: str) -> Suite:
@@ -208,11 +187,14 @@ def evaluate_scenario(
     """Score ``policy`` on every variant of a track's scenario under its suite's scoring: what a tuner calls.
 
     ``policy`` is a registered name (or ``package.module:Attr``, or a checkpoint), a policy object with
-    ``predict``, or a factory ``policy(config)`` that builds one for each variant's config (both run in this
-    process). ``episodes`` per variant and the base ``seed`` default to the scenario's (its board's episodes);
-    ``overrides`` replace config fields of every variant. The reference policies of the scoring (the oracle, for v2
-    resilience) run on the same seeds. Returns ``{"iqm", "fail_rate", "tasks": {variant: [score per episode]},
-    "records"}`` (the policy's records)."""
+    ``predict``, or a factory ``policy(config)`` that builds one for each variant's config. **A policy object or a
+    factory is trusted**: it runs in this process, beside the simulator, the scorer and the references, and
+    nothing stops it from reaching or patching them (a tuner's own candidate, not a submission). A name runs as the
+    boards run it: a submitted ``package.module:Attr`` in a process of its own
+    (``swarm_env.evaluation.isolation``). ``episodes`` per variant and the base ``seed`` default to the scenario's
+    (its board's episodes); ``overrides`` replace config fields of every variant. The reference policies of the
+    scoring (the oracle, for v2 resilience) run on the same seeds. Returns ``{"iqm", "fail_rate", "tasks": {variant:
+    [score per episode]}, "records"}`` (the policy's records)."""
     from swarm_env.evaluation.harness import episode_plan, evaluate, plan_tasks, run_episodes
     from swarm_env.evaluation.scenarios import get_scenario
     from swarm_env.evaluation.scores import iqm_with_ci
@@ -277,13 +259,14 @@ def leaderboard_command(
     policy_kwargs: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> str:
     """The ``swarm-env leaderboard`` command line that reruns a board: every argument, the policies run by name
-    (registered names, ``package.module:Attr`` or checkpoint files, as given), shell-quoted."""
+    (registered names, ``package.module:Attr`` or checkpoint files, as given), shell-quoted; ``policy_kwargs`` in
+    their canonical form (``swarm_env.provenance.canonical_kwargs``), the one the provenance stores."""
     args = ["swarm-env", "leaderboard", "--suite", suite_name, "--out", Path(out).as_posix(),
             "--policies", ",".join(policies), "--workers", str(workers), "--engine", engine]
     if episodes is not None:
         args += ["--episodes", str(episodes)]
     if policy_kwargs:
-        args += ["--policy-kwargs", json.dumps(dict(policy_kwargs), sort_keys=True, separators=(",", ":"))]
+        args += ["--policy-kwargs", json.dumps(canonical_kwargs(policy_kwargs), separators=(",", ":"))]
     if readme is not None:
         args += ["--readme", Path(readme).as_posix()]
     return shlex.join(args)
