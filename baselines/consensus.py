@@ -421,8 +421,9 @@ class ConsensusPolicy:
             raise ValueError("give either params or tuned (a track name), not both")
         if tuned is not None and not isinstance(tuned, str):
             raise ValueError(f"tuned must be a track name (a string), got {tuned!r}")
-        if not isinstance(tuned_suite, str) or tuned_suite not in TUNED_FILES:
-            raise ValueError(f"tuned_suite must be one of {', '.join(TUNED_FILES)}, got {tuned_suite!r}")
+        if not isinstance(tuned_suite, str):
+            raise ValueError(f"tuned_suite must be a suite name (one of {', '.join(tuned_files())}), got "
+                             f"{tuned_suite!r}")
         base = tuned_params(tuned, tuned_suite) if tuned is not None else params
         names = {f.name for f in fields(ConsensusParams)}
         if isinstance(base, dict):
