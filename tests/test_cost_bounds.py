@@ -96,23 +96,28 @@ def test_privileged_batches_stay_small():
 
 
 MEMORY_CHILD = """
-import json, os, resource, sys
+import json, sys
 import numpy as np
 from swarm_env.config import EnvConfig
 from swarm_env.core import make_core
-warm = make_core(EnvConfig(n_robots=4), batch_size=1)
+warm = make_core(EnvConfig(n_robots=4), batch_size=1)  # numba's kernels loaded (or compiled) before measuring
 warm.reset(seed=[0])
 warm.observe()
 del warm
+def status(key):
+    for line in open("/proc/self/status"):
+        if line.startswith(key + ":"):
+            return int(line.split()[1]) * 1024
 cfg = EnvConfig(**json.loads(sys.argv[1]))
-before = int(open("/proc/self/statm").read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+with open("/proc/self/clear_refs", "w") as f:
+    f.write("5")  # the peak resident size starts again from here (a compilation's peak does not count)
+before = status("VmRSS")
 core = make_core(cfg, batch_size=1)
 core.reset(seed=[0])
 obs = core.observe()
 core.step(np.zeros((1, cfg.n_slots), dtype=np.float32))
 obs = core.observe()
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-print("@@" + json.dumps({"grown": peak - before}))
+print("@@" + json.dumps({"grown": status("VmHWM") - before}))
 """
 
 
