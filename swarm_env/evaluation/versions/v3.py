@@ -18,12 +18,13 @@ from swarm_env.evaluation.versions import BenchmarkVersion, Split, Track, track_
 from swarm_env.evaluation.versions import variants as v
 
 KNOBS: dict[str, dict[str, Any]] = {
-    "sparse": {"range_x_ideal": 0.6, "window_s": 30.0, "delta_x_ideal": 0.1, "episode_s": 60.0},
+    "sparse": {"range_x_ideal": 0.7, "window_s": 20.0, "delta_x_ideal": 0.1, "episode_s": 60.0},
     "hidden": {"episode_s": 60.0},
-    "adversarial": {"delta_x_ideal": 0.1, "lie": 1.0, "episode_s": 60.0},
-    "bias": {"delta_x_ideal": 0.05, "episode_s": 60.0},
-    "heterogeneous": {"delta_x_ideal": 0.05, "episode_s": 60.0},
-    "resilience": {"theta_x_ideal": 2.0, "delta_x_ideal": 0.1, "min_live_fraction": 0.7, "episode_s": 60.0},
+    "adversarial": {"delta_x_ideal": 0.1, "lie": 0.5, "episode_s": 60.0},
+    "bias": {"delta_x_ideal": 0.1, "episode_s": 60.0},
+    "heterogeneous": {"delta_x_ideal": 0.1, "episode_s": 60.0},
+    "resilience": {"theta_x_ideal": 1.4, "delta_x_ideal": 0.1, "min_live_fraction": 0.7, "episode_s": 60.0,
+                   "k_hops": 1},
 }
 """Per track, the numbers every variant shares (multiples of the ideal gap 2*pi/n, episode lengths)."""
 
@@ -37,12 +38,15 @@ def _sparse(n: int, loss: float) -> v.Variant:
     }
 
 
-def _hidden(label: str, n: tuple[int, int], period: tuple[int, int], speed: tuple[float, float],
+def _hidden(n: tuple[int, int], period: tuple[int, int], speed: tuple[float, float],
             delta: tuple[float, float]) -> v.Variant:
-    return label, {
-        "n_robots": n[1], "period_ticks": period[0], "period_max_ticks": period[1],
+    """Every field drawn per episode in its range; the nominal values (what a policy's public view shows) are the
+    ranges' middles (the period and robots rounded down)."""
+    return f"n{n[0]}to{n[1]}-k{period[0]}to{period[1]}-speed{speed[0]:g}to{speed[1]:g}", {
+        "n_robots": (n[0] + n[1]) // 2, "period_ticks": (period[0] + period[1]) // 2,
+        "max_speed_mps": (speed[0] + speed[1]) / 2, "delta_rad": (delta[0] + delta[1]) / 2,
         "draw": (("n_robots", *n), ("period_ticks", *period), ("max_speed_mps", *speed), ("delta_rad", *delta)),
-        "delta_rad": delta[0], "episode_s": KNOBS["hidden"]["episode_s"],
+        "episode_s": KNOBS["hidden"]["episode_s"],
     }
 
 
@@ -71,49 +75,52 @@ def _heterogeneous(n: int, slowest: float, kmin: int, kmax: int) -> v.Variant:
 
 
 def _resilience(n: int, crash: float, stuck: float, join: float, burst_s: float, burst: int) -> v.Variant:
-    return v.resilience(n, crash, stuck, join, burst_s, burst, **KNOBS["resilience"])
+    knobs = dict(KNOBS["resilience"])
+    k_hops = knobs.pop("k_hops")
+    label, cfg = v.resilience(n, crash, stuck, join, burst_s, burst, **knobs)
+    return label, {**cfg, "k_hops": k_hops}
 
 
 TRACKS = {
     "sparse": Track(
-        "k = 1 and a sensing range of 0.6 x the ideal gap for the first half of the episode, lost messages: a robot "
-        "sees a neighbour only within range",
-        train=Split(8, 31_000, (_sparse(12, 0.2), _sparse(20, 0.1))),
-        test=Split(8, 31_500, (_sparse(16, 0.15), _sparse(28, 0.25))),
+        "k = 1 and a sensing range of 0.7 x the ideal gap for the first 20 s, lost messages: a robot sees a "
+        "neighbour only within range",
+        train=Split(8, 31_000, (_sparse(10, 0.1), _sparse(14, 0.2))),
+        test=Split(8, 31_500, (_sparse(11, 0.15), _sparse(15, 0.25))),
         quick_episodes=3,
     ),
     "hidden": Track(
         "robots, planning periods, speed limit and delta drawn per episode from ranges the policy is not told",
-        train=Split(8, 32_000, (_hidden("n10to30", (10, 30), (2, 6), (0.1, 0.3), (0.01, 0.03)),)),
-        test=Split(8, 32_500, (_hidden("n14to40", (14, 40), (3, 8), (0.08, 0.25), (0.008, 0.025)),)),
+        train=Split(8, 32_000, (_hidden((10, 24), (2, 6), (0.1, 0.25), (0.03, 0.06)),)),
+        test=Split(8, 32_500, (_hidden((25, 36), (7, 9), (0.26, 0.32), (0.02, 0.029)),)),
         quick_episodes=3,
     ),
     "adversarial": Track(
         "a share of the robots, drawn per episode, lie in their broadcast speeds or relayed gaps; the goal is the "
         "honest robots'",
-        train=Split(8, 33_000, (_adversarial(16, 1, (0.1, 0.2)), _adversarial(20, 2, (0.05, 0.15)))),
-        test=Split(8, 33_500, (_adversarial(18, 1, (0.08, 0.25)), _adversarial(24, 2, (0.1, 0.2)))),
+        train=Split(8, 33_000, (_adversarial(16, 1, (0.0, 0.12)), _adversarial(20, 2, (0.0, 0.1)))),
+        test=Split(8, 33_500, (_adversarial(18, 1, (0.0, 0.14)), _adversarial(22, 2, (0.0, 0.11)))),
         quick_episodes=3,
     ),
     "bias": Track(
         "a constant unknown bias per robot on its measured gaps, drawn per episode",
-        train=Split(8, 34_000, (_bias(12, 0.3), _bias(20, 0.2))),
-        test=Split(8, 34_500, (_bias(16, 0.25), _bias(24, 0.35))),
+        train=Split(8, 34_000, (_bias(12, 0.05), _bias(20, 0.04))),
+        test=Split(8, 34_500, (_bias(13, 0.045), _bias(22, 0.06))),
         quick_episodes=3,
     ),
     "heterogeneous": Track(
         "top speeds and planning periods that differ per robot and that neighbours are not told",
-        train=Split(8, 35_000, (_heterogeneous(12, 0.3, 2, 8), _heterogeneous(20, 0.4, 3, 8))),
-        test=Split(8, 35_500, (_heterogeneous(16, 0.25, 2, 9), _heterogeneous(28, 0.35, 3, 10))),
+        train=Split(8, 35_000, (_heterogeneous(12, 0.5, 2, 8), _heterogeneous(20, 0.6, 3, 8))),
+        test=Split(8, 35_500, (_heterogeneous(15, 0.45, 2, 9), _heterogeneous(26, 0.55, 3, 10))),
         quick_episodes=3,
     ),
     "resilience": Track(
-        "theta = 2 x the ideal gap, bursts of crashes and stuck robots, joins; safe time against the episode's "
-        "proved ceiling",
+        "k = 1, theta = 1.4 x the ideal gap, bursts of crashes and stuck robots, joins; safe time against the "
+        "episode's proved ceiling",
         train=Split(8, 36_000, (_resilience(16, 0.02, 0.01, 0.03, 20.0, 3),
                                 _resilience(24, 0.03, 0.02, 0.04, 30.0, 4))),
-        test=Split(8, 36_500, (_resilience(20, 0.04, 0.02, 0.05, 25.0, 4),
-                               _resilience(30, 0.03, 0.03, 0.05, 35.0, 3))),
+        test=Split(8, 36_500, (_resilience(18, 0.04, 0.025, 0.05, 25.0, 4),
+                               _resilience(28, 0.035, 0.03, 0.045, 35.0, 3))),
         quick_episodes=3,
     ),
 }
