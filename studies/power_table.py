@@ -1,16 +1,19 @@
-"""Episodes per task for suite v2, and the look at the formation score: the tables in docs/benchmark.md.
+"""Episodes per task for a benchmark version's test split, and the look at the v2 formation score: the tables in
+docs/benchmark.md.
 
     swarm-env leaderboard --suite v2-train --workers 2 --out runs/v2-train
     python -m studies.power_table --board runs/v2-train/leaderboard.json [--sims 200]
+    swarm-env leaderboard --suite v3-train --workers 2 --out runs/v3-train
+    python -m studies.power_table --version 3 --board runs/v3-train/leaderboard.json
 
-1. Power: per v2 track, the strongest scripted local policy of the train board (by IQM; the policy a tuned or
-   learned one must beat) among those with room for the gain (IQM x 1.05 <= 1), and the power with which a
-   policy 5 % better on every episode would be told apart from it (``swarm_env.evaluation.power``), for the
-   test split's number of tasks and each candidate number of episodes per task; the smallest count with power
-   >= 0.8.
-2. The formation score: per formation track and policy of the train board, the IQM of the v1 score (bound over
-   the first entry into G) and of the v2 score (bound over the time from which G was held to the end), and the
-   share of episodes that reached G but were not in it at the end.
+1. Power: per track of the version (2 by default), under its scoring, the strongest scripted local policy of the
+   train board (by IQM; the policy a tuned or learned one must beat) among those with room for the gain (IQM x
+   1.05 <= 1), and the power with which a policy 5 % better on every episode would be told apart from it
+   (``swarm_env.evaluation.power``), for the test split's number of tasks and each candidate number of episodes
+   per task; the smallest count with power >= 0.8.
+2. The formation score (version 2 only): per formation track and policy of the train board, the IQM of the v1
+   score (bound over the first entry into G) and of the v2 score (bound over the time from which G was held to the
+   end), and the share of episodes that reached G but were not in it at the end.
 
 Only the train split is read.
 """
@@ -27,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from swarm_env.evaluation.power import episodes_for_power
-from swarm_env.evaluation.scenarios import get_scenario, track_scenarios
+from swarm_env.evaluation.scenarios import get_scenario, get_version, track_scenarios
 from swarm_env.evaluation.scores import V1_SCORING, V2_SCORING, iqm_with_ci
 from swarm_env.policies import scripted_local_policies
 
@@ -44,15 +47,15 @@ def per_task_scores(records: list[dict[str, Any]], scoring: Any) -> dict[str, di
     return out
 
 
-def power_rows(records: list[dict[str, Any]], sims: int, gain: float = 0.05) -> list[dict[str, Any]]:
-    """Part 1 of the module docstring, one row per track."""
+def power_rows(records: list[dict[str, Any]], sims: int, gain: float = 0.05, version: int = 2) -> list[dict[str, Any]]:
+    """Part 1 of the module docstring, one row per track of benchmark ``version``."""
     local = set(scripted_local_policies())
     rows = []
-    for track, by_policy in per_task_scores(records, V2_SCORING).items():
+    for track, by_policy in per_task_scores(records, get_version(version).scoring).items():
         iqms = {p: iqm_with_ci(list(t.values()))[0] for p, t in by_policy.items() if p in local}
         room = {p: v for p, v in iqms.items() if v * (1 + gain) <= 1.0} or iqms  # room for the gain below 1
         ref = max(room, key=lambda p: (room[p], p))
-        n_test = sum(len(s.variants) for s in track_scenarios(2, "test", track))
+        n_test = sum(len(s.variants) for s in track_scenarios(version, "test", track))
         chosen, powers = episodes_for_power(list(by_policy[ref].values()), CANDIDATES, gain=gain, n_tasks=n_test,
                                             sims=sims)
         rows.append({"track": track, "reference": ref, "iqm": iqms[ref], "test_tasks": n_test, "powers": powers,
@@ -78,7 +81,8 @@ def formation_rows(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return rows
 
 
-def markdown(power: list[dict[str, Any]], formation: list[dict[str, Any]], gain: float, sims: int) -> str:
+def markdown(power: list[dict[str, Any]], formation: list[dict[str, Any]] | None, gain: float, sims: int) -> str:
+    """The power table, and the formation table unless ``formation`` is None."""
     head = "| track | reference (train IQM) | test tasks | " + " | ".join(f"{n} ep." for n in CANDIDATES) + \
         " | episodes for power >= 0.8 |"
     lines = [f"Power to tell apart a {gain:.0%} better policy ({sims} simulated boards per cell):", "", head,
@@ -87,6 +91,8 @@ def markdown(power: list[dict[str, Any]], formation: list[dict[str, Any]], gain:
         cells = " | ".join("-" if n not in r["powers"] else f"{r['powers'][n]:.2f}" for n in CANDIDATES)
         lines.append(f"| {r['track']} | {r['reference']} ({r['iqm']:.3f}) | {r['test_tasks']} | {cells} | "
                      f"{r['episodes'] if r['episodes'] is not None else f'> {CANDIDATES[-1]}'} |")
+    if formation is None:
+        return "\n".join(lines) + "\n"
     lines += ["", "Formation score, train split:", "",
               "| track | policy | IQM, first entry into G (v1) | IQM, G held to the end (v2) | reached G, not in it "
               "at the end |", "|---|---|---:|---:|---:|"]
@@ -98,16 +104,21 @@ def markdown(power: list[dict[str, Any]], formation: list[dict[str, Any]], gain:
 
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m studies.power_table", description=__doc__.split("\n\n")[0])
-    p.add_argument("--board", required=True, help="leaderboard.json of `swarm-env leaderboard --suite v2-train`")
+    p.add_argument("--board", required=True,
+                   help="leaderboard.json of `swarm-env leaderboard --suite vN-train` (N: --version)")
+    p.add_argument("--version", type=int, default=2, choices=(2, 3),
+                   help="the benchmark version whose test split's episodes are studied (default 2)")
     p.add_argument("--sims", type=int, default=200, help="simulated boards per table cell")
     p.add_argument("--gain", type=float, default=0.05, help="the gain to detect (0.05: 5 %%)")
     args = p.parse_args(argv)
     data = json.loads(Path(args.board).read_text())
-    if data.get("suite") != "v2-train":
-        raise SystemExit(f"{args.board} is a board of suite {data.get('suite')!r}; give the v2-train board")
+    suite = f"v{args.version}-train"
+    if data.get("suite") != suite:
+        raise SystemExit(f"{args.board} is a board of suite {data.get('suite')!r}; give the {suite} board")
     records = data["records"]
     np.seterr(all="ignore")
-    print(markdown(power_rows(records, args.sims, args.gain), formation_rows(records), args.gain, args.sims))
+    formation = formation_rows(records) if args.version == 2 else None
+    print(markdown(power_rows(records, args.sims, args.gain, args.version), formation, args.gain, args.sims))
     return 0
 
 

@@ -2,6 +2,7 @@
 
     python -m studies.v3_search                                  # every track, the train split's episodes
     python -m studies.v3_search --tracks sparse bias --episodes 3 --json runs/v3-search.json
+    python -m studies.v3_search --deadbands 0.02 0.05        # also every rule with a deadband, at each of these
 
 Only the train split is run. Per track it runs every registered scripted local rule (``swarm-env policies``, tag
 ``scripted-local``) on the track's train scenario through ``swarm_env.evaluation.suites.evaluate_scenario``, under
@@ -71,12 +72,23 @@ class BlindPolicy:
         return self.inner.predict(obs if first else np.zeros_like(obs), state, episode_start, deterministic)
 
 
-def blind(name: str) -> Callable[[Any], BlindPolicy]:
-    """A factory ``policy(config)``: the registered rule ``name``, built from the config's public view, blind."""
+def with_kwargs(name: str, **kwargs: Any) -> Callable[[Any], Any]:
+    """A factory ``policy(config)``: the registered rule ``name`` with ``kwargs`` on top of its registered ones."""
+    from swarm_env.policies import make_policy
+
+    def factory(config: Any) -> Any:
+        return make_policy(name, config, **kwargs)
+
+    return factory
+
+
+def blind(name: str, **kwargs: Any) -> Callable[[Any], BlindPolicy]:
+    """A factory ``policy(config)``: the registered rule ``name`` (with ``kwargs``), built from the config's public
+    view, blind."""
     from swarm_env.policies import make_policy
 
     def factory(config: Any) -> BlindPolicy:
-        return BlindPolicy(make_policy(name, config))
+        return BlindPolicy(make_policy(name, config, **kwargs))
 
     return factory
 
@@ -94,40 +106,54 @@ def _run(policy: Any, scenario: str, episodes: int | None, workers: int,
     from swarm_env.evaluation.suites import evaluate_scenario
 
     try:
+        if not isinstance(policy, str):  # a factory's refusal shows when it is built
+            from swarm_env.evaluation.scenarios import get_scenario
+
+            for _, cfg in get_scenario(scenario).configs(**(overrides or {})):
+                policy(cfg)
         out = evaluate_scenario(policy, scenario, episodes=episodes, workers=workers if isinstance(policy, str) else 1,
                                 overrides=overrides)
     except ValueError as err:
-        if "window" in str(err) and "k_hops" in str(err):
-            return None
+        if ("window" in str(err) and "k_hops" in str(err)) or "unexpected keyword" in str(err):
+            return None  # a window wider than the layout, or a rule without the swept parameter
         raise
     return {"iqm": out["iqm"], "fail_rate": out["fail_rate"], "tasks": out["tasks"]}
 
 
 def search_track(track: str, policies: Sequence[str], episodes: int | None, workers: int,
-                 log: Callable[[str], None]) -> dict[str, Any]:
-    """Every rule, the strongest one blind and the rest oracle on ``track``'s train scenario (one ID per track)."""
+                 log: Callable[[str], None], deadbands: Sequence[float] = ()) -> dict[str, Any]:
+    """Every rule (and each with every deadband of ``deadbands``), the strongest one blind and with the lever off,
+    and the rest oracle on ``track``'s train scenario (one ID per track)."""
     from swarm_env.evaluation.scenarios import track_scenarios
 
     (scenario,) = [s.id for s in track_scenarios(VERSION, "train", track)]
     rules: dict[str, dict[str, Any]] = {}
     refused: list[str] = []
-    for name in policies:
+    runs: list[tuple[str, str, dict[str, Any]]] = [(p, p, {}) for p in policies]
+    runs += [(f"{p}[deadband={d:g}]", p, {"deadband": d}) for p in policies for d in deadbands]
+    specs = {label: (name, kw) for label, name, kw in runs}
+    for label, name, kw in runs:
         t0 = time.perf_counter()
-        res = _run(name, scenario, episodes, workers)
+        res = _run(with_kwargs(name, **kw) if kw else name, scenario, episodes, workers)
+        if res is None and kw:
+            log(f"  {track}: {label} does not run (no such parameter, or the layout)")
+            continue
         if res is None:
             refused.append(name)
             log(f"  {track}: {name} refuses the layout")
             continue
-        rules[name] = res
-        log(f"  {track}: {name} IQM {res['iqm']:.3f} fail {res['fail_rate']:.2f} ({time.perf_counter() - t0:.0f} s)")
+        rules[label] = res
+        log(f"  {track}: {label} IQM {res['iqm']:.3f} fail {res['fail_rate']:.2f} ({time.perf_counter() - t0:.0f} s)")
     row: dict[str, Any] = {"track": track, "scenario": scenario, "rules": rules, "refused": refused}
     if rules:
         best = max(rules, key=lambda p: (rules[p]["iqm"], p))
         row |= {"strongest": best, "iqm": rules[best]["iqm"], "fail_rate": rules[best]["fail_rate"]}
-        b = _run(blind(best), scenario, episodes, 1)
+        name, kw = specs[best]
+        b = _run(blind(name, **kw), scenario, episodes, 1)
         row["blind_iqm"] = None if b is None else b["iqm"]
         log(f"  {track}: {best} blind IQM {row['blind_iqm']}")
-        off = _run(best, scenario, episodes, workers, LEVER_OFF[track]) if track in LEVER_OFF else None
+        sighted = with_kwargs(name, **kw) if kw else name
+        off = _run(sighted, scenario, episodes, workers, LEVER_OFF[track]) if track in LEVER_OFF else None
         row["lever_off_iqm"] = None if off is None else off["iqm"]
         log(f"  {track}: {best} with the lever off IQM {row['lever_off_iqm']}")
     o = _run(rest_oracle, scenario, episodes, 1)
@@ -159,6 +185,8 @@ def markdown(rows: Sequence[dict[str, Any]], episodes: int | None) -> str:
     lines += ["", f"tracks with headroom: {n} of {len(rows)}", "", "Every rule's IQM (refuses: its window is wider "
               "than the layout's k_hops + 1):", ""]
     names = sorted({p for r in rows for p in r["rules"]} | {p for r in rows for p in r["refused"]})
+    if not names:
+        return "\n".join(lines) + "\n"
     lines += ["| rule | " + " | ".join(r["track"] for r in rows) + " |", "|---|" + "---:|" * len(rows)]
     for p in names:
         cells = ["refuses" if p in r["refused"] else f"{r['rules'][p]['iqm']:.3f}" if p in r["rules"] else "-"
@@ -180,6 +208,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="episodes per variant (default: the train split's)")
     p.add_argument("--policies", nargs="+", default=local,
                    help="the scripted local rules to run (default: every registered one)")
+    p.add_argument("--deadbands", nargs="*", type=float, default=[],
+                   help="also run every rule that has a deadband with each of these (local mean gaps), e.g. 0.02 "
+                        "0.05: the rest a formation asks for rewards stopping near the target")
     p.add_argument("--workers", type=int, default=1, help="worker processes for the registered rules")
     p.add_argument("--json", default=None, help="also write the rows to this JSON file")
     args = p.parse_args(argv)
@@ -198,12 +229,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     def log(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
-    rows = [search_track(t, args.policies, args.episodes, args.workers, log) for t in args.tracks]
+    if any(not (0.0 <= d <= 10.0) for d in args.deadbands):
+        p.error("--deadbands are multiples of the local mean gap in [0, 10]")
+    rows = [search_track(t, args.policies, args.episodes, args.workers, log, args.deadbands) for t in args.tracks]
     print(markdown(rows, args.episodes))
     if args.json:
         from swarm_env.io import atomic_write_json
 
-        atomic_write_json(args.json, {"version": VERSION, "split": "train", "episodes": args.episodes, "rows": rows})
+        atomic_write_json(args.json, {"version": VERSION, "split": "train", "episodes": args.episodes,
+                                      "deadbands": args.deadbands, "rows": rows})
     return 0
 
 

@@ -21,7 +21,7 @@ KNOBS: dict[str, dict[str, Any]] = {
     "sparse": {"range_x_ideal": 0.7, "window_s": 20.0, "delta_x_ideal": 0.1, "episode_s": 60.0},
     "hidden": {"episode_s": 60.0},
     "adversarial": {"delta_x_ideal": 0.15, "lie": 0.5, "episode_s": 60.0},
-    "bias": {"delta_x_ideal": 0.1, "episode_s": 60.0},
+    "bias": {"delta_x_ideal": 0.15, "episode_s": 60.0},
     "heterogeneous": {"delta_x_ideal": 0.1, "episode_s": 60.0},
     "resilience": {"theta_x_ideal": 1.4, "delta_x_ideal": 0.1, "min_live_fraction": 0.7, "episode_s": 60.0,
                    "k_hops": 1},
@@ -85,39 +85,39 @@ TRACKS = {
     "sparse": Track(
         "k = 1 and a sensing range of 0.7 x the ideal gap for the first 20 s, lost messages: a robot sees a "
         "neighbour only within range",
-        train=Split(8, 31_000, (_sparse(10, 0.1), _sparse(14, 0.2))),
+        train=Split(16, 31_000, (_sparse(10, 0.1), _sparse(14, 0.2))),
         test=Split(8, 31_500, (_sparse(11, 0.15), _sparse(15, 0.25))),
         quick_episodes=3,
     ),
     "hidden": Track(
         "robots, planning periods, speed limit and delta drawn per episode from ranges the policy is not told",
-        train=Split(8, 32_000, (_hidden((25, 34), (2, 6), (0.1, 0.25), (0.03, 0.06)),)),
+        train=Split(16, 32_000, (_hidden((25, 34), (2, 6), (0.1, 0.25), (0.03, 0.06)),)),
         test=Split(8, 32_500, (_hidden((41, 52), (7, 9), (0.26, 0.32), (0.02, 0.029)),)),
         quick_episodes=3,
     ),
     "adversarial": Track(
         "a share of the robots, drawn per episode, lie in their broadcast speeds or relayed gaps; the goal is the "
         "honest robots'",
-        train=Split(8, 33_000, (_adversarial(12, 1, (0.0, 0.1)), _adversarial(14, 2, (0.0, 0.09)))),
+        train=Split(16, 33_000, (_adversarial(12, 1, (0.0, 0.1)), _adversarial(14, 2, (0.0, 0.09)))),
         test=Split(8, 33_500, (_adversarial(13, 1, (0.0, 0.11)), _adversarial(17, 2, (0.0, 0.095)))),
         quick_episodes=3,
     ),
     "bias": Track(
         "a constant unknown bias per robot on its measured gaps, drawn per episode",
-        train=Split(8, 34_000, (_bias(12, 0.05), _bias(20, 0.04))),
-        test=Split(8, 34_500, (_bias(13, 0.045), _bias(22, 0.06))),
+        train=Split(16, 34_000, (_bias(12, 0.1), _bias(20, 0.08))),
+        test=Split(8, 34_500, (_bias(13, 0.09), _bias(22, 0.12))),
         quick_episodes=3,
     ),
     "heterogeneous": Track(
         "top speeds and planning periods that differ per robot and that neighbours are not told",
-        train=Split(8, 35_000, (_heterogeneous(12, 0.5, 2, 8), _heterogeneous(20, 0.6, 3, 8))),
+        train=Split(16, 35_000, (_heterogeneous(12, 0.5, 2, 8), _heterogeneous(20, 0.6, 3, 8))),
         test=Split(8, 35_500, (_heterogeneous(15, 0.45, 2, 9), _heterogeneous(22, 0.55, 3, 10))),
         quick_episodes=3,
     ),
     "resilience": Track(
         "k = 1, theta = 1.4 x the ideal gap, bursts of crashes and stuck robots, joins; safe time against the "
         "episode's proved ceiling",
-        train=Split(8, 36_000, (_resilience(16, 0.02, 0.01, 0.03, 20.0, 3),
+        train=Split(16, 36_000, (_resilience(16, 0.02, 0.01, 0.03, 20.0, 3),
                                 _resilience(24, 0.03, 0.02, 0.04, 30.0, 4))),
         test=Split(8, 36_500, (_resilience(18, 0.04, 0.025, 0.05, 25.0, 4),
                                _resilience(23, 0.035, 0.03, 0.045, 35.0, 3))),
