@@ -18,7 +18,7 @@ from swarm_env.evaluation.versions import BenchmarkVersion, Split, Track, track_
 from swarm_env.evaluation.versions import variants as v
 
 KNOBS: dict[str, dict[str, Any]] = {
-    "sparse": {"range_x_ideal": 0.7, "window_s": 20.0, "delta_x_ideal": 0.1, "episode_s": 60.0},
+    "sparse": {"range_x_ideal": 0.7, "window_s": 10.0, "delta_x_ideal": 0.1, "episode_s": 60.0},
     "hidden": {"episode_s": 60.0},
     "adversarial": {"delta_x_ideal": 0.15, "lie": 0.5, "episode_s": 60.0},
     "bias": {"delta_x_ideal": 0.15, "episode_s": 60.0},
@@ -83,7 +83,7 @@ def _resilience(n: int, crash: float, stuck: float, join: float, burst_s: float,
 
 TRACKS = {
     "sparse": Track(
-        "k = 1 and a sensing range of 0.7 x the ideal gap for the first 20 s, lost messages: a robot sees a "
+        "k = 1 and a sensing range of 0.7 x the ideal gap for the first 10 s, lost messages: a robot sees a "
         "neighbour only within range",
         train=Split(16, 31_000, (_sparse(10, 0.1), _sparse(14, 0.2))),
         test=Split(8, 31_500, (_sparse(11, 0.15), _sparse(15, 0.25))),
@@ -91,8 +91,8 @@ TRACKS = {
     ),
     "hidden": Track(
         "robots, planning periods, speed limit and delta drawn per episode from ranges the policy is not told",
-        train=Split(16, 32_000, (_hidden((25, 34), (2, 6), (0.1, 0.25), (0.03, 0.06)),)),
-        test=Split(8, 32_500, (_hidden((41, 52), (7, 9), (0.26, 0.32), (0.02, 0.029)),)),
+        train=Split(16, 32_000, (_hidden((25, 34), (2, 10), (0.08, 0.4), (0.03, 0.06)),)),
+        test=Split(8, 32_500, (_hidden((41, 52), (11, 14), (0.42, 0.5), (0.02, 0.029)),)),
         quick_episodes=3,
     ),
     "adversarial": Track(
