@@ -81,6 +81,26 @@ def formation_rows(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return rows
 
 
+def robot_ticks(version: int, split: str, episodes: dict[str, int] | None = None) -> int:
+    """Robot-ticks one policy simulates on ``version``'s ``split`` (episodes x robot slots x ticks, summed over every
+    variant; a drawn robot count at its nominal value), with ``episodes`` per variant by track where given."""
+    total = 0
+    for sc in track_scenarios(version, split):
+        eps = (episodes or {}).get(sc.track or "", sc.episodes)
+        total += sum(eps * cfg.n_slots * cfg.max_ticks for _, cfg in sc.configs())
+    return total
+
+
+def cost_line(rows: list[dict[str, Any]], version: int, floor: int = 8) -> str:
+    """What one policy costs on the test split with the episodes the power study gives (at least ``floor``), in
+    robot-ticks and as a multiple of the train split's."""
+    chosen = {r["track"]: max(floor, r["episodes"] or CANDIDATES[-1]) for r in rows}
+    test, train = robot_ticks(version, "test", chosen), robot_ticks(version, "train")
+    return (f"One policy on the v{version} test split with these episodes (at least {floor}: "
+            f"{', '.join(f'{t} {n}' for t, n in chosen.items())}): {test:.3g} robot-ticks, {test / train:.2f} x the "
+            f"train split's ({train:.3g}).")
+
+
 def markdown(power: list[dict[str, Any]], formation: list[dict[str, Any]] | None, gain: float, sims: int) -> str:
     """The power table, and the formation table unless ``formation`` is None."""
     head = "| track | reference (train IQM) | test tasks | " + " | ".join(f"{n} ep." for n in CANDIDATES) + \
@@ -118,7 +138,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     records = data["records"]
     np.seterr(all="ignore")
     formation = formation_rows(records) if args.version == 2 else None
-    print(markdown(power_rows(records, args.sims, args.gain, args.version), formation, args.gain, args.sims))
+    rows = power_rows(records, args.sims, args.gain, args.version)
+    print(markdown(rows, formation, args.gain, args.sims))
+    if args.version != 2:
+        print(cost_line(rows, args.version))
     return 0
 
 

@@ -83,3 +83,13 @@ def test_power_study_of_v3_reads_the_v3_scores_and_the_v3_test_split():
     assert row["iqm"] == pytest.approx(1 / 1.4, abs=0.05)  # the v3 formation score: bound over formed_at_s
     assert row["test_tasks"] == sum(len(s.variants) for s in scenarios.track_scenarios(3, "test", "bias"))
     assert set(row["powers"]) and all(0.0 <= p <= 1.0 for p in row["powers"].values())
+
+
+def test_test_split_cost_counts_every_variants_robot_slots_ticks_and_the_chosen_episodes():
+    from studies.power_table import robot_ticks
+
+    by_hand = sum(sc.episodes * cfg.n_slots * cfg.max_ticks for sc in scenarios.track_scenarios(3, "test")
+                  for _, cfg in sc.configs())
+    assert robot_ticks(3, "test") == by_hand
+    doubled = {t: 2 * scenarios.track_scenarios(3, "test", t)[0].episodes for t in scenarios.VERSIONS["v3"].tracks}
+    assert robot_ticks(3, "test", doubled) == 2 * by_hand
