@@ -5,6 +5,8 @@ docs/benchmark.md.
     python -m studies.power_table --board runs/v2-train/leaderboard.json [--sims 200]
     swarm-env leaderboard --suite v3-train --workers 2 --out runs/v3-train
     python -m studies.power_table --version 3 --board runs/v3-train/leaderboard.json
+    python -m studies.v3_search --deadbands 0.03 0.06 0.1 --json runs/v3-search.json
+    python -m studies.power_table --search runs/v3-search.json    # reference: the search's strongest rule
 
 1. Power: per track of the version (2 by default), under its scoring, the strongest scripted local policy of the
    train board (by IQM; the policy a tuned or learned one must beat) among those with room for the gain (IQM x
@@ -60,6 +62,27 @@ def power_rows(records: list[dict[str, Any]], sims: int, gain: float = 0.05, ver
                                             sims=sims)
         rows.append({"track": track, "reference": ref, "iqm": iqms[ref], "test_tasks": n_test, "powers": powers,
                      "episodes": chosen})
+    return rows
+
+
+def power_rows_from_search(search: dict[str, Any], sims: int, gain: float = 0.05) -> list[dict[str, Any]]:
+    """Part 1 of the module docstring from a track search's rows (``python -m studies.v3_search --json``): the
+    reference of a track is the strongest rule the search ran (its deadband variants among them) with room for the
+    gain, its per-task scores the search's."""
+    version = int(search["version"])
+    rows = []
+    for row in search["rows"]:
+        rules = row["rules"]
+        if not rules:
+            continue
+        room = {p: r["iqm"] for p, r in rules.items() if r["iqm"] * (1 + gain) <= 1.0} or \
+            {p: r["iqm"] for p, r in rules.items()}
+        ref = max(room, key=lambda p: (room[p], p))
+        n_test = sum(len(s.variants) for s in track_scenarios(version, "test", row["track"]))
+        chosen, powers = episodes_for_power(list(rules[ref]["tasks"].values()), CANDIDATES, gain=gain,
+                                            n_tasks=n_test, sims=sims)
+        rows.append({"track": row["track"], "reference": ref, "iqm": rules[ref]["iqm"], "test_tasks": n_test,
+                     "powers": powers, "episodes": chosen})
     return rows
 
 
@@ -124,13 +147,24 @@ def markdown(power: list[dict[str, Any]], formation: list[dict[str, Any]] | None
 
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m studies.power_table", description=__doc__.split("\n\n")[0])
-    p.add_argument("--board", required=True,
-                   help="leaderboard.json of `swarm-env leaderboard --suite vN-train` (N: --version)")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--board", help="leaderboard.json of `swarm-env leaderboard --suite vN-train` (N: --version)")
+    src.add_argument("--search", help="the JSON of `python -m studies.v3_search --json` (version 3): the reference is "
+                                      "the strongest rule the search ran, its deadband variants among them")
     p.add_argument("--version", type=int, default=2, choices=(2, 3),
                    help="the benchmark version whose test split's episodes are studied (default 2)")
     p.add_argument("--sims", type=int, default=200, help="simulated boards per table cell")
     p.add_argument("--gain", type=float, default=0.05, help="the gain to detect (0.05: 5 %%)")
     args = p.parse_args(argv)
+    np.seterr(all="ignore")
+    if args.search:
+        search = json.loads(Path(args.search).read_text())
+        if search.get("split") != "train" or "rows" not in search:
+            raise SystemExit(f"{args.search} is not the JSON of a train-split track search (studies.v3_search)")
+        rows = power_rows_from_search(search, args.sims, args.gain)
+        print(markdown(rows, None, args.gain, args.sims))
+        print(cost_line(rows, int(search["version"])))
+        return 0
     data = json.loads(Path(args.board).read_text())
     suite = f"v{args.version}-train"
     if data.get("suite") != suite:
