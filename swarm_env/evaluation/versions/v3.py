@@ -6,7 +6,10 @@ hidden per-episode parameters, adversarial neighbours, sensor bias, heterogeneou
 of failures. Every score is normalised by a proved ceiling of its own event (``swarm_env.evaluation.scores.
 V3_SCORING``): formation is being in G(delta) with every live robot at rest, held to the end, over the least time
 at which that is possible; resilience is the safe time over the episode's ``safe_rate_ceiling``. No train split
-uses a test value. The tracks were chosen by looking at train-split results only (docs/benchmark.md).
+uses a test value. The tracks were chosen by looking at train-split results only (``python -m studies.v3_search``,
+docs/benchmark.md). The test split's episodes per variant are the least count at which a policy 5 % better than the
+track's strongest scripted local rule of the search is told apart with power >= 0.8, at most 128 (``python -m
+studies.power_table --search``); the quick board runs 5 a task.
 """
 
 from __future__ import annotations
@@ -86,42 +89,42 @@ TRACKS = {
         "k = 1 and a sensing range of 0.7 x the ideal gap for the first 10 s, lost messages: a robot sees a "
         "neighbour only within range",
         train=Split(16, 31_000, (_sparse(10, 0.1), _sparse(14, 0.2))),
-        test=Split(8, 31_500, (_sparse(11, 0.15), _sparse(15, 0.25))),
-        quick_episodes=3,
+        test=Split(128, 31_500, (_sparse(11, 0.15), _sparse(15, 0.25))),
+        quick_episodes=5,
     ),
     "hidden": Track(
         "robots, planning periods, speed limit and delta drawn per episode from ranges the policy is not told",
         train=Split(16, 32_000, (_hidden((25, 34), (2, 10), (0.08, 0.4), (0.03, 0.06)),)),
-        test=Split(8, 32_500, (_hidden((41, 52), (11, 14), (0.42, 0.5), (0.02, 0.029)),)),
-        quick_episodes=3,
+        test=Split(128, 32_500, (_hidden((41, 52), (11, 14), (0.42, 0.5), (0.02, 0.029)),)),
+        quick_episodes=5,
     ),
     "adversarial": Track(
         "a share of the robots, drawn per episode, lie in their broadcast speeds or relayed gaps; the goal is the "
         "honest robots'",
         train=Split(16, 33_000, (_adversarial(12, 1, (0.0, 0.1)), _adversarial(14, 2, (0.0, 0.09)))),
-        test=Split(8, 33_500, (_adversarial(13, 1, (0.0, 0.11)), _adversarial(17, 2, (0.0, 0.095)))),
-        quick_episodes=3,
+        test=Split(128, 33_500, (_adversarial(13, 1, (0.0, 0.11)), _adversarial(17, 2, (0.0, 0.095)))),
+        quick_episodes=5,
     ),
     "bias": Track(
         "a constant unknown bias per robot on its measured gaps, drawn per episode",
         train=Split(16, 34_000, (_bias(12, 0.1), _bias(20, 0.08))),
-        test=Split(8, 34_500, (_bias(13, 0.09), _bias(22, 0.12))),
-        quick_episodes=3,
+        test=Split(128, 34_500, (_bias(13, 0.09), _bias(22, 0.12))),
+        quick_episodes=5,
     ),
     "heterogeneous": Track(
         "top speeds and planning periods that differ per robot and that neighbours are not told",
         train=Split(16, 35_000, (_heterogeneous(12, 0.5, 2, 8), _heterogeneous(20, 0.6, 3, 8))),
-        test=Split(8, 35_500, (_heterogeneous(15, 0.45, 2, 9), _heterogeneous(22, 0.55, 3, 10))),
-        quick_episodes=3,
+        test=Split(64, 35_500, (_heterogeneous(15, 0.45, 2, 9), _heterogeneous(22, 0.55, 3, 10))),
+        quick_episodes=5,
     ),
     "resilience": Track(
         "k = 1, theta = 1.4 x the ideal gap, bursts of crashes and stuck robots, joins; safe time against the "
         "episode's proved ceiling",
         train=Split(16, 36_000, (_resilience(16, 0.02, 0.01, 0.03, 20.0, 3),
                                 _resilience(24, 0.03, 0.02, 0.04, 30.0, 4))),
-        test=Split(8, 36_500, (_resilience(18, 0.04, 0.025, 0.05, 25.0, 4),
+        test=Split(96, 36_500, (_resilience(18, 0.04, 0.025, 0.05, 25.0, 4),
                                _resilience(23, 0.035, 0.03, 0.045, 35.0, 3))),
-        quick_episodes=3,
+        quick_episodes=5,
     ),
 }
 
@@ -131,6 +134,6 @@ VERSION = BenchmarkVersion(
     tracks=TRACKS,
     knobs=KNOBS,
     scoring=V3_SCORING,
-    suites=track_suites(3, "3 a task"),
+    suites=track_suites(3, "5 a task"),
     tuned_file="v3.json",
 )
