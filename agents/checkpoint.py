@@ -132,7 +132,7 @@ def make_metadata(
         **({"policy": architecture(train_args["policy"], train_args["net_arch"], train_args.get("log_std_init", 0.0),
                                    train_args.get("gap_scale", 1.0), train_args.get("gap_norm", False),
                                    train_args.get("features"), train_args.get("base"),
-                                   train_args.get("experts"))}
+                                   train_args.get("experts"), train_args.get("memory"))}
            if train_args and "policy" in train_args else {}),
         "git_commit": git_commit(),
         "created": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
@@ -146,7 +146,7 @@ def make_metadata(
 def architecture(
     policy: str, net_arch: str | list[int], log_std_init: float, gap_scale: float, gap_norm: bool = False,
     features: str | list[str] | None = None, base: Mapping[str, Any] | None = None,
-    experts: list[Mapping[str, Any]] | None = None,
+    experts: list[Mapping[str, Any]] | None = None, memory: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The ``"policy"`` entry of a sidecar: what ``load_policy_network`` needs to rebuild the network. ``features``,
     ``base`` (``swarm_env.agents.residual``) and ``experts`` (``swarm_env.agents.experts``: each rule's name and
@@ -164,6 +164,11 @@ def architecture(
         out["base"] = dict(base)
     if experts:
         out["experts"] = [{"name": e["name"], "params": dict(e["params"])} for e in experts]
+    if policy == "memory":
+        from swarm_env.agents.memory import validate_memory
+
+        out["memory"] = validate_memory(memory or {"features": feats}, "memory policy")
+        out.pop("features", None)  # the memory description holds the features
     return out
 
 
@@ -180,9 +185,9 @@ def architecture_of(meta: Mapping[str, Any], source: str = "checkpoint") -> dict
     if not isinstance(desc, Mapping):
         raise ValueError(f"{source}: the sidecar's 'policy' entry must be an object, got {type(desc).__name__}")
     cls, arch = desc.get("class"), desc.get("net_arch")
-    if cls not in ("symmetric", "switching", "mlp"):
+    if cls not in ("symmetric", "switching", "mlp", "memory"):
         raise ValueError(f"{source}: unknown policy class {cls!r} in the sidecar (known: 'symmetric', 'switching', "
-                         "'mlp')")
+                         "'mlp', 'memory')")
     if (not isinstance(arch, list) or not 1 <= len(arch) <= MAX_LAYERS
             or not all(isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= MAX_WIDTH for w in arch)):
         raise ValueError(f"{source}: net_arch must be 1-{MAX_LAYERS} layer widths in 1..{MAX_WIDTH}, got {arch!r}")
@@ -192,6 +197,15 @@ def architecture_of(meta: Mapping[str, Any], source: str = "checkpoint") -> dict
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
             raise ValueError(f"{source}: {key} must be a finite number, got {v!r}")
         out[key] = float(v)
+    if cls == "memory":
+        from swarm_env.agents.memory import validate_memory
+
+        extra = sorted(set(desc) - {"class", "net_arch", "log_std_init", "gap_scale", "gap_norm", "memory"})
+        if extra:
+            raise ValueError(f"{source}: the 'memory' policy class takes no {extra} (its inputs are in 'memory')")
+        out["memory"] = validate_memory(desc.get("memory"), source)
+        out["gap_norm"] = False
+        return out
     norm = desc.get("gap_norm", False)
     if not isinstance(norm, bool):
         raise ValueError(f"{source}: gap_norm must be true or false, got {norm!r}")
@@ -228,6 +242,9 @@ def param_count(desc: Mapping[str, Any], obs_dim: int, action_type: str) -> int:
     mlp = sum(a * b + b for a, b in zip(widths[:-1], widths[1:], strict=True))
     last = widths[-1]
     k = len(desc.get("experts", []))
+    if desc["class"] == "memory":  # L logits over the command levels, no log-std
+        n_levels = len(desc["memory"]["levels"])
+        return 2 * mlp + (last * n_levels + n_levels) + last + 1
     if desc["class"] == "switching":  # K logits, no log-std and no gate
         return 2 * mlp + (last * k + k) + last + 1
     head = (last + 1 + 1) if action_type == "continuous" else (last * 3 + 3)
@@ -257,6 +274,11 @@ def sb3_policy(desc: Mapping[str, Any]) -> tuple[Any, dict[str, Any]]:
     kwargs: dict[str, Any] = {"net_arch": {"pi": list(desc["net_arch"]), "vf": list(desc["net_arch"])},
                               "log_std_init": float(desc["log_std_init"])}
     cls: Any = ActorCriticPolicy
+    if desc["class"] == "memory":
+        from swarm_env.agents.memory import CommandLevelPolicy
+
+        kwargs.pop("log_std_init")
+        return CommandLevelPolicy, {**kwargs, "memory": dict(desc["memory"]), "gap_scale": float(desc["gap_scale"])}
     if desc["class"] in ("symmetric", "switching"):
         from swarm_env.agents.symmetric import RuleSwitchingPolicy, SymmetricActorCriticPolicy
 
@@ -277,6 +299,14 @@ def build_policy_network(meta: Mapping[str, Any], source: str = "checkpoint") ->
     count is computed first (``param_count``): a network of more than ``MAX_PARAMS`` is refused unbuilt."""
     desc = architecture_of(meta, source)
     obs_space, act_space = _spaces_of(meta, source, len(desc.get("features", [])) + len(desc.get("experts", [])))
+    if desc["class"] == "memory":
+        from gymnasium import spaces
+
+        from swarm_env.agents.memory import MemoryLayout
+
+        # the network reads encoded rows (any k_hops up to max_hops) and chooses a command level
+        obs_space = spaces.Box(-np.inf, np.inf, (MemoryLayout(desc["memory"]).dim,), dtype=np.float32)
+        act_space = spaces.Discrete(len(desc["memory"]["levels"]))
     if desc["class"] == "switching":
         from gymnasium import spaces
 
@@ -468,6 +498,22 @@ def check_metadata(meta: Mapping[str, Any], config: EnvConfig, source: str = "ch
     if not isinstance(have_obs, Mapping) or not isinstance(have_act, Mapping):
         raise ValueError(f"{source}: the sidecar's observation and action must be objects")
     problems = []
+    desc = meta.get("policy")
+    if isinstance(desc, Mapping) and desc.get("class") == "memory":
+        # a memory policy pads every layout to its max_hops: any k_hops up to it, the local observation, commands
+        memory = desc.get("memory") if isinstance(desc.get("memory"), Mapping) else {}
+        kmax = memory.get("max_hops")
+        if not isinstance(kmax, int) or config.k_hops > kmax:
+            problems.append(f"k_hops: the policy pads layouts up to max_hops={kmax!r}, the env has {config.k_hops}")
+        if config.privileged_obs:
+            problems.append("privileged_obs: the policy acts on the local observation, the env has privileged_obs=True")
+        if config.action_type != "continuous":
+            problems.append(f"action_type: the policy sends commands ('continuous'), the env has "
+                            f"{config.action_type!r}")
+        if problems:
+            raise ValueError(f"{source} does not fit this env ({'; '.join(problems)}). Build the env with "
+                             f"k_hops <= {kmax}, privileged_obs=False and action_type='continuous'")
+        return
     for key in ("k_hops", "privileged_obs", "obs_dim"):
         if have_obs.get(key) != want["observation"][key]:
             problems.append(f"{key}: the policy was trained with {have_obs.get(key)!r}, the env has "

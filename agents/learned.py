@@ -90,8 +90,16 @@ class LearnedPolicy:
         # the network's input: the observation, the policy's own features (agents.residual: e.g. the robot's reach)
         # and the commands of the scripted rules it chooses among (agents.experts; they keep state per row)
         self.features = list(getattr(self.policy, "features", []))
-        self.inputs = FeaturedPolicy(self.policy, self.features, config)
-        self.feature_values, self.experts = self.inputs.values, self.inputs.experts
+        if getattr(self.policy, "MEMORY", False):
+            # a memory policy: its own encoding of any layout up to max_hops, the robot's window, command levels
+            from swarm_env.agents.memory import MemoryInputs
+
+            self.inputs = MemoryInputs(self.policy, config)
+            self.obs_dim = self.layout.dim
+            self.feature_values, self.experts = self.inputs.encoder.feature_values, None
+        else:
+            self.inputs = FeaturedPolicy(self.policy, self.features, config)
+            self.feature_values, self.experts = self.inputs.values, self.inputs.experts
         self.discrete = config.action_type == "discrete"
         self.deterministic = deterministic
         self._torch = torch

@@ -104,7 +104,23 @@ class Args:
     """initial log standard deviation of the Gaussian actions"""
     policy: str = "symmetric"
     """actor-critic: 'symmetric' (agents.symmetric: SB3's MLP made mirror-equivariant), 'switching' (a choice among
-    the --experts rules per robot and tick, agents.symmetric.RuleSwitchingPolicy) or 'mlp' (SB3's MlpPolicy)"""
+    the --experts rules per robot and tick, agents.symmetric.RuleSwitchingPolicy), 'memory' (agents.memory: every
+    layout padded to --memory-hops, a window of the robot's past, a choice among command levels with an exact stop)
+    or 'mlp' (SB3's MlpPolicy)"""
+    memory_hops: int = 2
+    """memory policy only: every observation layout is padded to this many hops (k_hops up to it)"""
+    memory_history: int = 2
+    """memory policy only: past frames in the robot's window"""
+    memory_stride: int = 5
+    """memory policy only: ticks between the window's frames"""
+    memory_levels: str = ""
+    """memory policy only: the command levels (fractions of tau, symmetric about 0, with 0), comma-separated; empty:
+    agents.memory.default_levels()"""
+    rest_reward: float = 0.0
+    """reward added to every live robot on each tick its environment is in G with every live robot at rest"""
+    distill_tolerance: float = 0.05
+    """oracle DAgger: the oracle replans an environment where a sent command is further than this from its own
+    (a fraction of tau)"""
     gap_scale: float = 8.0
     """symmetric policy only: factor applied to the gap features before the MLPs (see agents.symmetric)"""
     gap_norm: bool = False
@@ -262,6 +278,24 @@ def expert_list(args: Args, config: Any) -> list[dict[str, Any]]:
     return [expert_from_registry(n, config) for n in names]
 
 
+def memory_spec(args: Args) -> dict[str, Any] | None:
+    """The memory policy's description of ``args`` (``agents.memory.validate_memory``), or None for other
+    policies."""
+    if args.policy != "memory":
+        return None
+    from swarm_env.agents.memory import validate_memory
+    from swarm_env.agents.residual import validate_features
+
+    spec: dict[str, Any] = {"max_hops": args.memory_hops, "history": args.memory_history,
+                            "stride": args.memory_stride, "features": validate_features(args.features, "--features")}
+    if args.memory_levels.strip():
+        try:
+            spec["levels"] = [float(x) for x in args.memory_levels.split(",") if x.strip()]
+        except ValueError:
+            raise ValueError(f"--memory-levels {args.memory_levels!r}: give comma-separated numbers") from None
+    return validate_memory(spec, "--memory-*")
+
+
 def make_model(args: Args, venv: Any, layout: Any = None, experts: list[dict[str, Any]] | None = None) -> Any:
     """The PPO model of ``args`` over ``venv``: what training runs, and what benchmarks/bench_train.py times.
     ``layout`` (the observation's ``swarm_env.task.ObsLayout``) defaults to ``venv.layout`` of a SwarmVecEnv."""
@@ -270,10 +304,13 @@ def make_model(args: Args, venv: Any, layout: Any = None, experts: list[dict[str
     from swarm_env.agents.checkpoint import architecture, sb3_policy
     from swarm_env.train.vec_env import MaskedRolloutBuffer
 
-    layout = venv.layout if layout is None else layout
+    layout = getattr(venv, "net_layout", venv.layout) if layout is None else layout
     lr = linear_schedule(args.learning_rate) if args.anneal_lr else args.learning_rate
-    if args.policy not in ("symmetric", "switching", "mlp"):
-        raise ValueError(f"--policy must be 'symmetric', 'switching' or 'mlp', got {args.policy!r}")
+    if args.policy not in ("symmetric", "switching", "mlp", "memory"):
+        raise ValueError(f"--policy must be 'symmetric', 'switching', 'memory' or 'mlp', got {args.policy!r}")
+    if args.policy == "memory" and (experts or args.base is not None or args.gap_norm):
+        raise ValueError("--policy memory has its own inputs (it always normalises gaps): no --experts, [base] or "
+                         "--gap-norm")
     if args.gap_norm and args.policy == "mlp":
         raise ValueError("--gap-norm needs --policy symmetric or switching")
     if (args.features or args.base is not None or experts) and args.policy == "mlp":
@@ -281,7 +318,7 @@ def make_model(args: Args, venv: Any, layout: Any = None, experts: list[dict[str
     if args.policy == "switching" and not experts:
         raise ValueError("--policy switching chooses among rules: give --experts")
     arch = architecture(args.policy, args.net_arch, args.log_std_init, args.gap_scale, args.gap_norm,
-                        args.features, args.base, experts)
+                        args.features, args.base, experts, memory_spec(args))
     policy_class, policy_kwargs = sb3_policy(arch)
     return PPO(
         policy_class,
@@ -329,6 +366,7 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
     from swarm_env.train.vec_env import SwarmVecEnv
 
     torch.set_num_threads(args.threads)
+    memory = memory_spec(args)
     # MaskedRolloutBuffer draws minibatches from the rows that matter only, so their count varies anyway.
     warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
     base, curriculum = training_groups(args.env, args.curriculum)  # before anything is written
@@ -341,10 +379,15 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
     features = validate_features(args.features, "--features")
     experts = expert_list(args, base)
     teachers = [g.get("teacher") for g in curriculum]
-    if args.distill_rounds and (not experts or None in teachers):
-        raise ValueError("distillation needs --experts and a `teacher` (one of them) in every [[curriculum]] table")
-    venv = SwarmVecEnv.from_groups(base, [{k: v for k, v in g.items() if k != "teacher"} for g in curriculum],
-                                   features=features, experts=experts, switch=args.policy == "switching")
+    if args.distill_rounds and (not (experts or memory) or None in teachers):
+        raise ValueError("distillation needs --experts (or --policy memory) and a `teacher` in every [[curriculum]] "
+                         "table")
+    groups = [{k: v for k, v in g.items() if k != "teacher"} for g in curriculum]
+    if memory is not None:  # the encoding holds the features
+        venv = SwarmVecEnv.from_groups(base, groups, memory=memory, rest_reward=args.rest_reward)
+    else:
+        venv = SwarmVecEnv.from_groups(base, groups, features=features, experts=experts,
+                                       switch=args.policy == "switching", rest_reward=args.rest_reward)
     # v1 scenarios (a track's train split) are measured by their score on their own seeds, others by task metrics
     scored = [e for e in args.eval if "scenario" in e and training_scenario(e["scenario"]).track is not None]
     scenarios = eval_configs([e for e in args.eval if e not in scored])
@@ -355,7 +398,17 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
     model = make_model(args, venv, experts=experts)
     model.set_logger(configure(str(run_dir / "tb"), ["tensorboard", "csv"]))
     distilled: list[dict[str, float]] = []
-    if args.distill_rounds:
+    if args.distill_rounds and memory is not None:
+        from swarm_env.train.dagger import distill_memory
+
+        t = time.perf_counter()
+        distilled = distill_memory(model.policy, venv, teachers, rounds=args.distill_rounds, ticks=args.distill_ticks,
+                                   epochs=args.distill_epochs, lr=args.distill_lr, batch_size=args.batch_size,
+                                   seed=args.seed, tolerance=args.distill_tolerance,
+                                   log=lambda msg: print(msg, flush=True))
+        print(f"distilled in {time.perf_counter() - t:.0f} s", flush=True)
+        venv.seed(args.seed)  # distillation's resets took the seed PPO set: PPO starts from it again
+    elif args.distill_rounds:
         from swarm_env.train.distill import distill
 
         t = time.perf_counter()
@@ -372,7 +425,7 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
             training_steps=model.num_timesteps,
             curriculum=curriculum,
             train_args={**{k: v for k, v in dataclasses.asdict(args).items() if k not in TABLE_ONLY},
-                        "experts": experts},
+                        "experts": experts, "memory": memory},
             extra={"command": "python -m swarm_env.train.ppo " + " ".join(sys.argv[1:] if argv is None else argv),
                    **({"distillation": distilled} if distilled else {}), **(extra or {})},
         )
@@ -390,7 +443,7 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
 
         def _on_training_start(self) -> None:
             # with a base rule the untrained policy is that rule: measure it, so `best` starts from its score
-            if (args.base is not None or experts) and args.eval_every_steps:
+            if (args.base is not None or experts or (memory and args.distill_rounds)) and args.eval_every_steps:
                 self.run()
 
         def _on_rollout_end(self) -> None:
@@ -413,6 +466,10 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
             # with features or experts, a factory: their values and the rules depend on each scenario's config
             net = self.model.policy
             pol = (lambda cfg: FeaturedPolicy(net, features, cfg)) if features or experts else net
+            if memory is not None:
+                from swarm_env.agents.memory import MemoryInputs
+
+                pol = lambda cfg: MemoryInputs(net, cfg)  # noqa: E731
             results = {name: evaluate(pol, cfg, eval_seeds) for name, cfg in scenarios.items()}
             for e in scored:
                 e = dict(e)

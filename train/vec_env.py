@@ -76,6 +76,14 @@ class SwarmVecEnv(VecEnv):
         The action is the choice of an expert rule (``Discrete(len(experts))``,
         ``agents.symmetric.RuleSwitchingPolicy``): each slot sends the command of the rule it chose on the current
         observation.
+    memory : mapping or None
+        A memory policy's description (``swarm_env.agents.memory.validate_memory``): every row is encoded with the
+        robot's window (padded to ``max_hops``, so the groups may observe different ``k_hops``), the action is a
+        command level (``Discrete(len(levels))``) and each slot sends that level's command. Not with ``features``
+        or ``experts`` (the description has its own features).
+    rest_reward : float
+        Added to every live robot's reward on each tick its environment ends in G(delta) with every live robot at
+        rest (command and speed exactly 0): the event the formation score rewards. 0: none.
     """
 
     def __init__(
@@ -86,6 +94,8 @@ class SwarmVecEnv(VecEnv):
         features: Sequence[str] = (),
         experts: Sequence[Mapping[str, Any]] = (),
         switch: bool = False,
+        memory: Mapping[str, Any] | None = None,
+        rest_reward: float = 0.0,
     ) -> None:
         from swarm_env.agents.experts import ExpertBank
         from swarm_env.agents.residual import feature_values, validate_features
@@ -98,6 +108,8 @@ class SwarmVecEnv(VecEnv):
         first = cfgs[0]
         for c in cfgs[1:]:
             for name in ("k_hops", "action_type", "privileged_obs"):
+                if name == "k_hops" and memory is not None:
+                    continue  # the memory encoding pads every layout to max_hops
                 if getattr(c, name) != getattr(first, name):
                     raise ValueError(
                         f"every group must have the same {name} (one policy sees them all): got "
@@ -125,6 +137,24 @@ class SwarmVecEnv(VecEnv):
             high = np.concatenate([space.high, np.full(len(self.features), np.inf, np.float32),
                                    np.ones(len(experts), np.float32)])
             space = spaces.Box(low, high, dtype=np.float32)
+        self.memory = None
+        self.encoders = None
+        self.net_layout = self.layout
+        if memory is not None:
+            from gymnasium import spaces
+
+            from swarm_env.agents.memory import MemoryEncoder, validate_memory
+
+            if features or experts or switch:
+                raise ValueError("memory=... encodes its own features: give no features, experts or switch with it")
+            self.memory = validate_memory(memory, "SwarmVecEnv")
+            self.encoders = [MemoryEncoder(self.memory, c) for c in cfgs]
+            self.net_layout = self.encoders[0].out.padded
+            space = spaces.Box(-np.inf, np.inf, (self.encoders[0].dim,), dtype=np.float32)
+            self._levels = np.asarray(self.memory["levels"], dtype=np.float32)
+        if not (isinstance(rest_reward, int | float) and np.isfinite(rest_reward)):
+            raise ValueError(f"rest_reward must be a finite number, got {rest_reward!r}")
+        self.rest_reward = float(rest_reward)
         if switch and (not experts or first.action_type != "continuous"):
             raise ValueError("switch=True chooses among experts: give experts and continuous actions")
         self.switch = bool(switch)
@@ -132,6 +162,8 @@ class SwarmVecEnv(VecEnv):
             from gymnasium import spaces
 
             action_space = spaces.Discrete(len(experts))
+        elif memory is not None:
+            action_space = spaces.Discrete(len(self.memory["levels"]))
         else:
             action_space = task.action_space(first)
         super().__init__(int(self.offsets[-1]), space, action_space)
@@ -141,7 +173,7 @@ class SwarmVecEnv(VecEnv):
         self._ret = np.zeros(self.num_envs)
         self._len = np.zeros(self.num_envs, dtype=np.int64)
         self._t0 = time.perf_counter()
-        self._obs = np.zeros((self.num_envs, self.layout.dim + n_extra), dtype=np.float32)
+        self._obs = np.zeros((self.num_envs, int(space.shape[0])), dtype=np.float32)
 
     def _observe(self, g: int, start: np.ndarray | bool | None = None, select: np.ndarray | None = None) -> np.ndarray:
         """Group g's observation rows (B * N, dim), with the policy features and the experts' commands appended.
@@ -150,6 +182,8 @@ class SwarmVecEnv(VecEnv):
         from swarm_env.agents.residual import append_features
 
         core = self.cores[g]
+        if self.encoders is not None:
+            return self.encoders[g].encode(core.observe().reshape(core.B * core.N, -1), start, select)
         rows = append_features(core.observe().reshape(core.B * core.N, -1), self._feature_values[g], self.layout)
         if self.banks is None:
             return rows
@@ -160,6 +194,7 @@ class SwarmVecEnv(VecEnv):
     def from_groups(
         cls, base: EnvConfig | Mapping[str, Any] | None, groups: Sequence[Mapping[str, Any]], stagger: bool = True,
         features: Sequence[str] = (), experts: Sequence[Mapping[str, Any]] = (), switch: bool = False,
+        memory: Mapping[str, Any] | None = None, rest_reward: float = 0.0,
     ) -> SwarmVecEnv:
         """Build from a base config and groups ``{"envs": B, **config overrides}`` (the training curriculum)."""
         configs, sizes = [], []
@@ -169,7 +204,8 @@ class SwarmVecEnv(VecEnv):
                 raise ValueError(f"curriculum group {g} needs 'envs' (how many environments of that config)")
             sizes.append(int(g.pop("envs")))
             configs.append(as_config(base, **g))
-        return cls(configs, sizes, stagger=stagger, features=features, experts=experts, switch=switch)
+        return cls(configs, sizes, stagger=stagger, features=features, experts=experts, switch=switch, memory=memory,
+                   rest_reward=rest_reward)
 
     # ------------------------------------------------------------------ SB3 VecEnv API
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
@@ -209,6 +245,11 @@ class SwarmVecEnv(VecEnv):
             from swarm_env.agents.experts import chosen_commands
 
             acts = chosen_commands(self._obs, acts, len(self.banks[0]))
+        if self.memory is not None:  # each slot's chosen level's command; the windows hold what was sent
+            acts = self._levels[np.asarray(acts, dtype=np.int64).reshape(-1)]
+            acts = np.where(task.idle_rows(self._obs, self.net_layout), np.float32(0.0), acts)
+            for g, enc in enumerate(self.encoders):
+                enc.record(acts[self.offsets[g] : self.offsets[g + 1]])
         rewards = np.zeros(self.num_envs, dtype=np.float32)
         dones = np.zeros(self.num_envs, dtype=bool)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
@@ -218,6 +259,11 @@ class SwarmVecEnv(VecEnv):
             live_before = core.live.copy()
             core.step(acts[lo:hi].reshape(B, N))
             r = core.rewards()
+            if self.rest_reward:
+                live = core.live
+                rest = np.all(~live | ((core.cmd_radps == 0.0) & (core.speed_radps == 0.0)), axis=1)
+                r = r + np.where(live & (core.metrics.goal & rest)[:, None], np.float32(self.rest_reward),
+                                 np.float32(0.0))
             obs = self._observe(g)
             ended = core.tick >= self._limits[g]
             d = (live_before != core.live) | ended[:, None]

@@ -1,0 +1,414 @@
+"""A local policy with memory for every observation layout: padded hops, a window of the robot's own past, and a
+command head that can stop exactly.
+
+Three parts, each a function of one robot's own observations and commands so far (nothing else):
+
+**One input for every layout** (``MemoryEncoder``). Observations of k = ``k_hops`` hops (``swarm_env.task``) are
+padded to ``max_hops`` hops: the padded row has the layout of ``ObsLayout(max_hops)``, the hops a robot does not see
+are zeros, and two masks say which gaps and which speeds are seen (a layout without speed messages passes
+``speeds=False``: its speeds are zeros and masked out). So one network acts on k = 1 and k = 2 alike, and the
+padding is symmetric (the same number of hops is missing on both sides), so the mirror of a padded row is the
+padded row of the mirror. Every gap-like column (the gaps, the past frames' gaps, the ``reach`` and ``tolerance``
+features of ``agents.residual``) is divided by the mean of the gaps the robot sees now: the network sees the shape
+of its neighbourhood, not its size (``gap_norm`` of ``agents.symmetric``).
+
+**Memory: a fixed window** of the robot's past. The padded gaps and speeds it observed ``stride``, ``2 stride``,
+... ``history * stride`` ticks ago, the command it holds (the one it sent at its last planning tick, a fraction of
+tau) and the ticks since that planning tick. Before the window has filled (the first ticks of an episode, or of a
+robot's live stretch) the missing frames are the first one seen. Past gaps are divided by today's mean gap, so their
+difference to today's is the motion of the neighbourhood in gap units.
+
+**An exact stop** (``CommandLevelPolicy``). The action is one of ``levels``: commands (fractions of tau) that are
+symmetric about 0 and include 0 itself. The core reads a command of exactly 0 as "stop, plan again on the next
+tick" (``replan_stopped``), and the score wants every robot at rest; a Gaussian head never sends an exact 0 (its
+exploration noise turns every stop into a crawl: docs/training.md), a categorical head over levels does, in training
+and in evaluation alike. The logits are mirror-symmetric: ``l_j(o) = (h_j(o) + h_{L-1-j}(M o)) / 2``, where level
+L - 1 - j is level j negated, so choosing level j in the mirrored state sends the negated command: the policy is
+mirror-equivariant, as the rule-switching policy is, and an evenly spread ring gets a symmetric choice.
+
+Idle rows (slots without a live robot) stay rows of zeros after encoding, masks included, so
+``swarm_env.task.idle_rows`` with ``ObsLayout(max_hops)`` finds them, and so does the training buffer.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+from swarm_env import task
+from swarm_env.config import EnvConfig
+
+MAX_HOPS = 4
+"""The widest padded layout a memory policy may be built for."""
+MAX_HISTORY = 16
+"""The most past frames in the window."""
+MAX_LEVELS = 255
+"""The most command levels of the head."""
+SINCE_CAP_TICKS = 50
+"""The ticks-since-last-plan input is capped here (and divided by 10)."""
+GAP_FEATURES = ("reach", "reach_longest", "tolerance")
+"""The policy features (``agents.residual.FEATURES``) that are in gap units: normalised like the gaps."""
+
+
+def default_levels(smallest: float = 1e-4, ratio: float = 1.2) -> list[float]:
+    """The default command levels (103): 0 and +-``smallest * ratio**i`` up to 1 (the last one is exactly 1), so a
+    command is sent within 10 % of its value: fine near the stop, where the tolerances of a few hundredths of a gap
+    are met and where the oracle's robots with short trips crawl for their whole plan (a smallest level of 0.002
+    rounded those to a stop, and the rounded oracle never reached G), coarse at full speed."""
+    pos = []
+    v = smallest
+    while v < 1.0:
+        pos.append(round(v, 6))
+        v *= ratio
+    pos.append(1.0)
+    return [-p for p in reversed(pos)] + [0.0] + pos
+
+
+def validate_memory(spec: Any, source: str = "policy") -> dict[str, Any]:
+    """The memory policy's description ``{"max_hops", "history", "stride", "features", "levels"}`` checked and
+    normalised (ValueError naming what is wrong): what a sidecar holds and the network is built from."""
+    from swarm_env.agents.residual import validate_features
+
+    if not isinstance(spec, Mapping):
+        raise ValueError(f"{source}: the memory description must be an object, got {type(spec).__name__}")
+    unknown = sorted(set(spec) - {"max_hops", "history", "stride", "features", "levels"})
+    if unknown:
+        raise ValueError(f"{source}: unknown memory field(s) {unknown}; known: max_hops, history, stride, features, "
+                         "levels")
+
+    def whole(name: str, lo: int, hi: int, default: int) -> int:
+        v = spec.get(name, default)
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or not lo <= v <= hi:
+            raise ValueError(f"{source}: memory {name} must be a whole number in {lo}..{hi}, got {v!r}")
+        return int(v)
+
+    out: dict[str, Any] = {"max_hops": whole("max_hops", 1, MAX_HOPS, 2),
+                           "history": whole("history", 0, MAX_HISTORY, 2), "stride": whole("stride", 1, 64, 5)}
+    out["features"] = validate_features(spec.get("features", []), source)
+    levels = spec.get("levels")
+    levels = default_levels() if levels is None else levels
+    if (not isinstance(levels, list | tuple) or not 3 <= len(levels) <= MAX_LEVELS
+            or not all(isinstance(x, int | float) and not isinstance(x, bool) for x in levels)):
+        raise ValueError(f"{source}: memory levels must be a list of 3..{MAX_LEVELS} numbers, got {levels!r}")
+    lv = np.asarray(levels, dtype=np.float64)
+    if (not np.all(np.isfinite(lv)) or np.any(np.abs(lv) > 1.0) or np.any(np.diff(lv) <= 0)
+            or not np.array_equal(lv, -lv[::-1]) or 0.0 not in lv):
+        raise ValueError(f"{source}: memory levels must be increasing fractions of tau in [-1, 1], symmetric about 0 "
+                         f"(level j and level L-1-j opposite) and include 0 (the exact stop), got {levels!r}")
+    out["levels"] = [float(x) for x in lv]
+    return out
+
+
+class MemoryLayout:
+    """Column ranges of the encoded row of a memory description (``validate_memory``), and its mirror."""
+
+    def __init__(self, spec: Mapping[str, Any]) -> None:
+        self.spec = spec
+        k = int(spec["max_hops"])
+        self.padded = task.ObsLayout(k, 1, False, 1.0)
+        self.n_gaps, self.n_speeds = 2 * k + 2, 2 * k + 1
+        local = self.padded.local_dim
+        self.gap_mask = slice(local, local + self.n_gaps)
+        self.speed_mask = slice(self.gap_mask.stop, self.gap_mask.stop + self.n_speeds)
+        n_feat = len(spec["features"])
+        self.features = slice(self.speed_mask.stop, self.speed_mask.stop + n_feat)
+        self.held = self.features.stop  # the command the robot holds, a fraction of tau
+        self.since = self.held + 1  # ticks since its last planning tick / 10
+        self.frame = self.n_gaps + self.n_speeds
+        self.history = slice(self.since + 1, self.since + 1 + int(spec["history"]) * self.frame)
+        self.dim = self.history.stop
+
+    def gap_like(self) -> np.ndarray:
+        """The columns divided by the neighbourhood's mean gap: the gaps, the past frames' gaps, gap-unit features."""
+        cols = list(range(self.padded.gaps.start, self.padded.gaps.stop))
+        feats = list(self.spec["features"])
+        cols += [self.features.start + feats.index(f) for f in GAP_FEATURES if f in feats]
+        for h in range(int(self.spec["history"])):
+            s = self.history.start + h * self.frame
+            cols += list(range(s, s + self.n_gaps))
+        return np.asarray(cols, dtype=np.int64)
+
+    def mirror(self) -> tuple[np.ndarray, np.ndarray]:
+        """(perm, sign) with ``row[..., perm] * sign`` the encoded row of the mirrored ring."""
+        perm, sign = self.padded.mirror()
+        parts = [perm.astype(np.int64)]
+        signs = [sign]
+
+        def rev(s: slice) -> np.ndarray:
+            return np.arange(s.start, s.stop)[::-1]
+
+        parts += [rev(self.gap_mask), rev(self.speed_mask), np.arange(self.features.start, self.features.stop),
+                  np.array([self.held, self.since])]
+        signs += [np.ones(self.n_gaps + self.n_speeds + (self.features.stop - self.features.start), np.float32),
+                  np.array([-1.0, 1.0], np.float32)]
+        for h in range(int(self.spec["history"])):
+            s = self.history.start + h * self.frame
+            parts += [np.arange(s, s + self.n_gaps)[::-1], np.arange(s + self.n_gaps, s + self.frame)[::-1]]
+            signs += [np.ones(self.n_gaps, np.float32), -np.ones(self.n_speeds, np.float32)]
+        return np.concatenate(parts), np.concatenate(signs)
+
+
+class MemoryEncoder:
+    """The encoded rows (``MemoryLayout``) of one ``config``'s observations, with each row's window kept between
+    calls. ``encode(rows, episode_start)`` is one tick: call it once per tick, then ``record(commands)`` with the
+    commands sent on that tick (the held command is taken from them where the robot planned).
+
+    Parameters
+    ----------
+    spec : mapping
+        The memory description (``validate_memory``).
+    config : EnvConfig
+        The env whose observations are encoded: its ``k_hops`` (at most ``max_hops``) and its feature values.
+    speeds : bool
+        Whether the layout carries the neighbours' speed messages; False masks the speed columns out.
+    """
+
+    def __init__(self, spec: Mapping[str, Any], config: EnvConfig, speeds: bool = True) -> None:
+        from swarm_env.agents.residual import feature_values
+
+        self.spec = validate_memory(spec, "MemoryEncoder")
+        if config.privileged_obs:
+            raise ValueError("a memory policy acts on the local observation: build the env with privileged_obs=False")
+        if config.action_type != "continuous":
+            raise ValueError("a memory policy sends commands: build the env with action_type='continuous'")
+        k, kmax = config.k_hops, self.spec["max_hops"]
+        if k > kmax:
+            raise ValueError(f"the env observes k_hops={k}, more than the policy's max_hops={kmax}: build the env with "
+                             f"k_hops <= {kmax}, or train a policy with max_hops >= {k}")
+        self.config = config
+        self.layout = task.layout_for(config)
+        self.out = MemoryLayout(self.spec)
+        self.k, self.pad = k, kmax - k
+        self.feature_values = feature_values(config, self.spec["features"])
+        self.gap_mask = np.zeros(self.out.n_gaps, np.float32)
+        self.gap_mask[self.pad: self.pad + 2 * k + 2] = 1.0
+        self.speed_mask = np.zeros(self.out.n_speeds, np.float32)
+        if speeds:
+            self.speed_mask[self.pad: self.pad + 2 * k + 1] = 1.0
+        self.speeds = bool(speeds)
+        self.gap_like = self.out.gap_like()
+        self.depth = int(self.spec["history"]) * int(self.spec["stride"])
+        self.ring: np.ndarray | None = None  # (depth, M, frame): past padded frames, newest at self.head - 1
+        self.head = 0
+        self.filled: np.ndarray | None = None  # (M,) frames seen in the current live stretch
+        self.held: np.ndarray | None = None
+        self.since: np.ndarray | None = None
+        self.last: np.ndarray | None = None  # the last encoded rows (record() reads their plans flag)
+
+    @property
+    def dim(self) -> int:
+        return self.out.dim
+
+    def _pad(self, rows: np.ndarray) -> np.ndarray:
+        """(M, 6 max_hops + 4) padded local rows."""
+        lay, p, k = self.layout, self.pad, self.k
+        out = np.zeros((rows.shape[0], self.out.padded.local_dim), np.float32)
+        out[:, p: p + 2 * k + 2] = rows[:, lay.gaps]
+        s = self.out.padded.speeds.start
+        if self.speeds:
+            out[:, s + p: s + p + 2 * k + 1] = rows[:, lay.speeds]
+        s = self.out.padded.neighbour_live.start
+        out[:, s + p: s + p + 2 * k] = rows[:, lay.neighbour_live]
+        out[:, self.out.padded.plans] = rows[:, lay.plans]
+        return out
+
+    def _restart(self, m: int) -> None:
+        self.ring = np.zeros((max(self.depth, 1), m, self.out.frame), np.float32)
+        self.head = 0
+        self.filled = np.zeros(m, np.int64)
+        self.held = np.zeros(m, np.float32)
+        self.since = np.zeros(m, np.float32)
+
+    def encode(self, rows: np.ndarray, episode_start: Any = None, select: np.ndarray | None = None) -> np.ndarray:
+        """(M, dim) float32 encoded rows of observation rows ``rows`` (M, obs_dim), one tick of every row's window
+        (``episode_start``: rows whose episode starts, their window restarts; ``select``: only these rows take the
+        tick, the others' windows are left as they are and their rows are encoded from them unchanged)."""
+        rows = np.asarray(rows, dtype=np.float32)
+        if rows.ndim != 2 or rows.shape[1] != self.layout.dim:
+            raise ValueError(f"MemoryEncoder: observation rows must be (M, {self.layout.dim}), got {rows.shape}")
+        m = rows.shape[0]
+        if self.ring is None or self.ring.shape[1] != m:
+            if select is not None:
+                raise ValueError(f"MemoryEncoder.encode: select needs the encoder's {m} rows from an earlier call")
+            self._restart(m)
+        idle = task.idle_rows(rows, self.layout)
+        start = np.zeros(m, bool) if episode_start is None else np.broadcast_to(np.asarray(episode_start, bool), (m,))
+        take = np.ones(m, bool) if select is None else np.asarray(select, bool)
+        padded = self._pad(rows)
+        frame = np.concatenate([padded[:, self.out.padded.gaps], padded[:, self.out.padded.speeds]], axis=1)
+        # a new episode, or a robot that is not live (its next live stretch starts afresh), forgets its window
+        fresh = take & (start | idle)
+        self.filled[fresh] = 0
+        self.held[fresh] = 0.0
+        self.since[fresh] = 0.0
+        out = np.zeros((m, self.out.dim), np.float32)
+        out[:, : self.out.padded.local_dim] = padded
+        out[:, self.out.gap_mask] = self.gap_mask
+        out[:, self.out.speed_mask] = self.speed_mask
+        out[:, self.out.features] = self.feature_values
+        live_take = take & ~idle
+        self.since[live_take] = np.minimum(self.since[live_take] + 1.0, SINCE_CAP_TICKS)
+        out[:, self.out.held] = self.held
+        out[:, self.out.since] = self.since / 10.0
+        stride, hist = int(self.spec["stride"]), int(self.spec["history"])
+        for h in range(1, hist + 1):
+            back = h * stride  # this many ticks ago: ring[head - back] if the stretch has that many frames
+            have = self.filled >= back
+            past = self.ring[(self.head - back) % self.depth]
+            # frames before the stretch began: the first frame of the stretch (or this one, on its first tick)
+            first = self.ring[(self.head - np.maximum(self.filled, 1)) % self.depth, np.arange(m)]
+            first = np.where((self.filled > 0)[:, None], first, frame)
+            s = self.out.history.start + (h - 1) * self.out.frame
+            out[:, s: s + self.out.frame] = np.where(have[:, None], past, first)
+        # gap-like columns over the mean of the gaps seen now: the neighbourhood's shape, not its size
+        mean = (padded[:, self.out.padded.gaps] * self.gap_mask).sum(1) / self.gap_mask.sum()
+        scale = np.where(mean > 0, 1.0 / np.maximum(mean, 1e-12), 0.0).astype(np.float32)
+        out[:, self.gap_like] *= scale[:, None]
+        out[idle] = 0.0
+        # the tick enters the window of the rows that take it
+        if self.depth:
+            if select is None:
+                self.ring[self.head % self.depth] = frame
+                self.head = (self.head + 1) % self.depth
+            else:
+                # rows outside select keep their window: their slot at head is rewritten with their newest frame
+                # only where they take the tick; a partial tick is a restart (the caller's reset rows), whose
+                # window is empty, so their single frame is placed as the newest one
+                newest = (self.head - 1) % self.depth
+                self.ring[newest, take] = frame[take]
+        self.filled[live_take] += 1 if select is None else 0
+        self.filled[take & ~idle & (self.filled == 0)] = 1
+        self.last = out
+        return out
+
+    def record(self, commands: np.ndarray) -> None:
+        """The commands (M,) (fractions of tau) sent on the tick of the last ``encode``: robots that planned on it
+        now hold theirs, and their ticks-since-plan restart."""
+        if self.last is None:
+            raise ValueError("MemoryEncoder.record: encode() the tick's rows first")
+        cmd = np.asarray(commands, dtype=np.float32).reshape(-1)
+        plans = self.last[:, self.out.padded.plans] > 0.5
+        self.held[plans] = np.clip(cmd[plans], -1.0, 1.0)
+        self.since[plans] = 0.0
+
+
+class CommandLevelPolicy(ActorCriticPolicy):
+    """SB3's MLP actor-critic over encoded rows (``MemoryLayout``), with a categorical head over command levels,
+    mirror-equivariant (module docstring). The action space is ``Discrete(len(levels))``; the env sends
+    ``levels[a]`` (``SwarmVecEnv(memory=...)``, ``MemoryInputs``)."""
+
+    SWITCHING = False
+    MEMORY = True
+
+    def __init__(self, observation_space: spaces.Space, action_space: spaces.Space, *args: Any,
+                 memory: Mapping[str, Any] | None = None, gap_scale: float = 1.0, **kwargs: Any) -> None:
+        memory = validate_memory(memory or {}, "CommandLevelPolicy")
+        lay = MemoryLayout(memory)
+        if int(np.prod(observation_space.shape)) != lay.dim:
+            raise ValueError(f"CommandLevelPolicy: the encoded rows of this memory description have {lay.dim} "
+                             f"columns, the observation space {observation_space.shape}")
+        if not isinstance(action_space, spaces.Discrete) or int(action_space.n) != len(memory["levels"]):
+            raise ValueError(f"CommandLevelPolicy needs the action space Discrete({len(memory['levels'])}) (one action "
+                             f"per command level), got {action_space}")
+        super().__init__(observation_space, action_space, *args, **kwargs)
+        if not self.share_features_extractor:
+            raise ValueError("CommandLevelPolicy needs share_features_extractor=True (the default)")
+        self.memory = memory
+        self.gap_scale = float(gap_scale)
+        perm, sign = lay.mirror()
+        scale = np.ones(lay.dim, np.float32)
+        scale[lay.gap_like()] = gap_scale
+        self.register_buffer("mirror_perm", torch.as_tensor(perm), persistent=False)
+        self.register_buffer("mirror_sign", torch.as_tensor(sign), persistent=False)
+        self.register_buffer("input_scale", torch.as_tensor(scale), persistent=False)
+        self.register_buffer("flip", torch.arange(len(memory["levels"]) - 1, -1, -1), persistent=False)
+        self.register_buffer("levels", torch.as_tensor(memory["levels"], dtype=torch.float32), persistent=False)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), "memory": dict(self.memory), "gap_scale": self.gap_scale}
+
+    def _both(self, obs: torch.Tensor) -> torch.Tensor:
+        obs = obs.float() * self.input_scale
+        return torch.cat([obs, obs[..., self.mirror_perm] * self.mirror_sign], dim=0)
+
+    def _even(self, out: torch.Tensor, m: int) -> torch.Tensor:
+        """Logits (M, L) symmetric under the mirror: level j of a row and level L-1-j of its mirror image."""
+        return 0.5 * (out[:m] + out[m:][:, self.flip])
+
+    def logits(self, obs: torch.Tensor) -> torch.Tensor:
+        """The levels' logits (M, L)."""
+        latent_pi = self.mlp_extractor.forward_actor(self.extract_features(self._both(obs)))
+        return self._even(self.action_net(latent_pi), obs.shape[0])
+
+    def _logits_and_value(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        m = obs.shape[0]
+        latent_pi, latent_vf = self.mlp_extractor(self.extract_features(self._both(obs)))
+        value = self.value_net(latent_vf)
+        return self._even(self.action_net(latent_pi), m), 0.5 * (value[:m] + value[m:])
+
+    def forward(self, obs: torch.Tensor, deterministic: bool = False):
+        logits, values = self._logits_and_value(obs)
+        dist = self.action_dist.proba_distribution(action_logits=logits)
+        actions = dist.get_actions(deterministic=deterministic)
+        return actions.reshape(-1), values, dist.log_prob(actions)
+
+    def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor):
+        logits, values = self._logits_and_value(obs)
+        dist = self.action_dist.proba_distribution(action_logits=logits)
+        return values, dist.log_prob(actions.reshape(-1).long()), dist.entropy()
+
+    def get_distribution(self, obs: torch.Tensor):
+        return self.action_dist.proba_distribution(action_logits=self.logits(obs))
+
+    def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        return self.get_distribution(observation).get_actions(deterministic=deterministic)
+
+    def predict_values(self, obs: torch.Tensor) -> torch.Tensor:
+        m = obs.shape[0]
+        value = self.value_net(self.mlp_extractor.forward_critic(self.extract_features(self._both(obs))))
+        return 0.5 * (value[:m] + value[m:])
+
+
+def level_index(commands: np.ndarray, levels: Sequence[float]) -> np.ndarray:
+    """(M,) int64: the level nearest to each command (fractions of tau; an exact 0 is level 0's index)."""
+    lv = np.asarray(levels, dtype=np.float64)
+    c = np.clip(np.asarray(commands, dtype=np.float64).reshape(-1), lv[0], lv[-1])
+    hi = np.clip(np.searchsorted(lv, c), 1, len(lv) - 1)
+    lo = hi - 1
+    return np.where(np.abs(c - lv[lo]) <= np.abs(lv[hi] - c), lo, hi).astype(np.int64)
+
+
+class MemoryInputs:
+    """A memory policy network behind ``predict`` for one ``config``: encodes each tick's observation rows with
+    the robot's window, and sends the chosen level's command (training evaluates its network this way,
+    ``LearnedPolicy`` acts with a checkpoint this way). ``net_input`` then ``sent`` once per tick, in that order."""
+
+    def __init__(self, policy: Any, config: EnvConfig, speeds: bool = True) -> None:
+        self.policy = policy
+        self.encoder = MemoryEncoder(policy.memory, config, speeds)
+        self.levels = np.asarray(policy.memory["levels"], dtype=np.float32)
+        self.layout = task.layout_for(config)
+
+    def net_input(self, rows: np.ndarray, episode_start: Any = None) -> np.ndarray:
+        start = None if episode_start is None else np.asarray(episode_start).reshape(-1)
+        return self.encoder.encode(rows, start)
+
+    def sent(self, net_in: np.ndarray, act: np.ndarray) -> np.ndarray:
+        """The commands (M,) of the chosen levels (the window records them)."""
+        cmd = self.levels[np.asarray(act, dtype=np.int64).reshape(-1)]
+        cmd = np.where(task.idle_rows(net_in, self.encoder.out.padded), np.float32(0.0), cmd)
+        self.encoder.record(cmd)
+        return cmd
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
+        obs = np.asarray(observation, dtype=np.float32)
+        lead = obs.shape[:-1]
+        rows = self.net_input(obs.reshape(-1, obs.shape[-1]), episode_start)
+        with torch.no_grad():
+            act = self.policy._predict(torch.as_tensor(rows), deterministic=deterministic).numpy()
+        return self.sent(rows, act).reshape(*lead, 1), state
