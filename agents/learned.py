@@ -138,3 +138,23 @@ class LearnedPolicy:
 
 # The checkpoint the factory loads when given none (what a board's provenance hashes).
 LearnedPolicy.default_checkpoint = DEFAULT_CHECKPOINT  # type: ignore[attr-defined]
+
+
+def _shipped(name: str, doc: str) -> Any:
+    """A factory ``factory(config, **kwargs)`` of the shipped checkpoint ``agents/checkpoints/{name}.zip`` (a
+    ``checkpoint`` kwarg still overrides it), with its ``default_checkpoint`` for a board's provenance."""
+    path = CHECKPOINT_DIR / f"{name}.zip"
+
+    def factory(config: EnvConfig, **kwargs: Any) -> LearnedPolicy:
+        return LearnedPolicy(config, **{"checkpoint": path, **kwargs})
+
+    factory.__name__ = factory.__qualname__ = name
+    factory.__doc__ = doc
+    factory.default_checkpoint = path  # type: ignore[attr-defined]
+    return factory
+
+
+ppo_switching = _shipped("ppo_switching", "The rule-switching policy over five local consensus rules, trained on the "
+                         "v2 train splits (``agents/checkpoints/ppo_switching.zip``: the v2 ``ppo``'s weights).")
+ppo_memory = _shipped("ppo_memory", "The memory policy for every layout up to two hops (``agents.memory``), distilled "
+                      "from the oracle and rules, then PPO (``agents/checkpoints/ppo_memory.zip``).")

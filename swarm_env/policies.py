@@ -304,3 +304,7 @@ register_policy(
     "ppo", "swarm_env.agents.learned:LearnedPolicy",
     summary="learned choice among five local consensus rules per robot and tick (distilled, then PPO)",
 )
+register_policy("ppo_switching", "swarm_env.agents.learned:ppo_switching",
+                summary="learned choice among five local consensus rules per robot and tick (the v2 policy, kept)")
+register_policy("ppo_memory", "swarm_env.agents.learned:ppo_memory",
+                summary="learned command with memory for every layout (k <= 2): DAgger from the oracle, then PPO")

@@ -49,6 +49,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--out", help="the PNG to write (default docs/learning_curve.png; a v1 run: "
                    "docs/learning_curve_{track}.png, one per track)")
     p.add_argument("--no-baselines", action="store_true", help="do not draw Algorithm 2 and midpoint on the seeds")
+    p.add_argument("--rules", default="", help="scored runs: the scripted local rules to draw, comma-separated "
+                   "(default: every registered one)")
     args = p.parse_args(argv)
     import matplotlib
 
@@ -65,8 +67,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     # The evaluation callback records time/wall_s with the eval metrics; pair them by step.
     wall_by_step = {s: v for _, s, v in wall}
     if any(f"eval/{name}/score_iqm" in scalars for name in scen):
+        rules = [r for r in args.rules.split(",") if r.strip()] or None
         return plot_tracks(run_dir, run_args, scalars, wall_by_step, args.out or "docs/learning_curve_{track}.png",
-                           baselines=not args.no_baselines)
+                           baselines=not args.no_baselines, rules=rules)
     args.out = args.out or "docs/learning_curve.png"
 
     refs: dict[str, dict[str, dict[str, float]]] = {}
@@ -129,9 +132,12 @@ def scripted_local_policies() -> list[str]:
 
 
 def plot_tracks(
-    run_dir: Path, run_args: dict, scalars: dict, wall_by_step: dict, out: str, baselines: bool = True
+    run_dir: Path, run_args: dict, scalars: dict, wall_by_step: dict, out: str, baselines: bool = True,
+    rules: Sequence[str] | None = None,
 ) -> int:
-    """One PNG per v1 track of the run's evaluation: IQM score against wall-clock time (see the module docstring)."""
+    """One PNG per v1 track of the run's evaluation: IQM score against wall-clock time (see the module docstring).
+    The rules and the oracle run on the entry's own episodes (its ``episodes``, if it names fewer than the
+    scenario's); ``rules`` limits the scripted rules drawn."""
     import matplotlib.pyplot as plt
 
     from swarm_env.train.evaluate import evaluate_scenario
@@ -148,8 +154,9 @@ def plot_tracks(
         if baselines:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                scripted = {p: evaluate_scenario(p, sid)["score_iqm"] for p in scripted_local_policies()}
-                oracle = evaluate_scenario("oracle", sid)["score_iqm"]
+                eps = entry.get("episodes")
+                scripted = {p: evaluate_scenario(p, sid, eps)["score_iqm"] for p in rules or scripted_local_policies()}
+                oracle = evaluate_scenario("oracle", sid, eps)["score_iqm"]
             best = max(scripted, key=lambda p: scripted[p])
             ax.axhline(scripted[best], color="C1", ls="--", label=f"best scripted local ({best}) {scripted[best]:.2f}")
             ax.axhline(oracle, color="C2", ls=":", label=f"oracle {oracle:.2f}")
