@@ -242,9 +242,8 @@ def param_count(desc: Mapping[str, Any], obs_dim: int, action_type: str) -> int:
     mlp = sum(a * b + b for a, b in zip(widths[:-1], widths[1:], strict=True))
     last = widths[-1]
     k = len(desc.get("experts", []))
-    if desc["class"] == "memory":  # L logits over the command levels, no log-std
-        n_levels = len(desc["memory"]["levels"])
-        return 2 * mlp + (last * n_levels + n_levels) + last + 1
+    if desc["class"] == "memory":  # a stop logit and a command, the command's log-std, the value head
+        return 2 * mlp + (last * 2 + 2) + 1 + last + 1
     if desc["class"] == "switching":  # K logits, no log-std and no gate
         return 2 * mlp + (last * k + k) + last + 1
     head = (last + 1 + 1) if action_type == "continuous" else (last * 3 + 3)
@@ -275,10 +274,9 @@ def sb3_policy(desc: Mapping[str, Any]) -> tuple[Any, dict[str, Any]]:
                               "log_std_init": float(desc["log_std_init"])}
     cls: Any = ActorCriticPolicy
     if desc["class"] == "memory":
-        from swarm_env.agents.memory import CommandLevelPolicy
+        from swarm_env.agents.memory import StopOrMovePolicy
 
-        kwargs.pop("log_std_init")
-        return CommandLevelPolicy, {**kwargs, "memory": dict(desc["memory"]), "gap_scale": float(desc["gap_scale"])}
+        return StopOrMovePolicy, {**kwargs, "memory": dict(desc["memory"]), "gap_scale": float(desc["gap_scale"])}
     if desc["class"] in ("symmetric", "switching"):
         from swarm_env.agents.symmetric import RuleSwitchingPolicy, SymmetricActorCriticPolicy
 
@@ -304,9 +302,9 @@ def build_policy_network(meta: Mapping[str, Any], source: str = "checkpoint") ->
 
         from swarm_env.agents.memory import MemoryLayout
 
-        # the network reads encoded rows (any k_hops up to max_hops) and chooses a command level
+        # the network reads encoded rows (any k_hops up to max_hops) and sends a command (0: stop)
         obs_space = spaces.Box(-np.inf, np.inf, (MemoryLayout(desc["memory"]).dim,), dtype=np.float32)
-        act_space = spaces.Discrete(len(desc["memory"]["levels"]))
+        act_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
     if desc["class"] == "switching":
         from gymnasium import spaces
 

@@ -91,7 +91,7 @@ class LearnedPolicy:
         # and the commands of the scripted rules it chooses among (agents.experts; they keep state per row)
         self.features = list(getattr(self.policy, "features", []))
         if getattr(self.policy, "MEMORY", False):
-            # a memory policy: its own encoding of any layout up to max_hops, the robot's window, command levels
+            # a memory policy: its own encoding of any layout up to max_hops, the robot's window, a stop or a command
             from swarm_env.agents.memory import MemoryInputs
 
             self.inputs = MemoryInputs(self.policy, config)

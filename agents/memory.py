@@ -18,13 +18,17 @@ tau) and the ticks since that planning tick. Before the window has filled (the f
 robot's live stretch) the missing frames are the first one seen. Past gaps are divided by today's mean gap, so their
 difference to today's is the motion of the neighbourhood in gap units.
 
-**An exact stop** (``CommandLevelPolicy``). The action is one of ``levels``: commands (fractions of tau) that are
-symmetric about 0 and include 0 itself. The core reads a command of exactly 0 as "stop, plan again on the next
+**An exact stop** (``StopOrMovePolicy``). The core reads a command of exactly 0 as "stop, plan again on the next
 tick" (``replan_stopped``), and the score wants every robot at rest; a Gaussian head never sends an exact 0 (its
-exploration noise turns every stop into a crawl: docs/training.md), a categorical head over levels does, in training
-and in evaluation alike. The logits are mirror-symmetric: ``l_j(o) = (h_j(o) + h_{L-1-j}(M o)) / 2``, where level
-L - 1 - j is level j negated, so choosing level j in the mirrored state sends the negated command: the policy is
-mirror-equivariant, as the rule-switching policy is, and an evenly spread ring gets a symmetric choice.
+exploration noise turns every stop into a crawl: docs/training.md). So the action is drawn in two steps: stop
+(the command is exactly 0) with probability ``sigmoid(s(o))``, else a Gaussian command ``N(mu(o), sigma)``
+(clipped to [-1, 1] by the env). Its likelihood is a point mass at 0 plus a density elsewhere, the same measure for
+every parameter, so PPO's probability ratio is well defined: ``log pi(0) = log sigmoid(s)``, ``log pi(a != 0) = log
+sigmoid(-s) + log N(a; mu, sigma)``. The deterministic action stops where ``s > 0`` and sends ``mu`` elsewhere.
+Mirror symmetry: ``s(o) = (g(o) + g(M o)) / 2`` is even and ``mu(o) = (f(o) - f(M o)) / 2`` odd (g and f the two
+outputs of one MLP), so the policy is mirror-equivariant and an evenly spread ring gets ``mu = 0``. A categorical
+head over fine command levels (0 among them) was tried first: fitted by cross-entropy it sent only -1, 0 or +1
+(the most frequent levels win the argmax where neighbouring levels share the mass) and never reached G.
 
 Idle rows (slots without a live robot) stay rows of zeros after encoding, masks included, so
 ``swarm_env.task.idle_rows`` with ``ObsLayout(max_hops)`` finds them, and so does the training buffer.
@@ -32,7 +36,8 @@ Idle rows (slots without a live robot) stay rows of zeros after encoding, masks 
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -47,39 +52,22 @@ MAX_HOPS = 4
 """The widest padded layout a memory policy may be built for."""
 MAX_HISTORY = 16
 """The most past frames in the window."""
-MAX_LEVELS = 255
-"""The most command levels of the head."""
 SINCE_CAP_TICKS = 50
 """The ticks-since-last-plan input is capped here (and divided by 10)."""
 GAP_FEATURES = ("reach", "reach_longest", "tolerance")
 """The policy features (``agents.residual.FEATURES``) that are in gap units: normalised like the gaps."""
 
 
-def default_levels(smallest: float = 1e-4, ratio: float = 1.2) -> list[float]:
-    """The default command levels (103): 0 and +-``smallest * ratio**i`` up to 1 (the last one is exactly 1), so a
-    command is sent within 10 % of its value: fine near the stop, where the tolerances of a few hundredths of a gap
-    are met and where the oracle's robots with short trips crawl for their whole plan (a smallest level of 0.002
-    rounded those to a stop, and the rounded oracle never reached G), coarse at full speed."""
-    pos = []
-    v = smallest
-    while v < 1.0:
-        pos.append(round(v, 6))
-        v *= ratio
-    pos.append(1.0)
-    return [-p for p in reversed(pos)] + [0.0] + pos
-
-
 def validate_memory(spec: Any, source: str = "policy") -> dict[str, Any]:
-    """The memory policy's description ``{"max_hops", "history", "stride", "features", "levels"}`` checked and
+    """The memory policy's description ``{"max_hops", "history", "stride", "features"}`` checked and
     normalised (ValueError naming what is wrong): what a sidecar holds and the network is built from."""
     from swarm_env.agents.residual import validate_features
 
     if not isinstance(spec, Mapping):
         raise ValueError(f"{source}: the memory description must be an object, got {type(spec).__name__}")
-    unknown = sorted(set(spec) - {"max_hops", "history", "stride", "features", "levels"})
+    unknown = sorted(set(spec) - {"max_hops", "history", "stride", "features"})
     if unknown:
-        raise ValueError(f"{source}: unknown memory field(s) {unknown}; known: max_hops, history, stride, features, "
-                         "levels")
+        raise ValueError(f"{source}: unknown memory field(s) {unknown}; known: max_hops, history, stride, features")
 
     def whole(name: str, lo: int, hi: int, default: int) -> int:
         v = spec.get(name, default)
@@ -90,17 +78,6 @@ def validate_memory(spec: Any, source: str = "policy") -> dict[str, Any]:
     out: dict[str, Any] = {"max_hops": whole("max_hops", 1, MAX_HOPS, 2),
                            "history": whole("history", 0, MAX_HISTORY, 2), "stride": whole("stride", 1, 64, 5)}
     out["features"] = validate_features(spec.get("features", []), source)
-    levels = spec.get("levels")
-    levels = default_levels() if levels is None else levels
-    if (not isinstance(levels, list | tuple) or not 3 <= len(levels) <= MAX_LEVELS
-            or not all(isinstance(x, int | float) and not isinstance(x, bool) for x in levels)):
-        raise ValueError(f"{source}: memory levels must be a list of 3..{MAX_LEVELS} numbers, got {levels!r}")
-    lv = np.asarray(levels, dtype=np.float64)
-    if (not np.all(np.isfinite(lv)) or np.any(np.abs(lv) > 1.0) or np.any(np.diff(lv) <= 0)
-            or not np.array_equal(lv, -lv[::-1]) or 0.0 not in lv):
-        raise ValueError(f"{source}: memory levels must be increasing fractions of tau in [-1, 1], symmetric about 0 "
-                         f"(level j and level L-1-j opposite) and include 0 (the exact stop), got {levels!r}")
-    out["levels"] = [float(x) for x in lv]
     return out
 
 
@@ -297,37 +274,42 @@ class MemoryEncoder:
         self.since[plans] = 0.0
 
 
-class CommandLevelPolicy(ActorCriticPolicy):
-    """SB3's MLP actor-critic over encoded rows (``MemoryLayout``), with a categorical head over command levels,
-    mirror-equivariant (module docstring). The action space is ``Discrete(len(levels))``; the env sends
-    ``levels[a]`` (``SwarmVecEnv(memory=...)``, ``MemoryInputs``)."""
+class StopOrMovePolicy(ActorCriticPolicy):
+    """SB3's MLP actor-critic over encoded rows (``MemoryLayout``) whose action is a stop or a Gaussian command,
+    mirror-equivariant (module docstring). The action space is ``Box(-1, 1, (1,))``; an action of exactly 0 is the
+    stop."""
 
     SWITCHING = False
     MEMORY = True
 
     def __init__(self, observation_space: spaces.Space, action_space: spaces.Space, *args: Any,
                  memory: Mapping[str, Any] | None = None, gap_scale: float = 1.0, **kwargs: Any) -> None:
-        memory = validate_memory(memory or {}, "CommandLevelPolicy")
+        memory = validate_memory(memory or {}, "StopOrMovePolicy")
         lay = MemoryLayout(memory)
         if int(np.prod(observation_space.shape)) != lay.dim:
-            raise ValueError(f"CommandLevelPolicy: the encoded rows of this memory description have {lay.dim} "
+            raise ValueError(f"StopOrMovePolicy: the encoded rows of this memory description have {lay.dim} "
                              f"columns, the observation space {observation_space.shape}")
-        if not isinstance(action_space, spaces.Discrete) or int(action_space.n) != len(memory["levels"]):
-            raise ValueError(f"CommandLevelPolicy needs the action space Discrete({len(memory['levels'])}) (one action "
-                             f"per command level), got {action_space}")
+        if not isinstance(action_space, spaces.Box) or action_space.shape != (1,):
+            raise ValueError(f"StopOrMovePolicy sends one command: it needs the action space Box(-1, 1, (1,)), got "
+                             f"{action_space}")
         super().__init__(observation_space, action_space, *args, **kwargs)
         if not self.share_features_extractor:
-            raise ValueError("CommandLevelPolicy needs share_features_extractor=True (the default)")
+            raise ValueError("StopOrMovePolicy needs share_features_extractor=True (the default)")
         self.memory = memory
         self.gap_scale = float(gap_scale)
+        # two outputs: the stop logit g and the command f (SB3 built a one-output head for its Gaussian)
+        self.action_net = torch.nn.Linear(self.mlp_extractor.latent_dim_pi, 2)
+        with torch.no_grad():
+            self.action_net.weight.mul_(0.01)
+            self.action_net.bias.zero_()
+        self.optimizer = self.optimizer_class(self.parameters(), lr=self.optimizer.param_groups[0]["lr"],
+                                              **self.optimizer_kwargs)
         perm, sign = lay.mirror()
         scale = np.ones(lay.dim, np.float32)
         scale[lay.gap_like()] = gap_scale
         self.register_buffer("mirror_perm", torch.as_tensor(perm), persistent=False)
         self.register_buffer("mirror_sign", torch.as_tensor(sign), persistent=False)
         self.register_buffer("input_scale", torch.as_tensor(scale), persistent=False)
-        self.register_buffer("flip", torch.arange(len(memory["levels"]) - 1, -1, -1), persistent=False)
-        self.register_buffer("levels", torch.as_tensor(memory["levels"], dtype=torch.float32), persistent=False)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return {**super()._get_constructor_parameters(), "memory": dict(self.memory), "gap_scale": self.gap_scale}
@@ -336,37 +318,59 @@ class CommandLevelPolicy(ActorCriticPolicy):
         obs = obs.float() * self.input_scale
         return torch.cat([obs, obs[..., self.mirror_perm] * self.mirror_sign], dim=0)
 
-    def _even(self, out: torch.Tensor, m: int) -> torch.Tensor:
-        """Logits (M, L) symmetric under the mirror: level j of a row and level L-1-j of its mirror image."""
-        return 0.5 * (out[:m] + out[m:][:, self.flip])
+    def _heads(self, latent_pi: torch.Tensor, m: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """(stop logit (M,), even; command mean (M,), odd) from the hidden layer of the rows and their mirrors."""
+        out = self.action_net(latent_pi)
+        return 0.5 * (out[:m, 0] + out[m:, 0]), 0.5 * (out[:m, 1] - out[m:, 1])
 
-    def logits(self, obs: torch.Tensor) -> torch.Tensor:
-        """The levels' logits (M, L)."""
+    def stop_and_mean(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The stop logit (M,) and the command mean (M,) of observation rows ``obs`` (M, dim)."""
         latent_pi = self.mlp_extractor.forward_actor(self.extract_features(self._both(obs)))
-        return self._even(self.action_net(latent_pi), obs.shape[0])
+        return self._heads(latent_pi, obs.shape[0])
 
-    def _logits_and_value(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _all(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         m = obs.shape[0]
         latent_pi, latent_vf = self.mlp_extractor(self.extract_features(self._both(obs)))
         value = self.value_net(latent_vf)
-        return self._even(self.action_net(latent_pi), m), 0.5 * (value[:m] + value[m:])
+        stop, mean = self._heads(latent_pi, m)
+        return stop, mean, 0.5 * (value[:m] + value[m:])
+
+    def _log_prob(self, stop: torch.Tensor, mean: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        a = actions.reshape(-1).float()
+        std = self.log_std.exp().reshape(())
+        gauss = -0.5 * ((a - mean) / std) ** 2 - torch.log(std) - 0.5 * math.log(2 * math.pi)
+        move = torch.nn.functional.logsigmoid(-stop) + gauss
+        return torch.where(a == 0.0, torch.nn.functional.logsigmoid(stop), move)
+
+    def _sample(self, stop: torch.Tensor, mean: torch.Tensor, deterministic: bool) -> torch.Tensor:
+        if deterministic:
+            return torch.where(stop > 0, torch.zeros_like(mean), mean)
+        stops = torch.rand_like(mean) < torch.sigmoid(stop)
+        move = mean + self.log_std.exp().reshape(()) * torch.randn_like(mean)
+        # a drawn move of exactly 0 would read as a stop: it has probability 0, but keep it a move
+        move = torch.where(move == 0.0, torch.full_like(move, 1e-12), move)
+        return torch.where(stops, torch.zeros_like(mean), move)
 
     def forward(self, obs: torch.Tensor, deterministic: bool = False):
-        logits, values = self._logits_and_value(obs)
-        dist = self.action_dist.proba_distribution(action_logits=logits)
-        actions = dist.get_actions(deterministic=deterministic)
-        return actions.reshape(-1), values, dist.log_prob(actions)
+        stop, mean, values = self._all(obs)
+        actions = self._sample(stop, mean, deterministic)
+        return actions.reshape(-1, 1), values, self._log_prob(stop, mean, actions)
 
     def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor):
-        logits, values = self._logits_and_value(obs)
-        dist = self.action_dist.proba_distribution(action_logits=logits)
-        return values, dist.log_prob(actions.reshape(-1).long()), dist.entropy()
+        stop, mean, values = self._all(obs)
+        p = torch.sigmoid(stop)
+        std = self.log_std.exp().reshape(())
+        bernoulli = -(p * torch.nn.functional.logsigmoid(stop) + (1 - p) * torch.nn.functional.logsigmoid(-stop))
+        gauss = 0.5 * math.log(2 * math.pi * math.e) + torch.log(std)
+        return values, self._log_prob(stop, mean, actions), bernoulli + (1 - p) * gauss
 
     def get_distribution(self, obs: torch.Tensor):
-        return self.action_dist.proba_distribution(action_logits=self.logits(obs))
+        raise NotImplementedError("StopOrMovePolicy has no SB3 distribution object: use forward, evaluate_actions or "
+                                  "predict")
 
     def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
-        return self.get_distribution(observation).get_actions(deterministic=deterministic)
+        stop, mean = self.stop_and_mean(observation)
+        return self._sample(stop, mean, deterministic).reshape(-1, 1)
 
     def predict_values(self, obs: torch.Tensor) -> torch.Tensor:
         m = obs.shape[0]
@@ -374,24 +378,14 @@ class CommandLevelPolicy(ActorCriticPolicy):
         return 0.5 * (value[:m] + value[m:])
 
 
-def level_index(commands: np.ndarray, levels: Sequence[float]) -> np.ndarray:
-    """(M,) int64: the level nearest to each command (fractions of tau; an exact 0 is level 0's index)."""
-    lv = np.asarray(levels, dtype=np.float64)
-    c = np.clip(np.asarray(commands, dtype=np.float64).reshape(-1), lv[0], lv[-1])
-    hi = np.clip(np.searchsorted(lv, c), 1, len(lv) - 1)
-    lo = hi - 1
-    return np.where(np.abs(c - lv[lo]) <= np.abs(lv[hi] - c), lo, hi).astype(np.int64)
-
-
 class MemoryInputs:
     """A memory policy network behind ``predict`` for one ``config``: encodes each tick's observation rows with
-    the robot's window, and sends the chosen level's command (training evaluates its network this way,
+    the robot's window, and sends the command (training evaluates its network this way,
     ``LearnedPolicy`` acts with a checkpoint this way). ``net_input`` then ``sent`` once per tick, in that order."""
 
     def __init__(self, policy: Any, config: EnvConfig, speeds: bool = True) -> None:
         self.policy = policy
         self.encoder = MemoryEncoder(policy.memory, config, speeds)
-        self.levels = np.asarray(policy.memory["levels"], dtype=np.float32)
         self.layout = task.layout_for(config)
 
     def net_input(self, rows: np.ndarray, episode_start: Any = None) -> np.ndarray:
@@ -399,8 +393,8 @@ class MemoryInputs:
         return self.encoder.encode(rows, start)
 
     def sent(self, net_in: np.ndarray, act: np.ndarray) -> np.ndarray:
-        """The commands (M,) of the chosen levels (the window records them)."""
-        cmd = self.levels[np.asarray(act, dtype=np.int64).reshape(-1)]
+        """The commands (M,) sent: the actions clipped to [-1, 1], 0 on idle rows (the window records them)."""
+        cmd = np.clip(np.asarray(act, dtype=np.float32).reshape(-1), -1.0, 1.0)
         cmd = np.where(task.idle_rows(net_in, self.encoder.out.padded), np.float32(0.0), cmd)
         self.encoder.record(cmd)
         return cmd

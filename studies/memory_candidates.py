@@ -6,8 +6,8 @@
 
 ``--teachers`` scores, on every variant of the five v2 train splits, the oracle as registered (``oracle_hold``:
 plans once, replans after fault events), the oracle replanning on every tick, and the DAgger teacher
-(``swarm_env.train.dagger.TeacherOracle``: commands rounded to the memory policy's levels, replanning once the sent
-commands leave its plan), beside the strongest rules. ``--policies`` prints the IQM per track (each track's
+(``swarm_env.train.dagger.TeacherOracle``: planning with half the tolerance, replanning once the sent commands leave
+its plan), beside the strongest rules. ``--policies`` prints the IQM per track (each track's
 train-split scenario on its own seeds: ``swarm_env.train.evaluate.evaluate_scenario``, which refuses a test split)
 of registered names or checkpoint paths. ``--k1`` runs every variant with ``k_hops = 1`` (a rule that needs two hops
 is reported as refused). Only train splits are run.
@@ -44,10 +44,9 @@ def _factory(name: str) -> Any:
 
         return lambda cfg: EveryTick(cfg, hold=True)
     if name == "teacher":
-        from swarm_env.agents.memory import default_levels
         from swarm_env.train.dagger import TeacherOracle
 
-        return lambda cfg: TeacherOracle(cfg, levels=default_levels())
+        return TeacherOracle
     return name
 
 

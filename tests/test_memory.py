@@ -19,12 +19,10 @@ from gymnasium import spaces  # noqa: E402
 from swarm_env import task  # noqa: E402
 from swarm_env.agents.checkpoint import architecture, check_metadata, make_metadata, save_checkpoint  # noqa: E402
 from swarm_env.agents.memory import (  # noqa: E402
-    CommandLevelPolicy,
     MemoryEncoder,
     MemoryInputs,
     MemoryLayout,
-    default_levels,
-    level_index,
+    StopOrMovePolicy,
     validate_memory,
 )
 from swarm_env.config import EnvConfig  # noqa: E402
@@ -128,30 +126,49 @@ def test_the_encoding_and_the_policy_are_mirror_equivariant():
         a.record(np.full(len(r), 0.3, np.float32))
         b.record(np.full(len(r), -0.3, np.float32))
         np.testing.assert_allclose(y, x[:, perm] * sign, atol=1e-6)
-    levels = SPEC["levels"]
-    net = CommandLevelPolicy(spaces.Box(-np.inf, np.inf, (MemoryLayout(SPEC).dim,)), spaces.Discrete(len(levels)),
-                             lambda _: 1e-3, memory=SPEC, net_arch=[16])
+    net = policy_net()
+    with torch.no_grad():
+        sa, ma = net.stop_and_mean(torch.as_tensor(x))
+        sb, mb = net.stop_and_mean(torch.as_tensor(y))
+    # the mirrored state stops alike and sends the negated command
+    np.testing.assert_allclose(sb.numpy(), sa.numpy(), atol=1e-5)
+    np.testing.assert_allclose(mb.numpy(), -ma.numpy(), atol=1e-5)
+    assert np.abs(ma.numpy()).max() > 1e-3
+
+
+def policy_net(seed: int = 0) -> StopOrMovePolicy:
+    torch.manual_seed(seed)
+    net = StopOrMovePolicy(spaces.Box(-np.inf, np.inf, (MemoryLayout(SPEC).dim,)), spaces.Box(-1, 1, (1,)),
+                           lambda _: 1e-3, memory=SPEC, net_arch=[16], log_std_init=-1.0)
     with torch.no_grad():
         for p in net.parameters():
             p.normal_(0, 0.5)
-        la = net.logits(torch.as_tensor(x))
-        lb = net.logits(torch.as_tensor(y))
-    # level j in the mirrored state has the logit of level L-1-j (the negated command) in the original one
-    np.testing.assert_allclose(lb.numpy(), la.numpy()[:, ::-1], atol=1e-5)
-    assert np.array_equal(np.asarray(levels), -np.asarray(levels)[::-1])
+    return net
 
 
-def test_levels_include_an_exact_stop_and_commands_round_to_the_nearest_level():
-    lv = np.asarray(default_levels())
-    zero = int(np.flatnonzero(lv == 0.0)[0])
-    assert level_index(np.array([0.0, 1e-9, -1e-9]), lv).tolist() == [zero] * 3
-    c = np.random.default_rng(0).uniform(-1, 1, 1000)
-    got = lv[level_index(c, lv)]
-    assert np.all(np.abs(got - c) <= np.min(np.abs(lv[None, :] - c[:, None]), axis=1) + 1e-12)
-    assert np.all(np.abs(got - c) <= 0.1 * np.abs(c) + 1e-4)
-    for bad in ([0.5, 0.0, -0.5], [-1.0, 1.0], [-0.5, -0.1, 0.1, 0.5], [-0.5, 0.0, 0.4]):
-        with pytest.raises(ValueError, match="levels"):
-            validate_memory({"levels": bad})
+def test_the_head_stops_exactly_and_its_likelihood_has_a_point_mass_at_the_stop():
+    net = policy_net(1)
+    cfg = EnvConfig(n_robots=8)
+    x = torch.as_tensor(MemoryEncoder(SPEC, cfg).encode(rollout_rows(cfg, 1)[0]))
+    with torch.no_grad():
+        stop, mean = net.stop_and_mean(x)
+        det = net._predict(x, deterministic=True).reshape(-1)
+        # deterministic: exactly 0 where the stop logit is positive, the mean elsewhere
+        assert torch.all(det[stop > 0] == 0.0) and torch.all(det[stop <= 0] == mean[stop <= 0])
+        assert (stop > 0).any() and (stop <= 0).any()
+        torch.manual_seed(0)
+        draws = torch.stack([net._predict(x, deterministic=False).reshape(-1) for _ in range(400)])
+        freq = (draws == 0.0).float().mean(0)
+        np.testing.assert_allclose(freq.numpy(), torch.sigmoid(stop).numpy(), atol=0.08)
+        zero = torch.zeros(len(x), 1)
+        _, logp0, _ = net.evaluate_actions(x, zero)
+        np.testing.assert_allclose(logp0.numpy(), torch.nn.functional.logsigmoid(stop).numpy(), rtol=1e-5)
+        a = torch.full((len(x), 1), 0.3)
+        _, logp, _ = net.evaluate_actions(x, a)
+        std = float(net.log_std.exp())
+        want = (torch.nn.functional.logsigmoid(-stop) - 0.5 * ((0.3 - mean) / std) ** 2 - np.log(std)
+                - 0.5 * np.log(2 * np.pi))
+        np.testing.assert_allclose(logp.numpy(), want.numpy(), rtol=1e-5)
 
 
 def test_a_training_env_sends_the_chosen_level_exactly_and_a_stop_is_a_stop():
@@ -159,19 +176,17 @@ def test_a_training_env_sends_the_chosen_level_exactly_and_a_stop_is_a_stop():
 
     venv = SwarmVecEnv([EnvConfig(n_robots=6, k_hops=1), EnvConfig(n_robots=5, k_hops=2)], [2, 1], stagger=False,
                        memory=SPEC)
-    assert venv.action_space == spaces.Discrete(len(SPEC["levels"]))
+    assert venv.action_space == spaces.Box(-1.0, 1.0, (1,), np.float32)
     venv.seed(0)
     obs = venv.reset()
     assert obs.shape == (17, MemoryLayout(SPEC).dim)
-    lv = np.asarray(SPEC["levels"])
-    zero = int(np.flatnonzero(lv == 0.0)[0])
     plans = [obs[venv.offsets[g] : venv.offsets[g + 1], MemoryLayout(SPEC).padded.plans].reshape(c.B, c.N) > 0.5
              for g, c in enumerate(venv.cores)]
-    act = np.full(venv.num_envs, zero)
-    act[0] = zero + 7
+    act = np.zeros((venv.num_envs, 1), np.float32)
+    act[0] = 0.37
     venv.step(act)
     core = venv.cores[0]
-    want = lv[zero + 7] * core.tau_radps
+    want = 0.37 * core.tau_radps
     if plans[0][0, 0]:
         assert core.cmd_radps[0, 0] == pytest.approx(want, rel=1e-6)
     stopped = plans[0] & (np.arange(core.N)[None, :] != 0) | (plans[0] & (np.arange(core.B)[:, None] == 1))
@@ -188,11 +203,10 @@ def test_the_rest_reward_is_paid_exactly_when_the_ring_is_in_g_with_every_robot_
     core = venv.cores[0]
     angles = np.array([[0.0, np.pi / 2, np.pi, 3 * np.pi / 2]])
     core.reset(seed=[0], options={"angles": angles})
-    zero = int(np.flatnonzero(np.asarray(SPEC["levels"]) == 0.0)[0])
-    _, r, _, _ = venv.step(np.full(4, zero))
+    _, r, _, _ = venv.step(np.zeros((4, 1), np.float32))
     assert core.metrics.goal[0] and np.all(core.speed_radps == 0.0) and np.all(core.cmd_radps == 0.0)
     np.testing.assert_allclose(r, 0.7)
-    _, r, _, _ = venv.step(np.full(4, len(SPEC["levels"]) - 1))  # everyone drives at full speed: not at rest
+    _, r, _, _ = venv.step(np.ones((4, 1), np.float32))  # everyone drives at full speed: not at rest
     moving = np.any(core.speed_radps != 0.0)
     assert moving and np.all(r == 0.0)
 
@@ -245,7 +259,6 @@ def test_a_checkpoint_acts_on_one_and_two_hop_layouts_and_refuses_wider_ones(tmp
             want, _ = ref.predict(rows, episode_start=start)
             np.testing.assert_array_equal(got.reshape(-1), want.reshape(-1))
             assert got.dtype == np.float32 and got.shape == (len(rows), 1)
-            assert set(np.unique(got)) <= set(np.float32(SPEC["levels"]))
     with pytest.raises(ValueError, match="max_hops"):
         check_metadata(json.loads(path.with_suffix(".json").read_text()), EnvConfig(n_robots=8, k_hops=3))
     with pytest.raises(ValueError, match="action_type"):

@@ -105,7 +105,7 @@ class Args:
     policy: str = "symmetric"
     """actor-critic: 'symmetric' (agents.symmetric: SB3's MLP made mirror-equivariant), 'switching' (a choice among
     the --experts rules per robot and tick, agents.symmetric.RuleSwitchingPolicy), 'memory' (agents.memory: every
-    layout padded to --memory-hops, a window of the robot's past, a choice among command levels with an exact stop)
+    layout padded to --memory-hops, a window of the robot's past, an exact stop or a Gaussian command)
     or 'mlp' (SB3's MlpPolicy)"""
     memory_hops: int = 2
     """memory policy only: every observation layout is padded to this many hops (k_hops up to it)"""
@@ -113,9 +113,6 @@ class Args:
     """memory policy only: past frames in the robot's window"""
     memory_stride: int = 5
     """memory policy only: ticks between the window's frames"""
-    memory_levels: str = ""
-    """memory policy only: the command levels (fractions of tau, symmetric about 0, with 0), comma-separated; empty:
-    agents.memory.default_levels()"""
     rest_reward: float = 0.0
     """reward added to every live robot on each tick its environment is in G with every live robot at rest"""
     distill_tolerance: float = 0.05
@@ -288,11 +285,6 @@ def memory_spec(args: Args) -> dict[str, Any] | None:
 
     spec: dict[str, Any] = {"max_hops": args.memory_hops, "history": args.memory_history,
                             "stride": args.memory_stride, "features": validate_features(args.features, "--features")}
-    if args.memory_levels.strip():
-        try:
-            spec["levels"] = [float(x) for x in args.memory_levels.split(",") if x.strip()]
-        except ValueError:
-            raise ValueError(f"--memory-levels {args.memory_levels!r}: give comma-separated numbers") from None
     return validate_memory(spec, "--memory-*")
 
 

@@ -78,8 +78,8 @@ class SwarmVecEnv(VecEnv):
         observation.
     memory : mapping or None
         A memory policy's description (``swarm_env.agents.memory.validate_memory``): every row is encoded with the
-        robot's window (padded to ``max_hops``, so the groups may observe different ``k_hops``), the action is a
-        command level (``Discrete(len(levels))``) and each slot sends that level's command. Not with ``features``
+        robot's window (padded to ``max_hops``, so the groups may observe different ``k_hops``); the action is the
+        command (``agents.memory.StopOrMovePolicy``: exactly 0 is a stop). Not with ``features``
         or ``experts`` (the description has its own features).
     rest_reward : float
         Added to every live robot's reward on each tick its environment ends in G(delta) with every live robot at
@@ -151,7 +151,6 @@ class SwarmVecEnv(VecEnv):
             self.encoders = [MemoryEncoder(self.memory, c) for c in cfgs]
             self.net_layout = self.encoders[0].out.padded
             space = spaces.Box(-np.inf, np.inf, (self.encoders[0].dim,), dtype=np.float32)
-            self._levels = np.asarray(self.memory["levels"], dtype=np.float32)
         if not (isinstance(rest_reward, int | float) and np.isfinite(rest_reward)):
             raise ValueError(f"rest_reward must be a finite number, got {rest_reward!r}")
         self.rest_reward = float(rest_reward)
@@ -162,8 +161,6 @@ class SwarmVecEnv(VecEnv):
             from gymnasium import spaces
 
             action_space = spaces.Discrete(len(experts))
-        elif memory is not None:
-            action_space = spaces.Discrete(len(self.memory["levels"]))
         else:
             action_space = task.action_space(first)
         super().__init__(int(self.offsets[-1]), space, action_space)
@@ -245,8 +242,8 @@ class SwarmVecEnv(VecEnv):
             from swarm_env.agents.experts import chosen_commands
 
             acts = chosen_commands(self._obs, acts, len(self.banks[0]))
-        if self.memory is not None:  # each slot's chosen level's command; the windows hold what was sent
-            acts = self._levels[np.asarray(acts, dtype=np.int64).reshape(-1)]
+        if self.memory is not None:  # the windows hold what each robot sent
+            acts = np.clip(np.asarray(acts, dtype=np.float32).reshape(-1), -1.0, 1.0)
             acts = np.where(task.idle_rows(self._obs, self.net_layout), np.float32(0.0), acts)
             for g, enc in enumerate(self.encoders):
                 enc.record(acts[self.offsets[g] : self.offsets[g + 1]])
