@@ -59,15 +59,16 @@ GAP_FEATURES = ("reach", "reach_longest", "tolerance")
 
 
 def validate_memory(spec: Any, source: str = "policy") -> dict[str, Any]:
-    """The memory policy's description ``{"max_hops", "history", "stride", "features"}`` checked and
+    """The memory policy's description ``{"max_hops", "history", "stride", "features", "power"}`` checked and
     normalised (ValueError naming what is wrong): what a sidecar holds and the network is built from."""
     from swarm_env.agents.residual import validate_features
 
     if not isinstance(spec, Mapping):
         raise ValueError(f"{source}: the memory description must be an object, got {type(spec).__name__}")
-    unknown = sorted(set(spec) - {"max_hops", "history", "stride", "features"})
+    unknown = sorted(set(spec) - {"max_hops", "history", "stride", "features", "power"})
     if unknown:
-        raise ValueError(f"{source}: unknown memory field(s) {unknown}; known: max_hops, history, stride, features")
+        raise ValueError(f"{source}: unknown memory field(s) {unknown}; known: max_hops, history, stride, features, "
+                         "power")
 
     def whole(name: str, lo: int, hi: int, default: int) -> int:
         v = spec.get(name, default)
@@ -78,7 +79,22 @@ def validate_memory(spec: Any, source: str = "policy") -> dict[str, Any]:
     out: dict[str, Any] = {"max_hops": whole("max_hops", 1, MAX_HOPS, 2),
                            "history": whole("history", 0, MAX_HISTORY, 2), "stride": whole("stride", 1, 64, 5)}
     out["features"] = validate_features(spec.get("features", []), source)
+    out["power"] = whole("power", 1, 3, 1)
     return out
+
+
+def to_command(action: np.ndarray, power: int) -> np.ndarray:
+    """The command (a fraction of tau) of network actions in [-1, 1]: ``sign(a) * |a| ** power``. Odd, so the mirror
+    symmetry holds, and 0 stays exactly 0 (the stop); ``power`` 2 gives the network ten times the resolution at a
+    command of 0.01 tau, where the tolerances of a few hundredths of a gap are met."""
+    a = np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
+    return a if power == 1 else (np.sign(a) * np.abs(a) ** power).astype(np.float32)
+
+
+def from_command(command: np.ndarray, power: int) -> np.ndarray:
+    """The network action of commands in [-1, 1] (the inverse of ``to_command``)."""
+    c = np.clip(np.asarray(command, dtype=np.float32), -1.0, 1.0)
+    return c if power == 1 else (np.sign(c) * np.abs(c) ** (1.0 / power)).astype(np.float32)
 
 
 class MemoryLayout:
@@ -393,8 +409,8 @@ class MemoryInputs:
         return self.encoder.encode(rows, start)
 
     def sent(self, net_in: np.ndarray, act: np.ndarray) -> np.ndarray:
-        """The commands (M,) sent: the actions clipped to [-1, 1], 0 on idle rows (the window records them)."""
-        cmd = np.clip(np.asarray(act, dtype=np.float32).reshape(-1), -1.0, 1.0)
+        """The commands (M,) sent (``to_command`` of the actions), 0 on idle rows (the window records them)."""
+        cmd = to_command(np.asarray(act, dtype=np.float32).reshape(-1), int(self.encoder.spec["power"]))
         cmd = np.where(task.idle_rows(net_in, self.encoder.out.padded), np.float32(0.0), cmd)
         self.encoder.record(cmd)
         return cmd

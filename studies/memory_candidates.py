@@ -7,10 +7,10 @@
 ``--teachers`` scores, on every variant of the five v2 train splits, the oracle as registered (``oracle_hold``:
 plans once, replans after fault events), the oracle replanning on every tick, and the DAgger teacher
 (``swarm_env.train.dagger.TeacherOracle``: planning with half the tolerance, replanning once the sent commands leave
-its plan), beside the strongest rules. ``--policies`` prints the IQM per track (each track's
-train-split scenario on its own seeds: ``swarm_env.train.evaluate.evaluate_scenario``, which refuses a test split)
-of registered names or checkpoint paths. ``--k1`` runs every variant with ``k_hops = 1`` (a rule that needs two hops
-is reported as refused). Only train splits are run.
+its plan; ``teacher_slack1`` plans for the full tolerance), beside the strongest rules. ``--policies`` prints the
+IQM per track (each track's train-split scenario on its own seeds: ``swarm_env.train.evaluate.evaluate_scenario``,
+which refuses a test split) of registered names or checkpoint paths. ``--k1`` runs every variant with
+``k_hops = 1`` (a rule that needs two hops is reported as refused). Only train splits are run.
 """
 
 from __future__ import annotations
@@ -47,6 +47,10 @@ def _factory(name: str) -> Any:
         from swarm_env.train.dagger import TeacherOracle
 
         return TeacherOracle
+    if name == "teacher_slack1":
+        from swarm_env.train.dagger import TeacherOracle
+
+        return lambda cfg: TeacherOracle(cfg, slack=1.0)
     return name
 
 
@@ -70,7 +74,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     tracks = [t for t in a.tracks.split(",") if t]
     overrides = {"k_hops": 1} if a.k1 else {}
     if a.teachers:
-        names = ["oracle_hold", "oracle_replan_every_tick", "teacher", *RULES]
+        names = ["oracle_hold", "oracle_replan_every_tick", "teacher", "teacher_slack1", *RULES]
         print("| variant | " + " | ".join(names) + " |")
         print("|---|" + "---:|" * len(names))
         for track in tracks:

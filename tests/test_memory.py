@@ -344,3 +344,23 @@ def test_the_registered_memory_policy_acts_on_one_and_two_hop_layouts():
         rows = rollout_rows(cfg, 1)[0]
         act, _ = pol.predict(rows, episode_start=np.ones(len(rows), bool))
         assert act.shape == (len(rows), 1) and np.all(np.abs(act) <= 1)
+
+
+def test_with_power_two_the_env_sends_the_signed_square_of_the_action_and_a_stop_stays_exact():
+    from swarm_env.agents.memory import from_command, to_command
+    from swarm_env.train.vec_env import SwarmVecEnv
+
+    a = np.array([-1.0, -0.5, 0.0, 0.1, 0.7], np.float32)
+    np.testing.assert_allclose(to_command(a, 2), [-1.0, -0.25, 0.0, 0.01, 0.49], rtol=1e-6)
+    np.testing.assert_allclose(from_command(to_command(a, 2), 2), a, rtol=1e-6)
+    assert to_command(np.float32(0.0), 2) == 0.0 and np.all(to_command(-a, 2) == -to_command(a, 2))
+    spec = validate_memory({**SPEC, "power": 2})
+    venv = SwarmVecEnv([EnvConfig(n_robots=5, period_ticks=1)], [1], stagger=False, memory=spec)
+    venv.seed(0)
+    venv.reset()
+    act = np.array([[0.5], [0.0], [-0.3], [0.2], [1.0]], np.float32)
+    venv.step(act)
+    core = venv.cores[0]
+    np.testing.assert_allclose(core.cmd_radps[0], [0.25 * core.tau_radps, 0.0, -0.09 * core.tau_radps,
+                                                   0.04 * core.tau_radps, core.tau_radps], rtol=1e-5)
+    assert core.cmd_radps[0, 1] == 0.0

@@ -108,6 +108,7 @@ def distill_memory(
     states in fractions of tau, overall and per group)."""
     import torch
 
+    from swarm_env.agents.memory import from_command, to_command
     from swarm_env.snapshot import StateSource
 
     if rounds < 1 or ticks < 1 or epochs < 1:
@@ -117,6 +118,7 @@ def distill_memory(
     if len(teachers) != len(venv.cores):
         raise ValueError(f"{len(teachers)} teachers for {len(venv.cores)} curriculum groups: name one per group")
     lay = venv.net_layout
+    power = int(venv.memory["power"])
     rng = np.random.default_rng(np.random.SeedSequence([seed, 11]))
     opt = torch.optim.Adam([*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters()], lr=lr)
     xs: list[np.ndarray] = []
@@ -146,21 +148,21 @@ def distill_memory(
                 start[g] = np.zeros_like(start[g])
             idle = task.idle_rows(obs, lay)
             keep = (obs[:, lay.plans] > 0.5) & ~idle
-            target = np.clip(label, -1.0, 1.0).astype(np.float32)
+            target = from_command(label, power)  # in the network's action units
             if r == 0:
                 act = target
             else:
                 with torch.no_grad():
                     act = policy._predict(torch.as_tensor(obs), deterministic=True).numpy().reshape(-1)
                 act = np.clip(act, -1.0, 1.0)
-                gap = np.abs(act - target)
+                gap = np.abs(to_command(act, power) - np.clip(label, -1.0, 1.0))
                 err += float(gap[keep].sum())
                 count += int(keep.sum())
                 group_err += np.bincount(group_of[keep], gap[keep], len(venv.cores))
                 group_count += np.bincount(group_of[keep], minlength=len(venv.cores))
             xs.append(obs[keep].copy())
             ys.append(target[keep])
-            sent = np.where(idle, 0.0, act)
+            sent = np.where(idle, 0.0, to_command(act, power))
             for g, t in enumerate(bank):
                 if isinstance(t, TeacherOracle):
                     t.sent(sent[venv.offsets[g] : venv.offsets[g + 1]])

@@ -113,6 +113,8 @@ class Args:
     """memory policy only: past frames in the robot's window"""
     memory_stride: int = 5
     """memory policy only: ticks between the window's frames"""
+    memory_power: int = 1
+    """memory policy only: the command sent is sign(a) |a|**power of the network's action a (2: finer near 0)"""
     rest_reward: float = 0.0
     """reward added to every live robot on each tick its environment is in G with every live robot at rest"""
     distill_tolerance: float = 0.05
@@ -141,6 +143,8 @@ class Args:
     """passes over the labelled rows after each distillation round"""
     distill_lr: float = 1e-3
     """Adam step size of the distillation fit"""
+    distill_batch_size: int = 0
+    """minibatch size of the distillation fit, rows (0: batch_size)"""
     distill_ce: float = 0.0
     """weight of the distillation's cross-entropy term on the gate (towards the teacher's rule)"""
     value_warmup_steps: int = 0
@@ -284,7 +288,8 @@ def memory_spec(args: Args) -> dict[str, Any] | None:
     from swarm_env.agents.residual import validate_features
 
     spec: dict[str, Any] = {"max_hops": args.memory_hops, "history": args.memory_history,
-                            "stride": args.memory_stride, "features": validate_features(args.features, "--features")}
+                            "stride": args.memory_stride, "power": args.memory_power,
+                            "features": validate_features(args.features, "--features")}
     return validate_memory(spec, "--memory-*")
 
 
@@ -395,7 +400,8 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
 
         t = time.perf_counter()
         distilled = distill_memory(model.policy, venv, teachers, rounds=args.distill_rounds, ticks=args.distill_ticks,
-                                   epochs=args.distill_epochs, lr=args.distill_lr, batch_size=args.batch_size,
+                                   epochs=args.distill_epochs, lr=args.distill_lr,
+                                   batch_size=args.distill_batch_size or args.batch_size,
                                    seed=args.seed, tolerance=args.distill_tolerance,
                                    log=lambda msg: print(msg, flush=True))
         print(f"distilled in {time.perf_counter() - t:.0f} s", flush=True)

@@ -243,7 +243,9 @@ class SwarmVecEnv(VecEnv):
 
             acts = chosen_commands(self._obs, acts, len(self.banks[0]))
         if self.memory is not None:  # the windows hold what each robot sent
-            acts = np.clip(np.asarray(acts, dtype=np.float32).reshape(-1), -1.0, 1.0)
+            from swarm_env.agents.memory import to_command
+
+            acts = to_command(np.asarray(acts, dtype=np.float32).reshape(-1), int(self.memory["power"]))
             acts = np.where(task.idle_rows(self._obs, self.net_layout), np.float32(0.0), acts)
             for g, enc in enumerate(self.encoders):
                 enc.record(acts[self.offsets[g] : self.offsets[g + 1]])
