@@ -307,4 +307,4 @@ register_policy(
 register_policy("ppo_switching", "swarm_env.agents.learned:ppo_switching",
                 summary="learned choice among five local consensus rules per robot and tick (the v2 policy, kept)")
 register_policy("ppo_memory", "swarm_env.agents.learned:ppo_memory",
-                summary="learned command with memory for every layout (k <= 2): DAgger from the oracle, then PPO")
+                summary="learned command with memory, any layout up to k = 2: DAgger from oracle and rules, then PPO")
