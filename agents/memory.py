@@ -8,7 +8,9 @@ padded to ``max_hops`` hops: the padded row has the layout of ``ObsLayout(max_ho
 are zeros, and two masks say which gaps and which speeds are seen (a layout without speed messages passes
 ``speeds=False``: its speeds are zeros and masked out). So one network acts on k = 1 and k = 2 alike, and the
 padding is symmetric (the same number of hops is missing on both sides), so the mirror of a padded row is the
-padded row of the mirror. Every gap-like column (the gaps, the past frames' gaps, the ``reach`` and ``tolerance``
+padded row of the mirror. With a sensing range (the layout's ``seen`` flags) the masks are the robot's own, per row
+and tick: a gap it does not see is masked out (and zeroed: the layout reads it as the range), and so is the speed
+of a neighbour it does not see. Every gap-like column (the gaps, the past frames' gaps, the ``reach`` and ``tolerance``
 features of ``agents.residual``) is divided by the mean of the gaps the robot sees now: the network sees the shape
 of its neighbourhood, not its size (``gap_norm`` of ``agents.symmetric``).
 
@@ -197,11 +199,34 @@ class MemoryEncoder:
     def dim(self) -> int:
         return self.out.dim
 
-    def _pad(self, rows: np.ndarray) -> np.ndarray:
-        """(M, 6 max_hops + 4) padded local rows."""
+    def _masks(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The gap mask (M, 2 max_hops + 2) and the speed mask (M, 2 max_hops + 1) of each row: the layout's, and
+        with a sensing range the robot's ``seen`` flags (neighbour r_m's speed is seen with the gap whose far end it
+        is)."""
+        m = rows.shape[0]
+        gap_mask = np.broadcast_to(self.gap_mask, (m, self.out.n_gaps))
+        speed_mask = np.broadcast_to(self.speed_mask, (m, self.out.n_speeds))
+        if not getattr(self.layout, "sensing", False):
+            return gap_mask, speed_mask
+        k, p = self.k, self.pad
+        seen = rows[:, self.layout.seen] > 0.5  # (M, 2k + 2), aligned with the gaps
+        g = np.zeros((m, self.out.n_gaps), np.float32)
+        g[:, p: p + 2 * k + 2] = seen
+        # speeds s = 0 .. 2k are of r_{s-k}: r_m (m > 0) ends gap k + m, r_m (m < 0) ends gap k + 1 + m; own: seen
+        sp = np.ones((m, 2 * k + 1), bool)
+        sp[:, k + 1:] = seen[:, k + 1: 2 * k + 1]
+        sp[:, :k] = seen[:, 1: k + 1]
+        v = np.zeros((m, self.out.n_speeds), np.float32)
+        v[:, p: p + 2 * k + 1] = sp & (self.speed_mask[p: p + 2 * k + 1] > 0)
+        return g, v
+
+    def _pad(self, rows: np.ndarray, gap_mask: np.ndarray | None = None) -> np.ndarray:
+        """(M, 6 max_hops + 4) padded local rows (gaps outside ``gap_mask`` zeroed)."""
         lay, p, k = self.layout, self.pad, self.k
         out = np.zeros((rows.shape[0], self.out.padded.local_dim), np.float32)
         out[:, p: p + 2 * k + 2] = rows[:, lay.gaps]
+        if gap_mask is not None:
+            out[:, : self.out.n_gaps] *= gap_mask
         s = self.out.padded.speeds.start
         if self.speeds:
             out[:, s + p: s + p + 2 * k + 1] = rows[:, lay.speeds]
@@ -232,7 +257,8 @@ class MemoryEncoder:
         idle = task.idle_rows(rows, self.layout)
         start = np.zeros(m, bool) if episode_start is None else np.broadcast_to(np.asarray(episode_start, bool), (m,))
         take = np.ones(m, bool) if select is None else np.asarray(select, bool)
-        padded = self._pad(rows)
+        gap_mask, speed_mask = self._masks(rows)
+        padded = self._pad(rows, gap_mask)
         frame = np.concatenate([padded[:, self.out.padded.gaps], padded[:, self.out.padded.speeds]], axis=1)
         # a new episode, or a robot that is not live (its next live stretch starts afresh), forgets its window
         fresh = take & (start | idle)
@@ -241,8 +267,8 @@ class MemoryEncoder:
         self.since[fresh] = 0.0
         out = np.zeros((m, self.out.dim), np.float32)
         out[:, : self.out.padded.local_dim] = padded
-        out[:, self.out.gap_mask] = self.gap_mask
-        out[:, self.out.speed_mask] = self.speed_mask
+        out[:, self.out.gap_mask] = gap_mask
+        out[:, self.out.speed_mask] = speed_mask
         out[:, self.out.features] = self.feature_values
         live_take = take & ~idle
         self.since[live_take] = np.minimum(self.since[live_take] + 1.0, SINCE_CAP_TICKS)
@@ -259,7 +285,7 @@ class MemoryEncoder:
             s = self.out.history.start + (h - 1) * self.out.frame
             out[:, s: s + self.out.frame] = np.where(have[:, None], past, first)
         # gap-like columns over the mean of the gaps seen now: the neighbourhood's shape, not its size
-        mean = (padded[:, self.out.padded.gaps] * self.gap_mask).sum(1) / self.gap_mask.sum()
+        mean = (padded[:, self.out.padded.gaps] * gap_mask).sum(1) / np.maximum(gap_mask.sum(1), 1.0)
         scale = np.where(mean > 0, 1.0 / np.maximum(mean, 1e-12), 0.0).astype(np.float32)
         out[:, self.gap_like] *= scale[:, None]
         out[idle] = 0.0
