@@ -46,7 +46,7 @@ def _factory(name: str) -> Any:
     if name == "teacher":
         from swarm_env.train.dagger import TeacherOracle
 
-        return TeacherOracle
+        return lambda cfg: TeacherOracle(cfg)
     if name == "teacher_slack1":
         from swarm_env.train.dagger import TeacherOracle
 
