@@ -364,3 +364,29 @@ def test_with_power_two_the_env_sends_the_signed_square_of_the_action_and_a_stop
     np.testing.assert_allclose(core.cmd_radps[0], [0.25 * core.tau_radps, 0.0, -0.09 * core.tau_radps,
                                                    0.04 * core.tau_radps, core.tau_radps], rtol=1e-5)
     assert core.cmd_radps[0, 1] == 0.0
+
+
+def test_with_a_sensing_range_the_masks_are_the_robots_seen_flags_and_unseen_gaps_are_zeros():
+    import math
+
+    cfg = EnvConfig(n_robots=10, k_hops=2, sensing_range_rad=1.2 * 2 * math.pi / 10)
+    lay = task.layout_for(cfg)
+    assert lay.sensing
+    rows = rollout_rows(cfg, 1, seed=5)[0]
+    enc = MemoryEncoder(SPEC, cfg)
+    out = enc.encode(rows)
+    live = ~task.idle_rows(rows, lay)
+    seen = rows[:, lay.seen] > 0.5
+    assert (~seen[live]).any() and seen[live].any()  # the range hides some gaps, not all
+    m = MemoryLayout(SPEC)
+    np.testing.assert_array_equal(out[live][:, m.gap_mask], seen[live].astype(np.float32))
+    assert np.all(out[live][:, m.padded.gaps][~seen[live]] == 0.0)
+    # a neighbour's speed is masked with the gap whose far end it is; the robot's own speed is always seen
+    sp = out[live][:, m.speed_mask]
+    np.testing.assert_array_equal(sp[:, 3:], seen[live][:, 3:5])
+    np.testing.assert_array_equal(sp[:, :2], seen[live][:, 1:3])
+    assert np.all(sp[:, 2] == 1.0)
+    # the mirror still holds with per-row masks
+    perm, sign = m.mirror()
+    mirrored_out = MemoryEncoder(SPEC, cfg).encode(mirrored(rows, cfg))
+    np.testing.assert_allclose(mirrored_out, out[:, perm] * sign, atol=1e-6)
