@@ -273,6 +273,25 @@ def check_policy_object(obj: Any, name: str, *, factory_ok: bool) -> None:
     )
 
 
+def check_imported_object(entry_point: str, name: str) -> None:
+    """Refuse (ValueError) a ``module:Attr`` name whose module is already imported here and whose attribute is not a
+    policy (``check_policy_object``), without importing or calling anything: the attribute is read from the
+    module's namespace as it stands (``inspect.getattr_static``: no module ``__getattr__``, no descriptor runs).
+    Names it cannot decide that way (a module not imported yet, an attribute it does not find) pass."""
+    module, _, attr = entry_point.partition(":")
+    obj: Any = _sys_modules().get(module)
+    if obj is None:
+        return
+    for part in attr.split("."):
+        try:
+            obj = inspect.getattr_static(obj, part)
+        except AttributeError:
+            return
+    if isinstance(obj, (staticmethod, classmethod, property)):
+        return
+    check_policy_object(obj, name, factory_ok=False)
+
+
 def build_policy(obj: Any, name: str, entry_point: str, config: EnvConfig, kwargs: dict[str, Any]) -> Policy:
     """The policy that ``obj`` (the object of ``entry_point``, checked by ``check_policy_object``) gives for
     ``config`` and ``kwargs``; ``name`` is the policy's name in messages."""
@@ -406,12 +425,24 @@ for _track in ("precision", "scale", "resilience", "realism", "bodies"):
     register_policy(f"tuned_{_track}", f"{_C}:ConsensusPolicy", tags=_LOCAL, tuned=_track,
                     summary=f"every consensus idea, parameters tuned on the {_track} train split (optuna TPE)")
 
+_A = "swarm_env.baselines.adaptive"
+register_policy("adaptive_heavyball", f"{_A}:AdaptiveHeavyBall", tags=_LOCAL,
+                summary="heavy-ball consensus whose momentum follows the ring size and period it estimates online")
+register_policy("wmsr", f"{_A}:wmsr", tags=_LOCAL,
+                summary="W-MSR trimmed-mean consensus that also leaves out neighbours caught lying about their speed")
+register_policy("bias_filter", f"{_A}:BiasFilter", tags=_LOCAL,
+                summary="consensus that estimates its sensor bias from the drift it causes and cancels it")
+
 register_policy(
     "oracle", "swarm_env.baselines.oracle:OraclePolicy", summary="centralised full-information minimax-time plan"
 )
 register_policy(
     "oracle_hold", "swarm_env.baselines.oracle:OraclePolicy", hold=True,
     summary="the oracle with every leg ending on a planning tick: reaches G a little later and holds it",
+)
+register_policy(
+    "oracle_rest", "swarm_env.baselines.oracle:OraclePolicy", rest=True,
+    summary="the oracle that comes to rest in G on the formation bound's targets (meets the proved v3 ceilings)",
 )
 register_policy(
     "ppo", "swarm_env.agents.learned:LearnedPolicy",

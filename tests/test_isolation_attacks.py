@@ -114,6 +114,20 @@ class PickleBomb(_Still):
         time.sleep(3600)
 
 
+class ConfigSpy(_Still):
+    """Looks through its process for a config that is not the public view (one holding the hidden fields)."""
+
+    def __init__(self, config, report):
+        super().__init__(config, after=10**9)
+        import gc
+
+        from swarm_env.config import EnvConfig, PublicConfig
+
+        full = [o for o in gc.get_objects() if isinstance(o, EnvConfig) and not isinstance(o, PublicConfig)]
+        with open(report, "a") as f:
+            f.write(f"{type(config).__name__} {len(full)}\\n")
+
+
 class NotNumbers(_Still):
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         return np.full(observation.shape[0], np.nan), state
@@ -262,6 +276,7 @@ def test_a_privileged_submitted_policy_gets_its_snapshot_across_the_boundary(tmp
 
             def observe_state(self, state):
                 assert not state.angle_rad.flags.writeable
+                assert state.honest is not None and state.speed_factor is not None  # every field crosses
                 self.tick = int(state.tick[0])
                 self.n = state.N
 
@@ -297,3 +312,32 @@ def test_a_pickle_sent_by_the_worker_is_not_run(attackpkg, tmp_path):
     recs = json.loads(out.read_text())["records"]
     assert all("not a JSON object" in r["policy_error"] for r in recs), recs[0].get("policy_error")
     assert not mark.exists()
+
+
+def test_the_worker_holds_only_the_public_view_of_the_config(attackpkg, tmp_path):
+    """The factory gets the public view, and nothing in the worker's process holds a full config (with the hidden
+    fields: per-episode draws, sensor bias, adversaries, speed factors)."""
+    report = tmp_path / "configs.txt"
+    assert main(["eval", "--policy", f"{attackpkg}.failing:ConfigSpy", "--scenario", "precision-train-v1",
+                 "--episodes", "1", "--quiet", "--json", str(tmp_path / "r.json"), "--policy-kwargs",
+                 json.dumps({"report": str(report)})]) == 0
+    lines = report.read_text().split("\n")
+    assert [line for line in lines if line] and all(line == "PublicConfig 0" for line in lines if line), lines
+
+
+def test_two_local_workers_leave_no_shared_memory_behind(attackpkg, tmp_path):
+    """Pool workers end without running atexit: each block's name is removed once its worker has mapped it, so no
+    block is left for the resource tracker to warn about (it did, one per pool worker)."""
+    import os
+    import subprocess
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    run = tmp_path / "run"
+    run.mkdir()
+    done = subprocess.run([sys.executable, "-m", "swarm_env", "eval", "--policy", f"{attackpkg}.honest:Clone",
+                           "--scenario", "paper-n10", "--episodes", "4", "--workers", "2", "--quiet"], cwd=run,
+                          capture_output=True, text=True, timeout=600,
+                          env={**os.environ, "PYTHONPATH": f"{root}{os.pathsep}{tmp_path}"})
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "leaked" not in done.stderr and "Clone on paper-n10" in done.stdout, done.stderr[-2000:]

@@ -150,6 +150,7 @@ def _spec_of(name: str) -> tuple[str, dict[str, Any], dict[str, Any], bool]:
         if ":" not in name:
             raise ValueError(f"unknown policy {name!r}; see `swarm-env policies`")
         _policies.check_entry_point(name, f"policy {name!r}")
+        _policies.check_imported_object(name, name)  # os:spawnv is refused here, without a worker
         return name, {}, {}, False
     _policies.check_entry_point(spec.entry_point, f"policy {name!r}")
     return spec.entry_point, dict(spec.kwargs), dict(spec.env_overrides), True
@@ -233,6 +234,7 @@ class PolicyWorker:
         self.name, self.entry_point = name, entry_point
         self.kwargs = dict(kwargs or {})
         self._shm: Any = None
+        self._linked = False
         self._closed = False
         mine, theirs = socket.socketpair()
         from multiprocessing.connection import Connection
@@ -328,15 +330,26 @@ class PolicyWorker:
         if self._shm is None or self._shm.size < nbytes:
             self._release_shm()
             self._shm = shared_memory.SharedMemory(create=True, size=max(nbytes, 1 << 16))
+            self._linked = True
         return self._shm
+
+    def mapped(self) -> None:
+        """The worker has mapped the block: remove its name (both mappings stay), so that nothing is left behind
+        however this process ends (a pool worker ends without running ``atexit``)."""
+        if self._shm is not None and self._linked:
+            self._linked = False
+            try:
+                self._shm.unlink()
+            except (FileNotFoundError, OSError):
+                pass
 
     def _release_shm(self) -> None:
         if self._shm is not None:
             try:
                 self._shm.close()
-                self._shm.unlink()
-            except (FileNotFoundError, BufferError, OSError):
+            except (BufferError, OSError):
                 pass
+            self.mapped()
             self._shm = None
 
     def close(self) -> None:
@@ -389,7 +402,10 @@ class IsolatedPolicy:
     @staticmethod
     def build(worker: PolicyWorker, config: EnvConfig, kwargs: dict[str, Any]) -> IsolatedPolicy:
         """Build the policy for ``config`` in ``worker``; a ``IsolatedStatePolicy`` when it gets the state."""
-        ans = worker.request(("build", config, {**worker.kwargs, **kwargs}), START_TIMEOUT_S, "building the policy")
+        # only the public view of the config crosses (swarm_env.config.PublicConfig): the hidden fields are not
+        # held by it, so the worker's process never has them
+        public = config.public() if callable(getattr(config, "public", None)) else config
+        ans = worker.request(("build", public, {**worker.kwargs, **kwargs}), START_TIMEOUT_S, "building the policy")
         cls = IsolatedStatePolicy if ans.get("wants_state") is True else IsolatedPolicy
         pol = cls(worker, config)
         if ans.get("privileged") is True:
@@ -421,6 +437,7 @@ class IsolatedPolicy:
         timeout = call_timeout_s()
         ans = self.worker.request(("predict", shm.name, shm.size, m, d, start, bool(deterministic), snap), timeout,
                                   "computing actions")
+        self.worker.mapped()
         dtype = ans.get("dtype")
         if dtype not in _ACTION_DTYPES or ans.get("size") != m:
             self.worker.close()
