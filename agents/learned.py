@@ -122,8 +122,16 @@ class LearnedPolicy:
         # the network's input: the observation, the policy's own features (agents.residual: e.g. the robot's reach)
         # and the commands of the scripted rules it chooses among (agents.experts; they keep state per row)
         self.features = list(getattr(self.policy, "features", []))
-        self.inputs = FeaturedPolicy(self.policy, self.features, config)
-        self.feature_values, self.experts = self.inputs.values, self.inputs.experts
+        if getattr(self.policy, "MEMORY", False):
+            # a memory policy: its own encoding of any layout up to max_hops, the robot's window, a stop or a command
+            from swarm_env.agents.memory import MemoryInputs
+
+            self.inputs = MemoryInputs(self.policy, config)
+            self.obs_dim = self.layout.dim
+            self.feature_values, self.experts = self.inputs.encoder.feature_values, None
+        else:
+            self.inputs = FeaturedPolicy(self.policy, self.features, config)
+            self.feature_values, self.experts = self.inputs.values, self.inputs.experts
         self.discrete = config.action_type == "discrete"
         self.deterministic = bool(deterministic)
         self._torch = torch
@@ -162,3 +170,23 @@ class LearnedPolicy:
 
 # The checkpoint the factory loads when given none (what a board's provenance hashes).
 LearnedPolicy.default_checkpoint = DEFAULT_CHECKPOINT  # type: ignore[attr-defined]
+
+
+def _shipped(name: str, doc: str) -> Any:
+    """A factory ``factory(config, **kwargs)`` of the shipped checkpoint ``agents/checkpoints/{name}.zip`` (a
+    ``checkpoint`` kwarg still overrides it), with its ``default_checkpoint`` for a board's provenance."""
+    path = CHECKPOINT_DIR / f"{name}.zip"
+
+    def factory(config: EnvConfig, **kwargs: Any) -> LearnedPolicy:
+        return LearnedPolicy(config, **{"checkpoint": path, **kwargs})
+
+    factory.__name__ = factory.__qualname__ = name
+    factory.__doc__ = doc
+    factory.default_checkpoint = path  # type: ignore[attr-defined]
+    return factory
+
+
+ppo_switching = _shipped("ppo_switching", "The rule-switching policy over five local consensus rules, trained on the "
+                         "v2 train splits (``agents/checkpoints/ppo_switching.zip``: the v2 ``ppo``'s weights).")
+ppo_memory = _shipped("ppo_memory", "The memory policy for every layout up to two hops (``agents.memory``), distilled "
+                      "from the oracle and rules, then PPO (``agents/checkpoints/ppo_memory.zip``).")

@@ -448,3 +448,7 @@ register_policy(
     "ppo", "swarm_env.agents.learned:LearnedPolicy",
     summary="learned choice among five local consensus rules per robot and tick (distilled, then PPO)",
 )
+register_policy("ppo_switching", "swarm_env.agents.learned:ppo_switching",
+                summary="learned choice among five local consensus rules per robot and tick (the v2 policy, kept)")
+register_policy("ppo_memory", "swarm_env.agents.learned:ppo_memory",
+                summary="learned command with memory, any layout up to k = 2: DAgger from oracle and rules, then PPO")
