@@ -122,10 +122,9 @@ def test_the_harness_runs_each_episode_with_its_draw_and_the_records_carry_it():
 
     import swarm_env.policies as pol
 
-    pol.register_policy("_levers_spy", f"{__name__}:_SPY")
-    globals()["_SPY"] = Spy
-    recs = run_episodes("_levers_spy", cfg, [11, 12, 13])
-    again = run_episodes("_levers_spy", cfg, [11, 12, 13])
+    # built where every factory is built (what a registered name goes through), then run on each episode's draw
+    recs = run_episodes(pol.build_policy(Spy, "spy", "test:Spy", cfg, {}), cfg, [11, 12, 13])
+    again = run_episodes(pol.build_policy(Spy, "spy", "test:Spy", cfg, {}), cfg, [11, 12, 13])
     assert recs == again
     for r, s in zip(recs, [11, 12, 13]):
         want = cfg.resolve(s)

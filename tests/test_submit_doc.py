@@ -129,14 +129,19 @@ def test_submit_md_runs_as_written_in_a_fresh_folder(fresh):
     assert not (work / "spread_board").exists()  # the slow block was left out
 
 
-def test_the_package_folder_itself_is_refused_and_the_message_names_the_switch(fresh):
-    # what the page warns of: the same command run from inside spread/ is refused, pointing at the switch
+def test_a_module_only_in_the_current_folder_is_refused_and_the_message_names_the_switch(fresh):
+    # what the page warns of: a module that is not installed, only beside where the command runs, is refused,
+    # pointing at the switch; the installed package runs from anywhere
     work, env = fresh
     follow(work, env, slow=False, stop_after="pip install")
-    res = subprocess.run(["swarm-env", "eval", "--policy", "mypolicies:Spread", "--scenario", "paper-n5",
-                          "--episodes", "1"], cwd=work / "spread", env=env, capture_output=True, text=True,
+    (work / "stray.py").write_text((work / "spread" / "mypolicies" / "__init__.py").read_text())
+    args = ["eval", "--policy", "stray:Spread", "--scenario", "paper-n5", "--episodes", "1"]
+    res = subprocess.run(["swarm-env", *args], cwd=work, env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2 and "is its package installed?" in res.stderr
+    # under python -m the current folder is sys.path[0]: refused all the same, and the message names the switch
+    res = subprocess.run(["python", "-m", "swarm_env", *args], cwd=work, env=env, capture_output=True, text=True,
                          timeout=300)
-    assert res.returncode != 0 and "SWARM_ENV_TRUST_CWD=1" in res.stderr
+    assert res.returncode == 2 and "SWARM_ENV_TRUST_CWD=1" in res.stderr
 
 
 @pytest.mark.expensive
