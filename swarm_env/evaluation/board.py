@@ -157,6 +157,19 @@ def runs_on(policy: str, cfg: EnvConfig) -> bool:
     return not (privileged and cfg.n_slots > PRIVILEGED_MAX_SLOTS)
 
 
+def builds(policy: str, cfg: EnvConfig, kwargs: Mapping[str, Any] | None = None) -> bool:
+    """Whether a built-in policy accepts a variant's config: a rule that needs more hops than a layout holds (a
+    3-hop window on a k = 1 ring) refuses it when built, and the board leaves that variant out instead of stopping.
+    A submitted policy is built in its worker only, where a refusal fails its episodes."""
+    if isolation.is_submitted(policy):
+        return True
+    try:
+        resolve_policy(policy, policy_config(policy, cfg), **dict(kwargs or {}))
+    except ValueError:
+        return False
+    return True
+
+
 def plan(
     names: Sequence[str], entries: Sequence[tuple[Scenario, int]], workers: int = 1,
     runs: Callable[[str, EnvConfig], bool] | None = None,
@@ -167,7 +180,7 @@ def plan(
     kw = policy_kwargs or {}
     runs = runs_on if runs is None else runs
     not_run = {(p, sc.id, label) for p in names for sc, _ in entries for label, cfg in sc.configs()
-               if not runs(p, cfg)}
+               if not runs(p, cfg) or not builds(p, cfg, kw.get(p))}
     tasks = [t for p in names for sc, eps in entries
              for t in plan_tasks(p, sc, episodes=eps, workers=workers, policy_kwargs=kw.get(p))
              if (p, t.scenario, t.variant) not in not_run]
