@@ -366,7 +366,8 @@ def _frames(policy: str, scenario_id: str, variant: str, seed: int, kwargs: Mapp
     sc = get_scenario(scenario_id)
     cfg = dict(sc.configs())[variant]
     cfg = policy_config(policy, cfg)
-    pol = resolve_policy(policy, cfg, **dict(kwargs))
+    pol = resolve_policy(policy, cfg, **dict(kwargs))  # built from the variant's config, as on the board
+    cfg = cfg.resolve(seed)  # the episode's own values where the variant draws them per episode
     core = make_core(cfg, batch_size=1)
     core.reset(seed=[seed])
     every = max(1, round(1.0 / (ANIMATION_FPS * cfg.tick_s)))
