@@ -148,7 +148,7 @@ def run_leaderboard(
             if with_readme:  # the README's next text joins the set: staged before the swap, completed after it
                 text = read_text_file(readme, "README")
                 new = None if text is None else marked_block_text(text, s.readme_marker,
-                                                                  s.board.readme_block(result, out))
+                                                                  s.board.readme_block(result, Path(out_arg)))
                 if new is not None:
                     stage_text(readme, new, board_stamp(folder))
                     staged = True
