@@ -327,7 +327,7 @@ class Clock:
         u = self.accel_radps2 * self.tick_s  # speed gained per tick, rad/s
         v = self.top_speed_radps
         m = moving_ticks.astype(np.float64)
-        ramp = min(math.floor(v / u), 2**40)  # ticks with j * u <= v
+        ramp = _ramp_ticks(v, u)  # ticks with j * u <= v
         k = np.minimum(m, ramp)
         return self.tick_s * (u * k * (k + 1) / 2 + (m - k) * v)
 
@@ -342,7 +342,7 @@ class Clock:
         u = self.accel_radps2 * self.tick_s
         v = self.top_speed_radps
         m = moving_ticks.astype(np.int64)
-        ramp = min(math.floor(v / u), 2**40)
+        ramp = _ramp_ticks(v, u)
 
         def climb(k: NDArray[np.int64]) -> NDArray[np.float64]:  # sum_{j=1..k} min(j u, v)
             kk = np.minimum(k, ramp).astype(np.float64)
@@ -356,6 +356,14 @@ class Clock:
 # --------------------------------------------------------------------------------------
 # Public API
 # --------------------------------------------------------------------------------------
+
+
+def _ramp_ticks(top_radps: float, gain_radps: float) -> int:
+    """Ticks of a speed ramp from rest, ``j * gain <= top``, at most 2**40 (a gain that underflows to 0 ramps for
+    ever, as far as an episode can tell)."""
+    if gain_radps <= 0.0 or top_radps / gain_radps >= 2**40:
+        return 2**40
+    return math.floor(top_radps / gain_radps)
 
 
 def lower_bound_s(

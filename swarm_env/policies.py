@@ -385,8 +385,8 @@ def make_policy(name: str, config: EnvConfig, **kwargs: Any) -> Policy:
         close = difflib.get_close_matches(name, list(_REGISTRY), n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
         raise ValueError(
-            f"unknown policy {name!r}{hint} Registered: {', '.join(sorted(_REGISTRY))}; or name your own as "
-            "'package.module:Attr'"
+            f"unknown policy {name!r}{hint} (`swarm-env policies` lists the {len(_REGISTRY)} registered ones); or "
+            "name your own as 'package.module:Attr'"
         )
     obj = spec.load()
     check_policy_object(obj, name, factory_ok=name in _REGISTRY)

@@ -290,6 +290,9 @@ def test_every_suite_plans_every_registered_policy_and_leaves_privileged_giants_
     for name, suite in SUITES.items():
         tasks, not_run = board.plan(names, suite.entries(), 1)
         assert tasks, name
-        assert all(p == "alg1" for p, _, _ in not_run), (name, not_run)
+        configs = {(sc.id, label): cfg for sc, _ in suite.entries() for label, cfg in sc.configs()}
+        # left out: Algorithm 1's giant whole-ring views, and the variants a rule refuses when built (a 3-hop
+        # window on a k = 1 layout)
+        assert all(p == "alg1" or not board.builds(p, configs[(sc, var)]) for p, sc, var in not_run), (name, not_run)
     _, not_run = board.plan(["alg1", "midpoint"], SUITES["v1"].entries(), 1)
     assert ("alg1", "scale-test-v1", "n10000") in not_run
