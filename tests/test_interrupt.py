@@ -22,6 +22,9 @@ import pytest
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="signal masks")
 
+SHELL_130 = (130, -signal.SIGINT)
+"""What a shell reports as status 130: an exit with code 130, or an end by SIGINT itself (128 + 2). A signal that
+lands while the interpreter ends the process is the second; either way the user sees one line and $? = 130."""
 TRIALS = 20
 AT_ONCE = 4
 LONG_RUN = ["eval", "--policy", "alg2", "--scenario", "large", "--episodes", "64", "--episode-seconds", "3000",
@@ -70,7 +73,7 @@ def _run_trials(tmp_path: Path, trials: int, window_s: float, at_once: int, extr
                 err += "\n(still running 60 s after SIGINT)"
             results.append((proc.args[0], proc.delay_s, proc.returncode, err))
     bad = [(cmd, f"{d:.2f} s", code, err[-600:]) for cmd, d, code, err in results
-           if code != 130 or "Traceback" in err or err.strip().splitlines() != [
+           if code not in SHELL_130 or "Traceback" in err or err.strip().splitlines() != [
                "swarm-env: error: interrupted; the previous output files were left as they were"]]
     assert not bad, bad
     assert not list(tmp_path.iterdir())  # nothing written, no temporary file left
