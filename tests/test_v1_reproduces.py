@@ -13,7 +13,7 @@ from swarm_env.evaluation.scenarios import get_scenario
 from swarm_env.records import label_records
 
 BOARD = Path(__file__).resolve().parents[1] / "leaderboard" / "v1" / "leaderboard.json"
-NEW_FIELDS = {"first_event_s", "below_lower_bound"}
+NEW_FIELDS = {"first_event_s", "below_lower_bound", "formed_bound_s", "formed_at_s", "safe_rate_ceiling"}
 """Fields added to the record schema after the board was written."""
 REL = 1e-12
 """Floating-point slack: the random bodies' bounds differ in their last digits from machine to machine."""
