@@ -52,7 +52,7 @@ from typing import Any, ClassVar
 import numba
 import numpy as np
 
-from swarm_env import task
+from swarm_env import checks, task
 from swarm_env.config import EnvConfig
 from swarm_env.task import GAP_SCALE_RAD
 
@@ -102,13 +102,7 @@ class _Params:
     @classmethod
     def from_dict(cls, d: dict[str, Any], where: str = "parameters") -> _Params:
         """Parameters from a mapping that names every field exactly once; ValueError otherwise, naming ``where``."""
-        if not isinstance(d, dict):
-            raise ValueError(f"{where}: expected a mapping of {cls.RULE} parameters, got {type(d).__name__}")
-        names = {f.name for f in fields(cls)}
-        missing, extra = sorted(names - set(d)), sorted(set(d) - names)
-        if missing or extra:
-            raise ValueError(f"{where}: missing {missing or 'nothing'}, unknown {extra or 'nothing'}; a {cls.RULE} "
-                             f"parameter set names exactly {sorted(names)}")
+        checks.exact_keys(d, {f.name for f in fields(cls)}, where, f"{cls.RULE} parameters")
         try:
             return cls(**d).validate()
         except ValueError as err:

@@ -71,7 +71,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from swarm_env import task
+from swarm_env import checks, task
 from swarm_env.config import EnvConfig
 from swarm_env.task import GAP_SCALE_RAD
 
@@ -176,13 +176,7 @@ class ConsensusParams:
     def from_dict(cls, d: dict[str, Any], where: str = "parameters") -> ConsensusParams:
         """Parameters from a mapping that names every field exactly once (no missing or unknown key): ValueError
         otherwise, naming ``where``."""
-        if not isinstance(d, dict):
-            raise ValueError(f"{where}: expected a mapping of consensus parameters, got {type(d).__name__}")
-        names = {f.name for f in fields(cls)}
-        missing, extra = sorted(names - set(d)), sorted(set(d) - names)
-        if missing or extra:
-            raise ValueError(f"{where}: missing {missing or 'nothing'}, unknown {extra or 'nothing'}; a parameter "
-                             f"set names exactly {sorted(names)}")
+        checks.exact_keys(d, {f.name for f in fields(cls)}, where, "consensus parameters")
         vals = {k: (math.inf if d[k] == "inf" else d[k]) for k in d}
         p = cls(**vals)
         try:

@@ -117,3 +117,13 @@ def integer(x: Any, name: str, *, lo: int | None = None, hi: int | None = None) 
             bound = f" >= {lo}" if lo is not None else (f" <= {hi}" if hi is not None else "")
         raise ValueError(f"{name} must be an integer{bound}, got {shown(x)}")
     return int(x)
+
+
+def exact_keys(d: Any, names: set[str], where: str, what: str) -> None:
+    """ValueError, naming ``where``, unless ``d`` is a dict whose keys are exactly ``names`` (a set of ``what``)."""
+    if not isinstance(d, dict):
+        raise ValueError(f"{where}: expected a mapping of {what}, got {type(d).__name__}")
+    missing, extra = sorted(names - set(d)), sorted(set(d) - names)
+    if missing or extra:
+        raise ValueError(f"{where}: missing {missing or 'nothing'}, unknown {extra or 'nothing'}; a {what[:-1]} set "
+                         f"names exactly {sorted(names)}")
