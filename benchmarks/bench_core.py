@@ -172,7 +172,7 @@ def lower_bound_ms(n: int = 1000, repeats: int = 7, body: str = "circle") -> flo
     for _ in range(repeats):
         core.episode.lower_bound_s[:] = np.nan
         t0 = time.perf_counter()
-        core.lower_bound_s()
+        core.monitor.lower_bound_s(core)
         times.append(1e3 * (time.perf_counter() - t0))
     return statistics.median(times)
 

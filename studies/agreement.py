@@ -23,9 +23,8 @@ from typing import Any
 import numpy as np
 
 from swarm_env.config import EnvConfig, as_config
+from swarm_env.ring import TWO_PI
 from swarm_env.rollout import Phase, rollout
-
-TWO_PI = 2.0 * math.pi
 
 
 def clustered_angles(n: int, seed: int, sep_rad: float, width_rad: float = 1.5) -> np.ndarray:

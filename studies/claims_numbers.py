@@ -30,9 +30,9 @@ from swarm_env.goal import EPS_RAD
 from swarm_env.io import atomic_write_text
 from swarm_env.lower_bound import goal_targets
 from swarm_env.observations import GAP_SCALE_RAD
+from swarm_env.ring import TWO_PI
 
 COMMAND = "python -m studies.claims_numbers"
-TWO_PI = 2.0 * math.pi
 ALG1 = {"synchronous": True, "period_ticks": 1, "privileged_obs": True}
 """Algorithm 1's idealised assumptions: every robot plans every tick, from the same snapshot, seeing the ring."""
 

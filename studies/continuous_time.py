@@ -38,9 +38,9 @@ from swarm_env.baselines.paper import Alg1CappedPolicy, Alg1Policy
 from swarm_env.config import EnvConfig
 from swarm_env.core import Core
 from swarm_env.io import atomic_savefig, atomic_write_text
+from swarm_env.ring import TWO_PI
 
 COMMAND = "python -m studies.continuous_time"
-TWO_PI = 2.0 * math.pi
 TICKS_S = (0.1, 0.01, 0.001)
 SIZES = (10, 39)
 HORIZON_S = 40.0

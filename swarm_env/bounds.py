@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from swarm_env.config import EnvConfig
 from swarm_env.lower_bound import Clock, ConstantSpeed, lower_bound_s
+from swarm_env.ring import TWO_PI
 
 
 class Bounds:
@@ -129,7 +130,6 @@ class Bounds:
         )
 
 
-TWO_PI = 2.0 * math.pi
 
 
 def _angles(angles_rad: NDArray[np.float64]) -> NDArray[np.float64]:

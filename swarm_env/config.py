@@ -19,9 +19,9 @@ from swarm_env import checks
 from swarm_env.faults import ADVERSARY_BEHAVIOURS, MAX_EVENTS, FaultEvent, parse_events
 from swarm_env.geometry import MAX_LENGTH_M, MIN_LENGTH_M, PRESETS, ConvexBody
 from swarm_env.layout import ObsLayout
+from swarm_env.ring import TWO_PI
 
 ActionType = Literal["continuous", "discrete"]
-TWO_PI = 2.0 * math.pi
 
 # Upper bounds of the config (docs/guarantees.md): beyond them arrays, tick counters or float32 observations and
 # rewards would overflow, or one episode would take longer than anyone waits. Out-of-range values raise ValueError.
@@ -219,210 +219,7 @@ class EnvConfig:
     """Weight of the local term: minus ((gap_ahead - gap_behind) / (2*pi/n))**2 for each robot."""
 
     def __post_init__(self) -> None:
-        def need(ok: bool, msg: str) -> None:
-            if not ok:
-                raise ValueError(msg)
-
-        # numpy scalars (from a parameter sweep, say) are plain numbers here; records stay plain JSON.
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, (np.generic, np.ndarray)) and np.ndim(v) == 0 and f.name not in ("body", "fault_events"):
-                object.__setattr__(self, f.name, v.item())
-
-        def number(name: str, lo: float, hi: float, *, lo_open: bool = False, msg: str = "") -> None:
-            v = getattr(self, name)
-            try:
-                checks.finite(v, name, lo=lo, hi=hi, lo_open=lo_open)
-            except ValueError as e:
-                raise ValueError(msg or str(e)) from None
-            if not checks.is_plain(v):  # a Fraction: a plain float, so that to_dict() stays plain JSON
-                object.__setattr__(self, name, float(v))
-
-        def integer(name: str, lo: int, hi: int, msg: str = "") -> None:
-            try:
-                checks.integer(getattr(self, name), name, lo=lo, hi=hi)
-            except ValueError as e:
-                raise ValueError(msg or str(e)) from None
-
-        integer("n_robots", 1, MAX_SLOTS)
-        integer("n_spare", 0, MAX_SLOTS)
-        need(self.n_slots <= MAX_SLOTS, f"n_robots + n_spare must be <= {MAX_SLOTS}, got {self.n_slots}")
-        need(
-            self.backend in BACKENDS,
-            f"unknown backend {self.backend!r}: choose 'kinematic' (the batched kernel) or 'pymunk' (physics extra)",
-        )
-        need(
-            self.path_motion in PATH_MOTIONS,
-            f"unknown path_motion {self.path_motion!r}: choose 'integrated' (the limit followed within the tick) "
-            "or 'euler' (the limit of the start-of-tick angle, as in suites v0 and v1)",
-        )
-        if isinstance(self.body, str):
-            need(
-                self.body in PRESETS,
-                f"unknown body {self.body!r}: choose one of {', '.join(PRESETS)}, or give vertices",
-            )
-        else:
-            try:
-                import itertools
-
-                raw = list(itertools.islice(iter(self.body), 10_001))  # type: ignore[arg-type]
-                if len(raw) > 10_000:
-                    raise ValueError("more than 10 000 vertices")
-                body = tuple((float(x), float(y)) for x, y in raw)
-                if any(isinstance(c, (str, bytes, bool, np.bool_)) for v in raw for c in v):
-                    raise TypeError("vertex coordinates must be numbers")
-            except (TypeError, ValueError, OverflowError):
-                raise ValueError("body must be a preset name or a sequence of (x, y) vertices in metres") from None
-            object.__setattr__(self, "body", body)
-        number("body_radius_m", MIN_LENGTH_M, MAX_LENGTH_M)
-        number("body_aspect", 1e-3, 1e3)
-        integer("body_sides", 3, 10_000)
-        integer("body_seed", 0, 2**63 - 1, f"body_seed must be an integer >= 0, got {self.body_seed!r}")
-        number("robot_radius_m", 0.0, MAX_LENGTH_M)
-        number("max_speed_mps", MIN_SPEED_MPS, MAX_SPEED_MPS)
-        if self.max_accel_radps2 is not None:
-            number(
-                "max_accel_radps2", 0.0, 1e12, lo_open=True,
-                msg=f"max_accel_radps2 must be a finite number > 0 or None (instantaneous), "
-                f"got {self.max_accel_radps2!r}",
-            )
-        number("tick_s", MIN_TICK_S, MAX_TICK_S)
-        number("episode_s", 0.0, MAX_EPISODE_S, lo_open=True)
-        need(
-            self.episode_s / self.tick_s <= MAX_TICKS,
-            f"an episode of {self.episode_s:g} s at ticks of {self.tick_s:g} s has more than {MAX_TICKS:g} ticks; "
-            "shorten episode_s or lengthen tick_s",
-        )
-        integer("period_ticks", 1, MAX_TICKS)
-        if self.period_max_ticks is not None:
-            integer(
-                "period_max_ticks", self.period_ticks, MAX_TICKS,
-                f"period_max_ticks must be an integer >= period_ticks ({self.period_ticks}) and <= {MAX_TICKS}, "
-                f"or None, got {self.period_max_ticks!r}",
-            )
-        need(
-            self.moving_wait in MOVING_WAITS,
-            f"moving_wait must be 'own_period' (each robot holds a move for its own period) or 'longest_period' "
-            f"(for kappa_max ticks, the paper's Delta_t), got {self.moving_wait!r}",
-        )
-        for name in ("synchronous", "replan_when_stopped", "privileged_obs"):
-            v = getattr(self, name)
-            need(isinstance(v, bool), f"{name} must be True or False, got {v!r}")
-        need(
-            self.backend != "pymunk" or self.robot_radius_m >= MIN_PHYSICS_RADIUS_M,
-            f"the pymunk backend simulates robots as discs: set robot_radius_m >= {MIN_PHYSICS_RADIUS_M:g} m "
-            f"(default 0.05 m), or use backend='kinematic' for point robots; got {self.robot_radius_m!r}",
-        )
-        number(
-            "theta_rad", 0.0, math.pi + 1e-12, lo_open=True,
-            msg=f"theta_rad must lie in (0, pi] (pi means gc inside the robots' hull), got {self.theta_rad!r}",
-        )
-        number("delta_rad", 0.0, TWO_PI)
-        integer("k_hops", 1, MAX_K_HOPS)
-        need(
-            self.action_type in ("continuous", "discrete"),
-            f"action_type must be 'continuous' or 'discrete', got {self.action_type!r}",
-        )
-
-        obs = self.n_slots * ObsLayout(
-            self.k_hops, self.n_slots, self.privileged_obs, 1.0, self.sensing_range_rad is not None
-        ).dim
-        need(
-            obs <= MAX_OBS_FLOATS,
-            f"one environment's observations would take {obs * 4 / 2**20:,.0f} MiB ({self.n_slots} slots x "
-            f"{obs // self.n_slots} float32 features), more than {MAX_OBS_FLOATS * 4 / 2**20:.0f} MiB; lower "
-            "n_robots + n_spare or k_hops" + (", or turn privileged_obs off (it grows as slots squared)"
-                                              if self.privileged_obs else ""),
-        )
-        for name in ("crash_rate_hz", "stuck_rate_hz", "join_rate_hz", "corrupt_rate_hz"):
-            number(name, 0.0, MAX_RATE_HZ)
-        need(
-            self.join_rate_hz == 0.0 or self.n_spare > 0,
-            f"join_rate_hz = {self.join_rate_hz!r} but n_spare = 0: robots join into spare slots, so no robot would "
-            "ever join; give n_spare >= 1 (e.g. n_spare = n_robots // 2) or join_rate_hz = 0",
-        )
-        expected = sum(self.fault_rates_hz.values()) * self.episode_s
-        need(
-            expected <= MAX_EVENTS,
-            f"the fault rates give {expected:.3g} events per episode on average, more than {MAX_EVENTS}; "
-            "lower the *_rate_hz fields or episode_s",
-        )
-        object.__setattr__(self, "fault_events", _event_tuples(parse_events(self.fault_events, self.n_slots)))
-        number("sensor_noise_rad", 0.0, TWO_PI)
-        loss_msg = f"message_loss_prob must lie in [0, 1), got {checks.shown(self.message_loss_prob)}"
-        number("message_loss_prob", 0.0, 1.0, msg=loss_msg)
-        need(self.message_loss_prob < 1, loss_msg)
-        integer("min_live_robots", 0, MAX_SLOTS)
-        for name in ("reward_var", "reward_unsafe", "reward_goal", "reward_local"):
-            number(name, -MAX_REWARD_WEIGHT, MAX_REWARD_WEIGHT)
-        self._check_levers(need, number)
-        try:
-            min_sep = self.min_separation_rad
-        except (ValueError, OverflowError, ZeroDivisionError) as err:
-            raise ValueError(f"body: {err}") from None
-        need(
-            self.n_slots * min_sep < 2 * math.pi,
-            f"{self.n_slots} robots of radius {self.robot_radius_m} m do not fit around this body "
-            f"(each needs {min_sep:.4g} rad); reduce robot_radius_m or n_robots",
-        )
-        check_env_memory(self)
-
-        if self.draw:
-            self._check_draw_ends()
-
-    def _check_levers(self, need: Any, number: Any) -> None:
-        """Validate and normalise the lever fields (``LEVER_DEFAULTS``)."""
-        if self.sensing_range_rad is not None:
-            number(
-                "sensing_range_rad", 0.0, TWO_PI, lo_open=True,
-                msg=f"sensing_range_rad must be an arc in (0, 2*pi] radians (the ideal gap is 2*pi/n), or None for "
-                f"unlimited sensing; got {checks.shown(self.sensing_range_rad)}",
-            )
-        windows = _pairs(self.sensing_windows_s, "sensing_windows_s", "(start_s, end_s) windows in seconds")
-        for k, (a, b) in enumerate(windows):
-            need(0.0 <= a < b, f"sensing_windows_s[{k}] = ({a:g}, {b:g}): give 0 <= start_s < end_s seconds")
-        need(not windows or self.sensing_range_rad is not None,
-             "sensing_windows_s says when the sensing range applies: set sensing_range_rad too, or drop the windows")
-        object.__setattr__(self, "sensing_windows_s", windows)
-        object.__setattr__(self, "draw", _draw_entries(self.draw))
-        object.__setattr__(self, "drawn", _drawn_entries(self.drawn))
-        need(not (self.draw and self.drawn),
-             "a config has either draw (ranges, a scenario's config) or drawn (one episode's values), not both")
-        for name, value in self.drawn:
-            need(getattr(self, name) == value,
-                 f"drawn says {name} = {value!r} but the field holds {getattr(self, name)!r}: drawn records what "
-                 "resolve(seed) put in the fields; build episode configs with resolve")
-        names = [name for name, _, _ in self.draw]
-        need(not (self.privileged_obs and "n_robots" in names),
-             "the whole-ring observation's size follows the robot count: draw n_robots only with "
-             "privileged_obs=False")
-        number("sensor_bias_rad", 0.0, math.pi,
-               msg="sensor_bias_rad must be a bias in [0, pi] radians (0: none), got "
-               f"{checks.shown(self.sensor_bias_rad)}")
-        share = _pairs((self.adversary_share,), "adversary_share", "a (low, high) share")[0]
-        need(0.0 <= share[0] <= share[1] < 1.0,
-             f"adversary_share must be (low, high) with 0 <= low <= high < 1 (the share of the robots that are "
-             f"adversaries, drawn per episode), got {checks.shown(self.adversary_share)}")
-        object.__setattr__(self, "adversary_share", share)
-        beh = self.adversary_behaviours
-        beh = (beh,) if isinstance(beh, str) else beh
-        try:
-            beh = tuple(beh)
-        except TypeError:
-            beh = ()
-        need(len(beh) > 0 and all(isinstance(b, str) and b in ADVERSARY_BEHAVIOURS for b in beh)
-             and len(set(beh)) == len(beh),
-             f"adversary_behaviours must be distinct names among {', '.join(ADVERSARY_BEHAVIOURS)}, got "
-             f"{checks.shown(self.adversary_behaviours)}")
-        object.__setattr__(self, "adversary_behaviours", beh)
-        number("adversary_lie", 0.0, 1.0, lo_open=True,
-               msg=f"adversary_lie must lie in (0, 1] (a lie of that fraction of tau, or a gap scaled by 1 + it), "
-               f"got {checks.shown(self.adversary_lie)}")
-        speed = _pairs((self.speed_factor_range,), "speed_factor_range", "a (low, high) pair of speed factors")[0]
-        need(0.0 < speed[0] <= speed[1] <= 1.0,
-             f"speed_factor_range must be (low, high) with 0 < low <= high <= 1 (each robot's share of "
-             f"max_speed_mps, so that max_speed_mps stays the bound), got {checks.shown(self.speed_factor_range)}")
-        object.__setattr__(self, "speed_factor_range", speed)
+        _validate(self)
 
     def _check_draw_ends(self) -> None:
         """Every field at the low ends and at the high ends of its range gives a valid config."""
@@ -566,6 +363,214 @@ class EnvConfig:
         return self.period_ticks, self.period_max_ticks if self.period_max_ticks is not None else self.period_ticks
 
 
+def _validate(cfg: EnvConfig) -> None:
+    """``EnvConfig.__post_init__``: check every field (ValueError saying what to do) and normalise the values
+    (numpy scalars, fractions and sequences become plain numbers and tuples, so that ``to_dict`` is plain JSON)."""
+    def need(ok: bool, msg: str) -> None:
+        if not ok:
+            raise ValueError(msg)
+
+    # numpy scalars (from a parameter sweep, say) are plain numbers here; records stay plain JSON.
+    for f in dataclasses.fields(cfg):
+        v = getattr(cfg, f.name)
+        if isinstance(v, (np.generic, np.ndarray)) and np.ndim(v) == 0 and f.name not in ("body", "fault_events"):
+            object.__setattr__(cfg, f.name, v.item())
+
+    def number(name: str, lo: float, hi: float, *, lo_open: bool = False, msg: str = "") -> None:
+        v = getattr(cfg, name)
+        try:
+            checks.finite(v, name, lo=lo, hi=hi, lo_open=lo_open)
+        except ValueError as e:
+            raise ValueError(msg or str(e)) from None
+        if not checks.is_plain(v):  # a Fraction: a plain float, so that to_dict() stays plain JSON
+            object.__setattr__(cfg, name, float(v))
+
+    def integer(name: str, lo: int, hi: int, msg: str = "") -> None:
+        try:
+            checks.integer(getattr(cfg, name), name, lo=lo, hi=hi)
+        except ValueError as e:
+            raise ValueError(msg or str(e)) from None
+
+    integer("n_robots", 1, MAX_SLOTS)
+    integer("n_spare", 0, MAX_SLOTS)
+    need(cfg.n_slots <= MAX_SLOTS, f"n_robots + n_spare must be <= {MAX_SLOTS}, got {cfg.n_slots}")
+    need(
+        cfg.backend in BACKENDS,
+        f"unknown backend {cfg.backend!r}: choose 'kinematic' (the batched kernel) or 'pymunk' (physics extra)",
+    )
+    need(
+        cfg.path_motion in PATH_MOTIONS,
+        f"unknown path_motion {cfg.path_motion!r}: choose 'integrated' (the limit followed within the tick) "
+        "or 'euler' (the limit of the start-of-tick angle, as in suites v0 and v1)",
+    )
+    if isinstance(cfg.body, str):
+        need(
+            cfg.body in PRESETS,
+            f"unknown body {cfg.body!r}: choose one of {', '.join(PRESETS)}, or give vertices",
+        )
+    else:
+        try:
+            import itertools
+
+            raw = list(itertools.islice(iter(cfg.body), 10_001))  # type: ignore[arg-type]
+            if len(raw) > 10_000:
+                raise ValueError("more than 10 000 vertices")
+            body = tuple((float(x), float(y)) for x, y in raw)
+            if any(isinstance(c, (str, bytes, bool, np.bool_)) for v in raw for c in v):
+                raise TypeError("vertex coordinates must be numbers")
+        except (TypeError, ValueError, OverflowError):
+            raise ValueError("body must be a preset name or a sequence of (x, y) vertices in metres") from None
+        object.__setattr__(cfg, "body", body)
+    number("body_radius_m", MIN_LENGTH_M, MAX_LENGTH_M)
+    number("body_aspect", 1e-3, 1e3)
+    integer("body_sides", 3, 10_000)
+    integer("body_seed", 0, 2**63 - 1, f"body_seed must be an integer >= 0, got {cfg.body_seed!r}")
+    number("robot_radius_m", 0.0, MAX_LENGTH_M)
+    number("max_speed_mps", MIN_SPEED_MPS, MAX_SPEED_MPS)
+    if cfg.max_accel_radps2 is not None:
+        number(
+            "max_accel_radps2", 0.0, 1e12, lo_open=True,
+            msg=f"max_accel_radps2 must be a finite number > 0 or None (instantaneous), "
+            f"got {cfg.max_accel_radps2!r}",
+        )
+    number("tick_s", MIN_TICK_S, MAX_TICK_S)
+    number("episode_s", 0.0, MAX_EPISODE_S, lo_open=True)
+    need(
+        cfg.episode_s / cfg.tick_s <= MAX_TICKS,
+        f"an episode of {cfg.episode_s:g} s at ticks of {cfg.tick_s:g} s has more than {MAX_TICKS:g} ticks; "
+        "shorten episode_s or lengthen tick_s",
+    )
+    integer("period_ticks", 1, MAX_TICKS)
+    if cfg.period_max_ticks is not None:
+        integer(
+            "period_max_ticks", cfg.period_ticks, MAX_TICKS,
+            f"period_max_ticks must be an integer >= period_ticks ({cfg.period_ticks}) and <= {MAX_TICKS}, "
+            f"or None, got {cfg.period_max_ticks!r}",
+        )
+    need(
+        cfg.moving_wait in MOVING_WAITS,
+        f"moving_wait must be 'own_period' (each robot holds a move for its own period) or 'longest_period' "
+        f"(for kappa_max ticks, the paper's Delta_t), got {cfg.moving_wait!r}",
+    )
+    for name in ("synchronous", "replan_when_stopped", "privileged_obs"):
+        v = getattr(cfg, name)
+        need(isinstance(v, bool), f"{name} must be True or False, got {v!r}")
+    need(
+        cfg.backend != "pymunk" or cfg.robot_radius_m >= MIN_PHYSICS_RADIUS_M,
+        f"the pymunk backend simulates robots as discs: set robot_radius_m >= {MIN_PHYSICS_RADIUS_M:g} m "
+        f"(default 0.05 m), or use backend='kinematic' for point robots; got {cfg.robot_radius_m!r}",
+    )
+    number(
+        "theta_rad", 0.0, math.pi + 1e-12, lo_open=True,
+        msg=f"theta_rad must lie in (0, pi] (pi means gc inside the robots' hull), got {cfg.theta_rad!r}",
+    )
+    number("delta_rad", 0.0, TWO_PI)
+    integer("k_hops", 1, MAX_K_HOPS)
+    need(
+        cfg.action_type in ("continuous", "discrete"),
+        f"action_type must be 'continuous' or 'discrete', got {cfg.action_type!r}",
+    )
+
+    obs = ObsLayout.of(cfg, 1.0).floats
+    need(
+        obs <= MAX_OBS_FLOATS,
+        f"one environment's observations would take {obs * 4 / 2**20:,.0f} MiB ({cfg.n_slots} slots x "
+        f"{obs // cfg.n_slots} float32 features), more than {MAX_OBS_FLOATS * 4 / 2**20:.0f} MiB; lower "
+        "n_robots + n_spare or k_hops" + (", or turn privileged_obs off (it grows as slots squared)"
+                                          if cfg.privileged_obs else ""),
+    )
+    for name in ("crash_rate_hz", "stuck_rate_hz", "join_rate_hz", "corrupt_rate_hz"):
+        number(name, 0.0, MAX_RATE_HZ)
+    need(
+        cfg.join_rate_hz == 0.0 or cfg.n_spare > 0,
+        f"join_rate_hz = {cfg.join_rate_hz!r} but n_spare = 0: robots join into spare slots, so no robot would "
+        "ever join; give n_spare >= 1 (e.g. n_spare = n_robots // 2) or join_rate_hz = 0",
+    )
+    expected = sum(cfg.fault_rates_hz.values()) * cfg.episode_s
+    need(
+        expected <= MAX_EVENTS,
+        f"the fault rates give {expected:.3g} events per episode on average, more than {MAX_EVENTS}; "
+        "lower the *_rate_hz fields or episode_s",
+    )
+    object.__setattr__(cfg, "fault_events", _event_tuples(parse_events(cfg.fault_events, cfg.n_slots)))
+    number("sensor_noise_rad", 0.0, TWO_PI)
+    loss_msg = f"message_loss_prob must lie in [0, 1), got {checks.shown(cfg.message_loss_prob)}"
+    number("message_loss_prob", 0.0, 1.0, msg=loss_msg)
+    need(cfg.message_loss_prob < 1, loss_msg)
+    integer("min_live_robots", 0, MAX_SLOTS)
+    for name in ("reward_var", "reward_unsafe", "reward_goal", "reward_local"):
+        number(name, -MAX_REWARD_WEIGHT, MAX_REWARD_WEIGHT)
+    _validate_levers(cfg, need, number)
+    try:
+        min_sep = cfg.min_separation_rad
+    except (ValueError, OverflowError, ZeroDivisionError) as err:
+        raise ValueError(f"body: {err}") from None
+    need(
+        cfg.n_slots * min_sep < 2 * math.pi,
+        f"{cfg.n_slots} robots of radius {cfg.robot_radius_m} m do not fit around this body "
+        f"(each needs {min_sep:.4g} rad); reduce robot_radius_m or n_robots",
+    )
+    check_env_memory(cfg)
+
+    if cfg.draw:
+        cfg._check_draw_ends()
+
+
+def _validate_levers(cfg: EnvConfig, need: Any, number: Any) -> None:
+    """Validate and normalise the lever fields (``LEVER_DEFAULTS``)."""
+    if cfg.sensing_range_rad is not None:
+        number(
+            "sensing_range_rad", 0.0, TWO_PI, lo_open=True,
+            msg=f"sensing_range_rad must be an arc in (0, 2*pi] radians (the ideal gap is 2*pi/n), or None for "
+            f"unlimited sensing; got {checks.shown(cfg.sensing_range_rad)}",
+        )
+    windows = _pairs(cfg.sensing_windows_s, "sensing_windows_s", "(start_s, end_s) windows in seconds")
+    for k, (a, b) in enumerate(windows):
+        need(0.0 <= a < b, f"sensing_windows_s[{k}] = ({a:g}, {b:g}): give 0 <= start_s < end_s seconds")
+    need(not windows or cfg.sensing_range_rad is not None,
+         "sensing_windows_s says when the sensing range applies: set sensing_range_rad too, or drop the windows")
+    object.__setattr__(cfg, "sensing_windows_s", windows)
+    object.__setattr__(cfg, "draw", _draw_entries(cfg.draw))
+    object.__setattr__(cfg, "drawn", _drawn_entries(cfg.drawn))
+    need(not (cfg.draw and cfg.drawn),
+         "a config has either draw (ranges, a scenario's config) or drawn (one episode's values), not both")
+    for name, value in cfg.drawn:
+        need(getattr(cfg, name) == value,
+             f"drawn says {name} = {value!r} but the field holds {getattr(cfg, name)!r}: drawn records what "
+             "resolve(seed) put in the fields; build episode configs with resolve")
+    names = [name for name, _, _ in cfg.draw]
+    need(not (cfg.privileged_obs and "n_robots" in names),
+         "the whole-ring observation's size follows the robot count: draw n_robots only with "
+         "privileged_obs=False")
+    number("sensor_bias_rad", 0.0, math.pi,
+           msg="sensor_bias_rad must be a bias in [0, pi] radians (0: none), got "
+           f"{checks.shown(cfg.sensor_bias_rad)}")
+    share = _pairs((cfg.adversary_share,), "adversary_share", "a (low, high) share")[0]
+    need(0.0 <= share[0] <= share[1] < 1.0,
+         f"adversary_share must be (low, high) with 0 <= low <= high < 1 (the share of the robots that are "
+         f"adversaries, drawn per episode), got {checks.shown(cfg.adversary_share)}")
+    object.__setattr__(cfg, "adversary_share", share)
+    beh = cfg.adversary_behaviours
+    beh = (beh,) if isinstance(beh, str) else beh
+    try:
+        beh = tuple(beh)
+    except TypeError:
+        beh = ()
+    need(len(beh) > 0 and all(isinstance(b, str) and b in ADVERSARY_BEHAVIOURS for b in beh)
+         and len(set(beh)) == len(beh),
+         f"adversary_behaviours must be distinct names among {', '.join(ADVERSARY_BEHAVIOURS)}, got "
+         f"{checks.shown(cfg.adversary_behaviours)}")
+    object.__setattr__(cfg, "adversary_behaviours", beh)
+    number("adversary_lie", 0.0, 1.0, lo_open=True,
+           msg=f"adversary_lie must lie in (0, 1] (a lie of that fraction of tau, or a gap scaled by 1 + it), "
+           f"got {checks.shown(cfg.adversary_lie)}")
+    speed = _pairs((cfg.speed_factor_range,), "speed_factor_range", "a (low, high) pair of speed factors")[0]
+    need(0.0 < speed[0] <= speed[1] <= 1.0,
+         f"speed_factor_range must be (low, high) with 0 < low <= high <= 1 (each robot's share of "
+         f"max_speed_mps, so that max_speed_mps stays the bound), got {checks.shown(cfg.speed_factor_range)}")
+    object.__setattr__(cfg, "speed_factor_range", speed)
+
+
 MAX_ENV_BYTES = 256 << 20
 """Most memory one environment of a config may need (its estimate, ``env_memory_bytes``): a config above it is
 refused when it is made, before anything is allocated."""
@@ -579,8 +584,7 @@ def env_memory_bytes(config: EnvConfig) -> dict[str, int]:
     episode: whether the state was safe, ``max_ticks + 1``), ``observations`` (the float32 observations of every
     slot, twice: the current and the next tick's), ``state`` (``SLOT_STATE_BYTES`` a slot) and ``total``."""
     history = config.max_ticks + 1
-    obs_dim = 6 * config.k_hops + 4 + (2 * config.n_slots if config.privileged_obs else 0)
-    observations = 2 * 4 * config.n_slots * obs_dim
+    observations = 2 * 4 * ObsLayout.of(config, 1.0).floats
     state = SLOT_STATE_BYTES * config.n_slots
     return {"history": history, "observations": observations, "state": state,
             "total": history + observations + state}

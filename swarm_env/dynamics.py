@@ -27,10 +27,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm_env.ring import ccw, sector_of, wrap_angle
+from swarm_env.ring import TWO_PI, ccw, sector_of, wrap_angle
 from swarm_env.state import State
-
-TWO_PI = 2.0 * math.pi
 
 
 @numba.njit(cache=True, error_model="numpy")

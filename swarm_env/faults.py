@@ -1,5 +1,8 @@
 """Failures, arrivals, corruption and noise, applied by the core to whole batches.
 
+What the core calls each tick: ``Levers.commands`` (before the motion), ``Levers.messages`` (the speed messages,
+after it) and ``FaultSchedule.apply_due`` (the events due, which ``apply_event`` applies to the state).
+
 Kinds of discrete events (``FAULT_KINDS``):
 
 - ``crash``: the robot stops and leaves the structure: it no longer supports the body nor counts as anyone's
@@ -51,6 +54,7 @@ import numba
 import numpy as np
 
 from swarm_env import checks
+from swarm_env.ring import TWO_PI
 
 ADVERSARY_BEHAVIOURS = ("lie_speed", "lie_gaps", "split")
 """What an adversary does (``EnvConfig.adversary_behaviours``): ``lie_speed``, it broadcasts a false speed;
@@ -58,7 +62,6 @@ ADVERSARY_BEHAVIOURS = ("lie_speed", "lie_gaps", "split")
 speed, widening the larger gap beside it. Either lying kind moves as the policy says."""
 
 FAULT_KINDS = ("crash", "stuck", "join", "corrupt")
-TWO_PI = 2.0 * math.pi
 MAX_EVENT_TIME_S = 1e9
 """Latest time of a scheduled event, seconds since reset (about 32 years of simulated time)."""
 MAX_EVENTS = 100_000
@@ -279,3 +282,150 @@ def split_commands(state: Any, command_radps: np.ndarray) -> None:
     ahead = np.mod(np.take_along_axis(a, np.maximum(state.nxt, 0), axis=1) - a, TWO_PI)
     behind = np.mod(a - np.take_along_axis(a, np.maximum(state.prv, 0), axis=1), TWO_PI)
     command_radps[mask] = (-np.sign(ahead - behind) * state.tau_radps)[mask]
+
+
+def apply_event(state: Any, b: int, ev: FaultEvent, rng: np.random.Generator) -> list[int]:
+    """Apply one event to env b of ``state`` (a ``swarm_env.state.State``); returns the robots it touched ([] if it
+    was skipped: too few live robots left, no free slot, no room)."""
+    cfg = state.config
+    live = np.flatnonzero(state.live[b])
+    if ev.kind in ("crash", "stuck"):
+        if len(live) - 1 < cfg.min_live_robots:
+            return []
+        i = ev.target if ev.target >= 0 else int(rng.choice(live)) if len(live) else -1
+        if i < 0 or not state.live[b, i]:
+            return []
+        state.live[b, i] = False
+        state.present[b, i] = ev.kind == "stuck"
+        state.crashed[b, i] = ev.kind == "crash"
+        state.cmd_radps[b, i] = state.speed_radps[b, i] = state.msg_speed_radps[b, i] = 0.0
+        return [i]
+    others = state.angle_rad[b, state.present[b]]
+    if ev.kind == "join":
+        free = np.flatnonzero(~state.present[b] & ~state.crashed[b] & ~state.joined[b])
+        free = free[free >= cfg.n_robots]  # only spare slots: a departed agent never comes back
+        if ev.target >= 0:
+            free = free[free == ev.target]
+        if not len(free):
+            return []
+        i = int(free[0]) if ev.target >= 0 else int(rng.choice(free))
+        if ev.angle_rad is not None:
+            d = np.abs(np.mod(others - ev.angle_rad + math.pi, TWO_PI) - math.pi)
+            angle = ev.angle_rad if (d.size == 0 or d.min() >= state.min_sep_rad) else None
+        else:
+            angle = free_angle(rng, others, state.min_sep_rad)
+        if angle is None:
+            return []
+        kmin, kmax = cfg.period_range_ticks
+        state.angle_rad[b, i] = angle
+        state.present[b, i] = state.live[b, i] = state.joined[b, i] = True
+        state.period_ticks[b, i] = rng.integers(kmin, kmax + 1)
+        state.countdown_ticks[b, i] = 0 if cfg.synchronous else rng.integers(0, state.period_ticks[b, i])
+        state.cmd_radps[b, i] = state.speed_radps[b, i] = state.msg_speed_radps[b, i] = 0.0
+        state.distance_rad[b, i] = 0.0
+        state.reversals[b, i] = state.last_dir[b, i] = 0
+        return [i]
+    # corrupt: kick `target` live robots, one at a time, to free angles
+    chosen = rng.choice(live, size=min(ev.target, len(live)), replace=False) if len(live) else []
+    kicked = []
+    for i in chosen:
+        rest = state.angle_rad[b, state.present[b] & (np.arange(state.N) != i)]
+        angle = free_angle(rng, rest, state.min_sep_rad)
+        if angle is not None:
+            state.angle_rad[b, i] = angle
+            kicked.append(int(i))
+    return kicked
+
+
+class FaultSchedule:
+    """The pending fault events of B environments of ``config``: each env's ``EventQueue``, drawn at its reset
+    (the explicit ``fault_events`` and the Poisson rates) and applied after the tick it falls due."""
+
+    def __init__(self, config: Any, batch_size: int, n_slots: int) -> None:
+        self.config = config
+        self.N = n_slots
+        self.queues = [EventQueue(config.tick_s) for _ in range(batch_size)]
+        self.next_tick = np.full(batch_size, np.iinfo(np.int64).max, dtype=np.int64)
+        """(B,) the tick of each env's earliest pending event (the largest int64 when there is none)."""
+        self.explicit = parse_events(config.fault_events, n_slots)
+        self.random = any(r > 0 for r in config.fault_rates_hz.values())
+
+    def reset(self, b: int, rng: np.random.Generator) -> None:
+        """Draw env b's schedule for a new episode from its generator."""
+        cfg = self.config
+        if self.explicit or self.random:
+            events = draw_schedule(rng, self.explicit, cfg.fault_rates_hz, cfg.episode_s)
+        else:
+            events = []
+        self.queues[b] = EventQueue(cfg.tick_s, events)
+        self.next_tick[b] = self.queues[b].next_tick()
+
+    def add(self, b: int, events: Sequence[Sequence[Any]]) -> None:
+        """Add events ``(time_s, kind, target[, angle_rad])`` to env b's schedule (validated like
+        ``EnvConfig.fault_events``; ValueError past ``MAX_EVENTS`` pending)."""
+        queue = self.queues[b]
+        new = parse_events(events, self.N)
+        if len(queue) + len(new) > MAX_EVENTS:
+            raise ValueError(f"env {b} would have more than {MAX_EVENTS} pending events")
+        for ev in new:
+            queue.push(ev)
+        self.next_tick[b] = queue.next_tick()
+
+    def apply_due(self, state: Any, b: int, rng: np.random.Generator, applied: Any) -> None:
+        """Apply every event of env b due by its tick (``apply_event``), calling ``applied(kind, robots)`` after
+        each that took effect. O(N + log n) per event (n pending), independent of the batch."""
+        queue = self.queues[b]
+        tick = int(state.tick[b])
+        while (ev := queue.pop_due(tick)) is not None:
+            robots = apply_event(state, b, ev, rng)
+            if robots:
+                applied(ev.kind, robots)
+        self.next_tick[b] = queue.next_tick()
+
+
+class Levers:
+    """The levers of one core's state (``EnvConfig``'s lever fields; all off by default): drawn per episode at
+    reset (``draw_levers``), applied to the commands before the motion and to the speed messages after it."""
+
+    def __init__(self, state: Any) -> None:
+        cfg = state.config
+        self.on = bool(cfg.sensor_bias_rad > 0 or cfg.speed_factor_range[0] < 1 or state.has_adversaries)
+        self.hetero = cfg.speed_factor_range[0] < 1
+        self.top_radps = np.full((state.B, state.N), state.tau_radps)
+        self.speed_liars = np.zeros((state.B, state.N), dtype=bool)
+
+    def draw(self, state: Any, b: int) -> None:
+        """Draw env b's per-episode lever values from its key (``draw_levers``)."""
+        if self.on:
+            draw_levers(state, b, int(state.key[b]))
+
+    def reset(self, state: Any, ids: np.ndarray) -> None:
+        """After the envs ``ids`` were reset and drawn: each robot's top speed, the liars' first messages."""
+        if not self.on:
+            return
+        self.top_radps[ids] = state.speed_factor[ids] * state.tau_radps
+        kind = ADVERSARY_BEHAVIOURS.index("lie_speed")
+        liars = (state.adversary_kind[ids] == kind)[:, None] & ~state.honest[ids]
+        self.speed_liars[ids] = liars
+        state.msg_speed_radps[ids] = np.where(liars & state.live[ids], state.lie_speed_radps[ids], 0.0)
+
+    def commands(self, state: Any, command_radps: np.ndarray) -> np.ndarray:
+        """The commands (B, N) rad/s the robots really take: each robot's own top speed, the ``split``
+        adversaries' commands replaced (a copy when anything changes)."""
+        if self.hetero:
+            command_radps = np.clip(command_radps, -self.top_radps, self.top_radps)
+        if state.has_adversaries:
+            command_radps = np.array(command_radps, dtype=np.float64)
+            split_commands(state, command_radps)
+        return command_radps
+
+    def messages(self, state: Any) -> None:
+        """This tick's speed messages: each robot's speed, lost with ``message_loss_prob`` (the old value stays),
+        and a ``lie_speed`` adversary's lie instead of its own."""
+        loss = state.config.message_loss_prob
+        if loss > 0:
+            message_kernel(state.key, state.tick, loss, state.speed_radps, state.msg_speed_radps)
+        else:
+            np.copyto(state.msg_speed_radps, state.speed_radps)
+        if state.has_adversaries:
+            np.copyto(state.msg_speed_radps, state.lie_speed_radps, where=self.speed_liars & state.live)

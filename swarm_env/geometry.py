@@ -18,9 +18,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarm_env import checks
-from swarm_env.ring import sector_index
+from swarm_env.ring import TWO_PI, sector_index
 
-TWO_PI = 2.0 * math.pi
 MIN_LENGTH_M, MAX_LENGTH_M = 1e-6, 1e6
 """Range of a body's size (the radius of its enclosing circle) and of vertex coordinates, metres: beyond it areas,
 distances and speed limits would overflow or lose every digit."""

@@ -12,11 +12,10 @@ Python too.
 
 from __future__ import annotations
 
-import math
-
 import numba
 
-TWO_PI = 2.0 * math.pi
+from swarm_env.ring import TWO_PI
+
 EPS_RAD = 1e-9
 """Tolerance of every gap comparison, radians."""
 

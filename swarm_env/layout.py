@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -77,7 +78,20 @@ class ObsLayout:
 
     @property
     def dim(self) -> int:
+        """Features of one robot's observation: the one observation-size formula."""
         return self.local_dim + (2 * self.n_slots if self.privileged else 0)
+
+    @property
+    def floats(self) -> int:
+        """Observation floats of one environment: slots x ``dim``."""
+        return self.n_slots * self.dim
+
+    @classmethod
+    def of(cls, config: Any, tau_radps: float | None = None) -> ObsLayout:
+        """The layout of an ``EnvConfig`` (its k_hops, slots, privileged_obs and sensing range); ``tau_radps``
+        replaces the config's speed scale (the config's own validation sizes observations before it has one)."""
+        return cls(config.k_hops, config.n_slots, config.privileged_obs,
+                   config.tau_radps if tau_radps is None else tau_radps, config.sensing_range_rad is not None)
 
     def bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """(low, high) arrays of the observation space."""

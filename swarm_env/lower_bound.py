@@ -159,10 +159,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from swarm_env import checks
 from swarm_env.goal import goal_bound_rad
+from swarm_env.ring import TWO_PI
 
 __all__ = ["Clock", "ConstantSpeed", "TravelTime", "goal_targets", "lower_bound_s"]
 
-TWO_PI = 2.0 * math.pi  # radians in one turn
 
 # Relative slack when checking n * s <= 2*pi, so that s = 2*pi/n computed in floating
 # point (where n * s may round to a hair above 2*pi) is accepted.

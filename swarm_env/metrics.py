@@ -28,12 +28,11 @@ import numba
 import numpy as np
 
 from swarm_env.goal import EPS_RAD, in_goal, in_safe, safe_bound_rad
-from swarm_env.ring import ring_gap
+from swarm_env.ring import TWO_PI, ring_gap
 
 if TYPE_CHECKING:
     from swarm_env.state import State
 
-TWO_PI = 2.0 * math.pi
 __all__ = ["EPS_RAD", "EpisodeStats", "Monitor", "TickMetrics", "gap_stats_kernel"]
 
 
@@ -382,12 +381,15 @@ class Monitor:
     """What is measured of B environments: the per-tick metrics (``tick``), the episode statistics (``episode``),
     the fault events and the lower-bound cache. It reads the state and never writes it.
 
-    ``bounds`` computes lower bounds (``lower_bound_of(angles_rad, start_ticks, from_rest=, obstacles=)``, seconds);
-    the core hands it its ``swarm_env.bounds.Bounds``.
+    ``bounds`` computes lower bounds (``lower_bound_of(angles_rad, start_ticks, from_rest=, obstacles=)``, seconds):
+    the core hands it its task's ``swarm_env.bounds.Bounds`` (``Task.bounds``), and the monitor holds them.
+    ``measure(state, metrics, env_mask)`` fills the per-tick metrics (the task's goal hook, ``Task.measure``;
+    ``TickMetrics.update`` by default).
     """
 
-    def __init__(self, batch_size: int, bounds: Any) -> None:
+    def __init__(self, batch_size: int, bounds: Any, measure: Any = None) -> None:
         self.bounds = bounds
+        self.measure = measure if measure is not None else (lambda state, m, mask: m.update(state, mask))
         self.tick = TickMetrics.empty(batch_size)
         self.episode = EpisodeStats.empty(batch_size)
         self.episode.bounds = bounds
@@ -395,12 +397,12 @@ class Monitor:
 
     def reset(self, state: State, env_mask: np.ndarray) -> None:
         """The environments in ``env_mask`` were reset: their metrics and a fresh episode."""
-        self.tick.update(state, env_mask)
+        self.measure(state, self.tick, env_mask)
         self.episode.reset(state, self.tick, env_mask)
 
     def update(self, state: State) -> None:
         """After a tick: every environment's metrics and episode statistics."""
-        self.tick.update(state, self._all)
+        self.measure(state, self.tick, self._all)
         self.episode.update(state, self.tick)
 
     def record_event(self, state: State, b: int, kind: str, robots: list[int]) -> None:

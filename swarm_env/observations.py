@@ -1,9 +1,9 @@
 """The observation kernel: every live robot's local observation, built for a whole batch in one pass.
 
-The layout it fills (which feature sits where, and its scale) is part of the task's contract and is documented with
-``ObsLayout`` in ``swarm_env.task``. Slots without a live robot observe zeros. The kernel also poses the levers that
-act on what a robot perceives: the sensing range (``seen`` flags), the sensor bias and the lying adversaries' relayed
-gaps (``EnvConfig``'s lever fields).
+The layout it fills (which feature sits where, and its scale) is part of the task's contract: the table is in
+``swarm_env.task``, the index ranges in ``swarm_env.layout.ObsLayout``. Slots without a live robot observe zeros.
+The kernel also poses the levers that act on what a robot perceives: the sensing range (``seen`` flags), the sensor
+bias and the lying adversaries' relayed gaps (``EnvConfig``'s lever fields).
 """
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from swarm_env.layout import GAP_SCALE_RAD, ObsLayout
 from swarm_env.ring import TWO_PI, ring_gap
-from swarm_env.task import GAP_SCALE_RAD, ObsLayout
 
 __all__ = ["GAP_SCALE_RAD", "ObsLayout", "observe_kernel"]
 

@@ -44,11 +44,11 @@ from numpy.typing import NDArray
 
 from swarm_env.checks import is_real
 from swarm_env.goal import goal_bound_rad, safe_bound_rad
+from swarm_env.ring import TWO_PI
 
 if TYPE_CHECKING:
     from swarm_env.core import Core
 
-TWO_PI = 2.0 * math.pi
 MODES = ("rgb_array", "human")
 INSTALL_HINT = 'pygame is not installed; rendering needs the optional extra: pip install "swarm_env[render]"'
 
@@ -333,10 +333,10 @@ class Renderer:
 
     def _positions_m(self, b: int) -> NDArray[np.float64]:
         """(N, 2) robot centres of env b in metres (the backend's pose hook)."""
-        return np.asarray(self.core.robot_positions_m(b), dtype=np.float64)
+        return np.asarray(self.core.backend.robot_positions_m(b), dtype=np.float64)
 
     def _draw_carried_body(self, surf: Any, b: int) -> None:
-        x, y, a = self.core.body_pose_m(b)
+        x, y, a = self.core.backend.body_pose_m(b)
         if abs(x - self._gc[0]) + abs(y - self._gc[1]) + abs(a) < 1e-12:
             return  # at rest: the background shows it
         c, s = math.cos(a), math.sin(a)
@@ -411,8 +411,8 @@ class Renderer:
             return
         pos = self.to_pixels(self._positions_m(b)[idx])
         r = self._robot_px
-        heading = core.robot_headings_rad(b)
-        grip = core.grip_mask(b)
+        heading = core.backend.robot_headings_rad(b)
+        grip = core.backend.grip_mask(b)
         for (x, y), i in zip(pos, idx):
             if core.live[b, i]:
                 self._robot(surf, x, y, r, LIVE_RGB, LIVE_EDGE_RGB)

@@ -129,7 +129,7 @@ class StateSource:
     read-only copies of its arrays every tick. Holds no reference to the core between calls."""
 
     def __init__(self, core: Core) -> None:
-        self._config, self._body, self._bounds = copy.deepcopy((core.config, core.body, core.bounds))
+        self._config, self._body, self._bounds = copy.deepcopy((core.config, core.body, core.monitor.bounds))
         self._first = True
 
     def snapshot(self, core: Core) -> StateSnapshot:

@@ -21,7 +21,8 @@ what a moving robot holds its command for with ``moving_wait="longest_period"``)
 distance_rad : float64, angle travelled since reset. reversals : int64, direction changes since reset.
 last_dir : int64, the sign of each robot's last nonzero move (0 before it first moved): how reversals are counted.
 nxt, prv : int64, the next / previous present robot around the ring (-1: none); lnxt : the next live one.
-tick : (B,) int64, ticks since reset.
+tick : (B,) int64, ticks since reset. key : (B,) uint64, the episode's key of the counter-based hash (sensor noise,
+message loss, the levers' draws), drawn at reset from the env's generator.
 
 The levers' per-episode draws (``swarm_env.faults.draw_levers``; neutral values without the levers):
 honest : bool, False for the adversaries (every slot is honest without ``adversary_share``). adversary_kind : (B,)
@@ -42,6 +43,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarm_env.config import EnvConfig
+from swarm_env.ring import TWO_PI
+
+RESET_OPTIONS = ("angles", "phases", "periods")
+"""The keys of a reset's ``options`` (``Core.reset``)."""
 
 
 class State:
@@ -80,6 +85,7 @@ class State:
         self.prv = np.full(shape, -1, dtype=np.int64)
         self.lnxt = np.full(shape, -1, dtype=np.int64)
         self.tick = np.zeros(self.B, dtype=np.int64)
+        self.key = np.zeros(self.B, dtype=np.uint64)
         self.order_violations = np.zeros(self.B, dtype=np.int64)
         self.honest = np.ones(shape, dtype=bool)
         self.adversary_kind = np.full(self.B, -1, dtype=np.int64)
@@ -133,3 +139,60 @@ class State:
         if isinstance(b, (bool, np.bool_)) or not (isinstance(b, (int, np.integer)) and 0 <= b < self.B):
             raise ValueError(f"env index must be an integer in [0, {self.B}), got {b!r}")
         return int(b)
+
+
+def reset_options(state: State, options: Any, n_envs: int) -> dict[str, np.ndarray]:
+    """A reset's ``options`` (``Core.reset``) checked against ``state``: each as an (m, n_robots) array, m = 1
+    (shared) or ``n_envs`` (one row per reset env); ValueError saying what is wrong."""
+    from collections.abc import Mapping
+
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ValueError(f"options must be a dict with keys among {RESET_OPTIONS}, got {type(options).__name__}")
+    unknown = set(options) - set(RESET_OPTIONS)
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {sorted(unknown)}; known: {', '.join(RESET_OPTIONS)}")
+    n = state.config.n_robots
+    out: dict[str, np.ndarray] = {}
+    for key in RESET_OPTIONS:
+        if key not in options or options[key] is None:
+            continue
+        try:
+            arr = np.asarray(options[key], dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"options[{key!r}] must be a list of {n} numbers") from None
+        if arr.shape == (n,):
+            arr = arr[None]
+        if arr.ndim != 2 or arr.shape[1] != n or arr.shape[0] not in (1, n_envs):
+            raise ValueError(
+                f"options[{key!r}] must have one value per robot: shape ({n},), or ({n_envs}, {n}) for one row "
+                f"per reset env; got {arr.shape}"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"options[{key!r}] must be finite numbers")
+        out[key] = arr
+    if "angles" in out:
+        ang = np.mod(out["angles"], TWO_PI)
+        s = np.sort(ang, axis=1)
+        gaps = np.diff(np.concatenate([s, s[:, :1] + TWO_PI], axis=1), axis=1)
+        if n > 1 and gaps.min() < state.min_sep_rad - 1e-12:
+            raise ValueError(
+                f"options['angles']: two robots are {gaps.min():.4g} rad apart, closer than the least separation "
+                f"{state.min_sep_rad:.4g} rad (robot radius {state.config.robot_radius_m} m); spread them out or "
+                "lower robot_radius_m"
+            )
+        out["angles"] = ang
+    for key in ("periods", "phases"):
+        if key in out:
+            if not np.all(out[key] == np.round(out[key])):
+                raise ValueError(f"options[{key!r}] must be whole numbers of ticks")
+            out[key] = out[key].astype(np.int64)
+    if "periods" in out and out["periods"].min() < 1:
+        raise ValueError("options['periods'] must be >= 1 tick")
+    if "phases" in out:
+        per = out.get("periods", None)
+        hi = per if per is not None else np.full((1, n), state.config.period_range_ticks[1])
+        if out["phases"].min() < 0 or np.any(out["phases"] >= hi):
+            raise ValueError("options['phases'] must lie in [0, period) ticks for each robot")
+    return out

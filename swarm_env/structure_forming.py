@@ -27,17 +27,16 @@ import numpy as np
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec
 
-from swarm_env import task
 from swarm_env.config import EnvConfig, as_config
-from swarm_env.core import RESET_OPTIONS, Core, make_core
-from swarm_env.task import ENV_ID
+from swarm_env.core import Core, make_core
+from swarm_env.state import RESET_OPTIONS
+from swarm_env.task import ENV_ID, METADATA_NAME, action_space
 
 __all__ = ["ENV_ID", "NOT_YET", "StructureFormingEnv", "env", "parallel_env", "raw_env"]
-TWO_PI = 2.0 * math.pi
 NOT_YET = -1.0
 INFO_SETS = ("full", "lean")
 """The values of the env's ``infos`` argument: every metric, or ``active`` only."""
-ENV_ARGUMENTS = ("config", "seed", "render_mode", "max_cycles", "fixed_roster", "infos")
+ENV_ARGUMENTS = ("config", "seed", "render_mode", "max_cycles", "fixed_roster", "infos", "task")
 """The env's own keyword arguments, besides the ``EnvConfig`` fields."""
 """The value of a time info that is not defined yet (``time_to_goal_s`` before the goal, ...): a negative time, never
 NaN, so that infos compare equal with ``==`` (PettingZoo's seed tests) and stack into tensors. The episode record
@@ -127,6 +126,7 @@ class StructureFormingEnv(ParallelEnv):
     | ``max_cycles`` | episode length in steps (ticks), instead of ``episode_s`` (not both) |
     | ``fixed_roster`` | False (default: ``agents`` = live robots) or True (``agents`` = ``possible_agents``) |
     | ``infos`` | ``"full"`` (default: every metric, see Infos) or ``"lean"`` (``active`` only) |
+    | ``task`` | a ``swarm_env.task.Task`` class: what the robots observe and earn (default: this page's task) |
 
     The levers (fields of ``EnvConfig``, all off by default; docs/benchmark.md, "Levers for v3 tracks"). A policy
     built by name gets ``config.public()``, in which the fields marked hidden raise when read.
@@ -171,7 +171,7 @@ class StructureFormingEnv(ParallelEnv):
     """
 
     metadata = {
-        "name": task.METADATA_NAME,
+        "name": METADATA_NAME,
         "render_modes": ["rgb_array", "human"],
         "render_fps": 10,
         "is_parallelizable": True,
@@ -186,6 +186,7 @@ class StructureFormingEnv(ParallelEnv):
         max_cycles: int | None = None,
         fixed_roster: bool = False,
         infos: str = "full",
+        task: Any = None,
         **overrides: Any,
     ) -> None:
         _check_keys(overrides)
@@ -205,17 +206,17 @@ class StructureFormingEnv(ParallelEnv):
             self.config = _with_max_cycles(self.config, max_cycles, "episode_s" in overrides)
         self.fixed_roster = fixed_roster
         self.render_mode = render_mode
-        self.core = make_core(self.config, batch_size=1)
+        self.core = make_core(self.config, batch_size=1, task=task)
         self._default_seed = seed
         self._seeded = False
         self.possible_agents = [f"robot_{i}" for i in range(self.config.n_slots)]
         self.agent_name_mapping = {a: i for i, a in enumerate(self.possible_agents)}
         self.agents: list[str] = []
-        self._obs_space = task.observation_space(self.config, active_flag=fixed_roster)
-        self._act_space = task.action_space(self.config)
+        self._obs_space = self.core.task.observation_space(active_flag=fixed_roster)
+        self._act_space = action_space(self.config)
         self.observation_spaces = {a: self._obs_space for a in self.possible_agents}
         self.action_spaces = {a: self._act_space for a in self.possible_agents}
-        self.state_space = task.state_space(self.config)
+        self.state_space = self.core.task.state_space()
         self._renderer: Any = None
         self._has_reset = False
         self._episode_seed: int | None = None
@@ -284,7 +285,7 @@ class StructureFormingEnv(ParallelEnv):
                 )
             if agent not in live_before:
                 continue  # a robot that left the episode: its action is ignored
-            a[0, idx] = self._one_action(agent, act)
+            a[0, idx] = one_action(self.config.action_type, agent, act)
         if self.fixed_roster:
             a[0, ~self.core.live[0]] = a.dtype.type(0 if self.config.action_type == "continuous" else 1)
             return self._step_fixed(a)
@@ -319,37 +320,6 @@ class StructureFormingEnv(ParallelEnv):
         if self.render_mode == "human":
             self.render()
         return obs, rewards, terminations, truncations, infos
-
-    def _one_action(self, agent: str, act: Any) -> float | int:
-        if type(act) is np.ndarray and act.shape == (1,) and act.dtype.kind == "f":  # the common case, fast
-            v = float(act[0])
-            if math.isfinite(v) and self.config.action_type == "continuous":
-                return v
-        if isinstance(act, (str, bytes, bool, np.bool_)):
-            raise TypeError(f"action of {agent!r} must be a number or a numeric array, got {type(act).__name__}")
-        try:
-            arr = np.asarray(act)
-        except (ValueError, TypeError, OverflowError):
-            raise TypeError(
-                f"action of {agent!r} must be a number or a numeric array, got {type(act).__name__}"
-            ) from None
-        if arr.dtype.kind not in "iuf":
-            raise TypeError(f"action of {agent!r} must be a number or a numeric array, got {type(act).__name__} "
-                            f"(dtype {arr.dtype})")
-        if self.config.action_type == "continuous":
-            arr = arr.astype(np.float64)
-            if arr.size != 1 or arr.ndim > 1:
-                raise ValueError(f"action of {agent!r} must be a number or shape (1,), got shape {arr.shape}")
-            v = float(arr.reshape(()))
-            if not math.isfinite(v):
-                raise ValueError(f"action of {agent!r} is {v}; actions must be finite numbers in [-1, 1]")
-            return v
-        if arr.size != 1 or arr.ndim > 1:
-            raise ValueError(f"action of {agent!r} must be one integer in {{0, 1, 2}}, got shape {arr.shape}")
-        v = arr.reshape(()).item()
-        if not (isinstance(v, (int, np.integer)) or (isinstance(v, float) and v.is_integer())) or not 0 <= v <= 2:
-            raise ValueError(f"action of {agent!r} must be 0 (-tau), 1 (stop) or 2 (+tau), got {v!r}")
-        return int(v)
 
     def _observations(self, agents: list[str]) -> dict[str, np.ndarray]:
         o = self.core.observe()[0]
@@ -435,10 +405,44 @@ def episode_metrics(core: Core, b: int) -> dict[str, float | int | bool]:
         "fault_margin": int(m.fault_margin[b]),
         "time_to_goal_s": _or_not_yet(ep.time_to_goal_s[b]),
         "settle_time_s": _or_not_yet(ep.goal_since_s[b]),
-        "lower_bound_s": _or_not_yet(core.lower_bound_s([b])[b]),
+        "lower_bound_s": _or_not_yet(core.monitor.lower_bound_s(core, [b])[b]),
         "n_events": len(ep.events[b]),
         "order_violations": int(core.order_violations[b]),
     }
+
+
+def one_action(action_type: str, agent: str, act: Any) -> float | int:
+    """One agent's action as the core takes it: a finite float (continuous) or 0, 1, 2 (discrete); TypeError for
+    what is not a number, ValueError for a wrong shape or value."""
+    if type(act) is np.ndarray and act.shape == (1,) and act.dtype.kind == "f":  # the common case, fast
+        v = float(act[0])
+        if math.isfinite(v) and action_type == "continuous":
+            return v
+    if isinstance(act, (str, bytes, bool, np.bool_)):
+        raise TypeError(f"action of {agent!r} must be a number or a numeric array, got {type(act).__name__}")
+    try:
+        arr = np.asarray(act)
+    except (ValueError, TypeError, OverflowError):
+        raise TypeError(
+            f"action of {agent!r} must be a number or a numeric array, got {type(act).__name__}"
+        ) from None
+    if arr.dtype.kind not in "iuf":
+        raise TypeError(f"action of {agent!r} must be a number or a numeric array, got {type(act).__name__} "
+                        f"(dtype {arr.dtype})")
+    if action_type == "continuous":
+        arr = arr.astype(np.float64)
+        if arr.size != 1 or arr.ndim > 1:
+            raise ValueError(f"action of {agent!r} must be a number or shape (1,), got shape {arr.shape}")
+        v = float(arr.reshape(()))
+        if not math.isfinite(v):
+            raise ValueError(f"action of {agent!r} is {v}; actions must be finite numbers in [-1, 1]")
+        return v
+    if arr.size != 1 or arr.ndim > 1:
+        raise ValueError(f"action of {agent!r} must be one integer in {{0, 1, 2}}, got shape {arr.shape}")
+    v = arr.reshape(()).item()
+    if not (isinstance(v, (int, np.integer)) or (isinstance(v, float) and v.is_integer())) or not 0 <= v <= 2:
+        raise ValueError(f"action of {agent!r} must be 0 (-tau), 1 (stop) or 2 (+tau), got {v!r}")
+    return int(v)
 
 
 def _check_keys(overrides: Mapping[str, Any]) -> None:

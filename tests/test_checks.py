@@ -137,7 +137,7 @@ def test_the_goal_test_and_the_bound_share_one_tolerance():
         core.reset(seed=0, options={"angles": angles})
         core.step(np.zeros((1, n)))
         assert bool(core.metrics.goal[0]) is inside
-        bound = core.lower_bound_of(angles, np.zeros(n, dtype=np.int64))
+        bound = core.monitor.bounds.lower_bound_of(angles, np.zeros(n, dtype=np.int64))
         assert (bound == 0.0) is inside
 
 

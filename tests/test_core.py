@@ -56,7 +56,7 @@ def test_invariants_hold_under_any_actions(n, body, seed, accel, actions, motion
         if motion == "euler":
             assert np.all(np.abs(step) <= limit * core.config.tick_s + 1e-12)
         else:
-            f = core.travel.forward
+            f = core.monitor.bounds.travel.forward
             assert np.all(np.abs(f(before + step) - f(before)) <= core.config.tick_s + 1e-12)
         for b in range(3):
             assert cyclic_order(core, b) == orders[b]
@@ -158,7 +158,7 @@ def test_speed_is_limited_by_geometry_on_a_polygon(motion):
     if motion == "euler":  # the limit of the start-of-tick angle, all tick long
         assert core.speed_radps[0, 0] == pytest.approx(start_limit)
     else:  # the limit followed along the path (it rises towards the middle of the short side): the travel-time map
-        f = core.travel
+        f = core.monitor.bounds.travel
         assert core.angle_rad[0, 0] == pytest.approx(float(f.inverse(f.forward(phi) + 0.1)), abs=1e-14)
         assert start_limit < core.speed_radps[0, 0] < core.tau_radps
 
@@ -391,7 +391,7 @@ def test_integrated_motion_follows_the_travel_time_map_across_vertices(sign):
     integration of min(|w|, limit where it is) says. The euler motion overshoots at that vertex."""
     cfg = dict(n_robots=1, body="rectangle", body_aspect=5.0, period_ticks=1, synchronous=True)
     core = Core(**cfg)
-    f = core.travel
+    f = core.monitor.bounds.travel
     # The vertex where the limit drops most in the direction of travel, and a start just before it.
     vs = core.body.path_vertex_angle
     before = core.body.speed_limit_radps(vs - 1e-9, 0.2)

@@ -44,11 +44,11 @@ def test_the_bound_at_the_lowest_speeds_costs_no_more_than_at_normal_ones(body, 
     core = make_core(cfg, batch_size=2)
     t = time.process_time()
     core.reset(seed=[0, 1])
-    bound = core.lower_bound_s()
+    bound = core.monitor.lower_bound_s(core)
     core.step(core.observe()[..., 0] * 0)
     assert time.process_time() - t < RESET_BUDGET_S
     # still a useful bound: within a factor 2 of the continuous-time one (which ignores the clock), not 0
-    free = core.lower_bound_clock_free_s()
+    free = core.monitor.lower_bound_clock_free_s(core)
     assert (bound >= 0.5 * free).all() and (free > 0).all()
 
 
@@ -58,13 +58,13 @@ def test_the_clipped_rollout_keeps_the_exact_bound_where_it_reaches():
     cfg = EnvConfig(body="triangle", n_robots=10, path_motion="euler")  # the motion whose bound is rolled out
     a = make_core(cfg, batch_size=4)
     a.reset(seed=[0, 1, 2, 3])
-    exact = a.lower_bound_s().copy()
+    exact = a.monitor.lower_bound_s(a).copy()
     old = lower_bound.EULER_MAX_TICKS
     try:
         lower_bound.EULER_MAX_TICKS = 3  # far below the goal's tick: the top-speed extension takes over
         b = make_core(cfg, batch_size=4)
         b.reset(seed=[0, 1, 2, 3])
-        loose = b.lower_bound_s()
+        loose = b.monitor.lower_bound_s(b)
     finally:
         lower_bound.EULER_MAX_TICKS = old
     assert (loose <= exact).all() and (loose > 0.5 * exact).all() and (loose < exact).any()

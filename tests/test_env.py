@@ -1,4 +1,4 @@
-"""The PettingZoo view: API tests, registry, bad input, determinism, pickling."""
+"""The PettingZoo view (its API tests: test_pettingzoo_api.py): registry, bad input, determinism, pickling."""
 
 import copy
 import dataclasses
@@ -8,19 +8,10 @@ import pickle
 import numpy as np
 import pettingzoo
 import pytest
-from pettingzoo.test import api_test, max_cycles_test, parallel_api_test
+from pettingzoo.test import max_cycles_test
 
 import swarm_env
 from swarm_env.config import EnvConfig
-
-
-@pytest.mark.parametrize("kwargs", [{}, {"body": "square", "action_type": "discrete"}, {"privileged_obs": True}])
-def test_parallel_api(kwargs):
-    parallel_api_test(swarm_env.parallel_env(n_robots=6, episode_s=3.0, **kwargs), num_cycles=40)
-
-
-def test_aec_api():
-    api_test(swarm_env.env(n_robots=5, episode_s=2.0), num_cycles=30)
 
 
 def test_max_cycles():

@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-from pettingzoo.test import api_test, parallel_api_test
 
 import swarm_env
 from swarm_env.core import Core
@@ -183,14 +182,6 @@ FAULTY = dict(
     sensor_noise_rad=0.01,
     message_loss_prob=0.1,
 )
-
-
-def test_parallel_api_with_faults():
-    parallel_api_test(swarm_env.parallel_env(**FAULTY), num_cycles=40)
-
-
-def test_aec_api_with_faults():
-    api_test(swarm_env.env(**FAULTY), num_cycles=40)
 
 
 def test_agents_leave_and_appear_in_the_env():

@@ -213,7 +213,7 @@ def search_least_formed_tick(cfg: EnvConfig, angles, phases, periods, max_ticks:
         if prune:
             def hopeful(st_, t: int = t) -> bool:
                 start = np.where((st_[1] == 0.0) & (st_[2] == 0.0), st_[3], 0)
-                lb = probe.bounds.lower_bound_of(st_[0], start, from_rest=False)
+                lb = probe.monitor.bounds.lower_bound_of(st_[0], start, from_rest=False)
                 return t + round(lb / cfg.tick_s) <= max_ticks
             frontier = {k: v for k, v in frontier.items() if hopeful(v)}
     return None

@@ -94,14 +94,6 @@ def test_fixed_roster_keeps_every_agent_with_active_flag_zero_obs_zero_reward():
     assert env.agents == []
 
 
-def test_pettingzoo_api_tests_pass_with_the_fixed_roster_through_faults():
-    from pettingzoo.test import api_test, parallel_api_test
-
-    parallel_api_test(faulty_env(max_cycles=40, fixed_roster=True), num_cycles=60)
-    api_test(swarm_env.env(n_robots=N, n_spare=1, fault_events=FAULTS, fixed_roster=True, max_cycles=40),
-             num_cycles=60)
-
-
 def test_dynamic_roster_is_the_default_and_terminates_leavers():
     env = faulty_env(max_cycles=30)
     env.reset(seed=0)

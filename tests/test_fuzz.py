@@ -312,10 +312,10 @@ def test_every_public_core_method_checks_its_arguments(backend):
         lambda: core.schedule_events(0, [(1e18, "crash", 0)]),
         lambda: core.schedule_events(0, [(1.0, "crash", 4)]),
         lambda: core.relink(np.ones(3, dtype=bool)),
-        lambda: core.lower_bound_s([5]),
-        lambda: core.lower_bound_of(np.array([0.0, math.nan])),
-        lambda: core.robot_positions_m(-1),
-        lambda: core.robot_positions_m(2),
+        lambda: core.monitor.lower_bound_s(core, [5]),
+        lambda: core.monitor.bounds.lower_bound_of(np.array([0.0, math.nan])),
+        lambda: core.env_index(-1),
+        lambda: core.env_index(2),
     ]
     for k, call in enumerate(calls):
         with pytest.raises(ValueError):

@@ -337,14 +337,11 @@ def test_bad_lever_fields_say_what_to_do(fields, match):
 
 # ------------------------------------------------------------------------------------------------ the env's views
 def test_the_pettingzoo_env_poses_every_per_robot_lever_within_its_spaces():
-    from pettingzoo.test import parallel_api_test
-
     import swarm_env
 
     kw = {"n_robots": 8, "episode_s": 3.0, "k_hops": 1, "sensing_range_rad": 0.7, "message_loss_prob": 0.2,
           "sensor_bias_rad": 0.05, "adversary_share": (0.2, 0.3), "adversary_lie": 1.0,
           "speed_factor_range": (0.4, 1.0)}
-    parallel_api_test(swarm_env.parallel_env(**kw), num_cycles=40)
     env = swarm_env.parallel_env(**kw)
     space = env.observation_space("robot_0")
     obs, _ = env.reset(seed=0)

@@ -133,12 +133,12 @@ def test_lower_bound_on_the_circle_has_the_closed_form_for_delta_0():
         dev = p - TWO_PI * np.arange(9) / 9
         v = min(core.tau_radps, 0.2 / 2.0)
         free = (dev.max() - dev.min()) / 2 / v
-        assert core.lower_bound_clock_free_s()[0] == pytest.approx(free, abs=1e-6)
+        assert core.monitor.lower_bound_clock_free_s(core)[0] == pytest.approx(free, abs=1e-6)
         if k % 2 == 0:
-            assert core.lower_bound_s()[0] == pytest.approx(math.ceil(free / 0.1 - 1e-6) * 0.1, abs=1e-9)
+            assert core.monitor.lower_bound_s(core)[0] == pytest.approx(math.ceil(free / 0.1 - 1e-6) * 0.1, abs=1e-9)
         else:
             assert core.countdown_ticks[0].max() > 0
-            assert core.lower_bound_s()[0] >= free - 1e-9
+            assert core.monitor.lower_bound_s(core)[0] >= free - 1e-9
 
 
 @pytest.mark.parametrize(
@@ -161,11 +161,11 @@ def test_lower_bound_never_exceeds_the_time_a_policy_took(body, extra):
         core.step(a)
     reached = ~np.isnan(core.episode.time_to_goal_s)
     assert reached.sum() > 40
-    assert np.all(core.lower_bound_s()[reached] <= core.episode.time_to_goal_s[reached] + 1e-9)
+    assert np.all(core.monitor.lower_bound_s(core)[reached] <= core.episode.time_to_goal_s[reached] + 1e-9)
     # On a polygon the clock-free figure uses the continuous travel time and the clock-aware one the core's Euler
     # step, which may be up to a tick faster; on the circle the two agree.
     slack = 1e-9 if body == "circle" else core.config.tick_s + 1e-9
-    assert np.all(core.lower_bound_clock_free_s() <= core.lower_bound_s() + slack)
+    assert np.all(core.monitor.lower_bound_clock_free_s(core) <= core.monitor.lower_bound_s(core) + slack)
 
 
 def test_metrics_are_in_the_env_infos():

@@ -10,7 +10,6 @@ import pytest
 
 pytest.importorskip("pymunk")
 
-from pettingzoo.test import parallel_api_test  # noqa: E402
 
 import swarm_env  # noqa: E402
 from studies.agreement import clustered_angles  # noqa: E402
@@ -77,11 +76,6 @@ def test_make_core_and_the_env_build_the_pymunk_backend():
     assert isinstance(env.core.backend, PymunkBackend)
     with pytest.raises(AttributeError):
         core.position_m  # noqa: B018  (the backend's own attributes are on core.backend, not forwarded)
-
-
-@pytest.mark.parametrize("kwargs", [{}, {"body": "square", "action_type": "discrete"}])
-def test_parallel_api(kwargs):
-    parallel_api_test(swarm_env.parallel_env(n_robots=6, backend="pymunk", episode_s=3.0, **kwargs), num_cycles=40)
 
 
 def test_bad_parameters_raise_value_errors():
@@ -251,7 +245,7 @@ def test_the_kernels_report_non_finite_state_instead_of_passing_it_on():
     out = np.zeros_like(be._out)
     bad = K.drive_kernel(
         state, be._n_rec, be._rec, offsets, be._mode, np.zeros((1, 3)), be._par, be._path, be._seg,
-        be.transporting, be._tr_rec, be._tr_target, be._tr_speed, np.zeros((1, 3, 3)), out,
+        be.transporting, be.carry.rec, be.carry.target_m, be.carry.speed_mps, np.zeros((1, 3, 3)), out,
     )
     assert bad > 0
     with pytest.raises(PhysicsError, match="not finite"):

@@ -292,7 +292,7 @@ def test_snapshots_are_fresh_read_only_copies_of_the_state_before_each_action():
             arr = getattr(s, name)
             assert not arr.flags.writeable
             assert not np.shares_memory(arr, getattr(core, name, arr[:0]))
-        assert s.body is not core.body and s.config is not core.config and s.travel is not core.travel
+        assert s.body is not core.body and s.config is not core.config and s.travel is not core.monitor.bounds.travel
     # the copies are made for the rollout: not the core's, but equal to them
     assert spy.seen[0].body == core.body and spy.seen[0].config == core.config
     assert spy.seen[0].clock_of(np.zeros(6, dtype=np.int64)).tick_s == cfg.tick_s

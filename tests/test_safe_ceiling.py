@@ -123,7 +123,7 @@ def test_the_ceiling_of_an_unsafe_start_is_its_bound():
     rec = _episode(cfg, angles, [], policy="oracle")
     core = make_core(cfg, 1)
     core.reset(seed=0, options={"angles": angles, "phases": [0] * n})
-    lb = core.bounds.safe_bound_of(angles, np.zeros(n, dtype=np.int64), None)
+    lb = core.monitor.bounds.safe_bound_of(angles, np.zeros(n, dtype=np.int64), None)
     ticks = round(cfg.episode_s / cfg.tick_s)
     k = round(lb / cfg.tick_s)
     assert k > 5

@@ -63,3 +63,64 @@ def test_the_mirror_reverses_each_block_and_negates_only_the_speeds():
         np.testing.assert_array_equal(perm[block], np.arange(block.start, block.stop)[::-1])
     assert perm[lay.plans] == lay.plans
     assert (sign[lay.speeds] == -1).all() and (np.delete(sign, np.arange(lay.speeds.start, lay.speeds.stop)) == 1).all()
+
+
+class _TwoGaps:
+    """A toy layout: a robot's own two gaps (behind, ahead), rad / pi."""
+
+    def __init__(self, n_slots: int) -> None:
+        self.dim, self.floats = 2, 2 * n_slots
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(2, dtype=np.float32), np.full(2, 2.0, dtype=np.float32)
+
+
+class _OwnGapsTask(task.Task):
+    """A new task in this file alone: k = 1 with a sensing range (a robot sees its own two gaps, capped at the
+    range) and a reward of minus the largest gap."""
+
+    RANGE_RAD = 0.5
+
+    def __init__(self, config: EnvConfig) -> None:
+        super().__init__(config)
+        self.layout = _TwoGaps(config.n_slots)
+
+    def observe(self, state, gap_noise_rad=None):
+        a = state.angle_rad
+        ahead = np.mod(np.take_along_axis(a, np.maximum(state.nxt, 0), axis=1) - a, 2 * np.pi)
+        behind = np.mod(a - np.take_along_axis(a, np.maximum(state.prv, 0), axis=1), 2 * np.pi)
+        obs = np.minimum(np.stack([behind, ahead], axis=2), self.RANGE_RAD) / np.pi
+        return np.where(state.live[..., None], obs, 0.0).astype(np.float32)
+
+    def rewards(self, state, metrics):
+        return np.where(state.live, -metrics.max_gap_rad[:, None], 0.0).astype(np.float32)
+
+
+def test_a_task_class_in_another_file_changes_observations_and_rewards_and_nothing_else():
+    cfg = EnvConfig(n_robots=6, k_hops=2)
+    toy, ref = Core(cfg, 2, task=_OwnGapsTask), Core(cfg, 2)
+    rng = np.random.default_rng(0)
+    for core in (toy, ref):
+        core.reset(seed=3)
+    for _ in range(20):
+        actions = rng.uniform(-1, 1, (2, cfg.n_slots))
+        toy.step(actions)
+        ref.step(actions)
+        np.testing.assert_array_equal(toy.angle_rad, ref.angle_rad)  # the task changes no dynamics
+        obs = toy.observe()
+        assert obs.shape == (2, 6, 2) and ref.observe().shape == (2, 6, ref.layout.dim)
+        np.testing.assert_allclose(obs[..., 1], np.minimum(ref.observe()[..., ref.layout.own_gap_ahead],
+                                                           _OwnGapsTask.RANGE_RAD / np.pi), rtol=1e-6)
+        np.testing.assert_array_equal(toy.rewards(), np.float32(-toy.metrics.max_gap_rad[:, None]) * np.ones((1, 6)))
+        assert not np.array_equal(toy.rewards(), ref.rewards())
+    # The PettingZoo env takes the task too, and its spaces follow the task's layout.
+    env = swarm_env.parallel_env(cfg, task=_OwnGapsTask)
+    obs, _ = env.reset(seed=1)
+    assert env.observation_space("robot_0").shape == (2,) and all(o.shape == (2,) for o in obs.values())
+    _, rewards, *_ = env.step({a: np.zeros(1, dtype=np.float32) for a in env.agents})
+    assert set(rewards.values()) == {-float(np.float32(env.core.metrics.max_gap_rad[0]))}
+
+
+def test_a_task_must_be_a_task_class():
+    with pytest.raises(ValueError, match="swarm_env.task.Task"):
+        Core(EnvConfig(n_robots=3), task=lambda config: object())

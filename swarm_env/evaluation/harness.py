@@ -48,9 +48,9 @@ RAY_CONNECT_TIMEOUT_S = 10.0
 
 def obs_floats(config: EnvConfig) -> int:
     """Observation floats of one env: slots x obs_dim."""
-    from swarm_env.task import layout_for
+    from swarm_env.layout import ObsLayout
 
-    return config.n_slots * layout_for(config).dim
+    return ObsLayout.of(config).floats
 
 
 def max_workers() -> int:

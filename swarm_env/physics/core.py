@@ -43,11 +43,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarm_env import checks, dynamics
+from swarm_env import dynamics
 from swarm_env.config import MIN_PHYSICS_RADIUS_M
 from swarm_env.physics import kernels as K
+from swarm_env.physics.carry import Carry
 from swarm_env.physics.params import PhysicsError, PhysicsParams, as_params
-from swarm_env.ring import sector_index
+from swarm_env.ring import TWO_PI, sector_index
 from swarm_env.state import State
 
 try:
@@ -58,7 +59,6 @@ except ImportError as err:  # pragma: no cover - depends on the install
         'the pymunk backend needs pymunk: pip install "swarm_env[physics]" (or pip install "pymunk>=7")'
     ) from err
 
-TWO_PI = 2.0 * math.pi
 GET_FIELDS = pmb.BodyFields.ANGLE | pmb.BodyFields.POSITION | pmb.BodyFields.VELOCITY | pmb.BodyFields.ANGULAR_VELOCITY
 SET_FIELDS = GET_FIELDS  # set what is read: pose and velocity (pass-through for every body not driven)
 ID_FIELDS = pmb.BodyFields.BODY_ID
@@ -108,6 +108,22 @@ def _edge_segments(geo: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     return seg, h
 
 
+def _kernel_params(cfg: Any, p: PhysicsParams, gc: NDArray[np.float64], k_e: float) -> NDArray[np.float64]:
+    """The drive kernel's parameter vector (``kernels.P_*``) of a config and its physics parameters."""
+    par = np.zeros(K.N_PAR)
+    par[[K.P_GCX, K.P_GCY]] = gc
+    par[K.P_CIRCLE] = 1.0 if cfg.body_geometry.is_circle else 0.0
+    par[K.P_OMEGA] = cfg.max_speed_mps
+    par[K.P_RADIUS] = cfg.robot_radius_m
+    par[K.P_KTHETA] = p.heading_gain_per_s
+    par[K.P_KE] = k_e
+    par[K.P_TILT] = p.max_tilt_rad
+    par[K.P_VEPS] = 0.05 * cfg.max_speed_mps
+    par[K.P_TRGAIN] = 0.5
+    par[K.P_TRROT] = 1.0
+    return par
+
+
 class _World:
     """The pymunk objects of one environment (picklable: pymunk pickles spaces, bodies, shapes and joints)."""
 
@@ -122,6 +138,81 @@ class _World:
         self.body_shape: Any = None  # the convex body's shape (static, or on ``carried``)
         self.carried: Any = None  # the convex body's dynamic Body once lifted
 
+    def add_robot(self, i: int, live: bool, pose: tuple[float, float, float], p: PhysicsParams, radius_m: float,
+                  moment: float) -> None:
+        """Put robot i down at ``pose`` (x, y, heading): a dynamic disc with its drive and sideways grip when
+        ``live`` (put down braked), a kinematic one (an obstacle) when stuck."""
+        x, y, heading = pose
+        body = pymunk.Body(p.robot_mass_kg, moment) if live else pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        body.position = (x, y)
+        body.angle = heading
+        shape = pymunk.Circle(body, radius_m)
+        shape.friction = p.robot_friction
+        shape.elasticity = 0.0
+        self.space.add(body, shape)
+        self.robot[i], self.shape[i] = body, shape
+        if not live:
+            return
+        control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        control.position = (x, y)
+        control.angle = heading
+        drive = pymunk.PivotJoint(control, body, (0.0, 0.0), (0.0, 0.0))
+        drive.max_bias = 0.0  # a velocity motor: no position correction
+        drive.max_force = p.lateral_force_n  # put down braked (at rest); see PymunkBackend._set_brakes
+        drive.collide_bodies = False
+        side = pymunk.GrooveJoint(control, body, (-1.0, 0.0), (1.0, 0.0), (0.0, 0.0))
+        side.max_bias = 0.0  # the wheels' sideways grip: no sideways velocity, up to lateral_force_n
+        side.max_force = p.lateral_force_n
+        side.collide_bodies = False
+        self.space.add(control, drive, side)
+        self.control[i], self.drive[i], self.side[i] = control, drive, side
+
+    def remove_robot(self, i: int) -> None:
+        """Take robot i's bodies, shapes and joints out of the space."""
+        objs = [o for o in (self.grip[i], self.side[i], self.drive[i], self.control[i], self.shape[i], self.robot[i])
+                if o is not None]
+        if objs:
+            self.space.remove(*objs)
+        self.grip[i] = self.side[i] = self.drive[i] = self.control[i] = self.shape[i] = self.robot[i] = None
+
+    def body_ids(self) -> dict[int, tuple[int, int]]:
+        """pymunk body id -> (record kind, slot) of every body the kernels drive or read (``kernels.KIND_*``)."""
+        ids: dict[int, tuple[int, int]] = {}
+        for i in range(len(self.robot)):
+            if self.robot[i] is not None:
+                ids[self.robot[i].id] = (K.KIND_ROBOT, i)
+            if self.control[i] is not None:
+                ids[self.control[i].id] = (K.KIND_CONTROL, i)
+        if self.carried is not None:
+            ids[self.carried.id] = (K.KIND_CARRIED, -1)
+        return ids
+
+    def grip_robot(self, i: int) -> None:
+        """Robot i grips the lifted body: a pivot at its centre, no collisions within the assembly."""
+        assert self.carried is not None
+        robot = self.robot[i]
+        self.shape[i].filter = pymunk.ShapeFilter(group=GRIP_GROUP)
+        joint = pymunk.PivotJoint(robot, self.carried, tuple(robot.position))
+        joint.collide_bodies = False
+        self.space.add(joint)
+        self.grip[i] = joint
+
+    def lift(self, body_shape: Any, geo: Any, mass_kg: float, gc: NDArray[np.float64]) -> None:
+        """The static body becomes a dynamic one of ``mass_kg`` (its moment from its shape) at ``gc``, unturned;
+        ``body_shape(body, offset)`` makes its shape."""
+        self.space.remove(self.body_shape)
+        if geo.is_circle:
+            moment = pymunk.moment_for_circle(mass_kg, 0.0, geo.rad_m)
+        else:
+            moment = pymunk.moment_for_poly(mass_kg, [tuple(v) for v in (geo.vertices - geo.gc)])
+        carried = pymunk.Body(mass_kg, moment)
+        carried.position = (float(gc[0]), float(gc[1]))
+        carried.angle = 0.0
+        shape = body_shape(carried, offset=np.zeros(2))
+        shape.filter = pymunk.ShapeFilter(group=GRIP_GROUP)
+        self.space.add(carried, shape)
+        self.carried, self.body_shape = carried, shape
+
 
 class PymunkBackend:
     """The pymunk backend (``swarm_env.core.Backend``): two-wheeled robots with real contacts (module docstring).
@@ -135,11 +226,8 @@ class PymunkBackend:
     -------------------------------------------------------------------------
     position_m : (B, N, 2) float64, each robot's real centre in metres (last known one for crashed robots).
     heading_rad : (B, N) float64, each robot's heading (its body's angle; forward = wheels' positive direction).
-    body_pose : (B, 3) float64, (x, y, angle) of the convex body's centre of gravity and rotation, metres, radians.
-    gripping : (B, N) bool, robots holding the lifted body (transport).
-    transporting : (B,) bool, environments whose body is lifted.
-    load_n : (B, N) float64, each gripping robot's vertical load this tick, newtons (NaN elsewhere or when tipped).
-    tipped : (B,) bool, this tick the body's gc was outside the grippers' convex hull (no static equilibrium).
+    body_pose, gripping, transporting, load_n, tipped : the transport's arrays (``carry``, a
+    ``swarm_env.physics.carry.Carry``: the body's pose, who grips it, which envs carry it, the loads, tipping).
     The backend counts, in the core's ``order_violations`` (B,), the ticks on which the robots' cyclic order around
     gc changed (0 inside the envelope of docs/physics.md; reported in infos and records).
     """
@@ -169,12 +257,10 @@ class PymunkBackend:
         self._held = np.zeros((B, N))
         self.position_m = np.zeros((B, N, 2))
         self.heading_rad = np.zeros((B, N))
-        self.body_pose = np.zeros((B, 3))
-        self.body_pose[:, :2] = self.core.body.gc
-        self.gripping = np.zeros((B, N), dtype=bool)
-        self.transporting = np.zeros(B, dtype=bool)
-        self.load_n = np.full((B, N), np.nan)
-        self.tipped = np.zeros(B, dtype=bool)
+        self.carry = Carry(B, N, self.core.body.gc)
+        c = self.carry  # the transport's arrays, shared: public on the backend as documented
+        self.body_pose, self.gripping, self.transporting, self.load_n, self.tipped = (
+            c.body_pose, c.gripping, c.transporting, c.load_n, c.tipped)
         self._order_ok = np.ones(B, dtype=bool)
         self._braking = np.zeros((B, N), dtype=bool)  # drive joints currently holding with the brake force
         self._state = np.zeros((B, R, stride))
@@ -184,10 +270,6 @@ class PymunkBackend:
         self._rec = np.zeros((B, R, 2), dtype=np.int64)  # each record's (kind, slot)
         self._fresh = np.zeros(B, dtype=bool)  # _state holds the space's current records (nothing changed since)
         self._stale = np.zeros(B, dtype=bool)
-        self._tr_rec = np.zeros(B, dtype=np.int64)
-        self._tr_target = np.zeros((B, 2))
-        self._tr_speed = np.zeros(B)
-        self._tr_weight_n = np.zeros(B)
         self._worlds: list[_World | None] = [None] * B
         self._gc = np.asarray(self.core.body.gc, dtype=np.float64)
         seg, seg_h = _edge_segments(self.core.body)
@@ -196,17 +278,7 @@ class PymunkBackend:
         self._path = np.ascontiguousarray(
             np.vstack([geo.path_vertex_angle, geo.path_normal_angle, geo.path_h_m, seg_h])
         )
-        self._par = np.zeros(K.N_PAR)
-        self._par[[K.P_GCX, K.P_GCY]] = self._gc
-        self._par[K.P_CIRCLE] = 1.0 if geo.is_circle else 0.0
-        self._par[K.P_OMEGA] = cfg.max_speed_mps
-        self._par[K.P_RADIUS] = r
-        self._par[K.P_KTHETA] = p.heading_gain_per_s
-        self._par[K.P_KE] = self._k_e
-        self._par[K.P_TILT] = p.max_tilt_rad
-        self._par[K.P_VEPS] = 0.05 * cfg.max_speed_mps
-        self._par[K.P_TRGAIN] = 0.5
-        self._par[K.P_TRROT] = 1.0
+        self._par = _kernel_params(cfg, p, self._gc, self._k_e)
         self._make_buffers()
 
     # ------------------------------------------------------------------ pickling
@@ -246,12 +318,8 @@ class PymunkBackend:
         space.add(w.body_shape)
         self._worlds[b] = w
         self._mode[b] = K.MODE_ABSENT
-        self.transporting[b] = False
-        self.gripping[b] = False
-        self.load_n[b] = np.nan
-        self.tipped[b] = False
+        self.carry.drop(b, self._gc)
         self.core.order_violations[b] = 0
-        self.body_pose[b] = (self._gc[0], self._gc[1], 0.0)
         self._sync(b)
 
     def _body_shape(self, body: Any, offset: NDArray[np.float64]) -> Any:
@@ -335,47 +403,19 @@ class PymunkBackend:
     def _add_robot(self, b: int, i: int, mode: int, pose: tuple[float, float, float]) -> None:
         w = self._worlds[b]
         assert w is not None
-        p = self.params
-        r = self.core.config.robot_radius_m
-        x, y, heading = pose
-        if mode == K.MODE_LIVE:
-            body = pymunk.Body(p.robot_mass_kg, self._moment)
-        else:
-            body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        body.position = (x, y)
-        body.angle = heading
-        shape = pymunk.Circle(body, r)
-        shape.friction = p.robot_friction
-        shape.elasticity = 0.0
-        w.space.add(body, shape)
-        w.robot[i], w.shape[i] = body, shape
-        if mode == K.MODE_LIVE:
-            control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-            control.position = (x, y)
-            control.angle = heading
-            drive = pymunk.PivotJoint(control, body, (0.0, 0.0), (0.0, 0.0))
-            drive.max_bias = 0.0  # a velocity motor: no position correction
-            drive.max_force = p.lateral_force_n  # put down braked (at rest); see _set_brakes
-            drive.collide_bodies = False
-            side = pymunk.GrooveJoint(control, body, (-1.0, 0.0), (1.0, 0.0), (0.0, 0.0))
-            side.max_bias = 0.0  # the wheels' sideways grip: no sideways velocity, up to lateral_force_n
-            side.max_force = p.lateral_force_n
-            side.collide_bodies = False
-            w.space.add(control, drive, side)
-            w.control[i], w.drive[i], w.side[i] = control, drive, side
+        live = mode == K.MODE_LIVE
+        w.add_robot(i, live, pose, self.params, self.core.config.robot_radius_m, self._moment)
+        if live:
             self._braking[b, i] = True
             if self.transporting[b]:
-                self._grip(b, i)
-        self.position_m[b, i] = (x, y)
-        self.heading_rad[b, i] = heading
+                self.carry.grip(w, b, i)
+        self.position_m[b, i] = pose[:2]
+        self.heading_rad[b, i] = pose[2]
 
     def _remove_robot(self, b: int, i: int) -> None:
         w = self._worlds[b]
         assert w is not None
-        objs = [o for o in (w.grip[i], w.side[i], w.drive[i], w.control[i], w.shape[i], w.robot[i]) if o is not None]
-        if objs:
-            w.space.remove(*objs)
-        w.grip[i] = w.side[i] = w.drive[i] = w.control[i] = w.shape[i] = w.robot[i] = None
+        w.remove_robot(i)
         self.gripping[b, i] = False
         self._braking[b, i] = False
 
@@ -383,14 +423,7 @@ class PymunkBackend:
         """Re-read the order in which env b's space iterates its bodies (it changes when bodies come and go)."""
         w = self._worlds[b]
         assert w is not None
-        ids: dict[int, tuple[int, int]] = {}
-        for i in range(len(w.robot)):
-            if w.robot[i] is not None:
-                ids[w.robot[i].id] = (K.KIND_ROBOT, i)
-            if w.control[i] is not None:
-                ids[w.control[i].id] = (K.KIND_CONTROL, i)
-        if w.carried is not None:
-            ids[w.carried.id] = (K.KIND_CARRIED, -1)
+        ids = w.body_ids()
         buf = self._get_bufs[b]
         buf.clear()
         pmb.get_space_bodies(w.space, ID_FIELDS, buf)
@@ -404,7 +437,7 @@ class PymunkBackend:
             kind, slot = ids.get(body_id, (K.KIND_OTHER, -1))
             self._rec[b, r] = (kind, slot)
             if kind == K.KIND_CARRIED:
-                self._tr_rec[b] = r
+                self.carry.rec[b] = r
         self._set_bufs[b].set_float_buf(self._out[b, :n].reshape(-1))
         self._fresh[b] = False
 
@@ -442,7 +475,8 @@ class PymunkBackend:
             self._read(spaces, skip_fresh=k == 0)
             bad = K.drive_kernel(
                 self._state, self._n_rec, self._rec, self._off, self._mode, target, self._par, self._path,
-                self._seg, self.transporting, self._tr_rec, self._tr_target, self._tr_speed, self._pose, self._out,
+                self._seg, self.transporting, self.carry.rec, self.carry.target_m, self.carry.speed_mps, self._pose,
+                self._out,
             )
             if bad:
                 raise PhysicsError(
@@ -456,7 +490,7 @@ class PymunkBackend:
         self._fresh[:] = True
         c = self.core
         bad = K.writeback_kernel(
-            self._state, self._n_rec, self._rec, self._off, self._mode, self._gc, self.transporting, self._tr_rec,
+            self._state, self._n_rec, self._rec, self._off, self._mode, self._gc, self.transporting, self.carry.rec,
             c.angle_rad, c.speed_radps, c.distance_rad, c.reversals, c.last_dir, c.present, c.nxt, cfg.tick_s,
             c.tau_radps, p.still_rad, self.position_m, self.heading_rad, self._held, self._order_ok,
         )
@@ -467,7 +501,7 @@ class PymunkBackend:
             self.core.order_violations += broken
             dynamics.relink(self.core, broken)
         if self.transporting.any():
-            self._update_loads()
+            self.carry.update_loads(self._state, self._off, self.position_m)
 
     def _set_brakes(self, target: NDArray[np.float64]) -> None:
         """A live robot told to stop brakes: its drive holds with the wheels' full grip (``lateral_force_n``) instead
@@ -497,104 +531,11 @@ class PymunkBackend:
             self._state[b, :n] = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(n, self._state.shape[2])
 
     # ------------------------------------------------------------------ transport
-    def start_transport(
-        self,
-        env_ids: ArrayLike | None = None,
-        *,
-        target_m: ArrayLike = (0.0, 0.0),
-        body_mass_kg: float = 10.0,
-        gravity_mps2: float = 9.81,
-        speed_mps: float | None = None,
-        gain_per_s: float = 0.5,
-        turn_gain_per_s: float = 1.0,
-    ) -> None:
-        """Lift the body in envs ``env_ids`` and start carrying it to ``target_m`` (x, y) metres.
-
-        The static body becomes a dynamic one of mass ``body_mass_kg`` (uniform: its moment from its shape), each
-        live robot grips it with a ``PivotJoint`` at its centre (robots and body become one rigid assembly that
-        does not collide with itself), and stuck robots are left on the floor (taken out of the space: the lifted
-        body passes over them). From then on the drive controller moves every gripping robot with the velocity its
-        grip point needs for the body to head for the target at ``min(speed_mps, gain_per_s * distance)`` (default
-        speed: omega / 2, leaving wheel speed for steering) while turning back to its original orientation
-        (``turn_gain_per_s``); the robots' shadow angles are measured in the body's frame, so the structure metrics
-        keep their meaning. A crash releases that robot's grip. Each tick ``load_n`` holds every gripping robot's
-        vertical load (``swarm_env.physics.loads``: least-norm, non-negative, static equilibrium of the weight
-        ``body_mass_kg * gravity_mps2``) and ``tipped`` says where there is none (gc outside the grippers' hull).
-        """
-        ids = self.core.env_ids(env_ids)
-        tgt = np.asarray(target_m, dtype=np.float64).reshape(-1)
-        if tgt.shape != (2,) or not np.all(np.isfinite(tgt)):
-            raise ValueError(f"target_m must be two finite numbers (x, y) in metres, got {target_m!r}")
-        body_mass_kg = checks.positive(body_mass_kg, "body_mass_kg", unit="kg")
-        gravity_mps2 = checks.positive(gravity_mps2, "gravity_mps2", unit="m/s^2")
-        gain_per_s = checks.positive(gain_per_s, "gain_per_s", unit="1/s")
-        turn_gain_per_s = checks.finite(turn_gain_per_s, "turn_gain_per_s", lo=0.0, unit="1/s")
-        speed = (0.5 * self.core.config.max_speed_mps if speed_mps is None
-                 else checks.positive(speed_mps, "speed_mps", unit="m/s"))
-        if ids.size and (ids.min() < 0 or ids.max() >= self.core.B):
-            raise ValueError(f"env_ids must lie in [0, {self.core.B}), got {ids.tolist()}")
-        if self.transporting[ids].any():
-            raise ValueError(f"envs {ids[self.transporting[ids]].tolist()} are already transporting; reset them first")
-        self._par[K.P_TRGAIN] = float(gain_per_s)
-        self._par[K.P_TRROT] = float(turn_gain_per_s)
-        self._sync_all()
-        for b in ids:
-            b = int(b)
-            w = self._worlds[b]
-            assert w is not None
-            w.space.remove(w.body_shape)
-            geo = self.core.body
-            mass = float(body_mass_kg)
-            if geo.is_circle:
-                moment = pymunk.moment_for_circle(mass, 0.0, geo.rad_m)
-            else:
-                moment = pymunk.moment_for_poly(mass, [tuple(v) for v in (geo.vertices - geo.gc)])
-            carried = pymunk.Body(mass, moment)
-            carried.position = (float(self._gc[0]), float(self._gc[1]))
-            carried.angle = 0.0
-            shape = self._body_shape(carried, offset=np.zeros(2))
-            shape.filter = pymunk.ShapeFilter(group=GRIP_GROUP)
-            w.space.add(carried, shape)
-            w.carried, w.body_shape = carried, shape
-            self.transporting[b] = True
-            self._tr_target[b] = tgt
-            self._tr_speed[b] = speed
-            self._tr_weight_n[b] = mass * float(gravity_mps2)
-            self.body_pose[b] = (self._gc[0], self._gc[1], 0.0)
-            for i in np.flatnonzero(self._mode[b] == K.MODE_LIVE):
-                self._grip(b, int(i))
-            self._sync(b)  # stuck robots: MODE_STUCK -> MODE_LEFT
-            self._refresh(b)
-            self._update_loads(b)
-
-    def _grip(self, b: int, i: int) -> None:
-        w = self._worlds[b]
-        assert w is not None and w.carried is not None
-        robot = w.robot[i]
-        w.shape[i].filter = pymunk.ShapeFilter(group=GRIP_GROUP)
-        joint = pymunk.PivotJoint(robot, w.carried, tuple(robot.position))
-        joint.collide_bodies = False
-        w.space.add(joint)
-        w.grip[i] = joint
-        self.gripping[b, i] = True
-
-    def _update_loads(self, b: int | None = None) -> None:
-        from swarm_env.physics.loads import vertical_loads
-
-        envs = np.flatnonzero(self.transporting) if b is None else [b]
-        ox, oy, oa = self._off[1], self._off[2], self._off[0]
-        for e in envs:
-            w = self._worlds[e]
-            assert w is not None and w.carried is not None
-            if b is None:
-                rec = self._state[e, self._tr_rec[e]]
-                self.body_pose[e] = (rec[ox], rec[oy], rec[oa])
-            grip = np.flatnonzero(self.gripping[e])
-            self.load_n[e] = np.nan
-            f = vertical_loads(self.position_m[e, grip], self.body_pose[e, :2], float(self._tr_weight_n[e]))
-            self.tipped[e] = f is None
-            if f is not None:
-                self.load_n[e, grip] = f
+    def start_transport(self, env_ids: ArrayLike | None = None, **kwargs: Any) -> None:
+        """Lift the body in envs ``env_ids`` and start carrying it: ``swarm_env.physics.carry.Carry.start`` (its
+        keywords ``target_m``, ``body_mass_kg``, ``gravity_mps2``, ``speed_mps``, ``gain_per_s``,
+        ``turn_gain_per_s``, and what carrying does)."""
+        self.carry.start(self, self.core.env_ids(env_ids), **kwargs)
 
     # ------------------------------------------------------------------ checks and views
     def robot_positions_m(self, b: int) -> NDArray[np.float64]:
@@ -620,32 +561,36 @@ class PymunkBackend:
 
     def check_sync(self, b: int) -> list[str]:
         """What is wrong between env b's arrays and its space (empty when they agree): for tests and debugging."""
-        b = self.core.env_index(b)
-        w = self._worlds[b]
-        if w is None:
-            return ["no space"]
-        problems = []
-        in_space = set(w.space.bodies)
-        want = self._want()[b]
-        for i in range(self.core.N):
-            body = w.robot[i]
-            m = int(want[i])
-            if m == K.MODE_LIVE:
-                if body is None or body not in in_space or body.body_type != pymunk.Body.DYNAMIC:
-                    problems.append(f"robot {i} is live but has no dynamic body in the space")
-                elif w.control[i] is None or w.drive[i] not in w.space.constraints:
-                    problems.append(f"robot {i} is live but has no drive")
-                elif self.transporting[b] and w.grip[i] not in w.space.constraints:
-                    problems.append(f"robot {i} is live during transport but does not grip")
-            elif m == K.MODE_STUCK:
-                if body is None or body not in in_space or body.body_type != pymunk.Body.KINEMATIC:
-                    problems.append(f"robot {i} is stuck but has no kinematic body in the space")
-                elif body.velocity.length != 0.0 or w.drive[i] is not None:
-                    problems.append(f"robot {i} is stuck but can move")
-            elif body is not None or w.shape[i] in w.space.shapes:
-                problems.append(f"robot {i} is absent (crashed, left or not joined) but is in the space")
-            if m in (K.MODE_LIVE, K.MODE_STUCK) and body is not None and not self.transporting[b]:
-                a = math.atan2(body.position.y - self._gc[1], body.position.x - self._gc[0]) % TWO_PI
-                if abs((a - self.core.angle_rad[b, i] + math.pi) % TWO_PI - math.pi) > 1e-9:
-                    problems.append(f"robot {i}: angle {self.core.angle_rad[b, i]:.6f} but its body is at {a:.6f}")
-        return problems
+        return _sync_problems(self, self.core.env_index(b))
+
+
+def _sync_problems(backend: PymunkBackend, b: int) -> list[str]:
+    """``PymunkBackend.check_sync`` of env b (a checked index)."""
+    w = backend._worlds[b]
+    if w is None:
+        return ["no space"]
+    problems = []
+    in_space = set(w.space.bodies)
+    want = backend._want()[b]
+    for i in range(backend.core.N):
+        body = w.robot[i]
+        m = int(want[i])
+        if m == K.MODE_LIVE:
+            if body is None or body not in in_space or body.body_type != pymunk.Body.DYNAMIC:
+                problems.append(f"robot {i} is live but has no dynamic body in the space")
+            elif w.control[i] is None or w.drive[i] not in w.space.constraints:
+                problems.append(f"robot {i} is live but has no drive")
+            elif backend.transporting[b] and w.grip[i] not in w.space.constraints:
+                problems.append(f"robot {i} is live during transport but does not grip")
+        elif m == K.MODE_STUCK:
+            if body is None or body not in in_space or body.body_type != pymunk.Body.KINEMATIC:
+                problems.append(f"robot {i} is stuck but has no kinematic body in the space")
+            elif body.velocity.length != 0.0 or w.drive[i] is not None:
+                problems.append(f"robot {i} is stuck but can move")
+        elif body is not None or w.shape[i] in w.space.shapes:
+            problems.append(f"robot {i} is absent (crashed, left or not joined) but is in the space")
+        if m in (K.MODE_LIVE, K.MODE_STUCK) and body is not None and not backend.transporting[b]:
+            a = math.atan2(body.position.y - backend._gc[1], body.position.x - backend._gc[0]) % TWO_PI
+            if abs((a - backend.core.angle_rad[b, i] + math.pi) % TWO_PI - math.pi) > 1e-9:
+                problems.append(f"robot {i}: angle {backend.core.angle_rad[b, i]:.6f} but its body is at {a:.6f}")
+    return problems

@@ -14,9 +14,7 @@ import numba
 import numpy as np
 
 from swarm_env.dynamics import account_motion
-from swarm_env.ring import ccw, sector_of, wrap_angle, wrap_half_pi, wrap_pi
-
-TWO_PI = 2.0 * math.pi
+from swarm_env.ring import TWO_PI, ccw, sector_of, wrap_angle, wrap_half_pi, wrap_pi
 
 KIND_OTHER = 0  # the space's static body (and anything we do not drive)
 KIND_ROBOT = 1  # a robot's dynamic (or, when stuck, kinematic) body

@@ -25,7 +25,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-TWO_PI = 2.0 * math.pi
+from swarm_env.ring import TWO_PI
 
 
 def supported(points_m: ArrayLike, gc_m: ArrayLike, tol_rad: float = 1e-9) -> bool:
