@@ -88,9 +88,6 @@ class TransportFields(TypedDict):
     max_load_share: float | None
 
 
-TRANSPORT_FIELDS = tuple(TransportFields.__annotations__)
-
-
 class EpisodeRecord(TransportFields):
     """One evaluated episode (field meanings in the module docstring). The label fields (``policy``,
     ``scenario``, ``variant``, ``episode``) are added by ``label_records``."""

@@ -109,8 +109,3 @@ def _polish(A: NDArray[np.float64], c: NDArray[np.float64], z: NDArray[np.float6
         out[s] = np.maximum(zs, 0.0)
         return out
     return z
-
-
-def load_shares(loads_n: NDArray[np.float64], weight_n: float) -> NDArray[np.float64]:
-    """Loads as fractions of the weight (NaN stays NaN)."""
-    return np.asarray(loads_n, dtype=np.float64) / weight_n
