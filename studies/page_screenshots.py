@@ -13,8 +13,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from studies.devtools import open_chromium
 from swarm_env.io import atomic_write_bytes
+from tests.devtools import open_chromium
 
 WIDTH, TOP_HEIGHT = 1400, 1500
 """Window width and the height of the top screenshot, pixels."""

@@ -61,6 +61,9 @@ def trace(scenarios: Sequence[str], seeds: Sequence[int], ticks: int) -> dict[st
 
     import numpy as np
 
+    if ticks < 1:
+        raise ValueError(f"ticks must be >= 1, got {ticks}")
+
     from swarm_env.core import make_core
     from swarm_env.evaluation.scenarios import get_scenario
 

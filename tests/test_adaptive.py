@@ -213,30 +213,3 @@ def test_tuned_file_is_valid_and_its_entries_build():
             adaptive.tuned_params_adaptive("wmsr", "no-such-track")
 
 
-def test_the_tuning_study_tunes_each_adaptive_rule_on_provisional_train_tracks(tmp_path, monkeypatch):
-    optuna = pytest.importorskip("optuna")
-    from studies import tune_baselines as tb
-
-    assert set(tb.RULE_CHOICES) == {"consensus", *RULES}
-    for track in tb.PROVISIONAL:
-        assert all(sc.split == "train" for sc, _ in tb.entries(tb.PROVISIONAL_SUITE, track))
-    with pytest.raises(ValueError, match="no track"):
-        tb.entries(tb.PROVISIONAL_SUITE, "juggling")
-    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=1))
-    for rule in RULES:
-        for _ in range(20):  # every point of the space is a valid parameter set for k = 1
-            p = tb.suggest_adaptive(study.ask(), rule, 1)
-            assert p.validate(1) is p
-        defaults = adaptive.RULES[rule](EnvConfig(k_hops=1)).params
-        assert tb.suggest_adaptive(optuna.trial.FixedTrial(tb.adaptive_as_trial(defaults, rule)), rule, 1) == defaults
-    monkeypatch.setattr(tb, "TUNED_DIR", tmp_path)
-    iqm, tasks = tb.evaluate(WMSR(EnvConfig(k_hops=1)).params, tb.PROVISIONAL_SUITE, "sparse")
-    assert 0.0 <= iqm <= 1.0 and len(tasks) == len(tb.PROVISIONAL["sparse"][1])
-    tb.write_entry(tb.PROVISIONAL_SUITE, "sparse", "wmsr", {"params": WMSR(EnvConfig(k_hops=1)).params.to_dict()})
-    tb.write_entry(tb.PROVISIONAL_SUITE, "bias", "bias_filter", {"params": BiasFilter(EnvConfig()).params.to_dict()})
-    text = (tmp_path / adaptive.TUNED_FILE).read_text()
-    data = adaptive.load_tuned_adaptive(text)
-    assert set(data["rules"]) == {"wmsr", "bias_filter"}
-    assert set(data["rules"]["wmsr"]["tracks"]) == {"sparse-provisional"}  # never a v3 track's own entry
-    with pytest.raises(SystemExit, match="version's train suite"):
-        tb.write_entry(tb.PROVISIONAL_SUITE, "sparse", "consensus", {"params": {}})

@@ -389,13 +389,3 @@ def test_the_shipped_tuned_files_hold_every_formation_track_and_the_tuned_rules_
         ConsensusPolicy(EnvConfig(), tuned="juggling")
 
 
-def test_the_tuning_study_runs_on_train_splits_only():
-    from studies import tune_baselines
-
-    with pytest.raises(ValueError, match="not a train split"):
-        tune_baselines.entries("v1", "precision")
-    with pytest.raises(ValueError, match="pymunk"):
-        tune_baselines.entries("v1-train", "transport")
-    with pytest.raises(ValueError, match="no scenario of track"):
-        tune_baselines.entries("v1-train", "juggling")
-    assert all(sc.split == "train" for sc, _ in tune_baselines.entries("v1-train", "scale"))

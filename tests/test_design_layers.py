@@ -76,3 +76,15 @@ def test_the_check_reads_lazy_imports_and_the_page_order():
     assert order.index("core") < order.index("metrics") and "metrics" in imported_units(PKG / "core.py")
     # make_core's import of the pymunk backend sits inside a function: it is read, and allowed by name only
     assert "physics" in imported_units(PKG / "core.py") and ("core", "physics") in ALLOWED
+
+
+def test_no_package_test_imports_the_studies():
+    """The studies (not installed) import the package, never the other way round, and the package's tests
+    (tests/) do not lean on them either: a study's own tests live in studies/tests/."""
+    wrong = []
+    for path in sorted((ROOT / "tests").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                [node.module] if isinstance(node, ast.ImportFrom) and node.module else [])
+            wrong += [f"{path.name} imports {n}" for n in names if n.split(".")[0] == "studies"]
+    assert not wrong, wrong

@@ -2,7 +2,7 @@
 apart, "too few episodes" where it could not test, per-variant tables, policy cards, one colour per policy), and the
 page in a real headless Chromium (Debian's ``chromium``, installed by ``make test``): no console error, no request
 off the machine, every image loaded, every navigation link resolved, the summary above the first track. Chromium is
-driven through its DevTools protocol (``studies/devtools.py``: a small websocket client on the standard library). The
+driven through its DevTools protocol (``tests/devtools.py``: a small websocket client on the standard library). The
 browser tests fail, not skip, when Chromium cannot start.
 
 Most pages here are drawn from the committed quick v1 board (``leaderboard/v1-quick/leaderboard.json``) cut down to
@@ -21,7 +21,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from studies.devtools import CHROMIUM_FLAGS, chromium, open_chromium
 from swarm_env.evaluation import suites
 from swarm_env.evaluation.colours import PALETTE, cielab, policy_styles
 from swarm_env.evaluation.html import (
@@ -33,6 +32,7 @@ from swarm_env.evaluation.html import (
     scorer_of,
     write_html,
 )
+from tests.devtools import CHROMIUM_FLAGS, chromium, open_chromium
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK_V1 = ROOT / "leaderboard" / "v1-quick" / "leaderboard.json"

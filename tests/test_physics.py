@@ -12,17 +12,21 @@ pytest.importorskip("pymunk")
 
 
 import swarm_env  # noqa: E402
-from studies.agreement import clustered_angles  # noqa: E402
 from swarm_env.core import Core, make_core  # noqa: E402
 from swarm_env.observations import ObsLayout  # noqa: E402
 from swarm_env.physics import PhysicsError, PhysicsParams  # noqa: E402
 from swarm_env.physics import kernels as K  # noqa: E402
-from swarm_env.physics.core import (
-    PymunkBackend,  # noqa: E402
-    record_layout,  # noqa: E402
-)
+from swarm_env.physics.core import PymunkBackend, record_layout  # noqa: E402
 from swarm_env.physics.loads import supported, vertical_loads  # noqa: E402
 from swarm_env.physics.transport import run_transport  # noqa: E402
+
+
+def clustered_angles(n: int, seed: int, sep_rad: float, width_rad: float = 1.5) -> np.ndarray:
+    """n angles bunched in an arc: consecutive ones ``sep_rad`` apart plus a random share of ``width_rad`` (rad)."""
+    rng = np.random.default_rng(seed)
+    u = np.sort(rng.uniform(0.0, width_rad, n))
+    return np.mod(u + sep_rad * np.arange(n) + rng.uniform(0.0, 2 * np.pi), 2 * np.pi)
+
 
 TWO_PI = 2.0 * math.pi
 
@@ -60,7 +64,6 @@ def path_error_m(core, b):
     u = np.clip(np.einsum("nij,ij->ni", p[:, None, :] - a[None], e) / np.einsum("ij,ij->i", e, e), 0.0, 1.0)
     q = a[None] + u[..., None] * e[None]
     return np.hypot(*(p[:, None, :] - q).transpose(2, 0, 1)).min(axis=1) - core.config.robot_radius_m
-
 
 
 def pymunk_core(config=None, batch_size=1, *, params=None, **overrides):
@@ -410,15 +413,6 @@ def test_crowded_adversarial_pushing_keeps_the_order(body):
         core.step(a)
     assert np.all(core.order_violations == 0)
     assert all(np.abs(path_error_m(core, b)).max() < core.config.robot_radius_m for b in range(B))
-
-
-@pytest.mark.expensive
-def test_agreement_over_eight_seeds():
-    from studies.agreement import compare
-
-    for body in ("circle", "square"):
-        rows = compare(body, 6, 0.3, range(8))
-        assert all(abs(r["rel_diff"]) <= 0.15 for r in rows), rows
 
 
 @pytest.mark.parametrize(

@@ -82,20 +82,3 @@ def test_bad_arguments_say_what_to_do():
         Phase(ticks=-1)
 
 
-def test_the_records_dump_study_finds_a_changed_record(tmp_path):
-    """studies/records_dump.py, the before/after check of refactors: two dumps of the same code compare equal, and
-    a record changed in one field (or a case missing) is reported with exit code 1."""
-    import json
-
-    from studies import records_dump
-
-    a, b = tmp_path / "a.json", tmp_path / "b.json"
-    args = ["--scenarios", "failures-v0", "--policies", "midpoint", "--seeds", "0", "--episode-s", "3"]
-    assert records_dump.main([str(a), *args]) == 0 and records_dump.main([str(b), *args]) == 0
-    assert records_dump.main(["--compare", str(a), str(b)]) == 0
-    data = json.loads(b.read_text())
-    (key,) = data
-    data[key][0]["reversals"] += 1
-    b.write_text(json.dumps(data))
-    assert records_dump.compare(json.loads(a.read_text()), data) == [key]
-    assert records_dump.main(["--compare", str(a), str(b)]) == 1

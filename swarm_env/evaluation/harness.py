@@ -24,6 +24,7 @@ from swarm_env.config import EnvConfig
 from swarm_env.core import Core, make_core
 from swarm_env.evaluation import isolation
 from swarm_env.evaluation.scenarios import Scenario, episode_seed, get_scenario
+from swarm_env.evaluation.workers import die_with
 from swarm_env.policies import Policy, is_checkpoint_name, make_policy, policy_spec
 from swarm_env.records import EpisodeRecord, label_records, policy_failed
 from swarm_env.rollout import EpisodePlan, rollout
@@ -381,60 +382,11 @@ def _worker_context() -> Any:
 
 def _worker_init(parent_pid: int | None = None) -> None:
     """Each worker runs one batch at a time: one thread for torch/OpenMP (workers share the cores already); and it
-    dies with the process that started the pool (``_die_with``)."""
+    dies with the process that started the pool (``workers.die_with``)."""
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     if parent_pid is not None:
-        _die_with(parent_pid)
-
-
-def _die_with(pid: int) -> None:
-    """End this worker as soon as process ``pid`` ends, even by SIGKILL, instead of computing for nobody.
-
-    Two mechanisms: on Linux ``PR_SET_PDEATHSIG`` kills the worker when its direct parent (the fork server) dies;
-    and a daemon thread waits on a pidfd of ``pid`` (or polls it each second where pidfds do not exist) and exits
-    the process when ``pid`` is gone. A worker blocked on the pool's queue sees the parent's pipe close as well."""
-    import signal
-    import sys
-    import threading
-
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        try:
-            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            pass
-    try:
-        fd: int | None = os.pidfd_open(pid)
-    except (AttributeError, OSError):
-        fd = None
-    if not _alive(pid):
-        os._exit(1)
-
-    def watch() -> None:
-        if fd is not None:
-            import select
-
-            select.select([fd], [], [])
-        else:
-            import time
-
-            while _alive(pid):
-                time.sleep(1.0)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+        die_with(parent_pid)
 
 
 def _run_on_ray(tasks: Sequence[_Task], bar: Any) -> list[list[EpisodeRecord]]:

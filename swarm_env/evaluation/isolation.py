@@ -499,9 +499,9 @@ def _serve(conn: Connection, init: dict[str, Any]) -> None:
         os.environ[_policies.TRUST_CWD_ENV] = "1"
     else:
         os.environ.pop(_policies.TRUST_CWD_ENV, None)
-    from swarm_env.evaluation.harness import _die_with
+    from swarm_env.evaluation.workers import die_with
 
-    _die_with(int(init["parent"]))
+    die_with(int(init["parent"]))
 
     def send(obj: dict[str, Any]) -> None:
         conn.send_bytes(json.dumps(obj, default=str).encode("utf-8"))

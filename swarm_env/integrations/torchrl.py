@@ -33,12 +33,10 @@ from __future__ import annotations
 from typing import Any
 
 import swarm_env
+from swarm_env.integrations.keys import GROUP, MASK_KEY
 
-MASK_KEY = ("robot", "mask")
-"""The boolean (..., n_slots) entry that is True for the robots that were live: give it to a TorchRL loss as
-``loss.loss_mask_key``."""
-GROUP = "robot"
-"""TorchRL's group of every robot (PettingZooWrapper groups agents ``robot_<i>`` by their prefix)."""
+__all__ = ["GROUP", "MASK_KEY", "torchrl_env"]  # and, imported on first use, SwarmTorchEnv, terminate_departures
+
 _BATCHED = ("SwarmTorchEnv", "terminate_departures", "INFO_KEYS")
 
 

@@ -18,7 +18,7 @@ from torchrl.envs import EnvBase
 from swarm_env import task
 from swarm_env.config import EnvConfig, as_config
 from swarm_env.core import make_core
-from swarm_env.integrations.torchrl import GROUP, MASK_KEY
+from swarm_env.integrations.keys import GROUP, MASK_KEY
 from swarm_env.structure_forming import NOT_YET, _with_max_cycles
 
 INFO_KEYS = ("n_alive", "safe", "goal", "max_gap_rad", "time_to_goal_s")

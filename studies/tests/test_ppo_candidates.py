@@ -45,7 +45,7 @@ def test_every_candidate_config_parses_and_trains_on_train_splits_only():
     from swarm_env.evaluation.scenarios import get_scenario
     from swarm_env.train.ppo import parse_args, training_groups
 
-    folder = Path(__file__).resolve().parents[1] / "studies" / "ppo_candidates"
+    folder = Path(__file__).resolve().parents[2] / "studies" / "ppo_candidates"
     configs = sorted(folder.glob("*.toml"))
     assert configs
     for path in configs:

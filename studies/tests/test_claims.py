@@ -1229,7 +1229,7 @@ MUTANT_NAMES = [
 
 
 def run_claims_under_mutant(name: str, tmp_path) -> tuple[int, list[tuple[str, str]]]:
-    """This module's default tests in a fresh interpreter with mutant ``name`` (``tests/mutants.py``) in place,
+    """This module's default tests in a fresh interpreter with mutant ``name`` (``studies/tests/mutants.py``) in place,
     stopping at the first failure; returns pytest's exit code and the (test, message) of each failure."""
     import os
     import subprocess
