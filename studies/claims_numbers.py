@@ -1,5 +1,5 @@
 """The measured numbers behind docs/claims.md, regenerated: the bounds of Theorems 5 and 6 and the runs that
-illustrate each verdict (the verdicts themselves are tested in tests/test_claims.py).
+illustrate each verdict (the verdicts themselves are tested in studies/tests/test_claims.py).
 
     python -m studies.claims_numbers [--out docs/claims_numbers.md]
 
