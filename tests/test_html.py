@@ -270,8 +270,13 @@ def _check_page_in_browser(browser, index, tmp_path):
     assert requested and all(u.startswith("file://") for u in requested), requested
     # every image loads (lazy ones too: each is brought into view first)
     images = _js(browser, "Array.from(document.images).map(i => (i.loading = 'eager', i.getAttribute('src')))")
-    time.sleep(0.5)
-    loaded = _js(browser, "Array.from(document.images).map(i => [i.getAttribute('src'), i.complete, i.naturalWidth])")
+    probe = "Array.from(document.images).map(i => [i.getAttribute('src'), i.complete, i.naturalWidth])"
+    deadline = time.monotonic() + 20.0  # a poll, not a fixed wait: a loaded machine takes longer
+    while True:
+        loaded = _js(browser, probe)
+        if all(done and width > 0 for _, done, width in loaded) or time.monotonic() > deadline:
+            break
+        time.sleep(0.05)
     assert len(loaded) == len(images) >= 2 and all(done and width > 0 for _, done, width in loaded), loaded
     # every navigation link names an element of the page
     links = _js(browser, "Array.from(document.querySelectorAll('a[href^=\"#\"]')).map(a => [a.getAttribute('href'), "
