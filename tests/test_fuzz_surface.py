@@ -126,14 +126,18 @@ def test_make_reset_and_step_let_only_clean_errors_escape(kwargs, data):
 
 
 @SETTINGS
-@given(st.sampled_from(["reset", "step", "step_commands", "observe", "lower_bound_of", "schedule_events"]),
+@given(st.sampled_from(["reset", "step", "step_commands", "observe", "monitor.bounds.lower_bound_of",
+                        "schedule_events"]),
        st.lists(values, max_size=3))
 def test_core_methods_let_only_clean_errors_escape(method, args):
     core = make_core(EnvConfig(n_robots=5), batch_size=2)
     core.reset(seed=[0, 1])
+    target = core
+    for part in method.split("."):
+        target = getattr(target, part)
     try:
         with deadline(method):
-            getattr(core, method)(*args)
+            target(*args)
     except BaseException as err:  # noqa: BLE001
         clean(err)
 
