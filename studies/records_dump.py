@@ -105,7 +105,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         a, b = (json.loads(f.read_text()) for f in args.compare)
         diff = compare(a, b)
         n = sum(len(v) for v in a.values() if isinstance(v, list))
-        print(f"{len(a)} cases, {n} records in {args.compare[0]}; {len(diff)} differ" + (": " if diff else ""))
+        what = f"{n} records" if n else "tick-by-tick digests"
+        print(f"{len(a)} cases, {what} in {args.compare[0]}; {len(diff)} differ" + (": " if diff else ""))
         for k in diff:
             print(f"  {k}")
         return 1 if diff else 0
