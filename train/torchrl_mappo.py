@@ -42,15 +42,15 @@ from typing import Any
 class Args:
     scenario: str = "precision-train-v2"
     """a track's train split (scenario id, ``swarm-env scenarios``): one env per variant"""
-    envs: int = 64
+    envs: int = 128
     """environments per variant (the batch size of each SwarmTorchEnv)"""
-    steps: int = 32
+    steps: int = 16
     """steps of every env per iteration (the rollout length)"""
     iterations: int = 20
     """collection + update rounds"""
-    epochs: int = 4
+    epochs: int = 2
     """passes over each iteration's data"""
-    minibatch: int = 4096
+    minibatch: int = 8192
     """robot-steps (training rows) per minibatch"""
     keep_idle: float = 0.25
     """fraction of the rows where a live robot does not plan (its action is ignored) kept for the value loss"""
@@ -66,6 +66,8 @@ class Args:
     """entropy bonus coefficient"""
     hidden: int = 64
     """width of the two hidden layers of the actor and of the critic"""
+    activation: str = "relu"
+    """activation of the hidden layers: relu (MAPPO's default, and cheap on a CPU) or tanh"""
     seed: int = 0
     """seed of the envs (environment b of variant g: seed + 1000 g + b) and of torch"""
     threads: int = 1
@@ -86,6 +88,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
     for name in ("envs", "steps", "iterations", "epochs", "minibatch", "hidden", "threads"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name} must be >= 1, got {getattr(args, name)}")
+    if args.activation not in ACTIVATIONS:
+        raise ValueError(f"--activation must be one of {', '.join(ACTIVATIONS)}, got {args.activation!r}")
     if not 0.0 < args.keep_idle <= 1.0:
         raise ValueError(f"--keep-idle must lie in (0, 1], got {args.keep_idle}")
     if args.seed < 0:
@@ -123,19 +127,21 @@ def make_envs(args: Args) -> list[tuple[str, Any]]:
 
 
 # ---------------------------------------------------------------------------------------------------------- model
-def mlp(n_in: int, n_out: int, hidden: int) -> Any:
+ACTIVATIONS = ("relu", "tanh")
+
+
+def mlp(n_in: int, n_out: int, hidden: int, activation: str = "relu") -> Any:
     from torch import nn
 
-    return nn.Sequential(nn.Linear(n_in, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh(),
-                         nn.Linear(hidden, n_out))
+    act = {"relu": nn.ReLU, "tanh": nn.Tanh}[activation]
+    return nn.Sequential(nn.Linear(n_in, hidden), act(), nn.Linear(hidden, hidden), act(), nn.Linear(hidden, n_out))
 
 
 def team_mean(obs: Any, mask: Any) -> Any:
-    """(..., N, D) observations and the (..., N) live mask -> (..., N, D): the mean observation of the live robots
-    of each environment, repeated for every slot (0 where none is live). The critic's view of the whole team."""
+    """(..., N, D) observations and the (..., N) live mask -> (..., 1, D): the mean observation of the live robots
+    of each environment (0 where none is live). The critic's view of the whole team; it broadcasts over the slots."""
     live = mask.unsqueeze(-1).to(obs.dtype)
-    team = (obs * live).sum(-2, keepdim=True) / live.sum(-2, keepdim=True).clamp(min=1.0)
-    return team.expand_as(obs)
+    return (obs * live).sum(-2, keepdim=True) / live.sum(-2, keepdim=True).clamp(min=1.0)
 
 
 def critic_class() -> type:
@@ -144,17 +150,17 @@ def critic_class() -> type:
     from torch import nn
 
     class TeamCritic(nn.Module):
-        def __init__(self, obs_dim: int, hidden: int) -> None:
+        def __init__(self, obs_dim: int, hidden: int, activation: str = "relu") -> None:
             super().__init__()
-            self.net = mlp(2 * obs_dim, 1, hidden)
+            self.net = mlp(2 * obs_dim, 1, hidden, activation)
 
         def forward(self, obs: torch.Tensor, team: torch.Tensor) -> torch.Tensor:
-            return self.net(torch.cat([obs, team], dim=-1))
+            return self.net(torch.cat([obs, team.expand_as(obs)], dim=-1))
 
     return TeamCritic
 
 
-def make_modules(env: Any, hidden: int) -> tuple[Any, Any]:
+def make_modules(env: Any, hidden: int, activation: str = "relu") -> tuple[Any, Any]:
     """The actor (a ``ProbabilisticActor`` writing ``("robot", "action")`` and its log-probability) and the critic
     (writing ``("robot", "state_value")``) for the observation and action specs of ``env``."""
     import torch
@@ -165,7 +171,7 @@ def make_modules(env: Any, hidden: int) -> tuple[Any, Any]:
     obs_dim = env.observation_spec["robot", "observation"].shape[-1]
     spec = env.full_action_spec["robot", "action"]
     if env.config.action_type == "continuous":
-        net = nn.Sequential(mlp(obs_dim, 2, hidden), NormalParamExtractor())
+        net = nn.Sequential(mlp(obs_dim, 2, hidden, activation), NormalParamExtractor())
         module = TensorDictModule(net, in_keys=[("robot", "observation")],
                                   out_keys=[("robot", "loc"), ("robot", "scale")])
         actor = ProbabilisticActor(module, spec=spec, in_keys=[("robot", "loc"), ("robot", "scale")],
@@ -173,71 +179,104 @@ def make_modules(env: Any, hidden: int) -> tuple[Any, Any]:
                                    distribution_kwargs={"low": -1.0, "high": 1.0}, return_log_prob=True,
                                    log_prob_key=("robot", "action_log_prob"))
     else:
-        module = TensorDictModule(mlp(obs_dim, 3, hidden), in_keys=[("robot", "observation")],
+        module = TensorDictModule(mlp(obs_dim, 3, hidden, activation), in_keys=[("robot", "observation")],
                                   out_keys=[("robot", "logits")])
         actor = ProbabilisticActor(module, spec=spec, in_keys={"logits": ("robot", "logits")},
                                    out_keys=[("robot", "action")], distribution_class=torch.distributions.Categorical,
                                    return_log_prob=True, log_prob_key=("robot", "action_log_prob"))
-    critic = TensorDictModule(critic_class()(obs_dim, hidden), in_keys=[("robot", "observation"), ("robot", "team")],
+    critic = TensorDictModule(critic_class()(obs_dim, hidden, activation),
+                              in_keys=[("robot", "observation"), ("robot", "team")],
                               out_keys=[("robot", "state_value")])
     return actor, critic
 
 
-def make_loss(actor: Any, critic: Any, args: Args) -> tuple[Any, Any]:
-    """``ClipPPOLoss`` over the robot group, with the live-robot mask and GAE (its critic term and the advantages
-    come from it), and the same loss without a critic: the policy term, computed on the planning rows only (the
-    others have advantage 0 and add nothing to it)."""
-    from torchrl.objectives import ClipPPOLoss, ValueEstimators
+KEYS = {"action": ("robot", "action"), "sample_log_prob": ("robot", "action_log_prob"),
+        "advantage": ("robot", "advantage"), "value": ("robot", "state_value"),
+        "value_target": ("robot", "value_target")}
+"""The loss's and GAE's entries in the robot group."""
+TRAIN_KEYS = ("observation", "team", "action", "action_log_prob", "advantage", "value_target", "mask", "acting")
+"""The entries of a training row (what the two loss terms read)."""
+
+
+def make_loss(actor: Any, critic: Any, args: Args) -> tuple[Any, Any, Any]:
+    """``ClipPPOLoss`` over the robot group with the live-robot mask (its critic term), the same loss without a
+    critic (the policy term, computed on the planning rows only: the others have advantage 0 and add nothing to it),
+    and TorchRL's GAE (vectorised over batch, time and slots) reading the values that ``prepare_batch`` writes."""
+    from torchrl.objectives import ClipPPOLoss
+    from torchrl.objectives.value import GAE
 
     from swarm_env.integrations.torchrl import MASK_KEY
 
-    keys = {"action": ("robot", "action"), "sample_log_prob": ("robot", "action_log_prob"),
-            "advantage": ("robot", "advantage")}
     loss = ClipPPOLoss(actor_network=actor, critic_network=critic, clip_epsilon=args.clip,
                        entropy_bonus=args.entropy > 0, entropy_coeff=args.entropy, normalize_advantage=False)
-    loss.set_keys(reward=("robot", "reward"), value=("robot", "state_value"), done=("robot", "done"),
-                  terminated=("robot", "terminated"), value_target=("robot", "value_target"), **keys)
-    loss.make_value_estimator(ValueEstimators.GAE, gamma=args.gamma, lmbda=args.lmbda)
+    loss.set_keys(reward=("robot", "reward"), done=("robot", "done"), terminated=("robot", "terminated"), **KEYS)
     loss.loss_mask_key = MASK_KEY
     policy_loss = ClipPPOLoss(actor_network=actor, critic_network=None, clip_epsilon=args.clip,
                               entropy_bonus=args.entropy > 0, entropy_coeff=args.entropy, normalize_advantage=False)
-    policy_loss.set_keys(**keys)
+    policy_loss.set_keys(**{k: KEYS[k] for k in ("action", "sample_log_prob", "advantage")})
     policy_loss.loss_mask_key = MASK_KEY
-    return loss, policy_loss
+    gae = GAE(gamma=args.gamma, lmbda=args.lmbda, value_network=None, vectorized=True)
+    gae.set_keys(reward=("robot", "reward"), done=("robot", "done"), terminated=("robot", "terminated"),
+                 **{k: KEYS[k] for k in ("advantage", "value", "value_target")})
+    return loss, policy_loss, gae
 
 
-def prepare_batch(batch: Any, loss: Any, plans_index: int, keep_idle: float, gen: Any) -> Any:
-    """The training rows of a collected batch (B, T): GAE (departures terminal), then one row per robot-step, flat.
+def values(net: Any, obs: Any, team: Any, rows: int = 8192) -> Any:
+    """V of (..., N, D) observations with their (..., 1, D) team means, (..., N, 1), without gradients, in chunks of
+    about ``rows`` robot-steps (a whole batch at once runs out of cache and costs several times as much)."""
+    import torch
+
+    lead, (n, d) = obs.shape[:-2], obs.shape[-2:]
+    o, t = obs.reshape(-1, n, d), team.reshape(-1, 1, d)
+    out = torch.empty((o.shape[0], n, 1), dtype=obs.dtype)
+    step = max(1, rows // n)
+    with torch.no_grad():
+        for i in range(0, o.shape[0], step):
+            out[i : i + step] = net(o[i : i + step], t[i : i + step])
+    return out.reshape(*lead, n, 1)
+
+
+def prepare_batch(batch: Any, critic_net: Any, gae: Any, plans_index: int, keep_idle: float, gen: Any) -> Any:
+    """The training rows of a collected batch (B, T): values, GAE (departures terminal), then one row per
+    robot-step, flat.
 
     Rows of slots that were not live are dropped; a live robot that did not plan keeps its value target but gets
     advantage 0 (its action was ignored), and only a ``keep_idle`` fraction of those rows is kept, drawn with
-    ``gen``; the advantages of the planning rows are normalised. Returns a TensorDict of (M,) rows under "robot"."""
+    ``gen``; the advantages of the planning rows are normalised. Returns a TensorDict of (M,) rows under "robot"
+    with the entries ``TRAIN_KEYS``."""
     import torch
     from tensordict import TensorDict
 
     from swarm_env.integrations.torchrl import MASK_KEY, terminate_departures
 
     for prefix in ((), ("next",)):
-        batch.set((*prefix, "robot", "team"), team_mean(batch.get((*prefix, "robot", "observation")),
-                                                        batch.get((*prefix, "robot", "mask"))))
+        obs = batch.get((*prefix, "robot", "observation"))
+        team = team_mean(obs, batch.get((*prefix, "robot", "mask")))
+        batch.set((*prefix, "robot", "state_value"), values(critic_net, obs, team))
+        if not prefix:
+            teams = team.reshape(-1, team.shape[-1])  # one row per environment-step
     terminate_departures(batch)
-    with torch.no_grad():
-        loss.value_estimator(batch, params=loss.critic_network_params, target_params=loss.target_critic_network_params)
-    rows = batch.get("robot").reshape(-1)
+    gae(batch)
+    n, d = batch.get(("robot", "observation")).shape[-2:]
     live = batch.get(MASK_KEY).reshape(-1)
-    acting = live & (rows.get("observation")[:, plans_index] > 0.5)
-    adv = rows.get("advantage").squeeze(-1)
-    norm = torch.zeros_like(adv)
-    a = adv[acting]
-    if a.numel() > 1:
-        norm[acting] = (a - a.mean()) / (a.std() + 1e-8)
-    rows.set("advantage", norm.unsqueeze(-1))
-    rows.set("acting", acting)
+    acting = live & (batch.get(("robot", "observation")).reshape(-1, d)[:, plans_index] > 0.5)
     idle = live & ~acting
     if keep_idle < 1.0:
         idle &= torch.rand(idle.shape, generator=gen) < keep_idle
-    kept = rows[acting | idle]
-    return TensorDict({"robot": kept}, batch_size=kept.batch_size)
+    kept = torch.nonzero(acting | idle).squeeze(-1)
+    robot = batch.get("robot")
+    rows = {k: robot.get(k).reshape(-1, *robot.get(k).shape[3:])[kept] for k in TRAIN_KEYS if k not in ("team",
+                                                                                                    "acting")}
+    rows["team"] = teams[kept // n]
+    rows["acting"] = acting[kept]
+    adv = rows["advantage"].squeeze(-1)
+    norm = torch.zeros_like(adv)
+    a = adv[rows["acting"]]
+    if a.numel() > 1:
+        norm[rows["acting"]] = (a - a.mean()) / (a.std() + 1e-8)
+    rows["advantage"] = norm.unsqueeze(-1)
+    m = torch.Size([kept.numel()])
+    return TensorDict({"robot": TensorDict(rows, batch_size=m)}, batch_size=m)
 
 
 def collector_class() -> type:
@@ -258,8 +297,8 @@ class Trainer:
         torch.manual_seed(args.seed)
         torch.set_num_threads(args.threads)
         self.envs = make_envs(args)
-        self.actor, self.critic = make_modules(self.envs[0][1], args.hidden)
-        self.loss, self.policy_loss = make_loss(self.actor, self.critic, args)
+        self.actor, self.critic = make_modules(self.envs[0][1], args.hidden, args.activation)
+        self.loss, self.policy_loss, self.gae = make_loss(self.actor, self.critic, args)
         self.optim = torch.optim.Adam(self.loss.parameters(), lr=args.lr)
         Collector = collector_class()
         self.collectors = [Collector(env, self.actor, frames_per_batch=args.envs * args.steps, total_frames=-1)
@@ -298,7 +337,7 @@ class Trainer:
             t0, c0 = time.perf_counter(), time.process_time()
             batch = next(batches)
             t1, c1 = time.perf_counter(), time.process_time()
-            self.update(prepare_batch(batch, self.loss, self.plans, self.args.keep_idle, self.gen))
+            self.update(prepare_batch(batch, self.critic.module, self.gae, self.plans, self.args.keep_idle, self.gen))
             t2, c2 = time.perf_counter(), time.process_time()
             t_collect += t1 - t0
             t_update += t2 - t1
