@@ -76,11 +76,19 @@ class Args:
     """episode length in seconds (default: the SB3 route's training length)"""
     out: str | None = None
     """folder for summary.json and actor.pt (written atomically); none: print only"""
+    records: bool = False
+    """keep every episode's record (``SwarmTorchEnv(records=True)``) for the ``score/`` and ``goal_rate/`` columns;
+    a record costs several milliseconds per environment at an episode's end"""
+    plot: str | None = None
+    """a PNG of the learning curve: each variant's episode reward and score against agent-steps"""
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     for f in dataclasses.fields(Args):
+        if f.type == "bool":
+            p.add_argument("--" + f.name.replace("_", "-"), action="store_true", help=_field_doc(f.name))
+            continue
         kind = {"int": int, "float": float, "str": str}[str(f.type).split(" ")[0]]
         p.add_argument("--" + f.name.replace("_", "-"), type=kind, default=f.default, help=f"{_field_doc(f.name)} "
                        f"(default {f.default})")
@@ -122,7 +130,7 @@ def make_envs(args: Args) -> list[tuple[str, Any]]:
                          "cannot drive them all")
     if configs[0][1].privileged_obs:
         raise ValueError("privileged_obs grows with the number of slots: the shared actor needs local observations")
-    return [(label, SwarmTorchEnv(batch_size=args.envs, config=cfg, seed=args.seed + 1000 * g))
+    return [(label, SwarmTorchEnv(batch_size=args.envs, config=cfg, seed=args.seed + 1000 * g, records=args.records))
             for g, (label, cfg) in enumerate(configs)]
 
 
@@ -307,6 +315,10 @@ class Trainer:
         self.plans = self.envs[0][1].core.layout.plans
         self.gen = torch.Generator().manual_seed(args.seed)
         self.n_iterations = 0
+        from swarm_env.train.evaluate import training_scenario
+
+        self.score_kind = training_scenario(args.scenario).score_kind
+        self._episode = {label: [0.0, 0] for label, _ in self.envs}  # reward sum and live robot-steps so far
 
     def update(self, flat: Any) -> None:
         """``epochs`` passes of minibatch PPO steps over the training rows ``flat``."""
@@ -328,8 +340,7 @@ class Trainer:
 
     def iteration(self) -> dict[str, Any]:
         """Collect ``steps`` steps of every env and train on them; returns the iteration's row: agent-steps, seconds
-        (wall and CPU) of collection and update, rates, each variant's mean reward per live robot-step and the mean
-        goal rate of the episodes that ended."""
+        (wall and CPU) of collection and update, rates, and each variant's ``_stats``."""
         t_collect = t_update = c_collect = c_update = 0.0
         agent_steps = 0
         stats: dict[str, float] = {}
@@ -344,11 +355,7 @@ class Trainer:
             c_collect += c1 - c0
             c_update += c2 - c1
             agent_steps += batch.numel() * env.n_slots
-            mask = batch.get(("robot", "mask"))
-            stats[f"reward/{label}"] = float(batch.get(("next", "robot", "reward")).squeeze(-1)[mask].mean())
-            recs = env.pop_records()
-            if recs:
-                stats[f"goal_rate/{label}"] = statistics.fmean(r["goal_rate"] for r in recs)
+            stats.update(self._stats(label, env, batch))
         row = {"iteration": self.n_iterations, "agent_steps": agent_steps, "collect_s": t_collect,
                "update_s": t_update, "collect_cpu_s": c_collect, "update_cpu_s": c_update,
                "collect_per_s": agent_steps / t_collect, "update_per_s": agent_steps / t_update,
@@ -356,6 +363,32 @@ class Trainer:
                "total_per_cpu_s": agent_steps / max(c_collect + c_update, 1e-9), **stats}
         self.n_iterations += 1
         return row
+
+    def _stats(self, label: str, env: Any, batch: Any) -> dict[str, float]:
+        """A variant's learning statistics of a collected batch: ``reward/`` (mean reward per live robot-step of the
+        batch) and, when its episodes ended in the batch (those of one variant end together), ``episode_reward/``
+        (mean reward per live robot-step over those episodes), ``score/`` (their mean normalised score,
+        ``swarm_env.evaluation.scores.episode_score`` of the scenario's kind) and ``goal_rate/``."""
+        from swarm_env.evaluation.scores import episode_score
+
+        mask = batch.get(("robot", "mask"))
+        reward = batch.get(("next", "robot", "reward")).squeeze(-1) * mask
+        per_t, live_t = reward.sum((0, 2)), mask.sum((0, 2))  # (T,): over environments and slots
+        out = {"reward/" + label: float(per_t.sum() / live_t.sum().clamp(min=1))}
+        acc, start = self._episode[label], 0
+        ends = batch.get(("next", "done")).reshape(batch.shape).any(0).nonzero().flatten().tolist()
+        for end in ends:
+            acc[0] += float(per_t[start : end + 1].sum())
+            acc[1] += int(live_t[start : end + 1].sum())
+            out["episode_reward/" + label] = acc[0] / max(acc[1], 1)
+            acc[:], start = [0.0, 0], end + 1
+        acc[0] += float(per_t[start:].sum())
+        acc[1] += int(live_t[start:].sum())
+        recs = env.pop_records()
+        if recs:
+            out["score/" + label] = statistics.fmean(episode_score(r, self.score_kind) for r in recs)
+            out["goal_rate/" + label] = statistics.fmean(r["goal_rate"] for r in recs)
+        return out
 
     def close(self) -> None:
         for c in self.collectors:
@@ -385,6 +418,7 @@ def train(args: Args, log: Any = print) -> dict[str, Any]:
         "args": dataclasses.asdict(args),
         "variants": [label for label, _ in trainer.envs],
         "slots": {label: env.n_slots for label, env in trainer.envs},
+        "score_kind": trainer.score_kind,
         **{k: statistics.median(r[k] for r in timed)
            for k in ("collect_per_s", "update_per_s", "total_per_s", "total_per_cpu_s")},
         "iterations": rows,
@@ -398,7 +432,43 @@ def train(args: Args, log: Any = print) -> dict[str, Any]:
         torch.save(trainer.actor.state_dict(), buf)
         atomic_write_bytes(Path(args.out) / "actor.pt", buf.getvalue())
         atomic_write_json(Path(args.out) / "summary.json", summary)
+    if args.plot is not None:
+        plot_curve(summary, args.plot)
     return summary
+
+
+def plot_curve(summary: dict[str, Any], path: str | Path) -> Path:
+    """Write the learning curve of a ``train`` summary to the PNG ``path`` (atomically): every variant's
+    ``episode_reward`` and ``score`` at the end of each of its episodes, against the agent-steps trained so far."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from swarm_env.io import atomic_savefig
+
+    rows = summary["iterations"]
+    done = [0]
+    for r in rows:
+        done.append(done[-1] + r["agent_steps"])
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for ax, key, title in ((axes[0], "episode_reward", "mean reward per live robot-step of an episode"),
+                           (axes[1], "score", f"normalised score ({summary.get('score_kind', 'formation')})")):
+        for label in summary["variants"]:
+            pts = [(done[i + 1] / 1e6, r[f"{key}/{label}"]) for i, r in enumerate(rows) if f"{key}/{label}" in r]
+            if pts:
+                ax.plot(*zip(*pts), marker="o", ms=3, label=f"{label} ({summary['slots'][label]} slots)")
+        ax.set_xlabel("agent-steps trained (millions)")
+        ax.set_title(title, fontsize=10)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    a = summary["args"]
+    fig.suptitle(f"TorchRL MAPPO on {a['scenario']} ({a['envs']} envs per variant, {a['steps']} steps, "
+                 f"{a['epochs']} epochs, seed {a['seed']})", fontsize=10)
+    fig.tight_layout()
+    out = atomic_savefig(fig, path, dpi=110)
+    plt.close(fig)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

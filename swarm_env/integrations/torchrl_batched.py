@@ -71,7 +71,9 @@ class SwarmTorchEnv(EnvBase):
     ## Records
     When an environment reaches its time limit, its episode record (``swarm_env.records``, with the ``seed`` of its
     reset, None for an unseeded one, and ``events``, as the PettingZoo env's ``episode_record()``) is kept;
-    ``pop_records()`` returns the ones kept since its last call.
+    ``pop_records()`` returns the ones kept since its last call. A record costs several milliseconds per
+    environment (its lower bounds); ``records=False`` keeps none (what a training loop that does not read them
+    saves).
 
     ## Arguments
     | argument | meaning |
@@ -81,6 +83,7 @@ class SwarmTorchEnv(EnvBase):
     | ``seed`` | seed of the first reset (see Seeding) |
     | ``max_cycles`` | episode length in steps, instead of ``episode_s`` (not both) |
     | ``return_state`` | add the global ``"state"`` for a centralised critic (default False: it costs an observe) |
+    | ``records`` | keep each finished episode's record for ``pop_records`` (default True) |
     | ``device`` | where the tensors go (the core runs on the CPU) |
 
     >>> env = SwarmTorchEnv(batch_size=4, n_robots=6, n_spare=2, max_cycles=50, seed=0)
@@ -99,6 +102,7 @@ class SwarmTorchEnv(EnvBase):
         seed: int | None = None,
         max_cycles: int | None = None,
         return_state: bool = False,
+        records: bool = True,
         device: Any = "cpu",
         **overrides: Any,
     ) -> None:
@@ -106,6 +110,8 @@ class SwarmTorchEnv(EnvBase):
             raise ValueError(f"batch_size must be an integer >= 1 (the number of environments), got {batch_size!r}")
         if not isinstance(return_state, bool):
             raise ValueError(f"return_state must be True or False, got {return_state!r}")
+        if not isinstance(records, bool):
+            raise ValueError(f"records must be True or False, got {records!r}")
         cfg = as_config(config, **overrides)
         if max_cycles is not None:
             cfg = _with_max_cycles(cfg, max_cycles, "episode_s" in overrides)
@@ -114,6 +120,7 @@ class SwarmTorchEnv(EnvBase):
         self.core = make_core(cfg, batch_size=B)
         self.config = self.core.config
         self.return_state = return_state
+        self.keep_records = records
         self.n_slots = N = self.core.N
         self.group_map = {GROUP: [f"robot_{i}" for i in range(N)]}
         self._pending: list[int | None] = [None] * B
@@ -196,7 +203,7 @@ class SwarmTorchEnv(EnvBase):
         action = tensordict.get((GROUP, "action"))
         core.step(action.detach().cpu().numpy().reshape(core.B, core.N))
         ended = core.tick == core.config.max_ticks  # reached the time limit on this step
-        if ended.any():
+        if self.keep_records and ended.any():
             self._keep_records(np.flatnonzero(ended))
         return self._output(reward=True)
 
