@@ -244,6 +244,23 @@ def values(net: Any, obs: Any, team: Any, rows: int = 8192) -> Any:
     return out.reshape(*lead, n, 1)
 
 
+def next_values(batch: Any, critic_net: Any, value: Any) -> Any:
+    """V of the ``"next"`` observations of a collected batch (B, T), (B, T, N, 1), from ``value``, V of its root
+    observations: step t's next observation is step t + 1's root observation except at the last step and where an
+    episode ended (the collector then reset that environment), and only those are computed again."""
+    import torch
+
+    nxt = batch.get(("next", "robot"))
+    out = torch.empty_like(value)
+    out[:, :-1] = value[:, 1:]
+    redo = batch.get(("next", "done")).reshape(batch.shape).clone()
+    redo[:, -1] = True
+    b, t = redo.nonzero(as_tuple=True)
+    obs = nxt.get("observation")[b, t]
+    out[b, t] = values(critic_net, obs, team_mean(obs, nxt.get("mask")[b, t]))
+    return out
+
+
 def prepare_batch(batch: Any, critic_net: Any, gae: Any, plans_index: int, keep_idle: float, gen: Any) -> Any:
     """The training rows of a collected batch (B, T): values, GAE (departures terminal), then one row per
     robot-step, flat.
@@ -257,12 +274,12 @@ def prepare_batch(batch: Any, critic_net: Any, gae: Any, plans_index: int, keep_
 
     from swarm_env.integrations.torchrl import MASK_KEY, terminate_departures
 
-    for prefix in ((), ("next",)):
-        obs = batch.get((*prefix, "robot", "observation"))
-        team = team_mean(obs, batch.get((*prefix, "robot", "mask")))
-        batch.set((*prefix, "robot", "state_value"), values(critic_net, obs, team))
-        if not prefix:
-            teams = team.reshape(-1, team.shape[-1])  # one row per environment-step
+    obs = batch.get(("robot", "observation"))
+    team = team_mean(obs, batch.get(MASK_KEY))
+    value = values(critic_net, obs, team)
+    batch.set(("robot", "state_value"), value)
+    batch.set(("next", "robot", "state_value"), next_values(batch, critic_net, value))
+    teams = team.reshape(-1, team.shape[-1])  # one row per environment-step
     terminate_departures(batch)
     gae(batch)
     n, d = batch.get(("robot", "observation")).shape[-2:]
