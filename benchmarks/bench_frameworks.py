@@ -228,8 +228,6 @@ def env_table(rounds: int, chunk_s: float) -> None:
 
 # ------------------------------------------------------------------------------------------------ training
 TRAIN_SCENARIO = "precision-train-v2"
-TRAIN_ENVS = 64
-TRAIN_STEPS = 32
 MAPPO_TARGET = 100_000.0  # agent-steps/s of collection plus training
 
 
@@ -250,26 +248,29 @@ def train_table(rounds: int, threads: int) -> None:
     warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
     warnings.filterwarnings("ignore", category=FutureWarning)
     torch.set_num_threads(threads)
-    args = Args(scenario=TRAIN_SCENARIO, envs=TRAIN_ENVS, steps=TRAIN_STEPS, threads=threads)
+    args = Args(scenario=TRAIN_SCENARIO, threads=threads)
     mappo = Trainer(args)
     configs = [env.config for _, env in mappo.envs]
-    venv = SwarmVecEnv(configs, [TRAIN_ENVS] * len(configs))
-    ppo_args = dataclasses.replace(PPOArgs(), policy="mlp", n_steps=TRAIN_STEPS, target_kl=0.0, seed=0,
-                                   gamma=args.gamma, threads=threads)
-    sb3 = make_model(ppo_args, venv)
-    per_iter = TRAIN_STEPS * venv.num_envs
+    venv = SwarmVecEnv(configs, [args.envs] * len(configs))
+    per_iter = args.steps * venv.num_envs
+    base = dataclasses.replace(PPOArgs(), policy="mlp", n_steps=args.steps, target_kl=0.0, seed=0, gamma=args.gamma,
+                               threads=threads)
+    sb3 = {SB3_OWN: make_model(base, venv),
+           SB3_SAME: make_model(dataclasses.replace(base, n_epochs=args.epochs, batch_size=args.minibatch), venv)}
 
-    def sb3_round() -> dict[str, float]:
-        t, c = time.perf_counter(), time.process_time()
-        sb3.learn(total_timesteps=per_iter, reset_num_timesteps=False)
-        return {"total_per_s": per_iter / (time.perf_counter() - t), "total_per_cpu_s": per_iter /
-                max(time.process_time() - c, 1e-9)}
+    def sb3_round(model) -> Callable[[], dict[str, float]]:
+        def run() -> dict[str, float]:
+            t, c = time.perf_counter(), time.process_time()
+            model.learn(total_timesteps=per_iter, reset_num_timesteps=False)
+            return {"total_per_s": per_iter / (time.perf_counter() - t),
+                    "total_per_cpu_s": per_iter / max(time.process_time() - c, 1e-9)}
+        return run
 
-    mappo.iteration()  # warm up (numba, torch, first resets)
-    sb3_round()
-    rows: dict[str, list[dict[str, float]]] = {"mappo": [], "sb3": []}
+    order = [("mappo", mappo.iteration)] + [(name, sb3_round(m)) for name, m in sb3.items()]
+    for _, run in order:  # warm up (numba, torch, first resets)
+        run()
+    rows: dict[str, list[dict[str, float]]] = {name: [] for name, _ in order}
     for r in range(rounds):
-        order = [("mappo", mappo.iteration), ("sb3", sb3_round)]
         for name, run in order if r % 2 == 0 else order[::-1]:
             rows[name].append(run())
     mappo.close()
@@ -277,21 +278,33 @@ def train_table(rounds: int, threads: int) -> None:
     def med(name: str, key: str) -> float:
         return statistics.median(row[key] for row in rows[name])
 
-    ratio = [a["total_per_s"] / b["total_per_s"] for a, b in zip(rows["mappo"], rows["sb3"])]
-    print(f"\ntraining on {TRAIN_SCENARIO} ({len(configs)} variants x {TRAIN_ENVS} envs, {venv.num_envs} slots, "
-          f"{per_iter:,} agent-steps per iteration, torch threads {threads}, {rounds} rounds)")
-    print(f"{'route':38s} {'agent-steps/s':>14s} {'per CPU-s':>12s}")
+    for row in rows["mappo"]:
+        row["collect_per_cpu_s"] = row["agent_steps"] / max(row["collect_cpu_s"], 1e-9)
+        row["update_per_cpu_s"] = row["agent_steps"] / max(row["update_cpu_s"], 1e-9)
+    print(f"\ntraining on {TRAIN_SCENARIO} ({len(configs)} variants x {args.envs} envs, {venv.num_envs} slots, "
+          f"{args.steps} steps: {per_iter:,} agent-steps per iteration; MAPPO {args.epochs} epochs, minibatches of "
+          f"{args.minibatch}; torch threads {threads}; {rounds} rounds)")
+    print(f"{'route':52s} {'agent-steps/s':>14s} {'per CPU-s':>12s}")
     for label, name, key in (("TorchRL MAPPO: collection", "mappo", "collect"),
                              ("TorchRL MAPPO: update", "mappo", "update"),
                              ("TorchRL MAPPO: collection + update", "mappo", "total"),
-                             ("SB3 PPO on SwarmVecEnv: rollout + update", "sb3", "total")):
-        cpu = f"{med(name, 'total_per_cpu_s'):12,.0f}" if key == "total" else f"{'':12s}"
-        print(f"{label:38s} {med(name, key + '_per_s'):14,.0f} {cpu}")
-    print(f"MAPPO / SB3 (median of rounds) {statistics.median(ratio):.2f}  (rounds {min(ratio):.2f} - "
-          f"{max(ratio):.2f}); load average {os.getloadavg()[0]:.1f}")
-    m = med("mappo", "total_per_s")
-    print(f"{'PASS' if m >= MAPPO_TARGET else 'FAIL'}  TorchRL MAPPO collection + update = {m:,.0f} agent-steps/s "
-          f"(>= {MAPPO_TARGET:,.0f}, wall clock); per CPU-second {med('mappo', 'total_per_cpu_s'):,.0f}")
+                             (SB3_OWN + ": rollout + update", SB3_OWN, "total"),
+                             (SB3_SAME + ": rollout + update", SB3_SAME, "total")):
+        print(f"{label:52s} {med(name, key + '_per_s'):14,.0f} {med(name, key + '_per_cpu_s'):12,.0f}")
+    for name in sb3:
+        wall = [a["total_per_s"] / b["total_per_s"] for a, b in zip(rows["mappo"], rows[name])]
+        cpu = [a["total_per_cpu_s"] / b["total_per_cpu_s"] for a, b in zip(rows["mappo"], rows[name])]
+        print(f"MAPPO / {name}: {statistics.median(wall):.2f} wall clock (rounds {min(wall):.2f} - {max(wall):.2f}), "
+              f"{statistics.median(cpu):.2f} per CPU-s (rounds {min(cpu):.2f} - {max(cpu):.2f})")
+    print(f"(medians over rounds; load average {os.getloadavg()[0]:.1f})")
+    for key, what in (("total_per_s", "wall clock"), ("total_per_cpu_s", "per CPU-second")):
+        m = med("mappo", key)
+        print(f"{'PASS' if m >= MAPPO_TARGET else 'FAIL'}  TorchRL MAPPO collection + update = {m:,.0f} agent-steps/s "
+              f"{what} (>= {MAPPO_TARGET:,.0f})")
+
+
+SB3_OWN = "SB3 PPO on SwarmVecEnv (its defaults)"
+SB3_SAME = "SB3 PPO on SwarmVecEnv (MAPPO's epochs, minibatch)"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -304,6 +304,26 @@ def prepare_batch(batch: Any, critic_net: Any, gae: Any, plans_index: int, keep_
     return TensorDict({"robot": TensorDict(rows, batch_size=m)}, batch_size=m)
 
 
+def minibatches(flat: Any, size: int, gen: Any) -> tuple[Any, list[tuple[int, int, int]]]:
+    """The rows ``flat`` (``prepare_batch``) shuffled into minibatches of about ``size`` rows, each with its planning
+    rows first: the reordered rows and each minibatch's (start, planning rows, end). The value term of a minibatch
+    reads ``flat[start:end]``, the policy term ``flat[start:start + planning rows]``: slices, so the epochs gather
+    nothing (every epoch takes the same minibatches, in a new order). The planning and the other rows are shuffled
+    apart and spread evenly over the minibatches."""
+    import torch
+
+    acting = flat.get(("robot", "acting"))
+    parts = []
+    for rows in (acting.nonzero().squeeze(-1), (~acting).nonzero().squeeze(-1)):
+        parts.append(rows[torch.randperm(rows.numel(), generator=gen)].tensor_split(max(1, -(-acting.numel() // size))))
+    order, bounds, start = [], [], 0
+    for a, i in zip(*parts):
+        order += [a, i]
+        bounds.append((start, a.numel(), start + a.numel() + i.numel()))
+        start = bounds[-1][2]
+    return flat[torch.cat(order)], [b for b in bounds if b[2] > b[0]]
+
+
 def collector_class() -> type:
     """TorchRL's single-process collector (``Collector``; ``SyncDataCollector`` in the TorchRL of older pins)."""
     import torchrl.collectors as c
@@ -324,7 +344,7 @@ class Trainer:
         self.envs = make_envs(args)
         self.actor, self.critic = make_modules(self.envs[0][1], args.hidden, args.activation)
         self.loss, self.policy_loss, self.gae = make_loss(self.actor, self.critic, args)
-        self.optim = torch.optim.Adam(self.loss.parameters(), lr=args.lr)
+        self.optim = torch.optim.Adam(self.loss.parameters(), lr=args.lr, foreach=True)
         Collector = collector_class()
         self.collectors = [Collector(env, self.actor, frames_per_batch=args.envs * args.steps, total_frames=-1)
                            for _, env in self.envs]
@@ -338,17 +358,17 @@ class Trainer:
         self._episode = {label: [0.0, 0] for label, _ in self.envs}  # reward sum and live robot-steps so far
 
     def update(self, flat: Any) -> None:
-        """``epochs`` passes of minibatch PPO steps over the training rows ``flat``."""
+        """``epochs`` passes of minibatch PPO steps over the training rows ``flat`` (``minibatches``)."""
         import torch
 
         args, loss = self.args, self.loss
+        flat, bounds = minibatches(flat, args.minibatch, self.gen)
         for _ in range(args.epochs):
-            for idx in torch.randperm(flat.shape[0], generator=self.gen).split(args.minibatch):
-                rows = flat[idx]
-                total = loss.loss_critic(rows)[0].mean()
-                acting = rows.get(("robot", "acting"))
-                if acting.any():
-                    out = self.policy_loss(rows[acting])
+            for k in torch.randperm(len(bounds), generator=self.gen).tolist():
+                start, n_acting, end = bounds[k]
+                total = loss.loss_critic(flat[start:end])[0].mean()
+                if n_acting:
+                    out = self.policy_loss(flat[start : start + n_acting])
                     total = total + out["loss_objective"] + out.get("loss_entropy", 0.0)
                 self.optim.zero_grad()
                 total.backward()
