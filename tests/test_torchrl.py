@@ -315,3 +315,103 @@ def test_batched_env_step_mdp_gives_torchrls_result(state):
         assert all(torch.equal(ours[k], theirs[k]) for k in keys)
         assert ours["info"] is not stepped["next", "info"] and ours["robot"] is not stepped["next", "robot"]
         td = env.maybe_reset(ours)
+
+
+def test_batched_env_without_records_keeps_none():
+    env = SwarmTorchEnv(batch_size=2, seed=0, n_robots=4, max_cycles=3, records=False)
+    env.rollout(7, break_when_any_done=False)
+    assert env.pop_records() == []
+    kept = SwarmTorchEnv(batch_size=2, seed=0, n_robots=4, max_cycles=3)
+    kept.rollout(7, break_when_any_done=False)
+    assert len(kept.pop_records()) == 4
+    with pytest.raises(ValueError, match="records"):
+        SwarmTorchEnv(batch_size=2, records="yes")
+
+
+def short_trainer(**kw):
+    """The recipe on precision-train-v2 with 0.5 s episodes: episodes end inside every 8-step batch."""
+    from swarm_env.train.torchrl_mappo import Args, Trainer
+
+    return Trainer(Args(scenario="precision-train-v2", envs=3, steps=8, episode_s=0.5, minibatch=50, **kw))
+
+
+def test_mappo_next_values_are_the_critics_on_the_next_observations_through_resets():
+    """The next values reuse the following step's root values, except at the batch's last step and where an episode
+    ended (the root then holds the reset observation): they equal the critic applied to every next observation.
+    A plain shift (no recomputation at episode ends) fails here."""
+    from swarm_env.train.torchrl_mappo import next_values, team_mean, values
+
+    trainer = short_trainer()
+    try:
+        for batches in trainer._batches:
+            batch = next(batches)
+            assert batch["next", "done"].any()  # an episode ends inside the batch
+            net = trainer.critic.module
+            value = values(net, batch["robot", "observation"], team_mean(batch["robot", "observation"],
+                                                                        batch["robot", "mask"]))
+            nobs = batch["next", "robot", "observation"]
+            want = values(net, nobs, team_mean(nobs, batch["next", "robot", "mask"]))
+            assert torch.allclose(next_values(batch, net, value), want, atol=1e-6)
+            shifted = want.clone()
+            shifted[:, :-1] = value[:, 1:]
+            assert not torch.allclose(shifted, want, atol=1e-6)  # the reset rows differ
+    finally:
+        trainer.close()
+
+
+def test_mappo_minibatches_cover_every_row_once_with_the_planning_rows_first():
+    from tensordict import TensorDict
+
+    from swarm_env.train.torchrl_mappo import minibatches
+
+    gen = torch.Generator().manual_seed(0)
+    acting = torch.rand(1000, generator=gen) < 0.3
+    flat = TensorDict({"robot": TensorDict({"id": torch.arange(1000), "acting": acting}, batch_size=[1000])},
+                      batch_size=[1000])
+    rows, bounds = minibatches(flat, 128, gen)
+    assert len(bounds) == 8 and bounds[0][0] == 0 and bounds[-1][2] == 1000
+    assert sorted(rows["robot", "id"].tolist()) == list(range(1000))
+    for (start, n_acting, end), nxt in zip(bounds, bounds[1:] + [(1000,)]):
+        assert end == nxt[0] and 100 <= end - start <= 140  # contiguous, even sizes
+        assert rows["robot", "acting"][start : start + n_acting].all()
+        assert not rows["robot", "acting"][start + n_acting : end].any()
+    assert sum(b[1] for b in bounds) == int(acting.sum())
+
+
+def test_mappo_episode_reward_is_the_mean_over_each_episode_across_batches():
+    """``episode_reward/`` is the mean reward per live robot-step of each episode that ended in the batch (averaged),
+    counting the steps of earlier batches and none of the next episode's (a 0.5 s episode is 5 steps; batches are
+    8). Charging a batch's steps to the episode that ends in it fails here."""
+    trainer = short_trainer(records=True)
+    try:
+        label, env = trainer.envs[0]
+        batches = trainer._batches[0]
+        steps = []
+        for _ in range(2):
+            batch = next(batches)
+            stats = trainer._stats(label, env, batch)
+            mask = batch["robot", "mask"]
+            r = (batch["next", "robot", "reward"].squeeze(-1) * mask).sum((0, 2))
+            steps += list(zip(r.tolist(), mask.sum((0, 2)).tolist()))
+        assert len(steps) == 16 and "episode_reward/" + label in stats and "score/" + label in stats
+        # episodes are steps 0-4, 5-9, 10-14: the second batch (steps 8-15) ends the second and the third
+        want = [sum(s for s, _ in steps[a:b]) / sum(n for _, n in steps[a:b]) for a, b in ((5, 10), (10, 15))]
+        assert stats["episode_reward/" + label] == pytest.approx(sum(want) / 2, rel=1e-5)
+    finally:
+        trainer.close()
+
+
+def test_mappo_arguments_are_checked_and_the_curve_is_drawn(tmp_path):
+    from swarm_env.train.torchrl_mappo import Args, parse_args, train
+
+    assert parse_args(["--records"]).records and not parse_args([]).records
+    with pytest.raises(ValueError, match="activation"):
+        parse_args(["--activation", "gelu"])
+    with pytest.raises(ValueError, match="epochs"):
+        parse_args(["--epochs", "0"])
+    png = tmp_path / "curve.png"
+    summary = train(Args(scenario="precision-train-v2", envs=2, steps=8, iterations=2, episode_s=0.5, minibatch=64,
+                         records=True, plot=str(png)), log=lambda line: None)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert summary["score_kind"] == "formation"
+    assert all(f"score/{v}" in summary["iterations"][-1] for v in summary["variants"])

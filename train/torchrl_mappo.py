@@ -404,8 +404,8 @@ class Trainer:
     def _stats(self, label: str, env: Any, batch: Any) -> dict[str, float]:
         """A variant's learning statistics of a collected batch: ``reward/`` (mean reward per live robot-step of the
         batch) and, when its episodes ended in the batch (those of one variant end together), ``episode_reward/``
-        (mean reward per live robot-step over those episodes), ``score/`` (their mean normalised score,
-        ``swarm_env.evaluation.scores.episode_score`` of the scenario's kind) and ``goal_rate/``."""
+        (mean reward per live robot-step over each of those episodes, averaged), ``score/`` (their mean normalised
+        score, ``swarm_env.evaluation.scores.episode_score`` of the scenario's kind) and ``goal_rate/``."""
         from swarm_env.evaluation.scores import episode_score
 
         mask = batch.get(("robot", "mask"))
@@ -414,11 +414,14 @@ class Trainer:
         out = {"reward/" + label: float(per_t.sum() / live_t.sum().clamp(min=1))}
         acc, start = self._episode[label], 0
         ends = batch.get(("next", "done")).reshape(batch.shape).any(0).nonzero().flatten().tolist()
+        episodes = []
         for end in ends:
             acc[0] += float(per_t[start : end + 1].sum())
             acc[1] += int(live_t[start : end + 1].sum())
-            out["episode_reward/" + label] = acc[0] / max(acc[1], 1)
+            episodes.append(acc[0] / max(acc[1], 1))
             acc[:], start = [0.0, 0], end + 1
+        if episodes:
+            out["episode_reward/" + label] = statistics.fmean(episodes)
         acc[0] += float(per_t[start:].sum())
         acc[1] += int(live_t[start:].sum())
         recs = env.pop_records()
