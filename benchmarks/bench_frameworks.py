@@ -2,6 +2,7 @@
 
     python benchmarks/bench_frameworks.py              # the env table: 7 alternating rounds
     python benchmarks/bench_frameworks.py --train      # and the training table (TorchRL MAPPO against SB3)
+    python benchmarks/bench_frameworks.py --train-only # the training table alone
     python benchmarks/bench_frameworks.py --quick      # smoke run: 3 short rounds (with --train: 2 rounds)
     .venv-benchmarl/bin/python benchmarks/bench_frameworks.py   # adds BenchMARL's envs (its own venv)
 
@@ -26,12 +27,15 @@ Two checks follow the table: SwarmTorchEnv costs at most 2x the raw core, and th
 20x SwarmTorchEnv, per robot-step (medians of the per-round ratios).
 
 **The training table** (``--train``). On the train split ``precision-train-v2`` (3 variants, 70 slots per
-environment-step, 64 environments each), rounds alternate one iteration of the TorchRL MAPPO recipe
-(``swarm_env.train.torchrl_mappo``: 32 steps of every env collected, then 4 epochs) and one rollout + update of SB3's
-PPO (``swarm_env.train.ppo.make_model``, policy ``mlp``, 32 steps, 4 epochs, same envs as a ``SwarmVecEnv``): the
-same number of agent-steps each. It prints agent-steps per second (wall clock) of MAPPO's collection, its update,
-both, and SB3's whole iteration, with per-CPU-second rates beside them (on a shared machine the wall clock also
-counts the time other processes hold the cores) and the median ratio MAPPO / SB3 of the rounds.
+environment-step), with the MAPPO recipe's defaults (``swarm_env.train.torchrl_mappo.Args``: 128 environments per
+variant, 16 steps of each per iteration, 2 epochs, minibatches of 8192 rows), rounds alternate one iteration of
+the recipe and one rollout + update of SB3's PPO (``swarm_env.train.ppo.make_model``, policy ``mlp``, the same envs
+as a ``SwarmVecEnv``, 16 steps): once with SB3's own defaults (4 epochs, minibatches of 2048) and once with the
+recipe's epochs and minibatch size. Every route trains on the same agent-steps per iteration. It prints
+agent-steps per second of MAPPO's collection, its update, both, and SB3's whole iteration, each in wall-clock time
+and per CPU-second of this process (``time.process_time``; on a shared machine the wall clock also counts the time
+other processes hold the cores), the median ratios MAPPO / SB3 of the rounds, and whether MAPPO's collection plus
+update reaches 100 000 agent-steps per second, by either clock.
 """
 
 from __future__ import annotations
@@ -314,13 +318,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quick", action="store_true", help="smoke run: 3 rounds of 0.1 s (training: 2 rounds)")
     p.add_argument("--train", action="store_true", help="also the training table (a few minutes)")
     p.add_argument("--train-rounds", type=int, default=None, help="training rounds (default 5; 2 with --quick)")
+    p.add_argument("--train-only", action="store_true", help="the training table only (implies --train)")
     p.add_argument("--threads", type=int, default=1, help="torch threads of the training table (default 1)")
     args = p.parse_args(argv)
     if args.threads < 1:
         raise ValueError(f"--threads must be >= 1, got {args.threads}")
     rounds = args.rounds or (3 if args.quick else 7)
-    env_table(rounds, args.chunk_s or (0.1 if args.quick else 0.5))
-    if args.train:
+    if not args.train_only:
+        env_table(rounds, args.chunk_s or (0.1 if args.quick else 0.5))
+    if args.train or args.train_only:
         train_table(args.train_rounds or (2 if args.quick else 5), args.threads)
     return 0
 
