@@ -1,17 +1,19 @@
 """MAPPO with TorchRL on ``SwarmTorchEnv``: a shared actor for every robot, a centralised critic, a train split.
 
-    python -m swarm_env.train.torchrl_mappo [--scenario precision-train-v2] [--envs 64] [--iterations 20] [--out DIR]
+    python -m swarm_env.train.torchrl_mappo [--scenario precision-train-v2] [--envs 128] [--iterations 20]
+        [--records] [--out DIR] [--plot PNG]
 
 Reads top to bottom: the arguments, the envs (one ``SwarmTorchEnv`` of ``--envs`` environments per variant of the
-scenario, since a variant fixes the number of robot slots), the actor and the critic, the loss, the loop. Every
-piece is TorchRL's: a ``Collector`` per env, ``ClipPPOLoss`` with ``loss_mask_key`` (slots without a live robot
-leave every loss term), GAE (``ValueEstimators.GAE``) after ``terminate_departures`` (a robot that crashes ends its
-own trajectory there).
+scenario, since a variant fixes the number of robot slots), the actor and the critic, the loss, the batch, the loop.
+Every piece is TorchRL's: a ``Collector`` per env, ``ClipPPOLoss`` with ``loss_mask_key`` (slots without a live
+robot leave every loss term), TorchRL's vectorised GAE (``torchrl.objectives.value.GAE``) after
+``terminate_departures`` (a robot that crashes ends its own trajectory there).
 
 - **Actor**: an MLP applied to each robot's own observation (decentralised, parameters shared by all robots and
   all variants), a ``TanhNormal`` over [-1, 1] (continuous actions) or a categorical over {0, 1, 2} (discrete).
 - **Critic** (the "centralised" of MAPPO): an MLP of the robot's observation and the mean observation of the live
-  robots of its environment. The mean does not depend on the number of slots, so one critic serves every variant.
+  robots of its environment (a team state computed once per environment-step). The mean does not depend on the
+  number of slots, so one critic serves every variant.
 - **Rows whose action has no effect.** A robot only takes a new command on ticks where it plans (observation
   ``plans`` = 1); elsewhere the core ignores its action, so its true advantage is 0: those advantages are set to 0
   and the others normalised over the batch, and a ``--keep-idle`` fraction of those rows is kept for the value
@@ -20,7 +22,12 @@ own trajectory there).
 - **Throughput**: each iteration collects ``--steps`` steps of every env, then trains ``--epochs`` epochs over
   minibatches of ``--minibatch`` agent-steps. Agent-steps are robot slots x steps (one slot for one tick, live or
   not, the unit of ``benchmarks/bench_train.py``); the script prints agent-steps/s of collection, of the update
-  and of both, and ``--out`` writes them to ``summary.json`` with the actor's weights (``actor.pt``).
+  and of both (wall clock, and per CPU-second of the process), and ``--out`` writes them to ``summary.json`` with
+  the actor's weights (``actor.pt``). What keeps it fast on a CPU: thousands of robots per collector step, ReLU,
+  GAE's values in cache-sized chunks and reused between consecutive steps (``next_values``), minibatches built once
+  per iteration and read as slices (``minibatches``), one torch thread.
+- **Learning**: each variant's mean reward per live robot-step of every episode (``episode_reward/``) and, with
+  ``--records``, its normalised score (``score/``); ``--plot`` draws them against agent-steps.
 
 The reward weights and episode length are the SB3 route's (``swarm_env.train.ppo.DEFAULT_ENV``); episodes of all
 environments of a variant start together (no staggering). See docs/frameworks.md.
