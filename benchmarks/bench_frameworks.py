@@ -288,13 +288,13 @@ def train_table(rounds: int, threads: int) -> None:
     print(f"\ntraining on {TRAIN_SCENARIO} ({len(configs)} variants x {args.envs} envs, {venv.num_envs} slots, "
           f"{args.steps} steps: {per_iter:,} agent-steps per iteration; MAPPO {args.epochs} epochs, minibatches of "
           f"{args.minibatch}; torch threads {threads}; {rounds} rounds)")
-    print(f"{'route':52s} {'agent-steps/s':>14s} {'per CPU-s':>12s}")
+    print(f"{'route (SB3: on SwarmVecEnv, the same envs)':54s} {'agent-steps/s':>14s} {'per CPU-s':>12s}")
     for label, name, key in (("TorchRL MAPPO: collection", "mappo", "collect"),
                              ("TorchRL MAPPO: update", "mappo", "update"),
                              ("TorchRL MAPPO: collection + update", "mappo", "total"),
                              (SB3_OWN + ": rollout + update", SB3_OWN, "total"),
                              (SB3_SAME + ": rollout + update", SB3_SAME, "total")):
-        print(f"{label:52s} {med(name, key + '_per_s'):14,.0f} {med(name, key + '_per_cpu_s'):12,.0f}")
+        print(f"{label:54s} {med(name, key + '_per_s'):14,.0f} {med(name, key + '_per_cpu_s'):12,.0f}")
     for name in sb3:
         wall = [a["total_per_s"] / b["total_per_s"] for a, b in zip(rows["mappo"], rows[name])]
         cpu = [a["total_per_cpu_s"] / b["total_per_cpu_s"] for a, b in zip(rows["mappo"], rows[name])]
@@ -307,8 +307,8 @@ def train_table(rounds: int, threads: int) -> None:
               f"{what} (>= {MAPPO_TARGET:,.0f})")
 
 
-SB3_OWN = "SB3 PPO on SwarmVecEnv (its defaults)"
-SB3_SAME = "SB3 PPO on SwarmVecEnv (MAPPO's epochs, minibatch)"
+SB3_OWN = "SB3 PPO, its defaults"
+SB3_SAME = "SB3 PPO, MAPPO's epochs and minibatch"
 
 
 def main(argv: list[str] | None = None) -> int:
