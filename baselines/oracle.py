@@ -35,7 +35,7 @@ import numpy as np
 
 from swarm_env.config import EnvConfig
 from swarm_env.dynamics import path_advance, speed_cap
-from swarm_env.goal import EPS_RAD
+from swarm_env.goal import EPS_RAD, goal_bound_rad
 from swarm_env.lower_bound import goal_targets, lower_bound_s
 from swarm_env.snapshot import StateSnapshot
 
@@ -89,6 +89,11 @@ class OraclePolicy:
         self.planned_events = np.full(state.B, -1)
         self.planned_tick = np.full(state.B, -1)
         self.arrival_tick = np.zeros(state.B, dtype=np.int64)  # the tick by which every robot is at its target
+        # The rest mode's staggered schedule (``_stagger``): robot i moves on the ticks after the snapshots
+        # sched_start[b, i] .. sched_end[b, i] - 1 and rests otherwise; for the envs in ``scheduled`` only.
+        self.scheduled = np.zeros(state.B, dtype=bool)
+        self.sched_start = np.zeros(shape, dtype=np.int64)
+        self.sched_end = np.zeros(shape, dtype=np.int64)
         # The core's per-tick speed cap: on the circle the geometric limit, elsewhere tau (the path clips more).
         self.top_radps = float(getattr(state.travel, "v_radps", state.tau_radps))
 
@@ -103,6 +108,7 @@ class OraclePolicy:
         self.position[b] = state.angle_rad[b]
         self.target[b] = state.angle_rad[b]
         self.arrival_tick[b] = state.tick[b]
+        self.scheduled[b] = False
         if len(live) > 1:
             # The bound's own clock: stopped robots wait for their next planning tick, moving ones are free now.
             start = np.where(state.cmd_radps[b, live] == 0.0, state.countdown_ticks[b, live], 0)
@@ -129,10 +135,42 @@ class OraclePolicy:
             if math.isfinite(ticks):
                 self.target[b, live] = q
                 self.arrival_tick[b] = state.tick[b] + round(ticks / cfg.tick_s)
+                if (self.rest and cfg.max_accel_radps2 is None and state.body.is_circle and not stuck.size
+                        and not others.size and at_rest):
+                    self._stagger(b, live, start, hold, round(ticks / cfg.tick_s), delta, factor)
                 if others.size:
                     self.target[b, others] = self._between(state.angle_rad[b], live, q, others)
         self.planned_events[b] = state.n_events[b]
         self.planned_tick[b] = state.tick[b]
+
+    def _stagger(self, b: int, live: np.ndarray, start: np.ndarray, hold: np.ndarray, k: int, delta: float,
+                 factor: np.ndarray | None) -> None:
+        """The rest mode without an acceleration limit on the circle: when moving every robot at once to the
+        bound's targets would bring one within reach of the order rule (it would be held back, and could then come
+        to rest only a planning period late), look for a staggered schedule that reaches the bound's tick ``k``
+        instead (``rest_schedule``); keep the plain plan if there is none."""
+        state = self.snapshot
+        cfg = state.config
+        ang = np.mod(state.angle_rad[b, live], TWO_PI)
+        order = np.argsort(ang, kind="stable")
+        p = ang[order]
+        c, h = start[order].astype(np.int64), hold[order].astype(np.int64)
+        step = self.top_radps * cfg.tick_s * (np.ones(p.size) if factor is None else factor[order])
+        gap = goal_bound_rad(p.size, delta)
+        moves = (np.maximum(k - 1 - c, 0) // h) * h
+        plain = (self.target[b, live] - state.angle_rad[b, live])[order]
+        if _order_rule_free(p, c + 1, moves, plain, state.min_sep_rad):
+            return
+        found = rest_schedule(p, c, h, k, step, state.min_sep_rad, gap,
+                              replan_when_stopped=bool(cfg.replan_when_stopped))
+        if found is None:
+            return
+        d, first = found
+        rows = live[order]
+        self.target[b, rows] = state.angle_rad[b, rows] + d
+        self.sched_start[b, rows] = state.tick[b] + first - 1
+        self.sched_end[b, rows] = state.tick[b] + first - 1 + moves
+        self.scheduled[b] = True
 
     @staticmethod
     def _between(angle: np.ndarray, live: np.ndarray, q: np.ndarray, others: np.ndarray) -> np.ndarray:
@@ -217,6 +255,14 @@ class OraclePolicy:
                 # Whole holds that end on the last planning tick before the arrival tick, then rest.
                 blocks = np.maximum(left - 1, 0) // hold
                 m = np.where(blocks >= 1, blocks * hold, hold)
+                if self.scheduled.any():
+                    # A staggered schedule: rest before the robot's window, cover what is left in the ticks left of
+                    # it, and past it (held back after all) the plain plan's correction over one hold.
+                    tick = snap.tick[:, None]
+                    sched = self.scheduled[:, None] & snap.live
+                    inside = sched & (tick >= self.sched_start) & (tick < self.sched_end)
+                    m = np.where(inside, self.sched_end - tick, np.where(sched & (tick >= self.sched_end), hold, m))
+                    remaining = np.where(sched & (tick < self.sched_start), 0.0, remaining)
                 if snap.body.is_circle:
                     speed[plans] = remaining[plans] / (m[plans] * cfg.tick_s)
                 else:
@@ -283,6 +329,139 @@ class OraclePolicy:
         return out
 
 
+def _order_rule_rows(p: np.ndarray, first: np.ndarray, moves: np.ndarray, sep: float, g: float,
+                     slack: bool) -> tuple[Any, np.ndarray]:
+    """The linear constraints ``A @ x <= rhs`` on the displacements ``d`` (radians, sorted order; then one slack
+    per pair of neighbours when ``slack``) of robots at the sorted angles ``p`` that each move at a constant speed
+    ``d_i / moves_i`` on the ``moves_i`` ticks from tick ``first_i`` (relative ticks, 1: the next one) and rest
+    otherwise (see ``rest_schedule``): on every tick a robot moves, by at most half the free space to each
+    neighbour at the start of the tick (the core's order rule, so that it is never held back), and the final gaps
+    in ``[sep, g]``. Sparse ``A``, dense ``rhs``."""
+    from scipy.sparse import coo_matrix
+
+    n = p.size
+    nxt = (np.arange(n) + 1) % n
+    span = np.append(p[1:], p[0] + TWO_PI) - p  # the gap of pair i (robot i and the next one), radians
+    half = 0.5 * (span - sep) - ORDER_MARGIN_RAD
+    m = np.maximum(moves, 1)
+    rows: list[np.ndarray] = []
+    cols: list[np.ndarray] = []
+    vals: list[np.ndarray] = []
+    rhs: list[np.ndarray] = []
+    count = 0
+
+    def add(entries: list[tuple[np.ndarray, np.ndarray]], bound: np.ndarray) -> None:
+        nonlocal count
+        k = np.arange(count, count + bound.size)
+        for col, val in entries:
+            rows.append(k)
+            cols.append(col)
+            vals.append(val)
+        rhs.append(bound)
+        count += bound.size
+
+    for i in range(n):
+        j = nxt[i]
+        for mover, other, sign in ((i, j, 1.0), (j, i, -1.0)):
+            if moves[mover] == 0:
+                continue
+            t = np.arange(first[mover], first[mover] + moves[mover])
+            done_mover = (t - first[mover]) / m[mover]  # share of its trip done at the start of tick t
+            done_other = np.clip((t - first[other]) / m[other], 0.0, 1.0) if moves[other] else np.zeros(t.size)
+            # The mover's step (sign: towards the other robot) <= half of (gap + d_j * done_j - d_i * done_i - sep).
+            own = sign / m[mover] + (0.5 if mover == i else -0.5) * done_mover
+            entries = [(np.full(t.size, mover), own), (np.full(t.size, other),
+                                                       (-0.5 if other == j else 0.5) * done_other)]
+            if slack:
+                entries.append((np.full(t.size, n + i), -np.ones(t.size)))
+            add(entries, np.full(t.size, half[i]))
+    add([(nxt, np.ones(n)), (np.arange(n), -np.ones(n))], g - span)  # final gap <= g
+    add([(nxt, -np.ones(n)), (np.arange(n), np.ones(n))], span - sep - ORDER_MARGIN_RAD)  # final gap >= sep
+    a = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                   shape=(count, n + (n if slack else 0))).tocsr()
+    return a, np.concatenate(rhs)
+
+
+def _order_rule_free(p: np.ndarray, first: np.ndarray, moves: np.ndarray, d: np.ndarray, sep: float) -> bool:
+    """Whether moving the robots by ``d`` on their windows (``_order_rule_rows``) never meets the order rule."""
+    a, rhs = _order_rule_rows(p, first, moves, sep, math.inf, slack=False)
+    return bool(np.all(a @ d <= rhs + 1e-15))
+
+
+def _schedule_lp(p, first, moves, step, sep, g, slack):
+    """Solve ``_order_rule_rows``'s program (displacements within each robot's reach ``moves * step``): with
+    ``slack``, the least total violation per pair. (d, slack per pair) or None."""
+    from scipy.optimize import linprog
+
+    n = p.size
+    a, rhs = _order_rule_rows(p, first, moves, sep, g, slack)
+    reach = moves * step
+    bounds = list(zip(-reach, reach)) + ([(0.0, None)] * n if slack else [])
+    cost = np.r_[np.zeros(n), np.ones(n)] if slack else np.zeros(n)
+    res = linprog(cost, A_ub=a, b_ub=rhs, bounds=bounds, method="highs")
+    if res.status != 0:
+        return None
+    return res.x[:n], (res.x[n:] if slack else np.zeros(n))
+
+
+def rest_schedule(p: np.ndarray, start: np.ndarray, hold: np.ndarray, k: int, step: np.ndarray, sep: float,
+                  g: float, *, replan_when_stopped: bool = True) -> tuple[np.ndarray, np.ndarray] | None:
+    """A plan that brings robots at rest at the sorted angles ``p`` (radians) to rest in a goal configuration (every
+    gap in ``[sep, g]``) at the end of tick ``k``, without any robot ever being held back by the core's order rule
+    (no acceleration limit; the circle). Robot i first plans on tick ``start_i + 1``, holds a nonzero command for
+    ``hold_i`` ticks and covers at most ``step_i`` radians a tick; it moves on ``m_i = hold_i * floor((k - 1 -
+    start_i)+ / hold_i)`` consecutive ticks (the formation bound's moving ticks), at one speed, from a tick
+    ``first_i`` between ``start_i + 1`` and ``k - m_i`` (a stopped robot plans again the next tick when
+    ``replan_when_stopped``; otherwise only ``start_i + 1``). For fixed ``first`` the displacements solve a linear
+    program (each robot's position is linear in its own displacement on every tick). The search starts from the
+    earliest first ticks, then from the latest, and repairs: where the least total violation is not 0, a robot
+    that closes in on a neighbour moving the same way starts after it (or a tick later still), and where that is
+    not possible a random one of the two is moved within its range (a generator seeded by the problem, so the plan
+    is reproducible). Returns (displacements (n,), first ticks (n,)) or None when no schedule was found (a search,
+    not a proof: the bound may still be reachable)."""
+    n = p.size
+    moves = (np.maximum(k - 1 - start, 0) // hold) * hold
+    earliest = start + 1
+    latest = np.maximum(k - moves, earliest) if replan_when_stopped else earliest
+    rng = np.random.default_rng([n, k, int(start.sum())])
+    for first in (earliest.copy(), latest.copy()):
+        for _ in range(SCHEDULE_ROUNDS):
+            out = _schedule_lp(p, first, moves, step, sep, g, slack=True)
+            if out is None:
+                return None
+            d, over = out
+            bad = np.flatnonzero(over > 1e-12)
+            if not bad.size:
+                exact = _schedule_lp(p, first, moves, step, sep, g, slack=False)
+                if exact is not None:
+                    return exact[0], first
+                break
+            for i in bad:
+                j = (i + 1) % n
+                if d[i] > 1e-12 and d[j] >= -1e-12:
+                    chaser, led = i, j  # i closes in on j, both counter-clockwise: i should start after j
+                elif d[j] < -1e-12 and d[i] <= 1e-12:
+                    chaser, led = j, i
+                else:
+                    chaser, led = (i, j) if rng.random() < 0.5 else (j, i)
+                if first[chaser] <= first[led] and first[led] + 1 <= latest[chaser]:
+                    first[chaser] = first[led] + 1
+                elif first[chaser] <= first[led] and first[chaser] - 1 >= earliest[led]:
+                    first[led] = first[chaser] - 1
+                elif first[chaser] > first[led] and first[chaser] < latest[chaser]:
+                    first[chaser] += 1
+                elif first[chaser] > first[led] and first[led] > earliest[led]:
+                    first[led] -= 1
+                else:
+                    r = chaser if rng.random() < 0.5 else led
+                    first[r] = rng.integers(earliest[r], latest[r] + 1)
+    return None
+
+
+SCHEDULE_ROUNDS = 40
+"""Most repairs of ``rest_schedule``'s first ticks from each of its two starts."""
+ORDER_MARGIN_RAD = 1e-10
+"""How far inside the order rule's reach a scheduled robot's step stays (radians): room for rounding."""
 REST_TOL_RAD = 1e-9
 """How close to its target (radians) the rest mode stops a robot with a command of exactly 0."""
 REST_AIM_RAD = 1e-7
