@@ -94,6 +94,7 @@ class OraclePolicy:
         self.scheduled = np.zeros(state.B, dtype=bool)
         self.sched_start = np.zeros(shape, dtype=np.int64)
         self.sched_end = np.zeros(shape, dtype=np.int64)
+        self.sched_step = np.zeros(shape)  # radians a tick within the window (it allows for being held back)
         # The core's per-tick speed cap: on the circle the geometric limit, elsewhere tau (the path clips more).
         self.top_radps = float(getattr(state.travel, "v_radps", state.tau_radps))
 
@@ -165,11 +166,16 @@ class OraclePolicy:
                               replan_when_stopped=bool(cfg.replan_when_stopped))
         if found is None:
             return
-        d, first = found
+        d, first, exact = found
+        w = np.where(moves > 0, d / np.maximum(moves, 1), 0.0) if exact else held_commands(
+            p, first, moves, d, step, state.min_sep_rad)
+        if w is None:
+            return
         rows = live[order]
         self.target[b, rows] = state.angle_rad[b, rows] + d
         self.sched_start[b, rows] = state.tick[b] + first - 1
         self.sched_end[b, rows] = state.tick[b] + first - 1 + moves
+        self.sched_step[b, rows] = w
         self.scheduled[b] = True
 
     @staticmethod
@@ -261,8 +267,9 @@ class OraclePolicy:
                     tick = snap.tick[:, None]
                     sched = self.scheduled[:, None] & snap.live
                     inside = sched & (tick >= self.sched_start) & (tick < self.sched_end)
-                    m = np.where(inside, self.sched_end - tick, np.where(sched & (tick >= self.sched_end), hold, m))
-                    remaining = np.where(sched & (tick < self.sched_start), 0.0, remaining)
+                    m = np.where(inside, 1, np.where(sched & (tick >= self.sched_end), hold, m))
+                    remaining = np.where(sched & (tick < self.sched_start), 0.0,
+                                         np.where(inside, self.sched_step, remaining))
                 if snap.body.is_circle:
                     speed[plans] = remaining[plans] / (m[plans] * cfg.tick_s)
                 else:
@@ -405,7 +412,7 @@ def _schedule_lp(p, first, moves, step, sep, g, slack):
 
 
 def rest_schedule(p: np.ndarray, start: np.ndarray, hold: np.ndarray, k: int, step: np.ndarray, sep: float,
-                  g: float, *, replan_when_stopped: bool = True) -> tuple[np.ndarray, np.ndarray] | None:
+                  g: float, *, replan_when_stopped: bool = True) -> tuple[np.ndarray, np.ndarray, bool] | None:
     """A plan that brings robots at rest at the sorted angles ``p`` (radians) to rest in a goal configuration (every
     gap in ``[sep, g]``) at the end of tick ``k``, without any robot ever being held back by the core's order rule
     (no acceleration limit; the circle). Robot i first plans on tick ``start_i + 1``, holds a nonzero command for
@@ -417,24 +424,28 @@ def rest_schedule(p: np.ndarray, start: np.ndarray, hold: np.ndarray, k: int, st
     earliest first ticks, then from the latest, and repairs: where the least total violation is not 0, a robot
     that closes in on a neighbour moving the same way starts after it (or a tick later still), and where that is
     not possible a random one of the two is moved within its range (a generator seeded by the problem, so the plan
-    is reproducible). Returns (displacements (n,), first ticks (n,)) or None when no schedule was found (a search,
-    not a proof: the bound may still be reachable)."""
+    is reproducible). Returns (displacements (n,), first ticks (n,), exact): exact, no robot is ever held back;
+    otherwise the candidate of least total violation seen (``held_commands`` then finds the commands that still
+    arrive on it, if any). None if the program has no solution at all."""
     n = p.size
     moves = (np.maximum(k - 1 - start, 0) // hold) * hold
     earliest = start + 1
     latest = np.maximum(k - moves, earliest) if replan_when_stopped else earliest
     rng = np.random.default_rng([n, k, int(start.sum())])
+    best: tuple[float, np.ndarray, np.ndarray] | None = None
     for first in (earliest.copy(), latest.copy()):
         for _ in range(SCHEDULE_ROUNDS):
             out = _schedule_lp(p, first, moves, step, sep, g, slack=True)
             if out is None:
                 return None
             d, over = out
+            if best is None or over.sum() < best[0]:
+                best = (float(over.sum()), d.copy(), first.copy())
             bad = np.flatnonzero(over > 1e-12)
             if not bad.size:
                 exact = _schedule_lp(p, first, moves, step, sep, g, slack=False)
                 if exact is not None:
-                    return exact[0], first
+                    return exact[0], first, True
                 break
             for i in bad:
                 j = (i + 1) % n
@@ -455,7 +466,41 @@ def rest_schedule(p: np.ndarray, start: np.ndarray, hold: np.ndarray, k: int, st
                 else:
                     r = chaser if rng.random() < 0.5 else led
                     first[r] = rng.integers(earliest[r], latest[r] + 1)
+    return None if best is None else (best[1], best[2], False)
+
+
+def held_commands(p: np.ndarray, first: np.ndarray, moves: np.ndarray, d: np.ndarray, step: np.ndarray,
+                  sep: float) -> np.ndarray | None:
+    """Per-tick steps (radians, sorted order) that bring every robot of ``rest_schedule``'s plan onto its target
+    ``p + d`` by the end of its window although the order rule holds some back on the way: the whole ring is rolled
+    out with the core's rule (a robot moves by at most half the free space to each neighbour at the start of the
+    tick) and each robot's step is raised by what it fell short, over its window, until every robot ends within
+    ``REST_TOL_RAD`` of its target. None when that does not settle (a robot would need more than its top speed)."""
+    n = p.size
+    if not np.any(moves):
+        return np.zeros(n)
+    w = np.where(moves > 0, d / np.maximum(moves, 1), 0.0)
+    nxt, prv = (np.arange(n) + 1) % n, (np.arange(n) - 1) % n
+    last = int((first + moves).max())
+    for _ in range(HELD_ROUNDS):
+        x = p.copy()
+        for t in range(1, last):
+            want = np.where((t >= first) & (t < first + moves), w, 0.0)
+            ahead = np.mod(x[nxt] - x, TWO_PI)
+            behind = np.mod(x - x[prv], TWO_PI)
+            dx = np.minimum(np.maximum(want, -0.5 * np.maximum(behind - sep, 0.0)), 0.5 * np.maximum(ahead - sep, 0.0))
+            x = x + dx
+        short = (p + d) - x
+        if np.all(np.abs(short) <= REST_TOL_RAD):
+            return w
+        w = np.where(moves > 0, w + short / np.maximum(moves, 1), 0.0)
+        if np.any(np.abs(w) > step * (1.0 + 1e-12)):
+            return None
     return None
+
+
+HELD_ROUNDS = 60
+"""Most roll-outs of ``held_commands``."""
 
 
 SCHEDULE_ROUNDS = 40
