@@ -289,3 +289,117 @@ def test_beside_adversaries_the_rest_oracle_forms_the_honest_ring_at_the_bound()
                     delta_rad=0.1 * TWO_PI / n, episode_s=30.0)
     recs = run_episodes(OraclePolicy(cfg, rest=True), cfg, [0, 1, 2, 3])
     assert all(r["formed_at_s"] == pytest.approx(r["formed_bound_s"]) for r in recs)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Episodes that draw their parameters, and the rest oracle's staggered plan
+# --------------------------------------------------------------------------------------------------------------
+
+DRAWN = EnvConfig(n_robots=5, period_ticks=3, max_speed_mps=0.25, delta_rad=0.05, episode_s=10.0,
+                  draw=(("n_robots", 3, 6), ("period_ticks", 1, 4), ("max_speed_mps", 0.1, 0.4),
+                        ("delta_rad", 0.02, 0.3)))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_drawn_episode_s_bound_is_the_lp_reference_of_its_own_drawn_values(seed):
+    """An episode that draws its robots, period, speed limit and delta: the record's formation bound is the lone
+    robot program and LP reference built from the values the episode drew (read from ``drawn``), not from the
+    nominal ones the policy's public view shows."""
+    from swarm_env.core import make_core
+
+    episode = DRAWN.resolve(seed)
+    drawn = dict(episode.drawn)
+    core = make_core(episode, batch_size=1)
+    core.reset(seed=[seed])
+    live = core.live[0]
+    theta, start = core.angle_rad[0][live], core.countdown_ticks[0][live]
+    hold = core.period_ticks[0][live]  # moving_wait="own_period"
+    got = core.monitor.formed_bound_s(core)[0]
+
+    def reference(n: int, delta: float, speed_mps: float) -> float:
+        v = min(episode.tau_radps, speed_mps / episode.body_geometry.path_h_m[0]) if speed_mps else episode.tau_radps
+        p, order = sorted_mod(theta)
+        g, s = TWO_PI / n + delta + EPS, episode.min_separation_rad
+        gaps = np.diff(p, append=p[0] + TWO_PI)
+        if np.all(gaps <= g) and np.all(gaps >= s):
+            return 0.0
+        reach = [lone_rest_reach(int(start[k]), int(hold[k]), episode.replan_when_stopped, 300, v * episode.tick_s)
+                 for k in order]
+        k = next(k for k in range(1, 301) if lp_feasible(p - np.array([r[k] for r in reach]),
+                                                          p + np.array([r[k] for r in reach]), g, s))
+        return k * episode.tick_s
+
+    assert theta.size == drawn["n_robots"] and np.all(hold == drawn["period_ticks"])
+    assert got == pytest.approx(reference(int(drawn["n_robots"]), drawn["delta_rad"], drawn["max_speed_mps"]),
+                                abs=1e-12)
+
+
+def test_drawn_values_change_the_bound():
+    """The bound follows the drawn values: over a few seeds, the nominal delta and speed would give another bound
+    (so a bound built from the scenario's config instead of the episode's is caught above)."""
+    from swarm_env.bounds import Bounds
+    from swarm_env.core import make_core
+
+    differ = 0
+    for seed in range(6):
+        episode = DRAWN.resolve(seed)
+        core = make_core(episode, batch_size=1)
+        core.reset(seed=[seed])
+        live = core.live[0]
+        args = (core.angle_rad[0][live], core.countdown_ticks[0][live], core.period_ticks[0][live])
+        nominal = Bounds(episode.replace(delta_rad=DRAWN.delta_rad, max_speed_mps=DRAWN.max_speed_mps, drawn=()))
+        differ += core.monitor.formed_bound_s(core)[0] != nominal.formed_bound_of(*args)
+    assert differ >= 3
+
+
+# Episodes of the hidden track's test draws (41 to 52 robots, periods of 11 to 14 ticks) in which moving every robot
+# at once to the bound's targets meets the order rule: the first is solved by a staggered schedule that no robot is
+# held back in, the second only by allowing for the robots that are.
+STAGGERED = [1531106392874940055, 365519473147255820]
+
+
+@pytest.mark.parametrize("seed", STAGGERED)
+def test_the_rest_oracle_meets_the_bound_where_the_plain_plan_is_held_back(seed, monkeypatch):
+    """On a drawn episode where the plain plan is held back by the order rule (and then forms a period late), the
+    rest oracle's staggered plan forms at the bound's tick."""
+    from swarm_env.baselines import oracle as oracle_mod
+    from swarm_env.baselines.oracle import OraclePolicy
+    from swarm_env.evaluation.harness import run_episodes
+    from swarm_env.evaluation.scenarios import get_scenario
+
+    cfg = dict(get_scenario("hidden-test-v3").configs())["n41to52-k11to14-speed0.42to0.5"]
+    pol = OraclePolicy(cfg, rest=True)
+    rec = run_episodes(pol, cfg, [seed])[0]
+    assert pol.scheduled[0]
+    assert rec["formed_at_s"] == pytest.approx(rec["formed_bound_s"])
+    # Without the schedule the same episode forms late.
+    monkeypatch.setattr(oracle_mod, "rest_schedule", lambda *a, **k: None)
+    late = run_episodes(OraclePolicy(cfg, rest=True), cfg, [seed])[0]
+    assert late["formed_at_s"] > rec["formed_bound_s"] + 0.5 * cfg.resolve(seed).tick_s
+
+
+def test_a_staggered_schedule_is_never_held_back_and_ends_in_the_goal():
+    """``rest_schedule``'s exact plan, rolled out with the order rule, moves every robot by its planned step on
+    every tick of its window and ends with every gap in [sep, g]; ``held_commands`` on it changes nothing."""
+    from swarm_env.baselines.oracle import held_commands, rest_schedule
+
+    rng = np.random.default_rng(3)
+    n, sep, step = 12, 0.3, 0.05
+    p = np.sort(rng.uniform(0, TWO_PI, n))
+    p = p[np.concatenate([[True], np.diff(p) > sep + 1e-3])]  # a start that keeps the separation
+    n = p.size
+    start, hold = rng.integers(0, 4, n), np.full(n, 4)
+    g = TWO_PI / n + 0.02
+    for k in range(5, 60):
+        found = rest_schedule(p, start, hold, k, np.full(n, step), sep, g)
+        if found is not None and found[2]:
+            break
+    d, first, _exact = found
+    moves = (np.maximum(k - 1 - start, 0) // hold) * hold
+    w = np.where(moves > 0, d / np.maximum(moves, 1), 0.0)
+    assert np.all(np.abs(w) <= step + 1e-12)
+    assert np.all((first >= start + 1) & (first + moves <= k))
+    np.testing.assert_allclose(held_commands(p, first, moves, d, np.full(n, step), sep), w, atol=1e-15)
+    q = p + d
+    gaps = np.diff(q, append=q[0] + TWO_PI)
+    assert np.all(gaps >= sep) and np.all(gaps <= g + 1e-12)
