@@ -124,8 +124,12 @@ class OraclePolicy:
             if self.rest:
                 hold = self._hold_ticks(b)[live]
                 clock = state.bounds.clock_of(start, from_rest=at_rest, hold_ticks=hold, speed_factor=factor)
-                # Aim further inside the goal: a robot stops on its target to within the braking plan's rounding.
-                delta = max(cfg.delta_rad - REST_AIM_RAD, 0.0) if not stuck.size else delta
+                # Aim further inside the goal: a robot stops on its target to within the braking plan's rounding;
+                # and inside S(theta) too where G(delta) allows a wider gap (after crashes), for the safe time.
+                aim = max(cfg.delta_rad - REST_AIM_RAD, 0.0)
+                if cfg.theta_rad - TWO_PI / len(live) - REST_AIM_RAD >= 0.0:
+                    aim = min(aim, cfg.theta_rad - TWO_PI / len(live) - REST_AIM_RAD)
+                delta = self._reachable_delta(state.angle_rad[b, live], aim, stuck) if stuck.size else aim
             else:
                 clock = state.bounds.clock_of(start, from_rest=at_rest, speed_factor=factor)
             ticks, q = goal_targets(

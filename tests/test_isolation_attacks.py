@@ -109,8 +109,20 @@ class PickleBomb(_Still):
             def __reduce__(self):
                 return (os.system, (f"touch {mark}",))
 
-        for conn in [o for o in gc.get_objects() if isinstance(o, Connection)]:
+        import stat
+
+        conns = [o for o in gc.get_objects() if isinstance(o, Connection)]
+        for conn in conns:
             conn.send_bytes(pickle.dumps(Boom()))
+        # Announce the answer on every other socket (the bell that says a JSON answer follows).
+        mine = {c.fileno() for c in conns}
+        for name in os.listdir("/proc/self/fd"):
+            fd = int(name)
+            try:
+                if fd not in mine and stat.S_ISSOCK(os.fstat(fd).st_mode):
+                    os.write(fd, b"J")
+            except OSError:
+                pass
         time.sleep(3600)
 
 

@@ -17,9 +17,13 @@ as numbers in shared memory, copied out and checked before they are used.
 
 In the evaluating process a submitted policy is an ``IsolatedPolicy``: a Policy like any other, which
 ``swarm_env.rollout`` calls once per tick for the whole batch of environments. Each call writes the batch's
-observations (B * N, obs_dim) float32 into a shared-memory block (``multiprocessing.shared_memory``), sends a short
-message (and, for a privileged policy, the tick's ``StateSnapshot``) and waits for the worker's answer; the worker
-writes its (B * N,) actions into the same block. Limits:
+observations (B * N, obs_dim) float32 and a header of numbers (the batch's shape, its episode starts) into a
+shared-memory block (``multiprocessing.shared_memory``), rings the worker with one byte on a socket of its own (the
+*bell*) and waits for one byte back; the worker writes its (B * N,) actions and their shape into the same block. A
+tick's exchange is thus two one-byte writes and reads, with nothing to serialise. A message that needs more (the
+block's name when it is new or grows, a privileged policy's ``StateSnapshot`` of the tick, building the policy)
+goes as a pickle on the control channel, announced by its own byte; the worker's answers other than actions are
+JSON objects on that channel. Limits:
 
 - every call has a time limit (``call_timeout_s``: ``SWARM_ENV_POLICY_TIMEOUT_S``, default ``CALL_TIMEOUT_S``; the
   import and each build of the policy ``START_TIMEOUT_S``);
@@ -42,8 +46,10 @@ import json
 import math
 import os
 import pickle
+import select
 import signal
 import socket
+import struct
 import subprocess
 import sys
 from dataclasses import dataclass, field
@@ -76,6 +82,13 @@ memory: an interpreter with numpy, numba and torch reserves a few GiB it never t
 TIMEOUT_ENV = "SWARM_ENV_POLICY_TIMEOUT_S"
 MEMORY_ENV = "SWARM_ENV_POLICY_MEMORY_MB"
 MAX_ANSWER_BYTES = 1 << 20
+HEADER_BYTES = 64
+"""The shared block's header (int64 numbers): [0] rows M, [1] obs_dim, [2] episode starts (0: none, 1: all False, 2:
+all True, 3: per row, in the block), [3] deterministic, [4] the answer's status (0: numbers; 1: not), [5] its dtype
+(an index of the accepted action dtypes, -1: another), [6] its size; the observations follow it."""
+_BELL_PREDICT, _BELL_CONTROL, _BELL_ACTIONS, _BELL_JSON = b"P", b"C", b"A", b"J"
+"""The bell's bytes: predict with the block as it is, a control message follows; actions are in the block, a JSON
+answer follows."""
 """Largest answer the evaluating process reads from a worker (a JSON object)."""
 _ACTION_DTYPES = ("float32", "float64", "int64", "int32", "int16", "int8", "uint8")
 
@@ -234,28 +247,35 @@ class PolicyWorker:
         self.name, self.entry_point = name, entry_point
         self.kwargs = dict(kwargs or {})
         self._shm: Any = None
+        self._worker_has: str | None = None  # the name of the block the worker has mapped
         self._linked = False
         self._closed = False
         mine, theirs = socket.socketpair()
+        bell, their_bell = socket.socketpair()
         from multiprocessing.connection import Connection
 
         try:
             self.proc = subprocess.Popen(
-                [sys.executable, "-I", "-c", _BOOT, str(theirs.fileno())], pass_fds=(theirs.fileno(),),
-                stdin=subprocess.DEVNULL, stdout=2, close_fds=True,
+                [sys.executable, "-I", "-c", _BOOT, str(theirs.fileno())],
+                pass_fds=(theirs.fileno(), their_bell.fileno()), stdin=subprocess.DEVNULL, stdout=2, close_fds=True,
             )
         finally:
             theirs.close()
+            bell_fd = their_bell.fileno()
+            their_bell.close()
         self.conn: Connection = Connection(mine.detach())
+        self.bell = bell.detach()  # a raw file descriptor: one os.write / os.read of a byte per exchange
+        self._poll = select.poll()
+        self._poll.register(self.bell, select.POLLIN)
         init = {
             "cwd": os.getcwd(), "path": _policies.import_path(),
             "package_dir": os.path.dirname(os.path.abspath(swarm_env.__file__)),
             "trust_cwd": _policies.trusts_cwd(), "memory_bytes": memory_limit_bytes(), "parent": os.getpid(),
-            "name": name, "entry_point": entry_point, "registered": bool(registered),
+            "name": name, "entry_point": entry_point, "registered": bool(registered), "bell": bell_fd,
         }
         try:
             self.conn.send_bytes(pickle.dumps(init))
-            meta = self._answer(START_TIMEOUT_S, "starting")
+            meta = self.json_answer(self._answer(START_TIMEOUT_S, "starting"), "starting")
         except (PolicyFailed, ValueError):
             self.close()
             raise
@@ -267,21 +287,33 @@ class PolicyWorker:
     def alive(self) -> bool:
         return not self._closed and self.proc.poll() is None
 
-    def request(self, message: tuple[Any, ...], timeout_s: float, doing: str) -> dict[str, Any]:
-        """Send ``message`` (a pickle: the worker trusts this process) and read the answer within ``timeout_s``."""
+    def request(self, message: tuple[Any, ...], timeout_s: float, doing: str) -> dict[str, Any] | None:
+        """Send ``message`` (a pickle: the worker trusts this process) and read the answer within ``timeout_s``
+        (None: actions are in the block)."""
         if not self.alive():
             raise PolicyFailed(self._death(doing))
         try:
+            os.write(self.bell, _BELL_CONTROL)
             self.conn.send_bytes(pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL))
         except OSError:
             raise PolicyFailed(self._death(doing)) from None
         return self._answer(timeout_s, doing)
 
-    def _answer(self, timeout_s: float, doing: str) -> dict[str, Any]:
-        """The worker's next answer: a JSON object; PolicyFailed when none comes in time or the worker died or
-        failed; ValueError when it refused."""
+    def ring(self, timeout_s: float, doing: str) -> dict[str, Any] | None:
+        """Ask for actions on the block as it is (header and observations written) and wait for the answer."""
+        if self._closed:
+            raise PolicyFailed(self._death(doing))
         try:
-            ready = self.conn.poll(timeout_s)
+            os.write(self.bell, _BELL_PREDICT)
+        except OSError:
+            raise PolicyFailed(self._death(doing)) from None
+        return self._answer(timeout_s, doing)
+
+    def _answer(self, timeout_s: float, doing: str) -> dict[str, Any] | None:
+        """The worker's next answer: None when its actions are in the block, else a JSON object; PolicyFailed when
+        none comes in time or the worker died or failed; ValueError when it refused."""
+        try:
+            ready = bool(self._poll.poll(max(0, math.ceil(timeout_s * 1000.0))))
         except OSError:
             ready = True  # the socket closed: read to find out
         if not ready:
@@ -289,6 +321,21 @@ class PolicyWorker:
             raise PolicyFailed(f"no answer within the {timeout_s:g} s time limit while {doing} (the policy hung or "
                                "was too slow); its process was ended")
         try:
+            rung = os.read(self.bell, 1)
+        except OSError:
+            rung = b""
+        if rung == _BELL_ACTIONS:
+            return None
+        if rung != _BELL_JSON:
+            if not rung:
+                raise PolicyFailed(self._death(doing))
+            self.close()
+            raise PolicyFailed(f"its process sent an unknown signal while {doing}")
+        try:
+            if not self.conn.poll(timeout_s):
+                self.close()
+                raise PolicyFailed(f"no answer within the {timeout_s:g} s time limit while {doing} (the policy hung "
+                                   "or was too slow); its process was ended")
             raw = self.conn.recv_bytes(MAX_ANSWER_BYTES)
         except (EOFError, OSError):
             raise PolicyFailed(self._death(doing)) from None
@@ -304,6 +351,13 @@ class PolicyWorker:
         if "failed" in ans:
             self.close()
             raise PolicyFailed(f"{str(ans['failed'])[:1000]} (while {doing})")
+        return ans
+
+    def json_answer(self, ans: dict[str, Any] | None, doing: str) -> dict[str, Any]:
+        """``ans``, which must be a JSON answer (not actions), or PolicyFailed."""
+        if ans is None:
+            self.close()
+            raise PolicyFailed(f"its process sent actions while {doing}")
         return ans
 
     def _death(self, doing: str) -> str:
@@ -344,6 +398,7 @@ class PolicyWorker:
                 pass
 
     def _release_shm(self) -> None:
+        self._worker_has = None
         if self._shm is not None:
             try:
                 self._shm.close()
@@ -366,10 +421,11 @@ class PolicyWorker:
             self.proc.wait(timeout=10.0)
         except subprocess.TimeoutExpired:
             pass
-        try:
-            self.conn.close()
-        except OSError:
-            pass
+        for close in (self.conn.close, lambda: os.close(self.bell)):
+            try:
+                close()
+            except OSError:
+                pass
         self._release_shm()
         if _WORKERS.get(self.name) is self:
             del _WORKERS[self.name]
@@ -405,7 +461,8 @@ class IsolatedPolicy:
         # only the public view of the config crosses (swarm_env.config.PublicConfig): the hidden fields are not
         # held by it, so the worker's process never has them
         public = config.public() if callable(getattr(config, "public", None)) else config
-        ans = worker.request(("build", public, {**worker.kwargs, **kwargs}), START_TIMEOUT_S, "building the policy")
+        ans = worker.json_answer(worker.request(("build", public, {**worker.kwargs, **kwargs}), START_TIMEOUT_S,
+                                                "building the policy"), "building the policy")
         cls = IsolatedStatePolicy if ans.get("wants_state") is True else IsolatedPolicy
         pol = cls(worker, config)
         if ans.get("privileged") is True:
@@ -420,33 +477,39 @@ class IsolatedPolicy:
         if obs.ndim != 2:
             raise ValueError(f"observations must be (M, obs_dim), got shape {obs.shape}")
         m, d = obs.shape
-        act_at = _aligned(m * d * 4 + m)
-        shm = self.worker.shared(act_at + 8 * m)
+        flags_at, act_at = _layout(m, d)
+        worker = self.worker
+        shm = worker.shared(act_at + 8 * m)
         buf = shm.buf
-        np.frombuffer(buf, np.float32, m * d, 0)[:] = obs.ravel()
-        if episode_start is None:
-            start: Any = None
-        else:
+        np.frombuffer(buf, np.float32, m * d, HEADER_BYTES)[:] = obs.reshape(-1)
+        start = 0
+        if episode_start is not None:
             flags = np.asarray(episode_start, dtype=bool).reshape(-1)
-            start = bool(flags[0]) if flags.size == m and (flags.all() or not flags.any()) else "shm"
-            if start == "shm":
-                np.frombuffer(buf, np.bool_, m, m * d * 4)[:] = flags
-        snap = None
-        if self._snapshot is not None:
-            snap, self._snapshot = _snapshot_message(self._snapshot), None
+            start = (2 if flags[0] else 1) if flags.size == m and (flags.all() or not flags.any()) else 3
+            if start == 3:
+                np.frombuffer(buf, np.bool_, m, flags_at)[:] = flags
+        _HEAD.pack_into(buf, 0, m, d, start, bool(deterministic), -1, -1, -1)
         timeout = call_timeout_s()
-        ans = self.worker.request(("predict", shm.name, shm.size, m, d, start, bool(deterministic), snap), timeout,
-                                  "computing actions")
-        self.worker.mapped()
-        dtype = ans.get("dtype")
-        if dtype not in _ACTION_DTYPES or ans.get("size") != m:
-            self.worker.close()
-            raise PolicyFailed(f"its actions were not {m} numbers (got {ans.get('size')!r} of {dtype!r})")
+        doing = "computing actions"
+        if self._snapshot is not None or worker._worker_has != shm.name:
+            snap = None
+            if self._snapshot is not None:
+                snap, self._snapshot = _snapshot_message(self._snapshot), None
+            ans = worker.request(("predict", shm.name, shm.size, snap), timeout, doing)
+            worker._worker_has = shm.name
+        else:
+            ans = worker.ring(timeout, doing)
+        worker.mapped()
+        status, code, size = _HEAD.unpack_from(buf, 0)[4:]
+        if ans is not None or status != 0 or size != m or not 0 <= code < len(_ACTION_DTYPES):
+            worker.close()
+            got = _ACTION_DTYPES[code] if 0 <= code < len(_ACTION_DTYPES) else "another dtype"
+            raise PolicyFailed(f"its actions were not {m} numbers (got {size!r} of {got})")
         actions = np.array(np.frombuffer(buf, np.float64, m, act_at))  # a copy: the worker cannot change it later
         if not np.all(np.isfinite(actions)):
-            self.worker.close()
+            worker.close()
             raise PolicyFailed("it returned NaN or infinite actions")
-        if dtype.startswith(("int", "uint")):
+        if _ACTION_DTYPES[code].startswith(("int", "uint")):
             actions = actions.astype(np.int64)
         return actions, state
 
@@ -465,6 +528,16 @@ class IsolatedStatePolicy(IsolatedPolicy):
 
 def _aligned(n: int) -> int:
     return (n + 7) // 8 * 8
+
+
+_HEAD = struct.Struct("<7q")
+"""The header's numbers as packed in the block (``HEADER_BYTES``): no array view of the block outlives a call."""
+
+
+def _layout(m: int, d: int) -> tuple[int, int]:
+    """Byte offsets in the block of the per-row episode starts and of the actions, for (m, d) observations."""
+    flags_at = HEADER_BYTES + m * d * 4
+    return flags_at, _aligned(flags_at + m)
 
 
 _SNAP_STATIC = ("config", "body", "travel", "bounds", "tau_radps", "min_sep_rad")
@@ -503,7 +576,10 @@ def _serve(conn: Connection, init: dict[str, Any]) -> None:
 
     _die_with(int(init["parent"]))
 
+    bell = int(init["bell"])
+
     def send(obj: dict[str, Any]) -> None:
+        os.write(bell, _BELL_JSON)
         conn.send_bytes(json.dumps(obj, default=str).encode("utf-8"))
 
     name, entry = init["name"], init["entry_point"]
@@ -531,8 +607,18 @@ def _serve(conn: Connection, init: dict[str, Any]) -> None:
     send({"env_overrides": overrides, "privileged": is_privileged(factory), "code": code})
     policy: Any = None
     static: dict[str, Any] | None = None
-    shm: tuple[str, Any, Any] | None = None
+    shm: tuple[str, Any, Any] | None = None  # name, mmap, memoryview
     while True:
+        try:
+            rung = os.read(bell, 1)
+        except OSError:
+            return
+        if rung == _BELL_PREDICT and shm is not None and policy is not None:
+            if not _serve_predict(policy, shm[2], bell, send):
+                return
+            continue
+        if rung != _BELL_CONTROL:
+            return
         try:
             msg = pickle.loads(conn.recv_bytes())
         except (EOFError, OSError):
@@ -551,31 +637,45 @@ def _serve(conn: Connection, init: dict[str, Any]) -> None:
                 send({"failed": f"building it raised {type(err).__name__}: {err}"})
                 return
         elif kind == "predict":
-            _, shm_name, size, m, d, start, det, snap = msg
+            _, shm_name, size, snap = msg
             try:
                 if shm is None or shm[0] != shm_name:
                     shm = (shm_name, *_attach(shm_name, size))
-                buf = shm[2]
-                obs = np.array(np.frombuffer(buf, np.float32, m * d, 0).reshape(m, d))
-                if start == "shm":
-                    flags = np.array(np.frombuffer(buf, np.bool_, m, m * d * 4))
-                else:
-                    flags = None if start is None else np.full(m, bool(start))
                 if snap is not None:
                     static = snap.pop("static", static)
                     policy.observe_state(_rebuild_snapshot(static, snap))
-                actions, _ = policy.predict(obs, episode_start=flags, deterministic=det)
-                a = np.asarray(actions)
-                if a.dtype.kind not in "iuf" or a.size != m:
-                    send({"dtype": str(a.dtype), "size": int(a.size)})
-                    continue
-                np.frombuffer(buf, np.float64, m, _aligned(m * d * 4 + m))[:] = a.reshape(-1)
-                send({"dtype": str(a.dtype), "size": int(a.size)})
             except BaseException as err:  # noqa: BLE001 - reported, and the episodes fail
                 send({"failed": f"predict raised {type(err).__name__}: {err}"})
                 return
+            if not _serve_predict(policy, shm[2], bell, send):
+                return
         else:
             return
+
+
+def _serve_predict(policy: Any, buf: Any, bell: int, send: Any) -> bool:
+    """In the worker: the policy's actions for the observations in the block (shape and starts in its header),
+    written to the block, and the bell rung; False when the policy raised (reported: the worker ends)."""
+    try:
+        m, d, start, det = _HEAD.unpack_from(buf, 0)[:4]
+        flags_at, act_at = _layout(m, d)
+        obs = np.array(np.frombuffer(buf, np.float32, m * d, HEADER_BYTES).reshape(m, d))
+        if start == 3:
+            flags = np.array(np.frombuffer(buf, np.bool_, m, flags_at))
+        else:
+            flags = None if start == 0 else np.full(m, start == 2)
+        actions, _ = policy.predict(obs, episode_start=flags, deterministic=bool(det))
+        a = np.asarray(actions)
+        code = _ACTION_DTYPES.index(str(a.dtype)) if str(a.dtype) in _ACTION_DTYPES else -1
+        ok = a.dtype.kind in "iuf" and a.size == m
+        if ok:
+            np.frombuffer(buf, np.float64, m, act_at)[:] = a.reshape(-1)
+        struct.pack_into("<3q", buf, 32, 0 if ok else 1, code, int(a.size))
+        os.write(bell, _BELL_ACTIONS)
+        return True
+    except BaseException as err:  # noqa: BLE001 - reported, and the episodes fail
+        send({"failed": f"predict raised {type(err).__name__}: {err}"})
+        return False
 
 
 def _attach(name: str, size: int) -> tuple[Any, Any]:
