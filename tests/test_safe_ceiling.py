@@ -129,3 +129,79 @@ def test_the_ceiling_of_an_unsafe_start_is_its_bound():
     assert k > 5
     assert rec["safe_rate_ceiling"] == pytest.approx((ticks - (k - 1)) / ticks)
     assert rec["safe_rate"] <= rec["safe_rate_ceiling"] + SLACK
+
+
+def v3_resilience_configs(episode_s: float = 20.0) -> list[EnvConfig]:
+    """The v3 resilience track's train variants (k = 1, theta = 1.4 x the ideal gap, bursts of crashes and stuck
+    robots, joins), shortened, with their burst moved into the shortened episode."""
+    out = []
+    for _label, cfg in get_scenario("resilience-train-v3").configs():
+        burst = tuple((episode_s / 2, *ev[1:]) for ev in cfg.fault_events)
+        out.append(cfg.replace(episode_s=episode_s, fault_events=burst))
+    return out
+
+
+class Spinner:
+    """An adversary that keeps every robot moving counter-clockwise at full speed: after an event no robot waits for
+    its planning tick (the ceiling's clock lets a moving robot go on at once)."""
+
+    def __init__(self, config: EnvConfig) -> None:
+        self.config = config
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return np.ones(len(observation)), state
+
+
+def rest_seeker(config: EnvConfig):
+    """The rest oracle aiming at S(theta) alone (its goal slack set to theta - 2*pi/n whenever it plans): at rest in
+    the safe state as soon as its at-rest plan allows, the strongest re-entry found."""
+    from swarm_env.baselines.oracle import OraclePolicy
+
+    class RestSeeker(OraclePolicy):
+        def _plan(self, b: int) -> None:
+            snap = self.snapshot
+            n = int(snap.live[b].sum())
+            cfg = snap.config
+            delta = max(cfg.theta_rad - TWO_PI / max(n, 1), 0.0)
+            self.snapshot = dataclasses.replace(snap, config=cfg.replace(delta_rad=delta))
+            try:
+                super()._plan(b)
+            finally:
+                self.snapshot = snap
+
+    return RestSeeker(config, rest=True)
+
+
+def adversaries(cfg: EnvConfig) -> dict[str, object]:
+    from swarm_env.baselines.oracle import OraclePolicy
+
+    return {"safe seeker": SafeSeeker(cfg), "rest seeker": rest_seeker(cfg),
+            "rest oracle": OraclePolicy(cfg, rest=True), "spinner": Spinner(cfg)}
+
+
+@pytest.mark.parametrize("k", [0, 1])
+def test_no_adversary_is_safe_beyond_the_ceiling_on_the_v3_resilience_track(k):
+    """Oracles that head for S(theta) (moving or at rest) and a ring that never stops, on the v3 resilience train
+    variants: no record above its ceiling (+ 1e-9), and the strongest comes within 10 % of it on average (a burst
+    in mid-episode: re-entry after a large event is what the ceiling bounds)."""
+    cfg = v3_resilience_configs()[k]
+    seeds = [5, 6, 7]
+    best = 0.0
+    for name, pol in adversaries(cfg).items():
+        recs = run_episodes(pol, cfg, seeds)
+        assert not beyond_ceiling(recs), name
+        best = max(best, float(np.mean([r["safe_rate"] / r["safe_rate_ceiling"] for r in recs])))
+    assert best >= 0.9
+
+
+@pytest.mark.expensive
+def test_no_registered_policy_is_safe_beyond_the_ceiling_on_the_v3_resilience_track():
+    for cfg in v3_resilience_configs():
+        for spec in registered_policies():
+            try:
+                recs = run_episodes(spec.name, cfg, [5, 6])
+            except ImportError:  # an optional extra this machine lacks
+                continue
+            except ValueError:  # a policy that refuses the variant (a 3-hop rule on k = 1)
+                continue
+            assert not beyond_ceiling(recs), spec.name
