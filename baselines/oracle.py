@@ -55,14 +55,26 @@ class OraclePolicy:
     ``swarm_env.lower_bound``, ``at_rest=True``): it solves for the targets of that bound and brings every robot to
     rest on its target by the bound's tick, with a command of exactly 0 from then on. Without an acceleration limit
     each robot moves in whole holds of its command that end on its last planning tick before the bound's tick (the
-    bound's own schedule). With one, the targets are those of a robot that also brakes under the limit
-    (``goal_targets(brake=True)``), and each robot drives as fast as it can while it can still stop on its target
-    at the end of its next hold: that plan's tick is later than the bound by about the braking time, which the bound
-    does not charge (a neighbour's order rule can stop a robot at once)."""
+    bound's own schedule). On the circle, where moving every robot at once would bring one within reach of the
+    core's order rule (it would be held back, and could then come to rest only a planning period late), it staggers
+    the robots' starts instead (``rest_schedule``: a linear program for the displacements per choice of first
+    ticks, which are repaired until no robot is held back; where none is found, ``held_commands`` raises the steps
+    of the robots that are held back so that they still arrive). With an acceleration limit, the targets are those
+    of a robot that also brakes under the limit (``goal_targets(brake=True)``), and each robot drives as fast as it
+    can while it can still stop on its target at the end of its next hold: that plan's tick is later than the bound
+    by about the braking time, which the bound does not charge (a neighbour's order rule can stop a robot at once).
+    Where G(delta) allows a gap wider than theta (after crashes), the rest mode aims inside S(theta) as well, so
+    that the ring it forms is safe.
+
+    ``aim="safe"`` plans for S(theta) alone (the goal's largest gap set to theta for the robots then live) instead
+    of G(delta): the fastest re-entry into the safe state after every event, a resilience reference that does not
+    form G(delta)."""
 
     privileged = True
 
-    def __init__(self, config: EnvConfig, hold: bool = False, rest: bool = False) -> None:
+    def __init__(self, config: EnvConfig, hold: bool = False, rest: bool = False, aim: str = "goal") -> None:
+        if aim not in ("goal", "safe"):
+            raise ValueError(f"aim must be 'goal' (G(delta)) or 'safe' (S(theta) alone), got {aim!r}")
         if not isinstance(hold, (bool, np.bool_)):
             raise ValueError(f"hold must be True or False, got {hold!r}")
         if not isinstance(rest, (bool, np.bool_)):
@@ -72,6 +84,7 @@ class OraclePolicy:
         self.config = config
         self.hold = bool(hold)  # every leg ends on a planning tick (see the class docstring)
         self.rest = bool(rest)  # at rest in G at the formation bound's tick (see the class docstring)
+        self.aim = aim  # "safe": plan for S(theta) alone (the largest gap theta), not for G(delta)
         self.snapshot: StateSnapshot | None = None  # this tick's snapshot of the full state
 
     def observe_state(self, state: StateSnapshot) -> None:
@@ -117,7 +130,8 @@ class OraclePolicy:
             room = state.min_sep_rad + 2.0 * self.top_radps * cfg.tick_s
             stuck = state.angle_rad[b, state.present[b] & ~state.live[b]]  # obstacles: never passed
             # Aim a hair inside the goal so that rounding cannot leave a gap just outside it.
-            delta = max(cfg.delta_rad - EPS_RAD, 0.0)
+            goal = cfg.delta_rad if self.aim == "goal" else max(cfg.theta_rad - TWO_PI / len(live), 0.0)
+            delta = max(goal - EPS_RAD, 0.0)
             if stuck.size:
                 delta = self._reachable_delta(state.angle_rad[b, live], delta, stuck)
             factor = None if state.speed_factor is None else state.speed_factor[b, live]
@@ -126,7 +140,7 @@ class OraclePolicy:
                 clock = state.bounds.clock_of(start, from_rest=at_rest, hold_ticks=hold, speed_factor=factor)
                 # Aim further inside the goal: a robot stops on its target to within the braking plan's rounding;
                 # and inside S(theta) too where G(delta) allows a wider gap (after crashes), for the safe time.
-                aim = max(cfg.delta_rad - REST_AIM_RAD, 0.0)
+                aim = max(goal - REST_AIM_RAD, 0.0)
                 if cfg.theta_rad - TWO_PI / len(live) - REST_AIM_RAD >= 0.0:
                     aim = min(aim, cfg.theta_rad - TWO_PI / len(live) - REST_AIM_RAD)
                 delta = self._reachable_delta(state.angle_rad[b, live], aim, stuck) if stuck.size else aim

@@ -10,8 +10,9 @@ seeds, scored by ``V3_SCORING`` (the formation bound over the time from which th
 the IQM, the lowest episode score, the episodes not formed at the end, the episodes above 1 (a record that beats the
 proved bound: there must be none) and the median number of ticks from the bound to the oracle's formed time.
 Resilience: the rest oracle (the policy the v3 boards name for the ceiling; ``--resilience-oracle plain``: the plain
-oracle, v2's normaliser), which re-solves its targets after every event, with its ``safe_rate`` over the episode's
-``safe_rate_ceiling``, which no record may exceed. ``--json`` writes every row.
+oracle, v2's normaliser; ``safe``: the rest oracle aiming at S(theta) alone, ``OraclePolicy(aim="safe")``), which
+re-solves its targets after every event, with its ``safe_rate`` over the episode's ``safe_rate_ceiling``, which no
+record may exceed. ``--json`` writes every row.
 """
 
 from __future__ import annotations
@@ -30,14 +31,16 @@ from swarm_env.io import atomic_write_text
 TRACKS = {2: ("precision", "scale", "realism", "bodies", "resilience"),
           3: ("sparse", "hidden", "adversarial", "bias", "heterogeneous", "resilience")}
 """Per suite version, the tracks it checks (every track scored by formation or resilience)."""
+ORACLES = {"rest": {"rest": True}, "plain": {}, "safe": {"rest": True, "aim": "safe"}}
+"""The oracles ``--resilience-oracle`` names, as ``OraclePolicy`` keyword arguments."""
 
 
 def check(tracks: Sequence[str], splits: Sequence[str], episodes: int | None, version: int = 2,
           resilience_oracle: str = "rest") -> list[dict]:
     """One row per variant: track, split, variant, episodes, IQM, lowest score, not formed, above the ceiling.
-    ``resilience_oracle``: ``rest`` or ``plain``, the oracle run on the resilience tracks."""
-    if resilience_oracle not in ("rest", "plain"):
-        raise ValueError(f"resilience_oracle must be 'rest' or 'plain', got {resilience_oracle!r}")
+    ``resilience_oracle``: ``rest``, ``plain`` or ``safe``, the oracle run on the resilience tracks."""
+    if resilience_oracle not in ORACLES:
+        raise ValueError(f"resilience_oracle must be one of {', '.join(ORACLES)}, got {resilience_oracle!r}")
     from swarm_env.baselines.oracle import OraclePolicy
     from swarm_env.evaluation.harness import plan_tasks, run_episodes
     from swarm_env.evaluation.scenarios import get_scenario
@@ -52,7 +55,10 @@ def check(tracks: Sequence[str], splits: Sequence[str], episodes: int | None, ve
             failed: dict[str, int] = {}
             late: dict[str, list[int]] = {}  # formation: ticks from the bound to the oracle's formed time
             for task in plan_tasks("oracle", sc, episodes=episodes):
-                policy = OraclePolicy(task.config, rest=kind == "formation" or resilience_oracle == "rest")
+                if kind == "formation":
+                    policy = OraclePolicy(task.config, rest=True)
+                else:
+                    policy = OraclePolicy(task.config, **ORACLES[resilience_oracle])
                 for r in run_episodes(policy, task.config, list(task.seeds)):
                     scores.setdefault(task.variant, []).append(V3_SCORING.score(r, kind))
                     failed[task.variant] = failed.get(task.variant, 0) + V3_SCORING.failed(r, kind)
@@ -84,8 +90,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--tracks", default=None, help="comma-separated (default: every track of the version)")
     p.add_argument("--split", choices=("train", "test", "both"), default="both")
     p.add_argument("--episodes", type=int, default=None, help="episodes per variant (default: the split's own)")
-    p.add_argument("--resilience-oracle", choices=("rest", "plain"), default="rest",
-                   help="the oracle run on the resilience tracks (default: rest, the v3 boards' ceiling policy)")
+    p.add_argument("--resilience-oracle", choices=tuple(ORACLES), default="rest",
+                   help="the oracle run on the resilience tracks (default: rest, the v3 boards' ceiling policy; "
+                        "safe: the rest oracle aiming at S(theta) alone)")
     p.add_argument("--json", type=Path, default=None, help="also write the rows to this JSON file")
     args = p.parse_args(argv)
     known = TRACKS[args.version]

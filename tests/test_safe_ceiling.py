@@ -152,30 +152,10 @@ class Spinner:
         return np.ones(len(observation)), state
 
 
-def rest_seeker(config: EnvConfig):
-    """The rest oracle aiming at S(theta) alone (its goal slack set to theta - 2*pi/n whenever it plans): at rest in
-    the safe state as soon as its at-rest plan allows, the strongest re-entry found."""
-    from swarm_env.baselines.oracle import OraclePolicy
-
-    class RestSeeker(OraclePolicy):
-        def _plan(self, b: int) -> None:
-            snap = self.snapshot
-            n = int(snap.live[b].sum())
-            cfg = snap.config
-            delta = max(cfg.theta_rad - TWO_PI / max(n, 1), 0.0)
-            self.snapshot = dataclasses.replace(snap, config=cfg.replace(delta_rad=delta))
-            try:
-                super()._plan(b)
-            finally:
-                self.snapshot = snap
-
-    return RestSeeker(config, rest=True)
-
-
 def adversaries(cfg: EnvConfig) -> dict[str, object]:
     from swarm_env.baselines.oracle import OraclePolicy
 
-    return {"safe seeker": SafeSeeker(cfg), "rest seeker": rest_seeker(cfg),
+    return {"safe seeker": SafeSeeker(cfg), "rest seeker": OraclePolicy(cfg, rest=True, aim="safe"),
             "rest oracle": OraclePolicy(cfg, rest=True), "spinner": Spinner(cfg)}
 
 
