@@ -7,7 +7,8 @@
 A *submitted copy* is a ``package.module:Attr`` class in a temporary package that builds the built-in policy (a
 subclass of ``LearnedPolicy`` for ``ppo``, of ``MidpointPolicy`` for ``midpoint``): the harness runs it in a worker
 process (``swarm_env.evaluation.isolation``), trading each tick's batch of observations for its actions through
-shared memory, one exchange per tick for every environment of the batch. Both sides run the same episodes through
+shared memory, one exchange per tick for every environment of the batch (a byte each way on a socket wakes the other
+side; the batch's shape travels in the block's header). Both sides run the same episodes through
 ``swarm_env.evaluation.harness.run_episodes`` (the records are compared: they must be equal), the worker already
 started (its start, once per policy and evaluating process, is timed apart). Each round runs both sides one after
 the other, in an order that reverses every round; the ratios are medians over rounds of submitted / in-process:
