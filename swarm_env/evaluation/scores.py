@@ -329,7 +329,8 @@ class V2Scoring:
     """
 
     name = "v2"
-    ceiling = "the clock-aware bound; for resilience, the oracle's safe time on the same seed"
+    ceiling = ("empirical ceilings: the clock-aware bound on reaching G, not on holding it; for resilience, the "
+               "oracle's safe time on the same seed")
     references: tuple[str, ...] = (REFERENCE_POLICY,)
     reference_kinds = ("resilience",)
 
