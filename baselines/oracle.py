@@ -155,7 +155,7 @@ class OraclePolicy:
                 self.target[b, live] = q
                 self.arrival_tick[b] = state.tick[b] + round(ticks / cfg.tick_s)
                 if (self.rest and cfg.max_accel_radps2 is None and state.body.is_circle and not stuck.size
-                        and not others.size and at_rest):
+                        and not others.size and at_rest and not np.any(state.cmd_radps[b, live])):
                     self._stagger(b, live, start, hold, round(ticks / cfg.tick_s), delta, factor)
                 if others.size:
                     self.target[b, others] = self._between(state.angle_rad[b], live, q, others)
