@@ -82,6 +82,7 @@ memory: an interpreter with numpy, numba and torch reserves a few GiB it never t
 TIMEOUT_ENV = "SWARM_ENV_POLICY_TIMEOUT_S"
 MEMORY_ENV = "SWARM_ENV_POLICY_MEMORY_MB"
 MAX_ANSWER_BYTES = 1 << 20
+"""Largest answer the evaluating process reads from a worker (a JSON object)."""
 HEADER_BYTES = 64
 """The shared block's header (int64 numbers): [0] rows M, [1] obs_dim, [2] episode starts (0: none, 1: all False, 2:
 all True, 3: per row, in the block), [3] deterministic, [4] the answer's status (0: numbers; 1: not), [5] its dtype
@@ -89,7 +90,6 @@ all True, 3: per row, in the block), [3] deterministic, [4] the answer's status 
 _BELL_PREDICT, _BELL_CONTROL, _BELL_ACTIONS, _BELL_JSON = b"P", b"C", b"A", b"J"
 """The bell's bytes: predict with the block as it is, a control message follows; actions are in the block, a JSON
 answer follows."""
-"""Largest answer the evaluating process reads from a worker (a JSON object)."""
 _ACTION_DTYPES = ("float32", "float64", "int64", "int32", "int16", "int8", "uint8")
 
 
