@@ -59,10 +59,11 @@ class OraclePolicy:
     core's order rule (it would be held back, and could then come to rest only a planning period late), it staggers
     the robots' starts instead (``rest_schedule``: a linear program for the displacements per choice of first
     ticks, which are repaired until no robot is held back; where none is found, ``held_commands`` raises the steps
-    of the robots that are held back so that they still arrive). With an acceleration limit, the targets are those
-    of a robot that also brakes under the limit (``goal_targets(brake=True)``), and each robot drives as fast as it
-    can while it can still stop on its target at the end of its next hold: that plan's tick is later than the bound
-    by about the braking time, which the bound does not charge (a neighbour's order rule can stop a robot at once).
+    of the robots that are held back so that they still arrive; up to ``STAGGER_MAX_ROBOTS`` live robots). With an
+    acceleration limit, the targets are those of a robot that also brakes under the limit (``goal_targets(brake=
+    True)``), and each robot drives as fast as it can while it can still stop on its target at the end of its next
+    hold: that plan's tick is later than the bound by about the braking time, which the bound does not charge (a
+    neighbour's order rule can stop a robot at once).
     Where G(delta) allows a gap wider than theta (after crashes), the rest mode aims inside S(theta) as well, so
     that the ring it forms is safe.
 
@@ -155,7 +156,8 @@ class OraclePolicy:
                 self.target[b, live] = q
                 self.arrival_tick[b] = state.tick[b] + round(ticks / cfg.tick_s)
                 if (self.rest and cfg.max_accel_radps2 is None and state.body.is_circle and not stuck.size
-                        and not others.size and at_rest and not np.any(state.cmd_radps[b, live])):
+                        and not others.size and at_rest and not np.any(state.cmd_radps[b, live])
+                        and len(live) <= STAGGER_MAX_ROBOTS):
                     self._stagger(b, live, start, hold, round(ticks / cfg.tick_s), delta, factor)
                 if others.size:
                     self.target[b, others] = self._between(state.angle_rad[b], live, q, others)
@@ -523,6 +525,9 @@ HELD_ROUNDS = 60
 
 SCHEDULE_ROUNDS = 40
 """Most repairs of ``rest_schedule``'s first ticks from each of its two starts."""
+STAGGER_MAX_ROBOTS = 128
+"""Most live robots the rest mode staggers (``rest_schedule``'s programs grow with robots x ticks; larger rings keep
+the plain plan, whose robots are rarely held back where the ideal gap spans several ticks of travel)."""
 ORDER_MARGIN_RAD = 1e-10
 """How far inside the order rule's reach a scheduled robot's step stays (radians): room for rounding."""
 REST_TOL_RAD = 1e-9
