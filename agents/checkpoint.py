@@ -255,6 +255,9 @@ def param_count(desc: Mapping[str, Any], obs_dim: int, action_type: str) -> int:
     mlp = sum(a * b + b for a, b in zip(widths[:-1], widths[1:], strict=True))
     last = widths[-1]
     k = len(desc.get("experts", []))
+    if desc["class"] == "memory" and desc["memory"].get("rules"):  # K logits over the rules, the value head
+        k = len(desc["memory"]["rules"])
+        return 2 * mlp + (last * k + k) + last + 1
     if desc["class"] == "memory":  # a stop logit and a command, the command's log-std, the value head
         return 2 * mlp + (last * 2 + 2) + 1 + last + 1
     if desc["class"] == "switching":  # K logits, no log-std and no gate
@@ -286,6 +289,11 @@ def sb3_policy(desc: Mapping[str, Any]) -> tuple[Any, dict[str, Any]]:
     kwargs: dict[str, Any] = {"net_arch": {"pi": list(desc["net_arch"]), "vf": list(desc["net_arch"])},
                               "log_std_init": float(desc["log_std_init"])}
     cls: Any = ActorCriticPolicy
+    if desc["class"] == "memory" and desc["memory"].get("rules"):
+        from swarm_env.agents.rule_choice import RuleChoicePolicy
+
+        return RuleChoicePolicy, {"net_arch": kwargs["net_arch"], "memory": dict(desc["memory"]),
+                                  "gap_scale": float(desc["gap_scale"])}
     if desc["class"] == "memory":
         from swarm_env.agents.memory import StopOrMovePolicy
 
@@ -318,6 +326,8 @@ def build_policy_network(meta: Mapping[str, Any], source: str = "checkpoint") ->
         # the network reads encoded rows (any k_hops up to max_hops) and sends a command (0: stop)
         obs_space = spaces.Box(-np.inf, np.inf, (MemoryLayout(desc["memory"]).dim,), dtype=np.float32)
         act_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
+        if desc["memory"].get("rules"):  # a choice among the rules; the env gets the chosen rule's command
+            act_space = spaces.Discrete(len(desc["memory"]["rules"]))
     if desc["class"] == "switching":
         from gymnasium import spaces
 

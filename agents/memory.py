@@ -67,10 +67,10 @@ def validate_memory(spec: Any, source: str = "policy") -> dict[str, Any]:
 
     if not isinstance(spec, Mapping):
         raise ValueError(f"{source}: the memory description must be an object, got {type(spec).__name__}")
-    unknown = sorted(set(spec) - {"max_hops", "history", "stride", "features", "power"})
+    unknown = sorted(set(spec) - {"max_hops", "history", "stride", "features", "power", "rules"})
     if unknown:
         raise ValueError(f"{source}: unknown memory field(s) {unknown}; known: max_hops, history, stride, features, "
-                         "power")
+                         "power, rules")
 
     def whole(name: str, lo: int, hi: int, default: int) -> int:
         v = spec.get(name, default)
@@ -82,6 +82,11 @@ def validate_memory(spec: Any, source: str = "policy") -> dict[str, Any]:
                            "history": whole("history", 0, MAX_HISTORY, 2), "stride": whole("stride", 1, 64, 5)}
     out["features"] = validate_features(spec.get("features", []), source)
     out["power"] = whole("power", 1, 3, 1)
+    if spec.get("rules"):
+        # a choice among scripted rules (agents.rule_choice): their commands are inputs, the action picks one
+        from swarm_env.agents.rule_choice import validate_rules
+
+        out["rules"] = validate_rules(spec["rules"], out["max_hops"], source)
     return out
 
 
@@ -116,7 +121,9 @@ class MemoryLayout:
         self.since = self.held + 1  # ticks since its last planning tick / 10
         self.frame = self.n_gaps + self.n_speeds
         self.history = slice(self.since + 1, self.since + 1 + int(spec["history"]) * self.frame)
-        self.dim = self.history.stop
+        self.rules = slice(self.history.stop, self.history.stop + len(spec.get("rules", [])))
+        """The rules' commands (fractions of tau; ``agents.rule_choice``), if the description has rules."""
+        self.dim = self.rules.stop
 
     def gap_like(self) -> np.ndarray:
         """The columns divided by the neighbourhood's mean gap: the gaps, the past frames' gaps, gap-unit features."""
@@ -145,6 +152,9 @@ class MemoryLayout:
             s = self.history.start + h * self.frame
             parts += [np.arange(s, s + self.n_gaps)[::-1], np.arange(s + self.n_gaps, s + self.frame)[::-1]]
             signs += [np.ones(self.n_gaps, np.float32), -np.ones(self.n_speeds, np.float32)]
+        # the rules' commands change sign with the mirror
+        parts.append(np.arange(self.rules.start, self.rules.stop))
+        signs.append(-np.ones(self.rules.stop - self.rules.start, np.float32))
         return np.concatenate(parts), np.concatenate(signs)
 
 
@@ -194,6 +204,11 @@ class MemoryEncoder:
         self.held: np.ndarray | None = None
         self.since: np.ndarray | None = None
         self.last: np.ndarray | None = None  # the last encoded rows (record() reads their plans flag)
+        self.bank = None
+        if self.spec.get("rules"):
+            from swarm_env.agents.rule_choice import RuleBank
+
+            self.bank = RuleBank(self.spec["rules"], config)
 
     @property
     def dim(self) -> int:
@@ -288,6 +303,8 @@ class MemoryEncoder:
         mean = (padded[:, self.out.padded.gaps] * gap_mask).sum(1) / np.maximum(gap_mask.sum(1), 1.0)
         scale = np.where(mean > 0, 1.0 / np.maximum(mean, 1e-12), 0.0).astype(np.float32)
         out[:, self.gap_like] *= scale[:, None]
+        if self.bank is not None:  # one tick of every rule, on the rows that take it
+            out[:, self.out.rules] = self.bank.commands(rows, start, None if select is None else take)
         out[idle] = 0.0
         # the tick enters the window of the rows that take it
         if self.depth:
@@ -435,8 +452,14 @@ class MemoryInputs:
         return self.encoder.encode(rows, start)
 
     def sent(self, net_in: np.ndarray, act: np.ndarray) -> np.ndarray:
-        """The commands (M,) sent (``to_command`` of the actions), 0 on idle rows (the window records them)."""
-        cmd = to_command(np.asarray(act, dtype=np.float32).reshape(-1), int(self.encoder.spec["power"]))
+        """The commands (M,) sent (``to_command`` of the actions, or the chosen rule's command), 0 on idle rows (the
+        window records them)."""
+        if getattr(self.policy, "CHOICE", False):
+            from swarm_env.agents.rule_choice import chosen
+
+            cmd = chosen(net_in, act, self.encoder.out.rules)
+        else:
+            cmd = to_command(np.asarray(act, dtype=np.float32).reshape(-1), int(self.encoder.spec["power"]))
         cmd = np.where(task.idle_rows(net_in, self.encoder.out.padded), np.float32(0.0), cmd)
         self.encoder.record(cmd)
         return cmd

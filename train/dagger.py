@@ -219,3 +219,121 @@ def _loss(policy: Any, x: Any, y: Any, command_weight: float, chunk: int = 65536
             xb, yb = x[i : i + chunk], y[i : i + chunk]
             total += float(_batch_loss(policy, xb, yb, command_weight)) * len(xb)
     return total / max(len(x), 1)
+
+
+GOAL_STOP = "goal_stop:"
+"""Prefix of the privileged stop teacher of a rule-choice policy: ``goal_stop:<rule>`` labels the stop rule where the
+environment is in G(delta) (every gap within tolerance, as the core's metrics say) and ``<rule>`` elsewhere."""
+
+
+def choice_teachers(teachers: Sequence[str], rules: Sequence[str]) -> list[tuple[int, int]]:
+    """Per group, (the rule index labelled out of G, the index labelled in G) of each teacher: a rule's name (the
+    same rule everywhere) or ``goal_stop:<rule>`` (the stop rule in G). ValueError for a name that is neither."""
+    from swarm_env.agents.rule_choice import STOP
+
+    out = []
+    for t in teachers:
+        name = t[len(GOAL_STOP):] if t.startswith(GOAL_STOP) else t
+        if name not in rules:
+            raise ValueError(f"teacher {t!r}: a rule-choice policy is taught by one of its rules {list(rules)} or by "
+                             f"'{GOAL_STOP}<rule>' (the stop rule where the ring is in G)")
+        if t.startswith(GOAL_STOP) and STOP not in rules:
+            raise ValueError(f"teacher {t!r} needs the rule {STOP!r} among the policy's rules")
+        out.append((list(rules).index(name), list(rules).index(STOP) if t.startswith(GOAL_STOP) else
+                    list(rules).index(name)))
+    return out
+
+
+def distill_choice(
+    policy: Any, venv: Any, teachers: Sequence[str], *, rounds: int, ticks: int, epochs: int, lr: float,
+    batch_size: int, seed: int, log: Callable[[str], None] = print,
+) -> list[dict[str, float]]:
+    """DAgger onto a rule-choice policy (``agents.rule_choice.RuleChoicePolicy``) on ``venv``
+    (``SwarmVecEnv(memory=...)`` with rules): each group's teacher (``choice_teachers``) labels, at the planning ticks
+    of live robots, the rule to send on the state the student reached (the stop only for a robot that sees both of
+    its own gaps); round 0 drives with the labels, later rounds
+    with the student's deterministic choice. After each round the logits are fitted to every round's labels (Adam,
+    seeded minibatches) by -log P(the student sends the labelled rule's command): every rule whose command on that
+    row equals the labelled one counts as the label (where the heavy-ball rule stops in its dead band, it and the stop
+    rule are the same choice). Returns one summary per round (rows, the loss before and after the fit, how often the
+    student's choice sends the label's command on the rows of all rounds and on its own states, and per rule the
+    share of rows where it sends the label's command)."""
+    import torch
+
+    if rounds < 1 or ticks < 1 or epochs < 1:
+        raise ValueError(f"distillation needs rounds, ticks and epochs >= 1, got {rounds}, {ticks}, {epochs}")
+    if getattr(venv, "rules", None) is None or not getattr(policy, "CHOICE", False):
+        raise ValueError("distill_choice needs a rule-choice policy and SwarmVecEnv(memory=...) with rules")
+    if len(teachers) != len(venv.cores):
+        raise ValueError(f"{len(teachers)} teachers for {len(venv.cores)} curriculum groups: name one per group")
+    names = [r["name"] for r in venv.memory["rules"]]
+    pairs = choice_teachers(teachers, names)
+    lay = venv.net_layout
+    hops = int(venv.memory["max_hops"])
+    own_gaps = np.array([hops, hops + 1]) + venv.encoders[0].out.gap_mask.start  # the masks of its own two gaps
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 13]))
+    opt = torch.optim.Adam([*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters()], lr=lr)
+    out_g = np.concatenate([np.full(core.B * core.N, pairs[g][0]) for g, core in enumerate(venv.cores)])
+    in_g = np.concatenate([np.full(core.B * core.N, pairs[g][1]) for g, core in enumerate(venv.cores)])
+    xs: list[np.ndarray] = []
+    ys: list[np.ndarray] = []
+    summaries = []
+
+    def set_loss(logits: Any, ok: Any) -> Any:
+        """-log P(the student sends the teacher's command): every rule whose command is the labelled rule's counts."""
+        return torch.logsumexp(logits, -1) - torch.logsumexp(logits.masked_fill(~ok, -torch.inf), -1)
+
+    def fit_loss(x: Any, y: Any) -> float:
+        with torch.no_grad():
+            return float(sum(set_loss(policy.logits(x[i:i + 65536]), y[i:i + 65536]).sum()
+                             for i in range(0, len(x), 65536)) / max(len(x), 1))
+
+    def same(rows: np.ndarray, label: np.ndarray) -> np.ndarray:
+        """(M, K) the rules whose command on each row is the labelled rule's (a stop and a rule that stops agree)."""
+        cmds = rows[:, venv.rules]
+        return np.abs(cmds - cmds[np.arange(len(rows)), label][:, None]) <= 1e-6
+
+    for r in range(rounds):
+        venv.seed(seed + 1000 * r)
+        obs = venv.reset()
+        agree, count = 0, 0
+        for _ in range(ticks):
+            goal = np.concatenate([np.repeat(core.metrics.goal, core.N) for core in venv.cores])
+            # a robot that does not see both of its own gaps (a sensing range) is not told to stop: nothing it sees
+            # can say that the ring is in G
+            label = np.where(goal & (obs[:, own_gaps] > 0.5).all(axis=1), in_g, out_g)
+            keep = (obs[:, lay.plans] > 0.5) & ~task.idle_rows(obs, lay)
+            if r == 0:
+                act = label
+            else:
+                with torch.no_grad():
+                    act = policy._predict(torch.as_tensor(obs), deterministic=True).numpy().reshape(-1)
+                agree += int(same(obs, label)[np.arange(len(obs)), act][keep].sum())
+                count += int(keep.sum())
+            xs.append(obs[keep].copy())
+            ys.append(same(obs[keep], label[keep]))
+            obs, _, _, _ = venv.step(act.astype(np.int64))
+        x = torch.as_tensor(np.concatenate(xs))
+        y = torch.as_tensor(np.concatenate(ys))
+        before = fit_loss(x, y)
+        for _ in range(epochs):
+            order = rng.permutation(len(x))
+            for i in range(0, len(x), batch_size):
+                idx = torch.as_tensor(order[i: i + batch_size])
+                loss = set_loss(policy.logits(x[idx]), y[idx]).mean()
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+        after = fit_loss(x, y)
+        with torch.no_grad():
+            pick = torch.cat([policy.logits(x[i:i + 65536]).argmax(-1) for i in range(0, len(x), 65536)])
+        summary = {"round": r, "rows": int(len(x)), "loss_before": before, "loss_after": after,
+                   "choice_agrees": float(y[torch.arange(len(y)), pick].float().mean()),
+                   "label_shares": [float(y[:, j].float().mean()) for j in range(len(names))],
+                   "agrees_on_its_states": agree / count if count else float("nan")}
+        summaries.append(summary)
+        log(f"DAgger round {r}: {len(x):,d} rows (rows each rule would get right: "
+            f"{[round(v, 3) for v in summary['label_shares']]} of {names}), loss {before:.4f} -> {after:.4f}, the "
+            f"student's choice sends the label's command in {summary['choice_agrees']:.1%} of the rows"
+            + (f", {summary['agrees_on_its_states']:.1%} on its own states" if count else ""))
+    return summaries

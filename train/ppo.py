@@ -115,6 +115,13 @@ class Args:
     """memory policy only: ticks between the window's frames"""
     memory_power: int = 1
     """memory policy only: the command sent is sign(a) |a|**power of the network's action a (2: finer near 0)"""
+    memory_rules: str = ""
+    """memory policy only: rules the policy chooses among per robot and planning tick, separated by ';'
+    (agents.rule_choice: 'stop', an adaptive rule, a registered consensus rule, each with optional
+    [key=value,...] overrides, e.g. 'adaptive_heavyball;stop;faultaware'); the first is the one the untrained
+    policy sends. Empty: the policy sends a command of its own (agents.memory)"""
+    rule_prefer: float = 3.0
+    """memory policy with rules only: the untrained policy's logit of the first rule over the others"""
     rest_reward: float = 0.0
     """reward added to every live robot on each tick its environment is in G with every live robot at rest"""
     distill_tolerance: float = 0.05
@@ -290,6 +297,14 @@ def memory_spec(args: Args) -> dict[str, Any] | None:
     spec: dict[str, Any] = {"max_hops": args.memory_hops, "history": args.memory_history,
                             "stride": args.memory_stride, "power": args.memory_power,
                             "features": validate_features(args.features, "--features")}
+    names = [n.strip() for n in args.memory_rules.split(";") if n.strip()]
+    if names:
+        from swarm_env.agents.rule_choice import rule_from_registry
+        from swarm_env.config import EnvConfig
+
+        # the rules' parameters as registered for the widest layout; a bank cuts the windows to narrower ones
+        cfg = EnvConfig.from_kwargs({**args.env, "k_hops": args.memory_hops})
+        spec["rules"] = [rule_from_registry(n, cfg) for n in names]
     return validate_memory(spec, "--memory-*")
 
 
@@ -317,6 +332,8 @@ def make_model(args: Args, venv: Any, layout: Any = None, experts: list[dict[str
     arch = architecture(args.policy, args.net_arch, args.log_std_init, args.gap_scale, args.gap_norm,
                         args.features, args.base, experts, memory_spec(args))
     policy_class, policy_kwargs = sb3_policy(arch)
+    if arch.get("memory", {}).get("rules"):
+        policy_kwargs["prefer"] = float(args.rule_prefer)
     return PPO(
         policy_class,
         venv,
@@ -395,7 +412,17 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
     model = make_model(args, venv, experts=experts)
     model.set_logger(configure(str(run_dir / "tb"), ["tensorboard", "csv"]))
     distilled: list[dict[str, float]] = []
-    if args.distill_rounds and memory is not None:
+    if args.distill_rounds and memory is not None and memory.get("rules"):
+        from swarm_env.train.dagger import distill_choice
+
+        t = time.perf_counter()
+        distilled = distill_choice(model.policy, venv, teachers, rounds=args.distill_rounds, ticks=args.distill_ticks,
+                                   epochs=args.distill_epochs, lr=args.distill_lr,
+                                   batch_size=args.distill_batch_size or args.batch_size, seed=args.seed,
+                                   log=lambda msg: print(msg, flush=True))
+        print(f"distilled in {time.perf_counter() - t:.0f} s", flush=True)
+        venv.seed(args.seed)  # distillation's resets took the seed PPO set: PPO starts from it again
+    elif args.distill_rounds and memory is not None:
         from swarm_env.train.dagger import distill_memory
 
         t = time.perf_counter()
@@ -441,7 +468,8 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
 
         def _on_training_start(self) -> None:
             # with a base rule the untrained policy is that rule: measure it, so `best` starts from its score
-            if (args.base is not None or experts or (memory and args.distill_rounds)) and args.eval_every_steps:
+            if (args.base is not None or experts or (memory and (args.distill_rounds or memory.get("rules")))
+                    and args.eval_every_steps):
                 self.run()
 
         def _on_rollout_end(self) -> None:

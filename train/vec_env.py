@@ -139,6 +139,9 @@ class SwarmVecEnv(VecEnv):
             space = spaces.Box(low, high, dtype=np.float32)
         self.memory = None
         self.encoders = None
+        self.rules: slice | None = None
+        """With a memory description that has rules (``agents.rule_choice``): their columns of the encoded row; the
+        action is then the choice of a rule (``Discrete(K)``) and the env receives its command."""
         self.net_layout = self.layout
         if memory is not None:
             from gymnasium import spaces
@@ -151,6 +154,7 @@ class SwarmVecEnv(VecEnv):
             self.encoders = [MemoryEncoder(self.memory, c) for c in cfgs]
             self.net_layout = self.encoders[0].out.padded
             space = spaces.Box(-np.inf, np.inf, (self.encoders[0].dim,), dtype=np.float32)
+            self.rules = self.encoders[0].out.rules if self.memory.get("rules") else None
         if not (isinstance(rest_reward, int | float) and np.isfinite(rest_reward)):
             raise ValueError(f"rest_reward must be a finite number, got {rest_reward!r}")
         self.rest_reward = float(rest_reward)
@@ -161,6 +165,10 @@ class SwarmVecEnv(VecEnv):
             from gymnasium import spaces
 
             action_space = spaces.Discrete(len(experts))
+        elif self.rules is not None:
+            from gymnasium import spaces
+
+            action_space = spaces.Discrete(self.rules.stop - self.rules.start)
         else:
             action_space = task.action_space(first)
         super().__init__(int(self.offsets[-1]), space, action_space)
@@ -245,7 +253,12 @@ class SwarmVecEnv(VecEnv):
         if self.memory is not None:  # the windows hold what each robot sent
             from swarm_env.agents.memory import to_command
 
-            acts = to_command(np.asarray(acts, dtype=np.float32).reshape(-1), int(self.memory["power"]))
+            if self.rules is not None:  # each slot's chosen rule's command, exactly (a stop stays 0)
+                from swarm_env.agents.rule_choice import chosen
+
+                acts = chosen(self._obs, acts, self.rules)
+            else:
+                acts = to_command(np.asarray(acts, dtype=np.float32).reshape(-1), int(self.memory["power"]))
             acts = np.where(task.idle_rows(self._obs, self.net_layout), np.float32(0.0), acts)
             for g, enc in enumerate(self.encoders):
                 enc.record(acts[self.offsets[g] : self.offsets[g + 1]])

@@ -1,0 +1,338 @@
+"""A learned choice among adaptive local rules, with memory, for every observation layout.
+
+The policy is built on the strongest adaptive rule so that its starting point *is* that rule, and learns only
+where another command does better:
+
+**The rules** (``RuleBank``). K rules of ``swarm_env.baselines.adaptive`` (``adaptive_heavyball``, ``wmsr``,
+``bias_filter``, each with its own parameters, e.g. another gain or dead band) and ``stop`` (command exactly 0),
+run beside the network on the robot's own observations. Each keeps its own state per row (its ideal-gap estimate,
+its measured period, its momentum, its bias estimate: a function of the robot's own observations so far), so the
+rules' commands are the policy's memory of the robot's past as much as the window of ``agents.memory`` is. A rule
+that reads the robot's own speed (momentum) reads the speed the robot actually has, whichever rule was sent.
+
+**The input** is the memory encoding of ``agents.memory`` (every layout padded to ``max_hops``, masks, a window of
+past frames, the held command) with the K rules' commands (fractions of tau) appended; the commands change sign
+under the ring's mirror.
+
+**The action** (``RuleChoicePolicy``) is the choice j of a rule per robot and planning tick, drawn from
+``softmax(l(o))`` with ``l(o) = (h(o) + h(M o)) / 2`` even under the mirror; the env receives rule j's command
+exactly, so a stop stays an exact 0 and the policy is mirror-equivariant (the rules' commands are odd). The last
+layer starts with zero weights and a bias of ``prefer`` on rule 0: the deterministic policy (the most likely rule) is
+rule 0 exactly until training moves it, and the sampled one picks rule 0 with probability
+``1 / (1 + (K - 1) exp(-prefer))``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+from swarm_env.config import EnvConfig
+
+STOP = "stop"
+"""The rule that always sends exactly 0."""
+MAX_RULES = 8
+"""At most this many rules in a bank."""
+CONSENSUS = "consensus"
+"""The kind of a local consensus rule (``swarm_env.baselines.consensus``: ``faultaware``, ``tuned_realism``, ...)."""
+RULE_KINDS = ("adaptive_heavyball", "wmsr", "bias_filter", CONSENSUS, STOP)
+"""The kinds of rule a bank runs."""
+
+
+def _rule_classes() -> dict[str, Any]:
+    from swarm_env.baselines.adaptive import RULES
+
+    return RULES
+
+
+def _params_class(kind: str) -> Any:
+    if kind == CONSENSUS:
+        from swarm_env.baselines.consensus import ConsensusParams
+
+        return ConsensusParams
+    return _rule_classes()[kind].PARAMS
+
+
+def rule_from_registry(spec: str, config: EnvConfig) -> dict[str, Any]:
+    """The rule ``{"name", "rule", "params"}`` of ``spec``: a registered adaptive rule's name with its registered
+    parameters for ``config``, optionally with overrides ``name[key=value,...]`` (e.g.
+    ``adaptive_heavyball[deadband=0.03]``), or ``stop``. ValueError for anything else."""
+    spec = spec.strip()
+    if spec == STOP:
+        return {"name": STOP, "rule": STOP, "params": {}}
+    name, _, rest = spec.partition("[")
+    overrides: dict[str, Any] = {}
+    if rest:
+        if not rest.endswith("]"):
+            raise ValueError(f"rule {spec!r}: write overrides as name[key=value,...]")
+        for item in rest[:-1].split(","):
+            key, eq, value = item.partition("=")
+            if not eq:
+                raise ValueError(f"rule {spec!r}: override {item!r} is not key=value")
+            try:
+                overrides[key.strip()] = float(value) if "." in value or "e" in value else int(value)
+            except ValueError:
+                raise ValueError(f"rule {spec!r}: override {item!r} is not a number") from None
+    if name in _rule_classes():
+        from swarm_env.baselines.adaptive import FACTORIES
+
+        policy = FACTORIES[name](config, **overrides)
+        return {"name": spec, "rule": name, "params": policy.params.to_dict()}
+    import swarm_env
+    from swarm_env.baselines.consensus import ConsensusParams, ConsensusPolicy
+
+    try:
+        policy = swarm_env.make_policy(name, config)
+    except ValueError as err:
+        raise ValueError(f"rule {spec!r}: {str(err).splitlines()[0]}") from None
+    if not isinstance(policy, ConsensusPolicy):
+        raise ValueError(f"rule {spec!r}: the rules are stop, the adaptive rules (adaptive_heavyball, wmsr, "
+                         "bias_filter) and the registered consensus rules (faultaware, tuned_realism, ...), with "
+                         "optional [key=value] overrides")
+    params = ConsensusParams.from_dict({**policy.params.to_dict(), **overrides}, f"rule {spec!r}")
+    return {"name": spec, "rule": CONSENSUS, "params": params.validate(config.k_hops).to_dict()}
+
+
+def validate_rules(rules: Any, k_hops: int | None = None, source: str = "policy") -> list[dict[str, Any]]:
+    """A list of rules ``[{"name", "rule", "params"}, ...]`` checked and normalised (ValueError naming what is
+    wrong): 1 .. ``MAX_RULES`` rules, names unique, every adaptive rule's parameters complete and in range."""
+    if not isinstance(rules, list | tuple) or not 1 <= len(rules) <= MAX_RULES:
+        raise ValueError(f"{source}: rules must be a list of 1..{MAX_RULES} rules, got {rules!r}")
+    out, names = [], set()
+    classes = _rule_classes()
+    for r in rules:
+        if not isinstance(r, Mapping) or set(r) != {"name", "rule", "params"} or not isinstance(r["name"], str):
+            raise ValueError(f"{source}: a rule is {{'name': str, 'rule': kind, 'params': {{...}}}}, got {r!r}")
+        if r["name"] in names:
+            raise ValueError(f"{source}: rule {r['name']!r} is listed twice")
+        names.add(r["name"])
+        if r["rule"] == STOP:
+            if r["params"]:
+                raise ValueError(f"{source}: the stop rule takes no parameters, got {r['params']!r}")
+            out.append({"name": r["name"], "rule": STOP, "params": {}})
+            continue
+        if r["rule"] not in classes and r["rule"] != CONSENSUS:
+            raise ValueError(f"{source}: rule {r['name']!r} has unknown kind {r['rule']!r}; kinds: "
+                             f"{', '.join(RULE_KINDS)}")
+        if not isinstance(r["params"], Mapping):
+            raise ValueError(f"{source}: rule {r['name']!r}: params must be an object")
+        params = _params_class(r["rule"]).from_dict(dict(r["params"]), f"{source}: rule {r['name']!r}")
+        if k_hops is not None:
+            try:
+                params.validate(k_hops)
+            except ValueError as err:
+                raise ValueError(f"{source}: rule {r['name']!r}: {err}") from None
+        out.append({"name": r["name"], "rule": r["rule"], "params": params.to_dict()})
+    return out
+
+
+def fit_window(rules: Sequence[Mapping[str, Any]], k_hops: int) -> list[dict[str, Any]]:
+    """The rules with every adaptive rule's window cut to ``k_hops + 1`` (what a layout of ``k_hops`` holds): a
+    bank built for two hops runs on a one-hop layout with the widest window that layout allows."""
+    out = []
+    for r in rules:
+        r = {"name": r["name"], "rule": r["rule"], "params": dict(r["params"])}
+        if r["rule"] != STOP:
+            r["params"]["window"] = min(int(r["params"]["window"]), k_hops + 1)
+            if r["rule"] == "wmsr":
+                r["params"]["trim"] = min(int(r["params"]["trim"]), r["params"]["window"])
+            if r["rule"] == CONSENSUS:
+                r["params"]["window"] = float(r["params"]["window"])
+        out.append(r)
+    return out
+
+
+class RuleBank:
+    """The rules of ``rules`` for robots of ``config``: ``commands(rows, episode_start, select)`` -> (M, K) float32,
+    each rule's command as a fraction of tau in [-1, 1] (0 on idle rows). Every call is one tick of every rule (its
+    state is kept per row between calls, restarted where ``episode_start`` is True); ``select`` runs the tick for
+    those rows only, the others keep their state. Windows wider than the layout are cut to it (``fit_window``)."""
+
+    def __init__(self, rules: Sequence[Mapping[str, Any]], config: EnvConfig) -> None:
+        self.rules = validate_rules(fit_window(validate_rules(list(rules), None, "RuleBank"), config.k_hops),
+                                    config.k_hops, "RuleBank")
+        self.config = config
+        from swarm_env import task
+        from swarm_env.baselines.consensus import ConsensusParams
+
+        classes = _rule_classes()
+        self.layout = task.layout_for(config)
+        self.policies: list[Any] = []
+        for r in self.rules:
+            if r["rule"] == STOP:
+                self.policies.append(None)
+            elif r["rule"] == CONSENSUS:
+                self.policies.append(ConsensusParams.from_dict(r["params"]).validate(config.k_hops))
+            else:
+                self.policies.append(classes[r["rule"]](config, params=r["params"]))
+        self.states: list[Any] = [None] * len(self.rules)  # the consensus rules' states
+        self.rows = -1
+
+    def __len__(self) -> int:
+        return len(self.rules)
+
+    def commands(self, rows: np.ndarray, episode_start: np.ndarray | None = None,
+                 select: np.ndarray | None = None) -> np.ndarray:
+        from swarm_env.baselines.adaptive import AdaptiveState
+
+        rows = np.asarray(rows, dtype=np.float32)
+        m = rows.shape[0]
+        if select is not None and self.rows != m:
+            raise ValueError(f"RuleBank.commands: select needs the bank's {m} rows from an earlier call")
+        self.rows = m
+        start = None if episode_start is None else np.broadcast_to(np.asarray(episode_start, bool).reshape(-1), (m,))
+        out = np.zeros((m, len(self.rules)), np.float32)
+        tau = self.config.tau_radps
+        for j, pol in enumerate(self.policies):
+            if pol is None:
+                continue
+            if self.rules[j]["rule"] == CONSENSUS:
+                out[:, j] = self._consensus(j, rows, start, select)
+                continue
+            if select is None:
+                out[:, j] = np.clip(pol.step(rows, start) / tau, -1.0, 1.0)
+                continue
+            idx = np.flatnonzero(select)
+            full = pol.state
+            if full is None or full.fresh.shape[0] != m:
+                full = AdaptiveState(m)
+            sub = AdaptiveState(len(idx))
+            for name in vars(sub):
+                setattr(sub, name, getattr(full, name)[idx].copy())
+            pol.state = sub
+            cmd = pol.step(rows[idx], None if start is None else start[idx])
+            for name in vars(sub):
+                getattr(full, name)[idx] = getattr(sub, name)
+            pol.state = full
+            out[idx, j] = np.clip(cmd / tau, -1.0, 1.0)
+        return out
+
+    def _consensus(self, j: int, rows: np.ndarray, start: np.ndarray | None, select: np.ndarray | None) -> np.ndarray:
+        """Rule j's commands (M,) (a consensus rule: ``swarm_env.baselines.consensus.consensus_step``)."""
+        from swarm_env.baselines.consensus import ConsensusState, consensus_step
+
+        m, n_gaps = rows.shape[0], 2 * self.layout.k_hops + 2
+        local = np.ascontiguousarray(rows[:, : self.layout.local_dim])
+        if self.states[j] is None or self.states[j].gaps_rad.shape[0] != m:
+            self.states[j] = ConsensusState(m, n_gaps)
+        st, params, tau = self.states[j], self.policies[j], self.config.tau_radps
+        if select is None:
+            return np.clip(consensus_step(local, self.layout, params, self.config, st, start) / tau, -1.0, 1.0)
+        idx = np.flatnonzero(select)
+        sub = ConsensusState(len(idx), n_gaps)
+        for name in vars(sub):
+            setattr(sub, name, getattr(st, name)[idx].copy())
+        cmd = consensus_step(local[idx], self.layout, params, self.config, sub, None if start is None else start[idx])
+        for name in vars(sub):
+            getattr(st, name)[idx] = getattr(sub, name)
+        out = np.zeros(m)
+        out[idx] = np.clip(cmd / tau, -1.0, 1.0)
+        return out
+
+
+class RuleChoicePolicy(ActorCriticPolicy):
+    """SB3's MLP actor-critic over memory-encoded rows with the rules' commands appended (``agents.memory``'s
+    ``MemoryLayout`` with ``rules``), whose action is the choice of a rule (module docstring). The action space is
+    ``Discrete(K)``."""
+
+    SWITCHING = False
+    MEMORY = True
+    CHOICE = True
+
+    def __init__(self, observation_space: spaces.Space, action_space: spaces.Space, *args: Any,
+                 memory: Mapping[str, Any] | None = None, gap_scale: float = 1.0, prefer: float = 3.0,
+                 **kwargs: Any) -> None:
+        from swarm_env.agents.memory import MemoryLayout, validate_memory
+
+        memory = validate_memory(memory or {}, "RuleChoicePolicy")
+        lay = MemoryLayout(memory)
+        k = len(memory.get("rules", []))
+        if not k:
+            raise ValueError("RuleChoicePolicy chooses among rules: the memory description needs 'rules'")
+        if int(np.prod(observation_space.shape)) != lay.dim:
+            raise ValueError(f"RuleChoicePolicy: the encoded rows of this memory description have {lay.dim} "
+                             f"columns, the observation space {observation_space.shape}")
+        if not isinstance(action_space, spaces.Discrete) or int(action_space.n) != k:
+            raise ValueError(f"RuleChoicePolicy chooses one of its {k} rules: it needs Discrete({k}), got "
+                             f"{action_space}")
+        if not (isinstance(prefer, int | float) and np.isfinite(prefer) and 0.0 <= prefer <= 20.0):
+            raise ValueError(f"RuleChoicePolicy: prefer must be a number in [0, 20], got {prefer!r}")
+        super().__init__(observation_space, action_space, *args, **kwargs)
+        if not self.share_features_extractor:
+            raise ValueError("RuleChoicePolicy needs share_features_extractor=True (the default)")
+        self.memory = memory
+        self.gap_scale = float(gap_scale)
+        self.prefer = float(prefer)
+        with torch.no_grad():
+            self.action_net.weight.zero_()
+            self.action_net.bias.zero_()
+            self.action_net.bias[0] = self.prefer
+        perm, sign = lay.mirror()
+        scale = np.ones(lay.dim, np.float32)
+        scale[lay.gap_like()] = gap_scale
+        self.register_buffer("mirror_perm", torch.as_tensor(perm), persistent=False)
+        self.register_buffer("mirror_sign", torch.as_tensor(sign), persistent=False)
+        self.register_buffer("input_scale", torch.as_tensor(scale), persistent=False)
+        self.rules_slice = lay.rules
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), "memory": dict(self.memory), "gap_scale": self.gap_scale,
+                "prefer": self.prefer}
+
+    def _both(self, obs: torch.Tensor) -> torch.Tensor:
+        obs = obs.float() * self.input_scale
+        return torch.cat([obs, obs[..., self.mirror_perm] * self.mirror_sign], dim=0)
+
+    def logits(self, obs: torch.Tensor) -> torch.Tensor:
+        """The rules' logits (M, K), even under the mirror."""
+        m = obs.shape[0]
+        out = self.action_net(self.mlp_extractor.forward_actor(self.extract_features(self._both(obs))))
+        return 0.5 * (out[:m] + out[m:])
+
+    def _logits_and_value(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        m = obs.shape[0]
+        latent_pi, latent_vf = self.mlp_extractor(self.extract_features(self._both(obs)))
+        out, value = self.action_net(latent_pi), self.value_net(latent_vf)
+        return 0.5 * (out[:m] + out[m:]), 0.5 * (value[:m] + value[m:])
+
+    def forward(self, obs: torch.Tensor, deterministic: bool = False):
+        logits, values = self._logits_and_value(obs)
+        dist = self.action_dist.proba_distribution(action_logits=logits)
+        actions = dist.get_actions(deterministic=deterministic)
+        return actions.reshape(-1), values, dist.log_prob(actions)
+
+    def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor):
+        logits, values = self._logits_and_value(obs)
+        dist = self.action_dist.proba_distribution(action_logits=logits)
+        return values, dist.log_prob(actions.reshape(-1).long()), dist.entropy()
+
+    def get_distribution(self, obs: torch.Tensor):
+        return self.action_dist.proba_distribution(action_logits=self.logits(obs))
+
+    def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        return self.get_distribution(observation).get_actions(deterministic=deterministic)
+
+    def predict_values(self, obs: torch.Tensor) -> torch.Tensor:
+        m = obs.shape[0]
+        value = self.value_net(self.mlp_extractor.forward_critic(self.extract_features(self._both(obs))))
+        return 0.5 * (value[:m] + value[m:])
+
+
+def chosen(rows: np.ndarray, choice: np.ndarray, rules: slice) -> np.ndarray:
+    """The command (M,) float32 of the rule each encoded row chose (``choice`` (M,) in 0 .. K - 1)."""
+    rows = np.asarray(rows)
+    k = rules.stop - rules.start
+    idx = np.asarray(choice, dtype=np.int64).reshape(-1)
+    if idx.shape[0] != rows.shape[0] or (idx.size and (idx.min() < 0 or idx.max() >= k)):
+        raise ValueError(f"a rule choice per row in 0..{k - 1} is needed, got {idx.shape[0]} for {rows.shape[0]} rows")
+    return rows[np.arange(rows.shape[0]), rules.start + idx].astype(np.float32)
+
+
+__all__ = ["CONSENSUS", "RULE_KINDS", "STOP", "RuleBank", "RuleChoicePolicy", "chosen", "fit_window",
+           "rule_from_registry",
+           "validate_rules"]

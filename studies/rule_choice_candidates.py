@@ -1,0 +1,122 @@
+"""Train-split scores of rule-choice candidates on the v3 tracks, against the strongest registered local rule.
+
+    python -m studies.rule_choice_candidates --policies ppo_v3,adaptive_heavyball,faultaware
+    python -m studies.rule_choice_candidates --policies runs/<run>/best.zip --reference adaptive_heavyball
+    python -m studies.rule_choice_candidates --policies "adaptive_heavyball[gain=1.5]" --tracks sparse
+
+Every policy runs on each v3 track's train split (``track_scenarios(3, "train", track)``: the train board's
+episodes and seeds; ``swarm_env.train.evaluate.evaluate_scenario``, which refuses a test split). A policy is a
+registered name, a checkpoint ``.zip`` path, or an adaptive rule with overrides ``name[key=value,...]``. Printed:
+the IQM per track, and for every policy but the references P(policy > reference) with its 95 % bootstrap CI
+(``swarm_env.evaluation.scores.compare_pair``, the boards' statistic) against the strongest of the ``--reference``
+rules on that track (the one with the highest train IQM). ``--json`` writes every number.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+TRACKS = ("sparse", "hidden", "adversarial", "bias", "heterogeneous", "resilience")
+REFERENCES = "adaptive_heavyball,wmsr,bias_filter,faultaware,tuned_realism,tuned_bodies"
+"""The registered local rules that run on every v3 layout (the 3-hop tuned rules refuse the k = 1 tracks)."""
+
+
+def factory(name: str) -> Any:
+    """A registered name as is; a factory for a checkpoint path or an adaptive rule with overrides."""
+    if name.endswith(".zip"):
+        from swarm_env.agents.learned import LearnedPolicy
+
+        return lambda cfg: LearnedPolicy(cfg, checkpoint=name)
+    if "[" in name:
+        from swarm_env.agents.rule_choice import rule_from_registry
+        from swarm_env.baselines.adaptive import RULES
+
+        def build(cfg: Any) -> Any:
+            r = rule_from_registry(name, cfg)
+            return RULES[r["rule"]](cfg, params=r["params"])
+
+        return build
+    return name
+
+
+def scores(name: str, track: str, episodes: int | None) -> dict[str, Any]:
+    """{"iqm", "tasks": {variant: [score per episode]}, "fail_rate"} of ``name`` on ``track``'s v3 train split."""
+    from swarm_env.evaluation.scenarios import track_scenarios
+    from swarm_env.evaluation.suites import evaluate_scenario
+    from swarm_env.train.evaluate import training_scenario
+
+    (sc,) = track_scenarios(3, "train", track)
+    training_scenario(sc.id)  # refuses a test split
+    pol = factory(name)
+    if not isinstance(pol, str):
+        from swarm_env.train.evaluate import _Deterministic, for_config
+
+        inner = pol
+        pol = lambda cfg: _Deterministic(for_config(inner, cfg), True)  # noqa: E731
+    res = evaluate_scenario(pol, sc.id, episodes)
+    return {"iqm": float(res["iqm"]), "fail_rate": float(res["fail_rate"]),
+            "tasks": {v: [float(s) for s in per] for v, per in res["tasks"].items()}}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m studies.rule_choice_candidates", description=__doc__.split("\n\n")[0])
+    p.add_argument("--policies", required=True, help="comma-separated names, .zip paths or rule[key=value] variants "
+                   "(separate with ';' when a variant has several overrides)")
+    p.add_argument("--reference", default=REFERENCES, help=f"comma-separated reference rules (default {REFERENCES})")
+    p.add_argument("--tracks", default=",".join(TRACKS), help="comma-separated tracks (default: all six)")
+    p.add_argument("--episodes", type=int, default=None, help="episodes per variant (default: the train board's)")
+    p.add_argument("--json", default=None, help="write every number to this JSON file")
+    a = p.parse_args(argv)
+    from swarm_env.evaluation.scores import compare_pair
+    from swarm_env.io import atomic_write_json
+
+    sep = ";" if ";" in a.policies else ","
+    names = [n.strip() for n in a.policies.split(sep) if n.strip()]
+    refs = [n.strip() for n in a.reference.split(",") if n.strip()]
+    tracks = [t for t in a.tracks.split(",") if t]
+    table: dict[str, dict[str, Any]] = {}
+    seconds: dict[str, float] = {}
+    for n in dict.fromkeys([*refs, *names]):
+        t0 = time.perf_counter()
+        table[n] = {}
+        for tr in tracks:
+            try:
+                table[n][tr] = scores(n, tr, a.episodes)
+            except ValueError as err:
+                table[n][tr] = {"refused": str(err).splitlines()[0][:100]}
+        seconds[n] = time.perf_counter() - t0
+    best = {tr: max((r for r in refs if "iqm" in table[r][tr]), key=lambda r: table[r][tr]["iqm"]) for tr in tracks}
+    print("strongest reference per track: " + ", ".join(f"{tr} {best[tr]} {table[best[tr]][tr]['iqm']:.3f}"
+                                                       for tr in tracks))
+    print("| policy | " + " | ".join(tracks) + " | seconds |")
+    print("|---|" + "---:|" * (len(tracks) + 1))
+    comparisons: dict[str, dict[str, Any]] = {}
+    for n in table:
+        cells = []
+        comparisons[n] = {}
+        for tr in tracks:
+            r = table[n][tr]
+            if "iqm" not in r:
+                cells.append("refuses")
+                continue
+            cell = f"{r['iqm']:.3f}"
+            if n not in refs:
+                ref = table[best[tr]][tr]
+                keys = sorted(ref["tasks"])
+                c = compare_pair(n, [r["tasks"][k] for k in keys], best[tr], [ref["tasks"][k] for k in keys])
+                comparisons[n][tr] = {**c, "delta_iqm": r["iqm"] - ref["iqm"]}
+                cell += f" (P {c['p']:.2f} [{c['ci95'][0]:.2f}, {c['ci95'][1]:.2f}])"
+            cells.append(cell)
+        print(f"| {n} | " + " | ".join(cells) + f" | {seconds[n]:.0f} |", flush=True)
+    if a.json:
+        atomic_write_json(a.json, {"tracks": tracks, "strongest": best, "scores": table, "vs_strongest": comparisons,
+                                   "seconds": seconds}, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,213 @@
+"""The rule-choice policy (agents.rule_choice) and its DAgger (train.dagger.distill_choice): a bank of adaptive and
+consensus rules run beside the network, an untrained policy that is its first rule exactly on one- and two-hop
+layouts, mirror symmetry, the env sending the chosen rule's command, set-valued labels, and a retrain that the same
+seed reproduces."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+torch = pytest.importorskip("torch")
+
+from swarm_env import task  # noqa: E402
+from swarm_env.agents.memory import MemoryEncoder, MemoryInputs, MemoryLayout, validate_memory  # noqa: E402
+from swarm_env.agents.rule_choice import RuleBank, rule_from_registry, validate_rules  # noqa: E402
+from swarm_env.baselines.adaptive import AdaptiveHeavyBall  # noqa: E402
+from swarm_env.config import EnvConfig  # noqa: E402
+from swarm_env.core import make_core  # noqa: E402
+
+pytestmark = pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")
+
+WIDE = EnvConfig(n_robots=8, k_hops=2)
+RULES = [rule_from_registry(n, WIDE) for n in ("adaptive_heavyball", "stop", "faultaware")]
+SPEC = validate_memory({"max_hops": 2, "history": 2, "stride": 3, "features": ["reach", "tolerance"],
+                        "rules": RULES})
+
+
+def model_for(config: EnvConfig, seed: int = 0):
+    from stable_baselines3 import PPO
+
+    from swarm_env.agents.checkpoint import architecture, sb3_policy
+    from swarm_env.train.vec_env import SwarmVecEnv
+
+    venv = SwarmVecEnv([config], [1], memory=SPEC)
+    cls, kwargs = sb3_policy(architecture("memory", "16", 0.0, 1.0, memory=SPEC))
+    return PPO(cls, venv, policy_kwargs=kwargs, n_steps=8, batch_size=48, seed=seed, device="cpu"), venv
+
+
+def test_rules_from_the_registry_carry_their_parameters_and_bad_ones_are_refused():
+    hb = rule_from_registry("adaptive_heavyball[deadband=0.03,gain=1.5]", WIDE)
+    assert hb["rule"] == "adaptive_heavyball" and hb["params"]["deadband"] == 0.03 and hb["params"]["gain"] == 1.5
+    assert hb["params"]["window"] == 3  # the registered window for two hops
+    fa = rule_from_registry("faultaware", WIDE)
+    assert fa["rule"] == "consensus" and fa["params"]["skip_stuck"] is True
+    for bad in ("midpoint_typo", "adaptive_heavyball[deadband]", "adaptive_heavyball[colour=1]", "hold"):
+        with pytest.raises(ValueError):
+            rule_from_registry(bad, WIDE)
+    with pytest.raises(ValueError, match="twice"):
+        validate_rules([RULES[0], RULES[0]])
+    with pytest.raises(ValueError, match="stop rule takes no parameters"):
+        validate_rules([{"name": "stop", "rule": "stop", "params": {"gain": 1}}])
+
+
+@pytest.mark.parametrize("k_hops", [1, 2])
+def test_the_untrained_policy_sends_its_first_rule_exactly_on_one_and_two_hop_layouts(k_hops):
+    """The last layer starts at zero with a bias on rule 0: every command the untrained policy sends, on every tick
+    of an episode, is the registered adaptive heavy-ball rule's, bit for bit (with the rule's window cut to the
+    layout: a bank built for two hops runs on one)."""
+    cfg = EnvConfig(n_robots=9, k_hops=k_hops, period_ticks=2, period_max_ticks=5)
+    model, _ = model_for(cfg)
+    pol, ref = MemoryInputs(model.policy, cfg), AdaptiveHeavyBall(cfg)
+    a, b = make_core(cfg, batch_size=3), make_core(cfg, batch_size=3)
+    a.reset(seed=[0, 1, 2])
+    b.reset(seed=[0, 1, 2])
+    moved = 0.0
+    for t in range(120):
+        ra, rb = a.observe().reshape(27, -1), b.observe().reshape(27, -1)
+        start = np.full(27, t == 0)
+        got, _ = pol.predict(ra, episode_start=start, deterministic=True)
+        want, _ = ref.predict(rb, episode_start=start)
+        np.testing.assert_array_equal(got.reshape(-1), np.asarray(want, np.float32).reshape(-1))
+        moved += float(np.abs(want).sum())
+        a.step(got.reshape(3, 9))
+        b.step(np.asarray(want).reshape(3, 9))
+    np.testing.assert_array_equal(a.angle_rad, b.angle_rad)
+    assert moved > 1.0
+
+
+def test_the_rules_commands_are_odd_under_the_mirror_and_the_choice_is_even():
+    cfg = EnvConfig(n_robots=7, k_hops=1)
+    core = make_core(cfg, batch_size=2)
+    core.reset(seed=[3, 4])
+    rows = core.observe().reshape(14, -1)
+    perm, sign = task.layout_for(cfg).mirror()
+    a, b = MemoryEncoder(SPEC, cfg), MemoryEncoder(SPEC, cfg)
+    start = np.ones(14, bool)
+    x, y = a.encode(rows, start), b.encode(rows[:, perm] * sign, start)
+    lay = MemoryLayout(SPEC)
+    mp, ms = lay.mirror()
+    np.testing.assert_allclose(y, x[:, mp] * ms, atol=1e-6)
+    assert np.abs(x[:, lay.rules]).max() > 1e-3  # the rules move: the test sees their sign
+    np.testing.assert_allclose(y[:, lay.rules], -x[:, lay.rules], atol=1e-6)
+    model, _ = model_for(cfg)
+    with torch.no_grad():
+        for p in model.policy.parameters():
+            p.normal_(0, 0.5)
+        la, lb = model.policy.logits(torch.as_tensor(x)), model.policy.logits(torch.as_tensor(y))
+    np.testing.assert_allclose(lb.numpy(), la.numpy(), atol=1e-5)
+
+
+def test_a_bank_tick_on_selected_rows_leaves_the_other_rows_state_alone():
+    cfg = EnvConfig(n_robots=6, k_hops=2)
+    core = make_core(cfg, batch_size=2)
+    core.reset(seed=[0, 1])
+    full, part = RuleBank(RULES, cfg), RuleBank(RULES, cfg)
+    sel = np.repeat([False, True], 6)
+    for t in range(15):
+        rows = core.observe().reshape(12, -1)
+        start = np.full(12, t == 0)
+        want = full.commands(rows, start)
+        got = part.commands(rows, start) if t < 5 else part.commands(rows, start, select=sel)
+        if t >= 5:  # the selected rows run their rules as before; the others are zero and keep their state
+            np.testing.assert_array_equal(got[sel], want[sel])
+            assert not got[~sel].any()
+        core.step(np.zeros((2, 6)))
+    # the unselected rows' state is the one of tick 4
+    ref = RuleBank(RULES, cfg)
+    core.reset(seed=[0, 1])
+    for t in range(5):
+        ref.commands(core.observe().reshape(12, -1), np.full(12, t == 0))
+        core.step(np.zeros((2, 6)))
+    for p_ref, p_part in zip(ref.policies, part.policies, strict=True):
+        if p_ref is not None and hasattr(p_ref, "state"):
+            np.testing.assert_array_equal(p_ref.state.ideal_gap_rad[:6], p_part.state.ideal_gap_rad[:6])
+
+
+def test_a_training_env_sends_the_chosen_rules_command_exactly():
+    from swarm_env.agents.rule_choice import chosen
+
+    cfg = EnvConfig(n_robots=6, k_hops=1)
+    _, venv = model_for(cfg)
+    obs = venv.reset()
+    assert venv.action_space.n == 3
+    pick = np.array([0, 1, 2, 0, 1, 2])
+    want = chosen(obs, pick, venv.rules)
+    assert (want[pick == 1] == 0).all() and np.abs(want[pick == 0]).max() > 0
+    venv.step(pick)
+    sent = venv.cores[0].cmd_radps.reshape(-1)
+    np.testing.assert_allclose(sent, want * cfg.tau_radps, rtol=1e-6)
+    assert (sent[pick == 1] == 0.0).all()  # the stop is an exact 0
+
+
+def test_distillation_counts_every_rule_that_sends_the_labels_command():
+    """Where the heavy-ball rule stops in its dead band, it and the stop rule send the same 0: the set-valued label
+    makes both right, so a student that keeps the rule there has no loss to pay."""
+    from swarm_env.train.dagger import choice_teachers
+
+    assert choice_teachers(["goal_stop:adaptive_heavyball", "faultaware"], [r["name"] for r in RULES]) == \
+        [(0, 1), (2, 2)]
+    with pytest.raises(ValueError, match="taught by one of its rules"):
+        choice_teachers(["oracle"], [r["name"] for r in RULES])
+
+
+TINY = """
+total_steps = 2000
+seed = {seed}
+threads = 1
+n_steps = 8
+batch_size = 256
+n_epochs = 2
+policy = "memory"
+memory_rules = "adaptive_heavyball;stop;faultaware"
+net_arch = "16"
+features = "reach,tolerance"
+distill_rounds = 2
+distill_ticks = 40
+distill_epochs = 1
+eval_every_steps = 0
+eval = []
+rest_reward = 0.2
+exp_name = "tiny"
+[env]
+episode_s = 4.0
+[[curriculum]]
+envs = 2
+n_robots = 6
+teacher = "goal_stop:adaptive_heavyball"
+[[curriculum]]
+envs = 1
+n_robots = 5
+k_hops = 1
+teacher = "faultaware"
+"""
+
+
+def _train(tmp_path: Path, name: str, seed: int) -> tuple[str, list]:
+    from swarm_env.train import ppo
+
+    cfg = tmp_path / f"{name}.toml"
+    cfg.write_text(TINY.format(seed=seed))
+    out = tmp_path / name
+    assert ppo.main(["--config", str(cfg), "--out", str(out)]) == 0
+    (run,) = out.iterdir()
+    with zipfile.ZipFile(run / "final.zip") as zf:
+        digest = hashlib.sha256(zf.read("policy.pth")).hexdigest()
+    meta = json.loads((run / "final.json").read_text())
+    return digest, meta["distillation"]
+
+
+@pytest.mark.expensive
+def test_the_same_seed_trains_the_same_rule_choice_policy_and_another_seed_does_not(tmp_path):
+    a, da = _train(tmp_path, "a", 1)
+    b, db = _train(tmp_path, "b", 1)
+    c, _ = _train(tmp_path, "c", 2)
+    assert a == b and da == db
+    assert a != c
+    assert len(da) == 2 and da[1]["rows"] > da[0]["rows"] > 0
