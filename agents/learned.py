@@ -190,3 +190,7 @@ ppo_switching = _shipped("ppo_switching", "The rule-switching policy over five l
                          "v2 train splits (``agents/checkpoints/ppo_switching.zip``: the v2 ``ppo``'s weights).")
 ppo_memory = _shipped("ppo_memory", "The memory policy for every layout up to two hops (``agents.memory``), distilled "
                       "from the oracle and rules, then PPO (``agents/checkpoints/ppo_memory.zip``).")
+ppo_v3 = _shipped("ppo_v3", "The learned choice among adaptive local rules with memory for every v3 layout "
+                  "(``agents.rule_choice``): the adaptive heavy-ball rule, an exact stop or the fault-aware rule per "
+                  "robot and planning tick, taught by a privileged stop-in-G teacher, then PPO "
+                  "(``agents/checkpoints/ppo_v3.zip``).")

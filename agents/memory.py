@@ -123,13 +123,18 @@ class MemoryLayout:
         self.history = slice(self.since + 1, self.since + 1 + int(spec["history"]) * self.frame)
         self.rules = slice(self.history.stop, self.history.stop + len(spec.get("rules", [])))
         """The rules' commands (fractions of tau; ``agents.rule_choice``), if the description has rules."""
-        self.dim = self.rules.stop
+        self.estimate = self.rules.stop if spec.get("rules") else None
+        """With rules: the first adaptive rule's estimate of the ideal gap (g-hat, an average over the robot's past),
+        in gap units like the gaps."""
+        self.dim = self.rules.stop + (1 if spec.get("rules") else 0)
 
     def gap_like(self) -> np.ndarray:
         """The columns divided by the neighbourhood's mean gap: the gaps, the past frames' gaps, gap-unit features."""
         cols = list(range(self.padded.gaps.start, self.padded.gaps.stop))
         feats = list(self.spec["features"])
         cols += [self.features.start + feats.index(f) for f in GAP_FEATURES if f in feats]
+        if self.estimate is not None:
+            cols.append(self.estimate)
         for h in range(int(self.spec["history"])):
             s = self.history.start + h * self.frame
             cols += list(range(s, s + self.n_gaps))
@@ -155,6 +160,9 @@ class MemoryLayout:
         # the rules' commands change sign with the mirror
         parts.append(np.arange(self.rules.start, self.rules.stop))
         signs.append(-np.ones(self.rules.stop - self.rules.start, np.float32))
+        if self.estimate is not None:  # the estimate of the ideal gap is the same in the mirror
+            parts.append(np.array([self.estimate]))
+            signs.append(np.ones(1, np.float32))
         return np.concatenate(parts), np.concatenate(signs)
 
 
@@ -305,6 +313,7 @@ class MemoryEncoder:
         out[:, self.gap_like] *= scale[:, None]
         if self.bank is not None:  # one tick of every rule, on the rows that take it
             out[:, self.out.rules] = self.bank.commands(rows, start, None if select is None else take)
+            out[:, self.out.estimate] = self.bank.ideal_gap_rad() / task.GAP_SCALE_RAD * scale
         out[idle] = 0.0
         # the tick enters the window of the rows that take it
         if self.depth:

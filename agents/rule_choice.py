@@ -11,8 +11,10 @@ rules' commands are the policy's memory of the robot's past as much as the windo
 that reads the robot's own speed (momentum) reads the speed the robot actually has, whichever rule was sent.
 
 **The input** is the memory encoding of ``agents.memory`` (every layout padded to ``max_hops``, masks, a window of
-past frames, the held command) with the K rules' commands (fractions of tau) appended; the commands change sign
-under the ring's mirror.
+past frames, the held command) with the K rules' commands (fractions of tau) appended, and the first adaptive
+rule's estimate of the ideal gap (g-hat, an average over the robot's past, divided by the mean of the gaps it sees
+now like every gap-like column): a ring whose largest gap leaves G shows as a seen gap larger than g-hat plus the
+tolerance. The commands change sign under the ring's mirror, the estimate does not.
 
 **The action** (``RuleChoicePolicy``) is the choice j of a rule per robot and planning tick, drawn from
 ``softmax(l(o))`` with ``l(o) = (h(o) + h(M o)) / 2`` even under the mirror; the env receives rule j's command
@@ -211,6 +213,14 @@ class RuleBank:
             pol.state = full
             out[idx, j] = np.clip(cmd / tau, -1.0, 1.0)
         return out
+
+    def ideal_gap_rad(self) -> np.ndarray:
+        """(M,) the first adaptive rule's estimate of the ideal gap of each row after the last tick, radians (0 for a
+        bank without an adaptive rule, or before its first tick)."""
+        for r, pol in zip(self.rules, self.policies, strict=True):
+            if r["rule"] not in (STOP, CONSENSUS) and pol.state is not None:
+                return pol.state.ideal_gap_rad.copy()
+        return np.zeros(max(self.rows, 0))
 
     def _consensus(self, j: int, rows: np.ndarray, start: np.ndarray | None, select: np.ndarray | None) -> np.ndarray:
         """Rule j's commands (M,) (a consensus rule: ``swarm_env.baselines.consensus.consensus_step``)."""

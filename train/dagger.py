@@ -246,7 +246,7 @@ def choice_teachers(teachers: Sequence[str], rules: Sequence[str]) -> list[tuple
 
 def distill_choice(
     policy: Any, venv: Any, teachers: Sequence[str], *, rounds: int, ticks: int, epochs: int, lr: float,
-    batch_size: int, seed: int, log: Callable[[str], None] = print,
+    batch_size: int, seed: int, set_labels: bool = True, log: Callable[[str], None] = print,
 ) -> list[dict[str, float]]:
     """DAgger onto a rule-choice policy (``agents.rule_choice.RuleChoicePolicy``) on ``venv``
     (``SwarmVecEnv(memory=...)`` with rules): each group's teacher (``choice_teachers``) labels, at the planning ticks
@@ -257,7 +257,8 @@ def distill_choice(
     row equals the labelled one counts as the label (where the heavy-ball rule stops in its dead band, it and the stop
     rule are the same choice). Returns one summary per round (rows, the loss before and after the fit, how often the
     student's choice sends the label's command on the rows of all rounds and on its own states, and per rule the
-    share of rows where it sends the label's command)."""
+    share of rows where it sends the label's command). ``set_labels`` False: only the labelled rule itself counts
+    (plain cross-entropy)."""
     import torch
 
     if rounds < 1 or ticks < 1 or epochs < 1:
@@ -290,6 +291,8 @@ def distill_choice(
 
     def same(rows: np.ndarray, label: np.ndarray) -> np.ndarray:
         """(M, K) the rules whose command on each row is the labelled rule's (a stop and a rule that stops agree)."""
+        if not set_labels:
+            return np.arange(len(names))[None, :] == label[:, None]
         cmds = rows[:, venv.rules]
         return np.abs(cmds - cmds[np.arange(len(rows)), label][:, None]) <= 1e-6
 

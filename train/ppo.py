@@ -152,6 +152,9 @@ class Args:
     """Adam step size of the distillation fit"""
     distill_batch_size: int = 0
     """minibatch size of the distillation fit, rows (0: batch_size)"""
+    distill_set_labels: bool = True
+    """rule-choice policy: every rule that sends the labelled rule's command counts as the label (False: only that
+    rule, plain cross-entropy)"""
     distill_ce: float = 0.0
     """weight of the distillation's cross-entropy term on the gate (towards the teacher's rule)"""
     value_warmup_steps: int = 0
@@ -419,7 +422,7 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
         distilled = distill_choice(model.policy, venv, teachers, rounds=args.distill_rounds, ticks=args.distill_ticks,
                                    epochs=args.distill_epochs, lr=args.distill_lr,
                                    batch_size=args.distill_batch_size or args.batch_size, seed=args.seed,
-                                   log=lambda msg: print(msg, flush=True))
+                                   set_labels=args.distill_set_labels, log=lambda msg: print(msg, flush=True))
         print(f"distilled in {time.perf_counter() - t:.0f} s", flush=True)
         venv.seed(args.seed)  # distillation's resets took the seed PPO set: PPO starts from it again
     elif args.distill_rounds and memory is not None:
