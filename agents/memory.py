@@ -67,10 +67,10 @@ def validate_memory(spec: Any, source: str = "policy") -> dict[str, Any]:
 
     if not isinstance(spec, Mapping):
         raise ValueError(f"{source}: the memory description must be an object, got {type(spec).__name__}")
-    unknown = sorted(set(spec) - {"max_hops", "history", "stride", "features", "power", "rules"})
+    unknown = sorted(set(spec) - {"max_hops", "history", "stride", "features", "power", "rules", "stop_margin"})
     if unknown:
         raise ValueError(f"{source}: unknown memory field(s) {unknown}; known: max_hops, history, stride, features, "
-                         "power, rules")
+                         "power, rules, stop_margin")
 
     def whole(name: str, lo: int, hi: int, default: int) -> int:
         v = spec.get(name, default)
@@ -87,6 +87,14 @@ def validate_memory(spec: Any, source: str = "policy") -> dict[str, Any]:
         from swarm_env.agents.rule_choice import validate_rules
 
         out["rules"] = validate_rules(spec["rules"], out["max_hops"], source)
+        margin = spec.get("stop_margin", [0.0, 0.0])
+        if (not isinstance(margin, list | tuple) or len(margin) != 2
+                or not all(isinstance(v, int | float) and not isinstance(v, bool) and -20 <= v <= 20 for v in margin)):
+            raise ValueError(f"{source}: memory stop_margin must be two numbers in [-20, 20] (added to the stop "
+                             f"rule's logit of a moving and of a resting robot), got {margin!r}")
+        out["stop_margin"] = [float(v) for v in margin]
+    elif "stop_margin" in spec:
+        raise ValueError(f"{source}: memory stop_margin needs rules (a choice among rules with a stop)")
     return out
 
 

@@ -289,6 +289,11 @@ class RuleChoicePolicy(ActorCriticPolicy):
         self.register_buffer("mirror_sign", torch.as_tensor(sign), persistent=False)
         self.register_buffer("input_scale", torch.as_tensor(scale), persistent=False)
         self.rules_slice = lay.rules
+        names = [r["rule"] for r in memory["rules"]]
+        self.stop_index = names.index(STOP) if STOP in names else None
+        self.stop_margin = tuple(memory.get("stop_margin", (0.0, 0.0)))
+        self.held_index = lay.held
+        self.speed_index = lay.padded.speeds.start + int(memory["max_hops"])  # the robot's own speed
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return {**super()._get_constructor_parameters(), "memory": dict(self.memory), "gap_scale": self.gap_scale,
@@ -325,7 +330,22 @@ class RuleChoicePolicy(ActorCriticPolicy):
         return self.action_dist.proba_distribution(action_logits=self.logits(obs))
 
     def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
-        return self.get_distribution(observation).get_actions(deterministic=deterministic)
+        if deterministic:
+            return self.decide(observation)
+        return self.get_distribution(observation).get_actions(deterministic=False)
+
+    def decide(self, obs: torch.Tensor) -> torch.Tensor:
+        """The deterministic choice (M,): the largest of the logits with the stop rule's raised by ``stop_margin``
+        (the memory description's: one number for a robot that moves, one for a robot at rest, i.e. holding a
+        command of 0 at speed 0). A margin above 0 keeps a resting robot at rest unless the network is surer."""
+        logits = self.logits(obs)
+        if self.stop_index is not None and any(self.stop_margin):
+            obs = obs.float()
+            rest = (obs[..., self.held_index] == 0) & (obs[..., self.speed_index].abs() < 1e-6)
+            margin = torch.where(rest, self.stop_margin[1], self.stop_margin[0]).to(logits.dtype)
+            logits = logits.clone()
+            logits[..., self.stop_index] += margin
+        return logits.argmax(-1)
 
     def predict_values(self, obs: torch.Tensor) -> torch.Tensor:
         m = obs.shape[0]

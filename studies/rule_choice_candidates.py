@@ -6,7 +6,9 @@
 
 Every policy runs on each v3 track's train split (``track_scenarios(3, "train", track)``: the train board's
 episodes and seeds; ``swarm_env.train.evaluate.evaluate_scenario``, which refuses a test split). A policy is a
-registered name, a checkpoint ``.zip`` path, or an adaptive rule with overrides ``name[key=value,...]``. Printed:
+registered name, a checkpoint ``.zip`` path (a rule-choice checkpoint with ``@b_move,b_rest``: those stop margins
+instead of its sidecar's, ``agents.rule_choice.RuleChoicePolicy.decide``), or an adaptive rule with overrides
+``name[key=value,...]``. Printed:
 the IQM per track, and for every policy but the references P(policy > reference) with its 95 % bootstrap CI
 (``swarm_env.evaluation.scores.compare_pair``, the boards' statistic) against the strongest of the ``--reference``
 rules on that track (the one with the highest train IQM). ``--json`` writes every number.
@@ -27,10 +29,18 @@ REFERENCES = "adaptive_heavyball,wmsr,bias_filter,faultaware,tuned_realism,tuned
 
 def factory(name: str) -> Any:
     """A registered name as is; a factory for a checkpoint path or an adaptive rule with overrides."""
-    if name.endswith(".zip"):
+    path, _, margin = name.partition("@")
+    if path.endswith(".zip"):
         from swarm_env.agents.learned import LearnedPolicy
 
-        return lambda cfg: LearnedPolicy(cfg, checkpoint=name)
+        def load(cfg: Any) -> Any:
+            pol = LearnedPolicy(cfg, checkpoint=path)
+            if getattr(pol.policy, "CHOICE", False):  # the sidecar's stop margins, or the ones after '@'
+                given = [float(v) for v in margin.split(",")] if margin else None
+                pol.policy.stop_margin = tuple(given or pol.metadata["policy"]["memory"].get("stop_margin", (0, 0)))
+            return pol
+
+        return load
     if "[" in name:
         from swarm_env.agents.rule_choice import rule_from_registry
         from swarm_env.baselines.adaptive import RULES

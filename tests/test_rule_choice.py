@@ -211,3 +211,28 @@ def test_the_same_seed_trains_the_same_rule_choice_policy_and_another_seed_does_
     assert a == b and da == db
     assert a != c
     assert len(da) == 2 and da[1]["rows"] > da[0]["rows"] > 0
+
+
+def test_the_stop_margin_keeps_a_resting_robot_at_rest_and_leaves_a_moving_one_alone():
+    """``decide`` adds the margin for a robot at rest (holding 0 at speed 0) to the stop logit only: a resting robot
+    whose logits lean slightly towards moving stays stopped, a moving robot with the same logits moves."""
+    cfg = EnvConfig(n_robots=6, k_hops=2)
+    model, venv = model_for(cfg)
+    net = model.policy
+    obs = torch.as_tensor(venv.reset())
+    lay = MemoryLayout(SPEC)
+    rest, moving = obs[0].clone(), obs[0].clone()
+    rest[lay.held] = 0.0
+    rest[lay.padded.speeds.start + 2] = 0.0
+    moving[lay.held] = 0.4
+    rows = torch.stack([rest, moving])
+    with torch.no_grad():
+        net.action_net.bias[:] = torch.tensor([1.0, 0.5, -5.0])  # rule 0 a little more likely than the stop
+        assert net.decide(rows).tolist() == [0, 0]
+        net.stop_margin = (0.0, 1.0)
+        assert net.decide(rows).tolist() == [1, 0]
+        net.stop_margin = (1.0, 0.0)
+        assert net.decide(rows).tolist() == [0, 1]
+        assert net._predict(rows, deterministic=True).tolist() == [0, 1]
+    with pytest.raises(ValueError, match="stop_margin"):
+        validate_memory({**SPEC, "stop_margin": [0.0]})

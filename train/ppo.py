@@ -120,6 +120,9 @@ class Args:
     (agents.rule_choice: 'stop', an adaptive rule, a registered consensus rule, each with optional
     [key=value,...] overrides, e.g. 'adaptive_heavyball;stop;faultaware'); the first is the one the untrained
     policy sends. Empty: the policy sends a command of its own (agents.memory)"""
+    stop_margin: str = "0,0"
+    """memory policy with rules only: two numbers added to the stop rule's logit in the deterministic choice, for a
+    robot that moves and for one at rest (comma-separated; 0,0: the largest logit)"""
     rule_prefer: float = 3.0
     """memory policy with rules only: the untrained policy's logit of the first rule over the others"""
     rest_reward: float = 0.0
@@ -308,6 +311,10 @@ def memory_spec(args: Args) -> dict[str, Any] | None:
         # the rules' parameters as registered for the widest layout; a bank cuts the windows to narrower ones
         cfg = EnvConfig.from_kwargs({**args.env, "k_hops": args.memory_hops})
         spec["rules"] = [rule_from_registry(n, cfg) for n in names]
+        try:
+            spec["stop_margin"] = [float(v) for v in args.stop_margin.split(",")]
+        except ValueError:
+            raise ValueError(f"--stop-margin must be two numbers, comma-separated, got {args.stop_margin!r}") from None
     return validate_memory(spec, "--memory-*")
 
 
