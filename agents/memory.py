@@ -348,6 +348,8 @@ class MemoryEncoder:
         plans = self.last[:, self.out.padded.plans] > 0.5
         self.held[plans] = np.clip(cmd[plans], -1.0, 1.0)
         self.since[plans] = 0.0
+        if self.bank is not None:  # the rules hold what was sent
+            self.bank.record(cmd, plans)
 
 
 class StopOrMovePolicy(ActorCriticPolicy):

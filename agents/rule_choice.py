@@ -214,6 +214,22 @@ class RuleBank:
             out[idx, j] = np.clip(cmd / tau, -1.0, 1.0)
         return out
 
+    def record(self, sent: np.ndarray, plans: np.ndarray) -> None:
+        """The commands (M,) (fractions of tau) sent on the last tick and the rows that planned on it: each rule
+        whose own command differs from the one sent takes the sent one as its held command, so it measures its
+        planning period from the robot's real commands (after a stop, the robot replans every tick: a rule that
+        thought it moved would take that tick for its period)."""
+        sent = np.asarray(sent, np.float32).reshape(-1)
+        for j, (r, pol) in enumerate(zip(self.rules, self.policies, strict=True)):
+            if pol is None:
+                continue
+            state = self.states[j] if r["rule"] == CONSENSUS else pol.state
+            if state is None or state.last_cmd_radps.shape[0] != sent.shape[0]:
+                continue
+            own = np.clip(state.last_cmd_radps / self.config.tau_radps, -1.0, 1.0).astype(np.float32)
+            differ = plans & (own != sent)
+            state.last_cmd_radps[differ] = sent[differ].astype(np.float64) * self.config.tau_radps
+
     def ideal_gap_rad(self) -> np.ndarray:
         """(M,) the first adaptive rule's estimate of the ideal gap of each row after the last tick, radians (0 for a
         bank without an adaptive rule, or before its first tick)."""

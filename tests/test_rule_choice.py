@@ -236,3 +236,24 @@ def test_the_stop_margin_keeps_a_resting_robot_at_rest_and_leaves_a_moving_one_a
         assert net._predict(rows, deterministic=True).tolist() == [0, 1]
     with pytest.raises(ValueError, match="stop_margin"):
         validate_memory({**SPEC, "stop_margin": [0.0]})
+
+
+def test_the_rules_hold_the_command_sent_so_a_stop_does_not_shorten_their_measured_period():
+    """A robot held at rest by the stop rule replans every tick; the heavy-ball rule beside it must not take those
+    ticks for its planning period (it would then divide its offset by one tick and send full speed on its next
+    turn). Without ``RuleBank.record`` its measured period falls from 4 ticks to 1."""
+    cfg = EnvConfig(n_robots=8, k_hops=2, period_ticks=4)
+    core = make_core(cfg, batch_size=2)
+    core.reset(seed=[5, 6])
+    enc = MemoryEncoder(SPEC, cfg)
+    lay = enc.out
+    for t in range(40):
+        rows = enc.encode(core.observe().reshape(16, -1), np.full(16, t == 0))
+        pick = 0 if t < 20 else 1  # the heavy-ball rule, then the stop
+        sent = rows[:, lay.rules.start + pick].astype(np.float32)
+        enc.record(sent)
+        core.step(sent.reshape(2, 8))
+        if t == 19:
+            assert (enc.bank.policies[0].state.period_ticks == 4).all()
+    assert (core.cmd_radps == 0).all()
+    assert (enc.bank.policies[0].state.period_ticks == 4).all()
