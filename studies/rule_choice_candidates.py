@@ -8,7 +8,8 @@ Every policy runs on each v3 track's train split (``track_scenarios(3, "train", 
 episodes and seeds; ``swarm_env.train.evaluate.evaluate_scenario``, which refuses a test split). A policy is a
 registered name, a checkpoint ``.zip`` path (a rule-choice checkpoint with ``@b_move,b_rest``: those stop margins
 instead of its sidecar's, ``agents.rule_choice.RuleChoicePolicy.decide``), or an adaptive rule with overrides
-``name[key=value,...]``. Printed:
+``name[key=value,...]``, or ``goal_stop:<rule>``: the privileged teacher of the rule-choice DAgger
+(``GoalStopTeacher``). Printed:
 the IQM per track, and for every policy but the references P(policy > reference) with its 95 % bootstrap CI
 (``swarm_env.evaluation.scores.compare_pair``, the boards' statistic) against the strongest of the ``--reference``
 rules on that track (the one with the highest train IQM). ``--json`` writes every number.
@@ -27,8 +28,44 @@ REFERENCES = "adaptive_heavyball,wmsr,bias_filter,faultaware,tuned_realism,tuned
 """The registered local rules that run on every v3 layout (the 3-hop tuned rules refuse the k = 1 tracks)."""
 
 
+class GoalStopTeacher:
+    """The privileged teacher of the rule-choice DAgger, as a policy: ``rule``'s command, and exactly 0 from every
+    robot of an environment whose ring is in G (the largest gap between the honest live robots at most 2 pi / n +
+    delta, read from the rollout's state snapshot)."""
+
+    privileged = True
+
+    def __init__(self, config: Any, rule: str) -> None:
+        import swarm_env
+
+        self.rule = swarm_env.make_policy(rule, config)
+        self.snapshot: Any = None
+
+    def observe_state(self, state: Any) -> None:
+        self.snapshot = state
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
+        import numpy as np
+
+        act, _ = self.rule.predict(observation, state, episode_start)
+        s = self.snapshot
+        n_env, n = s.angle_rad.shape
+        in_g = np.zeros(n_env, bool)
+        for b in range(n_env):
+            ang = np.sort(np.mod(s.angle_rad[b][s.live[b] & s.honest[b]], 2 * np.pi))
+            if len(ang) >= 2:
+                gaps = np.diff(np.concatenate([ang, [ang[0] + 2 * np.pi]]))
+                in_g[b] = gaps.max() <= 2 * np.pi / len(ang) + s.config.delta_rad
+        out = np.where(in_g[:, None], 0.0, np.asarray(act, np.float32).reshape(n_env, n))
+        return out.reshape(-1, 1).astype(np.float32), state
+
+
 def factory(name: str) -> Any:
-    """A registered name as is; a factory for a checkpoint path or an adaptive rule with overrides."""
+    """A registered name as is; a factory for a checkpoint path, an adaptive rule with overrides or the privileged
+    teacher ``goal_stop:<rule>`` (``GoalStopTeacher``)."""
+    if name.startswith("goal_stop:"):
+        rule = name.split(":", 1)[1]
+        return lambda cfg: GoalStopTeacher(cfg, rule)
     path, _, margin = name.partition("@")
     if path.endswith(".zip"):
         from swarm_env.agents.learned import LearnedPolicy
@@ -55,6 +92,8 @@ def factory(name: str) -> Any:
 
 def scores(name: str, track: str, episodes: int | None) -> dict[str, Any]:
     """{"iqm", "tasks": {variant: [score per episode]}, "fail_rate"} of ``name`` on ``track``'s v3 train split."""
+    import numpy as np
+
     from swarm_env.evaluation.scenarios import track_scenarios
     from swarm_env.evaluation.suites import evaluate_scenario
     from swarm_env.train.evaluate import training_scenario
@@ -68,8 +107,14 @@ def scores(name: str, track: str, episodes: int | None) -> dict[str, Any]:
         inner = pol
         pol = lambda cfg: _Deterministic(for_config(inner, cfg), True)  # noqa: E731
     res = evaluate_scenario(pol, sc.id, episodes)
+
+    def median(key: str) -> float | None:
+        vals = [r[key] for r in res["records"] if r.get(key) is not None]
+        return float(np.median(vals)) if vals else None
+
     return {"iqm": float(res["iqm"]), "fail_rate": float(res["fail_rate"]),
-            "tasks": {v: [float(s) for s in per] for v, per in res["tasks"].items()}}
+            "tasks": {v: [float(s) for s in per] for v, per in res["tasks"].items()},
+            "time_to_goal_median_s": median("time_to_goal_s"), "formed_at_median_s": median("formed_at_s")}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -79,6 +124,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--reference", default=REFERENCES, help=f"comma-separated reference rules (default {REFERENCES})")
     p.add_argument("--tracks", default=",".join(TRACKS), help="comma-separated tracks (default: all six)")
     p.add_argument("--episodes", type=int, default=None, help="episodes per variant (default: the train board's)")
+    p.add_argument("--times", action="store_true", help="also print the median time to G and time from which "
+                   "formed")
     p.add_argument("--json", default=None, help="write every number to this JSON file")
     a = p.parse_args(argv)
     from swarm_env.evaluation.scores import compare_pair
@@ -122,6 +169,18 @@ def main(argv: Sequence[str] | None = None) -> int:
                 cell += f" (P {c['p']:.2f} [{c['ci95'][0]:.2f}, {c['ci95'][1]:.2f}])"
             cells.append(cell)
         print(f"| {n} | " + " | ".join(cells) + f" | {seconds[n]:.0f} |", flush=True)
+    if a.times:
+        print("\nmedian time to G / median time from which formed (s), over the episodes that reach it:")
+        print("| policy | " + " | ".join(tracks) + " |")
+        print("|---|" + "---:|" * len(tracks))
+        for n in table:
+            def cell(r: dict[str, Any]) -> str:
+                if "iqm" not in r:
+                    return "refuses"
+                g, f = r["time_to_goal_median_s"], r["formed_at_median_s"]
+                return f"{'-' if g is None else f'{g:.1f}'} / {'-' if f is None else f'{f:.1f}'}"
+
+            print(f"| {n} | " + " | ".join(cell(table[n][tr]) for tr in tracks) + " |")
     if a.json:
         atomic_write_json(a.json, {"tracks": tracks, "strongest": best, "scores": table, "vs_strongest": comparisons,
                                    "seconds": seconds}, indent=1)
