@@ -19,7 +19,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-TRACKS = ("precision", "scale", "resilience", "realism", "bodies")
+TRACKS = ("precision", "scale", "resilience", "realism", "bodies", "sparse", "hidden", "adversarial", "bias",
+          "heterogeneous")
+"""The v2 and v3 tracks; a table shows the ones its runs evaluated."""
 
 
 def rows_of(run: Path) -> list[dict]:
@@ -41,8 +43,9 @@ def rows_of(run: Path) -> list[dict]:
 
 
 def table(rows: Sequence[dict]) -> str:
-    head = "| run | agent-steps | " + " | ".join(TRACKS) + " | sum |\n|---|---:|" + "---:|" * (len(TRACKS) + 1)
-    body = ["| " + " | ".join([r["run"], f"{r['steps']:,d}", *[f"{r[t]:.3f}" if t in r else "-" for t in TRACKS],
+    tracks = [t for t in TRACKS if any(t in r for r in rows)]
+    head = "| run | agent-steps | " + " | ".join(tracks) + " | sum |\n|---|---:|" + "---:|" * (len(tracks) + 1)
+    body = ["| " + " | ".join([r["run"], f"{r['steps']:,d}", *[f"{r[t]:.3f}" if t in r else "-" for t in tracks],
                                f"{r['sum']:.3f}"]) + " |" for r in rows]
     return "\n".join([head, *body]) + "\n"
 
