@@ -257,3 +257,28 @@ def test_the_rules_hold_the_command_sent_so_a_stop_does_not_shorten_their_measur
             assert (enc.bank.policies[0].state.period_ticks == 4).all()
     assert (core.cmd_radps == 0).all()
     assert (enc.bank.policies[0].state.period_ticks == 4).all()
+
+
+def test_the_registered_v3_policy_acts_on_every_v3_layout_and_sends_only_its_rules_commands():
+    """``ppo_v3`` loads the shipped checkpoint on the one- and two-hop layouts of the v3 tracks (a sensing range,
+    lost messages, adversaries), sends on every tick one of its three rules' commands (or 0), and refuses three
+    hops with what to do."""
+    import swarm_env
+    from swarm_env.evaluation.scenarios import track_scenarios
+
+    for track in ("sparse", "adversarial", "resilience"):
+        sc = track_scenarios(3, "train", track)[0]
+        cfg = EnvConfig.from_kwargs({**sc.base, **{k: v for k, v in sc.variants[0][1].items() if k != "draw"}})
+        pol = swarm_env.make_policy("ppo_v3", cfg)
+        core = make_core(cfg, batch_size=2)
+        core.reset(seed=[0, 1])
+        for t in range(30):
+            rows = core.observe().reshape(2 * cfg.n_slots, -1)
+            act, _ = pol.predict(rows, episode_start=np.full(len(rows), t == 0))
+            net_in = pol.inputs.encoder.last
+            cmds = net_in[:, pol.inputs.encoder.out.rules]
+            sent = act.reshape(-1)
+            assert np.all(np.any(np.abs(cmds - sent[:, None]) <= 1e-7, axis=1) | (sent == 0))
+            core.step(sent.reshape(2, cfg.n_slots))
+    with pytest.raises(ValueError, match="max_hops"):
+        swarm_env.make_policy("ppo_v3", EnvConfig(n_robots=8, k_hops=3))
