@@ -453,4 +453,4 @@ register_policy("ppo_switching", "swarm_env.agents.learned:ppo_switching",
 register_policy("ppo_memory", "swarm_env.agents.learned:ppo_memory",
                 summary="learned command with memory, any layout up to k = 2: DAgger from oracle and rules, then PPO")
 register_policy("ppo_v3", "swarm_env.agents.learned:ppo_v3",
-                summary="learned choice with memory among heavy-ball, stop and fault-aware rules, any layout up to k = 2")
+                summary="learned choice with memory among heavy-ball, stop and fault-aware rules, layouts up to k = 2")
