@@ -79,8 +79,9 @@ class SwarmVecEnv(VecEnv):
     memory : mapping or None
         A memory policy's description (``swarm_env.agents.memory.validate_memory``): every row is encoded with the
         robot's window (padded to ``max_hops``, so the groups may observe different ``k_hops``); the action is the
-        command (``agents.memory.StopOrMovePolicy``: exactly 0 is a stop). Not with ``features``
-        or ``experts`` (the description has its own features).
+        command (``agents.memory.StopOrMovePolicy``: exactly 0 is a stop), or, with the description's ``rules``,
+        the choice of one of its rules (``Discrete(K)``, ``agents.rule_choice``), whose command the env receives
+        exactly. Not with ``features`` or ``experts`` (the description has its own features).
     rest_reward : float
         Added to every live robot's reward on each tick its environment ends in G(delta) with every live robot at
         rest (command and speed exactly 0): the event the formation score rewards. 0: none.
