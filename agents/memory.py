@@ -67,10 +67,10 @@ def validate_memory(spec: Any, source: str = "policy") -> dict[str, Any]:
 
     if not isinstance(spec, Mapping):
         raise ValueError(f"{source}: the memory description must be an object, got {type(spec).__name__}")
-    unknown = sorted(set(spec) - {"max_hops", "history", "stride", "features", "power"})
+    unknown = sorted(set(spec) - {"max_hops", "history", "stride", "features", "power", "rules", "stop_margin"})
     if unknown:
         raise ValueError(f"{source}: unknown memory field(s) {unknown}; known: max_hops, history, stride, features, "
-                         "power")
+                         "power, rules, stop_margin")
 
     def whole(name: str, lo: int, hi: int, default: int) -> int:
         v = spec.get(name, default)
@@ -82,6 +82,19 @@ def validate_memory(spec: Any, source: str = "policy") -> dict[str, Any]:
                            "history": whole("history", 0, MAX_HISTORY, 2), "stride": whole("stride", 1, 64, 5)}
     out["features"] = validate_features(spec.get("features", []), source)
     out["power"] = whole("power", 1, 3, 1)
+    if spec.get("rules"):
+        # a choice among scripted rules (agents.rule_choice): their commands are inputs, the action picks one
+        from swarm_env.agents.rule_choice import validate_rules
+
+        out["rules"] = validate_rules(spec["rules"], out["max_hops"], source)
+        margin = spec.get("stop_margin", [0.0, 0.0])
+        if (not isinstance(margin, list | tuple) or len(margin) != 2
+                or not all(isinstance(v, int | float) and not isinstance(v, bool) and -20 <= v <= 20 for v in margin)):
+            raise ValueError(f"{source}: memory stop_margin must be two numbers in [-20, 20] (added to the stop "
+                             f"rule's logit of a moving and of a resting robot), got {margin!r}")
+        out["stop_margin"] = [float(v) for v in margin]
+    elif "stop_margin" in spec:
+        raise ValueError(f"{source}: memory stop_margin needs rules (a choice among rules with a stop)")
     return out
 
 
@@ -116,13 +129,20 @@ class MemoryLayout:
         self.since = self.held + 1  # ticks since its last planning tick / 10
         self.frame = self.n_gaps + self.n_speeds
         self.history = slice(self.since + 1, self.since + 1 + int(spec["history"]) * self.frame)
-        self.dim = self.history.stop
+        self.rules = slice(self.history.stop, self.history.stop + len(spec.get("rules", [])))
+        """The rules' commands (fractions of tau; ``agents.rule_choice``), if the description has rules."""
+        self.estimate = self.rules.stop if spec.get("rules") else None
+        """With rules: the first adaptive rule's estimate of the ideal gap (g-hat, an average over the robot's past),
+        in gap units like the gaps."""
+        self.dim = self.rules.stop + (1 if spec.get("rules") else 0)
 
     def gap_like(self) -> np.ndarray:
         """The columns divided by the neighbourhood's mean gap: the gaps, the past frames' gaps, gap-unit features."""
         cols = list(range(self.padded.gaps.start, self.padded.gaps.stop))
         feats = list(self.spec["features"])
         cols += [self.features.start + feats.index(f) for f in GAP_FEATURES if f in feats]
+        if self.estimate is not None:
+            cols.append(self.estimate)
         for h in range(int(self.spec["history"])):
             s = self.history.start + h * self.frame
             cols += list(range(s, s + self.n_gaps))
@@ -145,6 +165,12 @@ class MemoryLayout:
             s = self.history.start + h * self.frame
             parts += [np.arange(s, s + self.n_gaps)[::-1], np.arange(s + self.n_gaps, s + self.frame)[::-1]]
             signs += [np.ones(self.n_gaps, np.float32), -np.ones(self.n_speeds, np.float32)]
+        # the rules' commands change sign with the mirror
+        parts.append(np.arange(self.rules.start, self.rules.stop))
+        signs.append(-np.ones(self.rules.stop - self.rules.start, np.float32))
+        if self.estimate is not None:  # the estimate of the ideal gap is the same in the mirror
+            parts.append(np.array([self.estimate]))
+            signs.append(np.ones(1, np.float32))
         return np.concatenate(parts), np.concatenate(signs)
 
 
@@ -194,6 +220,11 @@ class MemoryEncoder:
         self.held: np.ndarray | None = None
         self.since: np.ndarray | None = None
         self.last: np.ndarray | None = None  # the last encoded rows (record() reads their plans flag)
+        self.bank = None
+        if self.spec.get("rules"):
+            from swarm_env.agents.rule_choice import RuleBank
+
+            self.bank = RuleBank(self.spec["rules"], config)
 
     @property
     def dim(self) -> int:
@@ -288,6 +319,9 @@ class MemoryEncoder:
         mean = (padded[:, self.out.padded.gaps] * gap_mask).sum(1) / np.maximum(gap_mask.sum(1), 1.0)
         scale = np.where(mean > 0, 1.0 / np.maximum(mean, 1e-12), 0.0).astype(np.float32)
         out[:, self.gap_like] *= scale[:, None]
+        if self.bank is not None:  # one tick of every rule, on the rows that take it
+            out[:, self.out.rules] = self.bank.commands(rows, start, None if select is None else take)
+            out[:, self.out.estimate] = self.bank.ideal_gap_rad() / task.GAP_SCALE_RAD * scale
         out[idle] = 0.0
         # the tick enters the window of the rows that take it
         if self.depth:
@@ -314,6 +348,8 @@ class MemoryEncoder:
         plans = self.last[:, self.out.padded.plans] > 0.5
         self.held[plans] = np.clip(cmd[plans], -1.0, 1.0)
         self.since[plans] = 0.0
+        if self.bank is not None:  # the rules hold what was sent
+            self.bank.record(cmd, plans)
 
 
 class StopOrMovePolicy(ActorCriticPolicy):
@@ -435,8 +471,14 @@ class MemoryInputs:
         return self.encoder.encode(rows, start)
 
     def sent(self, net_in: np.ndarray, act: np.ndarray) -> np.ndarray:
-        """The commands (M,) sent (``to_command`` of the actions), 0 on idle rows (the window records them)."""
-        cmd = to_command(np.asarray(act, dtype=np.float32).reshape(-1), int(self.encoder.spec["power"]))
+        """The commands (M,) sent (``to_command`` of the actions, or the chosen rule's command), 0 on idle rows (the
+        window records them)."""
+        if getattr(self.policy, "CHOICE", False):
+            from swarm_env.agents.rule_choice import chosen
+
+            cmd = chosen(net_in, act, self.encoder.out.rules)
+        else:
+            cmd = to_command(np.asarray(act, dtype=np.float32).reshape(-1), int(self.encoder.spec["power"]))
         cmd = np.where(task.idle_rows(net_in, self.encoder.out.padded), np.float32(0.0), cmd)
         self.encoder.record(cmd)
         return cmd
