@@ -32,3 +32,15 @@ def test_the_column_appears_only_when_the_learned_policy_ran():
     result["tracks"]["precision"] = track([], rows=("tuned_x", "midpoint"))
     block = readme_block(result, "leaderboard/v2")
     assert "learned" not in block and block.splitlines()[-1].count("|") == 5
+
+
+def test_the_block_names_the_suites_own_learned_policy():
+    from swarm_env.evaluation.scores import V2_SCORING, V3_SCORING
+
+    result = {"suite": "v3", "split": "test", "command": "swarm-env leaderboard", "tracks_with_headroom": 1,
+              "learned": V3_SCORING.learned,
+              "tracks": {"bias": track([{"x": "tuned_x", "y": V3_SCORING.learned, "p": 0.2, "ci95": [0.1, 0.3]}],
+                                       rows=(V3_SCORING.learned, "tuned_x"))}}
+    block = readme_block(result, "leaderboard/v3")
+    assert f"learned `{V3_SCORING.learned}`" in block and "P(> tuned_x) 0.80 [0.70, 0.90]" in block
+    assert V3_SCORING.learned != V2_SCORING.learned  # v3 ranks the policy trained on its own train splits

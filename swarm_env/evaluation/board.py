@@ -44,6 +44,8 @@ class Scoring(Protocol):
     name: str
     references: tuple[str, ...]
     """Policies whose records some scores need (run beside the board's policies on the same seeds)."""
+    learned: str
+    """The learned policy the README block sets against the strongest scripted local rule (optional: ``ppo``)."""
 
     def prepare(self, records: Sequence[Mapping[str, Any]]) -> Scoring:
         """The scorer of ``records`` (it reads the references' records among them)."""

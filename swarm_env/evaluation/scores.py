@@ -289,6 +289,12 @@ def tasks_of(records: Sequence[Mapping[str, Any]], kinds: Mapping[str, str]) -> 
 
 
 
+LEARNED_POLICY = "ppo"
+"""The registered learned policy of suites v0-v2 (the choice among tuned rules, trained on the v2 train splits)."""
+V3_LEARNED_POLICY = "ppo_v3"
+"""The registered learned policy trained on the v3 train splits (a per-robot choice among rules, with memory)."""
+
+
 class V1Scoring:
     """The scores of suite v1 (``episode_score``, ``episode_failed``)."""
 
@@ -302,6 +308,8 @@ class V1Scoring:
 
     references: tuple[str, ...] = ()
     """Policies whose records the scores need (none)."""
+    learned = LEARNED_POLICY
+    """The learned policy the README block sets against each track's strongest scripted local rule."""
 
     def prepare(self, records: Sequence[Mapping[str, Any]]) -> V1Scoring:
         """A scorer for ``records`` (v1 scores need nothing but the record)."""
@@ -333,6 +341,7 @@ class V2Scoring:
                "oracle's safe time on the same seed")
     references: tuple[str, ...] = (REFERENCE_POLICY,)
     reference_kinds = ("resilience",)
+    learned = LEARNED_POLICY
 
     def __init__(self, reference_safe: Mapping[tuple[str, str, int], float] | None = None) -> None:
         self.reference_safe = dict(reference_safe or {})
@@ -399,6 +408,7 @@ class V3Scoring:
                "safe_rate_ceiling")
     references: tuple[str, ...] = (V3_CEILING_POLICY, V3_REFERENCE_POLICY)
     reference_kinds = ("resilience",)
+    learned = V3_LEARNED_POLICY
     headroom_target = {"oracle": V3_CEILING_POLICY, "scripted_iqm": 0.75, "scripted_fail": None, "oracle_iqm": 0.95}
     """A track has headroom when its strongest scripted local rule's IQM is at most 0.75 while the policy that
     meets the proved ceilings (the oracle at rest, ``oracle_rest``) scores at least 0.95."""
