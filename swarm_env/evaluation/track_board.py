@@ -435,7 +435,8 @@ class TrackBoard:
         atomic_write_text(out / "LEADERBOARD.md", "".join(parts))
         strip = lambda rows: [{k: v for k, v in r.items() if k != "scores"} for r in rows]  # noqa: E731
         result = {
-            "suite": suite.name, "command": command, "split": split, "learned": getattr(scoring, "learned", LEARNED_POLICY),
+            "suite": suite.name, "command": command, "split": split,
+            "learned": getattr(scoring, "learned", LEARNED_POLICY),
             "scenarios": [{"id": sc.id, "track": sc.track, "episodes_per_variant": eps} for sc, eps in entries],
             "tracks": {t: {**v, "rows": strip(v["rows"]), "privileged_rows": strip(v["privileged_rows"]),
                            "partial_rows": strip(v["partial_rows"])} for t, v in tracks.items()},
