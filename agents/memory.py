@@ -352,6 +352,18 @@ class MemoryEncoder:
             self.bank.record(cmd, plans)
 
 
+def register_mirror(module: torch.nn.Module, lay: MemoryLayout, gap_scale: float) -> None:
+    """Give a policy over encoded rows its mirror (``mirror_perm``, ``mirror_sign``: the mirrored row is
+    ``row[perm] * sign``) and its input scale (``gap_scale`` on the gap-like columns, 1 elsewhere), as buffers that
+    follow the module's device and are not saved (they are functions of the memory description)."""
+    perm, sign = lay.mirror()
+    scale = np.ones(lay.dim, np.float32)
+    scale[lay.gap_like()] = gap_scale
+    module.register_buffer("mirror_perm", torch.as_tensor(perm), persistent=False)
+    module.register_buffer("mirror_sign", torch.as_tensor(sign), persistent=False)
+    module.register_buffer("input_scale", torch.as_tensor(scale), persistent=False)
+
+
 class StopOrMovePolicy(ActorCriticPolicy):
     """SB3's MLP actor-critic over encoded rows (``MemoryLayout``) whose action is a stop or a Gaussian command,
     mirror-equivariant (module docstring). The action space is ``Box(-1, 1, (1,))``; an action of exactly 0 is the
@@ -382,12 +394,7 @@ class StopOrMovePolicy(ActorCriticPolicy):
             self.action_net.bias.zero_()
         self.optimizer = self.optimizer_class(self.parameters(), lr=self.optimizer.param_groups[0]["lr"],
                                               **self.optimizer_kwargs)
-        perm, sign = lay.mirror()
-        scale = np.ones(lay.dim, np.float32)
-        scale[lay.gap_like()] = gap_scale
-        self.register_buffer("mirror_perm", torch.as_tensor(perm), persistent=False)
-        self.register_buffer("mirror_sign", torch.as_tensor(sign), persistent=False)
-        self.register_buffer("input_scale", torch.as_tensor(scale), persistent=False)
+        register_mirror(self, lay, gap_scale)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return {**super()._get_constructor_parameters(), "memory": dict(self.memory), "gap_scale": self.gap_scale}

@@ -34,6 +34,7 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 
+from swarm_env.agents.symmetric import MirroredChoice
 from swarm_env.config import EnvConfig
 
 STOP = "stop"
@@ -261,7 +262,7 @@ class RuleBank:
         return out
 
 
-class RuleChoicePolicy(ActorCriticPolicy):
+class RuleChoicePolicy(MirroredChoice, ActorCriticPolicy):
     """SB3's MLP actor-critic over memory-encoded rows with the rules' commands appended (``agents.memory``'s
     ``MemoryLayout`` with ``rules``), whose action is the choice of a rule (module docstring). The action space is
     ``Discrete(K)``."""
@@ -273,7 +274,7 @@ class RuleChoicePolicy(ActorCriticPolicy):
     def __init__(self, observation_space: spaces.Space, action_space: spaces.Space, *args: Any,
                  memory: Mapping[str, Any] | None = None, gap_scale: float = 1.0, prefer: float = 3.0,
                  **kwargs: Any) -> None:
-        from swarm_env.agents.memory import MemoryLayout, validate_memory
+        from swarm_env.agents.memory import MemoryLayout, register_mirror, validate_memory
 
         memory = validate_memory(memory or {}, "RuleChoicePolicy")
         lay = MemoryLayout(memory)
@@ -298,12 +299,7 @@ class RuleChoicePolicy(ActorCriticPolicy):
             self.action_net.weight.zero_()
             self.action_net.bias.zero_()
             self.action_net.bias[0] = self.prefer
-        perm, sign = lay.mirror()
-        scale = np.ones(lay.dim, np.float32)
-        scale[lay.gap_like()] = gap_scale
-        self.register_buffer("mirror_perm", torch.as_tensor(perm), persistent=False)
-        self.register_buffer("mirror_sign", torch.as_tensor(sign), persistent=False)
-        self.register_buffer("input_scale", torch.as_tensor(scale), persistent=False)
+        register_mirror(self, lay, gap_scale)
         self.rules_slice = lay.rules
         names = [r["rule"] for r in memory["rules"]]
         self.stop_index = names.index(STOP) if STOP in names else None
@@ -325,25 +321,6 @@ class RuleChoicePolicy(ActorCriticPolicy):
         out = self.action_net(self.mlp_extractor.forward_actor(self.extract_features(self._both(obs))))
         return 0.5 * (out[:m] + out[m:])
 
-    def _logits_and_value(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        m = obs.shape[0]
-        latent_pi, latent_vf = self.mlp_extractor(self.extract_features(self._both(obs)))
-        out, value = self.action_net(latent_pi), self.value_net(latent_vf)
-        return 0.5 * (out[:m] + out[m:]), 0.5 * (value[:m] + value[m:])
-
-    def forward(self, obs: torch.Tensor, deterministic: bool = False):
-        logits, values = self._logits_and_value(obs)
-        dist = self.action_dist.proba_distribution(action_logits=logits)
-        actions = dist.get_actions(deterministic=deterministic)
-        return actions.reshape(-1), values, dist.log_prob(actions)
-
-    def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor):
-        logits, values = self._logits_and_value(obs)
-        dist = self.action_dist.proba_distribution(action_logits=logits)
-        return values, dist.log_prob(actions.reshape(-1).long()), dist.entropy()
-
-    def get_distribution(self, obs: torch.Tensor):
-        return self.action_dist.proba_distribution(action_logits=self.logits(obs))
 
     def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
         if deterministic:

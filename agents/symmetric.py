@@ -240,7 +240,34 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         return 0.5 * (value[:m] + value[m:])
 
 
-class RuleSwitchingPolicy(SymmetricActorCriticPolicy):
+class MirroredChoice:
+    """The actor-critic passes of a categorical choice that is even under the mirror, for an SB3
+    ``ActorCriticPolicy`` subclass with ``_both(obs)`` (the rows stacked over their mirrors) and ``logits(obs)``:
+    logits and values are the means over a row and its mirror, so the choice of the mirrored state is the same rule.
+    Listed before the SB3 base class, it replaces that class's Gaussian passes."""
+
+    def _logits_and_value(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        m = obs.shape[0]
+        latent_pi, latent_vf = self.mlp_extractor(self.extract_features(self._both(obs)))
+        out, value = self.action_net(latent_pi), self.value_net(latent_vf)
+        return 0.5 * (out[:m] + out[m:]), 0.5 * (value[:m] + value[m:])
+
+    def forward(self, obs: torch.Tensor, deterministic: bool = False):
+        logits, values = self._logits_and_value(obs)
+        dist = self.action_dist.proba_distribution(action_logits=logits)
+        actions = dist.get_actions(deterministic=deterministic)
+        return actions.reshape(-1), values, dist.log_prob(actions)
+
+    def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor):
+        logits, values = self._logits_and_value(obs)
+        dist = self.action_dist.proba_distribution(action_logits=logits)
+        return values, dist.log_prob(actions.reshape(-1).long()), dist.entropy()
+
+    def get_distribution(self, obs: torch.Tensor):
+        return self.action_dist.proba_distribution(action_logits=self.logits(obs))
+
+
+class RuleSwitchingPolicy(MirroredChoice, SymmetricActorCriticPolicy):
     """A categorical policy over K expert rules (``agents.experts``): at every tick each robot chooses which rule's
     command it sends, ``j ~ softmax(l(o))`` with ``l(o) = (h(o) + h(M o)) / 2``, h SB3's MLP with K outputs, and
     the env receives that rule's command exactly (``SwarmVecEnv(switch=True)``, ``LearnedPolicy``). The logits
@@ -268,25 +295,6 @@ class RuleSwitchingPolicy(SymmetricActorCriticPolicy):
     def gate_weights(self, obs: torch.Tensor) -> torch.Tensor:
         return torch.softmax(self.logits(obs), dim=-1)
 
-    def _logits_and_value(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        m = obs.shape[0]
-        latent_pi, latent_vf = self.mlp_extractor(self.extract_features(self._both(obs)))
-        out, value = self.action_net(latent_pi), self.value_net(latent_vf)
-        return 0.5 * (out[:m] + out[m:]), 0.5 * (value[:m] + value[m:])
-
-    def forward(self, obs: torch.Tensor, deterministic: bool = False):
-        logits, values = self._logits_and_value(obs)
-        dist = self.action_dist.proba_distribution(action_logits=logits)
-        actions = dist.get_actions(deterministic=deterministic)
-        return actions.reshape(-1), values, dist.log_prob(actions)
-
-    def evaluate_actions(self, obs: torch.Tensor, actions: torch.Tensor):
-        logits, values = self._logits_and_value(obs)
-        dist = self.action_dist.proba_distribution(action_logits=logits)
-        return values, dist.log_prob(actions.reshape(-1).long()), dist.entropy()
-
-    def get_distribution(self, obs: torch.Tensor):
-        return self.action_dist.proba_distribution(action_logits=self.logits(obs))
 
     def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
         return self.get_distribution(observation).get_actions(deterministic=deterministic)
