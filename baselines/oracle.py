@@ -37,9 +37,8 @@ from swarm_env.config import EnvConfig
 from swarm_env.dynamics import path_advance, speed_cap
 from swarm_env.goal import EPS_RAD, goal_bound_rad
 from swarm_env.lower_bound import goal_targets, lower_bound_s
+from swarm_env.ring import TWO_PI
 from swarm_env.snapshot import StateSnapshot
-
-TWO_PI = 2.0 * math.pi
 
 
 class OraclePolicy:
