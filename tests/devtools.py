@@ -112,7 +112,9 @@ class DevTools:
         self.events.clear()
         self.call("Page.navigate", url=url)
         self.wait_for("Page.loadEventFired")
-        time.sleep(0.5)
+        deadline = time.monotonic() + 20.0  # a poll with a generous deadline, not a fixed wait
+        while self.evaluate("document.readyState") != "complete" and time.monotonic() < deadline:
+            time.sleep(0.05)
         self.call("Runtime.evaluate", expression="1")  # collect what arrived meanwhile
 
 

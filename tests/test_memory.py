@@ -27,6 +27,7 @@ from swarm_env.agents.memory import (  # noqa: E402
 )
 from swarm_env.config import EnvConfig  # noqa: E402
 from swarm_env.core import make_core  # noqa: E402
+from tests.train_runs import train_tiny  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")
 
@@ -297,19 +298,7 @@ teacher = "faultaware"
 
 
 def _train(tmp_path: Path, name: str, seed: int) -> tuple[str, list]:
-    from swarm_env.train import ppo
-
-    cfg = tmp_path / f"{name}.toml"
-    cfg.write_text(TINY.format(seed=seed))
-    out = tmp_path / name
-    assert ppo.main(["--config", str(cfg), "--out", str(out)]) == 0
-    (run,) = out.iterdir()
-    import zipfile
-
-    with zipfile.ZipFile(run / "final.zip") as zf:
-        digest = hashlib.sha256(zf.read("policy.pth")).hexdigest()
-    meta = json.loads((run / "final.json").read_text())
-    return digest, meta["distillation"]
+    return train_tiny(tmp_path, TINY, name, seed)
 
 
 def test_the_same_seed_trains_the_same_memory_policy_and_another_seed_does_not(tmp_path):

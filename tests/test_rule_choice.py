@@ -5,9 +5,6 @@ seed reproduces."""
 
 from __future__ import annotations
 
-import hashlib
-import json
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +19,7 @@ from swarm_env.agents.rule_choice import RuleBank, rule_from_registry, validate_
 from swarm_env.baselines.adaptive import AdaptiveHeavyBall  # noqa: E402
 from swarm_env.config import EnvConfig  # noqa: E402
 from swarm_env.core import make_core  # noqa: E402
+from tests.train_runs import train_tiny  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")
 
@@ -190,17 +188,7 @@ teacher = "faultaware"
 
 
 def _train(tmp_path: Path, name: str, seed: int) -> tuple[str, list]:
-    from swarm_env.train import ppo
-
-    cfg = tmp_path / f"{name}.toml"
-    cfg.write_text(TINY.format(seed=seed))
-    out = tmp_path / name
-    assert ppo.main(["--config", str(cfg), "--out", str(out)]) == 0
-    (run,) = out.iterdir()
-    with zipfile.ZipFile(run / "final.zip") as zf:
-        digest = hashlib.sha256(zf.read("policy.pth")).hexdigest()
-    meta = json.loads((run / "final.json").read_text())
-    return digest, meta["distillation"]
+    return train_tiny(tmp_path, TINY, name, seed)
 
 
 @pytest.mark.expensive
