@@ -178,8 +178,9 @@ class Args:
 
 
 TABLE_ONLY = ("env", "curriculum", "eval")
-GROUP_KEYS = ("envs", "teacher")
-"""Keys of a [[curriculum]] table that are not config fields: how many environments, and the distillation teacher."""
+GROUP_KEYS = ("envs", "teacher", "draw_seed")
+"""Keys of a resolved [[curriculum]] group that are not config fields: how many environments, the distillation
+teacher, and the seed of the group's one draw (a config with ``draw``; a table's ``draws`` sets them)."""
 NO_FLAG = (*TABLE_ONLY, "base")  # set from the TOML file only
 
 
@@ -233,11 +234,15 @@ def resolve_curriculum(groups: Sequence[dict[str, Any]]) -> list[dict[str, Any]]
     """The curriculum's groups as config fields: a group ``{"envs": B, "scenario": id, "variant": label,
     **overrides}`` names a train-split scenario (``precision-train-v1``) and becomes one group per variant (only
     ``variant`` if given), each with ``envs`` environments of that variant's config and ``overrides`` on top
-    (e.g. ``episode_s``). Groups without ``scenario`` are config fields already. Test-split ids are refused."""
+    (e.g. ``episode_s``). Groups without ``scenario`` are config fields already. Test-split ids are refused.
+
+    A group whose config has ``draw`` (fields drawn per episode at evaluation, the hidden track's) simulates one
+    draw per core; ``draws = D`` makes it D groups, with ``draw_seed`` 0 .. D - 1 (each a draw of its own), and the
+    policy side of each reads the nominal values (``SwarmVecEnv``'s ``draw_seeds``)."""
     from swarm_env.train.evaluate import training_scenario
 
     out: list[dict[str, Any]] = []
-    for g in groups:
+    for g in _expand_draws(groups):
         g = dict(g)
         name = g.pop("scenario", None)
         if name is None:
@@ -253,6 +258,24 @@ def resolve_curriculum(groups: Sequence[dict[str, Any]]) -> list[dict[str, Any]]
         for label, cfg in sc.variants:
             if want is None or label == want:
                 out.append({"envs": g.get("envs"), **sc.base, **cfg, **{k: v for k, v in g.items() if k != "envs"}})
+    return out
+
+
+def _expand_draws(groups: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Each group with ``draws = D`` as D copies with ``draw_seed`` 0 .. D - 1 (ValueError unless D is an integer
+    >= 1 and the group has a ``draw`` or names a scenario whose variants have one)."""
+    out = []
+    for g in groups:
+        g = dict(g)
+        if "draws" not in g:
+            out.append(g)
+            continue
+        d = g.pop("draws")
+        if isinstance(d, bool) or not isinstance(d, int) or d < 1:
+            raise ValueError(f"curriculum group {g}: draws must be an integer >= 1 (how many draws), got {d!r}")
+        if "draw_seed" in g:
+            raise ValueError(f"curriculum group {g}: give draws or draw_seed, not both")
+        out += [{**g, "draw_seed": j} for j in range(d)]
     return out
 
 

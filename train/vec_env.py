@@ -85,6 +85,12 @@ class SwarmVecEnv(VecEnv):
     rest_reward : float
         Added to every live robot's reward on each tick its environment ends in G(delta) with every live robot at
         rest (command and speed exactly 0): the event the formation score rewards. 0: none.
+    draw_seeds : sequence of int or None
+        For a config with ``draw`` (fields drawn per episode, ``EnvConfig.draw``): its group's core simulates the one
+        draw ``config.resolve(draw_seeds[g])`` (default: the group's index g), while the policy side (the features,
+        the experts, the memory encoding and its rules) reads the config's public view, the nominal values, as a
+        policy does at evaluation. ``configs`` then holds the drawn configs (what the cores simulate). Ignored for
+        configs without ``draw``.
     """
 
     def __init__(
@@ -97,6 +103,7 @@ class SwarmVecEnv(VecEnv):
         switch: bool = False,
         memory: Mapping[str, Any] | None = None,
         rest_reward: float = 0.0,
+        draw_seeds: Sequence[int] | None = None,
     ) -> None:
         from swarm_env.agents.experts import ExpertBank
         from swarm_env.agents.residual import feature_values, validate_features
@@ -106,6 +113,11 @@ class SwarmVecEnv(VecEnv):
             raise ValueError("SwarmVecEnv needs at least one config")
         if len(batch_sizes) != len(cfgs):
             raise ValueError(f"got {len(batch_sizes)} batch sizes for {len(cfgs)} configs; give one per config")
+        if draw_seeds is not None and len(draw_seeds) != len(cfgs):
+            raise ValueError(f"got {len(draw_seeds)} draw seeds for {len(cfgs)} configs; give one per config")
+        seeds = list(range(len(cfgs))) if draw_seeds is None else [int(x) for x in draw_seeds]
+        views = [c.public() if c.draw else c for c in cfgs]  # what the policy side reads
+        cfgs = [c.resolve(s) for c, s in zip(cfgs, seeds, strict=True)]  # what the cores simulate
         first = cfgs[0]
         for c in cfgs[1:]:
             for name in ("k_hops", "action_type", "privileged_obs"):
@@ -126,8 +138,8 @@ class SwarmVecEnv(VecEnv):
         self.layout = self.cores[0].layout
         self.render_mode = None
         self.features = validate_features(list(features), "SwarmVecEnv")
-        self._feature_values = [feature_values(c, self.features) for c in cfgs]
-        self.banks = [ExpertBank(list(experts), c) for c in cfgs] if experts else None
+        self._feature_values = [feature_values(c, self.features) for c in views]
+        self.banks = [ExpertBank(list(experts), c) for c in views] if experts else None
         n_extra = len(self.features) + len(experts)
         space = task.observation_space(first)
         if n_extra:
@@ -152,7 +164,7 @@ class SwarmVecEnv(VecEnv):
             if features or experts or switch:
                 raise ValueError("memory=... encodes its own features: give no features, experts or switch with it")
             self.memory = validate_memory(memory, "SwarmVecEnv")
-            self.encoders = [MemoryEncoder(self.memory, c) for c in cfgs]
+            self.encoders = [MemoryEncoder(self.memory, c) for c in views]
             self.net_layout = self.encoders[0].out.padded
             space = spaces.Box(-np.inf, np.inf, (self.encoders[0].dim,), dtype=np.float32)
             self.rules = self.encoders[0].out.rules if self.memory.get("rules") else None
@@ -202,16 +214,18 @@ class SwarmVecEnv(VecEnv):
         features: Sequence[str] = (), experts: Sequence[Mapping[str, Any]] = (), switch: bool = False,
         memory: Mapping[str, Any] | None = None, rest_reward: float = 0.0,
     ) -> SwarmVecEnv:
-        """Build from a base config and groups ``{"envs": B, **config overrides}`` (the training curriculum)."""
-        configs, sizes = [], []
-        for g in groups:
+        """Build from a base config and groups ``{"envs": B, **config overrides}`` (the training curriculum), each
+        optionally with ``draw_seed`` (the seed of its one draw when the config has ``draw``; default its index)."""
+        configs, sizes, seeds = [], [], []
+        for i, g in enumerate(groups):
             g = dict(g)
             if "envs" not in g:
                 raise ValueError(f"curriculum group {g} needs 'envs' (how many environments of that config)")
             sizes.append(int(g.pop("envs")))
+            seeds.append(g.pop("draw_seed", i))
             configs.append(as_config(base, **g))
         return cls(configs, sizes, stagger=stagger, features=features, experts=experts, switch=switch, memory=memory,
-                   rest_reward=rest_reward)
+                   rest_reward=rest_reward, draw_seeds=seeds)
 
     # ------------------------------------------------------------------ SB3 VecEnv API
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
