@@ -3,6 +3,8 @@
     python -m studies.rule_choice_candidates --policies ppo_v3,adaptive_heavyball,faultaware
     python -m studies.rule_choice_candidates --policies runs/<run>/best.zip --reference adaptive_heavyball
     python -m studies.rule_choice_candidates --policies "adaptive_heavyball[gain=1.5]" --tracks sparse
+    python -m studies.rule_choice_candidates --policies ppo_v3 --tracks hidden \
+        --hidden-box "30,34;7,10;0.3,0.4;0.03,0.045"
 
 Every policy runs on each v3 track's train split (``track_scenarios(3, "train", track)``: the train board's
 episodes and seeds; ``swarm_env.train.evaluate.evaluate_scenario``, which refuses a test split). A policy is a
@@ -90,8 +92,32 @@ def factory(name: str) -> Any:
     return name
 
 
-def scores(name: str, track: str, episodes: int | None) -> dict[str, Any]:
-    """{"iqm", "tasks": {variant: [score per episode]}, "fail_rate"} of ``name`` on ``track``'s v3 train split."""
+def sub_box(text: str) -> dict[str, Any]:
+    """The hidden track's train variant with its draw ranges cut to ``text`` ("n_lo,n_hi;k_lo,k_hi;speed_lo,speed_hi;
+    delta_lo,delta_hi": robots, period ticks, m/s, rad) as config overrides, with the nominal values at the middles
+    as the track builds them. ValueError unless the box lies inside the train ranges (a part of the train split, never
+    a test value)."""
+    from swarm_env.evaluation.scenarios import track_scenarios
+
+    (sc,) = track_scenarios(3, "train", "hidden")
+    ((_, cfg),) = sc.variants
+    train = {name: (lo, hi) for name, lo, hi in cfg["draw"]}
+    parts = [p.split(",") for p in text.split(";")]
+    if len(parts) != len(train) or any(len(p) != 2 for p in parts):
+        raise ValueError(f"--hidden-box {text!r}: give 'lo,hi' for each of {', '.join(train)}, separated by ';'")
+    box = {}
+    for (name, (lo, hi)), (a, b) in zip(train.items(), parts, strict=True):
+        a, b = (int(a), int(b)) if isinstance(lo, int) else (float(a), float(b))
+        if not lo <= a <= b <= hi:
+            raise ValueError(f"--hidden-box: {name} {a}..{b} is not inside its train range {lo}..{hi}")
+        box[name] = (a, b)
+    mid = {name: (a + b) // 2 if isinstance(a, int) else (a + b) / 2 for name, (a, b) in box.items()}
+    return {**mid, "draw": tuple((name, a, b) for name, (a, b) in box.items())}
+
+
+def scores(name: str, track: str, episodes: int | None, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """{"iqm", "tasks": {variant: [score per episode]}, "fail_rate"} of ``name`` on ``track``'s v3 train split
+    (``overrides``: config fields replaced in every variant, e.g. ``sub_box``'s)."""
     import numpy as np
 
     from swarm_env.evaluation.scenarios import track_scenarios
@@ -106,7 +132,7 @@ def scores(name: str, track: str, episodes: int | None) -> dict[str, Any]:
 
         inner = pol
         pol = lambda cfg: _Deterministic(for_config(inner, cfg), True)  # noqa: E731
-    res = evaluate_scenario(pol, sc.id, episodes)
+    res = evaluate_scenario(pol, sc.id, episodes, overrides=overrides)
 
     def median(key: str) -> float | None:
         vals = [r[key] for r in res["records"] if r.get(key) is not None]
@@ -126,6 +152,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=None, help="episodes per variant (default: the train board's)")
     p.add_argument("--times", action="store_true", help="also print the median time to G and time from which "
                    "formed")
+    p.add_argument("--hidden-box", default=None, help="run the hidden track with its draws cut to this part of its "
+                   "train ranges: 'n_lo,n_hi;k_lo,k_hi;speed_lo,speed_hi;delta_lo,delta_hi' (robots, period ticks, "
+                   "m/s, rad), e.g. its upper corner '30,34;7,10;0.3,0.4;0.03,0.045'")
     p.add_argument("--json", default=None, help="write every number to this JSON file")
     a = p.parse_args(argv)
     from swarm_env.evaluation.scores import compare_pair
@@ -135,6 +164,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     names = [n.strip() for n in a.policies.split(sep) if n.strip()]
     refs = [n.strip() for n in a.reference.split(",") if n.strip()]
     tracks = [t for t in a.tracks.split(",") if t]
+    box = sub_box(a.hidden_box) if a.hidden_box else None
     table: dict[str, dict[str, Any]] = {}
     seconds: dict[str, float] = {}
     for n in dict.fromkeys([*refs, *names]):
@@ -142,7 +172,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         table[n] = {}
         for tr in tracks:
             try:
-                table[n][tr] = scores(n, tr, a.episodes)
+                table[n][tr] = scores(n, tr, a.episodes, box if tr == "hidden" else None)
             except ValueError as err:
                 table[n][tr] = {"refused": str(err).splitlines()[0][:100]}
         seconds[n] = time.perf_counter() - t0

@@ -1,0 +1,30 @@
+"""The hidden track's sub-box diagnostic stays inside the train ranges."""
+
+from __future__ import annotations
+
+import pytest
+
+from studies.rule_choice_candidates import sub_box
+
+
+def test_a_sub_box_of_the_train_ranges_is_a_draw_with_its_middles_as_nominal_values():
+    out = sub_box("30,34;7,10;0.3,0.4;0.03,0.045")
+    assert out["draw"] == (("n_robots", 30, 34), ("period_ticks", 7, 10), ("max_speed_mps", 0.3, 0.4),
+                           ("delta_rad", 0.03, 0.045))
+    assert (out["n_robots"], out["period_ticks"]) == (32, 8)
+    assert out["max_speed_mps"] == pytest.approx(0.35) and out["delta_rad"] == pytest.approx(0.0375)
+
+
+@pytest.mark.parametrize("box", ["41,52;7,10;0.3,0.4;0.03,0.045",  # robots beyond the train range
+                                 "30,34;11,14;0.3,0.4;0.03,0.045",  # periods beyond it
+                                 "30,34;7,10;0.3,0.5;0.03,0.045",  # speeds beyond it
+                                 "30,34;7,10;0.3,0.4;0.02,0.045",  # a smaller tolerance than it holds
+                                 "34,30;7,10;0.3,0.4;0.03,0.045"])  # an empty range
+def test_a_box_outside_the_train_ranges_is_refused(box):
+    with pytest.raises(ValueError, match="not inside its train range"):
+        sub_box(box)
+
+
+def test_a_box_without_four_ranges_is_refused():
+    with pytest.raises(ValueError, match="give 'lo,hi' for each"):
+        sub_box("30,34;7,10")
