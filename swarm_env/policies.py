@@ -402,36 +402,34 @@ register_policy(
     env_overrides={"privileged_obs": True},
 )
 _LOCAL = (SCRIPTED_LOCAL_TAG,)
-register_policy(
-    "alg2", "swarm_env.baselines.paper:Alg2Policy", summary="paper's Algorithm 2: +/-tau if a gap wins by > psi",
-    tags=_LOCAL,
-)
-register_policy(
-    "midpoint", "swarm_env.baselines.paper:MidpointPolicy", summary="naive move to the neighbours' midpoint",
-    tags=_LOCAL,
-)
 _C = "swarm_env.baselines.consensus"
-register_policy("window", f"{_C}:wide_window", tags=_LOCAL,
-                summary="wide-window averaging: head for the mean position of every neighbour in view")
-register_policy("heavyball", f"{_C}:heavy_ball", tags=_LOCAL,
-                summary="wide window + heavy-ball momentum on the robot's own speed (accelerated consensus)")
-register_policy("feedforward", f"{_C}:feed_forward", tags=_LOCAL,
-                summary="wide window + feed-forward of the neighbours' broadcast speeds")
-register_policy("filtered", f"{_C}:filtered", tags=_LOCAL,
-                summary="feed-forward with Kalman-filtered gaps and the robot's own measured period (noise)")
-register_policy("faultaware", f"{_C}:fault_aware", tags=_LOCAL,
-                summary="feed-forward that skips stuck neighbours, detects lost ones and closes their hole fast")
-for _track in ("precision", "scale", "resilience", "realism", "bodies"):
-    register_policy(f"tuned_{_track}", f"{_C}:ConsensusPolicy", tags=_LOCAL, tuned=_track,
-                    summary=f"every consensus idea, parameters tuned on the {_track} train split (optuna TPE)")
-
 _A = "swarm_env.baselines.adaptive"
-register_policy("adaptive_heavyball", f"{_A}:AdaptiveHeavyBall", tags=_LOCAL,
-                summary="heavy-ball consensus whose momentum follows the ring size and period it estimates online")
-register_policy("wmsr", f"{_A}:wmsr", tags=_LOCAL,
-                summary="W-MSR trimmed-mean consensus that also leaves out neighbours caught lying about their speed")
-register_policy("bias_filter", f"{_A}:BiasFilter", tags=_LOCAL,
-                summary="consensus that estimates its sensor bias from the drift it causes and cancels it")
+_LOCAL_RULES: tuple[tuple[str, str, str], ...] = (
+    ("alg2", "swarm_env.baselines.paper:Alg2Policy", "paper's Algorithm 2: +/-tau if a gap wins by > psi"),
+    ("midpoint", "swarm_env.baselines.paper:MidpointPolicy", "naive move to the neighbours' midpoint"),
+    ("window", f"{_C}:wide_window", "wide-window averaging: head for the mean position of every neighbour in view"),
+    ("heavyball", f"{_C}:heavy_ball",
+     "wide window + heavy-ball momentum on the robot's own speed (accelerated consensus)"),
+    ("feedforward", f"{_C}:feed_forward", "wide window + feed-forward of the neighbours' broadcast speeds"),
+    ("filtered", f"{_C}:filtered",
+     "feed-forward with Kalman-filtered gaps and the robot's own measured period (noise)"),
+    ("faultaware", f"{_C}:fault_aware",
+     "feed-forward that skips stuck neighbours, detects lost ones and closes their hole fast"),
+    *((f"tuned_{t}", f"{_C}:ConsensusPolicy",
+       f"every consensus idea, parameters tuned on the {t} train split (optuna TPE)")
+      for t in ("precision", "scale", "resilience", "realism", "bodies")),
+    ("adaptive_heavyball", f"{_A}:AdaptiveHeavyBall",
+     "heavy-ball consensus whose momentum follows the ring size and period it estimates online"),
+    ("wmsr", f"{_A}:wmsr",
+     "W-MSR trimmed-mean consensus that also leaves out neighbours caught lying about their speed"),
+    ("bias_filter", f"{_A}:BiasFilter",
+     "consensus that estimates its sensor bias from the drift it causes and cancels it"),
+)
+"""The scripted local rules (tag ``SCRIPTED_LOCAL_TAG``) in registration order: (name, entry point, summary). A
+``tuned_<track>`` rule reads the parameters tuned on that track (``tuned=<track>``)."""
+for _name, _entry, _summary in _LOCAL_RULES:
+    _tuned = {"tuned": _name.removeprefix("tuned_")} if _name.startswith("tuned_") else {}
+    register_policy(_name, _entry, tags=_LOCAL, summary=_summary, **_tuned)
 
 register_policy(
     "oracle", "swarm_env.baselines.oracle:OraclePolicy", summary="centralised full-information minimax-time plan"
