@@ -16,9 +16,7 @@ docs/training.md.
 from __future__ import annotations
 
 import argparse
-import ast
 import dataclasses
-import inspect
 import json
 import math
 import os
@@ -183,36 +181,15 @@ GROUP_KEYS = ("envs", "teacher")
 NO_FLAG = (*TABLE_ONLY, "base")  # set from the TOML file only
 
 
-def _field_docs(cls: type) -> dict[str, str]:
-    """The docstring under each field of a dataclass (what --help shows)."""
-    tree = ast.parse(inspect.getsource(cls))
-    body = tree.body[0].body  # type: ignore[attr-defined]
-    docs = {}
-    for a, b in zip(body, body[1:]):
-        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
-            docs[a.target.id] = str(b.value.value)  # type: ignore[union-attr]
-    return docs
-
-
 PROG = "python -m swarm_env.train.ppo"
 
 
 def parse_args(argv: Sequence[str] | None = None, prog: str = PROG) -> Args:
     """Args from TOML (``--config``) and flags; flags win. ``prog``: the command shown in usage and errors."""
-    docs = _field_docs(Args)
+    from swarm_env.train.flags import add_field_flags
+
     p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
-    for f in dataclasses.fields(Args):
-        if f.name in NO_FLAG:
-            continue
-        flag = "--" + f.name.replace("_", "-")
-        default = f.default
-        if f.type in ("bool",):
-            p.add_argument(
-                flag, action=argparse.BooleanOptionalAction, default=None, help=f"{docs[f.name]} (default: {default})"
-            )
-        else:
-            typ = {"int": int, "float": float, "str": str, "str | None": str}[str(f.type)]
-            p.add_argument(flag, type=typ, default=None, help=f"{docs[f.name]} (default: {default})")
+    add_field_flags(p, Args, skip=NO_FLAG, unset=True, default_text=" (default: {})", bool_default_text=True)
     ns = p.parse_args(argv)
     values: dict[str, Any] = {}
     if ns.config:

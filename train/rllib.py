@@ -78,18 +78,13 @@ class Args:
     """print nothing per iteration"""
 
     def env_config(self) -> dict[str, Any]:
-        return {
-            "n_robots": self.n_robots,
-            "n_spare": self.n_spare,
-            "episode_s": self.episode_s,
-            "crash_rate_hz": self.crash_rate_hz,
-            "join_rate_hz": self.join_rate_hz,
-            "stuck_rate_hz": self.stuck_rate_hz,
-            "body": self.body,
-            "sensor_noise_rad": self.sensor_noise_rad,
-            "message_loss_prob": self.message_loss_prob,
-            "min_live_robots": max(2, self.n_robots // 2),
-        }
+        """The ``EnvConfig`` fields of the env flags, and at least half the robots kept live."""
+        return {**{name: getattr(self, name) for name in ENV_FLAGS}, "min_live_robots": max(2, self.n_robots // 2)}
+
+
+ENV_FLAGS = ("n_robots", "n_spare", "episode_s", "crash_rate_hz", "join_rate_hz", "stuck_rate_hz", "body",
+             "sensor_noise_rad", "message_loss_prob")
+"""The fields of ``Args`` that are ``EnvConfig`` fields of the same name."""
 
 
 def make_rllib_env(env_config: dict[str, Any]):
@@ -231,25 +226,11 @@ def _finite(x: Any) -> float | None:
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
+    from swarm_env.train.flags import add_field_flags
+
     p = argparse.ArgumentParser(prog="python -m swarm_env.train.rllib", description=__doc__.split("\n")[0])
-    for f in dataclasses.fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        default = f.default
-        if f.type in ("bool",):
-            p.add_argument(flag, action="store_true", help=_doc(f.name))
-        elif f.type in ("str | None",):
-            p.add_argument(flag, default=default, help=_doc(f.name))
-        else:
-            p.add_argument(flag, type=type(default), default=default, help=f"{_doc(f.name)} (default {default})")
+    add_field_flags(p, Args, none_default_text=False)
     return Args(**vars(p.parse_args(argv)))
-
-
-def _doc(name: str) -> str:
-    import inspect
-
-    src = inspect.getsource(Args)
-    after = src.split(f"    {name}:", 1)[1].split('"""')
-    return after[1].strip() if len(after) > 1 else ""
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -91,14 +91,10 @@ class Args:
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
+    from swarm_env.train.flags import add_field_flags
+
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    for f in dataclasses.fields(Args):
-        if f.type == "bool":
-            p.add_argument("--" + f.name.replace("_", "-"), action="store_true", help=_field_doc(f.name))
-            continue
-        kind = {"int": int, "float": float, "str": str}[str(f.type).split(" ")[0]]
-        p.add_argument("--" + f.name.replace("_", "-"), type=kind, default=f.default, help=f"{_field_doc(f.name)} "
-                       f"(default {f.default})")
+    add_field_flags(p, Args)
     args = Args(**vars(p.parse_args(argv)))
     for name in ("envs", "steps", "iterations", "epochs", "minibatch", "hidden", "threads"):
         if getattr(args, name) < 1:
@@ -110,14 +106,6 @@ def parse_args(argv: list[str] | None = None) -> Args:
     if args.seed < 0:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
     return args
-
-
-def _field_doc(name: str) -> str:
-    import inspect
-
-    src = inspect.getsource(Args)
-    after = src.split(f"    {name}:", 1)[1]
-    return after.split('"""')[1]
 
 
 # ---------------------------------------------------------------------------------------------------------- envs
