@@ -24,8 +24,6 @@ import cProfile
 import dataclasses
 import datetime
 import gc
-import importlib.metadata
-import math
 import platform
 import pstats
 import statistics
@@ -33,10 +31,16 @@ import sys
 import time
 import tracemalloc
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks import timing  # noqa: E402
+from benchmarks.timing import Workload  # noqa: E402
 
 # The targets each row is checked against.
 PZ_N_ROBOTS = 10
@@ -65,17 +69,6 @@ def _pin_torch() -> Any:
 
 
 # --------------------------------------------------------------------------------------------------- workloads
-@dataclass
-class Workload:
-    """A loop to time: ``run(n)`` advances n steps and returns how many units (agent- or robot-steps) it did."""
-
-    name: str
-    unit: str
-    run: Callable[[int], int]
-    rates: list[float] = field(default_factory=list)
-    steps_per_round: int = 0
-
-
 def swarm_pettingzoo(n_robots: int = PZ_N_ROBOTS) -> Workload:
     """``swarm_env.parallel_env``: one env, per-agent dict actions, reset when every agent is done."""
     import swarm_env
@@ -211,26 +204,15 @@ def vmas_transport(num_envs: int = VMAS_NUM_ENVS) -> Workload:
 
 # --------------------------------------------------------------------------------------------------- timing
 def calibrate(w: Workload, chunk_s: float) -> None:
-    """Warm up (numba compilation, first resets) and choose the steps per round so one chunk lasts ~chunk_s."""
-    w.run(2)
-    n = 1
-    while True:
-        t0 = time.perf_counter()
-        w.run(n)
-        dt = time.perf_counter() - t0
-        if dt >= chunk_s / 4 or n >= 1 << 20:
-            break
-        n *= 2
-    w.steps_per_round = max(1, math.ceil(n * chunk_s / max(dt, 1e-9)))
+    """Warm up and choose the steps per round so that one chunk lasts ~chunk_s."""
+    timing.calibrate(w, chunk_s, warmup=2, first=1, factor=2, long_s=chunk_s / 4, most=1 << 20)
 
 
 def time_round(workloads: list[Workload], reverse: bool) -> None:
     order = workloads[::-1] if reverse else workloads
     for w in order:
         gc.collect()
-        t0 = time.perf_counter()
-        units = w.run(w.steps_per_round)
-        w.rates.append(units / (time.perf_counter() - t0))
+        timing.measure(w)
 
 
 def core_memory(batch_size: int = CORE_B, n_robots: int = CORE_N, steps: int = MEMORY_STEPS) -> dict[str, float]:
@@ -357,13 +339,8 @@ def print_table(rows: list[Row]) -> None:
 
 
 def versions() -> dict[str, str]:
-    out = {"python": platform.python_version()}
-    for pkg in ("swarm_env", "numpy", "numba", "pettingzoo", "mpe2", "vmas", "torch"):
-        try:
-            out[pkg] = importlib.metadata.version(pkg)
-        except importlib.metadata.PackageNotFoundError:
-            out[pkg] = "not installed"
-    return out
+    return {"python": platform.python_version(),
+            **timing.package_versions(("swarm_env", "numpy", "numba", "pettingzoo", "mpe2", "vmas", "torch"))}
 
 
 def profile(w: Workload, steps: int, top: int = 12) -> None:
@@ -442,12 +419,12 @@ def main(argv: list[str] | None = None) -> int:
     print("absolute medians over rounds (orientation only: the ratios are the result):")
     for w in workloads:
         rate = f"{si(statistics.median(w.rates)).rstrip()} {w.unit}"
-        print(f"  {w.name:42s} {rate:22s} ({w.steps_per_round} steps per round)")
+        print(f"  {w.name:42s} {rate:22s} ({w.steps} steps per round)")
 
     if args.profile:
-        profile(pz, max(pz.steps_per_round, 2000))
-        profile(core, max(core.steps_per_round, 50))
-        profile(core_obs, max(core_obs.steps_per_round, 50))
+        profile(pz, max(pz.steps, 2000))
+        profile(core, max(core.steps, 50))
+        profile(core_obs, max(core_obs.steps, 50))
 
     failed = [r.measurement for r in rows if r.passed is False]
     if args.readme:
@@ -471,7 +448,7 @@ def main(argv: list[str] | None = None) -> int:
             "versions": versions(),
             "rows": [r.to_json() for r in rows],
             "memory_mb": mem,
-            "workloads": {w.name: {"unit": w.unit, "steps_per_round": w.steps_per_round, "rates": w.rates}
+            "workloads": {w.name: {"unit": w.unit, "steps_per_round": w.steps, "rates": w.rates}
                           for w in workloads},
             "all_pass": not failed,
         })

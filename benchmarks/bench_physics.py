@@ -28,34 +28,24 @@ os.environ.update({v: "1" for v in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENB
 
 import argparse
 import datetime
-import importlib.metadata
 import platform
 import statistics
 import sys
-import time
 import warnings
-from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks import timing  # noqa: E402
+from benchmarks.timing import Workload  # noqa: E402
 
 N_ROBOTS = 20
 TARGET_ENV_STEPS = 2000.0
 POOL = 64  # pre-drawn action sets cycled through: sampling is not timed
 SEED = 0
 BACKENDS = ("kinematic", "pymunk")
-
-
-@dataclass
-class Workload:
-    """``run(k)`` advances k steps and returns the env-steps done."""
-
-    row: str
-    backend: str
-    run: Callable[[int], int]
-    rates: list[float] = field(default_factory=list)
-    steps: int = 0
 
 
 def core_workload(backend: str, batch: int) -> Workload:
@@ -73,7 +63,7 @@ def core_workload(backend: str, batch: int) -> Workload:
         state["k"] = j + k
         return k * batch
 
-    return Workload(f"Core.step B={batch}", backend, run)
+    return Workload(f"Core.step B={batch}", "env-steps/s", run, group=backend)
 
 
 def pettingzoo_workload(backend: str) -> Workload:
@@ -95,37 +85,17 @@ def pettingzoo_workload(backend: str) -> Workload:
         state["k"] = j + k
         return k
 
-    return Workload(f"PettingZoo n={N_ROBOTS}", backend, run)
+    return Workload(f"PettingZoo n={N_ROBOTS}", "env-steps/s", run, group=backend)
 
 
 def calibrate(w: Workload, chunk_s: float) -> None:
     """Warm up (numba compilation, first contacts) and pick a step count lasting about ``chunk_s``."""
-    w.run(20)
-    k = 10
-    while True:
-        t0 = time.perf_counter()
-        w.run(k)
-        dt = time.perf_counter() - t0
-        if dt >= 0.05 or k >= 1_000_000:
-            break
-        k *= 4
-    w.steps = max(1, int(k * chunk_s / dt))
-
-
-def measure(w: Workload) -> None:
-    t0 = time.perf_counter()
-    units = w.run(w.steps)
-    w.rates.append(units / (time.perf_counter() - t0))
+    timing.calibrate(w, chunk_s, warmup=20, first=10, factor=4, long_s=0.05, most=1_000_000)
 
 
 def versions() -> dict[str, str]:
-    out = {"python": sys.version.split()[0], "platform": platform.platform(), "machine": platform.machine()}
-    for pkg in ("numpy", "numba", "pymunk", "pettingzoo"):
-        try:
-            out[pkg] = importlib.metadata.version(pkg)
-        except importlib.metadata.PackageNotFoundError:
-            out[pkg] = "missing"
-    return out
+    return {"python": sys.version.split()[0], "platform": platform.platform(), "machine": platform.machine(),
+            **timing.package_versions(("numpy", "numba", "pymunk", "pettingzoo"), missing="missing")}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -147,10 +117,10 @@ def main(argv: list[str] | None = None) -> int:
         calibrate(w, chunk_s)
     for r in range(rounds):
         for w in workloads if r % 2 == 0 else workloads[::-1]:
-            measure(w)
+            timing.measure(w)
 
-    rows = list(dict.fromkeys(w.row for w in workloads))
-    by = {(w.row, w.backend): w for w in workloads}
+    rows = list(dict.fromkeys(w.name for w in workloads))
+    by = {(w.name, w.group): w for w in workloads}
     print(f"swarm_env physics benchmark: n = {N_ROBOTS} robots, {rounds} rounds x ~{chunk_s:g} s, one thread")
     print(f"{'row':<17} {'kinematic':>10} {'pymunk [range over rounds]':>28} {'kinematic/pymunk':>22}  target")
     print(f"{'':<17} {'env-steps/s (medians)':>39}")
