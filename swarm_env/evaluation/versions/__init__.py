@@ -23,7 +23,7 @@ import pkgutil
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 from swarm_env.evaluation.scenario import Scenario
 
@@ -160,6 +160,49 @@ def track_suites(number: int, quick_note: str, *, readme: bool = True) -> tuple[
         SuiteSpec(f"{v}-train", f"every {v} track's train split (for training and tuning)", f"leaderboard/{v}-train",
                   split="train", ranks_on=v),
     )
+
+
+class TrackRow(NamedTuple):
+    """One track of a version's table (:func:`numbered_tracks`): what it measures, (episodes per variant, variants)
+    of its train and of its test split, the quick board's episodes per variant (None: the table's) and why it has no
+    measured ceiling, when it has none. A split's variants are (label, config overrides) pairs or, for a transport
+    track, (label, config overrides, transport plan) triples (``Split.carry``)."""
+
+    about: str
+    train: tuple[int, tuple]
+    test: tuple[int, tuple]
+    quick_episodes: int | None = None
+    no_ceiling: str | None = None
+
+
+def numbered_tracks(number: int, rows: Mapping[str, TrackRow], quick_episodes: int | None = None) -> dict[str, Track]:
+    """The tracks of version ``number`` from its table: the i-th track (from 1) has the base seed
+    ``10000 * number + 1000 * i`` on its train split and 500 more on its test split. ``quick_episodes``: the quick
+    board's episodes per variant of every row that gives none."""
+    if len(rows) > 9:
+        raise ValueError(f"a numbered table holds at most 9 tracks (their seeds are 1000 apart), got {len(rows)}")
+    out = {}
+    for i, (name, row) in enumerate(rows.items(), start=1):
+        quick = row.quick_episodes if row.quick_episodes is not None else quick_episodes
+        if quick is None:
+            raise ValueError(f"track {name!r}: give its quick episodes, or the table's")
+        seed = 10_000 * number + 1000 * i
+        out[name] = Track(row.about, _split(*row.train, seed), _split(*row.test, seed + 500), quick, row.no_ceiling)
+    return out
+
+
+def _split(episodes: int, variants: tuple, seed: int) -> Split:
+    variants = tuple(variants)
+    if variants and len(variants[0]) == 3:
+        return Split(episodes, seed, carry=variants)
+    return Split(episodes, seed, variants)
+
+
+def track_version(number: int, summary: str, tracks: Mapping[str, Track], knobs: Mapping[str, Mapping[str, Any]],
+                  scoring: Any, quick_note: str, pinned: Mapping[str, Any] | None = None) -> BenchmarkVersion:
+    """A version with tracks: its three boards (:func:`track_suites`) and its tuned file ``v<number>.json``."""
+    return BenchmarkVersion(number=number, summary=summary, tracks=tracks, knobs=knobs, pinned=dict(pinned or {}),
+                            scoring=scoring, suites=track_suites(number, quick_note), tuned_file=f"v{number}.json")
 
 
 _VERSION_MODULE = re.compile(r"v\d+")

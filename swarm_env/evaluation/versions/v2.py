@@ -11,18 +11,15 @@ Its ceilings are empirical: the oracle's score is not a proved bound on either e
 from __future__ import annotations
 
 from swarm_env.evaluation.scores import V2_SCORING
-from swarm_env.evaluation.versions import BenchmarkVersion, Split, Track, track_suites
+from swarm_env.evaluation.versions import TrackRow, numbered_tracks, track_version, v1
 from swarm_env.evaluation.versions import variants as v
 
 KNOBS = {
-    "precision": {"delta_x_ideal": 0.05, "episode_s": 60.0},
-    "scale": {"delta_x_ideal": 0.5, "episode_s": 30.0},
+    **v1.KNOBS,
     "resilience": {"theta_x_ideal": 2.0, "delta_x_ideal": 0.1, "min_live_fraction": 0.7, "episode_s": 60.0},
-    "realism": {"delta_x_ideal": 0.1, "episode_s": 60.0},
-    "bodies": {"delta_x_ideal": 0.03, "episode_s": 60.0},
-    "transport": {"delta_rad": 0.4},
 }
-"""Per track, the numbers every variant shares (multiples of the ideal gap 2*pi/n, episode lengths)."""
+"""Per track, the numbers every variant shares (multiples of the ideal gap 2*pi/n, episode lengths): v1's, with a
+tighter theta and more robots kept live on the resilience track."""
 
 TRANSPORT_NO_CEILING = (
     "no policy is known to carry these bodies as well as physics allows. The oracle plans for the kinematic core, "
@@ -31,79 +28,60 @@ TRANSPORT_NO_CEILING = (
 )
 
 
+_b = v.with_knobs(KNOBS)
+
+
 def resilience(n: int, crash: float, stuck: float, join: float, burst_s: float, burst: int,
                knobs: dict | None = None) -> v.Variant:
     """A v2 resilience variant (``knobs``: the track's, by default)."""
     return v.resilience(n, crash, stuck, join, burst_s, burst, **(knobs or KNOBS["resilience"]))
 
 
-def _realism(n: int, noise: float, loss: float, accel: float, kmin: int, kmax: int) -> v.Variant:
-    return v.realism(n, noise, loss, accel, kmin, kmax, **KNOBS["realism"])
+def _v1_train(track: str) -> tuple[int, tuple]:
+    """v1's train split of ``track`` (episodes, variants): the same tasks, under v2's knobs, which are v1's there."""
+    split = v1.TRACKS[track].train
+    return split.episodes, split.carry or split.variants
 
 
-def _bodies(label: str, n: int, **body: object) -> v.Variant:
-    return v.bodies(label, n, **KNOBS["bodies"], **body)
-
-
-def _carry(label: str, n: int, body: dict, crash_s: tuple[float, ...]) -> tuple:
-    return v.carry(label, n, body, crash_s, **KNOBS["transport"])
-
-
-TRACKS = {
-    "precision": Track(
+TRACKS = numbered_tracks(2, {
+    "precision": TrackRow(
         "a tight goal: delta = 0.05 x the ideal gap 2*pi/n, reached and held; 10 to 60 robots on the circle",
-        train=Split(16, 21_000, tuple(v.precision(n, **KNOBS["precision"]) for n in (10, 20, 40))),
-        test=Split(12, 21_500, tuple(v.precision(n, **KNOBS["precision"]) for n in (15, 60))),
-        quick_episodes=5,
+        _v1_train("precision"), (12, [_b.precision(n) for n in (15, 60)]),
     ),
-    "scale": Track(
+    "scale": TrackRow(
         "300 to 3000 robots, delta = 0.5 x the ideal gap, reached and held",
-        train=Split(4, 22_000, tuple(v.scale(n, **KNOBS["scale"]) for n in (100, 1000))),
-        test=Split(32, 22_500, tuple(v.scale(n, **KNOBS["scale"]) for n in (300, 3000))),
-        quick_episodes=5,
+        _v1_train("scale"), (32, [_b.scale(n) for n in (300, 3000)]),
     ),
-    "resilience": Track(
+    "resilience": TrackRow(
         "theta = 2 x the ideal gap (a crash beside gaps above the ideal opens an unsafe gap), bursts of crashes and "
         "stuck robots, joins; safe time against the oracle's",
-        train=Split(16, 23_000, (resilience(16, 0.02, 0.01, 0.03, 20.0, 2), resilience(24, 0.03, 0.01, 0.04, 30.0, 3))),
-        test=Split(96, 23_500, (resilience(18, 0.05, 0.02, 0.06, 25.0, 4), resilience(32, 0.04, 0.03, 0.05, 40.0, 2))),
-        quick_episodes=5,
+        (16, [resilience(16, 0.02, 0.01, 0.03, 20.0, 2), resilience(24, 0.03, 0.01, 0.04, 30.0, 3)]),
+        (96, [resilience(18, 0.05, 0.02, 0.06, 25.0, 4), resilience(32, 0.04, 0.03, 0.05, 40.0, 2)]),
     ),
-    "realism": Track(
+    "realism": TrackRow(
         "sensor noise, lost messages, actuator lag, jittered planning periods, delta = 0.1 x the ideal gap, reached "
         "and held",
-        train=Split(16, 24_000, (_realism(12, 0.005, 0.1, 0.2, 3, 8), _realism(20, 0.01, 0.2, 0.3, 3, 8))),
-        test=Split(32, 24_500, (_realism(14, 0.02, 0.15, 0.1, 2, 10), _realism(28, 0.015, 0.3, 0.15, 4, 9))),
-        quick_episodes=5,
+        _v1_train("realism"),
+        (32, [_b.realism(14, 0.02, 0.15, 0.1, 2, 10), _b.realism(28, 0.015, 0.3, 0.15, 4, 9)]),
     ),
-    "bodies": Track(
+    "bodies": TrackRow(
         "elongated and random polygons, delta = 0.03 x the ideal gap, reached and held",
-        train=Split(8, 25_000, (_bodies("rectangle3", 12, body="rectangle", body_aspect=3.0),
-                                _bodies("triangle", 12, body="triangle"),
-                                _bodies("random1", 12, body="random", body_seed=1),
-                                _bodies("random2", 12, body="random", body_seed=2))),
-        test=Split(8, 25_500, (_bodies("rectangle5", 14, body="rectangle", body_aspect=5.0),
-                               _bodies("pentagon", 14, body="ngon", body_sides=5),
-                               _bodies("random101", 14, body="random", body_seed=101),
-                               _bodies("random102-n18", 18, body="random", body_seed=102))),
-        quick_episodes=5,
+        _v1_train("bodies"),
+        (8, [_b.bodies("rectangle5", 14, body="rectangle", body_aspect=5.0),
+             _b.bodies("pentagon", 14, body="ngon", body_sides=5),
+             _b.bodies("random101", 14, body="random", body_seed=101),
+             _b.bodies("random102-n18", 18, body="random", body_seed=102)]),
     ),
-    "transport": Track(
+    "transport": TrackRow(
         "pymunk: form around a body, grip it and carry it; crashes during the carry",
-        train=Split(4, 26_000, carry=(_carry("square8", 8, {"body": "square"}, (2.0,)),)),
-        test=Split(12, 26_500, carry=(_carry("rectangle11", 11, {"body": "rectangle", "body_aspect": 1.5}, (2.0, 4.0)),
-                                      _carry("hexagon9", 9, {"body": "ngon", "body_sides": 6}, (3.0,)))),
-        quick_episodes=5,
+        _v1_train("transport"),
+        (12, [_b.transport("rectangle11", 11, {"body": "rectangle", "body_aspect": 1.5}, (2.0, 4.0)),
+              _b.transport("hexagon9", 9, {"body": "ngon", "body_sides": 6}, (3.0,))]),
         no_ceiling=TRANSPORT_NO_CEILING,
     ),
-}
+}, quick_episodes=5)
 
-VERSION = BenchmarkVersion(
-    number=2,
-    summary="the v1 tracks, scored for reaching and holding the structure and for safe time against the oracle's",
-    tracks=TRACKS,
-    knobs=KNOBS,
-    scoring=V2_SCORING,
-    suites=track_suites(2, "5 a task"),
-    tuned_file="v2.json",
+VERSION = track_version(
+    2, "the v1 tracks, scored for reaching and holding the structure and for safe time against the oracle's",
+    TRACKS, KNOBS, V2_SCORING, "5 a task",
 )

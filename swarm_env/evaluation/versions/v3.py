@@ -17,7 +17,7 @@ from __future__ import annotations
 from typing import Any
 
 from swarm_env.evaluation.scores import V3_SCORING
-from swarm_env.evaluation.versions import BenchmarkVersion, Split, Track, track_suites
+from swarm_env.evaluation.versions import TrackRow, numbered_tracks, track_version
 from swarm_env.evaluation.versions import variants as v
 
 KNOBS: dict[str, dict[str, Any]] = {
@@ -33,12 +33,10 @@ KNOBS: dict[str, dict[str, Any]] = {
 
 
 def _sparse(n: int, loss: float) -> v.Variant:
-    k, g = KNOBS["sparse"], v.ideal_gap(n)
-    return f"n{n}-loss{loss:g}", {
-        "n_robots": n, "k_hops": 1, "sensing_range_rad": k["range_x_ideal"] * g,
-        "sensing_windows_s": ((0.0, k["window_s"]),), "message_loss_prob": loss,
-        "delta_rad": k["delta_x_ideal"] * g, "episode_s": k["episode_s"],
-    }
+    k = KNOBS["sparse"]
+    return f"n{n}-loss{loss:g}", v.on_ring(
+        n, k_hops=1, sensing_range_rad=k["range_x_ideal"] * v.ideal_gap(n), sensing_windows_s=((0.0, k["window_s"]),),
+        message_loss_prob=loss, delta_x_ideal=k["delta_x_ideal"], episode_s=k["episode_s"])
 
 
 def _hidden(n: tuple[int, int], period: tuple[int, int], speed: tuple[float, float],
@@ -54,27 +52,19 @@ def _hidden(n: tuple[int, int], period: tuple[int, int], speed: tuple[float, flo
 
 
 def _adversarial(n: int, k_hops: int, share: tuple[float, float]) -> v.Variant:
-    k, g = KNOBS["adversarial"], v.ideal_gap(n)
-    return f"n{n}-k{k_hops}-share{share[0]:g}to{share[1]:g}", {
-        "n_robots": n, "k_hops": k_hops, "adversary_share": share, "adversary_behaviours": ("lie_speed", "lie_gaps"),
-        "adversary_lie": k["lie"], "delta_rad": k["delta_x_ideal"] * g, "episode_s": k["episode_s"],
-    }
+    k = KNOBS["adversarial"]
+    return f"n{n}-k{k_hops}-share{share[0]:g}to{share[1]:g}", v.on_ring(
+        n, k_hops=k_hops, adversary_share=share, adversary_behaviours=("lie_speed", "lie_gaps"), adversary_lie=k["lie"],
+        delta_x_ideal=k["delta_x_ideal"], episode_s=k["episode_s"])
 
 
 def _bias(n: int, bias_x_ideal: float) -> v.Variant:
-    k, g = KNOBS["bias"], v.ideal_gap(n)
-    return f"n{n}-bias{bias_x_ideal:g}", {
-        "n_robots": n, "sensor_bias_rad": bias_x_ideal * g, "delta_rad": k["delta_x_ideal"] * g,
-        "episode_s": k["episode_s"],
-    }
+    return f"n{n}-bias{bias_x_ideal:g}", v.on_ring(n, sensor_bias_rad=bias_x_ideal * v.ideal_gap(n), **KNOBS["bias"])
 
 
 def _heterogeneous(n: int, slowest: float, kmin: int, kmax: int) -> v.Variant:
-    k, g = KNOBS["heterogeneous"], v.ideal_gap(n)
-    return f"n{n}-speed{slowest:g}to1-k{kmin}to{kmax}", {
-        "n_robots": n, "speed_factor_range": (slowest, 1.0), "period_ticks": kmin, "period_max_ticks": kmax,
-        "delta_rad": k["delta_x_ideal"] * g, "episode_s": k["episode_s"],
-    }
+    return f"n{n}-speed{slowest:g}to1-k{kmin}to{kmax}", v.on_ring(
+        n, speed_factor_range=(slowest, 1.0), period_ticks=kmin, period_max_ticks=kmax, **KNOBS["heterogeneous"])
 
 
 def _resilience(n: int, crash: float, stuck: float, join: float, burst_s: float, burst: int) -> v.Variant:
@@ -84,56 +74,39 @@ def _resilience(n: int, crash: float, stuck: float, join: float, burst_s: float,
     return label, {**cfg, "k_hops": k_hops}
 
 
-TRACKS = {
-    "sparse": Track(
+TRACKS = numbered_tracks(3, {
+    "sparse": TrackRow(
         "k = 1 and a sensing range of 0.7 x the ideal gap for the first 10 s, lost messages: a robot sees a "
         "neighbour only within range",
-        train=Split(16, 31_000, (_sparse(10, 0.1), _sparse(14, 0.2))),
-        test=Split(128, 31_500, (_sparse(11, 0.15), _sparse(15, 0.25))),
-        quick_episodes=5,
+        (16, [_sparse(10, 0.1), _sparse(14, 0.2)]), (128, [_sparse(11, 0.15), _sparse(15, 0.25)]),
     ),
-    "hidden": Track(
+    "hidden": TrackRow(
         "robots, planning periods, speed limit and delta drawn per episode from ranges the policy is not told",
-        train=Split(16, 32_000, (_hidden((25, 34), (2, 10), (0.08, 0.4), (0.03, 0.06)),)),
-        test=Split(128, 32_500, (_hidden((41, 52), (11, 14), (0.42, 0.5), (0.02, 0.029)),)),
-        quick_episodes=5,
+        (16, [_hidden((25, 34), (2, 10), (0.08, 0.4), (0.03, 0.06))]),
+        (128, [_hidden((41, 52), (11, 14), (0.42, 0.5), (0.02, 0.029))]),
     ),
-    "adversarial": Track(
+    "adversarial": TrackRow(
         "a share of the robots, drawn per episode, lie in their broadcast speeds or relayed gaps; the goal is the "
         "honest robots'",
-        train=Split(16, 33_000, (_adversarial(12, 1, (0.0, 0.1)), _adversarial(14, 2, (0.0, 0.09)))),
-        test=Split(128, 33_500, (_adversarial(13, 1, (0.0, 0.11)), _adversarial(17, 2, (0.0, 0.095)))),
-        quick_episodes=5,
+        (16, [_adversarial(12, 1, (0.0, 0.1)), _adversarial(14, 2, (0.0, 0.09))]),
+        (128, [_adversarial(13, 1, (0.0, 0.11)), _adversarial(17, 2, (0.0, 0.095))]),
     ),
-    "bias": Track(
+    "bias": TrackRow(
         "a constant unknown bias per robot on its measured gaps, drawn per episode",
-        train=Split(16, 34_000, (_bias(12, 0.1), _bias(20, 0.08))),
-        test=Split(128, 34_500, (_bias(13, 0.09), _bias(22, 0.12))),
-        quick_episodes=5,
+        (16, [_bias(12, 0.1), _bias(20, 0.08)]), (128, [_bias(13, 0.09), _bias(22, 0.12)]),
     ),
-    "heterogeneous": Track(
+    "heterogeneous": TrackRow(
         "top speeds and planning periods that differ per robot and that neighbours are not told",
-        train=Split(16, 35_000, (_heterogeneous(12, 0.5, 2, 8), _heterogeneous(20, 0.6, 3, 8))),
-        test=Split(64, 35_500, (_heterogeneous(15, 0.45, 2, 9), _heterogeneous(22, 0.55, 3, 10))),
-        quick_episodes=5,
+        (16, [_heterogeneous(12, 0.5, 2, 8), _heterogeneous(20, 0.6, 3, 8)]),
+        (64, [_heterogeneous(15, 0.45, 2, 9), _heterogeneous(22, 0.55, 3, 10)]),
     ),
-    "resilience": Track(
+    "resilience": TrackRow(
         "k = 1, theta = 1.4 x the ideal gap, bursts of crashes and stuck robots, joins; safe time against the "
         "episode's proved ceiling",
-        train=Split(16, 36_000, (_resilience(16, 0.02, 0.01, 0.03, 20.0, 3),
-                                _resilience(24, 0.03, 0.02, 0.04, 30.0, 4))),
-        test=Split(96, 36_500, (_resilience(18, 0.04, 0.025, 0.05, 25.0, 4),
-                               _resilience(23, 0.035, 0.03, 0.045, 35.0, 3))),
-        quick_episodes=5,
+        (16, [_resilience(16, 0.02, 0.01, 0.03, 20.0, 3), _resilience(24, 0.03, 0.02, 0.04, 30.0, 4)]),
+        (96, [_resilience(18, 0.04, 0.025, 0.05, 25.0, 4), _resilience(23, 0.035, 0.03, 0.045, 35.0, 3)]),
     ),
-}
+}, quick_episodes=5)
 
-VERSION = BenchmarkVersion(
-    number=3,
-    summary="six tracks on levers that break tuned local rules, scored against proved ceilings",
-    tracks=TRACKS,
-    knobs=KNOBS,
-    scoring=V3_SCORING,
-    suites=track_suites(3, "5 a task"),
-    tuned_file="v3.json",
-)
+VERSION = track_version(3, "six tracks on levers that break tuned local rules, scored against proved ceilings", TRACKS,
+                        KNOBS, V3_SCORING, "5 a task")

@@ -6,7 +6,10 @@ version states its knobs once (``BenchmarkVersion.knobs``) and its variants as c
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Mapping
+from types import SimpleNamespace
 from typing import Any
 
 from swarm_env.ring import TWO_PI
@@ -19,9 +22,14 @@ def ideal_gap(n: int) -> float:
     return TWO_PI / n
 
 
+def on_ring(n: int, *, delta_x_ideal: float, episode_s: float, **fields: Any) -> dict[str, Any]:
+    """The config overrides of ``n`` robots with ``fields``, delta a multiple of the ideal gap."""
+    return {"n_robots": n, **fields, "delta_rad": delta_x_ideal * ideal_gap(n), "episode_s": episode_s}
+
+
 def precision(n: int, *, delta_x_ideal: float, episode_s: float) -> Variant:
     """``n`` robots on the circle, delta a multiple of the ideal gap."""
-    return f"n{n}", {"n_robots": n, "delta_rad": delta_x_ideal * ideal_gap(n), "episode_s": episode_s}
+    return f"n{n}", on_ring(n, delta_x_ideal=delta_x_ideal, episode_s=episode_s)
 
 
 def scale(n: int, *, delta_x_ideal: float, episode_s: float) -> Variant:
@@ -54,11 +62,9 @@ def realism(n: int, noise: float, loss: float, accel: float, kmin: int, kmax: in
             episode_s: float) -> Variant:
     """Sensor noise (rad), lost messages (probability), actuator lag (rad/s^2), planning periods jittered in
     ``kmin..kmax`` ticks."""
-    return f"n{n}-noise{noise:g}-loss{loss:g}-accel{accel:g}-k{kmin}to{kmax}", {
-        "n_robots": n, "sensor_noise_rad": noise, "message_loss_prob": loss, "max_accel_radps2": accel,
-        "period_ticks": kmin, "period_max_ticks": kmax, "delta_rad": delta_x_ideal * ideal_gap(n),
-        "episode_s": episode_s,
-    }
+    return f"n{n}-noise{noise:g}-loss{loss:g}-accel{accel:g}-k{kmin}to{kmax}", on_ring(
+        n, sensor_noise_rad=noise, message_loss_prob=loss, max_accel_radps2=accel, period_ticks=kmin,
+        period_max_ticks=kmax, delta_x_ideal=delta_x_ideal, episode_s=episode_s)
 
 
 def bodies(label: str, n: int, *, delta_x_ideal: float, episode_s: float, **body: Any) -> Variant:
@@ -74,3 +80,15 @@ def carry(label: str, n: int, body: dict[str, Any], crash_s: tuple[float, ...], 
     run = {"target_m": [1.0, 0.5], "form_s": 60.0, "transport_s": 60.0,
            "transport_events": [[t, "crash", k] for k, t in enumerate(crash_s)]}
     return label, cfg, run
+
+
+BUILDERS = {"precision": precision, "scale": scale, "resilience": resilience, "realism": realism, "bodies": bodies,
+            "transport": carry}
+"""The builder of each track these versions share, by track name."""
+
+
+def with_knobs(knobs: Mapping[str, Mapping[str, Any]]) -> SimpleNamespace:
+    """The builders of the shared tracks that ``knobs`` names, each with its track's knobs bound:
+    ``with_knobs(KNOBS).realism(12, ...)`` is ``realism(12, ..., **KNOBS["realism"])``."""
+    return SimpleNamespace(**{track: functools.partial(BUILDERS[track], **k) for track, k in knobs.items()
+                              if track in BUILDERS})
