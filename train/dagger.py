@@ -32,6 +32,7 @@ import numpy as np
 from swarm_env import task
 from swarm_env.baselines.oracle import OraclePolicy
 from swarm_env.config import EnvConfig
+from swarm_env.train.distill import check_rounds, check_teachers, seeded_rounds
 
 ORACLE = "oracle"
 """The teacher name of the privileged oracle (with hold)."""
@@ -111,12 +112,10 @@ def distill_memory(
     from swarm_env.agents.memory import from_command, to_command
     from swarm_env.snapshot import StateSource
 
-    if rounds < 1 or ticks < 1 or epochs < 1:
-        raise ValueError(f"distillation needs rounds, ticks and epochs >= 1, got {rounds}, {ticks}, {epochs}")
+    check_rounds(rounds, ticks, epochs)
     if getattr(venv, "memory", None) is None or not getattr(policy, "MEMORY", False):
         raise ValueError("distill_memory needs a memory policy and SwarmVecEnv(memory=...)")
-    if len(teachers) != len(venv.cores):
-        raise ValueError(f"{len(teachers)} teachers for {len(venv.cores)} curriculum groups: name one per group")
+    check_teachers(teachers, venv)
     lay = venv.net_layout
     power = int(venv.memory["power"])
     rng = np.random.default_rng(np.random.SeedSequence([seed, 11]))
@@ -124,9 +123,7 @@ def distill_memory(
     xs: list[np.ndarray] = []
     ys: list[np.ndarray] = []
     summaries = []
-    for r in range(rounds):
-        venv.seed(seed + 1000 * r)
-        obs = venv.reset()
+    for r, obs in seeded_rounds(venv, seed, rounds):
         sources = [StateSource(core) for core in venv.cores]
         bank = [_teacher(t, c, tolerance) for t, c in zip(teachers, venv.configs, strict=True)]
         start = [np.ones(core.B * core.N, bool) for core in venv.cores]
@@ -261,12 +258,10 @@ def distill_choice(
     (plain cross-entropy)."""
     import torch
 
-    if rounds < 1 or ticks < 1 or epochs < 1:
-        raise ValueError(f"distillation needs rounds, ticks and epochs >= 1, got {rounds}, {ticks}, {epochs}")
+    check_rounds(rounds, ticks, epochs)
     if getattr(venv, "rules", None) is None or not getattr(policy, "CHOICE", False):
         raise ValueError("distill_choice needs a rule-choice policy and SwarmVecEnv(memory=...) with rules")
-    if len(teachers) != len(venv.cores):
-        raise ValueError(f"{len(teachers)} teachers for {len(venv.cores)} curriculum groups: name one per group")
+    check_teachers(teachers, venv)
     names = [r["name"] for r in venv.memory["rules"]]
     pairs = choice_teachers(teachers, names)
     lay = venv.net_layout
@@ -296,9 +291,7 @@ def distill_choice(
         cmds = rows[:, venv.rules]
         return np.abs(cmds - cmds[np.arange(len(rows)), label][:, None]) <= 1e-6
 
-    for r in range(rounds):
-        venv.seed(seed + 1000 * r)
-        obs = venv.reset()
+    for r, obs in seeded_rounds(venv, seed, rounds):
         agree, count = 0, 0
         for _ in range(ticks):
             goal = np.concatenate([np.repeat(core.metrics.goal, core.N) for core in venv.cores])

@@ -21,7 +21,7 @@ has to do better from there.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -29,10 +29,29 @@ import numpy as np
 from swarm_env import task
 
 
-def teacher_columns(venv: Any, teachers: Sequence[str], experts: Sequence[str]) -> np.ndarray:
-    """The input column of each slot's teacher command (one teacher name per group of ``venv``)."""
+def check_rounds(rounds: int, ticks: int, epochs: int) -> None:
+    """ValueError unless a distillation has at least one round, one tick per round and one epoch per fit."""
+    if rounds < 1 or ticks < 1 or epochs < 1:
+        raise ValueError(f"distillation needs rounds, ticks and epochs >= 1, got {rounds}, {ticks}, {epochs}")
+
+
+def check_teachers(teachers: Sequence[str], venv: Any) -> None:
+    """ValueError unless ``teachers`` names one teacher per curriculum group (core) of ``venv``."""
     if len(teachers) != len(venv.cores):
         raise ValueError(f"{len(teachers)} teachers for {len(venv.cores)} curriculum groups: name one per group")
+
+
+def seeded_rounds(venv: Any, seed: int, rounds: int) -> Iterator[tuple[int, Any]]:
+    """Each round ``r`` of a distillation, with ``venv`` reseeded (``seed + 1000 r``) and reset: yields ``r`` and the
+    first observation."""
+    for r in range(rounds):
+        venv.seed(seed + 1000 * r)
+        yield r, venv.reset()
+
+
+def teacher_columns(venv: Any, teachers: Sequence[str], experts: Sequence[str]) -> np.ndarray:
+    """The input column of each slot's teacher command (one teacher name per group of ``venv``)."""
+    check_teachers(teachers, venv)
     first = venv.layout.dim + len(venv.features)
     cols = np.empty(venv.num_envs, dtype=np.int64)
     for g, name in enumerate(teachers):
@@ -51,8 +70,7 @@ def distill(
     command before and after the fit, how often its gate favours the teacher, its error on its own states)."""
     import torch
 
-    if rounds < 1 or ticks < 1 or epochs < 1:
-        raise ValueError(f"distillation needs rounds, ticks and epochs >= 1, got {rounds}, {ticks}, {epochs}")
+    check_rounds(rounds, ticks, epochs)
     from swarm_env.agents.experts import chosen_commands
 
     names = [e["name"] for e in policy.experts]
@@ -71,9 +89,7 @@ def distill(
     ys: list[np.ndarray] = []
     ks: list[np.ndarray] = []
     summaries = []
-    for r in range(rounds):
-        venv.seed(seed + 1000 * r)
-        obs = venv.reset()
+    for r, obs in seeded_rounds(venv, seed, rounds):
         err = 0.0
         count = 0
         for _ in range(ticks):
