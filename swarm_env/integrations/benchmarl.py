@@ -40,22 +40,13 @@ DEFAULT_CONFIG: dict[str, Any] = {"n_robots": 8, "max_cycles": 300}
 GROUP = "robot"
 
 
-class SwarmTaskClass(PettingZooClass):
-    """BenchMARL's ``TaskClass`` for the env; the spec methods (groups, observation, state, info, action specs)
-    are BenchMARL's own PettingZoo ones, since the env reaches BenchMARL through TorchRL's PettingZoo wrapper."""
+class _SwarmTasks:
+    """What both task classes share: either action type, no BenchMARL video, the env's name, the config of a run."""
 
-    def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: int | None, device: Any) -> Callable:
-        from torchrl.envs.libs.pettingzoo import PettingZooWrapper
-
-        config = dict(self.config)
+    def _env_config(self, continuous_actions: bool) -> dict[str, Any]:
+        config = dict(self.config)  # type: ignore[attr-defined]
         config["action_type"] = "continuous" if continuous_actions else "discrete"
-        config.setdefault("infos", "lean")  # TorchRL makes a tensor of every info at every step: keep `active` only
-
-        def make():
-            env = swarm_env.make(swarm_env.ENV_ID, fixed_roster=True, seed=seed, **config)
-            return PettingZooWrapper(env=env, return_state=True, categorical_actions=True, device=device, seed=seed)
-
-        return make
+        return config
 
     def supports_continuous_actions(self) -> bool:
         return True
@@ -63,30 +54,16 @@ class SwarmTaskClass(PettingZooClass):
     def supports_discrete_actions(self) -> bool:
         return True
 
-    def has_state(self) -> bool:
-        return True
-
     def has_render(self, env: Any) -> bool:
         return False  # frames come from `swarm-env render`, not from BenchMARL's video logger
-
-    def max_steps(self, env: Any) -> int:
-        config = dict(self.config)
-        cycles = config.pop("max_cycles", None)
-        return int(cycles) if cycles is not None else as_config(None, **config).max_ticks
 
     @staticmethod
     def env_name() -> str:
         return "swarm_env"
 
 
-class SwarmTask(Task):
-    """BenchMARL's enum of this environment's tasks."""
-
-    STRUCTURE_FORMING = None
-
-    @staticmethod
-    def associated_class():
-        return SwarmTaskClass
+class _DefaultYaml(Task):
+    """A task enum whose default YAML is ``DEFAULT_CONFIG``."""
 
     def get_from_yaml(self, path: str | None = None):
         """``DEFAULT_CONFIG`` (BenchMARL's packaged YAML folder has no entry for this env), or a YAML file."""
@@ -95,29 +72,54 @@ class SwarmTask(Task):
         return super().get_from_yaml(path)
 
 
-class SwarmTorchTaskClass(TaskClass):
+class SwarmTaskClass(_SwarmTasks, PettingZooClass):
+    """BenchMARL's ``TaskClass`` for the env; the spec methods (groups, observation, state, info, action specs)
+    are BenchMARL's own PettingZoo ones, since the env reaches BenchMARL through TorchRL's PettingZoo wrapper."""
+
+    def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: int | None, device: Any) -> Callable:
+        from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+
+        config = self._env_config(continuous_actions)
+        config.setdefault("infos", "lean")  # TorchRL makes a tensor of every info at every step: keep `active` only
+
+        def make():
+            env = swarm_env.make(swarm_env.ENV_ID, fixed_roster=True, seed=seed, **config)
+            return PettingZooWrapper(env=env, return_state=True, categorical_actions=True, device=device, seed=seed)
+
+        return make
+
+    def has_state(self) -> bool:
+        return True
+
+    def max_steps(self, env: Any) -> int:
+        config = dict(self.config)
+        cycles = config.pop("max_cycles", None)
+        return int(cycles) if cycles is not None else as_config(None, **config).max_ticks
+
+
+class SwarmTask(_DefaultYaml):
+    """BenchMARL's enum of this environment's tasks."""
+
+    STRUCTURE_FORMING = None
+
+    @staticmethod
+    def associated_class():
+        return SwarmTaskClass
+
+
+class SwarmTorchTaskClass(_SwarmTasks, TaskClass):
     """BenchMARL's ``TaskClass`` for ``SwarmTorchEnv``: a vectorised env (``num_envs`` environments in its batch, as
     BenchMARL's VMAS tasks), whose spec methods read the env's unbatched specs."""
 
     def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: int | None, device: Any) -> Callable:
         from swarm_env.integrations.torchrl import SwarmTorchEnv
 
-        config = dict(self.config)
-        config["action_type"] = "continuous" if continuous_actions else "discrete"
+        config = self._env_config(continuous_actions)
 
         def make():
             return SwarmTorchEnv(batch_size=num_envs, seed=seed, device=device, return_state=True, **config)
 
         return make
-
-    def supports_continuous_actions(self) -> bool:
-        return True
-
-    def supports_discrete_actions(self) -> bool:
-        return True
-
-    def has_render(self, env: Any) -> bool:
-        return False  # frames come from `swarm-env render`, not from BenchMARL's video logger
 
     def max_steps(self, env: Any) -> int:
         return int(env.config.max_ticks)
@@ -148,12 +150,8 @@ class SwarmTorchTaskClass(TaskClass):
     def action_mask_spec(self, env: Any):
         return None
 
-    @staticmethod
-    def env_name() -> str:
-        return "swarm_env"
 
-
-class SwarmTorchTask(Task):
+class SwarmTorchTask(_DefaultYaml):
     """BenchMARL's enum of this environment's batched tasks (env: ``SwarmTorchEnv``)."""
 
     STRUCTURE_FORMING = None
@@ -161,9 +159,3 @@ class SwarmTorchTask(Task):
     @staticmethod
     def associated_class():
         return SwarmTorchTaskClass
-
-    def get_from_yaml(self, path: str | None = None):
-        """``DEFAULT_CONFIG`` (BenchMARL's packaged YAML folder has no entry for this env), or a YAML file."""
-        if path is None:
-            return self.get_task(config=dict(DEFAULT_CONFIG))
-        return super().get_from_yaml(path)
