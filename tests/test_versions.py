@@ -134,3 +134,41 @@ def test_a_version_number_defined_twice_is_refused(tmp_path):
     code = "from swarm_env.evaluation import scenarios"
     run = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert run.returncode != 0 and "v2 is defined twice" in run.stderr
+
+
+def test_a_numbered_table_seeds_each_track_by_its_place_and_carries_bodies_apart():
+    from swarm_env.evaluation.versions import TrackRow, numbered_tracks
+
+    pair, carried = ("n4", {"n_robots": 4}), ("box", {"n_robots": 4}, {"target_m": [1.0, 0.0]})
+    tracks = numbered_tracks(7, {
+        "a": TrackRow("first", (2, [pair]), (3, [pair])),
+        "b": TrackRow("second", (1, [carried]), (1, [carried]), quick_episodes=4, no_ceiling="none known"),
+    }, quick_episodes=1)
+    assert [(t.train.seed, t.test.seed) for t in tracks.values()] == [(71_000, 71_500), (72_000, 72_500)]
+    assert tracks["a"].train == Split(2, 71_000, (pair,)) and tracks["a"].test.episodes == 3
+    assert tracks["b"].train.carry == (carried,) and not tracks["b"].train.variants
+    assert [t.quick_episodes for t in tracks.values()] == [1, 4] and tracks["b"].no_ceiling == "none known"
+    # the built-in versions follow the same rule: track i of version N starts at 10000 N + 1000 i
+    for v in discover():
+        for i, t in enumerate(v.tracks.values(), start=1):
+            assert (t.train.seed, t.test.seed) == (10_000 * v.number + 1000 * i, 10_000 * v.number + 1000 * i + 500)
+    with pytest.raises(ValueError, match="quick episodes"):
+        numbered_tracks(7, {"a": TrackRow("first", (2, [pair]), (3, [pair]))})
+    with pytest.raises(ValueError, match="at most 9 tracks"):
+        numbered_tracks(7, {str(i): TrackRow("t", (1, [pair]), (1, [pair]), 1) for i in range(10)})
+
+
+def test_builders_with_knobs_bound_are_the_builders_called_with_the_knobs():
+    from swarm_env.evaluation.versions import v1, v2
+    from swarm_env.evaluation.versions import variants as v
+
+    b = v.with_knobs(v2.KNOBS)
+    assert b.realism(12, 0.005, 0.1, 0.2, 3, 8) == v.realism(12, 0.005, 0.1, 0.2, 3, 8, **v2.KNOBS["realism"])
+    assert b.resilience(16, 0.02, 0.01, 0.03, 20.0, 2) == v.resilience(16, 0.02, 0.01, 0.03, 20.0, 2,
+                                                                       **v2.KNOBS["resilience"])
+    assert b.transport("s", 8, {"body": "square"}, (2.0,)) == v.carry("s", 8, {"body": "square"}, (2.0,),
+                                                                       **v2.KNOBS["transport"])
+    # v2 keeps v1's knobs but for resilience, where theta is tighter
+    assert {k: x for k, x in v2.KNOBS.items() if k != "resilience"} == {k: x for k, x in v1.KNOBS.items()
+                                                                       if k != "resilience"}
+    assert v2.KNOBS["resilience"]["theta_x_ideal"] < v1.KNOBS["resilience"]["theta_x_ideal"]
