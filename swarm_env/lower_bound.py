@@ -149,6 +149,7 @@ between two of them too wide for the robots that can reach it), the bound is ``i
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -437,22 +438,13 @@ def lower_bound_s(
 
 
 def goal_targets(
-    angles_rad: ArrayLike,
-    *,
-    delta_rad: float,
-    travel: TravelTime | float,
-    min_sep_rad: float = 0.0,
-    tol_s: float = 1e-9,
-    clock: Clock | None = None,
-    target_sep_rad: float | None = None,
-    obstacles_rad: ArrayLike | None = None,
-    at_rest: bool = False,
-    brake: bool = False,
+    angles_rad: ArrayLike, *, target_sep_rad: float | None = None, brake: bool = False, **problem: Any
 ) -> tuple[float, NDArray[np.float64]]:
     """A goal configuration reachable in near-optimal time, for an oracle controller.
 
-    Parameters are those of :func:`lower_bound_s`, plus ``target_sep_rad``, optional: a wider separation
-    (radians, >= ``min_sep_rad``) to keep between the targets where that costs no time. With a clock the
+    Parameters are those of :func:`lower_bound_s` (``problem``: its keyword arguments, with its defaults), plus
+    ``target_sep_rad``, optional: a wider separation (radians, >= ``min_sep_rad``) to keep between the targets
+    where that costs no time. With a clock the
     returned time stays the least tick; the targets then keep the largest separation up to ``target_sep_rad``
     that is reachable by that tick (bisection, to 1e-9 rad), which leaves a controller room to arrive without
     being held back by a neighbour. ``brake`` (with ``at_rest`` and an acceleration limit): plan for a robot
@@ -478,8 +470,14 @@ def goal_targets(
     ValueError, TypeError
         As :func:`lower_bound_s`, and for ``target_sep_rad < min_sep_rad``.
     """
-    prob = _Problem.build(angles_rad, delta_rad, travel, min_sep_rad, tol_s, clock, obstacles_rad,
-                          _event(at_rest, brake, clock))
+    try:
+        args = inspect.signature(lower_bound_s).bind(angles_rad, **problem)
+    except TypeError as err:  # an unknown keyword, or delta_rad or travel missing
+        raise TypeError(f"goal_targets() {err}") from None
+    args.apply_defaults()
+    kw = args.arguments
+    prob = _Problem.build(angles_rad, kw["delta_rad"], kw["travel"], kw["min_sep_rad"], kw["tol_s"], kw["clock"],
+                          kw["obstacles_rad"], _event(kw["at_rest"], brake, kw["clock"]))
     if prob.already_done():
         return 0.0, prob.theta.copy()
     if not prob.feasible_ever():

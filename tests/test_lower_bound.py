@@ -798,3 +798,18 @@ def test_a_robot_that_cannot_move_yet_does_not_round_a_feasible_tick_away():
     gaps = np.diff(np.sort(np.mod(q, TWO_PI)), append=np.sort(np.mod(q, TWO_PI))[0] + TWO_PI)
     assert gaps.max() <= TWO_PI / 5 + delta and np.all(np.abs(q - theta) <= 0.1 + 1e-12)
     assert got == pytest.approx(0.1, abs=1e-12)
+
+
+def test_goal_targets_take_the_keywords_of_lower_bound_s_with_its_defaults() -> None:
+    theta = [0.0, 0.3, 0.35, 2.0, 4.0]
+    explicit = goal_targets(theta, delta_rad=0.05, travel=0.2, min_sep_rad=0.0, tol_s=1e-9, clock=None,
+                            obstacles_rad=None, at_rest=False)
+    t_s, q = goal_targets(theta, delta_rad=0.05, travel=0.2)
+    assert t_s == explicit[0] and np.array_equal(q, explicit[1])
+    assert lower_bound_s(theta, delta_rad=0.05, travel=0.2, tol_s=1e-9) <= t_s <= lower_bound_s(
+        theta, delta_rad=0.05, travel=0.2) + 1e-9
+    # a misspelt keyword is an error, not a silently ignored option
+    with pytest.raises(TypeError, match="goal_targets.*unexpected keyword argument 'obstacle_rad'"):
+        goal_targets(theta, delta_rad=0.05, travel=0.2, obstacle_rad=[1.0])
+    with pytest.raises(TypeError, match="goal_targets.*'delta_rad'"):
+        goal_targets(theta, travel=0.2)
