@@ -528,18 +528,11 @@ class _AdaptivePolicy:
         if self.state is None or self.state.fresh.shape[0] != m:
             self.state = AdaptiveState(m)
         idle = task.idle_rows(rows, self.layout)
-        if episode_start is None:
-            start = np.zeros(m, dtype=np.bool_)
-        else:
-            start = np.asarray(episode_start, dtype=np.bool_).reshape(-1)
-            if start.size == 1:
-                start = np.full(m, bool(start[0]))
-            if start.shape != (m,):
-                raise ValueError(f"episode_start must have one flag per row ({m}), got {np.shape(episode_start)}")
+        start = checks.row_flags(episode_start, m)
         s, f, w = self.state, self._fixed, self._switches
         out = np.zeros(m)
         _kernel(
-            np.ascontiguousarray(rows, dtype=np.float32), idle, np.ascontiguousarray(start), f["k"], f["sensing"],
+            np.ascontiguousarray(rows, dtype=np.float32), idle, start, f["k"], f["sensing"],
             f["gscale"], f["tau"], f["dt"], f["period0"], f["n_nominal"], f["window"], f["gain"], f["ff"],
             float(w["beta_fixed"]), float(w["beta_scale"]), int(w["trim"]), f["est_rate"], float(w["bias_rate"]),
             float(w["bias_gate"]), float(w["distrust"]), float(w["glue"]),

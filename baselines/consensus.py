@@ -258,16 +258,12 @@ def consensus_step(
         raise ValueError(f"state is for {state.gaps_rad.shape[0]} rows of {state.gaps_rad.shape[1]} gaps, the "
                          f"observation has {m} rows of {2 * layout.k_hops + 2}; make a ConsensusState(M, 2k + 2)")
     idle = task.idle_rows(rows, layout)
-    start = np.zeros(m, dtype=np.bool_) if episode_start is None else np.asarray(episode_start, dtype=np.bool_)
-    if start.shape != (m,):
-        start = np.broadcast_to(start.reshape(-1), (m,)) if start.size in (1, m) else None
-        if start is None:
-            raise ValueError(f"episode_start must have one flag per row ({m}), got {np.shape(episode_start)}")
+    start = checks.row_flags(episode_start, m)
     kmin, kmax = config.period_range_ticks
     out = np.zeros(m)
     p = params
     _kernel(
-        np.ascontiguousarray(rows, dtype=np.float32), idle, np.ascontiguousarray(start), layout.k_hops,
+        np.ascontiguousarray(rows, dtype=np.float32), idle, start, layout.k_hops,
         GAP_SCALE_RAD, config.tau_radps, config.tick_s, kmin + p.period_mix * (kmax - kmin), int(p.window),
         p.gain, p.momentum, p.feedforward, p.filter_alpha, bool(p.learn_period), p.jump, p.boost, p.alarm_periods,
         bool(p.skip_stuck), p.deadband, state.gaps_rad, state.last_cmd_radps, state.since_plan, state.period_ticks,

@@ -127,3 +127,16 @@ def exact_keys(d: Any, names: set[str], where: str, what: str) -> None:
     if missing or extra:
         raise ValueError(f"{where}: missing {missing or 'nothing'}, unknown {extra or 'nothing'}; a {what[:-1]} set "
                          f"names exactly {sorted(names)}")
+
+
+def row_flags(flags: Any, m: int, name: str = "episode_start") -> np.ndarray:
+    """``flags`` as (m,) contiguous bools, one per row: None is False for every row, a single flag holds for every
+    row; any other count raises ValueError naming ``name``."""
+    if flags is None:
+        return np.zeros(m, dtype=np.bool_)
+    out = np.asarray(flags, dtype=np.bool_).reshape(-1)
+    if out.size == 1:
+        return np.full(m, bool(out[0]))
+    if out.shape != (m,):
+        raise ValueError(f"{name} must have one flag per row ({m}), got {np.shape(flags)}")
+    return np.ascontiguousarray(out)

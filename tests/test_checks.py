@@ -297,3 +297,13 @@ def test_the_isinstance_scan_finds_the_old_pattern():
     assert _number_isinstance_calls(ast.parse(old)) == [2]
     assert _number_isinstance_calls(ast.parse("isinstance(v, Real)")) == [1]
     assert _number_isinstance_calls(ast.parse("isinstance(v, (int, float, np.number))")) == []
+
+
+def test_row_flags_give_one_flag_per_row_or_say_how_many_are_needed():
+    from swarm_env.checks import row_flags
+
+    assert row_flags(None, 3).tolist() == [False, False, False]
+    assert row_flags(True, 3).tolist() == [True, True, True] and row_flags([1], 2).tolist() == [True, True]
+    assert row_flags(np.array([[1, 0, 1]]), 3).tolist() == [True, False, True]
+    with pytest.raises(ValueError, match=r"episode_start must have one flag per row \(3\), got \(2,\)"):
+        row_flags([True, False], 3)
