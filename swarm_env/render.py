@@ -60,17 +60,18 @@ SHADOW_RGB = (140, 140, 140)
 RAY_RGB = (190, 196, 204)
 GC_RGB = (40, 40, 40)
 TEXT_RGB = (30, 30, 30)
-LIVE_RGB = (31, 119, 180)
-LIVE_EDGE_RGB = (16, 62, 94)
-STUCK_RGB = (148, 103, 189)
-STUCK_EDGE_RGB = (70, 40, 100)
-CRASHED_RGB = (128, 128, 128)
-JOINED_RGB = (23, 170, 190)
-GAP_GOAL_RGB = (44, 160, 44)  # gap <= 2*pi/n + delta
-GAP_SAFE_RGB = (245, 160, 0)  # gap <= theta
-GAP_UNSAFE_RGB = (214, 39, 40)  # gap > theta
 GRIP_RGB = (20, 20, 20)  # ring around a robot that holds the lifted body
 CARRIED_RGB = (180, 190, 205)  # the body where it has been carried to
+
+ROBOT_RGB: dict[str, tuple[tuple[int, int, int], tuple[int, int, int] | None]] = {
+    "live": ((31, 119, 180), (16, 62, 94)),  # a disc: fill, edge
+    "stuck": ((148, 103, 189), (70, 40, 100)),  # a square: fill, edge
+    "crashed": ((128, 128, 128), None),  # a cross where it left
+    "joined": ((23, 170, 190), None),  # a ring around a live robot's disc
+}
+"""The marker colours of each kind of robot, in the legend's order (``Renderer._marker`` draws them)."""
+GAP_RGB = {"goal": (44, 160, 44), "safe": (245, 160, 0), "unsafe": (214, 39, 40)}
+"""The band colour of a gap: in the goal (<= 2*pi/n + delta), safe (<= theta), unsafe (> theta)."""
 
 MIN_ROBOT_PX = 4  # a robot is never drawn smaller than this radius, pixels
 GAP_BAND_PX = 5  # width of the gap bands on the shadow circle, pixels
@@ -288,26 +289,17 @@ class Renderer:
         pad = 6
         lh = self._line_px + 3
         r = max(3, round(lh / 3))
-        labels = ["live", "stuck", "crashed", "joined"]
-        y0 = h - pad - lh * len(labels)
-        for k, label in enumerate(labels):
+        y0 = h - pad - lh * len(ROBOT_RGB)
+        for k, label in enumerate(ROBOT_RGB):
             cx, cy = pad + r + 2, y0 + k * lh + lh // 2
-            if label == "live":
-                self._robot(surf, cx, cy, r, LIVE_RGB, LIVE_EDGE_RGB)
-            elif label == "stuck":
-                self._square(surf, cx, cy, r, STUCK_RGB, STUCK_EDGE_RGB)
-            elif label == "crashed":
-                self._cross(surf, cx, cy, r)
-            else:
-                self._robot(surf, cx, cy, r, LIVE_RGB, LIVE_EDGE_RGB)
-                pg.draw.circle(surf, JOINED_RGB, (cx, cy), r + 3, 2)
+            self._marker(surf, cx, cy, r, label)
             text = self._font.render(label, True, TEXT_RGB)
             surf.blit(text, (cx + r + 8, cy - text.get_height() // 2))
         theta = self.core.config.theta_rad
         gaps = [
-            ("gap <= 2pi/n + delta", GAP_GOAL_RGB),
-            (f"gap <= theta ({theta:.2f} rad)", GAP_SAFE_RGB),
-            ("gap > theta", GAP_UNSAFE_RGB),
+            ("gap <= 2pi/n + delta", GAP_RGB["goal"]),
+            (f"gap <= theta ({theta:.2f} rad)", GAP_RGB["safe"]),
+            ("gap > theta", GAP_RGB["unsafe"]),
         ]
         y0 = h - pad - lh * len(gaps)
         for k, (label, rgb) in enumerate(gaps):
@@ -317,19 +309,25 @@ class Renderer:
             surf.blit(text, (tx, cy - text.get_height() // 2))
             pg.draw.rect(surf, rgb, (tx - 22, cy - GAP_BAND_PX // 2, 16, GAP_BAND_PX))
 
-    def _robot(self, surf: Any, x: float, y: float, r: int, fill: tuple, edge: tuple) -> None:
-        self._pg.draw.circle(surf, fill, (x, y), r)
-        self._pg.draw.circle(surf, edge, (x, y), r, 1)
-
-    def _square(self, surf: Any, x: float, y: float, r: int, fill: tuple, edge: tuple) -> None:
-        rect = (round(x) - r, round(y) - r, 2 * r + 1, 2 * r + 1)
-        self._pg.draw.rect(surf, fill, rect)
-        self._pg.draw.rect(surf, edge, rect, 1)
-
-    def _cross(self, surf: Any, x: float, y: float, r: int) -> None:
-        x, y = round(x), round(y)
-        self._pg.draw.line(surf, CRASHED_RGB, (x - r, y - r), (x + r, y + r), 3)
-        self._pg.draw.line(surf, CRASHED_RGB, (x - r, y + r), (x + r, y - r), 3)
+    def _marker(self, surf: Any, x: float, y: float, r: int, kind: str) -> None:
+        """The marker of a robot of ``kind`` (a key of ``ROBOT_RGB``), radius r pixels, at (x, y): a disc (live), a
+        square (stuck), a cross (crashed), a disc in a ring (joined)."""
+        draw = self._pg.draw
+        if kind == "stuck":
+            fill, edge = ROBOT_RGB["stuck"]
+            rect = (round(x) - r, round(y) - r, 2 * r + 1, 2 * r + 1)
+            draw.rect(surf, fill, rect)
+            draw.rect(surf, edge, rect, 1)
+        elif kind == "crashed":
+            x, y, rgb = round(x), round(y), ROBOT_RGB["crashed"][0]
+            draw.line(surf, rgb, (x - r, y - r), (x + r, y + r), 3)
+            draw.line(surf, rgb, (x - r, y + r), (x + r, y - r), 3)
+        else:
+            fill, edge = ROBOT_RGB["live"]
+            draw.circle(surf, fill, (x, y), r)
+            draw.circle(surf, edge, (x, y), r, 1)
+            if kind == "joined":
+                draw.circle(surf, ROBOT_RGB["joined"][0], (x, y), r + 3, 2)
 
     def _positions_m(self, b: int) -> NDArray[np.float64]:
         """(N, 2) robot centres of env b in metres (the backend's pose hook)."""
@@ -379,7 +377,7 @@ class Renderer:
         draw = self._pg.draw
         for k in range(n):
             g = gap[k]
-            rgb = GAP_UNSAFE_RGB if g > safe_bound else (GAP_GOAL_RGB if g <= goal_bound else GAP_SAFE_RGB)
+            rgb = GAP_RGB["unsafe" if g > safe_bound else ("goal" if g <= goal_bound else "safe")]
             sl = slice(first[k], first[k] + m[k])
             draw.polygon(surf, rgb, outer[sl].tolist() + inner[sl][::-1].tolist())
         # Shadow robots: a tick across the band at each (sampled) live robot's angle, and a ray from the robot to it.
@@ -415,18 +413,17 @@ class Renderer:
         grip = core.backend.grip_mask(b)
         for (x, y), i in zip(pos, idx):
             if core.live[b, i]:
-                self._robot(surf, x, y, r, LIVE_RGB, LIVE_EDGE_RGB)
+                self._marker(surf, x, y, r, "live")
                 if heading is not None:  # a tick from the centre to the rim along the heading (y is down on screen)
                     h = float(heading[i])
-                    self._pg.draw.line(surf, LIVE_EDGE_RGB, (x, y), (x + r * math.cos(h), y - r * math.sin(h)), 2)
+                    edge = ROBOT_RGB["live"][1]
+                    self._pg.draw.line(surf, edge, (x, y), (x + r * math.cos(h), y - r * math.sin(h)), 2)
                 if grip[i]:
                     self._pg.draw.circle(surf, GRIP_RGB, (x, y), r + 2, 2)
                 if core.joined[b, i]:
-                    self._pg.draw.circle(surf, JOINED_RGB, (x, y), r + 3 + 2 * int(grip[i]), 2)
-            elif core.present[b, i]:
-                self._square(surf, x, y, r, STUCK_RGB, STUCK_EDGE_RGB)
+                    self._pg.draw.circle(surf, ROBOT_RGB["joined"][0], (x, y), r + 3 + 2 * int(grip[i]), 2)
             else:
-                self._cross(surf, x, y, r)
+                self._marker(surf, x, y, r, "stuck" if core.present[b, i] else "crashed")
 
     def _draw_text(self, surf: Any, b: int) -> None:
         left, right = self.overlay_lines(b)
@@ -437,7 +434,7 @@ class Renderer:
         w = self.size[0]
         for k, line in enumerate(right):
             if k == 0:
-                text = self._font_bold.render(line, True, GAP_GOAL_RGB if line == "SAFE" else GAP_UNSAFE_RGB)
+                text = self._font_bold.render(line, True, GAP_RGB["goal" if line == "SAFE" else "unsafe"])
             else:
                 text = self._font.render(line, True, TEXT_RGB)
             surf.blit(text, (w - pad - text.get_width(), pad + k * lh))

@@ -101,8 +101,8 @@ def test_pixels_change_when_robots_move_and_robots_are_drawn_where_they_are():
     after = rend.draw(0)
     assert np.any(before != after)
     for i in range(4):
-        assert pixel(after, robot_pixel(rend, core, i)) == render.LIVE_RGB
-        assert pixel(after, old[i]) != render.LIVE_RGB  # moved off its old spot (about 8 px)
+        assert pixel(after, robot_pixel(rend, core, i)) == render.ROBOT_RGB["live"][0]
+        assert pixel(after, old[i]) != render.ROBOT_RGB["live"][0]  # moved off its old spot (about 8 px)
 
 
 def test_each_batch_env_is_drawn_from_its_own_state():
@@ -118,8 +118,8 @@ def test_stuck_crashed_and_joined_robots_are_drawn_differently():
     core = make_core(n_robots=4, n_spare=1)
     rend = Renderer(core, "rgb_array", 10)
     frame = rend.draw(0)
-    assert pixel(frame, robot_pixel(rend, core, 1)) == render.LIVE_RGB
-    assert pixel(frame, robot_pixel(rend, core, 2)) == render.LIVE_RGB
+    assert pixel(frame, robot_pixel(rend, core, 1)) == render.ROBOT_RGB["live"][0]
+    assert pixel(frame, robot_pixel(rend, core, 2)) == render.ROBOT_RGB["live"][0]
 
     core.live[0, 1] = False  # stuck: present, not live
     core.live[0, 2] = core.present[0, 2] = False  # crashed: gone, drawn where it left
@@ -129,12 +129,14 @@ def test_stuck_crashed_and_joined_robots_are_drawn_differently():
     refresh(core)
     frame = rend.draw(0)
 
-    assert pixel(frame, robot_pixel(rend, core, 1)) == render.STUCK_RGB
-    assert count(frame, robot_pixel(rend, core, 2), render.CRASHED_RGB, half=1) > 0  # the x crosses its centre
+    assert pixel(frame, robot_pixel(rend, core, 1)) == render.ROBOT_RGB["stuck"][0]
+    crashed = render.ROBOT_RGB["crashed"][0]
+    assert count(frame, robot_pixel(rend, core, 2), crashed, half=1) > 0  # the x crosses its centre
     joined = robot_pixel(rend, core, 4)
-    assert pixel(frame, joined) == render.LIVE_RGB
-    assert count(frame, joined, render.JOINED_RGB) >= 20  # a ring around it
-    assert count(frame, robot_pixel(rend, core, 0), render.JOINED_RGB) == 0  # none around a robot there from the start
+    assert pixel(frame, joined) == render.ROBOT_RGB["live"][0]
+    assert count(frame, joined, render.ROBOT_RGB["joined"][0]) >= 20  # a ring around it
+    # none around a robot there from the start
+    assert count(frame, robot_pixel(rend, core, 0), render.ROBOT_RGB["joined"][0]) == 0
     left, _ = rend.overlay_lines(0)
     assert "alive 3" in left and "stuck 1, crashed 1" in left
 
@@ -143,11 +145,11 @@ def test_stuck_crashed_and_joined_robots_are_drawn_differently():
     ("angles", "theta", "expected"),
     [
         # Two robots: gap 1.0 is within 2*pi/2 + delta (goal), 2*pi - 1 is above theta = pi (unsafe).
-        ([0.0, 1.0], math.pi, [render.GAP_GOAL_RGB, render.GAP_UNSAFE_RGB]),
+        ([0.0, 1.0], math.pi, [render.GAP_RGB["goal"], render.GAP_RGB["unsafe"]]),
         # Three robots, goal bound 2*pi/3 + 0.2 = 2.29: gaps 2.5 and 2.38 are only safe, 1.4 is in the goal.
-        ([0.0, 2.5, 3.9], math.pi, [render.GAP_SAFE_RGB, render.GAP_GOAL_RGB, render.GAP_SAFE_RGB]),
+        ([0.0, 2.5, 3.9], math.pi, [render.GAP_RGB["safe"], render.GAP_RGB["goal"], render.GAP_RGB["safe"]]),
         # The same with theta = 2.4 < 2.5: red wins over amber.
-        ([0.0, 2.5, 3.9], 2.4, [render.GAP_UNSAFE_RGB, render.GAP_GOAL_RGB, render.GAP_SAFE_RGB]),
+        ([0.0, 2.5, 3.9], 2.4, [render.GAP_RGB["unsafe"], render.GAP_RGB["goal"], render.GAP_RGB["safe"]]),
     ],
 )
 def test_gap_bands_are_coloured_by_size_against_the_goal_bound_and_theta(angles, theta, expected):
@@ -162,11 +164,11 @@ def test_gap_bands_are_coloured_by_size_against_the_goal_bound_and_theta(angles,
 def test_a_lone_robot_and_no_live_robot_draw_without_error():
     core = make_core(n_robots=1, angles=[1.0])
     rend = Renderer(core, "rgb_array", 10)
-    assert pixel(rend.draw(0), shadow_pixel(rend, core, 3.0)) == render.GAP_UNSAFE_RGB  # the full turn
+    assert pixel(rend.draw(0), shadow_pixel(rend, core, 3.0)) == render.GAP_RGB["unsafe"]  # the full turn
     core.live[0, 0] = False
     refresh(core)
     frame = rend.draw(0)
-    assert pixel(frame, robot_pixel(rend, core, 0)) == render.STUCK_RGB
+    assert pixel(frame, robot_pixel(rend, core, 0)) == render.ROBOT_RGB["stuck"][0]
 
 
 @pytest.mark.parametrize("body", ["circle", "square", "triangle", "rectangle", "ngon", "random", "vertices"])
@@ -181,7 +183,7 @@ def test_circle_and_polygon_bodies_fit_the_frame(body):
     for i in range(12):
         x, y = robot_pixel(rend, core, i)
         assert 20 <= x <= 460 and 20 <= y <= 460  # robots keep a margin from the frame's edge
-        assert pixel(frame, (x, y)) == render.LIVE_RGB
+        assert pixel(frame, (x, y)) == render.ROBOT_RGB["live"][0]
 
 
 def test_overlay_shows_status_and_the_fault_margin_or_a_dash_without_one(monkeypatch):
@@ -257,7 +259,7 @@ def test_a_crowded_ring_draws_its_gaps_and_a_sampled_subset_of_markers():
     assert f"markers: every {stride}th robot" in sampled.overlay_lines(0)[0]
 
     def band_pixels(frame: np.ndarray) -> int:
-        colours = np.array([render.GAP_GOAL_RGB, render.GAP_SAFE_RGB, render.GAP_UNSAFE_RGB])
+        colours = np.array([render.GAP_RGB["goal"], render.GAP_RGB["safe"], render.GAP_RGB["unsafe"]])
         return int((frame[:, :, None, :] == colours[None, None]).all(-1).any(-1).sum())
 
     a, b = sampled.draw(0), every.draw(0)
