@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,7 +26,7 @@ from swarm_env.agents.memory import (  # noqa: E402
 )
 from swarm_env.config import EnvConfig  # noqa: E402
 from swarm_env.core import make_core  # noqa: E402
-from tests.train_runs import train_tiny  # noqa: E402
+from tests.train_runs import tiny_memory_template, trained_twice_alike  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")
 
@@ -266,47 +265,11 @@ def test_a_checkpoint_acts_on_one_and_two_hop_layouts_and_refuses_wider_ones(tmp
         LearnedPolicy(EnvConfig(n_robots=6, action_type="discrete"), checkpoint=path)
 
 
-TINY = """
-total_steps = 3000
-seed = {seed}
-threads = 1
-n_steps = 8
-batch_size = 256
-n_epochs = 2
-policy = "memory"
-net_arch = "16"
-features = "reach,tolerance"
-distill_rounds = 2
-distill_ticks = 12
-distill_epochs = 1
-eval_every_steps = 0
-eval = []
-rest_reward = 0.2
-exp_name = "tiny"
-[env]
-episode_s = 3.0
-[[curriculum]]
-envs = 2
-n_robots = 6
-teacher = "oracle"
-[[curriculum]]
-envs = 1
-n_robots = 5
-k_hops = 1
-teacher = "faultaware"
-"""
-
-
-def _train(tmp_path: Path, name: str, seed: int) -> tuple[str, list]:
-    return train_tiny(tmp_path, TINY, name, seed)
+TINY = tiny_memory_template(total_steps=3000, distill_ticks=12, episode_s=3.0, teacher="oracle")
 
 
 def test_the_same_seed_trains_the_same_memory_policy_and_another_seed_does_not(tmp_path):
-    a, da = _train(tmp_path, "a", 1)
-    b, db = _train(tmp_path, "b", 1)
-    c, _ = _train(tmp_path, "c", 2)
-    assert a == b and da == db
-    assert a != c
+    da = trained_twice_alike(tmp_path, TINY)
     assert len(da) == 2 and da[0]["rows"] > 0 and da[1]["rows"] > da[0]["rows"]
 
 

@@ -5,8 +5,6 @@ seed reproduces."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -19,7 +17,7 @@ from swarm_env.agents.rule_choice import RuleBank, rule_from_registry, validate_
 from swarm_env.baselines.adaptive import AdaptiveHeavyBall  # noqa: E402
 from swarm_env.config import EnvConfig  # noqa: E402
 from swarm_env.core import make_core  # noqa: E402
-from tests.train_runs import train_tiny  # noqa: E402
+from tests.train_runs import tiny_memory_template, trained_twice_alike  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")
 
@@ -155,49 +153,13 @@ def test_distillation_counts_every_rule_that_sends_the_labels_command():
         choice_teachers(["oracle"], [r["name"] for r in RULES])
 
 
-TINY = """
-total_steps = 2000
-seed = {seed}
-threads = 1
-n_steps = 8
-batch_size = 256
-n_epochs = 2
-policy = "memory"
-memory_rules = "adaptive_heavyball;stop;faultaware"
-net_arch = "16"
-features = "reach,tolerance"
-distill_rounds = 2
-distill_ticks = 40
-distill_epochs = 1
-eval_every_steps = 0
-eval = []
-rest_reward = 0.2
-exp_name = "tiny"
-[env]
-episode_s = 4.0
-[[curriculum]]
-envs = 2
-n_robots = 6
-teacher = "goal_stop:adaptive_heavyball"
-[[curriculum]]
-envs = 1
-n_robots = 5
-k_hops = 1
-teacher = "faultaware"
-"""
-
-
-def _train(tmp_path: Path, name: str, seed: int) -> tuple[str, list]:
-    return train_tiny(tmp_path, TINY, name, seed)
+TINY = tiny_memory_template(total_steps=2000, distill_ticks=40, episode_s=4.0,
+                            teacher="goal_stop:adaptive_heavyball", memory_rules="adaptive_heavyball;stop;faultaware")
 
 
 @pytest.mark.expensive
 def test_the_same_seed_trains_the_same_rule_choice_policy_and_another_seed_does_not(tmp_path):
-    a, da = _train(tmp_path, "a", 1)
-    b, db = _train(tmp_path, "b", 1)
-    c, _ = _train(tmp_path, "c", 2)
-    assert a == b and da == db
-    assert a != c
+    da = trained_twice_alike(tmp_path, TINY)
     assert len(da) == 2 and da[1]["rows"] > da[0]["rows"] > 0
 
 
