@@ -4,10 +4,8 @@ the training env appends the same commands across auto-resets, and distillation 
 
 from __future__ import annotations
 
-import io
 import json
 import math
-import zipfile
 
 import numpy as np
 import pytest
@@ -22,7 +20,6 @@ from swarm_env import task  # noqa: E402
 from swarm_env.agents.checkpoint import (  # noqa: E402
     architecture,
     architecture_of,
-    make_metadata,
     param_count,
     sb3_policy,
 )
@@ -32,6 +29,7 @@ from swarm_env.agents.symmetric import mirror_index  # noqa: E402
 from swarm_env.baselines.consensus import ConsensusParams, ConsensusPolicy  # noqa: E402
 from swarm_env.config import EnvConfig, as_config  # noqa: E402
 from swarm_env.core import Core  # noqa: E402
+from tests.checkpoint_files import write_checkpoint  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")
 
@@ -288,14 +286,9 @@ def test_a_mixture_checkpoint_with_features_round_trips_through_the_safe_loader(
     experts = experts_for(cfg)
     pol = network(experts, ["reach", "tolerance"], arch="8")
     perturb(pol, 0.2)
-    path = tmp_path / "mix.zip"
-    buf = io.BytesIO()
-    torch.save(pol.state_dict(), buf)
-    with zipfile.ZipFile(path, "w") as zf:
-        zf.writestr("policy.pth", buf.getvalue())
     train = {"policy": "symmetric", "net_arch": "8", "log_std_init": -1.0, "gap_scale": 1.0, "gap_norm": True,
              "features": "reach,tolerance", "experts": experts}
-    path.with_suffix(".json").write_text(json.dumps(make_metadata(cfg, training_steps=1, train_args=train)))
+    path = write_checkpoint(tmp_path / "mix.zip", pol, cfg, train)
     loaded = LearnedPolicy(cfg, checkpoint=path)
     got, want = drive([loaded, FeaturedPolicy(pol, ["reach", "tolerance"], cfg)], cfg)
     np.testing.assert_allclose(got, np.clip(want, -1, 1), atol=1e-6)

@@ -12,11 +12,12 @@ torch = pytest.importorskip("torch")
 from gymnasium import spaces  # noqa: E402
 
 from swarm_env import task  # noqa: E402
-from swarm_env.agents.checkpoint import architecture, architecture_of, make_metadata, sb3_policy  # noqa: E402
+from swarm_env.agents.checkpoint import architecture, architecture_of, sb3_policy  # noqa: E402
 from swarm_env.agents.residual import append_features, feature_values  # noqa: E402
 from swarm_env.baselines.paper import MidpointPolicy  # noqa: E402
 from swarm_env.config import EnvConfig  # noqa: E402
 from swarm_env.core import Core  # noqa: E402
+from tests.checkpoint_files import write_checkpoint  # noqa: E402
 
 # the scale track's kind of config: speed and robot size scaled with the gap (a different reach per gap)
 SCALED = {"n_robots": 100, "max_speed_mps": 0.1257, "robot_radius_m": 0.006, "delta_rad": 0.03}
@@ -124,19 +125,9 @@ def test_a_residual_checkpoint_round_trips_through_the_safe_loader(tmp_path):
     with torch.no_grad():
         for p in pol.parameters():
             p.add_(0.1 * torch.randn_like(p))
-    path = tmp_path / "res.zip"
-    import io
-    import json
-    import zipfile
-
-    buf = io.BytesIO()
-    torch.save(pol.state_dict(), buf)
-    with zipfile.ZipFile(path, "w") as zf:
-        zf.writestr("policy.pth", buf.getvalue())
     train = {"policy": "symmetric", "net_arch": "8", "log_std_init": -1.0, "gap_scale": 1.0, "gap_norm": True,
              "features": "reach", "base": {"rule": "window", "gain": 1.0, "weights": [1.0, 1.0, 1.0]}}
-    cfg = EnvConfig(n_robots=10)
-    path.with_suffix(".json").write_text(json.dumps(make_metadata(cfg, training_steps=1, train_args=train)))
+    path = write_checkpoint(tmp_path / "res.zip", pol, EnvConfig(n_robots=10), train)
     obs, x = observations(EnvConfig(**SCALED))
     loaded = LearnedPolicy(EnvConfig(**SCALED), checkpoint=path)
     a, _ = loaded.predict(obs)
