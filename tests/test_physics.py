@@ -171,6 +171,14 @@ def test_alg2_time_to_goal_agrees_with_the_kinematic_core_within_15_percent():
             assert abs(phys - kin) <= 0.15 * kin, (body, seed, times)
 
 
+def _pushing(t: int, batch: int, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Tick t's (B, N) actions of the pushing schedule: 20 ticks of neighbours driving head-on (turning round every
+    40), then 20 of random full-speed pushes."""
+    if t % 40 < 20:
+        return np.tile(np.where(np.arange(n) % 2 == 0, 1.0, -1.0), (batch, 1)) * (1 if t % 80 < 40 else -1)
+    return rng.choice([-1.0, 1.0], size=(batch, n))
+
+
 @pytest.mark.parametrize(("body", "n"), [("circle", 20), ("square", 20), ("triangle", 20), ("square", 40)])
 def test_robots_never_pass_each_other_under_adversarial_commands(body, n):
     """Pairs driven head-on, then random full-speed pushing, every tick: the cyclic order never changes."""
@@ -184,11 +192,7 @@ def test_robots_never_pass_each_other_under_adversarial_commands(body, n):
     r = core.config.robot_radius_m
     closest = np.inf
     for t in range(160):
-        if t % 40 < 20:
-            a = np.tile(np.where(np.arange(n) % 2 == 0, 1.0, -1.0), (B, 1)) * (1 if t % 80 < 40 else -1)
-        else:
-            a = rng.choice([-1.0, 1.0], size=(B, n))
-        core.step(a)
+        core.step(_pushing(t, B, n, rng))
         unwrapped += np.mod(core.angle_rad - prev + math.pi, TWO_PI) - math.pi
         prev = core.angle_rad.copy()
         for b in range(B):
@@ -406,11 +410,7 @@ def test_crowded_adversarial_pushing_keeps_the_order(body):
     core.reset(seed=1)
     rng = np.random.default_rng(0)
     for t in range(400):
-        if t % 40 < 20:
-            a = np.tile(np.where(np.arange(n) % 2 == 0, 1.0, -1.0), (B, 1)) * (1 if t % 80 < 40 else -1)
-        else:
-            a = rng.choice([-1.0, 1.0], size=(B, n))
-        core.step(a)
+        core.step(_pushing(t, B, n, rng))
     assert np.all(core.order_violations == 0)
     assert all(np.abs(path_error_m(core, b)).max() < core.config.robot_radius_m for b in range(B))
 

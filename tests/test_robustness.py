@@ -79,6 +79,15 @@ def _in_tmpfs(script: str, tmp_path: Path) -> subprocess.CompletedProcess:
 FILL = "dd if=/dev/zero of=$D/fill bs=4096 2>/dev/null; true\n"
 
 
+def _failed_with_one_line(done: subprocess.CompletedProcess, tmp_path: Path) -> str:
+    """Assert that the command in the full tmpfs exited 1 with one line on stderr, the disk being full; its stdout."""
+    out = done.stdout
+    assert "rc=1" in out, out + done.stderr
+    err = (tmp_path / "err").read_text().strip().splitlines()
+    assert len(err) == 1 and "No space left on device" in err[0], err
+    return out
+
+
 def test_a_full_disk_ends_eval_with_one_line_old_file_intact_no_temp_file(tmp_path):
     done = _in_tmpfs(
         "echo '{\"old\": 1}' > $D/out.json\n" + FILL
@@ -86,11 +95,8 @@ def test_a_full_disk_ends_eval_with_one_line_old_file_intact_no_temp_file(tmp_pa
         "cat $D/out.json; ls -A $D; cat $D/../err\n",
         tmp_path,
     )
-    out = done.stdout
-    assert "rc=1" in out, out + done.stderr
+    out = _failed_with_one_line(done, tmp_path)
     assert '{"old": 1}' in out and "fill\nout.json\n" in out  # the old file, and nothing else was left
-    err = (tmp_path / "err").read_text().strip().splitlines()
-    assert len(err) == 1 and "No space left on device" in err[0], err
 
 
 def test_a_full_disk_ends_the_leaderboard_with_the_old_folder_intact(tmp_path):
@@ -100,11 +106,8 @@ def test_a_full_disk_ends_the_leaderboard_with_the_old_folder_intact(tmp_path):
         "cat $D/lb/LEADERBOARD.md; ls -A $D $D/lb\n",
         tmp_path,
     )
-    out = done.stdout
-    assert "rc=1" in out, out + done.stderr
+    out = _failed_with_one_line(done, tmp_path)
     assert "old\n" in out and "fill\nlb\n" in out and "LEADERBOARD.md\nleaderboard.json" in out, out
-    err = (tmp_path / "err").read_text().strip().splitlines()
-    assert len(err) == 1 and "No space left on device" in err[0], err
 
 
 def test_a_read_only_folder_is_refused_before_the_run(tmp_path):

@@ -980,20 +980,20 @@ def test_theorem5_conservative_above_its_range():
 def test_theorem6_goal_when_delta_exceeds_n_tau_dt(n):
     cfg = EnvConfig(n_robots=n, episode_s=40.0)  # delta = 0.2 > n * 0.05 for n <= 3
     assert cfg.delta_rad > n * tau_dt(cfg)
-    B = 100
-    core = Core(cfg, batch_size=B)
-    core.reset(seed=list(range(B)))
-    r, _ = run(cfg, alg2(cfg), core, cfg.max_ticks)
-    assert r.terminated.all() and r.goal_end.all()
+    _alg2_reaches_the_goal_from_every_start(cfg)
 
 
 def test_theorem6_larger_delta_covers_more_robots():
     n, delta = 10, 0.55  # delta > n tau Delta_t = 0.5
     cfg = EnvConfig(n_robots=n, delta_rad=delta, episode_s=40.0)
     assert worst_stop_profile(n, 0.2, cfg.min_separation_rad)[0] <= TWO_PI / n + delta
-    B = 100
-    core = Core(cfg, batch_size=B)
-    core.reset(seed=list(range(B)))
+    _alg2_reaches_the_goal_from_every_start(cfg)
+
+
+def _alg2_reaches_the_goal_from_every_start(cfg: EnvConfig, starts: int = 100) -> None:
+    """Algorithm 2 ends every one of ``starts`` seeded episodes of ``cfg`` in the goal."""
+    core = Core(cfg, batch_size=starts)
+    core.reset(seed=list(range(starts)))
     r, _ = run(cfg, alg2(cfg), core, cfg.max_ticks)
     assert r.terminated.all() and r.goal_end.all()
 
