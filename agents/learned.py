@@ -8,12 +8,16 @@
 
 ``LearnedPolicy(config, checkpoint=None)`` loads ``checkpoint`` (default: ``agents/checkpoints/ppo.zip``,
 the one shipped with the package) and its metadata sidecar (``swarm_env.agents.checkpoint``), checks that the policy
-fits the env of ``config`` (same ``k_hops``, ``privileged_obs``, ``action_type``, hence ``obs_dim``; n, the body and
-the faults may differ) and raises ``ValueError`` if not. ``predict`` returns what SB3's ``PPO.load(...).predict``
-returns for the same input: observations ``(M, obs_dim)`` (or ``(obs_dim,)``, or core-shaped ``(B, N, obs_dim)``) ->
-actions with the observation's leading shape followed by the action's, i.e. ``(M, 1)`` float32 in [-1, 1]
-(continuous), or ``(M,)`` int64 in {0, 1, 2} (discrete). Rows of absent robots (all zeros) get the stop action, as
-with the scripted policies.
+fits the env of ``config`` and raises ``ValueError`` if not: a policy with memory (the shipped ``ppo``,
+``ppo_memory``) pads every layout up to its ``max_hops`` and needs the local observation and commands; any other needs
+the ``k_hops``, ``privileged_obs`` and ``action_type`` it was trained with, hence its ``obs_dim``. n, the body and the
+faults may differ.
+
+``predict`` has the shape of SB3's ``PPO.load(...).predict``: observations ``(M, obs_dim)`` (or ``(obs_dim,)``, or
+core-shaped ``(B, N, obs_dim)``) -> actions with the observation's leading shape followed by the action's, i.e.
+``(M, 1)`` float32 in [-1, 1] (continuous), or ``(M,)`` int64 in {0, 1, 2} (discrete). A policy that chooses among
+rules sends the chosen rule's command. Rows of absent robots (all zeros) get the stop action, as with the scripted
+policies.
 
 Loading never unpickles: the network is rebuilt from the sidecar's architecture and only the ``policy.pth`` tensors
 are read (``swarm_env.agents.checkpoint.load_policy_network``), so a checkpoint file from anyone can be evaluated
@@ -35,9 +39,11 @@ from swarm_env.config import EnvConfig
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
 DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "ppo.zip"
-"""The shipped policy ``ppo``: a learned choice among local consensus rules, distilled from a teacher rule per
-training group and fine-tuned by PPO (docs/training.md). The earlier checkpoints ``ppo_residual.zip``,
-``ppo_default.zip`` (trained on v0) and ``ppo_v1.zip`` stay beside it, loadable by path."""
+"""The shipped policy ``ppo``: a learned per-robot choice among adaptive local rules with memory
+(``agents.rule_choice``), for every layout up to two hops, taught by DAgger from a privileged teacher, then
+fine-tuned by PPO on the v3 train splits (docs/training.md). The rule-switching policy of v2 stays registered as
+``ppo_switching``; the earlier checkpoints ``ppo_residual.zip``, ``ppo_default.zip`` (trained on v0) and
+``ppo_v1.zip`` stay beside it, loadable by path."""
 
 
 MAX_THREADS = 256
@@ -187,10 +193,6 @@ def _shipped(name: str, doc: str) -> Any:
 
 
 ppo_switching = _shipped("ppo_switching", "The rule-switching policy over five local consensus rules, trained on the "
-                         "v2 train splits (``agents/checkpoints/ppo_switching.zip``: the v2 ``ppo``'s weights).")
+                         "v2 train splits, for two-hop layouts (``agents/checkpoints/ppo_switching.zip``).")
 ppo_memory = _shipped("ppo_memory", "The memory policy for every layout up to two hops (``agents.memory``), distilled "
                       "from the oracle and rules, then PPO (``agents/checkpoints/ppo_memory.zip``).")
-ppo_v3 = _shipped("ppo_v3", "The learned choice among adaptive local rules with memory for every v3 layout "
-                  "(``agents.rule_choice``): the adaptive heavy-ball rule, an exact stop or the fault-aware rule per "
-                  "robot and planning tick, taught by a privileged stop-in-G teacher, then PPO "
-                  "(``agents/checkpoints/ppo_v3.zip``).")

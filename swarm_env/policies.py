@@ -446,11 +446,11 @@ register_policy(
 )
 register_policy(
     "ppo", "swarm_env.agents.learned:LearnedPolicy",
-    summary="learned choice among five local consensus rules per robot and tick (distilled, then PPO)",
+    summary="learned per-robot choice among adaptive local rules with memory, any layout up to k = 2: DAgger from a "
+            "privileged teacher, then PPO",
 )
 register_policy("ppo_switching", "swarm_env.agents.learned:ppo_switching",
-                summary="learned choice among five local consensus rules per robot and tick (the v2 policy, kept)")
+                summary="learned choice among five local consensus rules per robot and tick, two-hop layouts (the v2 "
+                        "policy)")
 register_policy("ppo_memory", "swarm_env.agents.learned:ppo_memory",
                 summary="learned command with memory, any layout up to k = 2: DAgger from oracle and rules, then PPO")
-register_policy("ppo_v3", "swarm_env.agents.learned:ppo_v3",
-                summary="learned choice with memory among heavy-ball, stop and fault-aware rules, layouts up to k = 2")

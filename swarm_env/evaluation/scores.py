@@ -290,9 +290,9 @@ def tasks_of(records: Sequence[Mapping[str, Any]], kinds: Mapping[str, str]) -> 
 
 
 LEARNED_POLICY = "ppo"
-"""The registered learned policy of suites v0-v2 (the choice among tuned rules, trained on the v2 train splits)."""
-V3_LEARNED_POLICY = "ppo_v3"
-"""The registered learned policy trained on the v3 train splits (a per-robot choice among rules, with memory)."""
+"""The registered learned policy that every suite's README block sets against its strongest scripted local rule: a
+per-robot choice among adaptive local rules with memory, trained on the v3 train splits, that runs on every layout
+of every suite (docs/training.md)."""
 
 
 class V1Scoring:
@@ -408,7 +408,7 @@ class V3Scoring:
                "safe_rate_ceiling")
     references: tuple[str, ...] = (V3_CEILING_POLICY, V3_REFERENCE_POLICY)
     reference_kinds = ("resilience",)
-    learned = V3_LEARNED_POLICY
+    learned = LEARNED_POLICY
     headroom_target = {"oracle": V3_CEILING_POLICY, "scripted_iqm": 0.75, "scripted_fail": None, "oracle_iqm": 0.95}
     """A track has headroom when its strongest scripted local rule's IQM is at most 0.75 while the policy that
     meets the proved ceilings (the oracle at rest, ``oracle_rest``) scores at least 0.95."""
