@@ -24,7 +24,7 @@ pytest.importorskip("stable_baselines3")
 
 import swarm_env  # noqa: E402
 from swarm_env.agents.checkpoint import EMBEDDED, load_policy_network  # noqa: E402
-from swarm_env.agents.learned import DEFAULT_CHECKPOINT, LearnedPolicy  # noqa: E402
+from swarm_env.agents.learned import CHECKPOINT_DIR, DEFAULT_CHECKPOINT, LearnedPolicy  # noqa: E402
 from swarm_env.config import EnvConfig  # noqa: E402
 
 
@@ -38,10 +38,15 @@ class _Payload:
         return (Path.touch, (Path(self.path),))
 
 
-def _copy_shipped(tmp_path: Path, name: str = "evil") -> Path:
+SWITCHING = CHECKPOINT_DIR / "ppo_switching.zip"
+"""A shipped checkpoint whose network reads the env's observation as it is (a fixed layout, ``ppo_switching``); the
+shipped ``ppo`` reads its memory encoding of any layout up to two hops."""
+
+
+def _copy_shipped(tmp_path: Path, name: str = "evil", source: Path = DEFAULT_CHECKPOINT) -> Path:
     dst = tmp_path / f"{name}.zip"
-    shutil.copy(DEFAULT_CHECKPOINT, dst)
-    shutil.copy(DEFAULT_CHECKPOINT.with_suffix(".json"), dst.with_suffix(".json"))
+    shutil.copy(source, dst)
+    shutil.copy(source.with_suffix(".json"), dst.with_suffix(".json"))
     return dst
 
 
@@ -111,7 +116,7 @@ def test_a_pickle_inside_policy_pth_is_refused_and_not_run(tmp_path):
 
 
 def _corrupt(tmp_path: Path, how: str) -> Path:
-    path = _copy_shipped(tmp_path, how)
+    path = _copy_shipped(tmp_path, how, SWITCHING if how == "obs_dim" else DEFAULT_CHECKPOINT)
     if how == "truncated":
         raw = path.read_bytes()
         path.write_bytes(raw[: len(raw) // 2])
@@ -129,13 +134,15 @@ def _corrupt(tmp_path: Path, how: str) -> Path:
                 zf.writestr(n, b)
     elif how == "not_a_zip":
         path.write_bytes(b"hello")
-    elif how in ("obs_dim", "net_arch", "huge_net", "bad_json", "class"):
+    elif how in ("obs_dim", "history", "net_arch", "huge_net", "bad_json", "class"):
         side = path.with_suffix(".json")
         meta = json.loads(side.read_text())
         if how == "obs_dim":  # the network's first layer no longer fits the sidecar's observation
             meta["observation"]["obs_dim"] = 22
             meta["observation"]["k_hops"] = 3
             meta["config"]["k_hops"] = 3
+        elif how == "history":  # the memory network's first layer no longer fits the sidecar's window of past frames
+            meta["policy"]["memory"]["history"] += 1
         elif how == "net_arch":  # the architecture is read from "policy" (older sidecars: from "train")
             if "policy" in meta:
                 meta["policy"]["net_arch"] = [32, 32]
@@ -154,7 +161,8 @@ def _corrupt(tmp_path: Path, how: str) -> Path:
     return path
 
 
-CORRUPTIONS = ["truncated", "flipped", "no_policy", "not_a_zip", "obs_dim", "net_arch", "huge_net", "bad_json", "class"]
+CORRUPTIONS = ["truncated", "flipped", "no_policy", "not_a_zip", "obs_dim", "history", "net_arch", "huge_net",
+               "bad_json", "class"]
 
 
 @pytest.mark.parametrize("how", CORRUPTIONS)
@@ -166,7 +174,7 @@ def test_a_broken_checkpoint_is_refused_with_a_value_error(tmp_path, how):
     assert "\n" not in str(err.value) and path.stem in str(err.value)
 
 
-@pytest.mark.parametrize("how", ["truncated", "flipped", "obs_dim"])
+@pytest.mark.parametrize("how", ["truncated", "flipped", "obs_dim", "history"])
 def test_cli_refuses_a_broken_checkpoint_with_exit_2_and_one_line(tmp_path, how):
     path = _corrupt(tmp_path, how)
     extra = ["--k-hops", "3"] if how == "obs_dim" else []
@@ -182,13 +190,31 @@ def test_cli_refuses_a_broken_checkpoint_with_exit_2_and_one_line(tmp_path, how)
 
 
 def test_the_sb3_zip_still_loads_in_sb3():
+    """The shipped ``ppo`` zip is an SB3 checkpoint: ``PPO.load`` reads the network our loader rebuilds from the
+    sidecar; on the same input (the memory encoding of the observation, with its rules' commands) SB3's action is
+    the chosen rule, ours that rule's command."""
     from stable_baselines3 import PPO
 
     model = PPO.load(DEFAULT_CHECKPOINT, device="cpu")
     net = load_policy_network(DEFAULT_CHECKPOINT)
     obs = np.random.default_rng(1).random((9, 16)).astype(np.float32) * 0.3
+    pol = swarm_env.make_policy("ppo", EnvConfig(n_robots=9))
+    ours = pol.predict(obs, episode_start=np.ones(9, dtype=bool))[0]
+    assert ours.shape == (9, 1)
+    net_in = pol.inputs.encoder.last
+    theirs = model.predict(net_in, deterministic=True)[0]
+    np.testing.assert_array_equal(ours.reshape(-1), net_in[np.arange(9), pol.inputs.encoder.out.rules.start + theirs])
+    assert type(net) is type(model.policy)
+
+
+def test_the_switching_sb3_zip_still_loads_in_sb3():
+    from stable_baselines3 import PPO
+
+    model = PPO.load(SWITCHING, device="cpu")
+    net = load_policy_network(SWITCHING)
+    obs = np.random.default_rng(1).random((9, 16)).astype(np.float32) * 0.3
     cfg = EnvConfig(n_robots=9)
-    pol = swarm_env.make_policy("ppo", cfg)
+    pol = swarm_env.make_policy("ppo_switching", cfg)
     start = np.ones(9, dtype=bool)
     ours = pol.predict(obs, episode_start=start)[0]
     assert ours.shape == (9, 1)
