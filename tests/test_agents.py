@@ -286,6 +286,46 @@ def test_the_switching_policy_is_odd_in_the_mirror_and_its_value_even():
     np.testing.assert_allclose(vm, v, atol=1e-5)
 
 
+def _features(scenario, cfg: EnvConfig) -> tuple:
+    """What sets one variant's layout and dynamics apart: hops, sensing range, backend (and transport), scale, spare
+    slots, faults, noise, lost messages, bias, adversaries, heterogeneous robots, per-episode draws, the body."""
+    return (cfg.k_hops, cfg.sensing_range_rad is not None, cfg.backend, scenario.transport is not None,
+            cfg.n_slots >= 1000, cfg.n_spare > 0, cfg.crash_rate_hz > 0 or bool(cfg.fault_events),
+            cfg.stuck_rate_hz > 0, cfg.corrupt_rate_hz > 0, cfg.sensor_noise_rad > 0, cfg.message_loss_prob > 0,
+            cfg.sensor_bias_rad != 0, max(cfg.adversary_share) > 0, tuple(cfg.speed_factor_range) != (1.0, 1.0),
+            cfg.period_max_ticks is not None, cfg.max_accel_radps2 is not None, bool(cfg.draw), cfg.body)
+
+
+def test_ppo_runs_on_every_layout_and_feature_of_every_suite():
+    """The shipped ``ppo`` is built as a board builds it and steps a few ticks on one variant of each distinct set of
+    features of every suite v0..v3 (the largest ring of each: n = 10000 on v1's scale track), k = 1 and 2, with and
+    without a sensing range, messages lost or not, pymunk, drawn episodes: no variant is left out or refused."""
+    from swarm_env.core import make_core
+    from swarm_env.evaluation.board import runs_on
+    from swarm_env.evaluation.harness import episode_batches, policy_config, resolve_policy
+    from swarm_env.evaluation.suites import SUITES, get_suite
+
+    picked: dict[tuple, tuple[str, EnvConfig]] = {}
+    for suite in SUITES:
+        for sc, _ in get_suite(suite).entries():
+            for label, cfg in sc.configs():
+                key = _features(sc, cfg)
+                if key not in picked or cfg.n_slots > picked[key][1].n_slots:
+                    picked[key] = (f"{sc.id}/{label}", cfg)
+    assert {k[0] for k in picked} == {1, 2} and max(c.n_slots for _, c in picked.values()) >= 10000
+    for where, cfg in picked.values():
+        assert runs_on("ppo", cfg), where
+        pol = resolve_policy("ppo", policy_config("ppo", cfg))  # what the board's `builds` tries: no ValueError
+        ((episode, seeds),) = list(episode_batches(policy_config("ppo", cfg), [0]))
+        core = make_core(episode, batch_size=1)
+        core.reset(seed=seeds)
+        for t in range(3):
+            rows = core.observe().reshape(episode.n_slots, -1)
+            act, _ = pol.predict(rows, episode_start=np.full(len(rows), t == 0))
+            assert act.shape == (episode.n_slots, 1) and np.all(np.abs(act) <= 1.0), where
+            core.step(act.reshape(1, episode.n_slots))
+
+
 TARGET_SEEDS = list(range(100))
 CRASH = {"n_robots": 12, "theta_rad": 2 * math.pi / 3, "crash_rate_hz": 0.05, "min_live_robots": 6}
 

@@ -311,17 +311,20 @@ def test_the_same_seed_trains_the_same_memory_policy_and_another_seed_does_not(t
 
 
 def test_the_switching_row_is_the_v2_policy_and_its_checkpoint_is_hashed_by_the_board():
+    """``ppo_switching`` loads the rule-switching checkpoint trained on the v2 train splits, beside the shipped
+    ``ppo`` (the rule-choice policy with memory), and a board hashes the file each of them loads."""
     import swarm_env
     from swarm_env.evaluation.board import _policy_provenance
 
     cfg = EnvConfig(n_robots=10)
     a, b = swarm_env.make_policy("ppo_switching", cfg), swarm_env.make_policy("ppo", cfg)
     assert a.checkpoint.name == "ppo_switching.zip" and b.checkpoint.name == "ppo.zip"
-    for t, rows in enumerate(rollout_rows(cfg, 6, seed=4)):
-        start = np.full(len(rows), t == 0)
-        np.testing.assert_array_equal(a.predict(rows, episode_start=start)[0], b.predict(rows, episode_start=start)[0])
-    code = _policy_provenance("ppo_switching")["code"]
-    assert code["checkpoint_sha256"] == hashlib.sha256(a.checkpoint.read_bytes()).hexdigest()
+    assert a.metadata["policy"]["class"] == "switching" and b.metadata["policy"]["class"] == "memory"
+    assert a.metadata["eval"] and all(name in {"precision", "scale", "resilience", "realism", "bodies"}
+                                      for name in a.metadata["eval"])
+    for pol, name in ((a, "ppo_switching"), (b, "ppo")):
+        code = _policy_provenance(name)["code"]
+        assert code["checkpoint_sha256"] == hashlib.sha256(pol.checkpoint.read_bytes()).hexdigest()
 
 
 def test_the_registered_memory_policy_acts_on_one_and_two_hop_layouts():

@@ -247,8 +247,8 @@ def test_the_rules_hold_the_command_sent_so_a_stop_does_not_shorten_their_measur
     assert (enc.bank.policies[0].state.period_ticks == 4).all()
 
 
-def test_the_registered_v3_policy_acts_on_every_v3_layout_and_sends_only_its_rules_commands():
-    """``ppo_v3`` loads the shipped checkpoint on the one- and two-hop layouts of the v3 tracks (a sensing range,
+def test_the_shipped_policy_acts_on_every_v3_layout_and_sends_only_its_rules_commands():
+    """``ppo`` loads the shipped checkpoint on the one- and two-hop layouts of the v3 tracks (a sensing range,
     lost messages, adversaries), sends on every tick one of its three rules' commands (or 0), and refuses three
     hops with what to do."""
     import swarm_env
@@ -257,7 +257,7 @@ def test_the_registered_v3_policy_acts_on_every_v3_layout_and_sends_only_its_rul
     for track in ("sparse", "adversarial", "resilience"):
         sc = track_scenarios(3, "train", track)[0]
         cfg = EnvConfig.from_kwargs({**sc.base, **{k: v for k, v in sc.variants[0][1].items() if k != "draw"}})
-        pol = swarm_env.make_policy("ppo_v3", cfg)
+        pol = swarm_env.make_policy("ppo", cfg)
         core = make_core(cfg, batch_size=2)
         core.reset(seed=[0, 1])
         for t in range(30):
@@ -269,4 +269,4 @@ def test_the_registered_v3_policy_acts_on_every_v3_layout_and_sends_only_its_rul
             assert np.all(np.any(np.abs(cmds - sent[:, None]) <= 1e-7, axis=1) | (sent == 0))
             core.step(sent.reshape(2, cfg.n_slots))
     with pytest.raises(ValueError, match="max_hops"):
-        swarm_env.make_policy("ppo_v3", EnvConfig(n_robots=8, k_hops=3))
+        swarm_env.make_policy("ppo", EnvConfig(n_robots=8, k_hops=3))
