@@ -509,13 +509,32 @@ def test_the_v1_training_config_uses_train_splits_only():
     assert {e["scenario"] for e in args.eval} == {s.id for s in track_scenarios(1, "train") if s.transport is None}
 
 
-def test_the_shipped_training_config_uses_v2_train_splits_only_and_teachers_among_its_rules():
+def test_the_shipped_training_config_uses_v3_train_splits_only_and_teachers_among_its_rules():
     from pathlib import Path
 
     from swarm_env.evaluation.scenarios import get_scenario, track_scenarios
     from swarm_env.train.ppo import parse_args, resolve_curriculum
 
     path = Path(__file__).resolve().parents[1] / "agents" / "checkpoints" / "ppo.toml"
+    args = parse_args(["--config", str(path)])
+    assert args.exp_name == "ppo"
+    named = [g["scenario"] for g in args.curriculum + args.eval if "scenario" in g]
+    assert named and all(get_scenario(s).split == "train" and s.endswith("-train-v3") for s in named)
+    assert {e["scenario"] for e in args.eval} == {s.id for s in track_scenarios(3, "train")}
+    # the rule-choice policy with memory, for both layouts; every teacher ends in one of its rules
+    rules = {n.strip() for n in args.memory_rules.split(";")}
+    assert args.policy == "memory" and args.memory_hops == 2 and {"stop", "adaptive_heavyball"} <= rules
+    assert {g.get("k_hops", 2) for g in resolve_curriculum(args.curriculum)} == {1, 2}
+    assert args.distill_rounds >= 1 and all(g["teacher"].split(":")[-1] in rules for g in args.curriculum)
+
+
+def test_the_switching_training_config_uses_v2_train_splits_only_and_teachers_among_its_rules():
+    from pathlib import Path
+
+    from swarm_env.evaluation.scenarios import get_scenario, track_scenarios
+    from swarm_env.train.ppo import parse_args, resolve_curriculum
+
+    path = Path(__file__).resolve().parents[1] / "agents" / "checkpoints" / "ppo_switching.toml"
     args = parse_args(["--config", str(path)])
     named = [g["scenario"] for g in args.curriculum + args.eval if "scenario" in g]
     assert named and all(get_scenario(s).split == "train" and s.endswith("-train-v2") for s in named)
