@@ -6,9 +6,10 @@
 
 Every evaluation of a run (its ``eval.jsonl``, written by ``python -m swarm_env.train.ppo``) with the IQM score of
 each scored track (the track's train-split scenario on its own seeds) and their sum, which is what the run's
-``best`` checkpoint maximises. The candidate configs are in ``studies/ppo_candidates/``; the shipped one is
-``agents/checkpoints/ppo.toml``. ``--variants`` reads a board's ``leaderboard.json`` (``swarm-env leaderboard
---suite v2-train``) and prints each policy's mean score on each variant: how the distillation teachers were chosen.
+``best`` checkpoint maximises. The rule-switching candidates' configs are in ``studies/ppo_candidates/``; the one
+chosen is ``agents/checkpoints/ppo_switching.toml``. ``--variants`` reads a board's ``leaderboard.json``
+(``swarm-env leaderboard --suite v2-train``) and prints each policy's mean score on each variant: how the
+distillation teachers were chosen.
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ from swarm_env.io import atomic_write_text
 SCENARIOS = ("churn-v0", "failures-v0", "polygons-v0", "realism-v0", "transport-v0", "precision-train-v1",
              "scale-train-v1", "bodies-train-v2", "resilience-train-v2", "realism-train-v2",
              "transport-train-square8-v2")
-POLICIES = ("midpoint", "alg1", "alg2", "oracle", "random", "faultaware", "filtered", "ppo")
+POLICIES = ("midpoint", "alg1", "alg2", "oracle", "random", "faultaware", "filtered", "ppo", "ppo_switching")
 
 
 def dump(scenarios: Sequence[str], policies: Sequence[str], seeds: Sequence[int], episode_s: float,

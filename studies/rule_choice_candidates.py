@@ -1,6 +1,6 @@
 """Train-split scores of rule-choice candidates on the v3 tracks, against the strongest registered local rule.
 
-    python -m studies.rule_choice_candidates --policies ppo_v3,adaptive_heavyball,faultaware
+    python -m studies.rule_choice_candidates --policies ppo,adaptive_heavyball,faultaware
     python -m studies.rule_choice_candidates --policies runs/<run>/best.zip --reference adaptive_heavyball
     python -m studies.rule_choice_candidates --policies "adaptive_heavyball[gain=1.5]" --tracks sparse
 

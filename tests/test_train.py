@@ -543,3 +543,21 @@ def test_the_switching_training_config_uses_v2_train_splits_only_and_teachers_am
     experts = {n.strip() for n in args.experts.split(",")}
     assert args.policy == "switching" and args.base is None and "reach" in args.features
     assert args.distill_rounds >= 1 and all(g["teacher"] in experts for g in args.curriculum)
+
+
+def test_the_targets_check_names_the_policy_it_checks(tmp_path, monkeypatch):
+    """``python -m swarm_env.train.targets --policy NAME`` measures that registered policy (its rows carry its name)
+    and refuses a name it cannot set against the references."""
+    from swarm_env.train import targets
+
+    monkeypatch.setattr(targets, "SCENARIOS", [{"name": "n10", "n_robots": 6, "episode_s": 3.0}])
+    monkeypatch.setattr(targets, "TARGETS", [("n10", "safe_rate", "alg2", "ge")])
+    out = tmp_path / "t.json"
+    status = targets.main(["--policy", "ppo_switching", "--seeds", "2", "--json", str(out)])
+    rows = json.loads(out.read_text())["results"]["n10"]
+    assert set(rows) == {"ppo_switching", "alg2", "midpoint"} and status in (0, 1)
+    assert status == (0 if rows["ppo_switching"]["safe_rate"] >= rows["alg2"]["safe_rate"] else 1)
+    for bad in ("midpoint", "no_such_policy"):
+        with pytest.raises(SystemExit) as err:
+            targets.main(["--policy", bad, "--seeds", "1"])
+        assert err.value.code == 2
