@@ -399,8 +399,9 @@ class TrackBoard:
             if "not_counted" in v["headroom"]:
                 parts.append(f"\nThis track is left out of the headroom count: {v['headroom']['not_counted']}\n")
             if v["not_run"]:
-                parts.append(f"\nNot run: {', '.join(v['not_run'])} (privileged observation above "
-                             f"{PRIVILEGED_MAX_SLOTS} slots), so not ranked here.")
+                parts.append(f"\nNot run: {', '.join(v['not_run'])} (a layout the policy refuses, e.g. one hop for a "
+                             f"two-hop policy, or a privileged observation above {PRIVILEGED_MAX_SLOTS} slots), so "
+                             "not ranked here.")
                 if v["partial_rows"]:
                     labels = ", ".join(t[1] for t in v["partial_tasks"])
                     parts.append(f" On the variants every policy ran ({labels}):\n\n"
