@@ -401,8 +401,10 @@ def _scenarios(args: argparse.Namespace) -> int:
 
 
 def _policies(args: argparse.Namespace) -> int:
-    for spec in swarm_env.registered_policies():
-        print(f"{spec.name:<10} {spec.summary}")
+    specs = list(swarm_env.registered_policies())
+    width = max((len(spec.name) for spec in specs), default=0)
+    for spec in specs:
+        print(f"{spec.name:<{width}} {spec.summary}")
     return 0
 
 
