@@ -509,13 +509,32 @@ def test_the_v1_training_config_uses_train_splits_only():
     assert {e["scenario"] for e in args.eval} == {s.id for s in track_scenarios(1, "train") if s.transport is None}
 
 
-def test_the_shipped_training_config_uses_v2_train_splits_only_and_teachers_among_its_rules():
+def test_the_shipped_training_config_uses_v3_train_splits_only_and_teachers_among_its_rules():
     from pathlib import Path
 
     from swarm_env.evaluation.scenarios import get_scenario, track_scenarios
     from swarm_env.train.ppo import parse_args, resolve_curriculum
 
     path = Path(__file__).resolve().parents[1] / "agents" / "checkpoints" / "ppo.toml"
+    args = parse_args(["--config", str(path)])
+    assert args.exp_name == "ppo"
+    named = [g["scenario"] for g in args.curriculum + args.eval if "scenario" in g]
+    assert named and all(get_scenario(s).split == "train" and s.endswith("-train-v3") for s in named)
+    assert {e["scenario"] for e in args.eval} == {s.id for s in track_scenarios(3, "train")}
+    # the rule-choice policy with memory, for both layouts; every teacher ends in one of its rules
+    rules = {n.strip() for n in args.memory_rules.split(";")}
+    assert args.policy == "memory" and args.memory_hops == 2 and {"stop", "adaptive_heavyball"} <= rules
+    assert {g.get("k_hops", 2) for g in resolve_curriculum(args.curriculum)} == {1, 2}
+    assert args.distill_rounds >= 1 and all(g["teacher"].split(":")[-1] in rules for g in args.curriculum)
+
+
+def test_the_switching_training_config_uses_v2_train_splits_only_and_teachers_among_its_rules():
+    from pathlib import Path
+
+    from swarm_env.evaluation.scenarios import get_scenario, track_scenarios
+    from swarm_env.train.ppo import parse_args, resolve_curriculum
+
+    path = Path(__file__).resolve().parents[1] / "agents" / "checkpoints" / "ppo_switching.toml"
     args = parse_args(["--config", str(path)])
     named = [g["scenario"] for g in args.curriculum + args.eval if "scenario" in g]
     assert named and all(get_scenario(s).split == "train" and s.endswith("-train-v2") for s in named)
@@ -524,3 +543,21 @@ def test_the_shipped_training_config_uses_v2_train_splits_only_and_teachers_amon
     experts = {n.strip() for n in args.experts.split(",")}
     assert args.policy == "switching" and args.base is None and "reach" in args.features
     assert args.distill_rounds >= 1 and all(g["teacher"] in experts for g in args.curriculum)
+
+
+def test_the_targets_check_names_the_policy_it_checks(tmp_path, monkeypatch):
+    """``python -m swarm_env.train.targets --policy NAME`` measures that registered policy (its rows carry its name)
+    and refuses a name it cannot set against the references."""
+    from swarm_env.train import targets
+
+    monkeypatch.setattr(targets, "SCENARIOS", [{"name": "n10", "n_robots": 6, "episode_s": 3.0}])
+    monkeypatch.setattr(targets, "TARGETS", [("n10", "safe_rate", "alg2", "ge")])
+    out = tmp_path / "t.json"
+    status = targets.main(["--policy", "ppo_switching", "--seeds", "2", "--json", str(out)])
+    rows = json.loads(out.read_text())["results"]["n10"]
+    assert set(rows) == {"ppo_switching", "alg2", "midpoint"} and status in (0, 1)
+    assert status == (0 if rows["ppo_switching"]["safe_rate"] >= rows["alg2"]["safe_rate"] else 1)
+    for bad in ("midpoint", "no_such_policy"):
+        with pytest.raises(SystemExit) as err:
+            targets.main(["--policy", bad, "--seeds", "1"])
+        assert err.value.code == 2
