@@ -43,7 +43,8 @@ def test_the_block_names_the_suites_own_learned_policy():
                                        rows=(V3_SCORING.learned, "tuned_x"))}}
     block = readme_block(result, "leaderboard/v3")
     assert f"learned `{V3_SCORING.learned}`" in block and "P(> tuned_x) 0.80 [0.70, 0.90]" in block
-    # one learned policy for every suite: the one trained on the v3 train splits, which runs on every layout
+    # each suite's block shows the learned policy trained on its own train splits
     from swarm_env.evaluation.scores import V1_SCORING
 
-    assert V3_SCORING.learned == V2_SCORING.learned == V1_SCORING.learned == "ppo"
+    assert V3_SCORING.learned == "ppo"
+    assert V2_SCORING.learned == V1_SCORING.learned == "ppo_switching"

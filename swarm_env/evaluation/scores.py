@@ -290,9 +290,13 @@ def tasks_of(records: Sequence[Mapping[str, Any]], kinds: Mapping[str, str]) -> 
 
 
 LEARNED_POLICY = "ppo"
-"""The registered learned policy that every suite's README block sets against its strongest scripted local rule: a
+"""The shipped learned policy, which the v3 README block sets against each track's strongest scripted local rule: a
 per-robot choice among adaptive local rules with memory, trained on the v3 train splits, that runs on every layout
 of every suite (docs/training.md)."""
+V2_LEARNED_POLICY = "ppo_switching"
+"""The learned policy trained on the v2 train splits (a choice among five tuned consensus rules), which the v1 and v2
+README blocks set against each track's strongest scripted local rule: each block shows the policy trained for its
+suite's tracks."""
 
 
 class V1Scoring:
@@ -308,7 +312,7 @@ class V1Scoring:
 
     references: tuple[str, ...] = ()
     """Policies whose records the scores need (none)."""
-    learned = LEARNED_POLICY
+    learned = V2_LEARNED_POLICY
     """The learned policy the README block sets against each track's strongest scripted local rule."""
 
     def prepare(self, records: Sequence[Mapping[str, Any]]) -> V1Scoring:
@@ -341,7 +345,7 @@ class V2Scoring:
                "oracle's safe time on the same seed")
     references: tuple[str, ...] = (REFERENCE_POLICY,)
     reference_kinds = ("resilience",)
-    learned = LEARNED_POLICY
+    learned = V2_LEARNED_POLICY
 
     def __init__(self, reference_safe: Mapping[tuple[str, str, int], float] | None = None) -> None:
         self.reference_safe = dict(reference_safe or {})
