@@ -3,7 +3,7 @@
     python -m studies.rule_choice_candidates --policies ppo,adaptive_heavyball,faultaware
     python -m studies.rule_choice_candidates --policies runs/<run>/best.zip --reference adaptive_heavyball
     python -m studies.rule_choice_candidates --policies "adaptive_heavyball[gain=1.5]" --tracks sparse
-    python -m studies.rule_choice_candidates --policies ppo_v3 --tracks hidden \
+    python -m studies.rule_choice_candidates --policies ppo --tracks hidden \
         --hidden-box "30,34;7,10;0.3,0.4;0.03,0.045"
 
 Every policy runs on each v3 track's train split (``track_scenarios(3, "train", track)``: the train board's
