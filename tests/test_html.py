@@ -236,7 +236,9 @@ def test_every_policy_has_a_card_with_its_source_parameters_and_hashes(cut_page,
     prov = board["provenance"]["policies"]
     ppo = cards["ppo"]
     assert prov["ppo"]["code"]["checkpoint_sha256"][:16] in ppo and "learned" in ppo and "local" in ppo
-    assert "training steps" in ppo and "6000000" in ppo  # the budget, from the checkpoint's metadata
+    sidecar = json.loads((Path(__file__).resolve().parents[1] / "agents" / "checkpoints" / "ppo.json").read_text())
+    steps = sidecar["train"]["total_steps"]
+    assert "training steps" in ppo and f">{steps}<" in ppo  # the budget, from the checkpoint's metadata
     assert "python -m swarm_env.train.ppo" in ppo  # how to retrain it
     assert "learning curve" in ppo
     assert "privileged" in cards["alg1"] and "paper" in cards["midpoint"].lower()

@@ -50,7 +50,8 @@ def test_every_candidate_config_parses_and_trains_on_train_splits_only():
     assert configs
     for path in configs:
         args = parse_args(["--config", str(path)])
-        assert args.exp_name == path.stem and args.experts and args.distill_rounds >= 1
+        # distilled from teachers: among expert rules, or among a memory policy's own rules
+        assert args.exp_name == path.stem and (args.experts or args.memory_rules) and args.distill_rounds >= 1
         named = [g["scenario"] for g in args.curriculum + args.eval if "scenario" in g]
         assert named and all(get_scenario(s).split == "train" for s in named)
         training_groups(args.env, args.curriculum)  # refuses a test-split configuration
