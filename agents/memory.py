@@ -56,8 +56,6 @@ MAX_HISTORY = 16
 """The most past frames in the window."""
 SINCE_CAP_TICKS = 50
 """The ticks-since-last-plan input is capped here (and divided by 10)."""
-GAP_FEATURES = ("reach", "reach_longest", "tolerance")
-"""The policy features (``agents.residual.FEATURES``) that are in gap units: normalised like the gaps."""
 
 
 def validate_memory(spec: Any, source: str = "policy") -> dict[str, Any]:
@@ -67,10 +65,11 @@ def validate_memory(spec: Any, source: str = "policy") -> dict[str, Any]:
 
     if not isinstance(spec, Mapping):
         raise ValueError(f"{source}: the memory description must be an object, got {type(spec).__name__}")
-    unknown = sorted(set(spec) - {"max_hops", "history", "stride", "features", "power", "rules", "stop_margin"})
+    unknown = sorted(set(spec) - {"max_hops", "history", "stride", "features", "power", "rules", "stop_margin",
+                                  "stop_gate"})
     if unknown:
         raise ValueError(f"{source}: unknown memory field(s) {unknown}; known: max_hops, history, stride, features, "
-                         "power, rules, stop_margin")
+                         "power, rules, stop_margin, stop_gate")
 
     def whole(name: str, lo: int, hi: int, default: int) -> int:
         v = spec.get(name, default)
@@ -84,7 +83,7 @@ def validate_memory(spec: Any, source: str = "policy") -> dict[str, Any]:
     out["power"] = whole("power", 1, 3, 1)
     if spec.get("rules"):
         # a choice among scripted rules (agents.rule_choice): their commands are inputs, the action picks one
-        from swarm_env.agents.rule_choice import validate_rules
+        from swarm_env.agents.rule_choice import CONSENSUS, STOP, validate_rules
 
         out["rules"] = validate_rules(spec["rules"], out["max_hops"], source)
         margin = spec.get("stop_margin", [0.0, 0.0])
@@ -93,8 +92,62 @@ def validate_memory(spec: Any, source: str = "policy") -> dict[str, Any]:
             raise ValueError(f"{source}: memory stop_margin must be two numbers in [-20, 20] (added to the stop "
                              f"rule's logit of a moving and of a resting robot), got {margin!r}")
         out["stop_margin"] = [float(v) for v in margin]
-    elif "stop_margin" in spec:
-        raise ValueError(f"{source}: memory stop_margin needs rules (a choice among rules with a stop)")
+        gate = spec.get("stop_gate")
+        if gate is not None:
+            out["stop_gate"] = validate_stop_gate(gate, out, source)
+    elif "stop_margin" in spec or "stop_gate" in spec:
+        raise ValueError(f"{source}: memory stop_margin and stop_gate need rules (a choice among rules with a stop)")
+    return out
+
+
+STOP_GATES = {
+    "estimate": "the robot's ideal-gap estimate (its first adaptive rule's average of the gaps it has seen)",
+    "ideal": "the ideal gap of the config's robot count (the feature 'ideal')",
+}
+"""The references a stop gate compares a robot's own gaps with (``agents.rule_choice.RuleChoicePolicy.stop_allowed``)."""
+
+
+def validate_stop_gate(gate: Any, spec: Mapping[str, Any], source: str) -> dict[str, float]:
+    """A stop gate ``{reference: share}`` checked against the validated memory description ``spec``: a robot may stop
+    only where neither of its own gaps exceeds each reference gap of ``STOP_GATES`` by more than that share of the
+    tolerance."""
+    from swarm_env.agents.rule_choice import CONSENSUS, STOP
+
+    if not isinstance(gate, Mapping) or not gate or set(gate) - set(STOP_GATES):
+        raise ValueError(f"{source}: memory stop_gate must map one or more of {', '.join(STOP_GATES)} to a share of "
+                         f"the tolerance, e.g. {{'estimate': 1.0, 'ideal': 0.5}}, got {gate!r}")
+    out = {}
+    for ref, share in gate.items():
+        if isinstance(share, bool) or not isinstance(share, int | float) or not 0.0 <= share <= 10.0:
+            raise ValueError(f"{source}: memory stop_gate {ref!r} must be a share of the tolerance in [0, 10], got "
+                             f"{share!r}")
+        out[ref] = float(share)
+    names = [r["rule"] for r in spec["rules"]]
+    if "tolerance" not in spec["features"] or STOP not in names:
+        raise ValueError(f"{source}: memory stop_gate needs the feature 'tolerance' and a 'stop' rule")
+    if "estimate" in out and all(n in (STOP, CONSENSUS) for n in names):
+        raise ValueError(f"{source}: memory stop_gate 'estimate' needs an adaptive rule (whose ideal-gap estimate "
+                         "it reads)")
+    if "ideal" in out and "ideal" not in spec["features"]:
+        raise ValueError(f"{source}: memory stop_gate 'ideal' needs the feature 'ideal'")
+    return {ref: out[ref] for ref in STOP_GATES if ref in out}
+
+
+def parse_stop_gate(text: str, source: str = "--stop-gate") -> dict[str, float]:
+    """A stop gate written 'reference=share,...' (e.g. 'estimate=1,ideal=0.5'; '' for none) as a mapping, not yet
+    checked against a memory description (``validate_stop_gate``)."""
+    out: dict[str, float] = {}
+    for part in (p.strip() for p in text.split(",")):
+        if not part:
+            continue
+        ref, eq, share = part.partition("=")
+        try:
+            if not eq or ref.strip() in out:
+                raise ValueError
+            out[ref.strip()] = float(share)
+        except ValueError:
+            raise ValueError(f"{source} {text!r}: write 'reference=share' pairs, comma-separated, each reference once "
+                             f"(references: {', '.join(STOP_GATES)}), e.g. 'estimate=1,ideal=0.5'") from None
     return out
 
 
@@ -140,6 +193,8 @@ class MemoryLayout:
         """The columns divided by the neighbourhood's mean gap: the gaps, the past frames' gaps, gap-unit features."""
         cols = list(range(self.padded.gaps.start, self.padded.gaps.stop))
         feats = list(self.spec["features"])
+        from swarm_env.agents.residual import GAP_FEATURES
+
         cols += [self.features.start + feats.index(f) for f in GAP_FEATURES if f in feats]
         if self.estimate is not None:
             cols.append(self.estimate)

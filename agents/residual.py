@@ -51,8 +51,12 @@ FEATURES: dict[str, str] = {
     "reach": "tau * period_ticks * tick_s / pi: how far the robot gets in one planning period, in gap units",
     "reach_longest": "the same over the longest planning period of the config (jittered periods)",
     "tolerance": "delta_rad / pi: the goal's tolerance on a gap, in gap units (the task the robot is given)",
+    "ideal": "2 pi / n_robots / pi: the ideal gap of the config's robot count, in gap units (where the count is "
+             "drawn per episode, of its nominal count)",
 }
 """Policy-side input features appended to the observation, by name."""
+GAP_FEATURES = ("reach", "reach_longest", "tolerance", "ideal")
+"""The features in gap units: a policy that normalises its gaps normalises these like them."""
 
 BASE_RULES: dict[str, tuple[str, ...]] = {
     "midpoint": ("gain",),
@@ -71,6 +75,8 @@ def feature_values(config: EnvConfig, features: Sequence[str]) -> np.ndarray:
             out.append(config.tau_radps * ticks * config.tick_s / task.GAP_SCALE_RAD)
         elif name == "tolerance":
             out.append(config.delta_rad / task.GAP_SCALE_RAD)
+        elif name == "ideal":
+            out.append(2.0 * math.pi / config.n_robots / task.GAP_SCALE_RAD)
         else:
             raise ValueError(f"unknown policy feature {name!r}; known: {', '.join(FEATURES)}")
     return np.asarray(out, dtype=np.float32)

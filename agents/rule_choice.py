@@ -42,6 +42,8 @@ STOP = "stop"
 MAX_RULES = 8
 """At most this many rules in a bank."""
 CONSENSUS = "consensus"
+BLOCKED = -1e4
+"""The stop's logit where the policy's stop gate forbids it (``RuleChoicePolicy.stop_allowed``): probability 0."""
 """The kind of a local consensus rule (``swarm_env.baselines.consensus``: ``faultaware``, ``tuned_realism``, ...)."""
 RULE_KINDS = ("adaptive_heavyball", "wmsr", "bias_filter", CONSENSUS, STOP)
 """The kinds of rule a bank runs."""
@@ -304,8 +306,16 @@ class RuleChoicePolicy(MirroredChoice, ActorCriticPolicy):
         names = [r["rule"] for r in memory["rules"]]
         self.stop_index = names.index(STOP) if STOP in names else None
         self.stop_margin = tuple(memory.get("stop_margin", (0.0, 0.0)))
+        self.stop_gate = dict(memory.get("stop_gate") or {})
         self.held_index = lay.held
-        self.speed_index = lay.padded.speeds.start + int(memory["max_hops"])  # the robot's own speed
+        hops = int(memory["max_hops"])
+        self.speed_index = lay.padded.speeds.start + hops  # the robot's own speed
+        self.own_gaps = [lay.padded.own_gap_behind, lay.padded.own_gap_ahead]
+        self.own_gap_masks = [lay.gap_mask.start + i for i in self.own_gaps]
+        self.estimate_index = lay.estimate
+        feats = list(memory["features"])
+        self.tolerance_index = lay.features.start + feats.index("tolerance") if "tolerance" in feats else None
+        self.ideal_index = lay.features.start + feats.index("ideal") if "ideal" in feats else None
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return {**super()._get_constructor_parameters(), "memory": dict(self.memory), "gap_scale": self.gap_scale,
@@ -316,10 +326,51 @@ class RuleChoicePolicy(MirroredChoice, ActorCriticPolicy):
         return torch.cat([obs, obs[..., self.mirror_perm] * self.mirror_sign], dim=0)
 
     def logits(self, obs: torch.Tensor) -> torch.Tensor:
-        """The rules' logits (M, K), even under the mirror."""
+        """The rules' logits (M, K), even under the mirror; the stop's is ``BLOCKED`` where ``stop_allowed`` is
+        False."""
         m = obs.shape[0]
         out = self.action_net(self.mlp_extractor.forward_actor(self.extract_features(self._both(obs))))
-        return 0.5 * (out[:m] + out[m:])
+        return self._gate(obs, 0.5 * (out[:m] + out[m:]))
+
+    def _logits_and_value(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        logits, value = super()._logits_and_value(obs)
+        return self._gate(obs, logits), value
+
+    def stop_allowed(self, obs: torch.Tensor) -> torch.Tensor:
+        """(M,) bool: where the stop may be chosen. Everywhere without a ``stop_gate``; with one
+        (``{reference: share}``, ``agents.memory.STOP_GATES``), only where the robot sees both of its own gaps and
+        neither exceeds each reference gap by more than that share of the tolerance delta:
+
+        - ``estimate``, the robot's ideal-gap estimate: every gap above 2 pi / n + delta has a robot at each end
+          that sees it as its own, so with a true estimate and a share of at most 1 no robot rests beside a gap that
+          keeps the ring out of G. The estimate is an average over the neighbourhood, though: a ring stretched
+          evenly over a long arc looks in G from inside it.
+        - ``ideal``, the ideal gap of the config's robot count: catches that long stretch. Where the count is drawn
+          per episode it is the nominal count's, so a share below 1 leaves room for the draw; a ring of fewer robots
+          than the nominal count then cannot stop at all, and the policy sends its rules.
+
+        The test is even under the mirror (it reads both own gaps alike) and scale-free (the gaps, the references and
+        the tolerance are divided by the same mean gap)."""
+        obs = obs.float()
+        ok = torch.ones(obs.shape[:-1], dtype=torch.bool, device=obs.device)
+        if not self.stop_gate or self.stop_index is None:
+            return ok
+        own = obs[..., self.own_gaps]
+        ok = (obs[..., self.own_gap_masks] > 0.5).all(-1)
+        tol = obs[..., self.tolerance_index]
+        for ref, share in self.stop_gate.items():
+            gap = obs[..., self.estimate_index if ref == "estimate" else self.ideal_index]
+            ok = ok & (gap > 0) & (own <= (gap + share * tol)[..., None]).all(-1)
+        return ok
+
+    def _gate(self, obs: torch.Tensor, logits: torch.Tensor) -> torch.Tensor:
+        if not self.stop_gate or self.stop_index is None:
+            return logits
+        blocked = ~self.stop_allowed(obs)
+        logits = logits.clone()
+        logits[..., self.stop_index] = torch.where(blocked, torch.full_like(logits[..., self.stop_index], BLOCKED),
+                                                   logits[..., self.stop_index])
+        return logits
 
 
     def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:

@@ -79,7 +79,7 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         **kwargs: Any,
     ):
         from swarm_env.agents.experts import validate_experts
-        from swarm_env.agents.residual import validate_base, validate_features
+        from swarm_env.agents.residual import GAP_FEATURES, validate_base, validate_features
 
         if not self.SWITCHING and not isinstance(action_space, spaces.Box):
             raise ValueError("SymmetricActorCriticPolicy needs continuous actions (action_type='continuous')")
@@ -105,7 +105,7 @@ class SymmetricActorCriticPolicy(ActorCriticPolicy):
         scale[layout.gaps] = gap_scale
         # columns normalised and scaled like the gaps: the gaps and the reach feature
         gap_like = list(range(layout.gaps.start, layout.gaps.stop))
-        for name in ("reach", "reach_longest", "tolerance"):
+        for name in GAP_FEATURES:
             if name in features:
                 gap_like.append(layout.local_dim + features.index(name))
                 scale[gap_like[-1]] = gap_scale

@@ -9,7 +9,8 @@
 Every policy runs on each v3 track's train split (``track_scenarios(3, "train", track)``: the train board's
 episodes and seeds; ``swarm_env.train.evaluate.evaluate_scenario``, which refuses a test split). A policy is a
 registered name, a checkpoint ``.zip`` path (a rule-choice checkpoint with ``@b_move,b_rest``: those stop margins
-instead of its sidecar's, ``agents.rule_choice.RuleChoicePolicy.decide``), or an adaptive rule with overrides
+instead of its sidecar's, ``agents.rule_choice.RuleChoicePolicy.decide``; ``#estimate=1,...``: that stop gate
+instead of its sidecar's, ``RuleChoicePolicy.stop_allowed``), or an adaptive rule with overrides
 ``name[key=value,...]``, or ``goal_stop:<rule>``: the privileged teacher of the rule-choice DAgger
 (``GoalStopTeacher``). Printed:
 the IQM per track, and for every policy but the references P(policy > reference) with its 95 % bootstrap CI
@@ -68,15 +69,22 @@ def factory(name: str) -> Any:
     if name.startswith("goal_stop:"):
         rule = name.split(":", 1)[1]
         return lambda cfg: GoalStopTeacher(cfg, rule)
-    path, _, margin = name.partition("@")
+    head, _, gate = name.partition("#")
+    path, _, margin = head.partition("@")
     if path.endswith(".zip"):
         from swarm_env.agents.learned import LearnedPolicy
+        from swarm_env.agents.memory import parse_stop_gate, validate_stop_gate
 
         def load(cfg: Any) -> Any:
             pol = LearnedPolicy(cfg, checkpoint=path)
-            if getattr(pol.policy, "CHOICE", False):  # the sidecar's stop margins, or the ones after '@'
-                given = [float(v) for v in margin.split(",")] if margin else None
-                pol.policy.stop_margin = tuple(given or pol.metadata["policy"]["memory"].get("stop_margin", (0, 0)))
+            if (margin or gate) and not getattr(pol.policy, "CHOICE", False):
+                raise ValueError(f"{name!r}: stop margins and gates are for a rule-choice checkpoint")
+            if margin:  # '@b_move,b_rest' replace the sidecar's stop margins
+                pol.policy.stop_margin = tuple(float(v) for v in margin.split(","))
+                if len(pol.policy.stop_margin) != 2:
+                    raise ValueError(f"{name!r}: give '@b_move,b_rest' after the path")
+            if gate:  # '#reference=share,...' replaces its stop gate
+                pol.policy.stop_gate = validate_stop_gate(parse_stop_gate(gate, name), pol.policy.memory, name)
             return pol
 
         return load

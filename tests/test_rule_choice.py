@@ -188,6 +188,108 @@ def test_the_stop_margin_keeps_a_resting_robot_at_rest_and_leaves_a_moving_one_a
         validate_memory({**SPEC, "stop_margin": [0.0]})
 
 
+GATED = validate_memory({**SPEC, "features": ["reach", "tolerance", "ideal"], "stop_gate": {"estimate": 1.0}})
+
+
+def gated_model(config: EnvConfig, spec=GATED):
+    from stable_baselines3 import PPO
+
+    from swarm_env.agents.checkpoint import architecture, sb3_policy
+    from swarm_env.train.vec_env import SwarmVecEnv
+
+    venv = SwarmVecEnv([config], [1], memory=spec)
+    cls, kwargs = sb3_policy(architecture("memory", "16", 0.0, 1.0, memory=spec))
+    return PPO(cls, venv, policy_kwargs=kwargs, n_steps=8, batch_size=48, seed=0, device="cpu"), venv
+
+
+def test_the_stop_gate_forbids_the_stop_beside_a_gap_beyond_the_estimate_plus_the_tolerance():
+    """With ``stop_gate`` g a robot may stop only where it sees both of its own gaps and neither exceeds its
+    ideal-gap estimate by more than g times delta: the stop gets probability 0 (in the deterministic choice, in
+    the sampled one and in PPO's log-probabilities) beside a wider gap, on either side (the gate is even under the
+    mirror), and the logits elsewhere are the ungated policy's."""
+    cfg = EnvConfig(n_robots=6, k_hops=2)
+    model, venv = gated_model(cfg)
+    net = model.policy
+    lay = MemoryLayout(GATED)
+    tol = lay.features.start + GATED["features"].index("tolerance")
+    base = torch.as_tensor(venv.reset())[0].clone()
+    base[lay.padded.gaps] = 1.0
+    base[lay.gap_mask] = 1.0
+    base[lay.estimate] = 1.0
+    base[tol] = 0.2
+    inside, behind, ahead, unseen = (base.clone() for _ in range(4))
+    inside[lay.padded.own_gap_ahead] = 1.19  # within 1.0 + 1.0 x 0.2
+    behind[lay.padded.own_gap_behind] = 1.21
+    ahead[lay.padded.own_gap_ahead] = 1.21
+    unseen[lay.gap_mask.start + lay.padded.own_gap_behind] = 0.0
+    far = base.clone()
+    far[0] = 3.0  # a gap two hops away is not the robot's own: the gate does not read it
+    rows = torch.stack([inside, behind, ahead, unseen, far])
+    with torch.no_grad():
+        net.action_net.bias[:] = torch.tensor([0.0, 5.0, -5.0])  # the network wants the stop everywhere
+        assert net.stop_allowed(rows).tolist() == [True, False, False, False, True]
+        assert net.decide(rows).tolist() == [1, 0, 0, 0, 1]
+        probs = net.get_distribution(rows).distribution.probs
+        assert (probs[[1, 2, 3], 1] == 0).all() and (probs[[0, 4], 1] > 0.9).all()
+        _, logp, _ = net.evaluate_actions(rows, torch.tensor([1, 1, 1, 1, 1]))
+        assert (logp[[1, 2, 3]] < -1000).all() and (logp[[0, 4]] > -0.1).all()
+        for _ in range(20):
+            assert (net._predict(rows[1:4], deterministic=False) != 1).all()
+        net.stop_gate = {"estimate": 1.1}  # a wider gate lets the robots of the 1.21 gaps stop
+        assert net.stop_allowed(rows).tolist() == [True, True, True, False, True]
+        # the ideal gap of the robot count as the reference: a ring stretched evenly, every gap 1.0, and the
+        # count's ideal gap 0.85, is not allowed to stop with a share of 0.5 (0.85 + 0.1) and is with 1 (0.85 + 0.2)
+        ideal = lay.features.start + GATED["features"].index("ideal")
+        rows[:, ideal] = 0.85
+        net.stop_gate = {"ideal": 0.5}
+        assert net.stop_allowed(rows).tolist() == [False, False, False, False, False]
+        net.stop_gate = {"ideal": 1.0, "estimate": 1.0}
+        assert net.stop_allowed(rows).tolist() == [False, False, False, False, True]
+        rows[:, ideal] = 1.0
+        assert net.stop_allowed(rows).tolist() == [True, False, False, False, True]
+        ungated, _ = gated_model(cfg, validate_memory({**GATED, "stop_gate": None}))
+        ungated.policy.load_state_dict(net.state_dict())
+        net.stop_gate = {}
+        torch.testing.assert_close(net.logits(rows), ungated.policy.logits(rows))
+
+
+def test_a_stop_gate_needs_the_tolerance_a_stop_and_an_adaptive_rule():
+    from swarm_env.agents.memory import parse_stop_gate
+
+    for bad in ({**SPEC, "stop_gate": {"estimate": -0.5}}, {**SPEC, "stop_gate": {"estimate": True}},
+                {**SPEC, "stop_gate": 1.0}, {**SPEC, "stop_gate": {}}, {**SPEC, "stop_gate": {"median": 1.0}},
+                {**SPEC, "features": ["reach"], "stop_gate": {"estimate": 1.0}},
+                {**SPEC, "stop_gate": {"ideal": 0.5}},  # without the feature 'ideal'
+                {**SPEC, "rules": [RULES[1], RULES[2]], "stop_gate": {"estimate": 1.0}},
+                {**SPEC, "rules": [RULES[0], RULES[2]], "stop_gate": {"estimate": 1.0}},
+                {"max_hops": 2, "features": ["tolerance"], "stop_gate": {"estimate": 1.0}}):
+        with pytest.raises(ValueError, match="stop_gate"):
+            validate_memory(bad)
+    assert "stop_gate" not in SPEC and GATED["stop_gate"] == {"estimate": 1.0}
+    assert parse_stop_gate("estimate=1, ideal=0.5") == {"estimate": 1.0, "ideal": 0.5} and parse_stop_gate("") == {}
+    for bad in ("estimate", "estimate=x", "estimate=1,estimate=2"):
+        with pytest.raises(ValueError, match="reference=share"):
+            parse_stop_gate(bad)
+
+
+def test_distillation_never_labels_a_stop_that_the_gate_forbids():
+    """The DAgger teacher labels the stop where the ring is in G; with a stop gate it labels the group's rule
+    instead on the rows where the gate forbids the stop, so no label asks for a choice of probability 0. A gate of 0
+    forbids most stops (a robot's own gaps are rarely both at most its estimate); a gate of 10 almost none. Labels
+    that ignored the gate would give both the same share of stops."""
+    from swarm_env.train.dagger import distill_choice
+
+    cfg = EnvConfig(n_robots=6, k_hops=2, delta_rad=0.3)
+    shares = []
+    for gate in (0.0, 10.0):
+        model, venv = gated_model(cfg, validate_memory({**SPEC, "stop_gate": {"estimate": gate}}))
+        out = distill_choice(model.policy, venv, ["goal_stop:adaptive_heavyball"], rounds=1, ticks=60, epochs=1,
+                             lr=1e-3, batch_size=256, seed=0, set_labels=False, log=lambda _: None)
+        shares.append(out[0]["label_shares"][1])
+        assert np.isfinite(out[0]["loss_after"])
+    assert shares[1] > 0.15 and shares[0] < 0.5 * shares[1]
+
+
 def test_the_rules_hold_the_command_sent_so_a_stop_does_not_shorten_their_measured_period():
     """A robot held at rest by the stop rule replans every tick; the heavy-ball rule beside it must not take those
     ticks for its planning period (it would then divide its offset by one tick and send full speed on its next

@@ -248,7 +248,7 @@ def distill_choice(
     """DAgger onto a rule-choice policy (``agents.rule_choice.RuleChoicePolicy``) on ``venv``
     (``SwarmVecEnv(memory=...)`` with rules): each group's teacher (``choice_teachers``) labels, at the planning ticks
     of live robots, the rule to send on the state the student reached (the stop only for a robot that sees both of
-    its own gaps); round 0 drives with the labels, later rounds
+    its own gaps, and only where the policy's stop gate allows it: ``RuleChoicePolicy.stop_allowed``); round 0 drives with the labels, later rounds
     with the student's deterministic choice. After each round the logits are fitted to every round's labels (Adam,
     seeded minibatches) by -log P(the student sends the labelled rule's command): every rule whose command on that
     row equals the labelled one counts as the label (where the heavy-ball rule stops in its dead band, it and the stop
@@ -257,6 +257,8 @@ def distill_choice(
     share of rows where it sends the label's command). ``set_labels`` False: only the labelled rule itself counts
     (plain cross-entropy)."""
     import torch
+
+    from swarm_env.agents.rule_choice import STOP
 
     check_rounds(rounds, ticks, epochs)
     if getattr(venv, "rules", None) is None or not getattr(policy, "CHOICE", False):
@@ -267,6 +269,7 @@ def distill_choice(
     lay = venv.net_layout
     hops = int(venv.memory["max_hops"])
     own_gaps = np.array([hops, hops + 1]) + venv.encoders[0].out.gap_mask.start  # the masks of its own two gaps
+    stop = names.index(STOP) if STOP in names else None
     rng = np.random.default_rng(np.random.SeedSequence([seed, 13]))
     opt = torch.optim.Adam([*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters()], lr=lr)
     out_g = np.concatenate([np.full(core.B * core.N, pairs[g][0]) for g, core in enumerate(venv.cores)])
@@ -298,6 +301,10 @@ def distill_choice(
             # a robot that does not see both of its own gaps (a sensing range) is not told to stop: nothing it sees
             # can say that the ring is in G
             label = np.where(goal & (obs[:, own_gaps] > 0.5).all(axis=1), in_g, out_g)
+            if stop is not None:  # where the policy's stop gate forbids the stop, the label is the group's rule
+                with torch.no_grad():
+                    allowed = policy.stop_allowed(torch.as_tensor(obs)).numpy().reshape(-1)
+                label = np.where((label == stop) & ~allowed, out_g, label)
             keep = (obs[:, lay.plans] > 0.5) & ~task.idle_rows(obs, lay)
             if r == 0:
                 act = label

@@ -121,6 +121,11 @@ class Args:
     stop_margin: str = "0,0"
     """memory policy with rules only: two numbers added to the stop rule's logit in the deterministic choice, for a
     robot that moves and for one at rest (comma-separated; 0,0: the largest logit)"""
+    stop_gate: str = ""
+    """memory policy with rules only: 'reference=share' pairs (e.g. 'estimate=1,ideal=0.5'): the stop may be chosen
+    only where neither of the robot's own gaps exceeds each reference gap by more than that share of the tolerance;
+    references 'estimate' (its ideal-gap estimate) and 'ideal' (2 pi / n of the config, the feature 'ideal');
+    agents.rule_choice.RuleChoicePolicy.stop_allowed. Empty: no gate"""
     rule_prefer: float = 3.0
     """memory policy with rules only: the untrained policy's logit of the first rule over the others"""
     rest_reward: float = 0.0
@@ -297,7 +302,7 @@ def memory_spec(args: Args) -> dict[str, Any] | None:
     policies."""
     if args.policy != "memory":
         return None
-    from swarm_env.agents.memory import validate_memory
+    from swarm_env.agents.memory import parse_stop_gate, validate_memory
     from swarm_env.agents.residual import validate_features
 
     spec: dict[str, Any] = {"max_hops": args.memory_hops, "history": args.memory_history,
@@ -315,6 +320,9 @@ def memory_spec(args: Args) -> dict[str, Any] | None:
             spec["stop_margin"] = [float(v) for v in args.stop_margin.split(",")]
         except ValueError:
             raise ValueError(f"--stop-margin must be two numbers, comma-separated, got {args.stop_margin!r}") from None
+        gate = parse_stop_gate(args.stop_gate)
+        if gate:
+            spec["stop_gate"] = gate
     return validate_memory(spec, "--memory-*")
 
 
