@@ -146,9 +146,14 @@ def scores(name: str, track: str, episodes: int | None, overrides: dict[str, Any
         vals = [r[key] for r in res["records"] if r.get(key) is not None]
         return float(np.median(vals)) if vals else None
 
+    unformed = [r for r in res["records"] if r.get("formed_at_s") is None and r.get("final_max_gap_excess_rad")
+                is not None]
     return {"iqm": float(res["iqm"]), "fail_rate": float(res["fail_rate"]),
             "tasks": {v: [float(s) for s in per] for v, per in res["tasks"].items()},
-            "time_to_goal_median_s": median("time_to_goal_s"), "formed_at_median_s": median("formed_at_s")}
+            "time_to_goal_median_s": median("time_to_goal_s"), "formed_at_median_s": median("formed_at_s"),
+            "never_formed": [{"episode": int(r["episode"]), "reached_goal": bool(r.get("reached_goal")),
+                              "delta_rad": float(r["delta"]), "final_excess_rad": float(r["final_max_gap_excess_rad"])}
+                             for r in unformed]}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -160,6 +165,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=None, help="episodes per variant (default: the train board's)")
     p.add_argument("--times", action="store_true", help="also print the median time to G and time from which "
                    "formed")
+    p.add_argument("--failed", action="store_true", help="also print, per episode never formed, whether it reached "
+                   "G and the final largest gap's excess over 2 pi / n against its delta")
     p.add_argument("--hidden-box", default=None, help="run the hidden track with its draws cut to this part of its "
                    "train ranges: 'n_lo,n_hi;k_lo,k_hi;speed_lo,speed_hi;delta_lo,delta_hi' (robots, period ticks, "
                    "m/s, rad), e.g. its upper corner '30,34;7,10;0.3,0.4;0.03,0.045'")
@@ -219,6 +226,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return f"{'-' if g is None else f'{g:.1f}'} / {'-' if f is None else f'{f:.1f}'}"
 
             print(f"| {n} | " + " | ".join(cell(table[n][tr]) for tr in tracks) + " |")
+    if a.failed:
+        print("\nepisodes never formed: reached G at all?, the final largest gap over 2 pi / n (rad) / delta (rad):")
+        for n in table:
+            for tr in tracks:
+                bad = table[n][tr].get("never_formed", [])
+                if bad:
+                    cells = ", ".join(f"{'G' if b['reached_goal'] else 'no G'} {b['final_excess_rad']:.3f}/"
+                                      f"{b['delta_rad']:.3f}" for b in bad)
+                    print(f"{n} {tr} ({len(bad)}): {cells}")
     if a.json:
         atomic_write_json(a.json, {"tracks": tracks, "strongest": best, "scores": table, "vs_strongest": comparisons,
                                    "seconds": seconds}, indent=1)

@@ -28,3 +28,19 @@ def test_a_box_outside_the_train_ranges_is_refused(box):
 def test_a_box_without_four_ranges_is_refused():
     with pytest.raises(ValueError, match="give 'lo,hi' for each"):
         sub_box("30,34;7,10")
+
+
+def test_a_checkpoint_spec_replaces_its_stop_margins_and_gate_and_refuses_a_gate_it_cannot_read():
+    from studies.rule_choice_candidates import factory
+    from swarm_env.config import EnvConfig
+
+    cfg = EnvConfig(n_robots=12, k_hops=2)
+    shipped = factory("agents/checkpoints/ppo.zip")(cfg).policy
+    assert shipped.stop_gate == {"estimate": 1.0, "ideal": 0.75} and shipped.stop_margin == (0.0, 0.0)
+    pol = factory("agents/checkpoints/ppo.zip@0,-1#ideal=0.5")(cfg).policy
+    assert pol.stop_gate == {"ideal": 0.5} and pol.stop_margin == (0.0, -1.0)
+    assert factory("agents/checkpoints/ppo_nogate.zip#estimate=1")(cfg).policy.stop_gate == {"estimate": 1.0}
+    with pytest.raises(ValueError, match="needs the feature 'ideal'"):
+        factory("agents/checkpoints/ppo_nogate.zip#ideal=0.5")(cfg)
+    with pytest.raises(ValueError, match="b_move,b_rest"):
+        factory("agents/checkpoints/ppo.zip@0")(cfg)
