@@ -66,10 +66,10 @@ def validate_memory(spec: Any, source: str = "policy") -> dict[str, Any]:
     if not isinstance(spec, Mapping):
         raise ValueError(f"{source}: the memory description must be an object, got {type(spec).__name__}")
     unknown = sorted(set(spec) - {"max_hops", "history", "stride", "features", "power", "rules", "stop_margin",
-                                  "stop_gate"})
+                                  "stop_gate", "feature_envelope"})
     if unknown:
         raise ValueError(f"{source}: unknown memory field(s) {unknown}; known: max_hops, history, stride, features, "
-                         "power, rules, stop_margin, stop_gate")
+                         "power, rules, stop_margin, stop_gate, feature_envelope")
 
     def whole(name: str, lo: int, hi: int, default: int) -> int:
         v = spec.get(name, default)
@@ -83,7 +83,7 @@ def validate_memory(spec: Any, source: str = "policy") -> dict[str, Any]:
     out["power"] = whole("power", 1, 3, 1)
     if spec.get("rules"):
         # a choice among scripted rules (agents.rule_choice): their commands are inputs, the action picks one
-        from swarm_env.agents.rule_choice import CONSENSUS, STOP, validate_rules
+        from swarm_env.agents.rule_choice import validate_rules
 
         out["rules"] = validate_rules(spec["rules"], out["max_hops"], source)
         margin = spec.get("stop_margin", [0.0, 0.0])
@@ -95,16 +95,62 @@ def validate_memory(spec: Any, source: str = "policy") -> dict[str, Any]:
         gate = spec.get("stop_gate")
         if gate is not None:
             out["stop_gate"] = validate_stop_gate(gate, out, source)
-    elif "stop_margin" in spec or "stop_gate" in spec:
-        raise ValueError(f"{source}: memory stop_margin and stop_gate need rules (a choice among rules with a stop)")
+        envelope = spec.get("feature_envelope")
+        if envelope is not None:
+            out["feature_envelope"] = validate_feature_envelope(envelope, out["features"], source)
+    elif "stop_margin" in spec or "stop_gate" in spec or "feature_envelope" in spec:
+        raise ValueError(f"{source}: memory stop_margin, stop_gate and feature_envelope need rules (a choice among "
+                         "rules)")
     return out
+
+
+def validate_feature_envelope(envelope: Any, features: list[str], source: str) -> dict[str, list[float]]:
+    """A feature envelope ``{feature: [low, high]}`` checked against the description's ``features``: bounds on each
+    named feature's ratio to the feature ``ideal`` (``agents.rule_choice.RuleChoicePolicy`` clamps the network's
+    input to them)."""
+    if not isinstance(envelope, Mapping) or not envelope:
+        raise ValueError(f"{source}: memory feature_envelope must map features to [low, high] bounds on their ratio "
+                         f"to the feature 'ideal', e.g. {{'reach': [0.1, 0.8]}}, got {envelope!r}")
+    if "ideal" not in features:
+        raise ValueError(f"{source}: memory feature_envelope bounds ratios to the feature 'ideal': add it to the "
+                         "features")
+    out = {}
+    for name, bounds in envelope.items():
+        if name not in features or name == "ideal":
+            raise ValueError(f"{source}: memory feature_envelope {name!r} is not one of the policy's features other "
+                             f"than 'ideal' ({', '.join(f for f in features if f != 'ideal')})")
+        if (not isinstance(bounds, list | tuple) or len(bounds) != 2
+                or not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in bounds)
+                or not 0.0 <= bounds[0] <= bounds[1]):
+            raise ValueError(f"{source}: memory feature_envelope {name!r} must be [low, high] with 0 <= low <= high, "
+                             f"got {bounds!r}")
+        out[name] = [float(bounds[0]), float(bounds[1])]
+    return {name: out[name] for name in features if name in out}
+
+
+def feature_envelope(configs: Any, features: list[str]) -> dict[str, list[float]]:
+    """The envelope of ``configs`` (the configs a policy is trained on, as its side reads them): for each of
+    ``features`` but ``ideal``, the least and the largest ratio of its value to the feature ``ideal`` over them
+    (``validate_feature_envelope``)."""
+    from swarm_env.agents.residual import feature_values
+
+    if "ideal" not in features:
+        raise ValueError("a feature envelope bounds ratios to the feature 'ideal': add it to the features")
+    configs = list(configs)
+    if not configs:
+        raise ValueError("a feature envelope needs at least one config")
+    i = features.index("ideal")
+    ratios = np.stack([(v / v[i]).astype(np.float64) for v in (feature_values(c, features) for c in configs)])
+    return {name: [float(ratios[:, j].min()), float(ratios[:, j].max())]
+            for j, name in enumerate(features) if name != "ideal"}
 
 
 STOP_GATES = {
     "estimate": "the robot's ideal-gap estimate (its first adaptive rule's average of the gaps it has seen)",
     "ideal": "the ideal gap of the config's robot count (the feature 'ideal')",
 }
-"""The references a stop gate compares a robot's own gaps with (``agents.rule_choice.RuleChoicePolicy.stop_allowed``)."""
+"""The references a stop gate compares a robot's own gaps with
+(``agents.rule_choice.RuleChoicePolicy.stop_allowed``)."""
 
 
 def validate_stop_gate(gate: Any, spec: Mapping[str, Any], source: str) -> dict[str, float]:

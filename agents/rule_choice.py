@@ -316,14 +316,51 @@ class RuleChoicePolicy(MirroredChoice, ActorCriticPolicy):
         feats = list(memory["features"])
         self.tolerance_index = lay.features.start + feats.index("tolerance") if "tolerance" in feats else None
         self.ideal_index = lay.features.start + feats.index("ideal") if "ideal" in feats else None
+        self.features_start = lay.features.start
+        self.set_feature_envelope(memory.get("feature_envelope"))
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return {**super()._get_constructor_parameters(), "memory": dict(self.memory), "gap_scale": self.gap_scale,
                 "prefer": self.prefer}
 
     def _both(self, obs: torch.Tensor) -> torch.Tensor:
-        obs = obs.float() * self.input_scale
+        obs = self.within_envelope(obs.float()) * self.input_scale
         return torch.cat([obs, obs[..., self.mirror_perm] * self.mirror_sign], dim=0)
+
+    def set_feature_envelope(self, envelope: Mapping[str, Any] | None) -> None:
+        """Clamp the network's input to ``envelope`` (``agents.memory.validate_feature_envelope``; None: no clamp)
+        from now on; the memory description (saved with the policy) records it."""
+        from swarm_env.agents.memory import validate_feature_envelope
+
+        feats = list(self.memory["features"])
+        memory = {k: v for k, v in self.memory.items() if k != "feature_envelope"}
+        envelope = validate_feature_envelope(envelope, feats, "feature_envelope") if envelope is not None else {}
+        if envelope:
+            memory["feature_envelope"] = envelope
+        self.memory = memory
+        self.envelope_index = [self.features_start + feats.index(name) for name in envelope]
+        self.envelope_bounds = torch.tensor([envelope[name] for name in envelope], dtype=torch.float32).reshape(-1, 2)
+
+    ENVELOPE_SLACK = 1e-4
+    """Relative slack of the envelope's bounds: a row of a config the envelope was measured on passes unchanged."""
+
+    def within_envelope(self, obs: torch.Tensor) -> torch.Tensor:
+        """The network's input: ``obs`` with each feature of the memory description's ``feature_envelope`` moved into
+        its bounds (a ratio to the feature ``ideal``, the same in every row's units), where the config lies outside
+        the configs it was trained on; rows inside them, idle rows and everything else unchanged. The stop gate
+        reads the row as observed."""
+        if not self.envelope_index:
+            return obs
+        ideal = obs[..., self.ideal_index : self.ideal_index + 1]
+        cols = obs[..., self.envelope_index]
+        lo, hi = self.envelope_bounds[:, 0], self.envelope_bounds[:, 1]
+        ratio = cols / ideal.clamp_min(1e-12)
+        outside = (ideal > 0) & ((ratio < lo * (1 - self.ENVELOPE_SLACK)) | (ratio > hi * (1 + self.ENVELOPE_SLACK)))
+        if not bool(outside.any()):
+            return obs
+        obs = obs.clone()
+        obs[..., self.envelope_index] = torch.where(outside, torch.minimum(torch.maximum(ratio, lo), hi) * ideal, cols)
+        return obs
 
     def logits(self, obs: torch.Tensor) -> torch.Tensor:
         """The rules' logits (M, K), even under the mirror; the stop's is ``BLOCKED`` where ``stop_allowed`` is

@@ -10,8 +10,9 @@ Every policy runs on each v3 track's train split (``track_scenarios(3, "train", 
 episodes and seeds; ``swarm_env.train.evaluate.evaluate_scenario``, which refuses a test split). A policy is a
 registered name, a checkpoint ``.zip`` path (a rule-choice checkpoint with ``@b_move,b_rest``: those stop margins
 instead of its sidecar's, ``agents.rule_choice.RuleChoicePolicy.decide``; ``#estimate=1,...``: that stop gate
-instead of its sidecar's, ``RuleChoicePolicy.stop_allowed``), or an adaptive rule with overrides
-``name[key=value,...]``, or ``goal_stop:<rule>``: the privileged teacher of the rule-choice DAgger
+instead of its sidecar's, ``RuleChoicePolicy.stop_allowed``; ending in ``+envelope``: its network's input clamped to
+the feature envelope of its own training curriculum, ``RuleChoicePolicy.within_envelope``), or an adaptive rule
+with overrides ``name[key=value,...]``, or ``goal_stop:<rule>``: the privileged teacher of the rule-choice DAgger
 (``GoalStopTeacher``). Printed:
 the IQM per track, and for every policy but the references P(policy > reference) with its 95 % bootstrap CI
 (``swarm_env.evaluation.scores.compare_pair``, the boards' statistic) against the strongest of the ``--reference``
@@ -69,7 +70,10 @@ def factory(name: str) -> Any:
     if name.startswith("goal_stop:"):
         rule = name.split(":", 1)[1]
         return lambda cfg: GoalStopTeacher(cfg, rule)
-    head, _, gate = name.partition("#")
+    spec, plus, extra = name.partition("+")
+    if plus and extra != "envelope":
+        raise ValueError(f"{name!r}: the only suffix after '+' is 'envelope'")
+    head, _, gate = spec.partition("#")
     path, _, margin = head.partition("@")
     if path.endswith(".zip"):
         from swarm_env.agents.learned import LearnedPolicy
@@ -77,14 +81,16 @@ def factory(name: str) -> Any:
 
         def load(cfg: Any) -> Any:
             pol = LearnedPolicy(cfg, checkpoint=path)
-            if (margin or gate) and not getattr(pol.policy, "CHOICE", False):
-                raise ValueError(f"{name!r}: stop margins and gates are for a rule-choice checkpoint")
+            if (margin or gate or plus) and not getattr(pol.policy, "CHOICE", False):
+                raise ValueError(f"{name!r}: stop margins, gates and envelopes are for a rule-choice checkpoint")
             if margin:  # '@b_move,b_rest' replace the sidecar's stop margins
                 pol.policy.stop_margin = tuple(float(v) for v in margin.split(","))
                 if len(pol.policy.stop_margin) != 2:
                     raise ValueError(f"{name!r}: give '@b_move,b_rest' after the path")
             if gate:  # '#reference=share,...' replaces its stop gate
                 pol.policy.stop_gate = validate_stop_gate(parse_stop_gate(gate, name), pol.policy.memory, name)
+            if plus:  # '+envelope': the feature envelope of the checkpoint's own curriculum
+                pol.policy.set_feature_envelope(training_envelope(pol.metadata, pol.policy.memory["features"]))
             return pol
 
         return load
@@ -98,6 +104,17 @@ def factory(name: str) -> Any:
 
         return build
     return name
+
+
+def training_envelope(metadata: dict[str, Any], features: list[str]) -> dict[str, list[float]]:
+    """The feature envelope (``agents.memory.feature_envelope``) of the curriculum a checkpoint's metadata records,
+    as ``--feature-envelope`` of ``swarm_env.train.ppo`` measures it."""
+    from swarm_env.agents.memory import feature_envelope
+    from swarm_env.config import EnvConfig
+    from swarm_env.train.ppo import curriculum_views
+
+    return feature_envelope(curriculum_views(EnvConfig.from_kwargs(metadata["config"]), metadata["curriculum"]),
+                            features)
 
 
 def sub_box(text: str) -> dict[str, Any]:

@@ -334,3 +334,73 @@ def test_the_shipped_policy_acts_on_every_v3_layout_and_sends_only_its_rules_com
             core.step(sent.reshape(2, cfg.n_slots))
     with pytest.raises(ValueError, match="max_hops"):
         swarm_env.make_policy("ppo", EnvConfig(n_robots=8, k_hops=3))
+
+
+def test_the_feature_envelope_moves_a_config_beyond_the_trained_ones_to_the_nearest_and_leaves_the_rest_alone():
+    """``feature_envelope`` records each feature's ratio to ``ideal`` over the configs trained on; the network's
+    input of a config inside that range is the observed row bit for bit (so the same training gives the same
+    weights), and a config whose robots reach further in one period than any trained one reads as the furthest
+    trained reach. The stop gate still reads the observed row."""
+    from swarm_env.agents.memory import feature_envelope, validate_feature_envelope
+
+    feats = ["reach", "tolerance", "ideal"]
+    trained = [EnvConfig(n_robots=6, k_hops=2, max_speed_mps=0.1), EnvConfig(n_robots=8, k_hops=2, period_ticks=8)]
+    env = feature_envelope(trained, feats)
+    assert set(env) == {"reach", "tolerance"} and all(lo < hi for lo, hi in env.values())
+    spec = validate_memory({**GATED, "features": feats, "feature_envelope": env})
+    model, venv = gated_model(trained[1], spec)
+    net = model.policy
+    lay = MemoryLayout(spec)
+    reach = lay.features.start + feats.index("reach")
+    ideal = lay.features.start + feats.index("ideal")
+    rows = torch.as_tensor(venv.reset())
+    live = rows[:, ideal] > 0
+    assert torch.equal(net.within_envelope(rows), rows)  # the longest trained reach
+    far = rows.clone()
+    far[:, reach] *= 3.0  # three times as far as any trained config: clamped to the trained maximum
+    far[:, lay.padded.own_gap_ahead] = 5.0  # and a gap the gate forbids the stop beside
+    seen = net.within_envelope(far)
+    torch.testing.assert_close(seen[live, reach], rows[live, reach], rtol=1e-4, atol=0)
+    assert torch.equal(seen[:, :reach], far[:, :reach]) and torch.equal(seen[:, reach + 1:], far[:, reach + 1:])
+    assert not net.stop_allowed(far)[live].any()
+    with torch.no_grad():
+        torch.manual_seed(0)
+        net.action_net.weight.normal_()  # the untrained last layer is zero: the logits would not read the input
+        torch.testing.assert_close(net.logits(far), net.logits(seen))
+        net.set_feature_envelope(None)
+        assert "feature_envelope" not in net.memory and torch.equal(net.within_envelope(far), far)
+        assert not torch.allclose(net.logits(far), net.logits(seen))
+        net.set_feature_envelope(env)
+        assert net.memory["feature_envelope"] == env
+    for bad in ({"reach": [0.5, 0.1]}, {"ideal": [0.1, 0.5]}, {"speed": [0.1, 0.2]}, {"reach": [0.1]}, {},
+                {"reach": [0.1, float("inf")]}):
+        with pytest.raises(ValueError, match="feature_envelope"):
+            validate_feature_envelope(bad, feats, "test")
+    with pytest.raises(ValueError, match="ideal"):
+        validate_memory({**SPEC, "feature_envelope": {"reach": [0.1, 0.5]}})
+    with pytest.raises(ValueError, match="need rules"):
+        validate_memory({"max_hops": 2, "features": feats, "feature_envelope": {"reach": [0.1, 0.5]}})
+
+
+def test_training_records_the_envelope_of_its_own_curriculum_and_refuses_it_without_rules():
+    """``--feature-envelope`` measures the envelope on the curriculum's configs as the policy side reads them (a
+    drawn config by its nominal values), the same envelope a checkpoint's metadata gives back."""
+    from studies.rule_choice_candidates import training_envelope
+    from swarm_env.agents.memory import feature_envelope
+    from swarm_env.train.ppo import curriculum_views, memory_spec, parse_args, training_groups
+
+    args = parse_args(["--config", "agents/checkpoints/ppo.toml", "--feature-envelope"])
+    spec = memory_spec(args)
+    base, curriculum = training_groups(args.env, args.curriculum)
+    views = curriculum_views(base, curriculum)
+    assert spec["feature_envelope"] == feature_envelope(views, spec["features"])
+    assert spec["feature_envelope"] == training_envelope({"config": base.to_dict(), "curriculum": curriculum},
+                                                         spec["features"])
+    # the fastest trained robots (33 of them, 9 ticks a period, 0.35 m/s) set the largest reach
+    fastest = EnvConfig(n_robots=33, period_ticks=9, max_speed_mps=0.35, delta_rad=0.055)
+    top = feature_envelope([fastest], spec["features"])["reach"][1]
+    assert spec["feature_envelope"]["reach"][1] == pytest.approx(top)
+    assert "feature_envelope" not in memory_spec(parse_args(["--config", "agents/checkpoints/ppo.toml"]))
+    for argv in (["--feature-envelope"], ["--feature-envelope", "--policy", "memory"]):
+        with pytest.raises(ValueError, match="feature-envelope"):
+            memory_spec(parse_args(argv))

@@ -248,14 +248,14 @@ def distill_choice(
     """DAgger onto a rule-choice policy (``agents.rule_choice.RuleChoicePolicy``) on ``venv``
     (``SwarmVecEnv(memory=...)`` with rules): each group's teacher (``choice_teachers``) labels, at the planning ticks
     of live robots, the rule to send on the state the student reached (the stop only for a robot that sees both of
-    its own gaps, and only where the policy's stop gate allows it: ``RuleChoicePolicy.stop_allowed``); round 0 drives with the labels, later rounds
-    with the student's deterministic choice. After each round the logits are fitted to every round's labels (Adam,
-    seeded minibatches) by -log P(the student sends the labelled rule's command): every rule whose command on that
-    row equals the labelled one counts as the label (where the heavy-ball rule stops in its dead band, it and the stop
-    rule are the same choice). Returns one summary per round (rows, the loss before and after the fit, how often the
-    student's choice sends the label's command on the rows of all rounds and on its own states, and per rule the
-    share of rows where it sends the label's command). ``set_labels`` False: only the labelled rule itself counts
-    (plain cross-entropy)."""
+    its own gaps, and only where the policy's stop gate allows it: ``RuleChoicePolicy.stop_allowed``); round 0 drives
+    with the labels, later rounds with the student's deterministic choice. After each round the logits are fitted
+    to every round's labels (Adam, seeded minibatches) by -log P(the student sends the labelled rule's command):
+    every rule whose command on that row equals the labelled one counts as the label (where the heavy-ball rule
+    stops in its dead band, it and the stop rule are the same choice). Returns one summary per round (rows, the loss
+    before and after the fit, how often the student's choice sends the label's command on the rows of all rounds and
+    on its own states, and per rule the share of rows where it sends the label's command). ``set_labels`` False:
+    only the labelled rule itself counts (plain cross-entropy)."""
     import torch
 
     from swarm_env.agents.rule_choice import STOP

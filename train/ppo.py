@@ -24,7 +24,7 @@ import sys
 import time
 import tomllib
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -126,6 +126,11 @@ class Args:
     only where neither of the robot's own gaps exceeds each reference gap by more than that share of the tolerance;
     references 'estimate' (its ideal-gap estimate) and 'ideal' (2 pi / n of the config, the feature 'ideal');
     agents.rule_choice.RuleChoicePolicy.stop_allowed. Empty: no gate"""
+    feature_envelope: bool = False
+    """memory policy with rules only: clamp each feature's ratio to the feature 'ideal' (which it needs) in the
+    network's input to its range over the curriculum's configs, so that a config beyond them reads as the nearest
+    one trained on (agents.rule_choice.RuleChoicePolicy.within_envelope); the stop gate reads the features as they
+    are"""
     rule_prefer: float = 3.0
     """memory policy with rules only: the untrained policy's logit of the first rule over the others"""
     rest_reward: float = 0.0
@@ -301,6 +306,8 @@ def memory_spec(args: Args) -> dict[str, Any] | None:
     """The memory policy's description of ``args`` (``agents.memory.validate_memory``), or None for other
     policies."""
     if args.policy != "memory":
+        if args.feature_envelope:
+            raise ValueError("--feature-envelope is for --policy memory with --memory-rules (a choice among rules)")
         return None
     from swarm_env.agents.memory import parse_stop_gate, validate_memory
     from swarm_env.agents.residual import validate_features
@@ -323,7 +330,23 @@ def memory_spec(args: Args) -> dict[str, Any] | None:
         gate = parse_stop_gate(args.stop_gate)
         if gate:
             spec["stop_gate"] = gate
+        if args.feature_envelope:
+            from swarm_env.agents.memory import feature_envelope
+
+            spec["feature_envelope"] = feature_envelope(curriculum_views(*training_groups(args.env, args.curriculum)),
+                                                        spec["features"])
+    elif args.feature_envelope:
+        raise ValueError("--feature-envelope needs --memory-rules (a choice among rules)")
     return validate_memory(spec, "--memory-*")
+
+
+def curriculum_views(base: Any, curriculum: Sequence[Mapping[str, Any]]) -> list[Any]:
+    """The config of each resolved curriculum group (``training_groups``) as its policy side reads it: the public view
+    (nominal values) where fields are drawn per episode."""
+    from swarm_env.config import as_config
+
+    configs = [as_config(base, **{k: v for k, v in g.items() if k not in GROUP_KEYS}) for g in curriculum]
+    return [c.public() if c.draw else c for c in configs]
 
 
 def make_model(args: Args, venv: Any, layout: Any = None, experts: list[dict[str, Any]] | None = None) -> Any:
