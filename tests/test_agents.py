@@ -333,9 +333,9 @@ CRASH = {"n_robots": 12, "theta_rad": 2 * math.pi / 3, "crash_rate_hz": 0.05, "m
 @pytest.mark.expensive
 @pytest.mark.parametrize("n", [10, 20])
 def test_target_random_starts_success_and_time_to_goal(n):
-    """The v0 targets on random starts, met by the rule-switching policy; the rule-choice ``ppo`` reaches G less
-    often than the midpoint rule here (docs/training.md: ``python -m swarm_env.train.targets``) and is held to
-    Algorithm 2's success rate."""
+    """The v0 targets on random starts, met by the rule-switching policy; the rule-choice ``ppo`` meets the success
+    targets (Algorithm 2's and the midpoint rule's success rate) and misses the time target, as its first rule does
+    (docs/training.md: ``python -m swarm_env.train.targets``)."""
     cfg = EnvConfig(n_robots=n)
     ours = evaluate(swarm_env.make_policy("ppo_switching", cfg), cfg, TARGET_SEEDS)
     alg2 = evaluate(scripted("alg2", cfg), cfg, TARGET_SEEDS)
@@ -345,6 +345,7 @@ def test_target_random_starts_success_and_time_to_goal(n):
     assert ours["time_to_goal_median_all_s"] <= mid["time_to_goal_median_all_s"]
     shipped = evaluate(swarm_env.make_policy("ppo", cfg), cfg, TARGET_SEEDS)
     assert shipped["success_rate"] >= alg2["success_rate"]
+    assert shipped["success_rate"] >= mid["success_rate"]
 
 
 @pytest.mark.expensive
