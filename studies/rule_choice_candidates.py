@@ -22,6 +22,7 @@ rules on that track (the one with the highest train IQM). ``--json`` writes ever
 from __future__ import annotations
 
 import argparse
+import copy
 import sys
 import time
 from collections.abc import Sequence
@@ -79,18 +80,30 @@ def factory(name: str) -> Any:
         from swarm_env.agents.learned import LearnedPolicy
         from swarm_env.agents.memory import parse_stop_gate, validate_stop_gate
 
+        variant: dict[str, Any] = {}  # this spec's own copy of the network
+
         def load(cfg: Any) -> Any:
             pol = LearnedPolicy(cfg, checkpoint=path)
-            if (margin or gate or plus) and not getattr(pol.policy, "CHOICE", False):
+            if not (margin or gate or plus):
+                return pol
+            if not getattr(pol.policy, "CHOICE", False):
                 raise ValueError(f"{name!r}: stop margins, gates and envelopes are for a rule-choice checkpoint")
-            if margin:  # '@b_move,b_rest' replace the sidecar's stop margins
-                pol.policy.stop_margin = tuple(float(v) for v in margin.split(","))
-                if len(pol.policy.stop_margin) != 2:
-                    raise ValueError(f"{name!r}: give '@b_move,b_rest' after the path")
-            if gate:  # '#reference=share,...' replaces its stop gate
-                pol.policy.stop_gate = validate_stop_gate(parse_stop_gate(gate, name), pol.policy.memory, name)
-            if plus:  # '+envelope': the feature envelope of the checkpoint's own curriculum
-                pol.policy.set_feature_envelope(training_envelope(pol.metadata, pol.policy.memory["features"]))
+            if "net" not in variant:
+                # a process shares one network per checkpoint (agents.checkpoint.load_policy_network): a spec changes
+                # a copy, so the checkpoint as shipped and every other spec keep their own settings
+                net = copy.deepcopy(pol.policy)
+                if margin:  # '@b_move,b_rest' replace the sidecar's stop margins
+                    net.stop_margin = tuple(float(v) for v in margin.split(","))
+                    if len(net.stop_margin) != 2:
+                        raise ValueError(f"{name!r}: give '@b_move,b_rest' after the path")
+                if gate:  # '#reference=share,...' replaces its stop gate
+                    net.stop_gate = validate_stop_gate(parse_stop_gate(gate, name), net.memory, name)
+                if plus:  # '+envelope': the feature envelope of the checkpoint's own curriculum
+                    from swarm_env.train.ppo import training_envelope
+
+                    net.set_feature_envelope(training_envelope(pol.metadata, net.memory["features"]))
+                variant["net"] = net
+            pol.policy = pol.inputs.policy = variant["net"]
             return pol
 
         return load
@@ -104,17 +117,6 @@ def factory(name: str) -> Any:
 
         return build
     return name
-
-
-def training_envelope(metadata: dict[str, Any], features: list[str]) -> dict[str, list[float]]:
-    """The feature envelope (``agents.memory.feature_envelope``) of the curriculum a checkpoint's metadata records,
-    as ``--feature-envelope`` of ``swarm_env.train.ppo`` measures it."""
-    from swarm_env.agents.memory import feature_envelope
-    from swarm_env.config import EnvConfig
-    from swarm_env.train.ppo import curriculum_views
-
-    return feature_envelope(curriculum_views(EnvConfig.from_kwargs(metadata["config"]), metadata["curriculum"]),
-                            features)
 
 
 def sub_box(text: str) -> dict[str, Any]:

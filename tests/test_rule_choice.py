@@ -385,9 +385,8 @@ def test_the_feature_envelope_moves_a_config_beyond_the_trained_ones_to_the_near
 def test_training_records_the_envelope_of_its_own_curriculum_and_refuses_it_without_rules():
     """``--feature-envelope`` measures the envelope on the curriculum's configs as the policy side reads them (a
     drawn config by its nominal values), the same envelope a checkpoint's metadata gives back."""
-    from studies.rule_choice_candidates import training_envelope
     from swarm_env.agents.memory import feature_envelope
-    from swarm_env.train.ppo import curriculum_views, memory_spec, parse_args, training_groups
+    from swarm_env.train.ppo import curriculum_views, memory_spec, parse_args, training_envelope, training_groups
 
     args = parse_args(["--config", "agents/checkpoints/ppo.toml", "--feature-envelope"])
     spec = memory_spec(args)

@@ -349,6 +349,16 @@ def curriculum_views(base: Any, curriculum: Sequence[Mapping[str, Any]]) -> list
     return [c.public() if c.draw else c for c in configs]
 
 
+def training_envelope(metadata: Mapping[str, Any], features: list[str]) -> dict[str, list[float]]:
+    """The feature envelope (``agents.memory.feature_envelope``) of the curriculum a checkpoint's metadata records
+    (its ``config`` and resolved ``curriculum``), as ``--feature-envelope`` measures it."""
+    from swarm_env.agents.memory import feature_envelope
+    from swarm_env.config import EnvConfig
+
+    return feature_envelope(curriculum_views(EnvConfig.from_kwargs(metadata["config"]), metadata["curriculum"]),
+                            features)
+
+
 def make_model(args: Args, venv: Any, layout: Any = None, experts: list[dict[str, Any]] | None = None) -> Any:
     """The PPO model of ``args`` over ``venv``: what training runs, and what benchmarks/bench_train.py times.
     ``layout`` (the observation's ``swarm_env.task.ObsLayout``) defaults to ``venv.layout`` of a SwarmVecEnv."""

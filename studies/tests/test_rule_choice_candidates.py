@@ -44,3 +44,25 @@ def test_a_checkpoint_spec_replaces_its_stop_margins_and_gate_and_refuses_a_gate
         factory("agents/checkpoints/ppo_nogate.zip#ideal=0.5")(cfg)
     with pytest.raises(ValueError, match="b_move,b_rest"):
         factory("agents/checkpoints/ppo.zip@0")(cfg)
+
+
+def test_a_spec_changes_its_own_copy_so_the_shipped_checkpoint_and_other_specs_keep_theirs():
+    """A process shares one network per checkpoint: a spec's margin, gate or envelope must not leak into the
+    checkpoint loaded plainly afterwards, nor into another spec of it."""
+    from studies.rule_choice_candidates import factory
+    from swarm_env.config import EnvConfig
+
+    cfg = EnvConfig(n_robots=12, k_hops=2)
+    enveloped = factory("agents/checkpoints/ppo.zip@0,-1#ideal=0.5+envelope")
+    first = enveloped(cfg).policy
+    gated = factory("agents/checkpoints/ppo.zip#estimate=0.5")(cfg).policy
+    plain = factory("agents/checkpoints/ppo.zip")(cfg).policy
+    assert plain.stop_gate == {"estimate": 1.0, "ideal": 0.75} and plain.stop_margin == (0.0, 0.0)
+    assert "feature_envelope" not in plain.memory and not plain.envelope_index
+    assert gated.stop_gate == {"estimate": 0.5} and gated.stop_margin == (0.0, 0.0) and not gated.envelope_index
+    assert first.stop_gate == {"ideal": 0.5} and first.stop_margin == (0.0, -1.0)
+    assert set(first.memory["feature_envelope"]) == {"reach", "reach_longest", "tolerance"}
+    again = enveloped(EnvConfig(n_robots=20, k_hops=1))
+    assert again.policy is first and again.inputs.policy is first  # one copy per spec, whatever the config
+    with pytest.raises(ValueError, match="'envelope'"):
+        factory("agents/checkpoints/ppo.zip+clamp")
