@@ -42,9 +42,9 @@ STOP = "stop"
 MAX_RULES = 8
 """At most this many rules in a bank."""
 CONSENSUS = "consensus"
+"""The kind of a local consensus rule (``swarm_env.baselines.consensus``: ``faultaware``, ``tuned_realism``, ...)."""
 BLOCKED = -1e4
 """The stop's logit where the policy's stop gate forbids it (``RuleChoicePolicy.stop_allowed``): probability 0."""
-"""The kind of a local consensus rule (``swarm_env.baselines.consensus``: ``faultaware``, ``tuned_realism``, ...)."""
 RULE_KINDS = ("adaptive_heavyball", "wmsr", "bias_filter", CONSENSUS, STOP)
 """The kinds of rule a bank runs."""
 
@@ -389,9 +389,8 @@ class RuleChoicePolicy(MirroredChoice, ActorCriticPolicy):
         The test is even under the mirror (it reads both own gaps alike) and scale-free (the gaps, the references and
         the tolerance are divided by the same mean gap)."""
         obs = obs.float()
-        ok = torch.ones(obs.shape[:-1], dtype=torch.bool, device=obs.device)
         if not self.stop_gate or self.stop_index is None:
-            return ok
+            return torch.ones(obs.shape[:-1], dtype=torch.bool, device=obs.device)
         own = obs[..., self.own_gaps]
         ok = (obs[..., self.own_gap_masks] > 0.5).all(-1)
         tol = obs[..., self.tolerance_index]
@@ -408,7 +407,6 @@ class RuleChoicePolicy(MirroredChoice, ActorCriticPolicy):
         logits[..., self.stop_index] = torch.where(blocked, torch.full_like(logits[..., self.stop_index], BLOCKED),
                                                    logits[..., self.stop_index])
         return logits
-
 
     def _predict(self, observation: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
         if deterministic:

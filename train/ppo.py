@@ -344,9 +344,9 @@ def curriculum_views(base: Any, curriculum: Sequence[Mapping[str, Any]]) -> list
     """The config of each resolved curriculum group (``training_groups``) as its policy side reads it: the public view
     (nominal values) where fields are drawn per episode."""
     from swarm_env.config import as_config
+    from swarm_env.train.vec_env import policy_view
 
-    configs = [as_config(base, **{k: v for k, v in g.items() if k not in GROUP_KEYS}) for g in curriculum]
-    return [c.public() if c.draw else c for c in configs]
+    return [policy_view(as_config(base, **{k: v for k, v in g.items() if k not in GROUP_KEYS})) for g in curriculum]
 
 
 def training_envelope(metadata: Mapping[str, Any], features: list[str]) -> dict[str, list[float]]:

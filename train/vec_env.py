@@ -54,6 +54,12 @@ from swarm_env.config import EnvConfig, as_config
 from swarm_env.core import make_core
 
 
+def policy_view(config: Any) -> Any:
+    """What the policy side of a training env reads of ``config``: its public view (the nominal values) where
+    fields are drawn per episode, else the config itself."""
+    return config.public() if config.draw else config
+
+
 class SwarmVecEnv(VecEnv):
     """One SB3 vec-env slot per robot of every environment of every group (see the module docstring).
 
@@ -116,7 +122,7 @@ class SwarmVecEnv(VecEnv):
         if draw_seeds is not None and len(draw_seeds) != len(cfgs):
             raise ValueError(f"got {len(draw_seeds)} draw seeds for {len(cfgs)} configs; give one per config")
         seeds = list(range(len(cfgs))) if draw_seeds is None else [int(x) for x in draw_seeds]
-        views = [c.public() if c.draw else c for c in cfgs]  # what the policy side reads
+        views = [policy_view(c) for c in cfgs]
         cfgs = [c.resolve(s) for c, s in zip(cfgs, seeds, strict=True)]  # what the cores simulate
         first = cfgs[0]
         for c in cfgs[1:]:
