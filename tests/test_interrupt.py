@@ -88,3 +88,46 @@ def test_ctrl_c_while_two_workers_start_is_one_line_and_exit_130(tmp_path):
     start (the signal mask that holds it is per thread) must still wait until every worker is known, or a
     half-started one outlives the command and prints a traceback (3 of 8 trials did)."""
     _run_trials(tmp_path, 6, 5.0, 2, ("--workers", "2", "--episode-seconds", "600"))
+
+
+RACE = r"""
+import threading, warnings
+warnings.simplefilter("ignore")
+import tqdm.auto
+from swarm_env.evaluation.harness import plan_tasks, run_tasks
+from swarm_env.evaluation.scenarios import get_scenario
+
+
+class Interrupted:  # the progress bar: Ctrl-C lands as the first batch comes back
+    def __init__(self, *args, **kwargs):
+        pass
+
+    def update(self, *args):
+        raise KeyboardInterrupt
+
+    def close(self):
+        pass
+
+
+if __name__ == "__main__":
+    tqdm.auto.tqdm = Interrupted
+    tasks = plan_tasks("midpoint", get_scenario("churn"), episodes=4, workers=2, overrides={"episode_s": 2.0})
+    left = []
+    for _ in range(3):
+        try:
+            run_tasks(tasks, workers=2)
+        except KeyboardInterrupt:
+            left += [t.name for t in threading.enumerate() if type(t).__name__ == "_ExecutorManagerThread"]
+    print("left:", left)
+"""
+
+
+def test_an_interrupted_pool_leaves_no_thread_of_its_own_for_the_interpreter_exit(tmp_path):
+    """Python 3.11's interpreter exit wakes each process pool's thread without the pool's lock; a wake-up that races
+    the thread closing its pipe prints an EBADF traceback after the command's one line (1 of ~100 trials of the test
+    above). So the interrupted run joins that thread before it lets the KeyboardInterrupt go: none is left."""
+    script = tmp_path / "race.py"
+    script.write_text(RACE)
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip().splitlines()[-1] == "left: []", done.stdout

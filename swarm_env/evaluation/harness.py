@@ -315,7 +315,12 @@ def run_tasks(
                     proc.join(timeout=5)
                 # not cancel_futures: the pool's own thread marks the pending ones broken, and a cancelled one would
                 # make it raise (InvalidStateError) into stderr
+                manager = getattr(pool, "_executor_manager_thread", None)  # shutdown drops the reference
                 pool.shutdown(wait=False)
+                # and the pool's own thread gone too: interpreter exit wakes that thread without the pool's lock, and
+                # a wake-up that races the thread closing its pipe prints a traceback (EBADF) after the one line
+                if manager is not None:
+                    manager.join(timeout=5)
                 raise
             pool.shutdown(wait=True)
     finally:
