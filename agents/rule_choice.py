@@ -375,29 +375,22 @@ class RuleChoicePolicy(MirroredChoice, ActorCriticPolicy):
 
     def stop_allowed(self, obs: torch.Tensor) -> torch.Tensor:
         """(M,) bool: where the stop may be chosen. Everywhere without a ``stop_gate``; with one
-        (``{reference: share}``, ``agents.memory.STOP_GATES``), only where the robot sees both of its own gaps and
-        neither exceeds each reference gap by more than that share of the tolerance delta:
+        (``{reference: share}``, ``agents.memory.STOP_GATES``), ``baselines.adaptive.rest_allowed`` of the robot's own
+        gaps against each reference gap plus its share of the tolerance delta (why each is there: its docstring):
+        ``estimate``, the robot's ideal-gap estimate, and ``ideal``, the ideal gap of the config's robot count. Where
+        the count is drawn per episode that is the nominal count's, so a share below 1 leaves room for the draw; a
+        ring of fewer robots than the nominal count then cannot stop at all, and the policy sends its rules. The
+        encoded row's gaps, references and tolerance are divided by the same mean gap, which the test does not
+        change."""
+        from swarm_env.baselines.adaptive import rest_allowed
 
-        - ``estimate``, the robot's ideal-gap estimate: every gap above 2 pi / n + delta has a robot at each end
-          that sees it as its own, so with a true estimate and a share of at most 1 no robot rests beside a gap that
-          keeps the ring out of G. The estimate is an average over the neighbourhood, though: a ring stretched
-          evenly over a long arc looks in G from inside it.
-        - ``ideal``, the ideal gap of the config's robot count: catches that long stretch. Where the count is drawn
-          per episode it is the nominal count's, so a share below 1 leaves room for the draw; a ring of fewer robots
-          than the nominal count then cannot stop at all, and the policy sends its rules.
-
-        The test is even under the mirror (it reads both own gaps alike) and scale-free (the gaps, the references and
-        the tolerance are divided by the same mean gap)."""
         obs = obs.float()
         if not self.stop_gate or self.stop_index is None:
             return torch.ones(obs.shape[:-1], dtype=torch.bool, device=obs.device)
-        own = obs[..., self.own_gaps]
-        ok = (obs[..., self.own_gap_masks] > 0.5).all(-1)
-        tol = obs[..., self.tolerance_index]
-        for ref, share in self.stop_gate.items():
-            gap = obs[..., self.estimate_index if ref == "estimate" else self.ideal_index]
-            ok = ok & (gap > 0) & (own <= (gap + share * tol)[..., None]).all(-1)
-        return ok
+        refs = [(obs[..., self.estimate_index if ref == "estimate" else self.ideal_index], share)
+                for ref, share in self.stop_gate.items()]
+        return rest_allowed(obs[..., self.own_gaps], obs[..., self.own_gap_masks] > 0.5,
+                            obs[..., self.tolerance_index], refs)
 
     def _gate(self, obs: torch.Tensor, logits: torch.Tensor) -> torch.Tensor:
         if not self.stop_gate or self.stop_index is None:

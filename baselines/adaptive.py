@@ -1,6 +1,6 @@
 """Adaptive classical rules: consensus that adapts to the ring it observes, trims liars, and cancels a sensor bias.
 
-Three local rules, batched over the (M, obs_dim) rows like :mod:`swarm_env.baselines.consensus`, each reading only
+Four local rules, batched over the (M, obs_dim) rows like :mod:`swarm_env.baselines.consensus`, each reading only
 the robot's own observation (``swarm_env.task.ObsLayout``) and the public view of the config (its k_hops, tick,
 nominal planning periods, nominal robot count and tau). They run on any layout, k_hops = 1 included, with or
 without a sensing range and with or without lost messages:
@@ -11,7 +11,10 @@ without a sensing range and with or without lost messages:
   smallest of the neighbours' values relative to the robot's own before averaging, for positions and for the
   broadcast speeds, and leaves out nearest neighbours caught lying about their speed or pressed against a robot;
 - :class:`BiasFilter` (``bias_filter``): an estimate of a constant sensor bias from the persistent motion it causes,
-  subtracted from what the robot perceives.
+  subtracted from what the robot perceives;
+- :class:`RestingHeavyBall` (``heavyball_rest``): the heavy-ball rule that comes to rest wherever its own two gaps
+  are within the tolerance of the ideal gap it expects (``rest_allowed``, the test the learned rule choice's stop
+  gate applies too).
 
 What every rule shares (one kernel, ``_kernel``), per robot and tick:
 
@@ -45,6 +48,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields
 from importlib import resources
 from typing import Any, ClassVar
@@ -63,9 +67,12 @@ __all__ = [
     "BiasFilter",
     "BiasFilterParams",
     "HeavyBallParams",
+    "RestingHeavyBall",
     "WMSRParams",
+    "REST_GATE",
     "critical_momentum",
     "load_tuned_adaptive",
+    "rest_allowed",
 ]
 
 TUNED_PACKAGE = "swarm_env.baselines.tuned"
@@ -628,6 +635,60 @@ class BiasFilter(_AdaptivePolicy):
     """
 
     PARAMS = BiasFilterParams
+
+
+REST_GATE: dict[str, float] = {"estimate": 1.0, "ideal": 0.75}
+"""The shares of the tolerance delta of ``RestingHeavyBall``'s rest test: over the robot's ideal-gap estimate g-hat,
+and over the ideal gap 2 pi / n of the config's (nominal) robot count."""
+
+
+def rest_allowed(own: Any, seen: Any, tolerance: Any, references: Sequence[tuple[Any, float]]) -> Any:
+    """Where a robot may come to rest, as NumPy or torch arrays: ``own`` (..., 2) its own two gaps, ``seen`` (..., 2)
+    whether it sees their far ends, ``tolerance`` (...) delta, ``references`` pairs of a reference gap (...) and a
+    share. True where both gaps are seen, every reference is positive and neither gap exceeds any reference by more
+    than its share of delta. Every gap above 2 pi / n + delta has a robot at each end that sees it as its own, so
+    with a true reference and a share of at most 1 no robot rests beside a gap that keeps the ring out of G; the
+    estimate g-hat is a neighbourhood's average, and a ring stretched evenly over a long arc looks in G from inside
+    it, which the ideal gap of the robot count catches. The test reads both gaps alike (even under the mirror) and is
+    scale-free."""
+    ok = seen.all(-1)
+    for ref, share in references:
+        ok = ok & (ref > 0) & (own <= (ref + share * tolerance)[..., None]).all(-1)
+    return ok
+
+
+class RestingHeavyBall(AdaptiveHeavyBall):
+    """:class:`AdaptiveHeavyBall` that comes to rest (a command of exactly 0) wherever ``rest_allowed`` holds for
+    its own gaps against its ideal-gap estimate g-hat plus ``estimate_share`` delta and the nominal count's ideal
+    gap 2 pi / n plus ``ideal_share`` delta (``REST_GATE``), and sends the heavy-ball command elsewhere: the scripted
+    counterpart of the learned rule choice's stop gate, with no learned part. The heavy-ball rule alone comes to
+    rest only inside its dead band around the target; this one rests as soon as its own two gaps are near enough
+    to ideal, so a ring whose gaps are all within the tolerance stops where it is."""
+
+    def __init__(self, config: EnvConfig, params: _Params | dict[str, Any] | None = None, tuned: str | None = None,
+                 estimate_share: float = REST_GATE["estimate"], ideal_share: float = REST_GATE["ideal"],
+                 **overrides: Any) -> None:
+        for name, v in (("estimate_share", estimate_share), ("ideal_share", ideal_share)):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v <= 10.0:
+                raise ValueError(f"RestingHeavyBall: {name} must be a share of the tolerance in [0, 10], got {v!r}")
+        super().__init__(config, params, tuned, **overrides)
+        self.shares = (float(estimate_share), float(ideal_share))
+
+    def step(self, rows: np.ndarray, episode_start: np.ndarray | None = None) -> np.ndarray:
+        out = super().step(rows, episode_start)
+        lay, cfg = self.layout, self.config
+        own_ix = [lay.own_gap_behind, lay.own_gap_ahead]
+        own = np.asarray(rows, dtype=np.float64)[:, own_ix] * GAP_SCALE_RAD
+        seen = (rows[:, lay.seen][:, own_ix] > 0.5) if lay.sensing else np.ones_like(own, dtype=bool)
+        m = rows.shape[0]
+        ideal = np.full(m, 2.0 * np.pi / cfg.n_robots)
+        s = self.state
+        rest = rest_allowed(own, seen, np.full(m, cfg.delta_rad),
+                            [(s.ideal_gap_rad, self.shares[0]), (ideal, self.shares[1])]) & ~task.idle_rows(rows, lay)
+        # a robot that plans on this tick holds the rest it is sent: the rule then measures its planning period from
+        # the commands the robot really holds (a robot at rest replans every tick)
+        s.last_cmd_radps[rest & (rows[:, lay.plans] > 0.5)] = 0.0
+        return np.where(rest, 0.0, out)
 
 
 def wmsr(config: EnvConfig, **kw: Any) -> WMSR:

@@ -424,6 +424,8 @@ _LOCAL_RULES: tuple[tuple[str, str, str], ...] = (
      "W-MSR trimmed-mean consensus that also leaves out neighbours caught lying about their speed"),
     ("bias_filter", f"{_A}:BiasFilter",
      "consensus that estimates its sensor bias from the drift it causes and cancels it"),
+    ("heavyball_rest", f"{_A}:RestingHeavyBall",
+     "adaptive heavy-ball that rests wherever its own gaps are within the tolerance of the ideal gap it expects"),
 )
 """The scripted local rules (tag ``SCRIPTED_LOCAL_TAG``) in registration order: (name, entry point, summary). A
 ``tuned_<track>`` rule reads the parameters tuned on that track (``tuned=<track>``)."""

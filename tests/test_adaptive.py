@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 
 from swarm_env.baselines import adaptive
-from swarm_env.baselines.adaptive import WMSR, AdaptiveHeavyBall, BiasFilter, critical_momentum
+from swarm_env.baselines.adaptive import (
+    WMSR,
+    AdaptiveHeavyBall,
+    BiasFilter,
+    RestingHeavyBall,
+    critical_momentum,
+    rest_allowed,
+)
 from swarm_env.config import EnvConfig
 from swarm_env.core import make_core
 from swarm_env.evaluation.harness import run_episodes
@@ -18,7 +25,9 @@ from swarm_env.policies import make_policy, policy_spec
 from swarm_env.rollout import rollout
 from swarm_env.task import layout_for
 
-RULES = ("adaptive_heavyball", "wmsr", "bias_filter")
+RULES = ("adaptive_heavyball", "wmsr", "bias_filter", "heavyball_rest")
+MOVING = RULES[:3]
+"""The rules with no rest test of their own (the resting rule rests beside the near-ideal gaps of some tests below)."""
 SPARSE = {"sensing_range_rad": 0.8 * 2 * math.pi / 12, "sensing_windows_s": ((0.0, 5.0),), "message_loss_prob": 0.3}
 
 
@@ -71,7 +80,7 @@ def test_wmsr_command_is_unchanged_by_one_liar_within_the_trimmed_band_and_a_pla
     assert abs(_command(plain, lying_speed) - _command(plain, honest)) > 0.05
 
 
-@pytest.mark.parametrize("rule", RULES)
+@pytest.mark.parametrize("rule", MOVING)
 def test_a_gap_not_seen_is_no_real_gap(rule):
     """Ahead, nothing within range (0.3 rad, below the 0.5 rad gaps behind): the neighbour is at least that far,
     so the robot must not back away from it as a rule that takes the reading for a gap does."""
@@ -83,6 +92,74 @@ def test_a_gap_not_seen_is_no_real_gap(rule):
     blind = make_policy(rule, EnvConfig(n_robots=12, k_hops=1))  # the same numbers, without the seen flags
     assert _command(blind, row[:, :10]) < -0.05
     assert _command(make_policy(rule, cfg), row) >= 0.0
+
+
+def test_the_resting_rule_rests_beside_near_ideal_gaps_and_moves_beside_a_wide_one_or_an_unseen_one():
+    """12 robots, delta 0.1 rad: the ideal gap g = 2 pi / 12, the rest test allows g-hat + delta and g + 0.75 delta.
+    A robot whose own gaps are g + 0.06 and g - 0.06 is sent a move by the heavy-ball rule and rests; at g + 0.09
+    (within g-hat + delta, beyond g + 0.75 delta: the ring stretched over a long arc) it moves as the heavy-ball rule
+    does, and so it does where the far end of an own gap is out of its sensing range."""
+    g = 2 * math.pi / 12
+    cfg = EnvConfig(n_robots=12, k_hops=1, delta_rad=0.1)
+    near = _row(1, [g, g + 0.06, g - 0.06, g], [0.0, 0.0, 0.0])
+    wide = _row(1, [g - 0.03, g + 0.09, g - 0.03, g - 0.03], [0.0, 0.0, 0.0])
+    ahb, rest = AdaptiveHeavyBall(cfg), make_policy("heavyball_rest", cfg)
+    assert isinstance(rest, RestingHeavyBall)
+    assert abs(_command(ahb, near)) > 0.01
+    assert _command(rest, near) == 0.0
+    assert abs(_command(ahb, wide)) > 0.01
+    assert _command(rest, wide) == pytest.approx(_command(ahb, wide), abs=1e-9)
+    # the same near-ideal gaps, the one ahead not seen (a sensing range of 0.5 rad, the reading at the range)
+    sensing = EnvConfig(n_robots=12, k_hops=1, delta_rad=0.1, sensing_range_rad=0.5)
+    row = np.zeros((1, 14), dtype=np.float32)
+    row[0, :10] = _row(1, [g, g + 0.06, 0.5, 0.5], [0.0, 0.0, 0.0])[0]
+    row[0, 10:] = [1.0, 1.0, 0.0, 0.0]
+    row[0, 8] = 0.0
+    assert _command(make_policy("heavyball_rest", sensing), row) == pytest.approx(
+        _command(AdaptiveHeavyBall(sensing), row), abs=1e-9)
+    assert _command(AdaptiveHeavyBall(sensing), row) != 0.0
+
+
+def test_the_rest_test_is_one_function_for_numpy_and_torch_rows():
+    torch = pytest.importorskip("torch")
+    rng = np.random.default_rng(0)
+    own = rng.uniform(0.4, 0.7, (200, 2))
+    seen = rng.uniform(size=(200, 2)) > 0.1
+    tol = np.full(200, 0.1)
+    refs = [(rng.uniform(0.45, 0.6, 200), 1.0), (np.full(200, 0.52), 0.75)]
+    a = rest_allowed(own, seen, tol, refs)
+    b = rest_allowed(torch.tensor(own), torch.tensor(seen), torch.tensor(tol),
+                     [(torch.tensor(r), s) for r, s in refs]).numpy()
+    np.testing.assert_array_equal(a, b)
+    assert 0 < a.sum() < 200
+    want = seen.all(1) & np.all(own <= np.minimum(refs[0][0] + 0.1, 0.52 + 0.075)[:, None], axis=1)
+    np.testing.assert_array_equal(a, want)
+
+
+@pytest.mark.parametrize("share", [-0.1, 11.0, float("nan"), True, "1"])
+def test_the_resting_rule_refuses_a_share_outside_0_to_10(share):
+    with pytest.raises(ValueError, match="share of the tolerance"):
+        RestingHeavyBall(EnvConfig(n_robots=12), estimate_share=share)
+
+
+def test_the_resting_rule_brings_the_ring_to_rest_in_g_sooner_than_the_heavy_ball_rule():
+    """v3's formation event: every live robot at rest in G, held to the end. The heavy-ball rule rests only inside
+    its dead band around its target; the resting rule as soon as its own gaps are near ideal."""
+    cfg = EnvConfig(n_robots=12, k_hops=1, delta_rad=0.15 * 2 * math.pi / 12, episode_s=30.0)
+    seeds = list(range(6))
+    formed = {r: [rec.get("formed_at_s") for rec in run_episodes(r, cfg, seeds)]
+              for r in ("adaptive_heavyball", "heavyball_rest")}
+    assert all(t is not None for t in formed["heavyball_rest"])
+    ahb = [t if t is not None else math.inf for t in formed["adaptive_heavyball"]]
+    assert np.median(formed["heavyball_rest"]) < np.median(ahb)
+
+
+def test_the_resting_rule_holds_the_rest_it_sends_so_long_planning_periods_still_form():
+    """A robot at rest replans every tick; a rule that kept the heavy-ball command it did not send would take those
+    ticks for its planning period and never settle on a ring of 9-tick periods (every episode below then fails)."""
+    cfg = EnvConfig(n_robots=30, k_hops=2, period_ticks=9, max_speed_mps=0.35, delta_rad=0.05, episode_s=30.0)
+    recs = run_episodes("heavyball_rest", cfg, [0, 1, 2, 3])
+    assert all(r.get("formed_at_s") is not None for r in recs)
 
 
 @pytest.mark.parametrize("behaviour", ["lie_speed", "split"])

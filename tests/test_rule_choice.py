@@ -399,7 +399,25 @@ def test_training_records_the_envelope_of_its_own_curriculum_and_refuses_it_with
     fastest = EnvConfig(n_robots=33, period_ticks=9, max_speed_mps=0.35, delta_rad=0.055)
     top = feature_envelope([fastest], spec["features"])["reach"][1]
     assert spec["feature_envelope"]["reach"][1] == pytest.approx(top)
-    assert "feature_envelope" not in memory_spec(parse_args(["--config", "agents/checkpoints/ppo.toml"]))
+    assert "feature_envelope" not in memory_spec(parse_args(["--config", "agents/checkpoints/ppo_nogate.toml"]))
+    # the shipped policy carries its curriculum's envelope: the robots of a config that reach further in one period
+    # than any trained one read as the furthest trained, and a trained config's rows pass unchanged
+    import swarm_env
+    from swarm_env.agents.residual import feature_values
+
+    shipped = swarm_env.make_policy("ppo", fastest).policy
+    assert shipped.memory["feature_envelope"] == spec["feature_envelope"]
+    feats = spec["features"]
+    cols = slice(shipped.features_start, shipped.features_start + len(feats))
+    for cfg, clamped in ((fastest, False), (EnvConfig(n_robots=46, period_ticks=12, max_speed_mps=0.46), True)):
+        row = torch.zeros(1, shipped.observation_space.shape[0])
+        row[0, cols] = torch.as_tensor(feature_values(cfg, feats), dtype=torch.float32)
+        seen = shipped.within_envelope(row)
+        assert bool((seen != row).any()) is clamped
+        if clamped:
+            reach = feats.index("reach")
+            ideal = feats.index("ideal")
+            assert float(seen[0, cols][reach] / seen[0, cols][ideal]) == pytest.approx(top, rel=1e-5)
     for argv in (["--feature-envelope"], ["--feature-envelope", "--policy", "memory"]):
         with pytest.raises(ValueError, match="feature-envelope"):
             memory_spec(parse_args(argv))
