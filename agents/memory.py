@@ -573,6 +573,8 @@ class MemoryInputs:
         self.policy = policy
         self.encoder = MemoryEncoder(policy.memory, config, speeds)
         self.layout = task.layout_for(config)
+        self.choice_counts: np.ndarray | None = None
+        """With a rule choice: set it to zeros (K,) to count, per rule, the live robot-ticks that chose it."""
 
     def net_input(self, rows: np.ndarray, episode_start: Any = None) -> np.ndarray:
         start = None if episode_start is None else np.asarray(episode_start).reshape(-1)
@@ -585,6 +587,9 @@ class MemoryInputs:
             from swarm_env.agents.rule_choice import chosen
 
             cmd = chosen(net_in, act, self.encoder.out.rules)
+            if self.choice_counts is not None:
+                live = ~task.idle_rows(net_in, self.encoder.out.padded)
+                np.add.at(self.choice_counts, np.asarray(act, dtype=np.int64).reshape(-1)[live], 1)
         else:
             cmd = to_command(np.asarray(act, dtype=np.float32).reshape(-1), int(self.encoder.spec["power"]))
         cmd = np.where(task.idle_rows(net_in, self.encoder.out.padded), np.float32(0.0), cmd)

@@ -65,6 +65,21 @@ class GoalStopTeacher:
         return out.reshape(-1, 1).astype(np.float32), state
 
 
+CHOICES: dict[str, Any] = {"on": False, "counts": None}
+"""While ``on`` (``scores(..., choices=True)``), every rule-choice checkpoint loaded adds its robots' choices to
+``counts`` (``MemoryInputs.choice_counts``), one array for every load of the run."""
+
+
+def _counting(pol: Any) -> Any:
+    import numpy as np
+
+    if CHOICES["on"] and getattr(pol.policy, "CHOICE", False):
+        if CHOICES["counts"] is None:
+            CHOICES["counts"] = np.zeros(len(pol.policy.memory["rules"]))
+        pol.inputs.choice_counts = CHOICES["counts"]
+    return pol
+
+
 def factory(name: str) -> Any:
     """A registered name as is; a factory for a checkpoint path, an adaptive rule with overrides or the privileged
     teacher ``goal_stop:<rule>`` (``GoalStopTeacher``)."""
@@ -83,7 +98,7 @@ def factory(name: str) -> Any:
         variant: dict[str, Any] = {}  # this spec's own copy of the network
 
         def load(cfg: Any) -> Any:
-            pol = LearnedPolicy(cfg, checkpoint=path)
+            pol = _counting(LearnedPolicy(cfg, checkpoint=path))
             if not (margin or gate or plus):
                 return pol
             if not getattr(pol.policy, "CHOICE", False):
@@ -142,9 +157,11 @@ def sub_box(text: str) -> dict[str, Any]:
     return {**mid, "draw": tuple((name, a, b) for name, (a, b) in box.items())}
 
 
-def scores(name: str, track: str, episodes: int | None, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+def scores(name: str, track: str, episodes: int | None, overrides: dict[str, Any] | None = None,
+           choices: bool = False) -> dict[str, Any]:
     """{"iqm", "tasks": {variant: [score per episode]}, "fail_rate"} of ``name`` on ``track``'s v3 train split
-    (``overrides``: config fields replaced in every variant, e.g. ``sub_box``'s)."""
+    (``overrides``: config fields replaced in every variant, e.g. ``sub_box``'s); with ``choices``, for a rule-choice
+    checkpoint, also "choices": the share of the live robot-ticks that chose each of its rules."""
     import numpy as np
 
     from swarm_env.evaluation.scenarios import track_scenarios
@@ -159,7 +176,12 @@ def scores(name: str, track: str, episodes: int | None, overrides: dict[str, Any
 
         inner = pol
         pol = lambda cfg: _Deterministic(for_config(inner, cfg), True)  # noqa: E731
-    res = evaluate_scenario(pol, sc.id, episodes, overrides=overrides)
+    CHOICES.update(on=choices, counts=None)
+    try:
+        res = evaluate_scenario(pol, sc.id, episodes, overrides=overrides)
+    finally:
+        counts = CHOICES["counts"]
+        CHOICES.update(on=False, counts=None)
 
     def median(key: str) -> float | None:
         vals = [r[key] for r in res["records"] if r.get(key) is not None]
@@ -167,7 +189,8 @@ def scores(name: str, track: str, episodes: int | None, overrides: dict[str, Any
 
     unformed = [r for r in res["records"] if r.get("formed_at_s") is None and r.get("final_max_gap_excess_rad")
                 is not None]
-    return {"iqm": float(res["iqm"]), "fail_rate": float(res["fail_rate"]),
+    extra = {"choices": (counts / max(counts.sum(), 1.0)).tolist()} if counts is not None else {}
+    return {**extra, "iqm": float(res["iqm"]), "fail_rate": float(res["fail_rate"]),
             "tasks": {v: [float(s) for s in per] for v, per in res["tasks"].items()},
             "time_to_goal_median_s": median("time_to_goal_s"), "formed_at_median_s": median("formed_at_s"),
             "never_formed": [{"episode": int(r["episode"]), "reached_goal": bool(r.get("reached_goal")),
@@ -186,6 +209,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                    "formed")
     p.add_argument("--failed", action="store_true", help="also print, per episode never formed, whether it reached "
                    "G and the final largest gap's excess over 2 pi / n against its delta")
+    p.add_argument("--choices", action="store_true", help="also print, for each rule-choice checkpoint, the share of "
+                   "its live robot-ticks that chose each rule")
     p.add_argument("--hidden-box", default=None, help="run the hidden track with its draws cut to this part of its "
                    "train ranges: 'n_lo,n_hi;k_lo,k_hi;speed_lo,speed_hi;delta_lo,delta_hi' (robots, period ticks, "
                    "m/s, rad), e.g. its upper corner '30,34;7,10;0.3,0.4;0.03,0.045'")
@@ -206,7 +231,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         table[n] = {}
         for tr in tracks:
             try:
-                table[n][tr] = scores(n, tr, a.episodes, box if tr == "hidden" else None)
+                table[n][tr] = scores(n, tr, a.episodes, box if tr == "hidden" else None, a.choices)
             except ValueError as err:
                 table[n][tr] = {"refused": str(err).splitlines()[0][:100]}
         seconds[n] = time.perf_counter() - t0
@@ -245,6 +270,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return f"{'-' if g is None else f'{g:.1f}'} / {'-' if f is None else f'{f:.1f}'}"
 
             print(f"| {n} | " + " | ".join(cell(table[n][tr]) for tr in tracks) + " |")
+    if a.choices:
+        print("\nshare of the live robot-ticks that chose each rule, in the checkpoint's order:")
+        for n in table:
+            for tr in tracks:
+                share = table[n][tr].get("choices")
+                if share:
+                    print(f"{n} {tr}: " + " / ".join(f"{v:.3f}" for v in share))
     if a.failed:
         print("\nepisodes never formed: reached G at all?, the final largest gap over 2 pi / n (rad) / delta (rad):")
         for n in table:

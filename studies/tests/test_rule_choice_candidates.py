@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import pytest
 
 from studies.rule_choice_candidates import sub_box
@@ -58,11 +61,27 @@ def test_a_spec_changes_its_own_copy_so_the_shipped_checkpoint_and_other_specs_k
     gated = factory("agents/checkpoints/ppo.zip#estimate=0.5")(cfg).policy
     plain = factory("agents/checkpoints/ppo.zip")(cfg).policy
     assert plain.stop_gate == {"estimate": 1.0, "ideal": 0.75} and plain.stop_margin == (0.0, 0.0)
-    assert "feature_envelope" not in plain.memory and not plain.envelope_index
-    assert gated.stop_gate == {"estimate": 0.5} and gated.stop_margin == (0.0, 0.0) and not gated.envelope_index
+    shipped = json.loads(Path("agents/checkpoints/ppo.json").read_text())["policy"]["memory"]["feature_envelope"]
+    assert plain.memory["feature_envelope"] == shipped and plain.envelope_index
+    assert gated.stop_gate == {"estimate": 0.5} and gated.stop_margin == (0.0, 0.0)
+    assert gated.memory["feature_envelope"] == shipped
     assert first.stop_gate == {"ideal": 0.5} and first.stop_margin == (0.0, -1.0)
     assert set(first.memory["feature_envelope"]) == {"reach", "reach_longest", "tolerance"}
     again = enveloped(EnvConfig(n_robots=20, k_hops=1))
     assert again.policy is first and again.inputs.policy is first  # one copy per spec, whatever the config
     with pytest.raises(ValueError, match="'envelope'"):
         factory("agents/checkpoints/ppo.zip+clamp")
+
+
+def test_choices_are_counted_for_a_rule_choice_checkpoint_and_only_for_one():
+    """``--choices``: the share of the live robot-ticks that chose each rule, summing to 1, from the checkpoint's own
+    choices (the untrained-like first rule alone would give [1, 0, 0])."""
+    from studies.rule_choice_candidates import CHOICES, scores
+
+    out = scores("agents/checkpoints/ppo.zip", "heterogeneous", 1, choices=True)
+    share = out["choices"]
+    assert len(share) == 3 and sum(share) == pytest.approx(1.0)
+    assert share[1] > 0.05 and share[0] > 0.0  # it stops and it moves
+    assert "choices" not in scores("agents/checkpoints/ppo.zip", "heterogeneous", 1)
+    assert "choices" not in scores("adaptive_heavyball", "heterogeneous", 1, choices=True)
+    assert CHOICES == {"on": False, "counts": None}
