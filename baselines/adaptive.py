@@ -16,6 +16,10 @@ without a sensing range and with or without lost messages:
   are within the tolerance of the ideal gap it expects (``rest_allowed``, the test the learned rule choice's stop
   gate applies too).
 
+Parameters tuned on each v3 track's train split (``python -m studies.tune_baselines``) are in ``tuned/v3.json``,
+read with ``tuned=<track>``; ``tuned_heavyball`` is the better of the two heavy-ball rules tuned on a track, registered
+as ``heavyball_tuned_<track>``.
+
 What every rule shares (one kernel, ``_kernel``), per robot and tick:
 
 1. **Gaps, seen or not.** With a sensing range a gap whose far end is out of range reads as the range itself with
@@ -68,11 +72,13 @@ __all__ = [
     "BiasFilterParams",
     "HeavyBallParams",
     "RestingHeavyBall",
+    "RestingHeavyBallParams",
     "WMSRParams",
     "REST_GATE",
     "critical_momentum",
     "load_tuned_adaptive",
     "rest_allowed",
+    "tuned_heavyball",
 ]
 
 TUNED_PACKAGE = "swarm_env.baselines.tuned"
@@ -158,6 +164,26 @@ class HeavyBallParams(_Params):
     def kernel_args(self) -> dict[str, float]:
         return {"beta_scale": self.momentum_scale, "beta_fixed": self.momentum_max, "trim": 0, "bias_rate": 0.0,
                 "bias_gate": 0.0, "distrust": 0.0, "glue": 0.0}
+
+
+REST_GATE: dict[str, float] = {"estimate": 1.0, "ideal": 0.75}
+"""The shares of the tolerance delta of ``RestingHeavyBall``'s rest test: over the robot's ideal-gap estimate g-hat,
+and over the ideal gap 2 pi / n of the config's (nominal) robot count."""
+
+
+@dataclass(frozen=True)
+class RestingHeavyBallParams(HeavyBallParams):
+    """Parameters of :class:`RestingHeavyBall`: the heavy-ball rule's, and the shares of the tolerance delta of its
+    rest test (``rest_allowed``)."""
+
+    RULE: ClassVar[str] = "heavyball_rest"
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {**HeavyBallParams.RANGES, "estimate_share": (0.0, 10.0),
+                                                        "ideal_share": (0.0, 10.0)}
+
+    estimate_share: float = REST_GATE["estimate"]
+    """Share of delta a robot's own gap may exceed its ideal-gap estimate g-hat by, where it rests, in [0, 10]."""
+    ideal_share: float = REST_GATE["ideal"]
+    """Share of delta a robot's own gap may exceed the ideal gap 2 pi / n of the nominal count by, in [0, 10]."""
 
 
 @dataclass(frozen=True)
@@ -508,6 +534,8 @@ class _AdaptivePolicy:
         base = tuned_params_adaptive(cls.RULE, tuned) if tuned is not None else params
         if isinstance(base, dict):
             base = cls(**base)
+        if base is not None and not isinstance(base, cls) and type(base) in cls.__mro__:
+            base = cls(**asdict(base))  # a parent rule's parameters (the heavy-ball rule's for the resting one)
         if base is not None and not isinstance(base, cls):
             raise ValueError(f"{name} takes {cls.__name__}, got {type(base).__name__}")
         known = [f.name for f in fields(cls)]
@@ -637,11 +665,6 @@ class BiasFilter(_AdaptivePolicy):
     PARAMS = BiasFilterParams
 
 
-REST_GATE: dict[str, float] = {"estimate": 1.0, "ideal": 0.75}
-"""The shares of the tolerance delta of ``RestingHeavyBall``'s rest test: over the robot's ideal-gap estimate g-hat,
-and over the ideal gap 2 pi / n of the config's (nominal) robot count."""
-
-
 def rest_allowed(own: Any, seen: Any, tolerance: Any, references: Sequence[tuple[Any, float]]) -> Any:
     """Where a robot may come to rest, as NumPy or torch arrays: ``own`` (..., 2) its own two gaps, ``seen`` (..., 2)
     whether it sees their far ends, ``tolerance`` (...) delta, ``references`` pairs of a reference gap (...) and a
@@ -658,21 +681,19 @@ def rest_allowed(own: Any, seen: Any, tolerance: Any, references: Sequence[tuple
 
 
 class RestingHeavyBall(AdaptiveHeavyBall):
-    """:class:`AdaptiveHeavyBall` that comes to rest (a command of exactly 0) wherever ``rest_allowed`` holds for
-    its own gaps against its ideal-gap estimate g-hat plus ``estimate_share`` delta and the nominal count's ideal
-    gap 2 pi / n plus ``ideal_share`` delta (``REST_GATE``), and sends the heavy-ball command elsewhere: the scripted
-    counterpart of the learned rule choice's stop gate, with no learned part. The heavy-ball rule alone comes to
-    rest only inside its dead band around the target; this one rests as soon as its own two gaps are near enough
-    to ideal, so a ring whose gaps are all within the tolerance stops where it is."""
+    """:class:`AdaptiveHeavyBall` that comes to rest (a command of exactly 0) wherever ``rest_allowed`` holds for its
+    own gaps against its ideal-gap estimate g-hat plus ``estimate_share`` delta and the nominal count's ideal gap 2 pi /
+    n plus ``ideal_share`` delta (its parameters, ``REST_GATE`` by default), and sends the heavy-ball command elsewhere:
+    the scripted counterpart of the learned rule choice's stop gate, with no learned part. The heavy-ball rule alone
+    comes to rest only inside its dead band around the target; this one rests as soon as its own two gaps are near
+    enough to ideal, so a ring whose gaps are all within the tolerance stops where it is."""
+
+    PARAMS = RestingHeavyBallParams
 
     def __init__(self, config: EnvConfig, params: _Params | dict[str, Any] | None = None, tuned: str | None = None,
-                 estimate_share: float = REST_GATE["estimate"], ideal_share: float = REST_GATE["ideal"],
                  **overrides: Any) -> None:
-        for name, v in (("estimate_share", estimate_share), ("ideal_share", ideal_share)):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v <= 10.0:
-                raise ValueError(f"RestingHeavyBall: {name} must be a share of the tolerance in [0, 10], got {v!r}")
         super().__init__(config, params, tuned, **overrides)
-        self.shares = (float(estimate_share), float(ideal_share))
+        self.shares = (float(self.params.estimate_share), float(self.params.ideal_share))
 
     def step(self, rows: np.ndarray, episode_start: np.ndarray | None = None) -> np.ndarray:
         out = super().step(rows, episode_start)
@@ -698,10 +719,32 @@ def wmsr(config: EnvConfig, **kw: Any) -> WMSR:
     return WMSR(config, **{"window": config.k_hops + 1, "trim": 1, "distrust": 0.5, **kw})
 
 
+TUNED_TRACKS = ("sparse", "hidden", "adversarial", "bias", "heterogeneous", "resilience")
+"""The v3 tracks each with a registered tuned heavy-ball rule (``tuned_heavyball``)."""
+TUNED_FAMILY = ("adaptive_heavyball", "heavyball_rest")
+"""The rules ``tuned_heavyball`` chooses between."""
+
+
+def tuned_heavyball(config: EnvConfig, track: str, **overrides: Any) -> AdaptiveHeavyBall:
+    """The heavy-ball rule tuned on ``track``'s train split: of ``TUNED_FAMILY``, the rule whose tuning study
+    (``python -m studies.tune_baselines --suite v3-train --rule <rule> --track <track>``) reached the higher train
+    IQM, as the tuned file records it (``train_iqm``; the first on a tie), with the parameters it found. ValueError
+    where neither has an entry for ``track``."""
+    rules = load_tuned_adaptive()["rules"]
+    scores = {r: rules.get(r, {}).get("tracks", {}).get(track, {}).get("train_iqm") for r in TUNED_FAMILY}
+    tuned = [r for r in TUNED_FAMILY if isinstance(scores[r], (int, float))]
+    if not tuned:
+        raise ValueError(f"no tuned heavy-ball rule for track {track!r}: tune one with python -m "
+                         f"studies.tune_baselines --suite v3-train --rule adaptive_heavyball --track {track} --write")
+    best = max(tuned, key=lambda r: scores[r])
+    return RULES[best](config, tuned=track, **overrides)
+
+
 RULES: dict[str, type[_AdaptivePolicy]] = {"adaptive_heavyball": AdaptiveHeavyBall, "wmsr": WMSR,
-                                           "bias_filter": BiasFilter}
+                                           "bias_filter": BiasFilter, "heavyball_rest": RestingHeavyBall}
 """The adaptive rules by registered name."""
-FACTORIES = {"adaptive_heavyball": AdaptiveHeavyBall, "wmsr": wmsr, "bias_filter": BiasFilter}
+FACTORIES = {"adaptive_heavyball": AdaptiveHeavyBall, "wmsr": wmsr, "bias_filter": BiasFilter,
+             "heavyball_rest": RestingHeavyBall}
 """The registered factory of each rule (``factory(config, **params)``)."""
 
 

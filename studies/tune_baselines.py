@@ -6,10 +6,12 @@
 
 ``--rule`` picks the rule: ``consensus`` (default, ``swarm_env.baselines.consensus.ConsensusPolicy``, the
 ``tuned_<track>`` policies) or one of the adaptive rules of ``swarm_env.baselines.adaptive`` (``adaptive_heavyball``,
-``wmsr``, ``bias_filter``), each with its own search space (``ADAPTIVE_SPACES``); an adaptive rule's study starts
-from its registered defaults. Its best set goes to ``baselines/tuned/v3.json`` under ``rules.<rule>.tracks.<track>``
-(read by ``tuned=<track>`` of the rule; ``tuned=<track>-provisional`` for the provisional suite), the consensus
-rule's to its version's file under ``tracks``, as before.
+``wmsr``, ``bias_filter``, ``heavyball_rest``), each with its own search space (``ADAPTIVE_SPACES``); an adaptive rule's
+study starts from its registered defaults. Its best set goes to ``baselines/tuned/v3.json`` under
+``rules.<rule>.tracks.<track>`` (read by ``tuned=<track>`` of the rule; ``tuned=<track>-provisional`` for the
+provisional suite), the consensus rule's to its version's file under ``tracks``, as before. The registered
+``heavyball_tuned_<track>`` rule of a v3 track is whichever of ``adaptive_heavyball`` and ``heavyball_rest`` reached the
+higher train IQM in its study there.
 
 ``--suite v3-provisional`` is a train suite of this module (``PROVISIONAL``): one track per lever of the v3 tracks
 (sparse sensing at k = 1, hidden per-episode draws, adversaries at k = 1 and 2, sensor bias, heterogeneous speeds
@@ -40,9 +42,12 @@ Search space (``SPACE``): window 1 .. k_hops + 1 hops; gain 0.3 .. 3 (log); mome
 from __future__ import annotations
 
 import argparse
+import contextlib
+import fcntl
 import json
 import math
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -84,13 +89,15 @@ SPACE = {
 
 RULE_CHOICES = ("consensus", *adaptive.RULES)
 """What ``--rule`` accepts."""
+_HEAVY_BALL_SPACE: dict[str, tuple] = {
+    "window": ("int", 1, "k+1"), "gain": ("float", 0.3, 2.0, True), "momentum_scale": ("float", 0.0, 1.5),
+    "momentum_max": ("float", 0.3, 0.95), "feedforward": ("float", 0.0, 1.2),
+    "estimate_rate": ("float", 0.005, 0.5, True), "period_mix": ("float", 0.0, 1.0), "deadband": ("float", 0.0, 0.1),
+}
 ADAPTIVE_SPACES: dict[str, dict[str, tuple]] = {
-    "adaptive_heavyball": {
-        "window": ("int", 1, "k+1"), "gain": ("float", 0.3, 2.0, True), "momentum_scale": ("float", 0.0, 1.5),
-        "momentum_max": ("float", 0.3, 0.95), "feedforward": ("float", 0.0, 1.2),
-        "estimate_rate": ("float", 0.005, 0.5, True), "period_mix": ("float", 0.0, 1.0),
-        "deadband": ("float", 0.0, 0.1),
-    },
+    "adaptive_heavyball": _HEAVY_BALL_SPACE,
+    "heavyball_rest": {**_HEAVY_BALL_SPACE, "estimate_share": ("float", 0.25, 1.5),
+                       "ideal_share": ("float", 0.25, 1.5)},
     "wmsr": {
         "window": ("int", 1, "k+1"), "trim": ("int", 0, "window"), "gain": ("float", 0.3, 2.0, True),
         "momentum": ("float", 0.0, 0.8), "feedforward": ("float", 0.0, 1.2), "distrust": ("float", 0.0, 1.5),
@@ -385,10 +392,27 @@ def tuned_key(suite_name: str, track: str) -> str:
     return f"{track}-provisional" if suite_name == PROVISIONAL_SUITE else track
 
 
+@contextlib.contextmanager
+def _locked() -> Any:
+    """Hold an exclusive lock (a file in the temp directory) on the tuned files while the block runs: studies run
+    side by side then read, update and write a tuned file one at a time, and none loses another's entry."""
+    with open(Path(tempfile.gettempdir()) / "swarm_env-tuned.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
 def write_entry(suite_name: str, track: str, rule: str, entry: dict[str, Any]) -> Path:
     """Store ``entry`` (a tuned set and how it was found) atomically, keeping every other entry of the file: the
     consensus rule's in its version's file under ``tracks``, an adaptive rule's in ``adaptive.TUNED_FILE`` under
-    ``rules.<rule>.tracks``."""
+    ``rules.<rule>.tracks``. Studies may write the same file at once (``_locked``)."""
+    with _locked():
+        return _write_entry(suite_name, track, rule, entry)
+
+
+def _write_entry(suite_name: str, track: str, rule: str, entry: dict[str, Any]) -> Path:
     if rule == "consensus":
         if suite_name == PROVISIONAL_SUITE:
             raise SystemExit(f"the consensus rule's tuned files follow the benchmark versions: tune it on a "

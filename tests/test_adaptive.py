@@ -136,9 +136,68 @@ def test_the_rest_test_is_one_function_for_numpy_and_torch_rows():
     np.testing.assert_array_equal(a, want)
 
 
+def test_the_resting_rules_shares_are_parameters_and_a_heavy_ball_parameter_set_carries_over():
+    """The shares of the rest test are the resting rule's parameters (what a tuning study searches): with a share of
+    the nominal ideal gap's 0.5 instead of 0.75, the robot beside g + 0.06 (0.6 delta over g) moves; a plain
+    heavy-ball parameter set builds the resting rule with the default shares."""
+    g = 2 * math.pi / 12
+    cfg = EnvConfig(n_robots=12, k_hops=1, delta_rad=0.1)
+    near = _row(1, [g, g + 0.06, g - 0.06, g], [0.0, 0.0, 0.0])
+    assert _command(RestingHeavyBall(cfg), near) == 0.0
+    tight = RestingHeavyBall(cfg, ideal_share=0.5)
+    assert tight.params.ideal_share == 0.5 and tight.shares == (1.0, 0.5)
+    assert _command(tight, near) == pytest.approx(_command(AdaptiveHeavyBall(cfg), near), abs=1e-9)
+    carried = RestingHeavyBall(cfg, params=adaptive.HeavyBallParams(window=2, gain=0.7))
+    assert (carried.params.gain, carried.params.window, carried.shares) == (0.7, 2, (1.0, 0.75))
+    with pytest.raises(ValueError, match="takes RestingHeavyBallParams, got WMSRParams"):
+        RestingHeavyBall(cfg, params=adaptive.WMSRParams())
+
+
+def _tuned_text(iqms: dict[str, float | None]) -> str:
+    """A tuned file with an entry for the track 'hidden' of each rule of ``iqms`` that has a train IQM."""
+    import json
+
+    rules = {}
+    for rule, iqm in iqms.items():
+        params = adaptive.RULES[rule].PARAMS(window=2, gain=0.5 if rule == "adaptive_heavyball" else 1.5).to_dict()
+        entry = {"params": params} if iqm is None else {"params": params, "train_iqm": iqm}
+        rules[rule] = {"tracks": {"hidden": entry}}
+    return json.dumps({"rules": rules})
+
+
+def test_the_tuned_heavy_ball_rule_is_the_family_with_the_higher_train_score(monkeypatch):
+    cfg = EnvConfig(n_robots=12, k_hops=2)
+    load = adaptive.load_tuned_adaptive
+    for iqms, want in [({"adaptive_heavyball": 0.4, "heavyball_rest": 0.3}, AdaptiveHeavyBall),
+                       ({"adaptive_heavyball": 0.3, "heavyball_rest": 0.4}, RestingHeavyBall),
+                       ({"adaptive_heavyball": 0.4, "heavyball_rest": 0.4}, AdaptiveHeavyBall),
+                       ({"heavyball_rest": 0.1}, RestingHeavyBall),
+                       ({"adaptive_heavyball": None, "heavyball_rest": 0.1}, RestingHeavyBall)]:
+        text = _tuned_text(iqms)
+        monkeypatch.setattr(adaptive, "load_tuned_adaptive", lambda t=text: load(t))
+        pol = adaptive.tuned_heavyball(cfg, "hidden")
+        assert type(pol) is want, iqms
+        assert pol.params.gain == (0.5 if want is AdaptiveHeavyBall else 1.5)
+    with pytest.raises(ValueError, match="no tuned heavy-ball rule for track 'sparse'"):
+        adaptive.tuned_heavyball(cfg, "sparse")
+
+
+def test_every_v3_track_has_a_registered_tuned_heavy_ball_rule_that_runs_on_its_train_split():
+    from swarm_env.evaluation.scenarios import get_scenario
+    from swarm_env.policies import scripted_local_policies
+
+    names = [n for n in scripted_local_policies() if n.startswith("heavyball_tuned_")]
+    assert sorted(names) == sorted(f"heavyball_tuned_{t}" for t in adaptive.TUNED_TRACKS)
+    for track in adaptive.TUNED_TRACKS:
+        for _, cfg in get_scenario(f"{track}-train-v3").configs():
+            pol = make_policy(f"heavyball_tuned_{track}", cfg.public())
+            assert isinstance(pol, adaptive.RULES[pol.params.RULE])
+            assert pol.params == adaptive.tuned_params_adaptive(pol.params.RULE, track)
+
+
 @pytest.mark.parametrize("share", [-0.1, 11.0, float("nan"), True, "1"])
 def test_the_resting_rule_refuses_a_share_outside_0_to_10(share):
-    with pytest.raises(ValueError, match="share of the tolerance"):
+    with pytest.raises(ValueError, match="heavyball_rest parameter estimate_share must be a"):
         RestingHeavyBall(EnvConfig(n_robots=12), estimate_share=share)
 
 

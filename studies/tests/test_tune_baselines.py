@@ -8,7 +8,7 @@ from swarm_env.baselines import adaptive
 from swarm_env.baselines.adaptive import WMSR, BiasFilter
 from swarm_env.config import EnvConfig
 
-RULES = ("adaptive_heavyball", "wmsr", "bias_filter")
+RULES = ("adaptive_heavyball", "wmsr", "bias_filter", "heavyball_rest")
 
 
 def test_the_tuning_study_tunes_each_adaptive_rule_on_provisional_train_tracks(tmp_path, monkeypatch):
@@ -50,3 +50,31 @@ def test_the_tuning_study_runs_on_train_splits_only():
     with pytest.raises(ValueError, match="no scenario of track"):
         tune_baselines.entries("v1-train", "juggling")
     assert all(sc.split == "train" for sc, _ in tune_baselines.entries("v1-train", "scale"))
+
+
+def test_studies_side_by_side_keep_each_others_entries(tmp_path, monkeypatch):
+    """Six studies that finish at once each read the tuned file, add their entry and write it back; with the write
+    slowed down, an unlocked read-update-write would keep only the last one."""
+    import threading
+    import time
+
+    from studies import tune_baselines as tb
+
+    monkeypatch.setattr(tb, "TUNED_DIR", tmp_path)
+    write = tb.atomic_write_json
+
+    def slow_write(path, data):
+        time.sleep(0.05)
+        write(path, data)
+
+    monkeypatch.setattr(tb, "atomic_write_json", slow_write)
+    params = adaptive.HeavyBallParams().to_dict()
+    tracks = ["sparse", "hidden", "adversarial", "bias", "heterogeneous", "resilience"]
+    threads = [threading.Thread(target=tb.write_entry, args=("v3-train", t, "adaptive_heavyball", {"params": params}))
+               for t in tracks]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    data = adaptive.load_tuned_adaptive((tmp_path / adaptive.TUNED_FILE).read_text())
+    assert set(data["rules"]["adaptive_heavyball"]["tracks"]) == set(tracks)
