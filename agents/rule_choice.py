@@ -65,7 +65,7 @@ def _params_class(kind: str) -> Any:
 
 def rule_from_registry(spec: str, config: EnvConfig) -> dict[str, Any]:
     """The rule ``{"name", "rule", "params"}`` of ``spec``: a registered adaptive rule's name (or a registered rule
-    built on one, e.g. ``heavyball_tuned_hidden``) with its registered parameters for ``config``, optionally with
+    built on one, e.g. ``adaptive_tuned_hidden``) with its registered parameters for ``config``, optionally with
     overrides ``name[key=value,...]`` (e.g.
     ``adaptive_heavyball[deadband=0.03]``), or ``stop``. ValueError for anything else."""
     spec = spec.strip()
@@ -96,13 +96,13 @@ def rule_from_registry(spec: str, config: EnvConfig) -> dict[str, Any]:
         policy = swarm_env.make_policy(name, config)
     except ValueError as err:
         raise ValueError(f"rule {spec!r}: {str(err).splitlines()[0]}") from None
-    if isinstance(policy, tuple(_rule_classes().values())):  # a registered adaptive rule (heavyball_tuned_<track>)
+    if isinstance(policy, tuple(_rule_classes().values())):  # a registered adaptive rule (adaptive_tuned_<track>)
         kind = policy.params.RULE
         params = _params_class(kind).from_dict({**policy.params.to_dict(), **overrides}, f"rule {spec!r}")
         return {"name": spec, "rule": kind, "params": params.validate(config.k_hops).to_dict()}
     if not isinstance(policy, ConsensusPolicy):
         raise ValueError(f"rule {spec!r}: the rules are stop, the adaptive rules (adaptive_heavyball, wmsr, "
-                         "bias_filter, heavyball_rest), the registered rules built on them (heavyball_tuned_<track>) "
+                         "bias_filter, heavyball_rest), the registered rules built on them (adaptive_tuned_<track>) "
                          "and the registered consensus rules (faultaware, tuned_realism, ...), with optional "
                          "[key=value] overrides")
     params = ConsensusParams.from_dict({**policy.params.to_dict(), **overrides}, f"rule {spec!r}")

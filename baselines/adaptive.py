@@ -17,8 +17,8 @@ without a sensing range and with or without lost messages:
   gate applies too).
 
 Parameters tuned on each v3 track's train split (``python -m studies.tune_baselines``) are in ``tuned/v3.json``,
-read with ``tuned=<track>``; ``tuned_heavyball`` is the better of the two heavy-ball rules tuned on a track, registered
-as ``heavyball_tuned_<track>``.
+read with ``tuned=<track>``; ``tuned_rule`` is the one of them that scored highest on a track after tuning, registered
+as ``adaptive_tuned_<track>``.
 
 What every rule shares (one kernel, ``_kernel``), per robot and tick:
 
@@ -78,7 +78,7 @@ __all__ = [
     "critical_momentum",
     "load_tuned_adaptive",
     "rest_allowed",
-    "tuned_heavyball",
+    "tuned_rule",
 ]
 
 TUNED_PACKAGE = "swarm_env.baselines.tuned"
@@ -720,21 +720,19 @@ def wmsr(config: EnvConfig, **kw: Any) -> WMSR:
 
 
 TUNED_TRACKS = ("sparse", "hidden", "adversarial", "bias", "heterogeneous", "resilience")
-"""The v3 tracks each with a registered tuned heavy-ball rule (``tuned_heavyball``)."""
-TUNED_FAMILY = ("adaptive_heavyball", "heavyball_rest")
-"""The rules ``tuned_heavyball`` chooses between."""
+"""The v3 tracks each with a registered tuned adaptive rule (``tuned_rule``)."""
 
 
-def tuned_heavyball(config: EnvConfig, track: str, **overrides: Any) -> AdaptiveHeavyBall:
-    """The heavy-ball rule tuned on ``track``'s train split: of ``TUNED_FAMILY``, the rule whose tuning study
-    (``python -m studies.tune_baselines --suite v3-train --rule <rule> --track <track>``) reached the higher train
-    IQM, as the tuned file records it (``train_iqm``; the first on a tie), with the parameters it found. ValueError
-    where neither has an entry for ``track``."""
+def tuned_rule(config: EnvConfig, track: str, **overrides: Any) -> _AdaptivePolicy:
+    """The adaptive rule tuned on ``track``'s train split: of the adaptive rules (``RULES``), the one whose tuning
+    study (``python -m studies.tune_baselines --suite v3-train --rule <rule> --track <track>``) reached the highest
+    train IQM, as the tuned file records it (``train_iqm``; the first in ``RULES`` on a tie), with the parameters it
+    found. ValueError where no rule has an entry for ``track``."""
     rules = load_tuned_adaptive()["rules"]
-    scores = {r: rules.get(r, {}).get("tracks", {}).get(track, {}).get("train_iqm") for r in TUNED_FAMILY}
-    tuned = [r for r in TUNED_FAMILY if isinstance(scores[r], (int, float))]
+    scores = {r: rules.get(r, {}).get("tracks", {}).get(track, {}).get("train_iqm") for r in RULES}
+    tuned = [r for r in RULES if isinstance(scores[r], (int, float))]
     if not tuned:
-        raise ValueError(f"no tuned heavy-ball rule for track {track!r}: tune one with python -m "
+        raise ValueError(f"no tuned adaptive rule for track {track!r}: tune one with python -m "
                          f"studies.tune_baselines --suite v3-train --rule adaptive_heavyball --track {track} --write")
     best = max(tuned, key=lambda r: scores[r])
     return RULES[best](config, tuned=track, **overrides)

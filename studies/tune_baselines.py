@@ -10,8 +10,8 @@
 study starts from its registered defaults. Its best set goes to ``baselines/tuned/v3.json`` under
 ``rules.<rule>.tracks.<track>`` (read by ``tuned=<track>`` of the rule; ``tuned=<track>-provisional`` for the
 provisional suite), the consensus rule's to its version's file under ``tracks``, as before. The registered
-``heavyball_tuned_<track>`` rule of a v3 track is whichever of ``adaptive_heavyball`` and ``heavyball_rest`` reached the
-higher train IQM in its study there.
+``adaptive_tuned_<track>`` rule of a v3 track is whichever adaptive rule reached the highest train IQM in its study
+there.
 
 ``--suite v3-provisional`` is a train suite of this module (``PROVISIONAL``): one track per lever of the v3 tracks
 (sparse sensing at k = 1, hidden per-episode draws, adversaries at k = 1 and 2, sensor bias, heterogeneous speeds

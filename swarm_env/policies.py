@@ -426,16 +426,17 @@ _LOCAL_RULES: tuple[tuple[str, str, str], ...] = (
      "consensus that estimates its sensor bias from the drift it causes and cancels it"),
     ("heavyball_rest", f"{_A}:RestingHeavyBall",
      "adaptive heavy-ball that rests wherever its own gaps are within the tolerance of the ideal gap it expects"),
-    *((f"heavyball_tuned_{t}", f"{_A}:tuned_heavyball",
-       f"adaptive heavy-ball, resting or not, parameters tuned on the v3 {t} train split (optuna TPE)")
+    *((f"adaptive_tuned_{t}", f"{_A}:tuned_rule",
+       f"the adaptive rule that scored highest on the v3 {t} train split, with its parameters tuned there (TPE)")
       for t in ("sparse", "hidden", "adversarial", "bias", "heterogeneous", "resilience")),
 )
 """The scripted local rules (tag ``SCRIPTED_LOCAL_TAG``) in registration order: (name, entry point, summary). A
-``tuned_<track>`` rule reads the parameters tuned on that track (``tuned=<track>``), a ``heavyball_tuned_<track>``
-rule the heavy-ball parameters tuned on that v3 track (``swarm_env.baselines.adaptive.tuned_heavyball``)."""
+``tuned_<track>`` rule reads the parameters tuned on that track (``tuned=<track>``); an ``adaptive_tuned_<track>``
+rule is the adaptive rule that scored highest on that v3 track after tuning there
+(``swarm_env.baselines.adaptive.tuned_rule``)."""
 for _name, _entry, _summary in _LOCAL_RULES:
     _tuned = ({"tuned": _name.removeprefix("tuned_")} if _name.startswith("tuned_") else
-              {"track": _name.removeprefix("heavyball_tuned_")} if _name.startswith("heavyball_tuned_") else {})
+              {"track": _name.removeprefix("adaptive_tuned_")} if _name.startswith("adaptive_tuned_") else {})
     register_policy(_name, _entry, tags=_LOCAL, summary=_summary, **_tuned)
 
 register_policy(

@@ -154,43 +154,45 @@ def test_the_resting_rules_shares_are_parameters_and_a_heavy_ball_parameter_set_
 
 
 def _tuned_text(iqms: dict[str, float | None]) -> str:
-    """A tuned file with an entry for the track 'hidden' of each rule of ``iqms`` that has a train IQM."""
+    """A tuned file with an entry for the track 'hidden' of each rule of ``iqms``, with a train IQM where given; each
+    rule's gain tells which one was built."""
     import json
 
     rules = {}
-    for rule, iqm in iqms.items():
-        params = adaptive.RULES[rule].PARAMS(window=2, gain=0.5 if rule == "adaptive_heavyball" else 1.5).to_dict()
+    for i, (rule, iqm) in enumerate(iqms.items()):
+        params = adaptive.RULES[rule].PARAMS(window=2, gain=0.5 + 0.25 * i).to_dict()
         entry = {"params": params} if iqm is None else {"params": params, "train_iqm": iqm}
         rules[rule] = {"tracks": {"hidden": entry}}
     return json.dumps({"rules": rules})
 
 
-def test_the_tuned_heavy_ball_rule_is_the_family_with_the_higher_train_score(monkeypatch):
+def test_the_tuned_rule_of_a_track_is_the_adaptive_rule_with_the_highest_train_score(monkeypatch):
     cfg = EnvConfig(n_robots=12, k_hops=2)
     load = adaptive.load_tuned_adaptive
-    for iqms, want in [({"adaptive_heavyball": 0.4, "heavyball_rest": 0.3}, AdaptiveHeavyBall),
-                       ({"adaptive_heavyball": 0.3, "heavyball_rest": 0.4}, RestingHeavyBall),
-                       ({"adaptive_heavyball": 0.4, "heavyball_rest": 0.4}, AdaptiveHeavyBall),
-                       ({"heavyball_rest": 0.1}, RestingHeavyBall),
-                       ({"adaptive_heavyball": None, "heavyball_rest": 0.1}, RestingHeavyBall)]:
+    for iqms, want in [({"adaptive_heavyball": 0.4, "heavyball_rest": 0.3}, "adaptive_heavyball"),
+                       ({"adaptive_heavyball": 0.3, "heavyball_rest": 0.4}, "heavyball_rest"),
+                       ({"adaptive_heavyball": 0.4, "heavyball_rest": 0.4}, "adaptive_heavyball"),
+                       ({"adaptive_heavyball": 0.4, "wmsr": 0.5, "bias_filter": 0.45}, "wmsr"),
+                       ({"wmsr": 0.1, "bias_filter": 0.2}, "bias_filter"),
+                       ({"adaptive_heavyball": None, "heavyball_rest": 0.1}, "heavyball_rest")]:
         text = _tuned_text(iqms)
         monkeypatch.setattr(adaptive, "load_tuned_adaptive", lambda t=text: load(t))
-        pol = adaptive.tuned_heavyball(cfg, "hidden")
-        assert type(pol) is want, iqms
-        assert pol.params.gain == (0.5 if want is AdaptiveHeavyBall else 1.5)
-    with pytest.raises(ValueError, match="no tuned heavy-ball rule for track 'sparse'"):
-        adaptive.tuned_heavyball(cfg, "sparse")
+        pol = adaptive.tuned_rule(cfg, "hidden")
+        assert type(pol) is adaptive.RULES[want], iqms
+        assert pol.params.gain == 0.5 + 0.25 * list(iqms).index(want)
+    with pytest.raises(ValueError, match="no tuned adaptive rule for track 'sparse'"):
+        adaptive.tuned_rule(cfg, "sparse")
 
 
-def test_every_v3_track_has_a_registered_tuned_heavy_ball_rule_that_runs_on_its_train_split():
+def test_every_v3_track_has_a_registered_tuned_rule_that_runs_on_its_train_split():
     from swarm_env.evaluation.scenarios import get_scenario
     from swarm_env.policies import scripted_local_policies
 
-    names = [n for n in scripted_local_policies() if n.startswith("heavyball_tuned_")]
-    assert sorted(names) == sorted(f"heavyball_tuned_{t}" for t in adaptive.TUNED_TRACKS)
+    names = [n for n in scripted_local_policies() if n.startswith("adaptive_tuned_")]
+    assert sorted(names) == sorted(f"adaptive_tuned_{t}" for t in adaptive.TUNED_TRACKS)
     for track in adaptive.TUNED_TRACKS:
         for _, cfg in get_scenario(f"{track}-train-v3").configs():
-            pol = make_policy(f"heavyball_tuned_{track}", cfg.public())
+            pol = make_policy(f"adaptive_tuned_{track}", cfg.public())
             assert isinstance(pol, adaptive.RULES[pol.params.RULE])
             assert pol.params == adaptive.tuned_params_adaptive(pol.params.RULE, track)
 

@@ -45,16 +45,16 @@ def test_rules_from_the_registry_carry_their_parameters_and_bad_ones_are_refused
     fa = rule_from_registry("faultaware", WIDE)
     assert fa["rule"] == "consensus" and fa["params"]["skip_stuck"] is True
     # a registered rule built on an adaptive one: its kind and tuned parameters, overrides on top
-    from swarm_env.baselines.adaptive import tuned_heavyball
+    from swarm_env.baselines.adaptive import tuned_rule
 
     for track in ("hidden", "bias"):
-        tuned = tuned_heavyball(WIDE, track).params
-        r = rule_from_registry(f"heavyball_tuned_{track}", WIDE)
+        tuned = tuned_rule(WIDE, track).params
+        r = rule_from_registry(f"adaptive_tuned_{track}", WIDE)
         assert r["rule"] == tuned.RULE and r["params"] == tuned.to_dict()
-        assert rule_from_registry(f"heavyball_tuned_{track}[gain=0.5]", WIDE)["params"] == {**tuned.to_dict(),
+        assert rule_from_registry(f"adaptive_tuned_{track}[gain=0.5]", WIDE)["params"] == {**tuned.to_dict(),
                                                                                             "gain": 0.5}
-    bank = RuleBank(validate_rules([rule_from_registry("heavyball_tuned_bias", WIDE), RULES[1]]), WIDE)
-    assert type(bank.policies[0]) is type(tuned_heavyball(WIDE, "bias"))
+    bank = RuleBank(validate_rules([rule_from_registry("adaptive_tuned_bias", WIDE), RULES[1]]), WIDE)
+    assert type(bank.policies[0]) is type(tuned_rule(WIDE, "bias"))
     for bad in ("midpoint_typo", "adaptive_heavyball[deadband]", "adaptive_heavyball[colour=1]", "hold"):
         with pytest.raises(ValueError):
             rule_from_registry(bad, WIDE)
