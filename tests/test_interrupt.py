@@ -131,3 +131,49 @@ def test_an_interrupted_pool_leaves_no_thread_of_its_own_for_the_interpreter_exi
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.strip().splitlines()[-1] == "left: []", done.stdout
+
+
+IN_A_COMPILE = r"""
+import signal, sys, time, warnings
+warnings.simplefilter("ignore")
+import numba
+from llvmlite.binding import executionengine
+from swarm_env import _interrupt
+
+seen = []
+looked_up = executionengine.ExecutionEngine._find_module_ptr
+
+
+def looked_up_after_ctrl_c(self, ptr):  # runs inside the compiler's ctypes callback: Ctrl-C lands there
+    if not seen:
+        seen.append(True)
+        signal.raise_signal(signal.SIGINT)
+    return looked_up(self, ptr)
+
+
+executionengine.ExecutionEngine._find_module_ptr = looked_up_after_ctrl_c
+_interrupt.restore_python_interrupt()
+kernel = numba.njit(lambda x: x + 1)
+start = time.monotonic()
+try:
+    kernel(1)
+    time.sleep(30)
+    print("ran on")
+except KeyboardInterrupt:
+    print("interrupted", seen, kernel(1), "within 10 s:", time.monotonic() - start < 10)
+"""
+
+
+def test_ctrl_c_inside_the_compilers_callback_is_raised_once_the_compile_returns(tmp_path):
+    """Numba compiles through a ctypes callback, where a KeyboardInterrupt is printed as "Exception ignored" and
+    dropped: the command ran on after Ctrl-C (1 of 20 trials of the test above, on a cold numba cache). The command's
+    handler holds the interrupt until the compile has returned, raises it then even in a sleep, and the kernel it
+    built works."""
+    script = tmp_path / "compile.py"
+    script.write_text(IN_A_COMPILE)
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")})
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip().splitlines() == ["interrupted [True] 2 within 10 s: True"], (done.stdout,
+                                                                                             done.stderr[-2000:])
+    assert "Exception ignored" not in done.stderr and "Traceback" not in done.stderr, done.stderr[-2000:]
