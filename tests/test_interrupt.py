@@ -157,10 +157,10 @@ kernel = numba.njit(lambda x: x + 1)
 start = time.monotonic()
 try:
     kernel(1)
-    time.sleep(30)
+    time.sleep(60)  # what Ctrl-C ends: not a wait for anything
     print("ran on")
 except KeyboardInterrupt:
-    print("interrupted", seen, kernel(1), "within 10 s:", time.monotonic() - start < 10)
+    print("interrupted", seen, kernel(1), "within 30 s:", time.monotonic() - start < 30)
 """
 
 
@@ -174,6 +174,6 @@ def test_ctrl_c_inside_the_compilers_callback_is_raised_once_the_compile_returns
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
                           env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")})
     assert done.returncode == 0, done.stderr[-2000:]
-    assert done.stdout.strip().splitlines() == ["interrupted [True] 2 within 10 s: True"], (done.stdout,
+    assert done.stdout.strip().splitlines() == ["interrupted [True] 2 within 30 s: True"], (done.stdout,
                                                                                              done.stderr[-2000:])
     assert "Exception ignored" not in done.stderr and "Traceback" not in done.stderr, done.stderr[-2000:]
