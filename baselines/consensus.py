@@ -398,7 +398,7 @@ class ConsensusPolicy:
     tuned : str, optional
         A track name: start from the parameters tuned on that track's train split (``tuned_suite``'s file).
     tuned_suite : str, default "v2"
-        Which suite's tuned-parameter file ``tuned`` reads (``v1`` or ``v2``).
+        Which suite's tuned-parameter file ``tuned`` reads (``v1``, ``v2`` or ``v3``).
     **overrides
         Fields of :class:`ConsensusParams`.
     """

@@ -30,10 +30,10 @@ from typing import Any
 
 TRACKS = ("sparse", "hidden", "adversarial", "bias", "heterogeneous", "resilience")
 REFERENCES = ("adaptive_heavyball,wmsr,bias_filter,faultaware,tuned_realism,tuned_bodies,heavyball_rest,"
-              + ",".join(f"adaptive_tuned_{t}" for t in TRACKS))
+              + ",".join(f"{family}_tuned_{t}" for family in ("adaptive", "consensus") for t in TRACKS))
 """The registered local rules that can be a v3 track's strongest: the rules on v3 layouts, the resting rule and
-each track's tuned adaptive rule (a rule with a window wider than k + 1 refuses the k = 1 tracks and is left out
-there; the 3-hop v2 tuned rules refuse them all)."""
+each track's tuned adaptive and tuned consensus rules (a rule with a window wider than k + 1 refuses the k = 1
+tracks and is left out there; the 3-hop v2 tuned rules refuse them all)."""
 
 
 class GoalStopTeacher:

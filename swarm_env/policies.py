@@ -429,15 +429,29 @@ _LOCAL_RULES: tuple[tuple[str, str, str], ...] = (
     *((f"adaptive_tuned_{t}", f"{_A}:tuned_rule",
        f"the adaptive rule that scored highest on the v3 {t} train split, with its parameters tuned there (TPE)")
       for t in ("sparse", "hidden", "adversarial", "bias", "heterogeneous", "resilience")),
+    *((f"consensus_tuned_{t}", f"{_C}:ConsensusPolicy",
+       f"every consensus idea, parameters tuned on the v3 {t} train split (optuna TPE)")
+      for t in ("sparse", "hidden", "adversarial", "bias", "heterogeneous", "resilience")),
 )
 """The scripted local rules (tag ``SCRIPTED_LOCAL_TAG``) in registration order: (name, entry point, summary). A
-``tuned_<track>`` rule reads the parameters tuned on that track (``tuned=<track>``); an ``adaptive_tuned_<track>``
-rule is the adaptive rule that scored highest on that v3 track after tuning there
+``tuned_<track>`` rule reads the consensus parameters tuned on that track of v2 (``tuned=<track>``), a
+``consensus_tuned_<track>`` rule those tuned on that track of v3 (``tuned=<track>, tuned_suite="v3"``); an
+``adaptive_tuned_<track>`` rule is the adaptive rule that scored highest on that v3 track after tuning there
 (``swarm_env.baselines.adaptive.tuned_rule``)."""
+
+
+def _tuned_kwargs(name: str) -> dict[str, str]:
+    """The keyword arguments that pick a ``_LOCAL_RULES`` entry's tuned parameters."""
+    for prefix, kwargs in (("tuned_", {}), ("consensus_tuned_", {"tuned_suite": "v3"})):
+        if name.startswith(prefix):
+            return {"tuned": name.removeprefix(prefix), **kwargs}
+    if name.startswith("adaptive_tuned_"):
+        return {"track": name.removeprefix("adaptive_tuned_")}
+    return {}
+
+
 for _name, _entry, _summary in _LOCAL_RULES:
-    _tuned = ({"tuned": _name.removeprefix("tuned_")} if _name.startswith("tuned_") else
-              {"track": _name.removeprefix("adaptive_tuned_")} if _name.startswith("adaptive_tuned_") else {})
-    register_policy(_name, _entry, tags=_LOCAL, summary=_summary, **_tuned)
+    register_policy(_name, _entry, tags=_LOCAL, summary=_summary, **_tuned_kwargs(_name))
 
 register_policy(
     "oracle", "swarm_env.baselines.oracle:OraclePolicy", summary="centralised full-information minimax-time plan"

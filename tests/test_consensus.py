@@ -18,6 +18,7 @@ from swarm_env.baselines.consensus import (
     ConsensusState,
     consensus_step,
     load_tuned,
+    tuned_params,
 )
 from swarm_env.baselines.paper import MidpointPolicy
 from swarm_env.config import EnvConfig
@@ -389,3 +390,17 @@ def test_the_shipped_tuned_files_hold_every_formation_track_and_the_tuned_rules_
         ConsensusPolicy(EnvConfig(), tuned="juggling")
 
 
+
+
+def test_the_v3_tuned_consensus_rules_read_the_v3_file_and_run_on_their_train_splits():
+    from swarm_env.evaluation.scenarios import get_scenario
+
+    names = [n for n in swarm_env.policies.scripted_local_policies() if n.startswith("consensus_tuned_")]
+    tracks = [n.removeprefix("consensus_tuned_") for n in names]
+    assert sorted(tracks) == sorted(load_tuned("v3")["tracks"])
+    for track in tracks:
+        want = tuned_params(track, "v3")
+        for _, cfg in get_scenario(f"{track}-train-v3").configs():
+            assert swarm_env.make_policy(f"consensus_tuned_{track}", cfg.public()).params == want.validate(cfg.k_hops)
+    # the v2 rule of the same track name reads the v2 file: another parameter set
+    assert tuned_params("resilience", "v3") != tuned_params("resilience", "v2")
