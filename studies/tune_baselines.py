@@ -17,7 +17,8 @@ there.
 (sparse sensing at k = 1, hidden per-episode draws, adversaries at k = 1 and 2, sensor bias, heterogeneous speeds
 and periods), built from the config's lever fields and scored under the v2 formation score: the levers apart
 from any benchmark version's choices of knobs. ``--table`` runs ``TABLE_POLICIES`` (registered
-parameters), and each adaptive rule with the parameters tuned on each track where the tuned file has them, on every
+parameters), each adaptive rule with the parameters tuned on each track where the tuned file has them, and the
+consensus rule with the parameters of its version's file (not on the provisional suite), on every
 track of the suite and prints the IQM of each rule per track (``refuses``: the rule's factory rejects the track's
 layout, e.g. a tuned window wider than k_hops + 1; ``-``: no tuned entry).
 
@@ -275,13 +276,17 @@ def table(suite_name: str, policies: tuple[str, ...] = TABLE_POLICIES) -> str:
     refs = {track: references(suite_name, track) for track in tracks}
     rows: list[tuple[str, Any]] = [(name, name) for name in policies]
     rows += [(f"{rule} (tuned on the track)", rule) for rule in adaptive.RULES if rule in policies]
+    if suite_name != PROVISIONAL_SUITE:  # the consensus rule's tuned files follow the benchmark versions
+        rows.append(("consensus (tuned on the track)", "consensus"))
+    version = None if suite_name == PROVISIONAL_SUITE else get_suite(suite_name).ranks_on or suite_name
     for label, name in rows:
         cells = []
         for track in tracks:
             what: Any = name
             if label != name:  # the rule's parameters tuned on this track, where the tuned file has them
                 try:
-                    what = adaptive.tuned_params_adaptive(name, tuned_key(suite_name, track))
+                    what = (tuned_params(track, version) if name == "consensus" else
+                            adaptive.tuned_params_adaptive(name, tuned_key(suite_name, track)))
                 except ValueError:
                     cells.append("-")
                     continue
