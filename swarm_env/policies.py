@@ -404,6 +404,9 @@ register_policy(
 _LOCAL = (SCRIPTED_LOCAL_TAG,)
 _C = "swarm_env.baselines.consensus"
 _A = "swarm_env.baselines.adaptive"
+_V3_TRACKS = ("sparse", "hidden", "adversarial", "bias", "heterogeneous", "resilience")
+"""The v3 tracks with a tuned adaptive and a tuned consensus rule each (``baselines.adaptive.TUNED_TRACKS``, kept
+here as a literal so that registering imports no baseline)."""
 _LOCAL_RULES: tuple[tuple[str, str, str], ...] = (
     ("alg2", "swarm_env.baselines.paper:Alg2Policy", "paper's Algorithm 2: +/-tau if a gap wins by > psi"),
     ("midpoint", "swarm_env.baselines.paper:MidpointPolicy", "naive move to the neighbours' midpoint"),
@@ -428,10 +431,10 @@ _LOCAL_RULES: tuple[tuple[str, str, str], ...] = (
      "adaptive heavy-ball that rests wherever its own gaps are within the tolerance of the ideal gap it expects"),
     *((f"adaptive_tuned_{t}", f"{_A}:tuned_rule",
        f"the adaptive rule that scored highest on the v3 {t} train split, with its parameters tuned there (TPE)")
-      for t in ("sparse", "hidden", "adversarial", "bias", "heterogeneous", "resilience")),
+      for t in _V3_TRACKS),
     *((f"consensus_tuned_{t}", f"{_C}:ConsensusPolicy",
        f"every consensus idea, parameters tuned on the v3 {t} train split (optuna TPE)")
-      for t in ("sparse", "hidden", "adversarial", "bias", "heterogeneous", "resilience")),
+      for t in _V3_TRACKS),
 )
 """The scripted local rules (tag ``SCRIPTED_LOCAL_TAG``) in registration order: (name, entry point, summary). A
 ``tuned_<track>`` rule reads the consensus parameters tuned on that track of v2 (``tuned=<track>``), a
