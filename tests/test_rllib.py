@@ -41,6 +41,7 @@ def test_rllib_cli_takes_the_env_flags_and_checks_them_before_ray_starts():
         "triangle", 0.1, 0.02, 0.25, 0.0)
     import ray
 
+    ray.shutdown()  # a Ray that an earlier test on this worker started (the ray engine keeps its Ray up) is not ours
     for bad, match in ((["--body", "blob"], "body"), (["--message-loss-prob", "1.5"], "message_loss_prob")):
         with pytest.raises(ValueError, match=match):
             train(parse_args(bad))
